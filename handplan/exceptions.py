@@ -1,0 +1,120 @@
+"""Exceptions raised by handplan.
+
+Every error a user can cause derives from :class:`HandplanError`. Each subclass carries the context a
+user needs to act (which contact, which step, which field) as attributes, and its message says what
+happened, where, and what to try.
+"""
+
+from __future__ import annotations
+
+
+class HandplanError(Exception):
+    """Root of every handplan error."""
+
+
+class ScenarioError(HandplanError):
+    """A scenario (TOML file or dict) is invalid.
+
+    Attributes:
+        field: Dotted path of the offending field, e.g. ``"object.radius"``.
+        value: The offending value (or ``None`` when the field is missing).
+        source: The file the scenario came from, when known.
+    """
+
+    def __init__(self, message: str, field: str | None = None, value=None, source: str | None = None):
+        self.field = field
+        self.value = value
+        self.source = source
+        where = []
+        if source:
+            where.append(str(source))
+        if field:
+            where.append(f"field '{field}'")
+        prefix = (": ".join(where) + ": ") if where else ""
+        super().__init__(prefix + message)
+
+
+class ModelError(HandplanError):
+    """The hand or object model is unusable (missing URDF, link, frame, unphysical inertia...)."""
+
+
+class SurfaceError(HandplanError):
+    """A surface is ill-defined (e.g. its chart's normal points into the body)."""
+
+
+class SurfaceDomainError(SurfaceError):
+    """Surface coordinates lie outside the chart's domain (a pole, a cap, the hemisphere rim).
+
+    Attributes:
+        surface: Name of the surface.
+        u: The coordinates that were rejected.
+        contact: Index of the contact involved, when known.
+    """
+
+    def __init__(self, message: str, surface: str = "", u=None, contact: int | None = None):
+        self.surface = surface
+        self.u = u
+        self.contact = contact
+        super().__init__(message)
+
+
+class ContactError(HandplanError):
+    """Base class of errors tied to one contact.
+
+    Attributes:
+        contact: Index of the contact (0-based).
+        finger: Name of the finger/fingertip link, when known.
+    """
+
+    def __init__(self, message: str, contact: int | None = None, finger: str | None = None):
+        self.contact = contact
+        self.finger = finger
+        super().__init__(message)
+
+
+class SingularContactError(ContactError):
+    """The relative curvature form ``K_o + R_psi K_f R_psi`` is singular at a contact."""
+
+
+class ContactLostError(ContactError):
+    """A fingertip does not touch the object (its gap exceeds the tolerance).
+
+    Attributes:
+        gap: Signed gap [m].
+    """
+
+    def __init__(self, message: str, contact: int | None = None, finger: str | None = None, gap: float = float("nan")):
+        self.gap = gap
+        super().__init__(message, contact=contact, finger=finger)
+
+
+class PlanningError(HandplanError):
+    """Planning stopped at a step.
+
+    Attributes:
+        step: Index of the step that failed.
+        time: Time at the start of that step [s].
+        reason: Short machine-readable reason (``"infeasible"``, ``"surface-domain"``, ...).
+    """
+
+    def __init__(self, message: str, step: int | None = None, time: float | None = None, reason: str = "error"):
+        self.step = step
+        self.time = time
+        self.reason = reason
+        super().__init__(message)
+
+
+class InfeasibleStepError(PlanningError):
+    """No contact-mode assignment gives a feasible step QP.
+
+    Attributes:
+        groups: Constraint groups that cannot be met together (e.g. ``["friction"]``), when diagnosed.
+    """
+
+    def __init__(self, message: str, step: int | None = None, time: float | None = None, groups=None):
+        self.groups = list(groups or [])
+        super().__init__(message, step=step, time=time, reason="infeasible")
+
+
+class SolverError(HandplanError):
+    """A QP solver is unknown, not installed, or failed unexpectedly."""

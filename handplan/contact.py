@@ -78,6 +78,13 @@ def solve_contact(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=None, co
         uo = obj.project(R_o.T @ (p_c - p_o))
         po0 = p_o + R_o @ obj.point(uo)
         uf = tip.project(R_c.T @ (po0 - p_c))
+        no0 = R_o @ _geo(obj, uo).frame[:, 2]
+        if (R_c @ _geo(tip, uf).frame[:, 2]) @ no0 > 0:
+            # The chart origin is inside the object (deep penetration): the tip point nearest to the
+            # object's surface faces the same way as the object. Start instead from the tip's point
+            # farthest along -n_o, which faces the object.
+            far = 1e3 * max(np.linalg.norm(po0 - p_c), 1e-3)
+            uf = tip.project(R_c.T @ (-far * no0))
     else:
         uo, uf = (np.array(g, dtype=float) for g in guess)
     converged = False

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,6 +30,13 @@ def solid_inertia(surface: Surface, mass: float) -> np.ndarray:
                      "object.inertia (3x3 about the centre of mass, body frame) [kg m^2]")
 
 
+def _as_float_array(value, what: str) -> np.ndarray:
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"{what} must be numbers, got {value!r}") from None
+
+
 @dataclass(frozen=True)
 class ObjectModel:
     """A rigid object.
@@ -37,25 +44,30 @@ class ObjectModel:
     Attributes:
         surface: Its boundary chart, in the body frame.
         mass: Mass [kg].
-        com: Centre of mass in the body frame [m] (3,).
+        com: Centre of mass in the body frame [m] (3,); default: the centre of the uniform solid for a
+            built-in ellipsoid or sphere (its ``centre``), else the body frame's origin.
         inertia: Inertia about the centre of mass, body axes [kg m^2] (3, 3).
     """
 
     surface: Surface
     mass: float
-    com: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    com: np.ndarray | None = None
     inertia: np.ndarray | None = None
 
     def __post_init__(self):
-        m = float(self.mass)
+        m = _as_float_array(self.mass, "object mass")
+        m = float(m) if m.shape == () else math.nan
         if not (math.isfinite(m) and m > 0):
             raise ModelError(f"object mass must be a positive number [kg], got {self.mass}")
         object.__setattr__(self, "mass", m)
-        com = np.asarray(self.com, dtype=float).reshape(-1)
+        if self.com is None:  # the uniform solid's centre: solid_inertia is about it
+            com = np.array(self.surface.centre if isinstance(self.surface, Ellipsoid) else np.zeros(3), dtype=float)
+        else:
+            com = _as_float_array(self.com, "object centre of mass").reshape(-1)
         if com.shape != (3,) or not np.all(np.isfinite(com)):
             raise ModelError(f"object centre of mass must be 3 finite numbers [m], got {com.tolist()}")
         object.__setattr__(self, "com", com)
-        I = solid_inertia(self.surface, m) if self.inertia is None else np.asarray(self.inertia, dtype=float)
+        I = solid_inertia(self.surface, m) if self.inertia is None else _as_float_array(self.inertia, "object inertia")
         if I.shape != (3, 3) or not np.all(np.isfinite(I)):
             raise ModelError(f"object inertia must be a finite 3x3 matrix [kg m^2], got {np.asarray(I).tolist()}")
         if not np.allclose(I, I.T, atol=1e-12 * max(1.0, np.abs(I).max())):

@@ -18,6 +18,7 @@ them from any user function to near machine precision.
 from __future__ import annotations
 
 import math
+import warnings
 from abc import ABC, abstractmethod
 from typing import Callable, NamedTuple, Sequence
 
@@ -413,7 +414,8 @@ class GenericSurface(Surface):
 
     - first derivatives by the complex step, :math:`c_{u_i} = \mathrm{Im}\, c(u + i h e_i)/h` with
       :math:`h = 10^{-30}` (no subtractive cancellation), when ``func`` accepts complex input (NumPy
-      ufuncs do); otherwise a sixth-order central difference;
+      ufuncs do) and the complex step agrees with a finite difference at a few points of the domain
+      (it does not through ``np.abs``, ``np.linalg.norm``...); otherwise a sixth-order central difference;
     - second derivatives by a sixth-order central difference of those first derivatives, with step
       ``5e-3 * scale[j]`` (error about ``1e-12`` relative for a chart that varies over ``scale``).
 
@@ -450,10 +452,24 @@ class GenericSurface(Surface):
         if val.shape != (3,) or not np.all(np.isfinite(val)):
             raise SurfaceError(f"{name}: the chart function must return 3 finite numbers, got {val!r}")
         try:
-            z = np.asarray(func(u0 + 1e-30j * np.array([1.0, 0.0])))
+            with warnings.catch_warnings():  # a function that casts complex to real warns: it is not complex-safe
+                warnings.simplefilter("ignore")
+                z = np.asarray(func(u0 + 1e-30j * np.array([1.0, 0.0])))
             self._complex = np.iscomplexobj(z) and z.shape == (3,) and np.any(z.imag != 0)
         except (TypeError, ValueError):
             self._complex = False
+        if self._complex:
+            # A function can accept complex input and still not be complex-analytic (np.abs,
+            # np.linalg.norm, np.real, conj): the complex step then silently gives wrong tangents.
+            # Use it only where it agrees with the finite difference.
+            for u in self._sample_points()[:3]:
+                cs = self._first(u)
+                self._complex = False
+                fd = self._first(u)
+                self._complex = True
+                if not np.allclose(cs, fd, rtol=1e-6, atol=1e-6 * max(np.abs(fd).max(), 1e-300)):
+                    self._complex = False
+                    break
         if interior_point is not None:
             inside = np.asarray(interior_point, dtype=float)
             for u in self._sample_points():

@@ -1,0 +1,45 @@
+"""The paper's task (section 6): three fingers re-orienting a circular cylinder.
+
+The numbers the paper gives (Tables 1-4) and the choices it leaves open (``docs/paper-task.md``) in one
+place. :func:`paper_planner` builds a ready :class:`handplan.planner.Planner`; the shipped scenario
+``handplan/scenarios/paper.toml`` holds the same values.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .hands import paper_hand
+from .limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
+from .motion import TrapezoidRotation
+from .objectives import preset
+from .objects import ObjectModel
+from .planner import Planner, PlannerSettings
+from .surfaces import Cylinder
+
+#: Table 3, wrapped to (-pi, pi] [rad]: fingers I, II then III, joints 1-4.
+TABLE3 = (0.0, 0.5236, 4.9742, 5.4978) * 2 + (0.0, 5.7596, 1.3090, 0.7854)
+Q0 = tuple(float((a + math.pi) % (2 * math.pi) - math.pi) for a in TABLE3)
+CYLINDER = {"radius": 0.0273, "length": 0.15, "mass": 0.1}
+MU = 0.5
+DT = 0.005
+STEPS = 200
+PROFILE = {"axis": (1.0, 0.0, 0.0), "peak": 1.0, "ramp": 0.25, "hold": 0.5}
+VELOCITY_LIMIT = 5.0
+ACCELERATION_LIMIT = 200.0
+FORCE_MIN = 0.0
+FORCE_MAX = 20.0
+
+
+def paper_planner(objective: str = "min-joint-velocity", modes: str = "general", force_min: float = FORCE_MIN,
+                  mu: float = MU, solver="proxsuite", steps: int = STEPS, repeat: bool = False) -> Planner:
+    """A planner for the paper's task with its defaults (see the module docstring)."""
+    hand = paper_hand()
+    obj = ObjectModel(Cylinder(CYLINDER["radius"], CYLINDER["length"]), CYLINDER["mass"])
+    limits = [JointPositionLimit(hand.lower, hand.upper), JointVelocityLimit(VELOCITY_LIMIT),
+              JointAccelerationLimit(ACCELERATION_LIMIT), NormalForceLimit(force_min, FORCE_MAX)]
+    settings = PlannerSettings(dt=DT, steps=steps, mu=mu, modes=modes)
+    return Planner(hand, obj, TrapezoidRotation(repeat=repeat, **PROFILE), np.array(Q0), preset(objective), limits,
+                   settings, solver)

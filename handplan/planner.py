@@ -1,0 +1,362 @@
+r"""The planner loop: Problem I then Problem II at every step (paper section 5.6, Steps 0-6).
+
+Each step, from the state at time ``t`` (joints ``q``, object pose ``T``, contacts):
+
+1. *Object motion over the step*: :math:`T_{+} = ` ``motion.pose(t + dt)``; the step's spatial twist
+   :math:`\xi = \log(T_{+}T^{-1})/\Delta t` (Pinocchio ``log6``), so that :math:`\exp(\xi\Delta t)\,T =
+   T_{+}` exactly; the acceleration is ``motion.accel(t + dt/2)``.
+2. *Problem I*: the step QP for each mode assignment and the mode selection
+   (:mod:`handplan.step_qp`, :mod:`handplan.modes`), giving :math:`\dot q` and the contact forces.
+3. *Problem II*: :math:`q_{+} = q + \dot q\,\Delta t` (``pin.integrate``); the contact coordinates are
+   integrated with Montana's equations by Heun's method (second order): the rates at the current
+   contact and at the predicted one, in the new configuration with the same velocities, averaged.
+4. *Re-anchoring*: the contact is solved geometrically in the new configuration, starting from the
+   integrated coordinates; the distance between the two (``contact_drift``) is recorded and the
+   geometric contact is kept, so errors do not accumulate. The measured gap feeds the next step's
+   contact-maintenance row.
+
+A step that cannot be planned (infeasible, a contact leaving its chart, a lost contact) stops the run:
+the finished steps are kept and ``meta.stopped`` says where and why.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from . import __version__
+from .contact import ContactGeometry, find_contacts, solve_contact
+from .contact_kinematics import montana_rates
+from .diagnose import diagnose_infeasible
+from .exceptions import ContactLostError, HandplanError, InfeasibleStepError, PlanningError, ScenarioError
+from .hand import HandModel
+from .limits import Limit
+from .modes import ModeSelector
+from .motion import ObjectMotion
+from .objectives import Objective
+from .objects import ObjectModel
+from .qp import QPSolverBase, make_solver
+from .results import Result, write_result
+from .state import StepState
+from .step_qp import MODE_NAMES, RELAXED, StepQP
+
+
+def _skew(v):
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+@dataclass
+class PlannerSettings:
+    """Settings of the planner loop.
+
+    Attributes:
+        dt: Time step [s].
+        steps: Number of steps.
+        mu: Friction coefficient.
+        facets: Facets of the friction pyramid.
+        modes: ``"general"``, ``"rolling"`` or ``"pure-rolling"``.
+        enumerate_max: Largest number of contacts for exhaustive mode enumeration.
+        gap_gain: Share of the measured gap closed per step.
+        contact_tolerance: Largest |gap| before a contact is lost [m].
+        gravity: Gravity [m/s^2] (palm frame).
+    """
+
+    dt: float = 0.005
+    steps: int = 200
+    mu: float = 0.5
+    facets: int = 8
+    modes: str = "general"
+    enumerate_max: int = 4
+    gap_gain: float = 1.0
+    contact_tolerance: float = 1e-4
+    gravity: Sequence[float] = (0.0, 0.0, -9.81)
+
+
+@dataclass
+class _Recorder:
+    n: int
+    k: int
+    rows: dict = field(default_factory=lambda: {})
+
+    def add(self, **kw):
+        for key, v in kw.items():
+            self.rows.setdefault(key, []).append(np.asarray(v, dtype=float))
+
+    def arrays(self) -> dict:
+        out = {}
+        for key, v in self.rows.items():
+            out[key] = np.array(v)
+        return out
+
+
+class Planner:
+    """Plans a manipulation step by step.
+
+    Args:
+        hand: The hand.
+        obj: The object.
+        motion: The desired object motion (its pose at ``t = 0`` is the initial pose).
+        q0: Initial joints [rad]; the contacts are found from them geometrically.
+        objectives: Objective terms (see :mod:`handplan.objectives`).
+        limits: Limits (see :mod:`handplan.limits`).
+        settings: :class:`PlannerSettings`.
+        solver: A QP solver or its name (default ProxSuite).
+        scenario: The resolved scenario, saved in ``meta`` (optional).
+
+    Raises:
+        ContactLostError: If a fingertip does not touch the object at ``q0``.
+    """
+
+    def __init__(self, hand: HandModel, obj: ObjectModel, motion: ObjectMotion, q0, objectives: Sequence[Objective],
+                 limits: Sequence[Limit], settings: PlannerSettings | None = None,
+                 solver: QPSolverBase | str = "proxsuite", scenario: dict | None = None):
+        self.hand = hand
+        self.obj = obj
+        self.motion = motion
+        self.settings = settings or PlannerSettings()
+        s = self.settings
+        if not (math.isfinite(s.dt) and s.dt > 0):
+            raise ScenarioError("must be a positive time step [s]", field="planner.dt", value=s.dt)
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (hand.nq,) or not np.all(np.isfinite(q0)):
+            raise ScenarioError(f"must be {hand.nq} finite joint angles [rad] (joints: {', '.join(hand.joint_names)})",
+                                field="grasp.q", value=q0.tolist())
+        self.q0 = q0
+        self.solver = make_solver(solver) if isinstance(solver, str) else solver
+        self.objectives = list(objectives)
+        self.limits = list(limits)
+        self.step_qp = StepQP(self.objectives, self.limits, s.mu, s.facets, s.gap_gain, self.solver)
+        self.selector = ModeSelector(self.step_qp, s.modes, s.enumerate_max)
+        self.gravity = np.asarray(s.gravity, dtype=float)
+        self.scenario = scenario or {}
+        T0 = motion.pose(0.0)
+        self.contacts0 = find_contacts(hand, q0, obj, T0.rotation, T0.translation, s.contact_tolerance)
+
+    # ------------------------------------------------------------------------------------------------
+    def meta(self) -> dict:
+        s = self.settings
+        return {
+            "handplan_version": __version__,
+            "scenario": self.scenario,
+            "urdf": self.hand.meta(),
+            "joint_names": self.hand.joint_names,
+            "fingertips": [t.meta() for t in self.hand.fingertips],
+            "object": self.obj.meta(),
+            "motion": self.motion.params(),
+            "mu": s.mu,
+            "gravity": self.gravity.tolist(),
+            "dt": s.dt,
+            "mode_names": MODE_NAMES,
+            "modes": s.modes,
+            "facets": s.facets,
+            "objective": [t.meta() for t in self.objectives],
+            "solver": self.solver.name,
+        }
+
+    def _record_state(self, rec: _Recorder, t: float, q, T: pin.SE3, contacts: list[ContactGeometry]):
+        rec.add(t=t, q=q, object_pose=np.concatenate((T.translation, pin.Quaternion(T.rotation).coeffs())),
+                contact_point=[g.point for g in contacts], object_normal=[g.frame[:, 2] for g in contacts],
+                u_object=[g.contact.u_object for g in contacts], u_finger=[g.contact.u_finger for g in contacts],
+                psi=[g.contact.psi for g in contacts], gap=[g.contact.gap for g in contacts])
+
+    def _step_state(self, step, t, q, qdot_prev, T, contacts, v_s, w, accel) -> tuple[StepState, list]:
+        hand, obj, dt = self.hand, self.obj, self.settings.dt
+        k, n = len(contacts), hand.nq
+        a = np.empty((k, 3))
+        B = np.empty((k, 3, n))
+        c = np.empty((k, 3))
+        D = np.empty((k, 3, n))
+        W = np.empty((k, 6, 3))
+        R = T.rotation
+        com = T.translation + R @ obj.com
+        jacobians = []
+        flip = np.array([1.0, 1.0, -1.0])
+        for i, g in enumerate(contacts):
+            L = g.frame
+            J = hand.point_jacobian(i, g.g_finger.point)
+            jacobians.append(J)
+            a[i] = L.T @ (v_s + np.cross(w, g.point))
+            B[i] = L.T @ J[:3]
+            c[i] = L.T @ w
+            D[i] = L.T @ J[3:]
+            Lf = L * flip  # local (Fx, Fy, Fn) -> palm-frame force; Fn pushes along -z_o
+            W[i, :3] = Lf
+            W[i, 3:] = _skew(g.point - com) @ Lf
+        a_o, alpha = accel
+        r = com - T.translation
+        a_com = a_o + np.cross(alpha, r) + np.cross(w, np.cross(w, r))
+        Iw = R @ obj.inertia @ R.T
+        wrench = np.concatenate((obj.mass * (a_com - self.gravity), Iw @ alpha + np.cross(w, Iw @ w)))
+        st = StepState(step, t, dt, q.copy(), qdot_prev.copy(), a, B, c, D,
+                       np.array([g.frame for g in contacts]), np.array([g.point for g in contacts]),
+                       np.array([g.contact.gap for g in contacts]), W, wrench, self.settings.mu)
+        return st, jacobians
+
+    def _rates(self, i, g_o, g_f, psi, L, p, J, qdot, v_s, w):
+        v = L.T @ (v_s + np.cross(w, p) - J[:3] @ qdot)
+        om = L.T @ (w - J[3:] @ qdot)
+        tip = self.hand.fingertips[i]
+        return montana_rates(g_o, g_f, psi, v, om, contact=i, finger=tip.name), v, om
+
+    # ------------------------------------------------------------------------------------------------
+    def run(self, steps: int | None = None, out: str | Path | None = None, on_stop: str = "raise",
+            progress: Callable[[int, int], None] | None = None,
+            on_step: Callable[[int, dict], None] | None = None) -> Result:
+        """Plan ``steps`` steps (default ``settings.steps``).
+
+        Args:
+            steps: Number of steps.
+            out: Where to write the plan (``.npz``); also written when the run stops early.
+            on_stop: ``"raise"``: re-raise a planning error after saving (the error has ``.result``);
+                ``"return"``: return the partial result (``result.stopped`` says why).
+            progress: ``progress(done, total)`` after each step.
+            on_step: ``on_step(step, record)`` after each step, with the step's arrays.
+
+        Returns:
+            The :class:`handplan.results.Result` (``path`` set when ``out`` was given).
+        """
+        s = self.settings
+        steps = s.steps if steps is None else int(steps)
+        hand, obj, dt = self.hand, self.obj, s.dt
+        k, n = len(hand.fingertips), hand.nq
+        self.solver.reset()
+        self.selector.reset()
+        rec = _Recorder(n, k)
+        srec = _Recorder(n, k)
+        q = self.q0.copy()
+        qdot_prev = np.zeros(n)
+        T = self.motion.pose(0.0)
+        contacts = find_contacts(hand, q, obj, T.rotation, T.translation, s.contact_tolerance)
+        self._record_state(rec, 0.0, q, T, contacts)
+        stopped = None
+        interrupted = None
+        for step in range(steps):
+            t = step * dt
+            try:
+                rec_step, q, T, contacts = self._one_step(step, t, q, qdot_prev, T, contacts)
+            except HandplanError as err:
+                stopped = {"step": step, "time": t, "reason": getattr(err, "reason", type(err).__name__),
+                           "error": type(err).__name__, "message": str(err)}
+                if isinstance(err, InfeasibleStepError):
+                    stopped["groups"] = err.groups
+                stop_error = err
+                break
+            except KeyboardInterrupt as err:
+                stopped = {"step": step, "time": t, "reason": "interrupted", "error": "KeyboardInterrupt",
+                           "message": "interrupted by the user (Ctrl-C)"}
+                interrupted = err
+                break
+            qdot_prev = rec_step["qdot"]
+            srec.add(**rec_step)
+            self._record_state(rec, (step + 1) * dt, q, T, contacts)
+            if on_step is not None:
+                on_step(step, rec_step)
+            if progress is not None:
+                progress(step + 1, steps)
+        arrays = rec.arrays()
+        sarr = srec.arrays()
+        N = len(arrays["t"]) - 1
+        empty = {"qdot": (n,), "object_twist": (6,), "object_accel": (6,), "contact_force": (k, 3),
+                 "slip_velocity": (k, 3), "spin": (k,), "mode": (k,), "objective": (), "solve_time": (),
+                 "contact_drift": (k, 2), "qp_count": ()}
+        for key, shape in empty.items():
+            arrays[key] = sarr.get(key, np.zeros((0, *shape))).reshape((N, *shape))
+        arrays["mode"] = arrays["mode"].astype(np.int64)
+        arrays["qp_count"] = arrays["qp_count"].astype(np.int64)
+        meta = self.meta()
+        meta["steps_requested"] = steps
+        if stopped is not None:
+            meta["stopped"] = stopped
+        path = write_result(out, arrays, meta) if out is not None else None
+        result = Result(arrays, meta, path)
+        if interrupted is not None:
+            raise interrupted
+        if stopped is not None and on_stop == "raise":
+            stop_error.result = result
+            raise stop_error
+        return result
+
+    def _one_step(self, step, t, q, qdot_prev, T, contacts):
+        s, hand, obj, dt = self.settings, self.hand, self.obj, self.settings.dt
+        T1 = self.motion.pose(t + dt)
+        xi = pin.log6(T1 * T.inverse()).vector / dt
+        v_s, w = xi[:3], xi[3:]
+        accel = self.motion.accel(t + 0.5 * dt)
+        t0 = time.perf_counter()
+        st, jac = self._step_state(step, t, q, qdot_prev, T, contacts, v_s, w, accel)
+        prep = self.step_qp.prepare(st)
+        sel = self.selector.select(prep)
+        best = sel.best
+        if best.status != "solved":
+            groups, hint = diagnose_infeasible(self.step_qp, prep, sel.infeasible.modes)
+            raise InfeasibleStepError(
+                f"step {step} (t = {t:.4g} s): no contact-mode assignment is feasible"
+                + (f"; the constraints that cannot be met together: {', '.join(groups)}" if groups else "")
+                + (f"; {hint}" if hint else ""), step=step, time=t, groups=groups)
+        solve_time = time.perf_counter() - t0
+        qdot = best.qdot
+        k = len(contacts)
+        forces, slips = np.empty((k, 3)), np.empty((k, 3))
+        rates1, vs, ws = [], [], []
+        for i, g in enumerate(contacts):
+            L = g.frame
+            forces[i] = L @ (best.force[i] * np.array([1.0, 1.0, -1.0]))
+            r, v, om = self._rates(i, g.g_object, g.g_finger, g.contact.psi, L, g.point, jac[i], qdot, v_s, w)
+            rates1.append(r)
+            slips[i] = L @ v
+            vs.append(v)
+            ws.append(om)
+        # Problem II
+        q1 = pin.integrate(hand.model, q, qdot * dt)
+        hand.update(q1)
+        R1, p1 = T1.rotation, T1.translation
+        new_contacts, drift = [], np.zeros((k, 2))
+        for i, g in enumerate(contacts):
+            tip = hand.fingertips[i]
+            r1 = rates1[i]
+            uo_p = g.contact.u_object + dt * r1.du_object
+            uf_p = g.contact.u_finger + dt * r1.du_finger
+            psi_p = g.contact.psi + dt * r1.dpsi
+            try:
+                go_p = obj.surface.at(uo_p, contact=i)
+                gf_p = tip.surface.at(uf_p, contact=i)
+            except HandplanError as err:
+                raise PlanningError(f"step {step} (t = {t:.4g} s): {err}", step=step, time=t,
+                                    reason="surface-domain") from None
+            L_p = R1 @ go_p.frame
+            pt_p = p1 + R1 @ go_p.point
+            J_p = hand.point_jacobian(i, gf_p.point)
+            r2, _, _ = self._rates(i, go_p, gf_p, psi_p, L_p, pt_p, J_p, qdot, v_s, w)
+            uo = g.contact.u_object + 0.5 * dt * (r1.du_object + r2.du_object)
+            uf = g.contact.u_finger + 0.5 * dt * (r1.du_finger + r2.du_finger)
+            R_c, p_c = hand.chart_pose(i)
+            try:
+                ng = solve_contact(obj.surface, R1, p1, tip.surface, R_c, p_c, guess=(uo, uf), contact=i,
+                                   finger=tip.name)
+            except HandplanError as err:
+                raise PlanningError(f"step {step} (t = {t:.4g} s): {err}", step=step, time=t,
+                                    reason="surface-domain") from None
+            gap = ng.contact.gap
+            if not math.isfinite(gap) or abs(gap) > s.contact_tolerance:
+                raise ContactLostError(f"step {step} (t = {t:.4g} s): fingertip {i} ({tip.name}) lost the contact: "
+                                       f"gap {gap:.3g} m (tolerance {s.contact_tolerance:g} m)",
+                                       contact=i, finger=tip.name, gap=gap)
+            drift[i, 0] = np.linalg.norm(obj.surface.point(uo) - ng.g_object.point)
+            drift[i, 1] = np.linalg.norm(tip.surface.point(uf) - ng.g_finger.point)
+            new_contacts.append(ng)
+        v_origin = v_s + np.cross(w, T.translation)
+        rec = {"qdot": qdot, "object_twist": np.concatenate((v_origin, w)),
+               "object_accel": np.concatenate(accel), "contact_force": forces, "slip_velocity": slips,
+               "spin": np.array([om[2] for om in ws]), "mode": np.array(best.modes, dtype=float),
+               "objective": best.objective, "solve_time": solve_time, "contact_drift": drift,
+               "qp_count": sel.evaluated}
+        return rec, q1, T1, new_contacts
+
+
+__all__ = ["Planner", "PlannerSettings", "RELAXED"]

@@ -34,12 +34,18 @@ FORCE_MAX = 20.0
 
 
 def paper_planner(objective: str = "min-joint-velocity", modes: str = "general", force_min: float = FORCE_MIN,
-                  mu: float = MU, solver="proxsuite", steps: int = STEPS, repeat: bool = False) -> Planner:
-    """A planner for the paper's task with its defaults (see the module docstring)."""
+                  mu: float = MU, solver="proxsuite", steps: int = STEPS, repeat: bool = False,
+                  objectives=None, dt: float = DT) -> Planner:
+    """A planner for the paper's task with its defaults (see the module docstring).
+
+    Args:
+        objective: A preset name (ignored when ``objectives``, a list of terms, is given).
+    """
     hand = paper_hand()
     obj = ObjectModel(Cylinder(CYLINDER["radius"], CYLINDER["length"]), CYLINDER["mass"])
     limits = [JointPositionLimit(hand.lower, hand.upper), JointVelocityLimit(VELOCITY_LIMIT),
               JointAccelerationLimit(ACCELERATION_LIMIT), NormalForceLimit(force_min, FORCE_MAX)]
-    settings = PlannerSettings(dt=DT, steps=steps, mu=mu, modes=modes)
-    return Planner(hand, obj, TrapezoidRotation(repeat=repeat, **PROFILE), np.array(Q0), preset(objective), limits,
+    settings = PlannerSettings(dt=dt, steps=steps, mu=mu, modes=modes)
+    terms = preset(objective) if objectives is None else list(objectives)
+    return Planner(hand, obj, TrapezoidRotation(repeat=repeat, **PROFILE), np.array(Q0), terms, limits,
                    settings, solver)

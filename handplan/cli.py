@@ -1,0 +1,210 @@
+"""The ``handplan`` command.
+
+Exit codes: 0 success, 2 bad input (scenario, model, file), 3 planning failure (the steps planned so far
+are saved, ``meta.stopped`` says why), 130 interrupted (Ctrl-C; the steps planned so far are saved).
+Errors are one line on stderr; ``--verbose`` adds the details.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from .exceptions import ContactError, HandplanError, PlanningError, SurfaceDomainError
+
+EXIT_OK, EXIT_INPUT, EXIT_PLANNING, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+
+class _Progress:
+    """A one-line progress bar on stderr (only on a terminal)."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled and sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+        self.last = -1
+
+    def __call__(self, done: int, total: int):
+        if not self.enabled:
+            return
+        pct = int(100 * done / max(total, 1))
+        if pct == self.last and done != total:
+            return
+        self.last = pct
+        width = 30
+        fill = int(width * done / max(total, 1))
+        el = time.perf_counter() - self.t0
+        sys.stderr.write(f"\rplanning [{'#' * fill}{'.' * (width - fill)}] {done}/{total} steps {el:5.1f} s")
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _summary(result, wall: float) -> str:
+    names = result.mode_names
+    N, k = result.n_steps, result.n_contacts
+    lines = [f"planned {N} steps ({N * result.meta['dt']:.3g} s of motion) in {wall:.2f} s"]
+    if N:
+        counts = np.bincount(result.mode.reshape(-1), minlength=len(names))
+        used = ", ".join(f"{names[i]} {100 * c / (N * k):.1f}%" for i, c in enumerate(counts) if c)
+        lines.append(f"contact modes: {used} of contact-steps")
+        lines.append(f"max |gap|: {np.abs(result.gap).max():.3g} m; median step time: "
+                     f"{1e3 * np.median(result.solve_time):.3g} ms; sum |qdot|^2 dt: "
+                     f"{float(np.sum(result.qdot ** 2) * result.meta['dt']):.4g} rad^2/s")
+    if result.stopped:
+        s = result.stopped
+        lines.append(f"STOPPED at step {s['step']} (t = {s['time']:.4g} s): {s['message']}")
+    if result.path is not None:
+        lines.append(f"result: {result.path}")
+    return "\n".join(lines)
+
+
+def _overrides(args) -> dict:
+    from .scenario import parse_value
+
+    out = {}
+    for item in args.set or []:
+        if "=" not in item:
+            from .exceptions import ScenarioError
+
+            raise ScenarioError(f"--set takes KEY=VALUE, got '{item}'", source="--set")
+        k, v = item.split("=", 1)
+        out[k.strip()] = parse_value(v.strip())
+    if args.objective:
+        out["planner.objective"] = args.objective
+    if args.modes:
+        out["planner.modes"] = args.modes
+    if args.solver:
+        out["planner.solver"] = args.solver
+    if args.steps is not None:
+        out["planner.steps"] = args.steps
+    return out
+
+
+def cmd_run(args) -> int:
+    from .scenario import build_planner, load_scenario
+
+    resolved, path = load_scenario(args.scenario, _overrides(args))
+    planner = build_planner(resolved)
+    out = Path(args.output) if args.output else Path.cwd() / f"{path.stem}.npz"
+    on_step = None
+    if args.view:
+        from .viewer import live_callback
+
+        on_step = live_callback(planner)
+    progress = _Progress(not args.quiet)
+    t0 = time.perf_counter()
+    try:
+        result = planner.run(out=out, on_stop="return", progress=progress, on_step=on_step)
+    except KeyboardInterrupt:
+        sys.stderr.write(f"\ninterrupted: the steps planned so far are saved in {out}\n")
+        return EXIT_INTERRUPTED
+    if not args.quiet:
+        print(_summary(result, time.perf_counter() - t0))
+    if result.stopped:
+        s = result.stopped
+        sys.stderr.write(f"handplan: planning stopped at step {s['step']} (t = {s['time']:.4g} s): "
+                         f"{s['message']}; the {result.n_steps} steps planned before are saved in {result.path}\n")
+        return EXIT_PLANNING
+    return EXIT_OK
+
+
+def cmd_plot(args) -> int:
+    from .plots import plot_results
+
+    files = plot_results(args.results, args.output)
+    print(f"wrote {len(files)} figure files to {args.output}")
+    return EXIT_OK
+
+
+def cmd_reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    report = reproduce(args.output, steps=args.steps)
+    print(f"report: {report}")
+    return EXIT_OK
+
+
+def cmd_view(args) -> int:
+    from . import viewer
+
+    if args.html:
+        path = viewer.export_html(args.result, args.html)
+        print(f"wrote {path}")
+    else:
+        viewer.view(args.result, open_browser=not args.no_browser)
+    return EXIT_OK
+
+
+def cmd_bench(args) -> int:
+    from benchmarks.__main__ import main as bench_main  # noqa: WPS433
+
+    return bench_main(["-o", args.output] + (["--quick"] if args.quick else []))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="handplan", description="Quasistatic motion/force planning for "
+                                "multifingered hands with rolling, sliding and spinning contacts.")
+    p.add_argument("--verbose", action="store_true", help="show the details of errors")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="plan a scenario (default: the paper's task)")
+    r.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's task)")
+    r.add_argument("-o", "--output", help="result file (.npz); default: <scenario>.npz here")
+    r.add_argument("--objective", help="objective preset: min-force, min-slip, min-joint-velocity, "
+                   "min-joint-acceleration")
+    r.add_argument("--modes", help="general (roll or slide), rolling (no slip), pure-rolling (no slip, no spin)")
+    r.add_argument("--solver", help="proxsuite (default) or a qpsolvers solver name (daqp, quadprog, ...)")
+    r.add_argument("--steps", type=int, help="number of steps (default: the whole motion)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field, e.g. "
+                   "--set contact.mu=0.3 (repeatable)")
+    r.add_argument("--view", action="store_true", help="show the plan in a meshcat view while planning")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    r.set_defaults(func=cmd_run)
+    pl = sub.add_parser("plot", help="figures of one or more plans")
+    pl.add_argument("results", nargs="+", help="result files (.npz)")
+    pl.add_argument("-o", "--output", required=True, help="folder for the figures")
+    pl.set_defaults(func=cmd_plot)
+    rp = sub.add_parser("reproduce", help="run every case of the paper's section 6 and write a report")
+    rp.add_argument("-o", "--output", required=True, help="folder for plans, figures and report.md")
+    rp.add_argument("--steps", type=int, help="shorten the horizon (default: the whole motion)")
+    rp.set_defaults(func=cmd_reproduce)
+    v = sub.add_parser("view", help="3D view of a plan (meshcat)")
+    v.add_argument("result", help="result file (.npz)")
+    v.add_argument("--html", help="write a self-contained HTML animation instead of serving it")
+    v.add_argument("--no-browser", action="store_true", help="print the URL, do not open a browser")
+    v.set_defaults(func=cmd_view)
+    b = sub.add_parser("bench", help="benchmark suite (QP solvers, the paper's NLP, handplan's step)")
+    b.add_argument("-o", "--output", required=True, help="folder for the CSV and the report")
+    b.add_argument("--quick", action="store_true", help="a small test set")
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (PlanningError, SurfaceDomainError, ContactError) as err:
+        # raised before or outside the step loop (e.g. a grasp whose fingertips do not touch)
+        code = EXIT_PLANNING if isinstance(err, PlanningError) else EXIT_INPUT
+        sys.stderr.write(f"handplan: {err}\n")
+        if args.verbose:
+            traceback.print_exc()
+        return code
+    except HandplanError as err:
+        sys.stderr.write(f"handplan: {err}\n")
+        if args.verbose:
+            traceback.print_exc()
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        sys.stderr.write("handplan: interrupted\n")
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -17,6 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .contact_kinematics import contact_angle
+from ._vec import cross
 from .exceptions import ContactError, ContactLostError, SurfaceDomainError
 from .surfaces import Surface, SurfacePoint, geometry_from_derivatives
 
@@ -95,11 +96,11 @@ def solve_contact(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=None, co
         d = (p_c + R_c @ gf.point) - (p_o + R_o @ go.point)
         co_u, no_u = R_o @ go.c_u, R_o @ go.n_u
         cf_u, nf_u = R_c @ gf.c_u, R_c @ gf.n_u
-        r = np.concatenate((np.cross(d, no), nf + no))
+        r = np.concatenate((cross(d, no), nf + no))
         J = np.zeros((6, 4))
         for j in range(2):
-            J[:3, j] = -np.cross(co_u[:, j], no) + np.cross(d, no_u[:, j])
-            J[:3, 2 + j] = np.cross(cf_u[:, j], no)
+            J[:3, j] = -cross(co_u[:, j], no) + cross(d, no_u[:, j])
+            J[:3, 2 + j] = cross(cf_u[:, j], no)
             J[3:, j] = no_u[:, j]
             J[3:, 2 + j] = nf_u[:, j]
         step = np.linalg.lstsq(J, -r, rcond=None)[0]

@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import __version__
+from ._vec import cross
 from .contact import ContactGeometry, find_contacts, solve_contact
 from .contact_kinematics import montana_rates
 from .diagnose import diagnose_infeasible
@@ -181,7 +182,7 @@ class Planner:
             L = g.frame
             J = hand.point_jacobian(i, g.g_finger.point)
             jacobians.append(J)
-            a[i] = L.T @ (v_s + np.cross(w, g.point))
+            a[i] = L.T @ (v_s + cross(w, g.point))
             B[i] = L.T @ J[:3]
             c[i] = L.T @ w
             D[i] = L.T @ J[3:]
@@ -190,16 +191,16 @@ class Planner:
             W[i, 3:] = _skew(g.point - com) @ Lf
         a_o, alpha = accel
         r = com - T.translation
-        a_com = a_o + np.cross(alpha, r) + np.cross(w, np.cross(w, r))
+        a_com = a_o + cross(alpha, r) + cross(w, cross(w, r))
         Iw = R @ obj.inertia @ R.T
-        wrench = np.concatenate((obj.mass * (a_com - self.gravity), Iw @ alpha + np.cross(w, Iw @ w)))
+        wrench = np.concatenate((obj.mass * (a_com - self.gravity), Iw @ alpha + cross(w, Iw @ w)))
         st = StepState(step, t, dt, q.copy(), qdot_prev.copy(), a, B, c, D,
                        np.array([g.frame for g in contacts]), np.array([g.point for g in contacts]),
                        np.array([g.contact.gap for g in contacts]), W, wrench, self.settings.mu)
         return st, jacobians
 
     def _rates(self, i, g_o, g_f, psi, L, p, J, qdot, v_s, w):
-        v = L.T @ (v_s + np.cross(w, p) - J[:3] @ qdot)
+        v = L.T @ (v_s + cross(w, p) - J[:3] @ qdot)
         om = L.T @ (w - J[3:] @ qdot)
         tip = self.hand.fingertips[i]
         return montana_rates(g_o, g_f, psi, v, om, contact=i, finger=tip.name), v, om
@@ -350,7 +351,7 @@ class Planner:
             drift[i, 0] = np.linalg.norm(obj.surface.point(uo) - ng.g_object.point)
             drift[i, 1] = np.linalg.norm(tip.surface.point(uf) - ng.g_finger.point)
             new_contacts.append(ng)
-        v_origin = v_s + np.cross(w, T.translation)
+        v_origin = v_s + cross(w, T.translation)
         rec = {"qdot": qdot, "object_twist": np.concatenate((v_origin, w)),
                "object_accel": np.concatenate(accel), "contact_force": forces, "slip_velocity": slips,
                "spin": np.array([om[2] for om in ws]), "mode": np.array(best.modes, dtype=float),

@@ -17,13 +17,14 @@ infeasible solve running to ``max_iter``). :class:`ProxSuiteSolver` handles it d
    below ``feasibility_tol``;
 3. otherwise (or on a QP's first solve) it is solved from scratch (no warm start: a warm start from an
    infeasible solve can run to ``max_iter``);
-4. if that fails too, a *phase-1* QP decides feasibility: the least-squares violation
+4. if that fails too, a *phase-1* QP, solved by the active-set solver DAQP (exact on such small
+   problems; ProxSuite's own verdict is what is in doubt), decides feasibility: the least-squares violation
    :math:`\min \tfrac12|e|^2 + \tfrac12|t|^2` with :math:`Ax + e = b`, :math:`l \le Cx + t \le u` (and the
    two-sided variable bounds softened the same way), always feasible and well conditioned. A violation
    above ``infeasible_tol`` means the QP is infeasible (and says which rows cannot be met);
-5. a feasible QP that ProxSuite still refused is solved in its always-feasible *elastic* form: every
-   constraint with a non-negative slack under an exact (L1) penalty ``rho``, whose solution is the
-   QP's when the slacks vanish.
+5. a feasible QP that ProxSuite refused is solved by DAQP; failing that, in its always-feasible
+   *elastic* form: every constraint with a non-negative slack under an exact (L1) penalty ``rho``,
+   whose solution is the QP's when the slacks vanish.
 """
 
 from __future__ import annotations
@@ -287,27 +288,34 @@ class ProxSuiteSolver(QPSolverBase):
         if not feasible:
             eqv, inv, boxv = viol
             return QPSolution(None, "infeasible", np.inf, iters, tuple(attempts), eqv, inv, boxv)
+        # Feasible, yet ProxSuite refused it: an active-set solver arbitrates.
+        x = _solve_qpsolvers(p, "daqp")
+        attempts.append("daqp")
+        self.stats["daqp"] = self.stats.get("daqp", 0) + 1
+        if x is not None and primal_residual(p, x) <= self.feasibility_tol:
+            return QPSolution(x, "solved", objective_value(p, x), iters, tuple(attempts))
         return self._elastic(p, attempts, iters)
 
     def _phase1(self, p: QPProblem, attempts: list, iters: int):
         from proxsuite import proxqp
 
         pp, sl = phase1_problem(p)
-        qp = proxqp.dense.QP(pp.H.shape[0], pp.A.shape[0], pp.C.shape[0], True)
-        qp.settings.eps_abs = 1e-11
-        qp.settings.eps_rel = 0.0
-        qp.settings.max_iter = self.max_iter
-        qp.settings.verbose = False
-        qp.init(pp.H, pp.g, pp.A, pp.b, pp.C, pp.l, pp.u, pp.lb, pp.ub)
-        qp.solve()
         attempts.append("phase1")
         self.stats["phase1"] = self.stats.get("phase1", 0) + 1
-        iters += qp.results.info.iter
-        z = np.array(qp.results.x)
-        if qp.results.info.status != proxqp.QPSolverOutput.PROXQP_SOLVED or not np.all(np.isfinite(z)):
-            z = _solve_qpsolvers(pp, "daqp")
-            attempts.append("phase1-daqp")
-            if z is None:
+        # An active-set solver decides feasibility exactly; ProxSuite's own verdict is what is in doubt.
+        z = _solve_qpsolvers(pp, "daqp")
+        if z is None:
+            qp = proxqp.dense.QP(pp.H.shape[0], pp.A.shape[0], pp.C.shape[0], True)
+            qp.settings.eps_abs = 1e-11
+            qp.settings.eps_rel = 0.0
+            qp.settings.max_iter = self.max_iter
+            qp.settings.verbose = False
+            qp.init(pp.H, pp.g, pp.A, pp.b, pp.C, pp.l, pp.u, pp.lb, pp.ub)
+            qp.solve()
+            attempts.append("phase1-proxsuite")
+            iters += qp.results.info.iter
+            z = np.array(qp.results.x)
+            if qp.results.info.status != proxqp.QPSolverOutput.PROXQP_SOLVED or not np.all(np.isfinite(z)):
                 return True, None, iters  # undecided: let the elastic QP decide
         eqv = np.abs(z[sl["e"]])
         inv = np.abs(z[sl["tin"]])

@@ -25,6 +25,7 @@ from typing import Callable, NamedTuple, Sequence
 import numpy as np
 
 from .exceptions import SurfaceDomainError, SurfaceError
+from ._vec import cross
 
 
 class SurfacePoint(NamedTuple):
@@ -72,29 +73,30 @@ def geometry_from_derivatives(u, c, c_u, c_uu) -> SurfacePoint:
     c1 = c_u[:, 0]
     c2 = c_u[:, 1]
     l1 = math.sqrt(c1 @ c1)
-    N = np.cross(c1, c2)
+    N = cross(c1, c2)
     lN = math.sqrt(N @ N)
     if not (l1 > 1e-12 and lN > 1e-12 * max(l1 * math.sqrt(c2 @ c2), 1e-300)) or not np.isfinite(lN):
         raise SurfaceDomainError(f"the chart is singular at u = {np.asarray(u).tolist()} (a pole or a "
                                  "degenerate point): move the contact away from it", u=np.asarray(u))
     x = c1 / l1
     n = N / lN
-    y = np.cross(n, x)
-    xy = np.column_stack((x, y))
+    y = cross(n, x)
+    frame = np.empty((3, 3))
+    frame[:, 0], frame[:, 1], frame[:, 2] = x, y, n
+    xy = frame[:, :2]
     M = xy.T @ c_u
-    Minv = np.linalg.inv(M)
-    Pn = np.eye(3) - np.outer(n, n)
-    Px = np.eye(3) - np.outer(x, x)
+    det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+    Minv = np.array(((M[1, 1], -M[0, 1]), (-M[1, 0], M[0, 0]))) / det
     n_u = np.empty((3, 2))
     x_u = np.empty((3, 2))
     for j in range(2):
-        dN = np.cross(c_uu[:, 0, j], c2) + np.cross(c1, c_uu[:, 1, j])
-        n_u[:, j] = Pn @ dN / lN
-        x_u[:, j] = Px @ c_uu[:, 0, j] / l1
+        dN = cross(c_uu[:, 0, j], c2) + cross(c1, c_uu[:, 1, j])
+        n_u[:, j] = (dN - n * (n @ dN)) / lN  # (I - n n^T) dN / |N|
+        d1 = c_uu[:, 0, j]
+        x_u[:, j] = (d1 - x * (x @ d1)) / l1  # (I - x x^T) c_u1u_j / |c_u1|
     K = xy.T @ n_u @ Minv
     K = 0.5 * (K + K.T)  # symmetric in exact arithmetic; remove rounding asymmetry
     T = y @ x_u @ Minv
-    frame = np.column_stack((x, y, n))
     return SurfacePoint(np.asarray(u, dtype=float), np.asarray(c, dtype=float), frame, c_u, n_u, M, K, T)
 
 

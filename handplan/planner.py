@@ -217,7 +217,9 @@ class Planner:
             on_stop: ``"raise"``: re-raise a planning error after saving (the error has ``.result``);
                 ``"return"``: return the partial result (``result.stopped`` says why).
             progress: ``progress(done, total)`` after each step.
-            on_step: ``on_step(step, record)`` after each step, with the step's arrays.
+            on_step: ``on_step(step, record)`` after each step: the step's arrays (``qdot``,
+                ``contact_force``, ``mode``...) and the state it reached (``q``, ``object_pose``,
+                ``contact_point``, ``t``).
 
         Returns:
             The :class:`handplan.results.Result` (``path`` set when ``out`` was given).
@@ -257,7 +259,9 @@ class Planner:
             srec.add(**rec_step)
             self._record_state(rec, (step + 1) * dt, q, T, contacts)
             if on_step is not None:
-                on_step(step, rec_step)
+                on_step(step, {**rec_step, "t": (step + 1) * dt, "q": q.copy(),
+                               "object_pose": np.concatenate((T.translation, pin.Quaternion(T.rotation).coeffs())),
+                               "contact_point": np.array([g.point for g in contacts])})
             if progress is not None:
                 progress(step + 1, steps)
         arrays = rec.arrays()

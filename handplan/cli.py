@@ -181,6 +181,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("-o", "--output", required=True, help="folder for the CSV and the report")
     b.add_argument("--quick", action="store_true", help="a small test set")
     b.set_defaults(func=cmd_bench)
+    from .sweep import add_sweep_parser
+
+    add_sweep_parser(sub)
     return p
 
 

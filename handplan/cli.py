@@ -92,10 +92,12 @@ def cmd_run(args) -> int:
     planner = build_planner(resolved)
     out = Path(args.output) if args.output else Path.cwd() / f"{path.stem}.npz"
     on_step = None
+    live = None
     if args.view:
-        from .viewer import live_callback
+        from .viewer import LiveView
 
-        on_step = live_callback(planner)
+        live = LiveView.for_planner(planner, open_browser=True)
+        on_step = live.on_step
     progress = _Progress(not args.quiet)
     t0 = time.perf_counter()
     try:
@@ -105,6 +107,14 @@ def cmd_run(args) -> int:
         return EXIT_INTERRUPTED
     if not args.quiet:
         print(_summary(result, time.perf_counter() - t0))
+    if live is not None:
+        live.play(result)
+        print("the view stays up until Ctrl-C")
+        try:
+            live.hold()
+        except KeyboardInterrupt:
+            pass
+        live.close()
     if result.stopped:
         s = result.stopped
         sys.stderr.write(f"handplan: planning stopped at step {s['step']} (t = {s['time']:.4g} s): "
@@ -133,10 +143,11 @@ def cmd_view(args) -> int:
     from . import viewer
 
     if args.html:
-        path = viewer.export_html(args.result, args.html)
+        path = viewer.export_html(args.result, args.html, frame=args.frame, speed=args.speed, loop=not args.no_loop)
         print(f"wrote {path}")
     else:
-        viewer.view(args.result, open_browser=not args.no_browser)
+        viewer.view(args.result, open_browser=not args.no_browser, speed=args.speed, loop=not args.no_loop,
+                    zmq_url=args.zmq_url)
     return EXIT_OK
 
 
@@ -176,6 +187,10 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("result", help="result file (.npz)")
     v.add_argument("--html", help="write a self-contained HTML animation instead of serving it")
     v.add_argument("--no-browser", action="store_true", help="print the URL, do not open a browser")
+    v.add_argument("--frame", type=int, help="with --html: a still of state K instead of the animation")
+    v.add_argument("--speed", type=float, default=1.0, help="playback speed (1 = real time)")
+    v.add_argument("--no-loop", action="store_true", help="play the animation once")
+    v.add_argument("--zmq-url", help="an already running meshcat server")
     v.set_defaults(func=cmd_view)
     b = sub.add_parser("bench", help="benchmark suite (QP solvers, the paper's NLP, handplan's step)")
     b.add_argument("-o", "--output", required=True, help="folder for the CSV and the report")

@@ -18,7 +18,8 @@ preset                     main term                          regularisation
 ========================== ================================== ==========================================
 
 with :math:`\ddot q = (\dot q - \dot q_{prev})/\Delta t`. Independently of the preset, the step QP adds
-:math:`10^{-9}|\lambda|^2` on the friction pyramid's edge weights, whose split is not unique.
+:math:`10^{-9}|\lambda|^2` on the friction pyramid's edge weights, whose split is not unique, and on a
+sliding contact's normal force and slip speed.
 """
 
 from __future__ import annotations

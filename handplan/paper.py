@@ -47,5 +47,15 @@ def paper_planner(objective: str = "min-joint-velocity", modes: str = "general",
               JointAccelerationLimit(ACCELERATION_LIMIT), NormalForceLimit(force_min, FORCE_MAX)]
     settings = PlannerSettings(dt=dt, steps=steps, mu=mu, modes=modes)
     terms = preset(objective) if objectives is None else list(objectives)
+    # the resolved scenario of the same task, saved in the plan's meta so that it can be repeated
+    from .scenario import load_scenario
+
+    overrides = {"planner.objective": objective, "planner.modes": modes, "limits.force_min": float(force_min),
+                 "contact.mu": float(mu), "planner.steps": int(steps), "planner.dt": float(dt),
+                 "motion.repeat": bool(repeat), "planner.solver": solver if isinstance(solver, str) else solver.name}
+    if objectives is not None:
+        overrides["planner.weights"] = {t.name: t.weight for t in terms}
+    scenario, _ = load_scenario(None, overrides)
+    scenario = {k: v for k, v in scenario.items() if not k.startswith("_")}
     return Planner(hand, obj, TrapezoidRotation(repeat=repeat, **PROFILE), np.array(Q0), terms, limits,
-                   settings, solver)
+                   settings, solver, scenario=scenario)

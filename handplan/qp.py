@@ -94,6 +94,43 @@ def objective_value(p: QPProblem, x: np.ndarray) -> float:
     return float(0.5 * x @ p.H @ x + p.g @ x)
 
 
+def polish(p: QPProblem, x: np.ndarray, active_tol: float = 1e-8, feasibility_tol: float = 1e-7) -> np.ndarray:
+    r"""Re-solve the KKT system of the active set of ``x`` (NumPy least squares).
+
+    ProxSuite's vectorised builds give results that depend on memory alignment (differences of about
+    1e-19 on one QP, amplified to 1e-14 over a run), so two runs of one plan would not be bit-identical.
+    The equality-constrained QP of the constraints active at ``x`` (within ``active_tol``) has the same
+    solution, and solving it here is deterministic (and exact to rounding). The polished point is kept
+    only if it is feasible and no worse than ``x``; otherwise ``x`` is returned.
+    """
+    n = p.H.shape[0]
+    rows, rhs = [p.A], [p.b]
+    if len(p.l):
+        Cx = p.C @ x
+        lo = np.abs(Cx - p.l) <= active_tol
+        hi = np.abs(Cx - p.u) <= active_tol
+        rows += [p.C[lo], p.C[hi]]
+        rhs += [p.l[lo], p.u[hi]]
+    blo = (p.lb > -INF / 2) & (np.abs(x - p.lb) <= active_tol)
+    bhi = (p.ub < INF / 2) & (np.abs(x - p.ub) <= active_tol)
+    E = np.eye(n)
+    rows += [E[blo], E[bhi]]
+    rhs += [p.lb[blo], p.ub[bhi]]
+    G = np.vstack(rows)
+    h = np.concatenate(rhs)
+    m = G.shape[0]
+    K = np.zeros((n + m, n + m))
+    K[:n, :n] = p.H
+    K[:n, n:] = G.T
+    K[n:, :n] = G
+    sol = np.linalg.lstsq(K, np.concatenate((-p.g, h)), rcond=None)[0]
+    xp = sol[:n]
+    if (np.all(np.isfinite(xp)) and primal_residual(p, xp) <= feasibility_tol
+            and objective_value(p, xp) <= objective_value(p, x) + 1e-7 * (1.0 + abs(objective_value(p, x)))):
+        return xp
+    return x
+
+
 def elastic_problem(p: QPProblem, rho: float = 1e6, eps: float = 1e-10) -> tuple[QPProblem, dict]:
     r"""The always-feasible elastic version of ``p``.
 
@@ -206,6 +243,8 @@ class ProxSuiteSolver(QPSolverBase):
         eps_primal_inf: Infeasibility threshold of the first attempt.
         max_iter: Iteration cap per attempt (a feasible step QP converges in 10-50).
         elastic_max_iter: Iteration cap of ProxSuite on the elastic QP before DAQP takes it.
+        polish: Re-solve the active set's KKT system with NumPy (:func:`polish`), which makes plans
+            bit-reproducible.
         rho: Exact penalty of the elastic QP.
         infeasible_tol: Elastic slack above which a QP is declared infeasible.
     """
@@ -215,6 +254,7 @@ class ProxSuiteSolver(QPSolverBase):
     eps_primal_inf: float = 1e-6
     max_iter: int = 300
     elastic_max_iter: int = 100
+    polish: bool = True
     rho: float = 1e5
     infeasible_tol: float = 1e-7
     name: str = "proxsuite"
@@ -250,7 +290,7 @@ class ProxSuiteSolver(QPSolverBase):
         x = np.array(qp.results.x)
         if not np.all(np.isfinite(x)) or primal_residual(p, x) > self.feasibility_tol:
             return None
-        return x
+        return polish(p, x, feasibility_tol=self.feasibility_tol) if self.polish else x
 
     def solve(self, p: QPProblem, key=None) -> QPSolution:
         from proxsuite import proxqp
@@ -362,6 +402,16 @@ def _elastic_outcome(p, z, sl, infeasible_tol, feasibility_tol, iters, attempts)
     return QPSolution(None, "infeasible", np.inf, iters, tuple(attempts), eqv, inv, boxv)
 
 
+#: Tolerances that make each backend as accurate as the step needs (equilibrium to 1e-8).
+_ACCURACY = {
+    "daqp": {"primal_tol": 1e-12, "dual_tol": 1e-12},
+    "osqp": {"eps_abs": 1e-10, "eps_rel": 0.0, "polish": True, "max_iter": 100000},
+    "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
+    "piqp": {"eps_abs": 1e-10, "eps_rel": 1e-10},
+    "proxqp": {"eps_abs": 1e-10, "eps_rel": 0.0},
+}
+
+
 def _solve_qpsolvers(p: QPProblem, solver: str):
     import qpsolvers
 
@@ -374,7 +424,7 @@ def _solve_qpsolvers(p: QPProblem, solver: str):
     prob = qpsolvers.Problem(p.H, p.g, G if len(h) else None, h if len(h) else None,
                              p.A if len(p.b) else None, p.b if len(p.b) else None, lb, ub)
     try:
-        sol = qpsolvers.solve_problem(prob, solver=solver)
+        sol = qpsolvers.solve_problem(prob, solver=solver, **_ACCURACY.get(solver, {}))
     except Exception:
         return None
     if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
@@ -385,8 +435,8 @@ def _solve_qpsolvers(p: QPProblem, solver: str):
 @dataclass
 class QpsolversSolver(QPSolverBase):
     """Any solver of ``qpsolvers`` (``daqp``, ``quadprog``, ``osqp``, ``clarabel``, ``piqp``, ``highs``,
-    ``proxqp``...), cold each time. A solution is accepted when its primal residual is below
-    ``feasibility_tol``; when the solver finds none, the elastic QP (solved by the same solver) decides
+    ``proxqp``...), cold each time. A solution is polished on its active set (:func:`polish`) and
+    accepted when its primal residual is below ``feasibility_tol``; when the solver finds none, the elastic QP (solved by the same solver) decides
     between infeasible and failed.
     """
 
@@ -405,6 +455,9 @@ class QpsolversSolver(QPSolverBase):
 
     def solve(self, p: QPProblem, key=None) -> QPSolution:
         x = _solve_qpsolvers(p, self.solver)
+        if x is not None and primal_residual(p, x) <= 1e3 * self.feasibility_tol:
+            # active-set and interior-point solvers stop at their own tolerances: polish on the active set
+            x = polish(p, x, active_tol=1e-6, feasibility_tol=self.feasibility_tol)
         if x is not None and primal_residual(p, x) <= self.feasibility_tol:
             return QPSolution(x, "solved", objective_value(p, x), 0, ("cold",))
         ep, sl = elastic_problem(p, self.rho)

@@ -119,13 +119,16 @@ class StepQP:
         gap_gain: :math:`\\kappa`, the share of the measured gap closed per step (0 to 1).
         solver: A :class:`handplan.qp.QPSolverBase` (default ProxSuite).
         lambda_reg: Weight of the :math:`|\\lambda|^2` regularisation.
-        elastic_rho: Exact (L1) penalty on the equilibrium slacks (0 disables the elastic form).
+        elastic_rho: Exact (L1) penalty on the equilibrium slacks, relative to the largest entry of the
+            QP's ``H`` and ``g`` (0 disables the elastic form).
         elastic_tol: Largest equilibrium slack (unit-norm rows) of a feasible assignment.
+        elastic_recheck: A slack between ``elastic_tol`` and this is re-decided with the equilibrium
+            rows hard (the slack may be the solver's inaccuracy); a larger one means infeasible.
     """
 
     def __init__(self, objectives: Sequence[Objective], limits: Sequence[Limit], mu: float, facets: int = 8,
                  gap_gain: float = 1.0, solver: QPSolverBase | None = None, lambda_reg: float = 1e-9,
-                 elastic_rho: float = 1e3, elastic_tol: float = 1e-8):
+                 elastic_rho: float = 1e3, elastic_tol: float = 1e-8, elastic_recheck: float = 1e-4):
         if int(facets) != facets or facets < 3:
             raise ScenarioError("must be an integer >= 3", field="contact.facets", value=facets)
         if not (math.isfinite(mu) and mu >= 0):
@@ -139,6 +142,7 @@ class StepQP:
         self.lambda_reg = float(lambda_reg)
         self.elastic_rho = float(elastic_rho)
         self.elastic_tol = float(elastic_tol)
+        self.elastic_recheck = float(elastic_recheck)
         self.E_in = pyramid_edges(self.mu, self.facets)
         self.E_out = pyramid_edges(self.mu, self.facets, outer=True)
 
@@ -273,9 +277,20 @@ class StepQP:
         H = Y.T @ prep.Hy @ Y
         g = Y.T @ (prep.Hy @ prep.y0 + prep.gy)
         for i, m in enumerate(modes):
-            if m not in (SLIDE, UNLOADED):
+            if m == SLIDE:
+                # normal force and slip speed: regularised like the edge weights, so that H is
+                # positive definite for solvers that need it (quadprog)
+                idx = np.arange(cols[i], cols[i] + 2)
+            elif m == UNLOADED:
+                continue
+            else:
                 idx = np.arange(cols[i], cols[i] + self.facets)
-                H[idx, idx] += 2 * self.lambda_reg
+            H[idx, idx] += 2 * self.lambda_reg
+        # Objective scaled to unit curvature: the solution is unchanged, the solvers' tolerances and the
+        # elastic penalty below become independent of the objective's units (|qddot|^2 carries 1/dt^2).
+        scale = max(1.0, float(np.max(np.abs(H))))
+        H /= scale
+        g /= scale
         lb = np.zeros(nx)
         ub = np.full(nx, INF)
         lb[:n] = prep.qdot_lower
@@ -292,8 +307,10 @@ class StepQP:
             C = np.hstack((C, np.zeros((C.shape[0], ne))))
             H2 = np.zeros((nx + ne, nx + ne))
             H2[:nx, :nx] = H
-            H2[nx:, nx:] = 1e-9 * np.eye(ne)
+            H2[nx:, nx:] = 1e-4 * np.eye(ne)  # strictly convex for active-set solvers; e = 0 when feasible
             H = H2
+            # The L1 penalty is exact when it exceeds the equilibrium multipliers, which scale with the
+            # objective's curvature and gradient (|qddot|^2 carries 1/dt^2): scale it with them.
             g = np.concatenate((g, np.full(ne, self.elastic_rho)))
             lb = np.concatenate((lb, np.zeros(ne)))
             ub = np.concatenate((ub, np.full(ne, INF)))
@@ -320,14 +337,22 @@ class StepQP:
                 return StepSolution(modes, dirs, "infeasible", math.inf, None, None, None, None, qp, None)
         sol = self.solver.solve(qp, key=modes if key is None else key)
         if sol.status == "solved" and self.elastic_rho > 0 and np.max(sol.x[-12:]) > self.elastic_tol:
-            sol = sol._replace(status="infeasible")  # the forces cannot balance the object
+            if np.max(sol.x[-12:]) < self.elastic_recheck:
+                # a small slack may be the solver's inaccuracy or an inexact penalty: decide with the
+                # equilibrium rows hard (slacks fixed at zero)
+                ub = qp.ub.copy()
+                ub[-12:] = 0.0
+                qp = qp._replace(ub=ub)
+                sol = self.solver.solve(qp, key=(modes if key is None else key, "hard"))
+            else:
+                sol = sol._replace(status="infeasible")  # the forces cannot balance the object
         if sol.status != "solved":
             return StepSolution(modes, dirs, sol.status, math.inf, None, None, None, None, qp, sol)
         y = Y @ sol.x + prep.y0
         obj = float(0.5 * y @ prep.Hy @ y + prep.gy @ y + prep.offset)
         for i, m in enumerate(modes):
-            if m not in (SLIDE, UNLOADED):
-                lam = sol.x[cols[i]:cols[i] + self.facets]
+            if m != UNLOADED:
+                lam = sol.x[cols[i]:cols[i] + self._block_size(m)]
                 obj += float(self.lambda_reg * lam @ lam)
         n, k = st.n, st.k
         slip = y[st.slip_slice].reshape(k, 2)

@@ -1,23 +1,55 @@
 """The ``handplan`` command.
 
 Exit codes: 0 success, 2 bad input (scenario, model, file), 3 planning failure (the steps planned so far
-are saved, ``meta.stopped`` says why), 130 interrupted (Ctrl-C; the steps planned so far are saved).
-Errors are one line on stderr; ``--verbose`` adds the details.
+are saved, ``meta.stopped`` says why), 130 interrupted (Ctrl-C; the steps planned so far are saved), 1
+an internal error (a bug in handplan: please report it with the output of ``--verbose``).
+Errors are one line on stderr, never a traceback; ``--verbose`` adds the details (the traceback, the
+``meta.stopped`` record, and Python's warnings, which are silenced otherwise).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import logging
+import os
 import sys
 import time
 import traceback
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .exceptions import ContactError, HandplanError, PlanningError, SurfaceDomainError
+from .exceptions import HandplanError, PlanningError
 
 EXIT_OK, EXIT_INPUT, EXIT_PLANNING, EXIT_INTERRUPTED = 0, 2, 3, 130
+EXIT_INTERNAL = 1
+
+
+class OutputError(HandplanError):
+    """The result file cannot be written where ``-o`` says."""
+
+
+def _result_path(out: Path) -> Path:
+    """Where :func:`handplan.results.write_result` writes ``out`` (``.npz`` appended when missing)."""
+    return out if out.suffix == ".npz" else out.with_name(out.name + ".npz")
+
+
+def _check_output(out: Path) -> Path:
+    """The result path, checked before planning: not a folder, in a folder that exists (or can be made) and
+    can be written to."""
+    path = _result_path(out)
+    if out.is_dir() or path.is_dir():
+        raise OutputError(f"-o {out}: is a folder; give a file name, e.g. -o {out / 'plan.npz'}")
+    parent = path.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputError(f"-o {out}: cannot create the folder {parent}: {err.strerror or err}") from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"-o {out}: the folder {parent} is not writable")
+    return path
 
 
 class _Progress:
@@ -91,6 +123,7 @@ def cmd_run(args) -> int:
     resolved, path = load_scenario(args.scenario, _overrides(args))
     planner = build_planner(resolved)
     out = Path(args.output) if args.output else Path.cwd() / f"{path.stem}.npz"
+    _check_output(out)
     on_step = None
     live = None
     if args.view:
@@ -99,11 +132,23 @@ def cmd_run(args) -> int:
         live = LiveView.for_planner(planner, open_browser=True)
         on_step = live.on_step
     progress = _Progress(not args.quiet)
+    started = time.time() - 1.0  # file times can be coarse
     t0 = time.perf_counter()
     try:
         result = planner.run(out=out, on_stop="return", progress=progress, on_step=on_step)
+    except OSError as err:  # the result could not be written (the planning is lost: a full disk, a lost mount)
+        raise OutputError(f"cannot write the result file {_result_path(out)}: {err.strerror or err}") from None
     except KeyboardInterrupt:
-        sys.stderr.write(f"\ninterrupted: the steps planned so far are saved in {out}\n")
+        saved = _result_path(out)
+        try:
+            from .results import read_result
+
+            r = read_result(saved)  # written by this run (not a file left by an earlier one)?
+            if saved.stat().st_mtime < started or (r.stopped or {}).get("reason") != "interrupted":
+                raise ValueError
+            sys.stderr.write(f"\nhandplan: interrupted: the {r.n_steps} steps planned so far are saved in {saved}\n")
+        except Exception:
+            sys.stderr.write("\nhandplan: interrupted before a step was saved\n")
         return EXIT_INTERRUPTED
     if not args.quiet:
         print(_summary(result, time.perf_counter() - t0))
@@ -117,8 +162,13 @@ def cmd_run(args) -> int:
         live.close()
     if result.stopped:
         s = result.stopped
-        sys.stderr.write(f"handplan: planning stopped at step {s['step']} (t = {s['time']:.4g} s): "
-                         f"{s['message']}; the {result.n_steps} steps planned before are saved in {result.path}\n")
+        msg = s["message"]
+        if not msg.startswith(f"step {s['step']} "):
+            msg = f"step {s['step']} (t = {s['time']:.4g} s): {msg}"
+        sys.stderr.write(f"handplan: planning stopped: {msg}; the {result.n_steps} steps planned before are saved "
+                         f"in {result.path}\n")
+        if args.verbose:
+            sys.stderr.write("meta.stopped = " + json.dumps(s, indent=2, sort_keys=True, default=str) + "\n")
         return EXIT_PLANNING
     return EXIT_OK
 
@@ -202,26 +252,52 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line(text) -> str:
+    return " ".join(str(text).split())
+
+
 def main(argv=None) -> int:
+    """Run the command; returns the exit code (see the module docstring)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    quiet = None
+    if not args.verbose and not logging.getLogger().handlers:
+        quiet = logging.NullHandler()  # libraries' unconfigured log records (yourdfpy...) would reach stderr
+        logging.getLogger().addHandler(quiet)
     try:
-        return args.func(args)
-    except (PlanningError, SurfaceDomainError, ContactError) as err:
-        # raised before or outside the step loop (e.g. a grasp whose fingertips do not touch)
-        code = EXIT_PLANNING if isinstance(err, PlanningError) else EXIT_INPUT
-        sys.stderr.write(f"handplan: {err}\n")
+        with warnings.catch_warnings():
+            if not args.verbose:
+                warnings.simplefilter("ignore")
+            return _dispatch(args)
+    finally:
+        if quiet is not None:
+            logging.getLogger().removeHandler(quiet)
+
+
+def _dispatch(args) -> int:
+    def fail(message, code):
+        sys.stderr.write(f"handplan: {_one_line(message)}\n")
         if args.verbose:
             traceback.print_exc()
         return code
-    except HandplanError as err:
-        sys.stderr.write(f"handplan: {err}\n")
-        if args.verbose:
-            traceback.print_exc()
-        return EXIT_INPUT
+
+    try:
+        return args.func(args)
+    except PlanningError as err:  # raised outside the step loop, which saves and returns instead
+        return fail(err, EXIT_PLANNING)
+    except HandplanError as err:  # scenario, model, grasp, solver, result file, output path
+        return fail(err, EXIT_INPUT)
     except KeyboardInterrupt:
-        sys.stderr.write("handplan: interrupted\n")
+        sys.stderr.write("\nhandplan: interrupted\n")
         return EXIT_INTERRUPTED
+    except ImportError as err:
+        return fail(f"a module this command needs is missing ({err}); reinstall handplan: pip install .", EXIT_INPUT)
+    except OSError as err:  # a file that cannot be read or written
+        where = f": {err.filename}" if getattr(err, "filename", None) else ""
+        return fail(f"{err.strerror or err}{where}", EXIT_INPUT)
+    except Exception as err:  # a bug
+        return fail(f"internal error: {type(err).__name__}: {err} (a bug in handplan; run with --verbose for the "
+                    "traceback and please report it)", EXIT_INTERNAL)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -118,3 +118,23 @@ class InfeasibleStepError(PlanningError):
 
 class SolverError(HandplanError):
     """A QP solver is unknown, not installed, or failed unexpectedly."""
+
+
+class GraspError(ScenarioError):
+    """The initial grasp cannot be reached: inverse kinematics left a fingertip off its contact, or the
+    contact lands outside the fingertip's surface.
+
+    Attributes:
+        contact: Index of the contact (0-based).
+        finger: Name of the fingertip.
+        distance: Distance left between the fingertip and its requested contact [m] (``nan`` when the
+            failure is not a distance).
+    """
+
+    def __init__(self, message: str, contact: int | None = None, finger: str | None = None,
+                 distance: float = float("nan"), field: str | None = "grasp.contacts", value=None,
+                 source: str | None = None):
+        self.contact = contact
+        self.finger = finger
+        self.distance = distance
+        super().__init__(message, field=field, value=value, source=source)

@@ -1,14 +1,27 @@
-"""The manipulated object: its surface, mass, centre of mass and inertia."""
+"""The manipulated object: its surface, mass, centre of mass and inertia.
+
+Shapes (:func:`make_object`): ``sphere`` (radius), ``cylinder`` (radius, length, along body x),
+``ellipsoid`` (semi-axes along the body axes) and ``generic`` (any chart: a
+:class:`handplan.surfaces.GenericSurface`, or a chart function and its bounds). The centre of mass
+defaults to the centre of the uniform solid and the inertia to the uniform solid's (about that centre,
+body axes: :func:`solid_inertia`); a generic surface bounds no solid handplan knows, so its inertia (and
+usually its centre of mass) must be given.
+"""
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
-from .exceptions import ModelError
-from .surfaces import Cylinder, Ellipsoid, Sphere, Surface
+from .exceptions import HandplanError, ModelError
+from .surfaces import Cylinder, Ellipsoid, GenericSurface, Sphere, Surface
+
+#: Object shapes :func:`make_object` builds.
+SHAPES = ("sphere", "cylinder", "ellipsoid", "generic")
 
 
 def solid_inertia(surface: Surface, mass: float) -> np.ndarray:
@@ -83,3 +96,95 @@ class ObjectModel:
         """Description for the saved plan."""
         return {**self.surface.params(), "mass": self.mass, "com": self.com.tolist(),
                 "inertia": self.inertia.reshape(-1).tolist()}
+
+
+def _chart_function(chart) -> Callable | Surface:
+    """A chart given as a callable, a :class:`Surface`, or ``"module:attribute"`` naming either."""
+    if isinstance(chart, str):
+        mod, sep, attr = chart.partition(":")
+        if not sep or not mod or not attr:
+            raise ModelError(f"a generic object's chart is 'module:function', got {chart!r}")
+        try:
+            target = getattr(importlib.import_module(mod), attr)
+        except (ImportError, AttributeError) as err:
+            raise ModelError(f"cannot import the chart {chart!r}: {err}") from None
+        return target
+    return chart
+
+
+def make_object(shape: str, mass: float, *, radius: float | None = None, length: float | None = None,
+                axes=None, centre=None, surface: Surface | None = None, chart=None, bounds=None,
+                com=None, inertia=None) -> ObjectModel:
+    """An :class:`ObjectModel` of a named shape.
+
+    Args:
+        shape: ``"sphere"`` (``radius``), ``"cylinder"`` (``radius``, ``length``), ``"ellipsoid"``
+            (``axes``) or ``"generic"`` (``surface``, or ``chart`` and ``bounds``).
+        mass: Mass [kg].
+        centre: Centre of a sphere or ellipsoid in the body frame [m] (default the origin).
+        surface: A ready surface, used as it is (``shape = "generic"`` still requires the inertia).
+        chart: Generic: ``c(u) -> (3,)`` in the body frame, a :class:`Surface`, or ``"module:function"``
+            naming one (a function returning a :class:`Surface` when called without arguments is
+            accepted too).
+        bounds: Generic: ``[[low1, high1], [low2, high2]]`` of the chart's coordinates.
+        com: Centre of mass, body frame [m] (default: the uniform solid's centre; generic: the origin).
+        inertia: 3x3 inertia about the centre of mass, body axes [kg m^2] (default: the uniform solid;
+            required for a generic surface).
+
+    Raises:
+        ModelError: A missing or invalid parameter (it is named), an unknown shape, or a generic
+            surface without its inertia.
+    """
+    try:
+        if surface is None:
+            surface = _shape_surface(shape, radius, length, axes, centre, chart, bounds)
+        if shape == "generic" and inertia is None:
+            raise ModelError("a generic object needs its inertia (3x3 about the centre of mass, body axes) "
+                             "[kg m^2]: handplan cannot compute the solid a chart bounds")
+        return ObjectModel(surface, mass, com, None if inertia is None else _as_float_array(inertia, "object inertia"))
+    except ModelError:
+        raise
+    except HandplanError as err:  # SurfaceError from a bad size or chart
+        raise ModelError(str(err)) from None
+
+
+def _shape_surface(shape, radius, length, axes, centre, chart, bounds) -> Surface:
+    def positive(name, v):
+        if v is None:
+            raise ModelError(f"a {shape} needs its {name} [m]")
+        v = float(v)
+        if not (math.isfinite(v) and v > 0):
+            raise ModelError(f"the {shape}'s {name} must be a positive number [m], got {v}")
+        return v
+
+    c = (0.0, 0.0, 0.0) if centre is None else centre
+    if shape == "sphere":
+        return Sphere(positive("radius", radius), c)
+    if shape == "cylinder":
+        if centre is not None and np.any(np.asarray(centre, dtype=float) != 0):
+            raise ModelError("a cylinder is centred on the body origin (move the body frame instead)")
+        return Cylinder(positive("radius", radius), positive("length", length))
+    if shape == "ellipsoid":
+        if axes is None or len(axes) != 3:
+            raise ModelError(f"an ellipsoid needs 3 semi-axes [m], got {axes!r}")
+        return Ellipsoid([positive("semi-axis", a) for a in axes], c)
+    if shape == "generic":
+        if chart is None:
+            raise ModelError("a generic object needs its chart (a function c(u) -> xyz in the body frame, "
+                             "or a Surface)")
+        target = _chart_function(chart)
+        if isinstance(target, Surface):
+            return target
+        if bounds is None:
+            try:  # a factory returning a Surface
+                made = target()
+            except TypeError:
+                made = None
+            if isinstance(made, Surface):
+                return made
+            raise ModelError("a generic object's chart function needs its bounds [[low1, high1], [low2, high2]]")
+        b = np.asarray(bounds, dtype=float)
+        if b.shape != (2, 2) or np.any(b[:, 0] >= b[:, 1]):
+            raise ModelError(f"a generic chart's bounds are [[low1, high1], [low2, high2]], low < high; got {bounds!r}")
+        return GenericSurface(target, [tuple(r) for r in b])
+    raise ModelError(f"unknown object shape {shape!r}; shapes: {', '.join(SHAPES)}")

@@ -35,7 +35,8 @@ from ._vec import cross
 from .contact import ContactGeometry, find_contacts, solve_contact
 from .contact_kinematics import montana_rates
 from .diagnose import diagnose_infeasible
-from .exceptions import ContactLostError, HandplanError, InfeasibleStepError, PlanningError, ScenarioError
+from .exceptions import (ContactLostError, HandplanError, InfeasibleStepError, PlanningError, ScenarioError,
+                         SurfaceDomainError)
 from .hand import HandModel
 from .limits import Limit
 from .modes import ModeSelector
@@ -46,6 +47,67 @@ from .qp import QPSolverBase, make_solver
 from .results import Result, write_result
 from .state import StepState
 from .step_qp import MODE_NAMES, RELAXED, StepQP
+
+
+#: ``meta.stopped.reason`` of the errors that carry no ``reason`` of their own.
+_REASONS = {"SingularContactError": "singular-contact", "ContactLostError": "contact-lost",
+            "ContactError": "contact-solve", "SurfaceDomainError": "surface-domain", "SurfaceError": "surface",
+            "SolverError": "solver"}
+
+
+def _stop_record(step: int, t: float, err: HandplanError) -> dict:
+    """``meta.stopped`` for a planning error at ``step``: where, why, and the contact or groups involved."""
+    msg = str(err)
+    if not msg.startswith(f"step {step} "):
+        msg = f"step {step} (t = {t:.4g} s): {msg}"
+    stopped = {"step": step, "time": t, "reason": getattr(err, "reason", None) or _REASONS.get(type(err).__name__,
+                                                                                               type(err).__name__),
+               "error": type(err).__name__, "message": msg}
+    if isinstance(err, InfeasibleStepError):
+        stopped["groups"] = err.groups
+    for key in ("contact", "finger"):
+        if getattr(err, key, None) is not None:
+            stopped[key] = getattr(err, key)
+    return stopped
+
+
+def _keep_finished(rec, srec) -> int:
+    """Drop a partly recorded step (interrupted while recording): ``N`` step rows and ``N + 1`` states."""
+    n = min((len(v) for v in srec.rows.values()), default=0)
+    n = min([n] + [len(v) - 1 for v in rec.rows.values()])
+    for v in srec.rows.values():
+        del v[n:]
+    for v in rec.rows.values():
+        del v[n + 1:]
+    return n
+
+
+def _contact_step_error(step: int, t: float, i: int, tip, object_surface, err: HandplanError) -> PlanningError:
+    """The planning error of contact ``i`` whose update failed: the surface whose domain it left, or why."""
+    if isinstance(err, SurfaceDomainError):
+        name = getattr(err, "surface", "")
+        if name == tip.surface.name != object_surface.name:
+            which = "fingertip's"
+        elif name == object_surface.name != tip.surface.name:
+            which = "object's"
+        else:
+            u = getattr(err, "u", None)
+            off_tip = u is not None and tip.surface.domain_violation(u, 1e-9) is not None
+            which = "fingertip's" if off_tip else "object's"
+        text = str(err)
+        text = text[len(f"contact {i}: "):] if text.startswith(f"contact {i}: ") else text
+        text = text.replace("; the contact has left the surface's chart", "")
+        hint = ("the fingertip rolled to the edge of its surface: shorten the motion or start from a grasp nearer "
+                "the middle of the fingertip" if which == "fingertip's" else
+                "the contact reached the edge of the object's surface: change the grasp or the motion")
+        out = PlanningError(f"step {step} (t = {t:.4g} s): contact {i} ({tip.name}) leaves the {which} surface "
+                            f"({text}); {hint}", step=step, time=t, reason="surface-domain")
+    else:
+        text = str(err) if str(err).startswith(f"contact {i}") else f"contact {i} ({tip.name}): {err}"
+        out = PlanningError(f"step {step} (t = {t:.4g} s): {text}", step=step, time=t,
+                            reason=_REASONS.get(type(err).__name__, "contact-solve"))
+    out.contact, out.finger = i, tip.name
+    return out
 
 
 def _skew(v):
@@ -244,10 +306,7 @@ class Planner:
             try:
                 rec_step, q, T, contacts = self._one_step(step, t, q, qdot_prev, T, contacts)
             except HandplanError as err:
-                stopped = {"step": step, "time": t, "reason": getattr(err, "reason", type(err).__name__),
-                           "error": type(err).__name__, "message": str(err)}
-                if isinstance(err, InfeasibleStepError):
-                    stopped["groups"] = err.groups
+                stopped = _stop_record(step, t, err)
                 stop_error = err
                 break
             except KeyboardInterrupt as err:
@@ -255,15 +314,27 @@ class Planner:
                            "message": "interrupted by the user (Ctrl-C)"}
                 interrupted = err
                 break
-            qdot_prev = rec_step["qdot"]
-            srec.add(**rec_step)
-            self._record_state(rec, (step + 1) * dt, q, T, contacts)
-            if on_step is not None:
-                on_step(step, {**rec_step, "t": (step + 1) * dt, "q": q.copy(),
-                               "object_pose": np.concatenate((T.translation, pin.Quaternion(T.rotation).coeffs())),
-                               "contact_point": np.array([g.point for g in contacts])})
-            if progress is not None:
-                progress(step + 1, steps)
+            except Exception as err:  # a bug: keep the finished steps, say so, then let it propagate
+                stopped = {"step": step, "time": t, "reason": "internal-error", "error": type(err).__name__,
+                           "message": f"step {step} (t = {t:.4g} s): internal error: {type(err).__name__}: {err}"}
+                interrupted = err
+                break
+            try:
+                qdot_prev = rec_step["qdot"]
+                srec.add(**rec_step)
+                self._record_state(rec, (step + 1) * dt, q, T, contacts)
+                if on_step is not None:
+                    on_step(step, {**rec_step, "t": (step + 1) * dt, "q": q.copy(),
+                                   "object_pose": np.concatenate((T.translation, pin.Quaternion(T.rotation).coeffs())),
+                                   "contact_point": np.array([g.point for g in contacts])})
+                if progress is not None:
+                    progress(step + 1, steps)
+            except KeyboardInterrupt as err:  # while recording a step or in a callback: keep the finished steps
+                done = _keep_finished(rec, srec)
+                stopped = {"step": done, "time": done * dt, "reason": "interrupted", "error": "KeyboardInterrupt",
+                           "message": "interrupted by the user (Ctrl-C)"}
+                interrupted = err
+                break
         arrays = rec.arrays()
         sarr = srec.arrays()
         N = len(arrays["t"]) - 1
@@ -299,10 +370,12 @@ class Planner:
         sel = self.selector.select(prep)
         best = sel.best
         if best.status != "solved":
-            groups, hint = diagnose_infeasible(self.step_qp, prep, sel.infeasible.modes)
+            groups, hint = diagnose_infeasible(self.step_qp, prep, sel.infeasible.modes, joint_names=hand.joint_names,
+                                               contact_names=[tip.name for tip in hand.fingertips])
             raise InfeasibleStepError(
                 f"step {step} (t = {t:.4g} s): no contact-mode assignment is feasible"
-                + (f"; the constraints that cannot be met together: {', '.join(groups)}" if groups else "")
+                + (f"; the constraints that cannot be met together: {', '.join(groups)}"
+                   if groups and groups != ["solver"] else "")
                 + (f"; {hint}" if hint else ""), step=step, time=t, groups=groups)
         solve_time = time.perf_counter() - t0
         qdot = best.qdot
@@ -332,8 +405,7 @@ class Planner:
                 go_p = obj.surface.at(uo_p, contact=i)
                 gf_p = tip.surface.at(uf_p, contact=i)
             except HandplanError as err:
-                raise PlanningError(f"step {step} (t = {t:.4g} s): {err}", step=step, time=t,
-                                    reason="surface-domain") from None
+                raise _contact_step_error(step, t, i, tip, obj.surface, err) from None
             L_p = R1 @ go_p.frame
             pt_p = p1 + R1 @ go_p.point
             J_p = hand.point_jacobian(i, gf_p.point)
@@ -345,8 +417,7 @@ class Planner:
                 ng = solve_contact(obj.surface, R1, p1, tip.surface, R_c, p_c, guess=(uo, uf), contact=i,
                                    finger=tip.name)
             except HandplanError as err:
-                raise PlanningError(f"step {step} (t = {t:.4g} s): {err}", step=step, time=t,
-                                    reason="surface-domain") from None
+                raise _contact_step_error(step, t, i, tip, obj.surface, err) from None
             gap = ng.contact.gap
             if not math.isfinite(gap) or abs(gap) > s.contact_tolerance:
                 raise ContactLostError(f"step {step} (t = {t:.4g} s): fingertip {i} ({tip.name}) lost the contact: "

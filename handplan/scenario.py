@@ -12,6 +12,7 @@ The paper's task ships as ``handplan/scenarios/paper.toml`` and is the default s
 from __future__ import annotations
 
 import copy
+import datetime
 import difflib
 import math
 import sys
@@ -25,7 +26,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from .exceptions import ModelError, ScenarioError
+from .exceptions import ContactError, ModelError, ScenarioError, SolverError, SurfaceError
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 DEFAULT_SCENARIO = SCENARIO_DIR / "paper.toml"
@@ -35,54 +36,66 @@ DEFAULT_SCENARIO = SCENARIO_DIR / "paper.toml"
 REQUIRED = object()
 SCHEMA: dict[str, dict[str, tuple]] = {
     "hand": {
-        "name": ("str", None, "a named hand (\"paper\"); or give urdf and fingertips"),
-        "urdf": ("str", None, "path to the hand's URDF (relative to the scenario file)"),
-        "fingertips": ("table", None, "list of {link, radius [m], centre [m], distal, pole, name}"),
+        "name": ("str", None, "a named hand: \"paper\", \"allegro_right\", \"allegro_left\" (docs/hands.md); "
+                 "or give urdf and fingertips"),
+        "urdf": ("str", None, "path to the hand's URDF (relative to the scenario file), or a package:// URI"),
+        "fingertips": ("table", None, "list of {link, radius [m], centre [m], axes [m], distal, pole, name}: "
+                       "radius and centre default to the link's collision sphere; axes (across, distal, pole) "
+                       "make a half-ellipsoid tip; distal default [1, 0, 0], pole [0, 0, 1] (link frame)"),
+        "package_dirs": ("any", None, "folders in which package:// paths resolve (relative to the scenario file; "
+                         "example-robot-data's and the URDF's parent folders are always searched)"),
     },
     "object": {
         "shape": ("str", "cylinder", "cylinder | sphere | ellipsoid"),
-        "radius": ("float", None, "radius [m] (cylinder, sphere)"),
-        "length": ("float", None, "length [m] (cylinder, along body x)"),
+        "radius": ("float", None, "radius [m] (cylinder, sphere), at most 10"),
+        "length": ("float", None, "length [m] (cylinder, along body x), at most 10"),
         "axes": ("floats", None, "semi-axes [m] (ellipsoid)"),
-        "mass": ("float", REQUIRED, "mass [kg]"),
+        "mass": ("float", REQUIRED, "mass [kg], at most 1e4"),
         "com": ("vec3", None, "centre of mass in the body frame [m] (default: the solid's centre)"),
-        "inertia": ("any", None, "3x3 inertia about the com, body axes [kg m^2] (default: uniform solid)"),
+        "inertia": ("any", None, "3x3 inertia about the com, body axes [kg m^2] (default: uniform solid): symmetric, "
+                    "positive principal moments, each at most the sum of the other two"),
         "position": ("vec3", [0.0, 0.0, 0.0], "initial position of the body frame in the palm frame [m]"),
         "orientation": ("floats", [0.0, 0.0, 0.0, 1.0], "initial orientation, quaternion x, y, z, w"),
     },
     "grasp": {
-        "q": ("floats", REQUIRED, "initial joint angles [rad], in the URDF's joint order"),
+        "q": ("floats", None, "initial joint angles [rad], in the hand's joint order (Pinocchio's: "
+              "meta.joint_names); with contacts: the inverse kinematics' starting guess"),
+        "contacts": ("any", None, "object surface coordinates [u1, u2] of each fingertip's contact, in fingertip "
+                     "order: the joints are found by inverse kinematics (give q or contacts)"),
+        "tolerance": ("float", 1e-9, "largest distance [m] the inverse kinematics may leave between a fingertip "
+                      "and its contact"),
     },
     "motion": {
         "type": ("str", "trapezoid", "trapezoid | twist | waypoints"),
         "axis": ("vec3", [1.0, 0.0, 0.0], "trapezoid: rotation axis (palm frame)"),
-        "peak": ("float", 1.0, "trapezoid: peak angular velocity [rad/s]"),
-        "ramp": ("float", 0.25, "trapezoid: duration of each ramp [s]"),
-        "hold": ("float", 0.5, "trapezoid: duration at peak speed [s]"),
+        "peak": ("float", 1.0, "trapezoid: peak angular velocity [rad/s], at most 1e3 in magnitude"),
+        "ramp": ("float", 0.25, "trapezoid: duration of each ramp [s] (> 0)"),
+        "hold": ("float", 0.5, "trapezoid: duration at peak speed [s] (>= 0)"),
         "centre": ("vec3", [0.0, 0.0, 0.0], "trapezoid: a point of the axis [m]"),
         "repeat": ("bool", False, "trapezoid: loop the profile"),
         "linear": ("vec3", [0.0, 0.0, 0.0], "twist: velocity of the body origin [m/s]"),
         "angular": ("vec3", [0.0, 0.0, 0.0], "twist: angular velocity [rad/s]"),
         "times": ("floats", None, "waypoints: increasing times [s], the first one 0"),
-        "poses": ("any", None, "waypoints: poses [x, y, z, qx, qy, qz, qw] [m]"),
+        "poses": ("any", None, "waypoints: poses [x, y, z, qx, qy, qz, qw] [m], one per time, unit quaternions"),
     },
     "contact": {
-        "mu": ("float", 0.5, "friction coefficient (>= 0)"),
-        "facets": ("int", 8, "facets of the friction pyramid (>= 3)"),
-        "tolerance": ("float", 1e-4, "largest |gap| before a contact counts as lost [m]"),
+        "mu": ("float", 0.5, "friction coefficient, 0 to 100"),
+        "facets": ("int", 8, "facets of the friction pyramid, 3 to 64"),
+        "tolerance": ("float", 1e-4, "largest |gap| before a contact counts as lost [m], at most 0.01"),
     },
     "limits": {
-        "velocity": ("float", 5.0, "joint velocity limit [rad/s]"),
-        "acceleration": ("float", 200.0, "joint acceleration limit [rad/s^2]"),
-        "force_min": ("float", 0.0, "lower bound of each normal force [N] (a positive floor = a minimum grip)"),
-        "force_max": ("float", 20.0, "upper bound of each normal force [N]"),
+        "velocity": ("float", 5.0, "joint velocity limit [rad/s] (> 0)"),
+        "acceleration": ("float", 200.0, "joint acceleration limit [rad/s^2] (> 0)"),
+        "force_min": ("float", 0.0, "lower bound of each normal force [N] (a positive floor = a minimum grip), "
+                      "at most force_max"),
+        "force_max": ("float", 20.0, "upper bound of each normal force [N] (> 0)"),
         "joint_lower": ("floats", None, "joint lower limits [rad] (default: the URDF's)"),
         "joint_upper": ("floats", None, "joint upper limits [rad] (default: the URDF's)"),
     },
     "planner": {
-        "dt": ("float", 0.005, "time step [s]"),
+        "dt": ("float", 0.005, "time step [s], 1e-5 to 1"),
         "duration": ("float", None, "planned time [s] (default: one cycle of the motion)"),
-        "steps": ("int", None, "number of steps (overrides duration)"),
+        "steps": ("int", None, "number of steps (overrides duration), at most 1e6"),
         "objective": ("str", "min-joint-velocity", "preset: min-force | min-slip | min-joint-velocity | "
                       "min-joint-acceleration"),
         "weights": ("any", None, "objective terms and weights instead of a preset, e.g. "
@@ -96,60 +109,118 @@ SCHEMA: dict[str, dict[str, tuple]] = {
 }
 
 
+#: Ranges of the scalar fields, in their units: ``field: (low, high, low_open)`` (``high`` is inclusive).
+#: Values beyond them are mistakes (a wrong unit or sign) the planner would not survive: an overflow, a
+#: QP of millions of rows, a step of 1e-300 s... Vector fields bound each component (:data:`VECTOR_BOUNDS`).
+RANGES = {
+    "object.radius": (0.0, 10.0, True), "object.length": (0.0, 10.0, True), "object.mass": (0.0, 1e4, True),
+    "motion.peak": (-1e3, 1e3, False), "motion.ramp": (0.0, 1e4, True), "motion.hold": (0.0, 1e4, False),
+    "contact.mu": (0.0, 100.0, False), "contact.facets": (3, 64, False), "contact.tolerance": (0.0, 0.01, True),
+    "limits.velocity": (0.0, 1e3, True), "limits.acceleration": (0.0, 1e6, True),
+    "limits.force_min": (0.0, 1e5, False), "limits.force_max": (0.0, 1e5, True),
+    "planner.dt": (1e-5, 1.0, False), "planner.duration": (0.0, 1e5, True), "planner.steps": (1, 10**6, False),
+    "planner.gap_gain": (0.0, 1.0, True), "planner.enumerate_max": (0, 10, False),
+}
+#: Largest magnitude of each component of the vector fields (their units).
+VECTOR_BOUNDS = {
+    "object.axes": 10.0, "object.com": 10.0, "object.position": 10.0,
+    "motion.axis": 1e6, "motion.centre": 10.0, "motion.linear": 100.0, "motion.angular": 1e3,
+    "motion.times": 1e5, "limits.joint_lower": 1e3, "limits.joint_upper": 1e3, "planner.gravity": 1e3,
+}
+#: Largest number of steps a run may plan (the result is kept in memory).
+MAX_STEPS = RANGES["planner.steps"][1]
+#: Largest distance of a quaternion's norm from 1.
+QUATERNION_TOL = 1e-3
+UNITS = {"object.radius": "m", "object.length": "m", "object.mass": "kg", "motion.peak": "rad/s", "motion.ramp": "s",
+         "motion.hold": "s", "contact.tolerance": "m", "limits.velocity": "rad/s", "limits.acceleration": "rad/s^2",
+         "limits.force_min": "N", "limits.force_max": "N", "planner.dt": "s", "planner.duration": "s",
+         "object.axes": "m", "object.com": "m", "object.position": "m", "motion.centre": "m", "motion.linear": "m/s",
+         "motion.angular": "rad/s", "motion.times": "s", "limits.joint_lower": "rad", "limits.joint_upper": "rad",
+         "planner.gravity": "m/s^2"}
+
+
+def _short(value, limit: int = 120) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 5] + " ...]"
+
+
 def _err(msg, field, value, source):
+    """A :class:`ScenarioError` whose message ends with the offending value (unless it shows it already)."""
+    if value is not None and "got " not in msg:
+        msg = f"{msg}, got {_short(value)}"
     return ScenarioError(msg, field=field, value=value, source=source)
 
 
-def _check(kind: str, value, field: str, source):
-    def finite(x):
-        return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+def _finite(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
+
+def _check(kind: str, value, field: str, source):
     if kind == "float":
-        if not finite(value):
-            raise _err(f"must be a finite number, got {value!r}", field, value, source)
+        if not _finite(value):
+            raise _err(f"must be a finite number, got {_short(value)}", field, value, source)
         return float(value)
     if kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
-            raise _err(f"must be an integer, got {value!r}", field, value, source)
+            raise _err(f"must be an integer, got {_short(value)}", field, value, source)
         return int(value)
     if kind == "bool":
         if not isinstance(value, bool):
-            raise _err(f"must be true or false, got {value!r}", field, value, source)
+            raise _err(f"must be true or false, got {_short(value)}", field, value, source)
         return value
     if kind == "str":
         if not isinstance(value, str):
-            raise _err(f"must be a string, got {value!r}", field, value, source)
+            raise _err(f"must be a string, got {_short(value)}", field, value, source)
         return value
     if kind in ("vec3", "floats"):
-        if not isinstance(value, (list, tuple)) or not all(finite(x) for x in value):
-            raise _err(f"must be a list of finite numbers, got {value!r}", field, value, source)
+        if not isinstance(value, (list, tuple)) or not all(_finite(x) for x in value):
+            raise _err(f"must be a list of finite numbers, got {_short(value)}", field, value, source)
         if kind == "vec3" and len(value) != 3:
-            raise _err(f"must be 3 numbers, got {len(value)}", field, value, source)
+            raise _err(f"must be 3 numbers, got {len(value)}: {_short(value)}", field, value, source)
         return [float(x) for x in value]
     if kind == "table":
         if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
             raise _err("must be a list of tables ([[...]] in TOML)", field, value, source)
-        return copy.deepcopy(value)
+    when = _date_in(value)
+    if when is not None:  # TOML dates and times mean nothing here (and do not go into a plan's JSON meta)
+        raise _err(f"must not contain a date or time, got {when!r}", field, value, source)
     return copy.deepcopy(value)
 
 
+def _date_in(value):
+    """The first date, time or datetime inside ``value`` (lists and tables searched), or ``None``."""
+    if isinstance(value, (datetime.date, datetime.time)):
+        return value
+    items = value.values() if isinstance(value, dict) else value if isinstance(value, list) else ()
+    for item in items:
+        found = _date_in(item)
+        if found is not None:
+            return found
+    return None
+
+
 def _suggest(key: str, valid) -> str:
-    close = difflib.get_close_matches(key, list(valid), n=1, cutoff=0.5)
-    return f"; did you mean '{close[0]}'?" if close else f"; valid: {', '.join(valid)}"
+    close = difflib.get_close_matches(str(key), [str(v) for v in valid], n=1, cutoff=0.5)
+    return f"; did you mean '{close[0]}'?" if close else f"; valid: {', '.join(str(v) for v in valid)}"
 
 
 def resolve(data: dict, source: str | None = None) -> dict:
     """Validate a scenario and fill in every default.
 
+    Every field is checked for its type, its range (:data:`RANGES`, :data:`VECTOR_BOUNDS`) and its
+    consistency with the others (force bounds ordered, joint limits ordered, waypoint times increasing,
+    unit quaternions, a positive-definite inertia...).
+
     Raises:
-        ScenarioError: For a missing required field, a wrong type or value, or an unknown key.
+        ScenarioError: For a missing required field, a wrong type or value, or an unknown key; it names
+            the file, the dotted field and the value.
     """
     if not isinstance(data, dict):
         raise _err("a scenario must be a table", None, data, source)
     out: dict[str, dict[str, Any]] = {}
     for section in data:
         if section not in SCHEMA:
-            raise _err(f"unknown section '{section}'{_suggest(section, SCHEMA)}", section, None, source)
+            raise _err(f"unknown section '{section}'{_suggest(section, SCHEMA)}", str(section), None, source)
         if not isinstance(data[section], dict):
             raise _err(f"'{section}' must be a table ([{section}])", section, data[section], source)
     for section, fields in SCHEMA.items():
@@ -157,7 +228,7 @@ def resolve(data: dict, source: str | None = None) -> dict:
         sec = {}
         for key in given:
             if key not in fields:
-                raise _err(f"unknown key '{key}'{_suggest(key, fields)}", f"{section}.{key}", given[key], source)
+                raise _err(f"unknown key '{key}'{_suggest(key, fields)}", f"{section}.{key}", None, source)
         for key, (kind, default, _doc) in fields.items():
             field = f"{section}.{key}"
             if key in given:
@@ -171,77 +242,141 @@ def resolve(data: dict, source: str | None = None) -> dict:
     return out
 
 
+def _in_range(field: str, v, source) -> None:
+    lo, hi, lo_open = RANGES[field]
+    unit = f" {UNITS[field]}" if field in UNITS else ""
+    if lo_open and not v > lo or not lo_open and not v >= lo or not v <= hi:
+        if lo_open and lo == 0:
+            want = f"positive, at most {hi:g}{unit}"
+        else:
+            want = f"in [{lo:g}, {hi:g}]{unit}" if not lo_open else f"in ({lo:g}, {hi:g}]{unit}"
+        raise _err(f"must be {want}, got {v:g}", field, v, source)
+
+
+def _quaternion(q, field: str, source) -> None:
+    norm = math.sqrt(sum(x * x for x in q)) if len(q) == 4 else math.nan
+    if not abs(norm - 1.0) <= QUATERNION_TOL:
+        what = f"norm {norm:.6g}" if len(q) == 4 else f"{len(q)} numbers"
+        raise _err(f"must be a unit quaternion [x, y, z, w], got {_short(q)} ({what})", field, q, source)
+
+
+def _inertia(value, source) -> None:
+    field = "object.inertia"
+    if not (isinstance(value, list) and len(value) == 3
+            and all(isinstance(row, list) and len(row) == 3 and all(_finite(x) for x in row) for row in value)):
+        raise _err("must be a 3x3 matrix of finite numbers [kg m^2], e.g. [[Ixx, 0, 0], [0, Iyy, 0], [0, 0, Izz]]",
+                   field, value, source)
+    inertia = np.array(value, dtype=float)
+    if np.abs(inertia).max() > 1e4:
+        raise _err("has entries beyond 1e4 kg m^2", field, value, source)
+    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(inertia).max())):
+        raise _err("must be symmetric", field, value, source)
+    ev = np.linalg.eigvalsh(inertia)
+    if ev[0] <= 0 or ev[0] + ev[1] < ev[2] * (1 - 1e-12):
+        raise _err(f"is not physical: its principal moments {[float(f'{e:.6g}') for e in ev]} kg m^2 must be "
+                   "positive and each at most the sum of the other two", field, value, source)
+
+
+def _weights(value, source) -> dict:
+    from .objectives import TERMS
+
+    field = "planner.weights"
+    if not isinstance(value, dict) or not value:
+        raise _err(f"must be a table of objective terms and weights, e.g. {{contact-force = 1.0, "
+                   f"joint-velocity = 0.1}}; terms: {', '.join(TERMS)}", field, value, source)
+    out = {}
+    for term, w in value.items():
+        if term not in TERMS:
+            raise _err(f"unknown objective term '{term}'{_suggest(term, TERMS)}", f"{field}.{term}", None, source)
+        if not _finite(w) or not 0 <= w <= 1e6:
+            raise _err(f"must be a finite weight in [0, 1e6], got {_short(w)}", f"{field}.{term}", w, source)
+        out[term] = float(w)
+    if not any(w > 0 for w in out.values()):
+        raise _err("needs at least one positive weight", field, value, source)
+    return out
+
+
 def _consistency(s: dict, source) -> None:
     o, lim, pl, c, m = s["object"], s["limits"], s["planner"], s["contact"], s["motion"]
-    positive = [("object.mass", o["mass"]), ("planner.dt", pl["dt"])]
-    if o["shape"] in ("cylinder", "sphere"):
-        if o["radius"] is None:
-            raise _err(f"is required for a {o['shape']}", "object.radius", None, source)
-        positive.append(("object.radius", o["radius"]))
-    if o["shape"] == "cylinder":
-        if o["length"] is None:
-            raise _err("is required for a cylinder", "object.length", None, source)
-        positive.append(("object.length", o["length"]))
-    if o["shape"] == "ellipsoid":
-        if o["axes"] is None or len(o["axes"]) != 3:
-            raise _err("an ellipsoid needs 3 semi-axes [m]", "object.axes", o["axes"], source)
-        for a in o["axes"]:
-            positive.append(("object.axes", a))
-    if o["shape"] not in ("cylinder", "sphere", "ellipsoid"):
-        raise _err(f"unknown shape '{o['shape']}'{_suggest(o['shape'], ['cylinder', 'sphere', 'ellipsoid'])}",
-                   "object.shape", o["shape"], source)
-    for field, v in positive:
-        if not v > 0:
-            raise _err(f"must be positive, got {v}", field, v, source)
-    if len(o["orientation"]) != 4 or abs(np.linalg.norm(o["orientation"]) - 1) > 1e-6:
-        raise _err("must be a unit quaternion [x, y, z, w]", "object.orientation", o["orientation"], source)
-    if c["mu"] < 0:
-        raise _err(f"must be >= 0, got {c['mu']}", "contact.mu", c["mu"], source)
-    if c["facets"] < 3:
-        raise _err(f"must be >= 3, got {c['facets']}", "contact.facets", c["facets"], source)
-    if not c["tolerance"] > 0:
-        raise _err(f"must be positive [m], got {c['tolerance']}", "contact.tolerance", c["tolerance"], source)
-    for key in ("velocity", "acceleration", "force_max"):
-        if not lim[key] > 0:
-            raise _err(f"must be positive, got {lim[key]}", f"limits.{key}", lim[key], source)
-    if lim["force_min"] < 0:
-        raise _err(f"must be >= 0 [N], got {lim['force_min']}", "limits.force_min", lim["force_min"], source)
+    shapes = ("cylinder", "sphere", "ellipsoid")
+    if o["shape"] not in shapes:
+        raise _err(f"unknown shape '{o['shape']}'{_suggest(o['shape'], shapes)}", "object.shape", None, source)
+    if o["shape"] in ("cylinder", "sphere") and o["radius"] is None:
+        raise _err(f"is required for a {o['shape']} [m]", "object.radius", None, source)
+    if o["shape"] == "cylinder" and o["length"] is None:
+        raise _err("is required for a cylinder [m]", "object.length", None, source)
+    if o["shape"] == "ellipsoid" and (o["axes"] is None or len(o["axes"]) != 3):
+        raise _err("an ellipsoid needs 3 semi-axes [m]", "object.axes", o["axes"], source)
+    for field in RANGES:
+        section, key = field.split(".")
+        v = s[section][key]
+        if v is not None:
+            _in_range(field, v, source)
+    for field, bound in VECTOR_BOUNDS.items():
+        section, key = field.split(".")
+        vec = s[section][key]
+        if vec is not None and any(abs(x) > bound for x in vec):
+            unit = f" {UNITS[field]}" if field in UNITS else ""
+            raise _err(f"components must be at most {bound:g}{unit} in magnitude", field, vec, source)
+    if o["shape"] == "ellipsoid" and not all(a > 0 for a in o["axes"]):
+        raise _err("semi-axes must be positive [m]", "object.axes", o["axes"], source)
+    _quaternion(o["orientation"], "object.orientation", source)
+    if o["inertia"] is not None:
+        _inertia(o["inertia"], source)
     if lim["force_min"] > lim["force_max"]:
-        raise _err(f"must not exceed limits.force_max ({lim['force_max']} N), got {lim['force_min']}",
+        raise _err(f"must not exceed limits.force_max ({lim['force_max']:g} N), got {lim['force_min']:g}",
                    "limits.force_min", lim["force_min"], source)
-    if not 0 < pl["gap_gain"] <= 1:
-        raise _err(f"must be in (0, 1], got {pl['gap_gain']}", "planner.gap_gain", pl["gap_gain"], source)
-    if pl["steps"] is not None and pl["steps"] < 1:
-        raise _err(f"must be >= 1, got {pl['steps']}", "planner.steps", pl["steps"], source)
-    if pl["duration"] is not None and not pl["duration"] > 0:
-        raise _err(f"must be positive [s], got {pl['duration']}", "planner.duration", pl["duration"], source)
-    if pl["enumerate_max"] < 0:
-        raise _err("must be >= 0", "planner.enumerate_max", pl["enumerate_max"], source)
-    if m["type"] not in ("trapezoid", "twist", "waypoints"):
-        raise _err(f"unknown motion type '{m['type']}'{_suggest(m['type'], ['trapezoid', 'twist', 'waypoints'])}",
-                   "motion.type", m["type"], source)
-    if m["type"] == "trapezoid":
-        if not m["ramp"] > 0:
-            raise _err(f"must be positive [s], got {m['ramp']}", "motion.ramp", m["ramp"], source)
-        if m["hold"] < 0:
-            raise _err(f"must be >= 0 [s], got {m['hold']}", "motion.hold", m["hold"], source)
-        if np.linalg.norm(m["axis"]) < 1e-12:
-            raise _err("must be a non-zero vector", "motion.axis", m["axis"], source)
-    if m["type"] == "waypoints":
+    lower, upper = lim["joint_lower"], lim["joint_upper"]
+    if lower is not None and upper is not None:
+        if len(lower) != len(upper):
+            raise _err(f"must have as many values as limits.joint_lower ({len(lower)})", "limits.joint_upper",
+                       upper, source)
+        for j, (a, b) in enumerate(zip(lower, upper)):
+            if a > b:
+                raise _err(f"joint {j}: the lower limit {a:g} rad exceeds the upper limit {b:g} rad "
+                           "(limits.joint_upper)", "limits.joint_lower", None, source)
+    if pl["steps"] is None and pl["duration"] is not None and pl["duration"] / pl["dt"] > MAX_STEPS:
+        raise _err(f"is {pl['duration'] / pl['dt']:.3g} steps of planner.dt = {pl['dt']:g} s; at most {MAX_STEPS} "
+                   "steps can be planned in one run", "planner.duration", pl["duration"], source)
+    if pl["weights"] is not None:
+        pl["weights"] = _weights(pl["weights"], source)
+    else:
+        from .objectives import PRESETS
+
+        if pl["objective"] not in PRESETS:
+            raise _err(f"unknown objective preset '{pl['objective']}'{_suggest(pl['objective'], PRESETS)}",
+                       "planner.objective", None, source)
+    if not pl["solver"].strip():
+        raise _err("must name a QP solver: proxsuite, or a qpsolvers solver (daqp, quadprog, ...)", "planner.solver",
+                   pl["solver"], source)
+    types = ("trapezoid", "twist", "waypoints")
+    if m["type"] not in types:
+        raise _err(f"unknown motion type '{m['type']}'{_suggest(m['type'], types)}", "motion.type", None, source)
+    if m["type"] == "trapezoid" and math.sqrt(sum(x * x for x in m["axis"])) < 1e-12:
+        raise _err("must be a non-zero vector", "motion.axis", m["axis"], source)
+    if m["type"] == "waypoints" or m["poses"] is not None:
         times, poses = m["times"], m["poses"]
-        if times is None or poses is None or len(times) < 2 or len(times) != len(poses):
-            raise _err("waypoints need 'times' and as many 'poses' (at least 2)", "motion.times", times, source)
+        if times is None or len(times) < 2:
+            raise _err("a waypoints motion needs at least 2 times [s]", "motion.times", times, source)
         if times[0] != 0 or any(b <= a for a, b in zip(times, times[1:])):
-            raise _err("must start at 0 and increase strictly", "motion.times", times, source)
+            raise _err("must start at 0 and increase strictly [s]", "motion.times", times, source)
+        if not isinstance(poses, list) or len(poses) != len(times):
+            raise _err(f"needs one pose [x, y, z, qx, qy, qz, qw] per time ({len(times)})", "motion.poses", poses,
+                       source)
         for i, p in enumerate(poses):
-            if not (isinstance(p, list) and len(p) == 7 and all(isinstance(x, (int, float)) and math.isfinite(x)
-                                                                for x in p)):
-                raise _err("each pose must be [x, y, z, qx, qy, qz, qw]", f"motion.poses[{i}]", p, source)
+            f = f"motion.poses[{i}]"
+            if not (isinstance(p, list) and len(p) == 7 and all(_finite(x) for x in p)):
+                raise _err("must be [x, y, z, qx, qy, qz, qw] (7 finite numbers)", f, p, source)
+            if any(abs(x) > VECTOR_BOUNDS["object.position"] for x in p[:3]):
+                raise _err(f"position components must be at most {VECTOR_BOUNDS['object.position']:g} m in magnitude",
+                           f, p, source)
+            _quaternion(p[3:], f, source)
+        m["poses"] = [[float(x) for x in p] for p in poses]
     if s["hand"]["name"] is None and s["hand"]["urdf"] is None:
         raise _err("give a named hand (name = \"paper\") or a urdf with fingertips", "hand.name", None, source)
-    if pl["modes"] not in ("general", "rolling", "pure-rolling"):
-        raise _err(f"unknown mode set '{pl['modes']}'{_suggest(pl['modes'], ['general', 'rolling', 'pure-rolling'])}",
-                   "planner.modes", pl["modes"], source)
+    modes = ("general", "rolling", "pure-rolling")
+    if pl["modes"] not in modes:
+        raise _err(f"unknown mode set '{pl['modes']}'{_suggest(pl['modes'], modes)}", "planner.modes", None, source)
 
 
 def parse_value(text: str):
@@ -262,12 +397,14 @@ def apply_overrides(data: dict, overrides: dict, source: str | None = None) -> d
     for key, value in overrides.items():
         parts = key.split(".")
         if len(parts) != 2:
-            raise _err("--set keys are 'section.field', e.g. contact.mu=0.3", key, value, "--set")
+            raise _err("--set keys are 'section.field', e.g. contact.mu=0.3", key, None, "--set")
         section, field = parts
         if section not in SCHEMA:
-            raise _err(f"unknown section '{section}'{_suggest(section, SCHEMA)}", key, value, "--set")
+            raise _err(f"unknown section '{section}'{_suggest(section, SCHEMA)}", key, None, "--set")
         if field not in SCHEMA[section]:
-            raise _err(f"unknown key '{field}'{_suggest(field, SCHEMA[section])}", key, value, "--set")
+            raise _err(f"unknown key '{field}'{_suggest(field, SCHEMA[section])}", key, None, "--set")
+        if not isinstance(data.get(section, {}), dict):
+            raise _err(f"'{section}' must be a table ([{section}])", section, data[section], source)
         data.setdefault(section, {})[field] = value
     return data
 
@@ -282,16 +419,153 @@ def load_scenario(path=None, overrides: dict | None = None) -> tuple[dict, Path]
         ScenarioError: Missing or unparsable file, or an invalid field.
     """
     path = DEFAULT_SCENARIO if path is None else Path(path)
+    if path.is_dir():
+        raise ScenarioError("is a folder, not a scenario file (.toml)", source=str(path))
     if not path.is_file():
         raise ScenarioError(f"scenario file not found: {path}", source=str(path))
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ScenarioError(f"not valid TOML: {err}", source=str(path)) from None
-    data = apply_overrides(data, overrides or {})
-    resolved = resolve(data, source=str(path))
+    except OSError as err:
+        raise ScenarioError(f"cannot read the scenario file: {err.strerror or err}", source=str(path)) from None
+    overrides = overrides or {}
+    data = apply_overrides(data, overrides, source=str(path))
+    try:
+        resolved = resolve(data, source=str(path))
+    except ScenarioError as err:
+        key = _overridden(err.field, overrides)
+        if key is None:
+            raise
+        text = str(err).split(f"field '{err.field}': ", 1)[-1]
+        raise ScenarioError(text, field=err.field, value=err.value, source=f"{path} (--set {key})") from None
     resolved["_source"] = str(path.resolve())
     return resolved, path
+
+
+def _overridden(field: str | None, overrides: dict) -> str | None:
+    """The ``--set`` key that set ``field`` (or the table holding it), if any."""
+    if not field:
+        return None
+    for key in overrides:
+        if field == key or field.startswith(key + ".") or field.startswith(key + "["):
+            return key
+    return None
+
+
+FINGERTIP_KEYS = ("link", "radius", "centre", "axes", "distal", "pole", "name")
+
+
+def _build_hand(h: dict, base_dir: Path, src):
+    """The hand of a scenario's ``[hand]``: a named hand, or a URDF and its fingertips."""
+    from .hands import load_hand, resolve_package_uri, urdf_fingertip, urdf_hand
+
+    dirs = h["package_dirs"] if h["package_dirs"] is not None else []
+    if not (isinstance(dirs, list) and all(isinstance(d, str) for d in dirs)):
+        raise ScenarioError("must be a list of folder names", field="hand.package_dirs", value=dirs, source=src)
+    dirs = [str(Path(d) if Path(d).is_absolute() else base_dir / d) for d in dirs]
+    if h["urdf"] is None:
+        if h["fingertips"]:
+            raise ScenarioError(f"fingertips are given by the named hand '{h['name']}'; to choose your own, give "
+                                "hand.urdf instead of hand.name", field="hand.fingertips", source=src)
+        try:
+            hand = load_hand(h["name"])
+        except ModelError as err:
+            raise ScenarioError(str(err), field="hand.name", value=h["name"], source=src) from None
+        hand.package_dirs = list(dict.fromkeys(dirs + hand.package_dirs))
+        return hand
+    if h["name"] is not None:
+        raise ScenarioError("give hand.name (a named hand) or hand.urdf with fingertips, not both",
+                            field="hand.name", value=h["name"], source=src)
+    if not h["fingertips"]:
+        raise ScenarioError("a URDF hand needs [[hand.fingertips]] entries", field="hand.fingertips", source=src)
+    tips = []
+    for i, ft in enumerate(h["fingertips"]):
+        f = f"hand.fingertips[{i}]"
+        unknown = [key for key in ft if key not in FINGERTIP_KEYS]
+        if unknown:
+            raise ScenarioError(f"unknown key '{unknown[0]}'{_suggest(unknown[0], FINGERTIP_KEYS)}", field=f,
+                                value=ft, source=src)
+        if "link" not in ft:
+            raise ScenarioError("needs 'link' (the URDF link carrying the fingertip)", field=f, value=ft, source=src)
+        args = {"link": _check("str", ft["link"], f + ".link", src), "name": _check("str", ft.get("name", ""),
+                                                                                   f + ".name", src)}
+        if "radius" in ft:
+            args["radius"] = _check("float", ft["radius"], f + ".radius", src)
+            if not args["radius"] > 0:
+                raise ScenarioError("must be positive [m]", field=f + ".radius", value=args["radius"], source=src)
+        if "axes" in ft:
+            args["axes"] = _check("vec3", ft["axes"], f + ".axes", src)
+            if min(args["axes"]) <= 0:
+                raise ScenarioError("must be 3 positive semi-axes [m]", field=f + ".axes", value=ft["axes"],
+                                    source=src)
+        for key in ("centre", "distal", "pole"):
+            if key in ft:
+                args[key] = _check("vec3", ft[key], f"{f}.{key}", src)
+        tips.append(args)
+    raw = h["urdf"]
+    try:
+        urdf = resolve_package_uri(raw, dirs)
+    except ModelError as err:
+        raise ScenarioError(str(err), field="hand.urdf", value=raw, source=src) from None
+    if not urdf.is_absolute():
+        urdf = base_dir / urdf
+    if not urdf.is_file():
+        raise ScenarioError(f"URDF file not found: {urdf}", field="hand.urdf", value=raw, source=src)
+    built = []
+    for i, args in enumerate(tips):
+        try:
+            built.append(urdf_fingertip(urdf, **args))
+        except ModelError as err:
+            raise ScenarioError(str(err), field=f"hand.fingertips[{i}]", value=h["fingertips"][i], source=src) from None
+    return urdf_hand(urdf, built, dirs)
+
+
+def _build_object(o: dict, src):
+    """The object of a scenario's ``[object]`` (uniform solid's com and inertia unless given)."""
+    from .objects import make_object
+
+    try:
+        return make_object(o["shape"], o["mass"], radius=o.get("radius"), length=o.get("length"), axes=o.get("axes"),
+                           centre=o.get("centre"), chart=o.get("chart"), bounds=o.get("bounds"), com=o["com"],
+                           inertia=o["inertia"])
+    except ModelError as err:
+        raise ScenarioError(str(err), field="object", source=src) from None
+
+
+def _grasp_guess(g: dict, hand, src) -> np.ndarray:
+    """``grasp.q`` (checked against the hand), or the middle of the joint limits with contacts."""
+    if g["q"] is None:
+        if g["contacts"] is None:
+            raise ScenarioError("give the initial joints (grasp.q) or the contacts (grasp.contacts)",
+                                field="grasp.q", source=src)
+        lo = np.where(np.isfinite(hand.lower), hand.lower, -math.pi)
+        hi = np.where(np.isfinite(hand.upper), hand.upper, math.pi)
+        return 0.5 * (lo + hi)
+    q0 = np.asarray(g["q"], dtype=float)
+    if q0.shape != (hand.nq,):
+        raise ScenarioError(f"needs {hand.nq} joint angles [rad] (joints: {', '.join(hand.joint_names)}), "
+                            f"got {len(q0)}", field="grasp.q", value=g["q"], source=src)
+    return q0
+
+
+def _grasp_ik(g: dict, hand, obj, T0, q_guess, lower, upper, src) -> np.ndarray:
+    """The joints that put the fingertips on ``grasp.contacts`` (:func:`handplan.grasp.solve_grasp`)."""
+    from .grasp import solve_grasp
+
+    contacts = g["contacts"]
+    if not isinstance(contacts, list):
+        raise ScenarioError("must be a list of [u1, u2], one per fingertip", field="grasp.contacts", value=contacts,
+                            source=src)
+    if not g["tolerance"] > 0:
+        raise ScenarioError(f"must be positive [m], got {g['tolerance']}", field="grasp.tolerance",
+                            value=g["tolerance"], source=src)
+    try:
+        guess = None if g["q"] is None else np.clip(q_guess, lower, upper)
+        return solve_grasp(hand, obj, T0.rotation, T0.translation, contacts, q_guess=guess, lower=lower, upper=upper,
+                           tolerance=g["tolerance"], source=src).q
+    except ModelError as err:
+        raise ScenarioError(str(err), field="grasp.contacts", source=src) from None
 
 
 def build_planner(resolved: dict, base_dir: Path | None = None):
@@ -302,57 +576,17 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
     """
     import pinocchio as pin
 
-    from .hand import HandModel, distal_chart_rotation, sphere_fingertip
-    from .hands import load_hand
     from .limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
     from .motion import ConstantTwist, TrapezoidRotation, Waypoints
     from .objectives import preset, terms_from_weights
-    from .objects import ObjectModel
     from .planner import Planner, PlannerSettings
-    from .surfaces import Cylinder, Ellipsoid, Sphere
 
     s = resolved
     src = s.get("_source")
     base_dir = Path(base_dir) if base_dir is not None else (Path(src).parent if src else Path.cwd())
-    h = s["hand"]
-    if h["urdf"] is not None:
-        if not h["fingertips"]:
-            raise ScenarioError("a URDF hand needs [[hand.fingertips]] entries", field="hand.fingertips", source=src)
-        tips = []
-        for i, ft in enumerate(h["fingertips"]):
-            f = f"hand.fingertips[{i}]"
-            unknown = set(ft) - {"link", "radius", "centre", "distal", "pole", "name"}
-            if unknown:
-                raise ScenarioError(f"unknown keys {sorted(unknown)}", field=f, source=src)
-            if "link" not in ft or "radius" not in ft:
-                raise ScenarioError("needs 'link' and 'radius' [m]", field=f, source=src)
-            r = _check("float", ft["radius"], f + ".radius", src)
-            if r <= 0:
-                raise ScenarioError("must be positive [m]", field=f + ".radius", value=r, source=src)
-            rot = distal_chart_rotation(ft.get("distal", [1.0, 0.0, 0.0]), ft.get("pole", [0.0, 0.0, 1.0]))
-            tips.append(sphere_fingertip(str(ft["link"]), r, ft.get("centre", [0.0, 0.0, 0.0]), rot,
-                                         str(ft.get("name", ""))))
-        urdf = Path(h["urdf"])
-        if not urdf.is_absolute():
-            urdf = base_dir / urdf
-        hand = HandModel(urdf, tips)
-    else:
-        try:
-            hand = load_hand(h["name"])
-        except ModelError as err:
-            raise ScenarioError(str(err), field="hand.name", value=h["name"], source=src) from None
+    hand = _build_hand(s["hand"], base_dir, src)
     o = s["object"]
-    if o["shape"] == "cylinder":
-        surface = Cylinder(o["radius"], o["length"])
-    elif o["shape"] == "sphere":
-        surface = Sphere(o["radius"])
-    else:
-        surface = Ellipsoid(o["axes"])
-    inertia = None if o["inertia"] is None else np.asarray(o["inertia"], dtype=float)
-    try:
-        obj = ObjectModel(surface, o["mass"], o["com"], inertia)
-    except ModelError as err:
-        raise ScenarioError(str(err), field="object", source=src) from None
+    obj = _build_object(o, src)
     x, y, z, w = o["orientation"]
     T0 = pin.SE3(pin.Quaternion(w, x, y, z).normalized().matrix(), np.array(o["position"]))
     m = s["motion"]
@@ -364,18 +598,20 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
         poses = [pin.SE3(pin.Quaternion(p[6], p[3], p[4], p[5]).normalized().matrix(), np.array(p[:3]))
                  for p in m["poses"]]
         motion = Waypoints(m["times"], poses)
-    q0 = np.asarray(s["grasp"]["q"], dtype=float)
-    if q0.shape != (hand.nq,):
-        raise ScenarioError(f"needs {hand.nq} joint angles [rad] (joints: {', '.join(hand.joint_names)}), "
-                            f"got {len(q0)}", field="grasp.q", value=s["grasp"]["q"], source=src)
+    q0 = _grasp_guess(s["grasp"], hand, src)
     lim = s["limits"]
     lower = hand.lower if lim["joint_lower"] is None else np.asarray(lim["joint_lower"])
     upper = hand.upper if lim["joint_upper"] is None else np.asarray(lim["joint_upper"])
     for name, arr in (("limits.joint_lower", lower), ("limits.joint_upper", upper)):
         if arr.shape != (hand.nq,):
-            raise ScenarioError(f"needs {hand.nq} values [rad]", field=name, value=arr.tolist(), source=src)
-    if np.any(lower > upper):
-        raise ScenarioError("joint_lower exceeds joint_upper", field="limits.joint_lower", source=src)
+            raise ScenarioError(f"needs {hand.nq} values [rad], one per joint ({', '.join(hand.joint_names)}), got "
+                                f"{arr.size}", field=name, value=arr.tolist(), source=src)
+    for j in np.flatnonzero(lower > upper):
+        raise ScenarioError(f"joint {hand.joint_names[j]}: the lower limit {lower[j]:.6g} rad exceeds the upper limit "
+                            f"{upper[j]:.6g} rad", field="limits.joint_lower" if lim["joint_lower"] is not None
+                            else "limits.joint_upper", value=float(lower[j]), source=src)
+    if s["grasp"]["contacts"] is not None:  # the joints from the contacts (inverse kinematics)
+        q0 = _grasp_ik(s["grasp"], hand, obj, T0, q0, lower, upper, src)
     outside = np.flatnonzero((q0 < lower - 1e-9) | (q0 > upper + 1e-9))
     if len(outside):
         j = int(outside[0])
@@ -391,9 +627,37 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
         if not math.isfinite(duration):
             raise ScenarioError("give planner.duration [s] or planner.steps for a motion without an end",
                                 field="planner.duration", source=src)
+        if duration / pl["dt"] > MAX_STEPS:
+            raise ScenarioError(f"the motion lasts {duration:.6g} s: {duration / pl['dt']:.3g} steps of {pl['dt']:g} s, "
+                                f"more than the {MAX_STEPS} one run can plan; give planner.steps or planner.duration",
+                                field="planner.duration", source=src)
         steps = max(1, int(round(duration / pl["dt"])))
     settings = PlannerSettings(dt=pl["dt"], steps=steps, mu=s["contact"]["mu"], facets=s["contact"]["facets"],
                                modes=pl["modes"], enumerate_max=pl["enumerate_max"], gap_gain=pl["gap_gain"],
                                contact_tolerance=s["contact"]["tolerance"], gravity=pl["gravity"])
     public = {k: v for k, v in s.items() if not k.startswith("_")}
-    return Planner(hand, obj, motion, q0, objectives, limits, settings, pl["solver"], scenario=public)
+    solver = _make_solver(pl["solver"], src)
+    try:
+        return Planner(hand, obj, motion, q0, objectives, limits, settings, solver, scenario=public)
+    except (ContactError, SurfaceError) as err:  # the fingertips do not touch the object at the start
+        field = "grasp.contacts" if s["grasp"].get("contacts") is not None else "grasp.q"
+        raise ScenarioError(f"the initial grasp: {err}", field=field, source=src) from None
+
+
+def _make_solver(name: str, src):
+    """The QP solver named by ``planner.solver``."""
+    from .qp import make_solver
+
+    try:
+        return make_solver(name)
+    except SolverError as err:
+        known = ["proxsuite"]
+        try:
+            import qpsolvers
+
+            known += sorted(qpsolvers.available_solvers)
+        except ImportError:  # pragma: no cover
+            pass
+        close = difflib.get_close_matches(name, known, n=1, cutoff=0.5)
+        hint = f"; did you mean '{close[0]}'?" if close and close[0] != name else ""
+        raise ScenarioError(f"{err}{hint}", field="planner.solver", value=name, source=src) from None

@@ -1,0 +1,224 @@
+"""``python -m benchmarks -o DIR [--quick]``: run the benchmark suite and write its report in DIR.
+
+Writes ``DIR/report.md`` (tables, plots, environment, verdict on the targets), the CSV files behind it,
+``DIR/figures/*.png`` and the recorded test set ``DIR/testset/*.npz``. Exit code 0 when the suite ran
+(whatever the targets say), 2 on bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = Path(__file__).resolve().parent / "data"
+PRESETS = ("min-force", "min-slip", "min-joint-velocity", "min-joint-acceleration")
+
+
+@dataclass
+class Config:
+    """What a run does (``--quick`` shrinks it; tests shrink it further)."""
+
+    steps: int = 200
+    presets: tuple = PRESETS
+    qp_steps: tuple = (20, 21, 100, 101, 170, 171)
+    literal_forms_preset: str = "min-joint-velocity"
+    literal_forms: tuple = ("paper", "split")
+    literal_ipopt_max_iter: int = 200
+    scaling_contacts: tuple = (2, 3, 4, 5)
+    scaling_steps: int = 12
+    scaling_qp_steps: tuple = (10, 11)
+    scaling_qp_contacts: tuple = (4, 5)
+    qp_solvers: tuple | None = None
+    qp_max_problems: int | None = None
+    baseline_steps: int = 200
+    quick: bool = False
+    extra: dict = field(default_factory=dict)
+
+
+def quick_config() -> Config:
+    return Config(steps=40, qp_steps=(0, 1, 30, 31), scaling_steps=4, scaling_qp_steps=(2, 3), baseline_steps=40,
+                  quick=True)
+
+
+def _parse(argv):
+    ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
+    ap.add_argument("-o", "--out", required=True, help="output folder")
+    ap.add_argument("--quick", action="store_true", help="a short run (40 steps a preset, 4 scaling steps)")
+    ap.add_argument("--steps", type=int, help="steps of each preset's run")
+    ap.add_argument("--presets", help="comma-separated objective presets")
+    ap.add_argument("--qp-steps", help="comma-separated steps whose QPs are recorded")
+    ap.add_argument("--scaling-contacts", help="comma-separated numbers of contacts (2-5)")
+    ap.add_argument("--scaling-steps", type=int, help="steps of each scaling run")
+    ap.add_argument("--qp-solvers", help="comma-separated qpsolvers backends (default: every open-source one)")
+    ap.add_argument("--qp-max-problems", type=int, help="use at most this many test-set QPs (evenly spaced)")
+    ap.add_argument("--no-literal-forms", action="store_true", help="skip the paper's literal NLP forms")
+    ap.add_argument("--testset", help="also benchmark the QP solvers on this test-set folder (e.g. benchmarks/data)")
+    ap.add_argument("--save-data", action="store_true", help="write the recorded test set to benchmarks/data/")
+    ap.add_argument("--docs", help="also write the report to this Markdown file (figures to benchmarks/figures/)")
+    return ap.parse_args(argv)
+
+
+def _ints(text):
+    return tuple(int(v) for v in text.split(",") if v.strip())
+
+
+def main(argv=None) -> int:
+    args = _parse(sys.argv[1:] if argv is None else argv)
+    cfg = quick_config() if args.quick else Config()
+    if args.steps:
+        cfg.steps = args.steps
+        cfg.baseline_steps = min(cfg.baseline_steps, max(args.steps, 1))
+    if args.presets:
+        cfg.presets = tuple(p.strip() for p in args.presets.split(",") if p.strip())
+        unknown = [p for p in cfg.presets if p not in PRESETS]
+        if unknown:
+            print(f"unknown preset(s): {', '.join(unknown)}; choose from {', '.join(PRESETS)}", file=sys.stderr)
+            return 2
+    if args.qp_steps:
+        cfg.qp_steps = _ints(args.qp_steps)
+    if args.scaling_contacts:
+        cfg.scaling_contacts = _ints(args.scaling_contacts)
+        if any(k not in (2, 3, 4, 5) for k in cfg.scaling_contacts):
+            print("--scaling-contacts takes numbers from 2 to 5", file=sys.stderr)
+            return 2
+    if args.scaling_steps:
+        cfg.scaling_steps = args.scaling_steps
+        cfg.scaling_qp_steps = tuple(s for s in cfg.scaling_qp_steps if s < args.scaling_steps) or (0,)
+    if args.qp_solvers:
+        cfg.qp_solvers = tuple(s.strip() for s in args.qp_solvers.split(",") if s.strip())
+    if args.qp_max_problems:
+        cfg.qp_max_problems = args.qp_max_problems
+    if args.no_literal_forms:
+        cfg.literal_forms = ()
+    if cfg.literal_forms_preset not in cfg.presets:
+        cfg.literal_forms_preset = cfg.presets[0]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    run(cfg, out, testset=args.testset, save_data=args.save_data, docs=args.docs)
+    return 0
+
+
+def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dict:
+    from .env import describe, limit_threads, load_average
+
+    limited = limit_threads(1)
+    import numpy as np
+
+    from handplan.paper import paper_planner
+
+    from . import qpbench, report, scaling, steps as S
+    from .record import RunRecorder, as_problems, load_testsets, save_testset
+
+    t_start = time.perf_counter()
+    logf = open(out / "log.txt", "w")
+
+    def log(msg):
+        print(msg, flush=True)
+        logf.write(msg + "\n")
+        logf.flush()
+
+    env = describe(ROOT)
+    env["blas_threads_limited"] = limited
+    env["config"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()}
+    log(f"handplan benchmarks -> {out} ({'quick' if cfg.quick else 'full'}); CPU {env['cpu'].get('Model name')}, "
+        f"load {env['load_average']}")
+
+    # 1. baseline
+    def baseline():
+        pl = paper_planner("min-joint-velocity", modes="rolling", steps=cfg.baseline_steps)
+        res = pl.run(on_stop="return")
+        return float(np.median(res.solve_time))
+
+    base0 = baseline()
+    log(f"baseline (all rolling, one QP a step): median step {1e3 * base0:.3f} ms")
+
+    # 2. handplan's runs
+    records, planners = {}, {}
+    testset_dir = out / "testset"
+    if testset_dir.exists():
+        shutil.rmtree(testset_dir)
+    for preset in cfg.presets:
+        pl = paper_planner(preset, steps=cfg.steps)
+        rec = RunRecorder(pl, preset, qp_steps=cfg.qp_steps).run()
+        records[preset], planners[preset] = rec, pl
+        save_testset(testset_dir / f"{preset}.npz", rec.qps, {"preset": preset, "contacts": 3, "steps": list(cfg.qp_steps)})
+        stop = f"; STOPPED: {rec.result.stopped['message']}" if rec.result.stopped else ""
+        log(f"handplan {preset}: {rec.n_steps} steps in {rec.wall:.1f} s, median step {1e3 * np.median(rec.t_step):.2f} ms, "
+            f"{len(rec.qps)} QPs recorded{stop}")
+
+    # 3. the NLP on the same states
+    step_rows = []
+    for preset in cfg.presets:
+        rec, pl = records[preset], planners[preset]
+        nlps = S.build_nlps(pl, rec)
+        step_rows += S.handplan_rows(rec, nlps)
+        for method in ("slsqp", "ipopt"):
+            step_rows += S.nlp_rows(preset, nlps, method, "combined", log=log)
+        if preset == cfg.literal_forms_preset:
+            for form in cfg.literal_forms:
+                for method in ("slsqp", "ipopt"):
+                    step_rows += S.nlp_rows(preset, nlps, method, form, ipopt_max_iter=cfg.literal_ipopt_max_iter,
+                                            log=log)
+    S.compare(step_rows)
+    step_summary = S.summary(step_rows)
+
+    # 4. scaling
+    scaling_rows = []
+    for k in cfg.scaling_contacts:
+        qp_steps = cfg.scaling_qp_steps if k in cfg.scaling_qp_contacts else None
+        rows, rec = scaling.scaling_run(k, cfg.scaling_steps, qp_steps=qp_steps, log=log)
+        scaling_rows += rows
+        if rec.qps:
+            save_testset(testset_dir / f"contacts-{k}.npz", rec.qps,
+                         {"preset": "min-joint-velocity", "contacts": k, "steps": list(qp_steps)})
+            records[f"contacts-{k}"] = rec
+    scaling_summary = scaling.summary(scaling_rows)
+
+    # 5. QP solvers on the recorded step QPs
+    recorded = [q for rec in records.values() for q in rec.qps]
+    problems = as_problems(recorded)
+    in_run = {p.name: (q.x, q.y, q.z, q.meta["handplan_seconds"], q.meta["handplan_status"])
+              for p, q in zip(problems, recorded)}
+    if cfg.qp_max_problems and len(problems) > cfg.qp_max_problems:
+        idx = np.unique(np.linspace(0, len(problems) - 1, cfg.qp_max_problems).astype(int))
+        problems = [problems[i] for i in idx]
+    log(f"QP solvers on {len(problems)} recorded step QPs")
+    qp = qpbench.run_qp_benchmark(problems, solvers=cfg.qp_solvers, in_run=in_run, log=log)
+    qp_extra = None
+    if testset:
+        extra_problems = load_testsets(testset)
+        log(f"QP solvers on the test set {testset} ({len(extra_problems)} QPs)")
+        qp_extra = qpbench.run_qp_benchmark(extra_problems, solvers=cfg.qp_solvers, log=log)
+
+    base1 = baseline()
+    log(f"baseline again: median step {1e3 * base1:.3f} ms")
+    env["load_average_end"] = load_average()
+    env["baseline"] = {"start": base0, "end": base1}
+    env["wall_seconds"] = time.perf_counter() - t_start
+
+    results = {"env": env, "config": cfg, "records": records, "step_rows": step_rows, "step_summary": step_summary,
+               "scaling_rows": scaling_rows, "scaling_summary": scaling_summary, "qp": qp, "qp_extra": qp_extra,
+               "baseline": base0}
+    report.write_all(results, out, docs=docs)
+    if save_data:
+        DATA.mkdir(parents=True, exist_ok=True)
+        for f in DATA.glob("*.npz"):
+            f.unlink()
+        for f in sorted(testset_dir.glob("*.npz")):
+            shutil.copy(f, DATA / f.name)
+        log(f"test set saved to {DATA}")
+    log(f"done in {time.perf_counter() - t_start:.0f} s: {out / 'report.md'}")
+    logf.close()
+    with open(out / "environment.json", "w") as fh:
+        json.dump(env, fh, indent=1, default=str)
+    return results
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

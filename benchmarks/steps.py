@@ -1,0 +1,150 @@
+"""handplan's step against the paper's NLP on the same states.
+
+For a recorded run (:class:`benchmarks.record.RunRecord`), every step's NLP (:mod:`benchmarks.nlp`) is
+built from the very :class:`StepState` handplan planned from, and solved in sequence, each step
+warm-started from the NLP's previous solution. handplan's own answer at that step is evaluated with the
+same objective and the same violation measures, so the rows compare like with like.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from . import nlp as N
+from .metrics import relative_excess
+from .record import key_name
+
+#: A step's answer is feasible when every violation (physical units: N, N m, m/s, N m/s) is below this.
+FEASIBILITY_TOL = 1e-6
+
+
+def build_nlps(planner, rec) -> list:
+    """The NLP of every recorded step (built with the planner's own StepQP: objective, limits, mu)."""
+    return [N.build_nlp(planner.step_qp, st) for st in rec.states]
+
+
+def handplan_rows(rec, nlps) -> list[dict]:
+    rows = []
+    for i, (b, nl) in enumerate(zip(rec.best, nlps)):
+        row = {"run": rec.label, "step": i, "method": "handplan", "form": "exact modes",
+               "time": float(rec.t_step[i]), "time_problem1": float(rec.t_problem1[i]),
+               "iterations": int(rec.qp_count[i]), "status": b["status"], "modes": key_name(b["modes"])}
+        if b["status"] == "solved":
+            viol = N.violations(nl, b["qdot"], b["force"])
+            row["objective"] = nl.objective(np.concatenate((b["qdot"], np.asarray(b["force"]).reshape(-1))))
+            row["converged"] = True
+        else:
+            viol = {k: math.inf for k in N.VIOLATION_KEYS}
+            row["objective"] = math.inf
+            row["converged"] = False
+        row.update({"viol_" + k: v for k, v in viol.items()})
+        row["success"] = bool(row["converged"] and N.feasible(viol, FEASIBILITY_TOL))
+        rows.append(row)
+    return rows
+
+
+def nlp_rows(label: str, nlps, method: str, form: str, ipopt_max_iter: int = 500, slsqp_maxiter: int = 100,
+             log=None) -> list[dict]:
+    """Solve the NLPs in sequence (warm-started) and return one row per step (none for IPOPT when
+    CasADi is not installed)."""
+    if method == "ipopt" and not N.have_ipopt():
+        if log:
+            log(f"  {label}: ipopt/{form}: not run (CasADi is not installed: pip install casadi)")
+        return []
+    t0 = time.perf_counter()
+    ipopt = N.IpoptNLP(form=form, max_iter=ipopt_max_iter) if method == "ipopt" else None
+    out = N.solve_sequence(nlps, method, tol=FEASIBILITY_TOL, ipopt=ipopt, form=form, slsqp_maxiter=slsqp_maxiter)
+    rows = []
+    for i, ((res, viol, ok), nl) in enumerate(zip(out, nlps)):
+        row = {"run": label, "step": i, "method": method, "form": form, "time": res.seconds,
+               "time_problem1": res.seconds, "iterations": res.iterations, "status": res.status,
+               "converged": res.converged, "success": ok,
+               "objective": nl.objective(res.z) if np.all(np.isfinite(res.z)) else math.inf}
+        row.update({"viol_" + k: v for k, v in viol.items()})
+        rows.append(row)
+    if log:
+        ok = sum(r["success"] for r in rows)
+        log(f"  {label}: {method}/{form}: {ok}/{len(rows)} steps feasible, median "
+            f"{1e3 * np.median([r['time'] for r in rows]):.2f} ms ({time.perf_counter() - t0:.1f} s)")
+    return rows
+
+
+def compare(rows: list[dict], rel_tol: float = 1e-3) -> list[dict]:
+    """Per run and step: handplan's objective against the best NLP answer that succeeded.
+
+    Adds to each handplan row ``best_nlp`` (objective), ``best_nlp_method`` and ``rel_excess`` (how much
+    worse handplan is, relative), and to each NLP row ``rel_excess`` against handplan (negative: the NLP
+    is better).
+    """
+    by = {}
+    for r in rows:
+        by.setdefault((r["run"], r["step"]), []).append(r)
+    for (_run, _step), rs in by.items():
+        hp = [r for r in rs if r["method"] == "handplan"]
+        nl = [r for r in rs if r["method"] != "handplan" and r["success"]]
+        if not hp:
+            continue
+        h = hp[0]
+        if nl:
+            best = min(nl, key=lambda r: r["objective"])
+            h["best_nlp"] = best["objective"]
+            h["best_nlp_method"] = f"{best['method']}/{best['form']}"
+            h["rel_excess"] = relative_excess(h["objective"], best["objective"]) if h["success"] else math.inf
+        else:
+            h["best_nlp"], h["best_nlp_method"], h["rel_excess"] = math.nan, "", math.nan
+        for r in rs:
+            if r["method"] != "handplan":
+                r["rel_excess"] = (relative_excess(r["objective"], h["objective"]) if r["success"] and h["success"]
+                                   else math.nan)
+    return rows
+
+
+def summary(rows: list[dict], rel_tol: float = 1e-3) -> list[dict]:
+    """Per run and method/form: success, times, objective against handplan, and the speed ratio
+    (median NLP time over median handplan step time, same steps)."""
+    out = []
+    runs = sorted({r["run"] for r in rows}, key=lambda s: [r["run"] for r in rows].index(s))
+    for run in runs + ["all"]:
+        rs = [r for r in rows if run == "all" or r["run"] == run]
+        hp = [r for r in rs if r["method"] == "handplan"]
+        t_hp = np.median([r["time"] for r in hp]) if hp else math.nan
+        methods = []
+        for r in rs:
+            m = (r["method"], r["form"])
+            if m not in methods:
+                methods.append(m)
+        for method, form in methods:
+            ms = [r for r in rs if r["method"] == method and r["form"] == form]
+            if run == "all" and len({r["run"] for r in ms}) < len(runs):
+                continue  # a method run on some runs only has no pooled row
+            d = {"run": run, "method": method, "form": form, "steps": len(ms),
+                 "success_rate": 100.0 * np.mean([r["success"] for r in ms]),
+                 "converged_rate": 100.0 * np.mean([r["converged"] for r in ms]),
+                 "median_time": float(np.median([r["time"] for r in ms])),
+                 "p90_time": float(np.percentile([r["time"] for r in ms], 90)),
+                 "total_time": float(np.sum([r["time"] for r in ms])),
+                 "median_time_problem1": float(np.median([r["time_problem1"] for r in ms])),
+                 "median_iterations": float(np.median([r["iterations"] for r in ms]))}
+            d["speedup_of_handplan"] = d["median_time"] / t_hp if method != "handplan" else 1.0
+            for key in N.VIOLATION_KEYS:
+                vals = [r["viol_" + key] for r in ms if np.isfinite(r["viol_" + key])]
+                d["max_viol_" + key] = float(np.max(vals)) if vals else math.nan
+            if method == "handplan":
+                ex = np.array([r.get("rel_excess", math.nan) for r in ms], dtype=float)
+                have = np.isfinite(ex) | np.isinf(ex)
+                d["compared_steps"] = int(np.sum(~np.isnan(ex)))
+                d["worse_steps"] = int(np.sum(ex[~np.isnan(ex)] > rel_tol))
+                d["max_rel_excess"] = float(np.max(ex[have])) if have.any() else math.nan
+            else:
+                ex = np.array([r.get("rel_excess", math.nan) for r in ms], dtype=float)
+                ok = np.isfinite(ex)
+                d["compared_steps"] = int(ok.sum())
+                d["better_than_handplan_steps"] = int(np.sum(ex[ok] < -rel_tol))
+                d["worse_than_handplan_steps"] = int(np.sum(ex[ok] > rel_tol))
+                d["min_rel_excess"] = float(np.min(ex[ok])) if ok.any() else math.nan
+                d["max_rel_excess"] = float(np.max(ex[ok])) if ok.any() else math.nan
+            out.append(d)
+    return out

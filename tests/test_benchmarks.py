@@ -1,0 +1,255 @@
+"""The benchmark suite: its metrics on problems with known answers, and a run on a tiny test set.
+
+Speed targets are measured by the suite (``python -m benchmarks``), never asserted here.
+"""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from benchmarks import metrics, nlp, qpbench
+from benchmarks.record import RecordedQP, load_testset, load_testsets, save_testset
+from handplan.qp import INF, QPProblem
+
+
+# --- shifted geometric mean ---------------------------------------------------------------------------
+def test_shifted_geometric_mean_on_given_numbers():
+    assert metrics.shgeom([6.0, 30.0], 10.0) == pytest.approx(math.sqrt(16.0 * 40.0) - 10.0, rel=1e-14)
+    assert metrics.shgeom([0.0, 0.0, 0.0], 10.0) == pytest.approx(0.0, abs=1e-14)
+    assert metrics.shgeom([4.0] * 7, 10.0) == pytest.approx(4.0, rel=1e-14)
+    # (1 + 1)(4 + 1)(13 + 1) = 140 -> cube root - 1
+    assert metrics.shgeom([1.0, 4.0, 13.0], 1.0) == pytest.approx(140.0 ** (1 / 3) - 1.0, rel=1e-14)
+    with pytest.raises(ValueError):
+        metrics.shgeom([-1.0], 10.0)
+    with pytest.raises(ValueError):
+        metrics.shgeom([1.0], 0.5)
+
+
+def test_summary_is_relative_to_the_best_and_counts_failures_at_the_limit():
+    tol = qpbench.TOLERANCES["default"]
+    rows = []
+    for solver, times, found in (("a", [1e-3, 1e-3], [True, True]), ("b", [3e-3, 3e-3], [True, True]),
+                                 ("c", [1e-3, 1e-3], [True, False])):
+        for i, (t, f) in enumerate(zip(times, found)):
+            rows.append({"problem": f"p{i}", "solver": solver, "settings": "default", "reference": "feasible",
+                         "found": f, "success": f, "runtime": t, "primal_residual": 0.0, "dual_residual": 0.0,
+                         "duality_gap": 0.0, "cost_error": 0.0})
+    summ = {d["solver"]: d for d in qpbench.summarize(rows, "default")}
+    best = metrics.shgeom([1e-3, 1e-3], 10.0)
+    assert best == pytest.approx(1e-3, rel=1e-12)
+    assert summ["a"]["rel_runtime"] == pytest.approx(1.0)
+    assert summ["b"]["rel_runtime"] == pytest.approx(metrics.shgeom([3e-3, 3e-3], 10.0) / best)
+    # c's failure counts at the time limit, whatever the time it took
+    assert summ["c"]["rel_runtime"] == pytest.approx(metrics.shgeom([1e-3, tol.runtime], 10.0) / best)
+    assert summ["c"]["success_rate"] == pytest.approx(50.0)
+    # and its residuals at the tolerance
+    assert summ["c"]["shm_primal_residual"] == pytest.approx(metrics.shgeom([0.0, tol.primal], 10.0))
+    assert summ["a"]["shm_primal_residual"] == 0.0
+
+
+# --- QP metrics on a 2-variable QP whose answer is known ----------------------------------------------
+def _two_variable_qp(kind):
+    r"""min 1/2 |x|^2 - x1 - x2  s.t.  x1 + x2 = 1  and  x1 <= 1/4 (as a row of C, its negation, or a bound).
+
+    Optimum x = (1/4, 3/4), cost -1/2 (1/16 + 9/16) ... = 5/16 - 1; multipliers y = 1/4 and 1/2 on the
+    active bound (its sign follows the convention: + for an upper bound, - for a lower one).
+    """
+    H, g, A, b = np.eye(2), -np.ones(2), np.ones((1, 2)), np.ones(1)
+    free = np.full(2, INF)
+    if kind == "row-upper":
+        return QPProblem(H, g, A, b, np.array([[1.0, 0.0]]), np.array([-INF]), np.array([0.25]), -free, free)
+    if kind == "row-lower":
+        return QPProblem(H, g, A, b, np.array([[-1.0, 0.0]]), np.array([-0.25]), np.array([INF]), -free, free)
+    return QPProblem(H, g, A, b, np.zeros((0, 2)), np.zeros(0), np.zeros(0), -free, np.array([0.25, INF]))
+
+
+X_STAR = np.array([0.25, 0.75])
+COST_STAR = 0.5 * (0.25 ** 2 + 0.75 ** 2) - 1.0
+
+
+@pytest.mark.parametrize("kind", ["row-upper", "row-lower", "box"])
+def test_metrics_at_the_known_optimum_and_off_it(kind):
+    p = _two_variable_qp(kind)
+    y = np.array([0.25])
+    z = {"row-upper": np.array([0.5]), "row-lower": np.array([-0.5]), "box": np.zeros(0)}[kind]
+    zb = np.array([0.5, 0.0]) if kind == "box" else None
+    m = metrics.qp_metrics(p, X_STAR, y, z, zb, ref_cost=COST_STAR)
+    assert m["primal_residual"] == pytest.approx(0.0, abs=1e-15)
+    assert m["dual_residual"] == pytest.approx(0.0, abs=1e-15)
+    assert m["duality_gap"] == pytest.approx(0.0, abs=1e-15)
+    assert m["cost_error"] == pytest.approx(0.0, abs=1e-15)
+    # x1 moved by 0.05 past the bound: equality and bound both off by 0.05; stationarity off by 0.05 in x1;
+    # gap |x'Hx + g'x + b'y + 1/4 * 1/2| = |0.6525 - 1.05 + 0.25 + 0.125| = 0.0225
+    x = np.array([0.30, 0.75])
+    m = metrics.qp_metrics(p, x, y, z, zb, ref_cost=COST_STAR)
+    assert m["primal_residual"] == pytest.approx(0.05, rel=1e-12)
+    assert m["dual_residual"] == pytest.approx(0.05, rel=1e-12)
+    assert m["duality_gap"] == pytest.approx(0.0225, rel=1e-12)
+    cost = 0.5 * (0.09 + 0.5625) - 1.05
+    assert m["cost_error"] == pytest.approx(abs(cost - COST_STAR) / 1.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["row-upper", "row-lower", "box"])
+def test_solvers_and_their_multiplier_conventions_on_the_known_qp(kind):
+    """ProxSuite directly and qpsolvers backends give the known optimum, and their multipliers, mapped to
+    the benchmark's convention, make the dual residual and the duality gap vanish."""
+    p = _two_variable_qp(kind)
+    x, y, z, zb, _, found, _ = qpbench.solve_proxsuite(p, "high_accuracy")
+    assert found
+    np.testing.assert_allclose(x, X_STAR, atol=1e-7)
+    m = metrics.qp_metrics(p, x, y, z, zb, COST_STAR)
+    assert m["dual_residual"] < 1e-7 and m["duality_gap"] < 1e-7
+    for solver in ("clarabel", "piqp", "daqp"):
+        kw = qpbench.solver_settings(solver, "high_accuracy")
+        x, y, z, zb, _, found = qpbench.solve_qpsolvers(p, solver, kw)
+        assert found, solver
+        np.testing.assert_allclose(x, X_STAR, atol=1e-7, err_msg=solver)
+        m = metrics.qp_metrics(p, x, y, z, zb, COST_STAR)
+        assert m["dual_residual"] < 1e-7 and m["duality_gap"] < 1e-7, (solver, m)
+    status, xr, cost, _ = qpbench.reference(p)
+    assert status == "feasible" and cost == pytest.approx(COST_STAR, abs=1e-9)
+
+
+def test_reference_flags_an_infeasible_qp():
+    H, g = np.eye(2), np.zeros(2)
+    free = np.full(2, INF)
+    p = QPProblem(H, g, np.ones((1, 2)), np.ones(1), np.ones((1, 2)), np.array([-INF]), np.array([0.5]), -free, free)
+    assert qpbench.reference(p)[0] == "infeasible"
+
+
+# --- the NLP's conditions -------------------------------------------------------------------------------
+def _one_contact_nlp():
+    """n = 2 joints whose velocities are the slip itself, one contact, mu = 0.5, no other constraint."""
+    n, k, nz = 2, 1, 5
+    S = np.zeros((2, nz))
+    S[0, 0] = S[1, 1] = 1.0
+    M = np.zeros((n + 6 * k, nz))
+    M[:n, :n] = np.eye(n)
+    M[n:n + 3, n:] = np.eye(3)
+    M[n + 3:n + 5] = S
+    return nlp.StepNLP(n, k, 0.5, np.eye(nz), np.zeros(nz), 0.0, np.zeros((0, nz)), np.zeros(0), 0,
+                       np.zeros((0, nz)), np.zeros(0), np.zeros(0), np.full(nz, -INF), np.full(nz, INF), S,
+                       np.zeros(2), np.zeros((0, n + 6)), np.zeros(0), np.zeros(0), M, np.zeros(n + 6))
+
+
+def test_violations_of_the_paper_conditions_on_known_contacts():
+    p = _one_contact_nlp()
+    v = np.array([0.3, 0.4])  # |v| = 0.5; Fn = 2 so mu Fn = 1
+    cases = {  # F_t: (cone, complementarity |delta||v|, alignment |F_t|v| + |F_t| v|)
+        "sliding, opposed to the slip": ((-0.6, -0.8), (0.0, 0.0, 0.0)),
+        "inside the cone while slipping": ((0.0, 0.0), (0.0, 0.5, 0.0)),
+        "on the cone, along the slip": ((0.6, 0.8), (0.0, 0.0, 1.0)),
+        "outside the cone": ((-1.2, -1.6), (1.0, 0.5, 0.0)),
+    }
+    for name, (ft, (cone, comp, align)) in cases.items():
+        viol = nlp.violations(p, v, np.array([ft[0], ft[1], 2.0]))
+        assert viol["cone"] == pytest.approx(cone, abs=1e-12), name
+        assert viol["complementarity"] == pytest.approx(comp, abs=1e-12), name
+        assert viol["alignment"] == pytest.approx(align, abs=1e-12), name
+    # rolling (no slip): any force inside the cone is consistent
+    viol = nlp.violations(p, np.zeros(2), np.array([0.3, -0.2, 2.0]))
+    assert viol["complementarity"] == 0.0 and viol["alignment"] == 0.0 and viol["cone"] == 0.0
+
+
+@pytest.mark.parametrize("form", nlp.FORMS)
+def test_nlp_rows_vanish_exactly_on_consistent_contacts_and_their_jacobians(form):
+    p = _one_contact_nlp()
+    good = [np.array([0.3, 0.4, -0.6, -0.8, 2.0]), np.array([0.0, 0.0, 0.3, -0.2, 2.0]),
+            np.array([0.3, 0.4, 0.0, 0.0, 0.0])]
+    for z in good:
+        eq, _, ineq, _ = nlp._nonlinear(p, z, form)
+        assert np.max(np.abs(eq)) < 1e-12, (form, z)
+        assert np.min(ineq) >= -1e-12, (form, z)
+    bad = np.array([0.3, 0.4, 0.6, 0.8, 2.0])  # friction along the slip
+    eq, _, ineq, _ = nlp._nonlinear(p, bad, form)
+    assert np.max(np.abs(eq)) > 1e-3 or np.min(ineq) < -1e-3
+    rng = np.random.default_rng(1)
+    z = rng.normal(size=5)
+    eq, J, ineq, Ji = nlp._nonlinear(p, z, form, eps=1e-3)
+    h = 1e-6
+    Jn, Jin = np.zeros_like(J), np.zeros_like(Ji)
+    for j in range(5):
+        dz = np.zeros(5)
+        dz[j] = h
+        e2, _, i2, _ = nlp._nonlinear(p, z + dz, form, eps=1e-3)
+        e1, _, i1, _ = nlp._nonlinear(p, z - dz, form, eps=1e-3)
+        Jn[:, j], Jin[:, j] = (e2 - e1) / (2 * h), (i2 - i1) / (2 * h)
+    np.testing.assert_allclose(J, Jn, atol=1e-6 * max(1.0, np.abs(J).max()))
+    np.testing.assert_allclose(Ji, Jin, atol=1e-6 * max(1.0, np.abs(Ji).max()))
+
+
+# --- test-set files ---------------------------------------------------------------------------------------
+def test_testset_files_round_trip(tmp_path):
+    rng = np.random.default_rng(0)
+    qps = []
+    for i in range(3):
+        n, me, mi = 4 + i, 2, 1 + i
+        H = np.diag(rng.uniform(1, 2, n))
+        H[0, 1] = H[1, 0] = 0.1
+        C = rng.normal(size=(mi, n))
+        C[:, 0] = 0.0
+        p = QPProblem(H, rng.normal(size=n), rng.normal(size=(me, n)), rng.normal(size=me), C, np.full(mi, -INF),
+                      rng.uniform(size=mi), np.zeros(n), np.full(n, INF))
+        meta = {"run": "t", "step": i, "call": 0, "key": "RS", "n": n, "n_eq": me, "n_in": mi}
+        qps.append(RecordedQP(p, meta))
+    path = save_testset(tmp_path / "t.npz", qps, {"what": "test"})
+    back, info = load_testset(path)
+    assert info == {"what": "test"} and len(back) == 3
+    for r, b in zip(qps, back):
+        for a, c in zip(r.qp, b.qp):
+            np.testing.assert_array_equal(a, c)
+        assert b.name == f"t/s{r.meta['step']:03d}c00-RS"
+
+
+def test_committed_testset_reloads():
+    from benchmarks.__main__ import DATA
+
+    files = sorted(DATA.glob("*.npz"))
+    if not files:
+        pytest.skip("no committed test set")
+    problems = load_testsets(DATA)
+    assert problems
+    for pr in problems[:50]:
+        n = pr.qp.H.shape[0]
+        assert pr.qp.H.shape == (n, n) and pr.qp.A.shape[1] == n and pr.qp.C.shape[1] == n
+        assert np.allclose(pr.qp.H, pr.qp.H.T)
+
+
+# --- the suite on a tiny test set -------------------------------------------------------------------------
+def test_suite_runs_on_a_tiny_test_set(tmp_path):
+    from benchmarks.__main__ import main
+
+    out = tmp_path / "bench"
+    rc = main(["-o", str(out), "--quick", "--steps", "3", "--presets", "min-joint-velocity", "--qp-steps", "0,1",
+               "--scaling-contacts", "2", "--scaling-steps", "2", "--qp-max-problems", "10",
+               "--qp-solvers", "daqp,piqp"])
+    assert rc == 0
+    report = (out / "report.md").read_text()
+    assert "## Verdict on the targets" in report and "QP solvers on the step QPs" in report
+    steps = list(csv.DictReader(open(out / "steps.csv")))
+    methods = {(r["method"], r["form"]) for r in steps}
+    assert {("handplan", "exact modes"), ("slsqp", "combined")} <= methods
+    if nlp.have_ipopt():  # CasADi (IPOPT) is optional
+        assert ("ipopt", "combined") in methods
+    assert len([r for r in steps if r["method"] == "handplan"]) == 3
+    # handplan's own answers meet the paper's conditions on every step
+    for r in steps:
+        if r["method"] == "handplan":
+            assert r["success"] == "True"
+            for key in nlp.VIOLATION_KEYS:
+                assert float(r["viol_" + key]) < 1e-6
+    qp = list(csv.DictReader(open(out / "qp_results.csv")))
+    assert {r["solver"] for r in qp} >= {"proxsuite-cold", "proxsuite-warm", "handplan (in run)", "daqp", "piqp"}
+    assert len(load_testsets(out / "testset")) > 10
+    scaling = list(csv.DictReader(open(out / "scaling.csv")))
+    assert {r["method"] for r in scaling} >= {"full enumeration", "local search", "all rolling"}
+    for name in ("steps.png", "scaling.png", "qp_runtimes.png"):
+        assert (out / "figures" / name).stat().st_size > 1000
+
+
+def test_bad_arguments_exit_2(tmp_path):
+    from benchmarks.__main__ import main
+
+    assert main(["-o", str(tmp_path), "--presets", "no-such-preset"]) == 2

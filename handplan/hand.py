@@ -57,7 +57,8 @@ class Fingertip:
 
     def meta(self) -> dict:
         """Description for the saved plan (``result-format.md``)."""
-        return {"link": self.link, "name": self.name, "centre": self.centre.tolist(), "radius": self.radius,
+        radius = None if math.isnan(self.radius) else self.radius  # JSON has no NaN (ellipsoid tips)
+        return {"link": self.link, "name": self.name, "centre": self.centre.tolist(), "radius": radius,
                 "rotation": self.rotation.reshape(-1).tolist(), "surface": self.surface.params()}
 
 

@@ -96,6 +96,8 @@ def main(argv=None) -> int:
         cfg.qp_max_problems = args.qp_max_problems
     if args.no_literal_forms:
         cfg.literal_forms = ()
+    if not any(st < cfg.steps for st in cfg.qp_steps):  # record something even on a short run
+        cfg.qp_steps = tuple(range(min(2, cfg.steps)))
     if cfg.literal_forms_preset not in cfg.presets:
         cfg.literal_forms_preset = cfg.presets[0]
     out = Path(args.out)
@@ -116,6 +118,7 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
     from .record import RunRecorder, as_problems, load_testsets, save_testset
 
     t_start = time.perf_counter()
+    cpu_start = time.process_time()
     logf = open(out / "log.txt", "w")
 
     def log(msg):
@@ -167,6 +170,13 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
                                             log=log)
     S.compare(step_rows)
     step_summary = S.summary(step_rows)
+    diagnosis = []
+    for preset in cfg.presets:
+        diagnosis += S.diagnose_worse(planners[preset], records[preset], step_rows)
+    if diagnosis:
+        reach = sum(d["qp_reaches_nlp"] for d in diagnosis)
+        log(f"  handplan worse than the NLP on {len(diagnosis)} steps; handplan's own QP at the NLP's modes and "
+            f"slip directions reaches the NLP's objective on {reach} of them")
 
     # 4. scaling
     scaling_rows = []
@@ -201,8 +211,10 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
     env["load_average_end"] = load_average()
     env["baseline"] = {"start": base0, "end": base1}
     env["wall_seconds"] = time.perf_counter() - t_start
+    env["cpu_share"] = (time.process_time() - cpu_start) / max(env["wall_seconds"], 1e-9)
 
     results = {"env": env, "config": cfg, "records": records, "step_rows": step_rows, "step_summary": step_summary,
+               "diagnosis": diagnosis,
                "scaling_rows": scaling_rows, "scaling_summary": scaling_summary, "qp": qp, "qp_extra": qp_extra,
                "baseline": base0}
     report.write_all(results, out, docs=docs)

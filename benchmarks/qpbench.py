@@ -16,6 +16,10 @@ Solvers:
   start, then the safeguards: cold retry, phase 1, elastic QP), timed in the run; its multipliers
   exist only when a warm or cold ProxSuite solve was accepted, so its success is judged on the primal
   residual and the cost error only;
+- ``handplan solver (replay)``: handplan's ProxSuiteSolver with its defaults, replayed on the test set
+  in the recorded order with the recorded keys, and ``handplan solver, no polish (replay)`` the same with
+  ``polish=False`` (the active-set KKT re-solve that makes plans bit-reproducible): the cost of the
+  solver's safeguards and of the polish, apart from ProxSuite's;
 - every open-source backend of qpsolvers that is installed, cold, through ``qpsolvers.solve_problem``
   (``G = [C; -C]`` over the finite bounds). JAX-based backends (``jaxopt_osqp``, ``qpax``) are left out:
   they compile for seconds per call.
@@ -254,6 +258,18 @@ class WarmReplay:
         return out, warm
 
 
+def _handplan_solver(**kw):
+    """handplan's ProxSuiteSolver with its defaults (``None`` if an option does not exist in this version)."""
+    import dataclasses
+
+    from handplan.qp import ProxSuiteSolver
+
+    names = {f.name for f in dataclasses.fields(ProxSuiteSolver)}
+    if any(k not in names for k in kw):
+        return None
+    return ProxSuiteSolver(**kw)
+
+
 def reference(p):
     """``(status, x, cost, solver)``: ``status`` is ``"feasible"``, ``"infeasible"`` or ``"unknown"``."""
     import clarabel  # noqa: F401
@@ -351,6 +367,20 @@ def run_qp_benchmark(problems, solvers=None, settings=("default", "high_accuracy
                     add(pr, ref, "handplan (in run)", setting, found, dt, x, y, zin, zb,
                         success_rule="primal-cost")
         log(f"  proxsuite direct, {setting}: {time.perf_counter() - t1:.1f} s")
+    # handplan's own solver replayed in the recorded order (same keys), with and without its polish step
+    t1 = time.perf_counter()
+    for label, kw in (("handplan solver (replay)", {}), ("handplan solver, no polish (replay)", {"polish": False})):
+        solver = _handplan_solver(**kw)
+        if solver is None:
+            continue
+        for pr, ref in zip(problems, refs):
+            t0 = time.perf_counter()
+            sol = solver.solve(pr.qp, key=(pr.meta.get("run"), pr.meta.get("key")))
+            dt = time.perf_counter() - t0
+            for setting in settings:
+                add(pr, ref, label, setting, sol.status == "solved" and sol.x is not None, dt, sol.x, None, None, None,
+                    sol.iterations, success_rule="primal-cost")
+    log(f"  handplan's solver replayed: {time.perf_counter() - t1:.1f} s")
     for solver in backends:
         done_default = None
         for setting in settings:

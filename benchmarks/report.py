@@ -21,7 +21,7 @@ def write_csv(path: Path, rows: list[dict]):
     keys = []
     for r in rows:
         for k in r:
-            if k not in keys:
+            if k not in keys and not k.startswith("_"):
                 keys.append(k)
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
@@ -174,6 +174,69 @@ def _verdict(results) -> tuple[list, list]:
     return rows, notes
 
 
+def _why_summary(results) -> list[str]:
+    """The reasons behind the verdict, from the measurements."""
+    out = []
+    ss = results["step_summary"]
+    base = results["baseline"]
+    recs = [r for k, r in results["records"].items() if not k.startswith("contacts-")]
+    if not recs:
+        return out
+    qps = np.concatenate([np.asarray(r.qp_count) for r in recs])
+    t = np.concatenate([r.t_step for r in recs])
+    sec = [q.meta["handplan_seconds"] for r in recs for q in r.qps]
+    out.append(f"**Step time.** A general-mode step solves a median of {np.median(qps):.0f} QPs (mode "
+               f"assignments, their relaxed bounds, and the slip-direction search of sliding sets); one QP in "
+               f"handplan's ProxSuite solver takes a median of {1e6 * np.median(sec):.0f} us here, and a step "
+               f"with a single QP (the all-rolling baseline) already takes {_ms(base)} ms. The median general "
+               f"step, {_ms(np.median(t))} ms, is {np.median(t) / TARGET_STEP:.0f}x the 0.5 ms target: the "
+               "target is out of reach while a step solves tens of QPs, whatever the QP solver.")
+    summ = {d["solver"]: d for d in qpbench.summarize(results["qp"]["rows"], "default")}
+    a, b = summ.get("handplan solver (replay)"), summ.get("handplan solver, no polish (replay)")
+    w = summ.get("proxsuite-warm")
+    if a and b:
+        out.append(f"**handplan's QP solver.** Replayed on the test set, handplan's ProxSuiteSolver takes a median "
+                   f"of {1e6 * a['median_runtime']:.0f} us a QP, {1e6 * b['median_runtime']:.0f} us without its "
+                   f"polish step (an `np.linalg.lstsq` of the active set's KKT system, done on every QP)"
+                   + (f"; ProxSuite alone, warm-started the same way, {1e6 * w['median_runtime']:.0f} us" if w else "")
+                   + ". The polish is most of the QP's time. Rare fallbacks (a warm start that fails and runs to "
+                   "the iteration cap, then cold, phase 1, DAQP, elastic) cost tens to hundreds of ms each "
+                   "(table of paths below) and make the slow tail of the steps.")
+    for method in ("slsqp", "ipopt"):
+        d = [x for x in ss if x["run"] == "all" and x["method"] == method and x["form"] == "combined"]
+        if d:
+            d = d[0]
+            out.append(f"**{method.upper()}**, warm-started from the previous step, needs a median of "
+                       f"{d['median_iterations']:.0f} iterations ({_ms(d['median_time'])} ms) a step and succeeds "
+                       f"on {d['success_rate']:.0f} % of the steps: it is "
+                       f"{1 / d['speedup_of_handplan']:.3g}x *faster* than handplan's step on the median "
+                       f"(the target asked handplan to be {TARGET_SLSQP if method == 'slsqp' else TARGET_IPOPT:g}x "
+                       f"faster). An NLP iteration costs about {_ms(d['median_time'] / max(d['median_iterations'], 1))} "
+                       f"ms (median time over median iterations) against {1e3 * np.median(sec):.3g} ms for one of "
+                       "handplan's QPs, and a step takes "
+                       + ("fewer" if d["median_iterations"] < np.median(qps) else "more")
+                       + f" iterations ({d['median_iterations']:.0f}) than handplan solves QPs ({np.median(qps):.0f}).")
+    lit = [x for x in ss if x["form"] in ("paper", "split") and x["run"] != "all"]
+    if lit:
+        cells = ", ".join(f"{x['method'].upper()}/{x['form']} {x['success_rate']:.0f} %" for x in lit)
+        out.append("**The NLP's form matters.** Written as in the paper (complementarity and alignment as "
+                   f"separate equations), the NLP is rarely solved: {cells} of the steps (the rows of an MPCC "
+                   "are degenerate at every rolling or sliding point: SLSQP's subproblem is singular). The "
+                   "`combined` form, one equivalent vector equation per contact, is what makes the NLP fast "
+                   "and reliable here; it is a reformulation made for this benchmark, not the paper's.")
+    hp = [x for x in ss if x["run"] == "all" and x["method"] == "handplan"]
+    nl = [x for x in ss if x["run"] == "all" and x["method"] != "handplan"]
+    if hp:
+        better = sum(x.get("worse_than_handplan_steps", 0) for x in nl)
+        out.append(f"**Objective.** handplan is worse than the best successful NLP answer by more than "
+                   f"{TARGET_REL:g} on {hp[0]['worse_steps']} of {hp[0]['compared_steps']} steps (largest excess "
+                   f"{_g(hp[0]['max_rel_excess'])}; see the diagnosis below). The other way round, an NLP solver "
+                   f"that succeeded ended worse than handplan by more than {TARGET_REL:g} on {better} "
+                   "solver-steps (a worse local optimum: the NLP keeps the modes it is warm-started with), which "
+                   "is where exact mode selection pays.")
+    return out
+
+
 def _why(results) -> list[str]:
     """Measured reasons behind the step times."""
     out = []
@@ -208,7 +271,11 @@ def markdown(results, figs: dict, figprefix: str) -> str:
         ["handplan", f"{env['versions'].get('handplan', '?')} at git {env.get('git') or '?'}"],
         ["CPU", f"{cpu.get('Model name', '?')}, {cpu.get('CPU(s)', cpu.get('logical_cpus'))} logical CPUs"
                 + (f", {cpu['Hypervisor vendor']} guest" if cpu.get("Hypervisor vendor") else "")],
-        ["load average (1, 5, 15 min)", f"start {env['load_average']}, end {env.get('load_average_end')}"],
+        ["load average (1, 5, 15 min)", f"start {env['load_average']}, end {env.get('load_average_end')}; this "
+                                        f"process had {100 * env.get('cpu_share', float('nan')):.0f} % of a core "
+                                        "over the run (other processes shared the machine: absolute times are "
+                                        "inflated, ratios within the run are not)" if env.get('cpu_share', 1) < 0.9
+                                        else f"start {env['load_average']}, end {env.get('load_average_end')}"],
         ["threads", "BLAS and OpenMP limited to 1 thread for every method (" + ", ".join(env["blas_threads_limited"]) + ")"],
         ["baseline", f"handplan, all contacts rolling (one QP a step), paper task, `min-joint-velocity`, "
                      f"{cfg.baseline_steps} steps: median step {_ms(env['baseline']['start'])} ms at the start, "
@@ -220,7 +287,10 @@ def markdown(results, figs: dict, figprefix: str) -> str:
     vrows, _ = _verdict(results)
     L.append(table(["target", "measured", ""], vrows))
     L.append("")
-    L.append("Where the time goes (measured):\n")
+    for line in _why_summary(results):
+        L.append(f"- {line}")
+    L.append("")
+    L.append("Per preset (measured):\n")
     for line in _why(results):
         L.append(f"- {line}")
     L.append("")
@@ -238,7 +308,7 @@ def markdown(results, figs: dict, figprefix: str) -> str:
              "whole step (StepState, QP data, mode selection; `solve_time` of the plan); the NLP's is the "
              "solver call only (its data built beforehand).\n")
     hdr = ["run", "method", "form", "steps", "success %", "median ms", "x base", "p90 ms", "NLP/handplan time",
-           "max viol: equil.", "cone", "compl.", "align.", "objective vs handplan"]
+           "max viol. (all steps): equil.", "cone", "compl.", "align.", "objective vs handplan"]
     trs = []
     for d in results["step_summary"]:
         if d["method"] == "handplan":
@@ -259,6 +329,28 @@ def markdown(results, figs: dict, figprefix: str) -> str:
              f"(threshold {TARGET_REL:g}). Per-step rows: `steps.csv`.\n")
     if "steps" in figs:
         L.append(f"![time per step and objectives]({figprefix}{figs['steps']})\n")
+    diag = results.get("diagnosis") or []
+    if diag:
+        L.append("### Where handplan's objective is worse than the NLP's\n")
+        reach = sum(d["qp_reaches_nlp"] for d in diag)
+        L.append(f"On {len(diag)} steps handplan's step is worse than the best NLP answer by more than "
+                 f"{TARGET_REL:g}. For each, the NLP answer's mode assignment (a contact slides when its slip "
+                 "exceeds 1e-7 m/s) and slip directions were given to handplan's own step QP "
+                 f"(`StepQP.solve`): it reaches the NLP's objective (closes at least 99 % of the gap) on {reach} of them, "
+                 "so on those "
+                 "steps the two formulations agree and it is handplan's search over modes and slip directions "
+                 "that missed the better step (the direction of a loaded sliding contact is searched locally, and "
+                 "refined only while the assignment can still beat the best found).\n")
+        groups = {}
+        for d in diag:
+            groups.setdefault((d["run"], d["handplan_modes"], d["nlp_modes"]), []).append(d)
+        L.append(table(["run", "handplan's modes", "NLP's modes", "steps", "handplan's QP reaches the NLP",
+                        "largest excess", "steps (first ones)"],
+                       [[run, hm, nm, len(ds), sum(d["qp_reaches_nlp"] for d in ds),
+                         _g(max(d["rel_excess"] for d in ds)), ", ".join(str(d["step"]) for d in ds[:8])
+                         + (" ..." if len(ds) > 8 else "")] for (run, hm, nm), ds in sorted(groups.items())]))
+        L.append("\nModes: R roll, S slide (loaded), U slide unloaded, one letter per contact. "
+                 "Per-step rows: `diagnosis.csv`.\n")
 
     # -- scaling
     L.append("## Time per step against the number of contacts\n")
@@ -333,8 +425,22 @@ def markdown(results, figs: dict, figprefix: str) -> str:
              "the planner solved them; across steps from the previous recorded step, which is the step before "
              "for the second step of each recorded pair). `handplan (in run)`: handplan's own ProxSuiteSolver "
              "(warm start and safeguards) timed inside the run; its success uses the primal residual and "
-             "the cost only (multipliers exist only for accepted warm/cold ProxSuite solves). The other rows "
-             "are qpsolvers backends, cold. Per-QP rows: `qp_results.csv`.\n")
+             "the cost only (multipliers exist only for accepted warm/cold ProxSuite solves). `handplan solver "
+             "(replay)` is the same solver replayed on the test set in the recorded order, and `no polish` with "
+             "`polish=False` (no NumPy re-solve of the active set's KKT system); same success rule. The other "
+             "rows are qpsolvers backends, cold. Per-QP rows: `qp_results.csv`.\n")
+    paths = {}
+    for run, rec in results["records"].items():
+        for q in rec.qps:
+            paths.setdefault(q.meta["handplan_attempts"], []).append(q.meta["handplan_seconds"])
+    if paths:
+        total = sum(sum(v) for v in paths.values())
+        L.append("handplan's solver in the run, by the path each QP took (recorded steps): warm = the warm start "
+                 "was accepted; cold, phase1, daqp, elastic = its fallbacks (`handplan/qp.py`):\n")
+        L.append(table(["path", "QPs", "median us", "share of the solver's time"],
+                       [[k, len(v), f"{1e6 * np.median(v):.0f}", f"{100 * sum(v) / total:.1f} %"]
+                        for k, v in sorted(paths.items(), key=lambda kv: -len(kv[1]))]))
+        L.append("")
     if "qp" in figs:
         L.append(f"![QP runtimes]({figprefix}{figs['qp']})\n")
     if results.get("qp_extra"):
@@ -368,6 +474,7 @@ def write_all(results, out: Path, docs=None):
     out = Path(out)
     write_csv(out / "steps.csv", results["step_rows"])
     write_csv(out / "steps_summary.csv", results["step_summary"])
+    write_csv(out / "diagnosis.csv", results.get("diagnosis") or [])
     write_csv(out / "scaling.csv", results["scaling_rows"])
     write_csv(out / "scaling_summary.csv", results["scaling_summary"])
     write_csv(out / "qp_results.csv", results["qp"]["rows"])

@@ -62,7 +62,7 @@ def nlp_rows(label: str, nlps, method: str, form: str, ipopt_max_iter: int = 500
         row = {"run": label, "step": i, "method": method, "form": form, "time": res.seconds,
                "time_problem1": res.seconds, "iterations": res.iterations, "status": res.status,
                "converged": res.converged, "success": ok,
-               "objective": nl.objective(res.z) if np.all(np.isfinite(res.z)) else math.inf}
+               "objective": nl.objective(res.z) if np.all(np.isfinite(res.z)) else math.inf, "_z": res.z}
         row.update({"viol_" + k: v for k, v in viol.items()})
         rows.append(row)
     if log:
@@ -147,4 +147,41 @@ def summary(rows: list[dict], rel_tol: float = 1e-3) -> list[dict]:
                 d["min_rel_excess"] = float(np.min(ex[ok])) if ok.any() else math.nan
                 d["max_rel_excess"] = float(np.max(ex[ok])) if ok.any() else math.nan
             out.append(d)
+    return out
+
+
+def diagnose_worse(planner, rec, rows: list[dict], rel_tol: float = 1e-3, slip_tol: float = 1e-7) -> list[dict]:
+    """For each step of ``rec`` where handplan is worse than the best NLP by more than ``rel_tol``: the NLP
+    answer's mode assignment (a contact slides when its slip exceeds ``slip_tol``) and slip directions,
+    handplan's own step QP for that assignment and those directions (:meth:`StepQP.solve`), and whether
+    it reaches the NLP's objective (closes at least 99 % of the gap between handplan's step and the
+    NLP's) -- if it does, the formulations agree and handplan's mode and direction search missed the
+    better step."""
+    from handplan.step_qp import ROLL, SLIDE
+
+    out = []
+    by = {(r["run"], r["step"]): [] for r in rows if r["run"] == rec.label}
+    for r in rows:
+        if r["run"] == rec.label:
+            by[(r["run"], r["step"])].append(r)
+    for (run, step), rs in sorted(by.items(), key=lambda kv: kv[0][1]):
+        hp = [r for r in rs if r["method"] == "handplan"]
+        if not hp or not np.isfinite(hp[0].get("rel_excess", math.nan)) or hp[0]["rel_excess"] <= rel_tol:
+            continue
+        cands = [r for r in rs if r["method"] != "handplan" and r["success"] and "_z" in r]
+        best = min(cands, key=lambda r: r["objective"])
+        nl = N.build_nlp(planner.step_qp, rec.states[step])
+        v = nl.slip(best["_z"])
+        speed = np.linalg.norm(v, axis=1)
+        modes = tuple(SLIDE if sp > slip_tol else ROLL for sp in speed)
+        dirs = np.array([vi / sp if sp > slip_tol else (1.0, 0.0) for vi, sp in zip(v, speed)])
+        prep = planner.step_qp.prepare(rec.states[step])
+        sol = planner.step_qp.solve(prep, modes, dirs, key=("benchmark-diagnosis", modes))
+        qp_obj = sol.objective if sol.status == "solved" else math.inf
+        out.append({"run": run, "step": step, "handplan_modes": hp[0]["modes"], "handplan_objective": hp[0]["objective"],
+                    "nlp": f"{best['method']}/{best['form']}", "nlp_modes": key_name(modes),
+                    "nlp_objective": best["objective"], "handplan_qp_at_nlp_modes": qp_obj,
+                    "qp_reaches_nlp": bool(np.isfinite(qp_obj) and qp_obj - best["objective"]
+                                           <= 0.01 * (hp[0]["objective"] - best["objective"])),
+                    "rel_excess": hp[0]["rel_excess"]})
     return out

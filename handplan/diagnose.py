@@ -89,7 +89,9 @@ class _Diagnoser:
         b = self.base
         mu = b.mu if mu is None else mu
         limits = b.limits if limits is None else limits
-        attempts = [(0.0, self.exact_solver)] if quick else [(0.0, self.exact_solver), (b.elastic_rho, self.solver_name)]
+        attempts = [(0.0, self.exact_solver)]
+        if not quick:
+            attempts.append((b.elastic_rho, self.solver_name))
         for rho, solver in dict.fromkeys(attempts):
             qp = StepQP(b.objectives, limits, mu, b.facets, b.gap_gain, make_solver(solver), b.lambda_reg,
                         elastic_rho=rho, elastic_tol=b.elastic_tol)

@@ -628,9 +628,9 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
             raise ScenarioError("give planner.duration [s] or planner.steps for a motion without an end",
                                 field="planner.duration", source=src)
         if duration / pl["dt"] > MAX_STEPS:
-            raise ScenarioError(f"the motion lasts {duration:.6g} s: {duration / pl['dt']:.3g} steps of {pl['dt']:g} s, "
-                                f"more than the {MAX_STEPS} one run can plan; give planner.steps or planner.duration",
-                                field="planner.duration", source=src)
+            raise ScenarioError(f"the motion lasts {duration:.6g} s: {duration / pl['dt']:.3g} steps of "
+                                f"{pl['dt']:g} s, more than the {MAX_STEPS} one run can plan; give planner.steps or "
+                                "planner.duration", field="planner.duration", source=src)
         steps = max(1, int(round(duration / pl["dt"])))
     settings = PlannerSettings(dt=pl["dt"], steps=steps, mu=s["contact"]["mu"], facets=s["contact"]["facets"],
                                modes=pl["modes"], enumerate_max=pl["enumerate_max"], gap_gain=pl["gap_gain"],

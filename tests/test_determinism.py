@@ -46,24 +46,23 @@ def test_two_runs_of_the_paper_task_rolling_are_bit_identical(tmp_path):
 
 
 def test_two_processes_give_bit_identical_results(tmp_path):
-    """Two separate processes (other heap addresses, a fresh import): the same bits."""
+    """The paper's task as shipped (general modes), in two separate processes (other heap addresses, a fresh
+    import): the same bits."""
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     for name in ("a", "b"):
-        proc = subprocess.run([sys.executable, "-m", "handplan", "run", "--modes", "rolling", "--steps", "100", "-q",
+        proc = subprocess.run([sys.executable, "-m", "handplan", "run", "--steps", "30", "-q",
                                "-o", str(tmp_path / f"{name}.npz")], capture_output=True, text=True, env=env,
                               timeout=300)
         assert proc.returncode == 0, proc.stderr
     assert_identical(read_result(tmp_path / "a.npz"), read_result(tmp_path / "b.npz"))
 
 
-@pytest.mark.xfail(strict=False, reason="ProxSuite 0.8.0's AVX2/AVX-512 builds (chosen at import on this machine) "
-                   "return solutions that depend on heap addresses (~1e-19), which the planner amplifies in general "
-                   "mode (qdot ~1e-12, even qp_count); its scalar build (proxsuite.proxsuite_pywrap) is "
-                   "bit-reproducible. A fix belongs in handplan/qp.py (see test_planner.py, 9. determinism).")
 def test_two_runs_of_the_paper_task_general_are_bit_identical(tmp_path):
-    """The paper's task as shipped (roll or slide, ProxSuite): 30 steps, through the switch to sliding (~15)."""
+    """The paper's task as shipped (roll or slide, ProxSuite): 60 steps, through the switch to sliding (~15),
+    two runs of the command in one process. (ProxSuite's vectorised builds alone are not reproducible to
+    the last bit; the planner polishes every solution on its active set: docs/method.md.)"""
     for name in ("a", "b"):
-        assert main(["run", "--steps", "30", "-q", "-o", str(tmp_path / f"{name}.npz")]) == 0
+        assert main(["run", "--steps", "60", "-q", "-o", str(tmp_path / f"{name}.npz")]) == 0
     assert_identical(read_result(tmp_path / "a.npz"), read_result(tmp_path / "b.npz"))
 
 

@@ -112,8 +112,9 @@ def test_a_contact_rolls_off_its_fingertip(tmp_path, capsys):
 
 def _flat_fingertip_planner(build_planner=None):
     """The paper's task with finger I's hemisphere replaced by a flat pad at its distal point: a line contact
-    with the cylinder, whose relative curvature is singular along the cylinder's axis. (PIQP solves the step:
-    ProxSuite's safeguards reject this QP.)"""
+    with the cylinder, whose relative curvature is singular along the cylinder's axis. The step QP is solved
+    by PIQP: ProxSuite's pipeline rejects this degenerate QP in some runs (then the step stops as infeasible,
+    diagnosed "solver", before the contact update that finds the singularity)."""
     from handplan.hand import Fingertip, HandModel
     from handplan.planner import Planner
     from handplan.scenario import load_scenario
@@ -134,7 +135,8 @@ def test_a_singular_contact(tmp_path, capsys, monkeypatch):
     import handplan.scenario
 
     real = handplan.scenario.build_planner
-    monkeypatch.setattr(handplan.scenario, "build_planner", lambda resolved, base_dir=None: _flat_fingertip_planner(real))
+    monkeypatch.setattr(handplan.scenario, "build_planner",
+                        lambda resolved, base_dir=None: _flat_fingertip_planner(real))
     line, r, stopped = run_failing(tmp_path, capsys)
     assert stopped["reason"] == "singular-contact" and stopped["error"] == "SingularContactError"
     assert stopped["contact"] == 0 and stopped["finger"] == "finger I"

@@ -145,7 +145,8 @@ VALID = {
     ("object", "radius"): st.floats(min_value=0.0272, max_value=0.0274),
     ("object", "com"): st.lists(st.floats(min_value=-0.01, max_value=0.01), min_size=3, max_size=3),
     ("planner", "dt"): st.floats(min_value=1e-4, max_value=0.02),
-    ("planner", "objective"): st.sampled_from(["min-force", "min-slip", "min-joint-velocity", "min-joint-acceleration"]),
+    ("planner", "objective"): st.sampled_from(["min-force", "min-slip", "min-joint-velocity",
+                                               "min-joint-acceleration"]),
     ("planner", "gap_gain"): st.floats(min_value=0.05, max_value=1.0),
     ("planner", "gravity"): st.lists(st.floats(min_value=-20.0, max_value=20.0), min_size=3, max_size=3),
     ("planner", "modes"): st.sampled_from(["rolling", "pure-rolling", "general"]),
@@ -215,7 +216,9 @@ def apply(data: dict, m) -> None:
 
 
 def keep_it_small(data: dict, steps: int, rolling: bool) -> None:
-    """Force ``planner.steps`` to 1-3 (an invalid value is kept: it is a test case) and rolling modes."""
+    """Force ``planner.steps`` to 1-3 (an invalid value is kept: it is a test case) and rolling modes (or,
+    in general mode, ~10 ms a step or more, a single step)."""
+    steps = steps if rolling else 1
     pl = data.get("planner")
     if pl is None:
         pl = data["planner"] = {}

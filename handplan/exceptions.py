@@ -138,3 +138,33 @@ class GraspError(ScenarioError):
         self.finger = finger
         self.distance = distance
         super().__init__(message, field=field, value=value, source=source)
+
+
+class MissingExtraError(HandplanError, ImportError):
+    """A feature needs a package of an optional extra that is not installed.
+
+    The message is one line with the command that installs it, e.g.
+    ``handplan sweep needs dask (not installed): pip install "handplan[sweep]"``.
+
+    Attributes:
+        feature: What needs it (``"handplan sweep"``, ``"the QP solver 'osqp'"``...).
+        package: The missing distribution (``"dask"``...).
+        extra: The extra that brings it (``"sweep"``...), or ``None`` for a plain package.
+    """
+
+    def __init__(self, feature: str, package: str, extra: str | None = None):
+        self.feature = feature
+        self.package = package
+        self.extra = extra
+        command = f'pip install "handplan[{extra}]"' if extra else f"pip install {package}"
+        super().__init__(f"{feature} needs {package} (not installed): {command}")
+
+
+def require(module: str, feature: str, extra: str | None = None, package: str | None = None):
+    """Import ``module`` or raise :class:`MissingExtraError` naming the extra that installs it."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise MissingExtraError(feature, package or module.split(".")[0], extra) from None

@@ -31,7 +31,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .exceptions import ModelError
+from .exceptions import MissingExtraError, ModelError
 from .hand import Fingertip, HandModel, distal_chart_rotation, sphere_fingertip
 from .surfaces import Ellipsoid
 
@@ -99,13 +99,20 @@ def example_robot_data_dir() -> Path:
     installed distribution (no machine paths); ``EXAMPLE_ROBOT_DATA_DIR`` overrides it.
 
     Raises:
-        ModelError: If example-robot-data is not installed.
+        MissingHandsError: If example-robot-data is not installed (the ``hands`` extra; a
+            :class:`~handplan.exceptions.ModelError` too).
     """
     for cand in _erd_candidates():
         if (cand / "robots").is_dir():
             return cand.resolve()
-    raise ModelError("the example-robot-data package is not installed (pip install example-robot-data), or "
-                     "set EXAMPLE_ROBOT_DATA_DIR to its share/example-robot-data folder")
+    raise MissingHandsError()
+
+
+class MissingHandsError(MissingExtraError, ModelError):
+    """example-robot-data (the Allegro hands' URDFs and meshes) is not installed: the ``hands`` extra."""
+
+    def __init__(self):
+        super().__init__("the Allegro hands", "example-robot-data", "hands")
 
 
 def example_robot_data_urdf(relative: str) -> Path:

@@ -53,8 +53,12 @@ def paper_planner(objective: str = "min-joint-velocity", modes: str = "general",
     overrides = {"planner.objective": objective, "planner.modes": modes, "limits.force_min": float(force_min),
                  "contact.mu": float(mu), "planner.steps": int(steps), "planner.dt": float(dt),
                  "motion.repeat": bool(repeat), "planner.solver": solver if isinstance(solver, str) else solver.name}
-    if objectives is not None:
-        overrides["planner.weights"] = {t.name: t.weight for t in terms}
+    if objectives is not None:  # the built-in terms; a user term (UserCost) is only in meta.objective
+        from .objectives import TERMS
+
+        weights = {t.name: t.weight for t in terms if t.name in TERMS}
+        if weights:
+            overrides["planner.weights"] = weights
     scenario, _ = load_scenario(None, overrides)
     scenario = {k: v for k, v in scenario.items() if not k.startswith("_")}
     return Planner(hand, obj, TrapezoidRotation(repeat=repeat, **PROFILE), np.array(Q0), terms, limits,

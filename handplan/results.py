@@ -38,22 +38,67 @@ class ResultFormatError(HandplanError):
     """A file is not a readable ``handplan-result/1`` plan."""
 
 
-@dataclass(frozen=True)
-class Result:
-    """A plan read back from a ``handplan-result/1`` file.
+def _array_property(name: str, doc: str):
+    def get(self) -> np.ndarray:
+        return self.arrays[name]
 
-    Arrays are attributes (``result.q``, ``result.contact_force``...); ``meta`` is the decoded JSON.
+    get.__name__ = name
+    get.__doc__ = doc
+    return property(get)
+
+
+@dataclass(frozen=True, repr=False)
+class Result:
+    """A plan: the arrays and ``meta`` of a ``handplan-result/1`` file (``docs/result-format.md``).
+
+    What :func:`handplan.plan`, :meth:`handplan.planner.Planner.run` and :func:`read_result` return.
+    Every array of the format is an attribute (``result.q``, ``result.contact_force``...; ``N`` steps,
+    ``n`` joints, ``k`` contacts): state arrays have ``N + 1`` rows, step arrays ``N``. ``meta`` is the
+    decoded JSON, ``path`` the file (``None`` for a plan not saved). ``print(result.summary())`` tells
+    what the plan decided; :meth:`to_csv` and :meth:`to_dataframe` export it as a table.
     """
 
     arrays: dict
     meta: dict
     path: Path | None = None
 
-    def __getattr__(self, name):
-        arrays = object.__getattribute__(self, "arrays")
-        if name in arrays:
-            return arrays[name]
-        raise AttributeError(name)
+    # state arrays (N + 1 rows)
+    t = _array_property("t", "Time of each state [s], shape (N+1,).")
+    q = _array_property("q", "Joint angles [rad], shape (N+1, n), in ``meta['joint_names']`` order.")
+    object_pose = _array_property("object_pose", "Object pose: position [m] then quaternion (x, y, z, w) in the palm "
+                                  "frame, shape (N+1, 7).")
+    contact_point = _array_property("contact_point", "Contact points [m] on the object, palm frame, shape (N+1, k, 3).")
+    object_normal = _array_property("object_normal", "Object's outward unit normal at each contact, palm frame, "
+                                    "shape (N+1, k, 3).")
+    u_object = _array_property("u_object", "Contact coordinates on the object's surface chart, shape (N+1, k, 2).")
+    u_finger = _array_property("u_finger", "Contact coordinates on each fingertip's surface chart, shape (N+1, k, 2).")
+    psi = _array_property("psi", "Angle between the two surfaces' contact frames [rad], shape (N+1, k).")
+    gap = _array_property("gap", "Signed gap between each fingertip and the object [m], shape (N+1, k).")
+    # step arrays (N rows)
+    qdot = _array_property("qdot", "Joint velocities of each step [rad/s], shape (N, n).")
+    object_twist = _array_property("object_twist", "Object's spatial twist over each step (linear [m/s], angular "
+                                   "[rad/s]), palm frame, shape (N, 6).")
+    object_accel = _array_property("object_accel", "Object's acceleration (linear [m/s^2], angular [rad/s^2]), "
+                                   "shape (N, 6).")
+    contact_force = _array_property("contact_force", "Force of each fingertip on the object [N], palm frame, "
+                                    "shape (N, k, 3).")
+    slip_velocity = _array_property("slip_velocity", "Sliding velocity of each contact [m/s], palm frame, "
+                                    "shape (N, k, 3).")
+    spin = _array_property("spin", "Spin of each contact about its normal [rad/s], shape (N, k).")
+    mode = _array_property("mode", "Contact mode of each step, an index into :attr:`mode_names`, shape (N, k).")
+    objective = _array_property("objective", "Objective value of each step's QP, shape (N,).")
+    solve_time = _array_property("solve_time", "Wall time of each step's QPs [s], shape (N,).")
+
+    @property
+    def contact_drift(self) -> np.ndarray | None:
+        """Distance between the integrated and the re-anchored contact coordinates, shape (N, k, 2)
+        (``None`` in a file without it)."""
+        return self.arrays.get("contact_drift")
+
+    @property
+    def qp_count(self) -> np.ndarray | None:
+        """Number of QPs solved at each step, shape (N,) (``None`` in a file without it)."""
+        return self.arrays.get("qp_count")
 
     @property
     def n_steps(self) -> int:
@@ -64,6 +109,16 @@ class Result:
     def n_contacts(self) -> int:
         """Number of contacts k."""
         return int(self.arrays["gap"].shape[1])
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints n."""
+        return int(self.arrays["q"].shape[1])
+
+    @property
+    def dt(self) -> float:
+        """Time step [s]."""
+        return float(self.meta["dt"])
 
     @property
     def mode_names(self) -> list:
@@ -79,6 +134,158 @@ class Result:
     def finger_names(self) -> list:
         """Finger names in contact order."""
         return [f.get("name", f["link"]) for f in self.meta["fingertips"]]
+
+    @property
+    def joint_names(self) -> list:
+        """Joint names in the order of the columns of ``q`` and ``qdot``."""
+        return list(self.meta.get("joint_names", []))
+
+    @classmethod
+    def load(cls, path) -> "Result":
+        """Read a result file (:func:`read_result`)."""
+        return read_result(path)
+
+    # --- what the plan decided -------------------------------------------------------------------
+    def __repr__(self) -> str:
+        N = self.n_steps
+        parts = [f"{N} steps", f"{self.n_contacts} contacts", f"{self.n_joints} joints",
+                 f"t = 0..{N * self.dt:.4g} s", f"solver {self.meta.get('solver', '?')}"]
+        if self.stopped:
+            parts.append(f"stopped at step {self.stopped.get('step')} ({self.stopped.get('reason')})")
+        if self.path is not None:
+            parts.append(f"path={str(self.path)!r}")
+        return f"Result({', '.join(parts)})"
+
+    def summary_dict(self) -> dict:
+        """The plan's key numbers as plain JSON values (what ``handplan run --json`` prints).
+
+        Keys: ``steps``, ``steps_requested``, ``duration`` [s], ``contacts``, ``joints``, ``fingers``,
+        ``solver``, ``mode_share`` (share of contact-steps per mode name), ``max_abs_gap`` [m],
+        ``median_step_time`` [s], ``joint_velocity_cost`` (sum |qdot|^2 dt [rad^2/s]), ``max_normal_force``
+        [N], ``stopped`` (``meta.stopped`` or ``None``), ``path``.
+        """
+        N, k = self.n_steps, self.n_contacts
+        names = self.mode_names
+        share = {}
+        if N and k:
+            counts = np.bincount(self.mode.reshape(-1).astype(np.int64), minlength=len(names))
+            share = {names[i]: float(c / (N * k)) for i, c in enumerate(counts) if c and i < len(names)}
+        normal = -np.einsum("ikj,ikj->ik", self.contact_force, self.object_normal[:-1]) if N else np.zeros((0, k))
+        return {
+            "steps": N,
+            "steps_requested": self.meta.get("steps_requested"),
+            "duration": N * self.dt,
+            "contacts": k,
+            "joints": self.n_joints,
+            "fingers": self.finger_names,
+            "solver": self.meta.get("solver"),
+            "mode_share": share,
+            "max_abs_gap": float(np.abs(self.gap).max()) if self.gap.size else 0.0,
+            "median_step_time": float(np.median(self.solve_time)) if N else None,
+            "joint_velocity_cost": float(np.sum(self.qdot ** 2) * self.dt),
+            "max_normal_force": float(normal.max()) if normal.size else None,
+            "stopped": self.stopped,
+            "path": None if self.path is None else str(self.path),
+        }
+
+    def summary(self) -> str:
+        """A few lines for a person: steps, contact modes, gap, step time, cost, why it stopped."""
+        d = self.summary_dict()
+        lines = [f"{d['steps']} steps ({d['duration']:.3g} s of motion), {d['contacts']} contacts, "
+                 f"{d['joints']} joints, solver {d['solver']}"]
+        if d["steps"]:
+            used = ", ".join(f"{name} {100 * s:.1f}%" for name, s in d["mode_share"].items())
+            lines.append(f"contact modes: {used} of contact-steps")
+            lines.append(f"max |gap|: {d['max_abs_gap']:.3g} m; median step time: {1e3 * d['median_step_time']:.3g} ms; "
+                         f"sum |qdot|^2 dt: {d['joint_velocity_cost']:.4g} rad^2/s")
+        if self.stopped:
+            s = self.stopped
+            lines.append(f"STOPPED at step {s.get('step')} (t = {float(s.get('time') or 0.0):.4g} s): {s.get('message')}")
+        if self.path is not None:
+            lines.append(f"result: {self.path}")
+        return "\n".join(lines)
+
+    # --- export ----------------------------------------------------------------------------------
+    def table(self) -> dict:
+        """The plan as columns of one table, ``{name: 1-D array}``, one row per state (``N + 1`` rows).
+
+        Row ``i`` holds the state at ``t[i]`` and the step that leaves it (``t[i]`` to ``t[i+1]``); the
+        step columns of the last row are NaN. Names: ``t``; ``q.<joint>``, ``qdot.<joint>``;
+        ``object_pose.{x,y,z,qx,qy,qz,qw}``, ``object_twist.{vx,vy,vz,wx,wy,wz}``,
+        ``object_accel.{ax,ay,az,alphax,alphay,alphaz}``; per contact ``<array>.<finger>`` and, for
+        vectors, ``<array>.<finger>.{x,y,z}`` (``u_object``/``u_finger``: ``.u1``, ``.u2``); ``mode.<finger>``
+        is the mode name; ``objective``, ``solve_time``.
+        """
+        N = self.n_steps
+        joints = self.joint_names or [str(j) for j in range(self.n_joints)]
+        fingers = self.finger_names
+        comps = {3: ("x", "y", "z"), 2: ("u1", "u2")}
+        named = {"object_pose": ("x", "y", "z", "qx", "qy", "qz", "qw"),
+                 "object_twist": ("vx", "vy", "vz", "wx", "wy", "wz"),
+                 "object_accel": ("ax", "ay", "az", "alphax", "alphay", "alphaz")}
+        cols: dict = {}
+
+        def pad(values):  # step rows (N) to N + 1 rows
+            values = np.asarray(values, dtype=float)
+            return np.concatenate((values, np.full((1, *values.shape[1:]), np.nan)))
+
+        for table, rows in ((STATE_ARRAYS, N + 1), (STEP_ARRAYS, N)):
+            for name, tail in table.items():
+                if name == "mode":
+                    continue
+                a = self.arrays[name]
+                a = a.astype(float) if rows == N + 1 else pad(a)
+                if tail == ():
+                    cols[name] = a
+                elif tail == ("n",):
+                    for j, jn in enumerate(joints):
+                        cols[f"{name}.{jn}"] = a[:, j]
+                elif name in named:
+                    for j, c in enumerate(named[name]):
+                        cols[f"{name}.{c}"] = a[:, j]
+                elif tail == ("k",):
+                    for i, f in enumerate(fingers):
+                        cols[f"{name}.{f}"] = a[:, i]
+                else:
+                    for i, f in enumerate(fingers):
+                        for j, c in enumerate(comps[tail[1]]):
+                            cols[f"{name}.{f}.{c}"] = a[:, i, j]
+        names = self.mode_names
+        for i, f in enumerate(fingers):
+            cols[f"mode.{f}"] = np.array([names[m] for m in self.mode[:, i]] + [""], dtype=object)
+        return cols
+
+    def to_csv(self, path) -> Path:
+        """Write :meth:`table` as CSV (a header line, then ``N + 1`` rows; no pandas needed).
+
+        Returns:
+            The path written.
+        """
+        import csv
+
+        path = Path(path)
+        cols = self.table()
+        names = list(cols)
+        with open(path, "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(names)
+            for i in range(self.n_steps + 1):
+                w.writerow(["" if isinstance(v, float) and np.isnan(v) else
+                            (repr(float(v)) if isinstance(v, (float, np.floating)) else v)
+                            for v in (cols[n][i] for n in names)])
+        return path
+
+    def to_dataframe(self):
+        """:meth:`table` as a pandas DataFrame indexed by ``t`` (pandas is optional: ``pip install
+        "handplan[pandas]"``).
+
+        Raises:
+            MissingExtraError: Without pandas.
+        """
+        from .exceptions import require
+
+        pd = require("pandas", "Result.to_dataframe()", "pandas")
+        return pd.DataFrame(self.table()).set_index("t")
 
 
 def write_result(path, arrays: dict, meta: dict) -> Path:

@@ -26,7 +26,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from .exceptions import ContactError, ModelError, ScenarioError, SolverError, SurfaceError
+from .exceptions import ContactError, MissingExtraError, ModelError, ScenarioError, SolverError, SurfaceError
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 DEFAULT_SCENARIO = SCENARIO_DIR / "paper.toml"
@@ -470,6 +470,8 @@ def _build_hand(h: dict, base_dir: Path, src):
                                 "hand.urdf instead of hand.name", field="hand.fingertips", source=src)
         try:
             hand = load_hand(h["name"])
+        except MissingExtraError:  # a one-line install hint, as it is
+            raise
         except ModelError as err:
             raise ScenarioError(str(err), field="hand.name", value=h["name"], source=src) from None
         hand.package_dirs = list(dict.fromkeys(dirs + hand.package_dirs))
@@ -506,6 +508,8 @@ def _build_hand(h: dict, base_dir: Path, src):
     raw = h["urdf"]
     try:
         urdf = resolve_package_uri(raw, dirs)
+    except MissingExtraError:
+        raise
     except ModelError as err:
         raise ScenarioError(str(err), field="hand.urdf", value=raw, source=src) from None
     if not urdf.is_absolute():
@@ -644,10 +648,24 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
         raise ScenarioError(f"the initial grasp: {err}", field=field, source=src) from None
 
 
+#: The QP solvers of the ``solvers`` extra (``pip install "handplan[solvers]"``) and their packages.
+EXTRA_SOLVERS = {"quadprog": "quadprog", "clarabel": "clarabel", "piqp": "piqp", "osqp": "osqp", "highs": "highspy"}
+
+
 def _make_solver(name: str, src):
-    """The QP solver named by ``planner.solver``."""
+    """The QP solver named by ``planner.solver``.
+
+    Raises:
+        MissingExtraError: For a solver of the ``solvers`` extra that is not installed.
+        ScenarioError: For an unknown solver (the nearest name suggested).
+    """
     from .qp import make_solver
 
+    if name in EXTRA_SOLVERS:
+        import qpsolvers
+
+        if name not in qpsolvers.available_solvers:
+            raise MissingExtraError(f"the QP solver '{name}' (planner.solver)", EXTRA_SOLVERS[name], "solvers")
     try:
         return make_solver(name)
     except SolverError as err:

@@ -496,7 +496,8 @@ def plot_sweep(sweep: Sweep, rows: list, outdir) -> list:
 
 
 def run_sweep(sweep_toml_path, outdir, scheduler=None, n_workers: int = 2,
-              progress: Callable[[int, int, dict | None], None] | None = None) -> Path:
+              progress: Callable[[int, int, dict | None], None] | None = None,
+              on_cluster: Callable[[str, int | None], None] | None = None) -> Path:
     """Run every case of a sweep file on Dask and write the table, the case files and the plots.
 
     Args:
@@ -508,6 +509,8 @@ def run_sweep(sweep_toml_path, outdir, scheduler=None, n_workers: int = 2,
         n_workers: Worker processes of the local cluster.
         progress: ``progress(done, total, row)`` once before the jobs run (``row=None``; ``done`` counts the
             cases skipped because an earlier run did them) and after each finished case (its table row).
+        on_cluster: ``on_cluster(where, workers)`` once the cluster is up: which cluster (a local one, or
+            the scheduler's address) and its number of workers.
 
     Returns:
         The path of ``sweep.csv``.
@@ -549,7 +552,7 @@ def run_sweep(sweep_toml_path, outdir, scheduler=None, n_workers: int = 2,
         progress(len(rows), total, None)
     try:
         if todo:
-            _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total)
+            _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_cluster)
     finally:
         ordered = [rows.get(c.case_id) or _row(c, "not-run") for c in sweep.cases]
         columns = [*LEAD_COLUMNS, *sweep.keys, *METRIC_COLUMNS]
@@ -560,8 +563,11 @@ def run_sweep(sweep_toml_path, outdir, scheduler=None, n_workers: int = 2,
     return table
 
 
-def _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total) -> None:
-    from distributed import Client, LocalCluster, as_completed
+def _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_cluster=None) -> None:
+    from .exceptions import require
+
+    distributed = require("distributed", "handplan sweep", "sweep", "dask[distributed]")
+    Client, LocalCluster, as_completed = distributed.Client, distributed.LocalCluster, distributed.as_completed
 
     cluster = None
     if scheduler is None:
@@ -576,6 +582,13 @@ def _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total) -> N
             raise SweepError(f"cannot connect to the Dask scheduler at {scheduler}: {err}") from None
     else:
         raise SweepError(f"scheduler must be None, an address or a distributed.Client, got {scheduler!r}")
+    if on_cluster is not None:
+        try:
+            workers = len(client.scheduler_info().get("workers", {}))
+        except Exception:  # noqa: BLE001 - only for the message
+            workers = None
+        where = "a local cluster on this machine" if cluster is not None else f"the Dask scheduler {client.scheduler.address}"
+        on_cluster(where, workers)
     token = uuid.uuid4().hex[:8]
     futures = {}
     try:
@@ -628,27 +641,37 @@ def add_sweep_parser(subparsers):
 def cmd_sweep(args) -> int:
     """``handplan sweep``. Exit 0 when every case has an outcome (failed cases are rows of the table),
     1 when some jobs crashed (``status = error``; a rerun retries them), 130 when interrupted."""
+    from .progress import Bar
+
     quiet = getattr(args, "quiet", False)
-    t0 = time.perf_counter()
+    verbose = getattr(args, "verbose", False)
+    bar = Bar("sweep", "case", enabled=not quiet and sys.stderr.isatty())
+    say = (lambda text: None) if quiet else (bar.write if bar.enabled else
+                                             (lambda text: (sys.stderr.write(text + "\n"), sys.stderr.flush())))
 
     def progress(done, total, row):
-        if quiet:
-            return
         if row is None:
-            sys.stderr.write(f"sweep: {total} cases, {total - done} to run on Dask\n")
+            say(f"sweep: {total} cases, {done} done by an earlier run, {total - done} to run")
+            bar.start(total, done)
             return
         extra = f" ({row['reason']})" if row["status"] != "ok" and row["reason"] else ""
-        sys.stderr.write(f"[{done}/{total}] {row['case_id']}: {row['status']}{extra}  "
-                         f"{time.perf_counter() - t0:.1f} s\n")
-        sys.stderr.flush()
+        if verbose or not bar.enabled:
+            say(f"[{done}/{total}] {row['case_id']}: {row['status']}{extra}")
+        bar(done, total, postfix=f"{row['case_id']}: {row['status']}")
+
+    def on_cluster(where, workers):
+        say(f"sweep: running on {where}" + (f" with {workers} workers" if workers is not None else ""))
 
     try:
         table = run_sweep(args.sweep, args.output, scheduler=args.scheduler, n_workers=args.workers,
-                          progress=progress)
+                          progress=progress, on_cluster=on_cluster)
     except KeyboardInterrupt:
+        bar.close()
         sys.stderr.write(f"\nhandplan: sweep interrupted; finished cases are in {args.output}/cases, "
                          "rerun to do the rest\n")
         return 130
+    finally:
+        bar.close()
     with open(table, newline="") as f:
         statuses = [r["status"] for r in csv.DictReader(f)]
     if not quiet:

@@ -1,0 +1,75 @@
+"""Progress bars with an ETA (tqdm) for planning runs, the paper's reproduction and sweeps.
+
+Bars go to stderr, so a command's stdout (its summary, ``--json``) stays clean. They are drawn only when
+asked (``enabled``); the command line asks on a terminal unless ``-q``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+
+class Bar:
+    """A tqdm bar driven by ``bar(done, total)`` calls (the planner's ``progress`` callback).
+
+    Args:
+        desc: The bar's label, e.g. ``"planning"``.
+        unit: What is counted (``"step"``, ``"case"``, ``"figure"``).
+        enabled: ``False``: a bar that does nothing.
+        initial: Units already done before the first call (sweep cases done by an earlier run).
+    """
+
+    def __init__(self, desc: str = "planning", unit: str = "step", enabled: bool = True, total: int | None = None,
+                 initial: int = 0, file=None, leave: bool = True):
+        self.enabled = enabled
+        self._bar = None
+        self._kw = {"desc": desc, "unit": unit, "total": total, "initial": initial, "file": file or sys.stderr,
+                    "leave": leave, "dynamic_ncols": True, "mininterval": 0.2}
+        if enabled and total is not None:
+            self._open(total)
+
+    def _open(self, total: int):
+        from tqdm.auto import tqdm
+
+        self._kw["total"] = total
+        self._bar = tqdm(**self._kw)
+
+    def __call__(self, done: int, total: int | None = None, postfix: str | None = None):
+        if not self.enabled:
+            return
+        if self._bar is None:
+            self._open(total)
+        elif total is not None and total != self._bar.total:
+            self._bar.total = total
+            self._bar.refresh()
+        if postfix is not None:
+            self._bar.set_postfix_str(postfix, refresh=False)
+        self._bar.update(done - self._bar.n)
+        if self._bar.total is not None and done >= self._bar.total:
+            self.close()
+
+    def start(self, total: int, initial: int = 0):
+        """Open the bar at ``initial`` of ``total`` (units done before, e.g. by an earlier run)."""
+        if self.enabled and self._bar is None and initial < total:
+            self._kw["initial"] = initial
+            self._open(total)
+
+    def write(self, text: str):
+        """Print a line above the bar (or on stderr when there is none)."""
+        if self._bar is not None:
+            self._bar.write(text, file=self._kw["file"])
+        elif self.enabled:
+            self._kw["file"].write(text + "\n")
+            self._kw["file"].flush()
+
+    def close(self):
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False

@@ -1,8 +1,9 @@
 """The ``handplan`` command.
 
 Exit codes: 0 success, 2 bad input (scenario, model, file), 3 planning failure (the steps planned so far
-are saved, ``meta.stopped`` says why), 130 interrupted (Ctrl-C; the steps planned so far are saved), 1
-an internal error (a bug in handplan: please report it with the output of ``--verbose``).
+are saved, ``meta.stopped`` says why), 130, 143, 129 stopped by SIGINT (Ctrl-C), SIGTERM, SIGHUP (the
+steps planned so far are saved, ``meta.stopped.signal`` names the signal), 1 an internal error (a bug in
+handplan: please report it with the output of ``--verbose``).
 Errors are one line on stderr, never a traceback; ``--verbose`` adds the details (the traceback, the
 ``meta.stopped`` record, and Python's warnings, which are silenced otherwise).
 """
@@ -19,9 +20,8 @@ import traceback
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from .exceptions import HandplanError, PlanningError
+from .signals import describe, exit_code, signal_name, stop_signals
 
 EXIT_OK, EXIT_INPUT, EXIT_PLANNING, EXIT_INTERRUPTED = 0, 2, 3, 130
 EXIT_INTERNAL = 1
@@ -77,6 +77,8 @@ class _Progress:
 
 
 def _summary(result, wall: float) -> str:
+    import numpy as np  # here, not at start-up: the command installs its signal handlers first
+
     names = result.mode_names
     N, k = result.n_steps, result.n_contacts
     lines = [f"planned {N} steps ({N * result.meta['dt']:.3g} s of motion) in {wall:.2f} s"]
@@ -87,9 +89,10 @@ def _summary(result, wall: float) -> str:
         lines.append(f"max |gap|: {np.abs(result.gap).max():.3g} m; median step time: "
                      f"{1e3 * np.median(result.solve_time):.3g} ms; sum |qdot|^2 dt: "
                      f"{float(np.sum(result.qdot ** 2) * result.meta['dt']):.4g} rad^2/s")
-    if result.stopped:
+    if result.stopped:  # the reason only: the message itself is the one line on stderr
         s = result.stopped
-        lines.append(f"STOPPED at step {s['step']} (t = {s['time']:.4g} s): {s['message']}")
+        lines.append(f"stopped at step {s['step']} of {result.meta.get('steps_requested', '?')} "
+                     f"(t = {s['time']:.4g} s): {s['reason']}")
     if result.path is not None:
         lines.append(f"result: {result.path}")
     return "\n".join(lines)
@@ -132,24 +135,19 @@ def cmd_run(args) -> int:
         live = LiveView.for_planner(planner, open_browser=True)
         on_step = live.on_step
     progress = _Progress(not args.quiet)
-    started = time.time() - 1.0  # file times can be coarse
     t0 = time.perf_counter()
     try:
         result = planner.run(out=out, on_stop="return", progress=progress, on_step=on_step)
     except OSError as err:  # the result could not be written (the planning is lost: a full disk, a lost mount)
         raise OutputError(f"cannot write the result file {_result_path(out)}: {err.strerror or err}") from None
-    except KeyboardInterrupt:
-        saved = _result_path(out)
-        try:
-            from .results import read_result
-
-            r = read_result(saved)  # written by this run (not a file left by an earlier one)?
-            if saved.stat().st_mtime < started or (r.stopped or {}).get("reason") != "interrupted":
-                raise ValueError
-            sys.stderr.write(f"\nhandplan: interrupted: the {r.n_steps} steps planned so far are saved in {saved}\n")
-        except Exception:
-            sys.stderr.write("\nhandplan: interrupted before a step was saved\n")
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as err:  # Ctrl-C, SIGTERM, SIGHUP: the planner saved the finished steps
+        r = getattr(err, "result", None)
+        what = describe(signal_name(err))
+        if r is not None and r.path is not None:
+            sys.stderr.write(f"\nhandplan: {what}: the {r.n_steps} steps planned so far are saved in {r.path}\n")
+        else:
+            sys.stderr.write(f"\nhandplan: {what} before a step was saved\n")
+        return exit_code(err)
     if not args.quiet:
         print(_summary(result, time.perf_counter() - t0))
     if live is not None:
@@ -257,7 +255,20 @@ def _one_line(text) -> str:
 
 
 def main(argv=None) -> int:
-    """Run the command; returns the exit code (see the module docstring)."""
+    """Run the command; returns the exit code (see the module docstring).
+
+    SIGINT, SIGTERM and SIGHUP stop any subcommand the same way (:mod:`handplan.signals`): one line on
+    stderr, no traceback, exit code 130, 143 or 129; ``run`` saves the steps planned so far first.
+    """
+    with stop_signals():
+        try:
+            return _main(argv)
+        except KeyboardInterrupt as err:  # before or after a subcommand's own handling (start-up, imports)
+            sys.stderr.write(f"\nhandplan: {describe(signal_name(err))}\n")
+            return exit_code(err)
+
+
+def _main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     quiet = None
@@ -287,9 +298,9 @@ def _dispatch(args) -> int:
         return fail(err, EXIT_PLANNING)
     except HandplanError as err:  # scenario, model, grasp, solver, result file, output path
         return fail(err, EXIT_INPUT)
-    except KeyboardInterrupt:
-        sys.stderr.write("\nhandplan: interrupted\n")
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as err:  # Ctrl-C, SIGTERM, SIGHUP (handplan.signals)
+        sys.stderr.write(f"\nhandplan: {describe(signal_name(err))}\n")
+        return exit_code(err)
     except ImportError as err:
         return fail(f"a module this command needs is missing ({err}); reinstall handplan: pip install .", EXIT_INPUT)
     except OSError as err:  # a file that cannot be read or written

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -45,6 +45,7 @@ from .objectives import Objective
 from .objects import ObjectModel
 from .qp import QPSolverBase, make_solver
 from .results import Result, write_result
+from .signals import deferred, describe, signal_name
 from .state import StepState
 from .step_qp import MODE_NAMES, RELAXED, StepQP
 
@@ -71,14 +72,19 @@ def _stop_record(step: int, t: float, err: HandplanError) -> dict:
     return stopped
 
 
-def _keep_finished(rec, srec) -> int:
+def _interrupt_record(step: int, t: float, err: BaseException) -> dict:
+    """``meta.stopped`` for a run stopped by a signal at ``step``: the signal's name and what it means."""
+    name = signal_name(err)
+    return {"step": step, "time": t, "reason": "interrupted", "signal": name, "error": type(err).__name__,
+            "message": f"step {step} (t = {t:.4g} s): {describe(name)}"}
+
+
+def _keep_finished(rec: "_Recorder", srec: "_Recorder") -> int:
     """Drop a partly recorded step (interrupted while recording): ``N`` step rows and ``N + 1`` states."""
-    n = min((len(v) for v in srec.rows.values()), default=0)
-    n = min([n] + [len(v) - 1 for v in rec.rows.values()])
-    for v in srec.rows.values():
-        del v[n:]
-    for v in rec.rows.values():
-        del v[n + 1:]
+    n = min(srec.counts.values(), default=0)
+    n = min([n] + [c - 1 for c in rec.counts.values()])
+    srec.truncate(n)
+    rec.truncate(n + 1)
     return n
 
 
@@ -141,20 +147,49 @@ class PlannerSettings:
     gravity: Sequence[float] = (0.0, 0.0, -9.81)
 
 
-@dataclass
-class _Recorder:
-    n: int
-    k: int
-    rows: dict = field(default_factory=lambda: {})
+#: Recorded arrays kept as integers (the others are float64).
+_INT_KEYS = frozenset({"mode", "qp_count"})
 
-    def add(self, **kw):
+
+class _Recorder:
+    """Rows of named arrays, kept in chunks of ``chunk`` rows of the final dtype.
+
+    Memory grows by the size of the saved data (one row of each array per call of :meth:`add`, no
+    per-row Python objects), a chunk at a time; :meth:`arrays` joins each array's chunks once.
+    """
+
+    def __init__(self, chunk: int = 512):
+        self.chunk = max(1, int(chunk))
+        self._chunks: dict[str, list[np.ndarray]] = {}
+        self.counts: dict[str, int] = {}
+
+    def add(self, **kw) -> None:
+        """Append one row to each named array (created on its first row, with that row's shape)."""
         for key, v in kw.items():
-            self.rows.setdefault(key, []).append(np.asarray(v, dtype=float))
+            chunks = self._chunks.setdefault(key, [])
+            n = self.counts.get(key, 0)
+            if n == len(chunks) * self.chunk:
+                shape = chunks[0].shape[1:] if chunks else np.shape(v)
+                chunks.append(np.empty((self.chunk, *shape), dtype=np.int64 if key in _INT_KEYS else np.float64))
+            chunks[n // self.chunk][n % self.chunk] = v
+            self.counts[key] = n + 1
+
+    def truncate(self, n: int) -> None:
+        """Keep the first ``n`` rows of every array."""
+        for key, count in self.counts.items():
+            self.counts[key] = min(count, n)
+            del self._chunks[key][-(-self.counts[key] // self.chunk):]  # the chunks holding the kept rows
 
     def arrays(self) -> dict:
+        """Each array whole (its chunks joined; the chunks are released as they are joined)."""
         out = {}
-        for key, v in self.rows.items():
-            out[key] = np.array(v)
+        for key in list(self._chunks):
+            chunks, n = self._chunks[key], self.counts[key]
+            if not chunks:
+                continue
+            joined = np.concatenate(chunks) if len(chunks) > 1 else chunks[0]
+            chunks.clear()
+            out[key] = joined[:n]
         return out
 
 
@@ -292,8 +327,8 @@ class Planner:
         k, n = len(hand.fingertips), hand.nq
         self.solver.reset()
         self.selector.reset()
-        rec = _Recorder(n, k)
-        srec = _Recorder(n, k)
+        rec = _Recorder()
+        srec = _Recorder()
         q = self.q0.copy()
         qdot_prev = np.zeros(n)
         T = self.motion.pose(0.0)
@@ -309,9 +344,8 @@ class Planner:
                 stopped = _stop_record(step, t, err)
                 stop_error = err
                 break
-            except KeyboardInterrupt as err:
-                stopped = {"step": step, "time": t, "reason": "interrupted", "error": "KeyboardInterrupt",
-                           "message": "interrupted by the user (Ctrl-C)"}
+            except KeyboardInterrupt as err:  # Ctrl-C, SIGTERM, SIGHUP (handplan.signals)
+                stopped = _interrupt_record(step, t, err)
                 interrupted = err
                 break
             except Exception as err:  # a bug: keep the finished steps, say so, then let it propagate
@@ -331,10 +365,29 @@ class Planner:
                     progress(step + 1, steps)
             except KeyboardInterrupt as err:  # while recording a step or in a callback: keep the finished steps
                 done = _keep_finished(rec, srec)
-                stopped = {"step": done, "time": done * dt, "reason": "interrupted", "error": "KeyboardInterrupt",
-                           "message": "interrupted by the user (Ctrl-C)"}
+                stopped = _interrupt_record(done, done * dt, err)
                 interrupted = err
                 break
+        # Saving: a stop signal arriving now waits until the file is written (handplan.signals), then stops
+        # the caller (the plan is complete and saved); on a run already stopping on a signal, it is dropped.
+        result = None
+        try:
+            with deferred(deliver=interrupted is None):
+                result = self._finish(rec, srec, steps, stopped, out)
+        except KeyboardInterrupt as late:
+            late.result = result
+            raise
+        if interrupted is not None:
+            interrupted.result = result
+            raise interrupted
+        if stopped is not None and on_stop == "raise":
+            stop_error.result = result
+            raise stop_error
+        return result
+
+    def _finish(self, rec: "_Recorder", srec: "_Recorder", steps: int, stopped: dict | None, out) -> Result:
+        """The plan from the recorders, written to ``out`` when given."""
+        k, n = len(self.hand.fingertips), self.hand.nq
         arrays = rec.arrays()
         sarr = srec.arrays()
         N = len(arrays["t"]) - 1
@@ -342,21 +395,15 @@ class Planner:
                  "slip_velocity": (k, 3), "spin": (k,), "mode": (k,), "objective": (), "solve_time": (),
                  "contact_drift": (k, 2), "qp_count": ()}
         for key, shape in empty.items():
-            arrays[key] = sarr.get(key, np.zeros((0, *shape))).reshape((N, *shape))
-        arrays["mode"] = arrays["mode"].astype(np.int64)
-        arrays["qp_count"] = arrays["qp_count"].astype(np.int64)
+            arrays[key] = sarr.pop(key, np.zeros((0, *shape))).reshape((N, *shape))
+        arrays["mode"] = arrays["mode"].astype(np.int64, copy=False)
+        arrays["qp_count"] = arrays["qp_count"].astype(np.int64, copy=False)
         meta = self.meta()
         meta["steps_requested"] = steps
         if stopped is not None:
             meta["stopped"] = stopped
         path = write_result(out, arrays, meta) if out is not None else None
-        result = Result(arrays, meta, path)
-        if interrupted is not None:
-            raise interrupted
-        if stopped is not None and on_stop == "raise":
-            stop_error.result = result
-            raise stop_error
-        return result
+        return Result(arrays, meta, path)
 
     def _one_step(self, step, t, q, qdot_prev, T, contacts):
         s, hand, obj, dt = self.settings, self.hand, self.obj, self.settings.dt

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .exceptions import HandplanError
+from .partfiles import SUFFIX as PART_SUFFIX, part_prefix, remove_stale_parts
 
 FORMAT = "handplan-result/1"
 
@@ -306,7 +307,8 @@ def write_result(path, arrays: dict, meta: dict) -> Path:
     meta = {"format": FORMAT, **meta}
     payload = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
     payload["meta"] = np.array(json.dumps(meta, sort_keys=True))
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=".npz.part", dir=path.parent)
+    remove_stale_parts(path)  # the .part files a killed run left for this target (handplan.partfiles)
+    fd, tmp = tempfile.mkstemp(prefix=part_prefix(path), suffix=PART_SUFFIX, dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
             np.savez(f, **payload)

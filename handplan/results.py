@@ -15,6 +15,7 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -327,39 +328,19 @@ def write_result(path, arrays: dict, meta: dict) -> Path:
     return path
 
 
-def read_result(path) -> Result:
-    """Read a ``handplan-result/1`` file.
+def read_result(path, extra: bool | Sequence[str] = ()) -> Result:
+    """Read a ``handplan-result/1`` file, checked first (:func:`handplan.result_check.load_checked`).
+
+    Args:
+        path: The ``.npz`` file.
+        extra: Arrays beyond the format to read too (names, or ``True`` for all); others are not read.
 
     Raises:
-        ResultFormatError: If the file is missing, not an ``.npz``, not of this format, or its arrays
-            do not have the shapes of the format.
+        ResultFormatError: If the file is missing, not an ``.npz``, not of this format, or an array's
+            dtype, shape, values or declared size, or ``meta``'s type or depth, are not the format's.
     """
+    from .result_check import load_checked
+
     path = Path(path)
-    if not path.is_file():
-        raise ResultFormatError(f"{path}: no such result file")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except Exception as err:
-        raise ResultFormatError(f"{path}: not a readable .npz file ({err})") from None
-    if "meta" not in arrays:
-        raise ResultFormatError(f"{path}: no 'meta' array: not a handplan result")
-    try:
-        meta = json.loads(str(arrays.pop("meta")[()]))
-    except (ValueError, TypeError) as err:
-        raise ResultFormatError(f"{path}: 'meta' is not valid JSON ({err})") from None
-    if meta.get("format") != FORMAT:
-        raise ResultFormatError(f"{path}: format {meta.get('format')!r}, expected {FORMAT!r}")
-    missing = [k for k in (*STATE_ARRAYS, *STEP_ARRAYS) if k not in arrays]
-    if missing:
-        raise ResultFormatError(f"{path}: missing arrays {missing}")
-    N = arrays["qdot"].shape[0]
-    n = len(meta.get("joint_names", []))
-    k = len(meta.get("fingertips", []))
-    dims = {"n": n, "k": k}
-    for table, rows in ((STATE_ARRAYS, N + 1), (STEP_ARRAYS, N)):
-        for name, tail in table.items():
-            want = (rows, *(dims.get(d, d) for d in tail))
-            if arrays[name].shape != want:
-                raise ResultFormatError(f"{path}: array '{name}' has shape {arrays[name].shape}, expected {want}")
+    arrays, meta = load_checked(path, extra)
     return Result(arrays, meta, path)

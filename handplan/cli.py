@@ -20,6 +20,9 @@ import traceback
 import warnings
 from pathlib import Path
 
+from . import __version__
+from .cli_options import (EPILOG, MODE_CHOICES, OBJECTIVE_CHOICES, SOLVER_CHOICES, ArgumentParser, UsageError,
+                          add_completion_parser, cmd_bench, global_options, print_json)
 from .exceptions import HandplanError, PlanningError
 from .signals import describe, exit_code, signal_name, stop_signals
 
@@ -50,30 +53,6 @@ def _check_output(out: Path) -> Path:
     if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputError(f"-o {out}: the folder {parent} is not writable")
     return path
-
-
-class _Progress:
-    """A one-line progress bar on stderr (only on a terminal)."""
-
-    def __init__(self, enabled: bool):
-        self.enabled = enabled and sys.stderr.isatty()
-        self.t0 = time.perf_counter()
-        self.last = -1
-
-    def __call__(self, done: int, total: int):
-        if not self.enabled:
-            return
-        pct = int(100 * done / max(total, 1))
-        if pct == self.last and done != total:
-            return
-        self.last = pct
-        width = 30
-        fill = int(width * done / max(total, 1))
-        el = time.perf_counter() - self.t0
-        sys.stderr.write(f"\rplanning [{'#' * fill}{'.' * (width - fill)}] {done}/{total} steps {el:5.1f} s")
-        if done == total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
 
 
 def _summary(result, wall: float) -> str:
@@ -134,10 +113,13 @@ def cmd_run(args) -> int:
 
         live = LiveView.for_planner(planner, open_browser=True)
         on_step = live.on_step
-    progress = _Progress(not args.quiet)
+    from .progress import Bar
+
+    progress = Bar("planning", "step", enabled=not (args.quiet or args.json) and sys.stderr.isatty())
     t0 = time.perf_counter()
     try:
-        result = planner.run(out=out, on_stop="return", progress=progress, on_step=on_step)
+        with progress:
+            result = planner.run(out=out, on_stop="return", progress=progress, on_step=on_step)
     except OSError as err:  # the result could not be written (the planning is lost: a full disk, a lost mount)
         raise OutputError(f"cannot write the result file {_result_path(out)}: {err.strerror or err}") from None
     except KeyboardInterrupt as err:  # Ctrl-C, SIGTERM, SIGHUP: the planner saved the finished steps
@@ -148,7 +130,10 @@ def cmd_run(args) -> int:
         else:
             sys.stderr.write(f"\nhandplan: {what} before a step was saved\n")
         return exit_code(err)
-    if not args.quiet:
+    if args.json:
+        print_json({**result.summary_dict(), "wall_time": time.perf_counter() - t0,
+                    "exit_code": EXIT_PLANNING if result.stopped else EXIT_OK})
+    elif not args.quiet:
         print(_summary(result, time.perf_counter() - t0))
     if live is not None:
         live.play(result)
@@ -175,15 +160,38 @@ def cmd_plot(args) -> int:
     from .plots import plot_results
 
     files = plot_results(args.results, args.output)
-    print(f"wrote {len(files)} figure files to {args.output}")
+    if args.json:
+        print_json({"figures": [str(f) for f in files], "exit_code": EXIT_OK})
+    elif not args.quiet:
+        print(f"wrote {len(files)} figure files to {args.output}")
     return EXIT_OK
 
 
 def cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
-    report = reproduce(args.output, steps=args.steps)
-    print(f"report: {report}")
+    from .progress import Bar
+
+    show = not (args.quiet or args.json) and sys.stderr.isatty()
+    bars = {"run": Bar(enabled=False)}
+
+    def stages(stage, k, n, label):
+        bars["run"].close()
+        if stage == "case":
+            bars["run"] = Bar(f"case {k}/{n} {label}", "step", enabled=show, leave=False)
+        else:
+            bars.setdefault("figures", Bar("figures", "group", enabled=show, total=n))(k, n, postfix=label)
+
+    try:
+        report = reproduce(args.output, steps=args.steps, verbose=not (args.quiet or args.json),
+                           progress=lambda case, done, total: bars["run"](done, total), stages=stages)
+    finally:
+        for bar in bars.values():
+            bar.close()
+    if args.json:
+        print_json({"report": str(report), "summary": str(Path(report).parent / "summary.json"), "exit_code": EXIT_OK})
+    elif not args.quiet:
+        print(f"report: {report}")
     return EXIT_OK
 
 
@@ -192,36 +200,45 @@ def cmd_view(args) -> int:
 
     if args.html:
         path = viewer.export_html(args.result, args.html, frame=args.frame, speed=args.speed, loop=not args.no_loop)
-        print(f"wrote {path}")
+        if args.json:
+            print_json({"html": str(path), "exit_code": EXIT_OK})
+        elif not args.quiet:
+            print(f"wrote {path}")
     else:
         viewer.view(args.result, open_browser=not args.no_browser, speed=args.speed, loop=not args.no_loop,
                     zmq_url=args.zmq_url)
     return EXIT_OK
 
 
-def cmd_bench(args) -> int:
-    from benchmarks.__main__ import main as bench_main  # noqa: WPS433
-
-    return bench_main(["-o", args.output] + (["--quick"] if args.quick else []))
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="handplan", description="Quasistatic motion/force planning for "
-                                "multifingered hands with rolling, sliding and spinning contacts.")
-    p.add_argument("--verbose", action="store_true", help="show the details of errors")
-    sub = p.add_subparsers(dest="command", required=True)
+    p = ArgumentParser(prog="handplan", description="Quasistatic motion/force planning for "
+                                "multifingered hands with rolling, sliding and spinning contacts.",
+                                epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+                                parents=[global_options(suppress=False)])
+    p.add_argument("--version", action="version", version=f"handplan {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    shared = global_options(suppress=True)
+    add_parser = sub.add_parser
+
+    def add_with_conventions(name, **kw):  # every subcommand: the global options, the exit codes
+        kw.setdefault("parents", [shared])
+        kw.setdefault("epilog", EPILOG)
+        kw.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
+        return add_parser(name, **kw)
+
+    sub.add_parser = add_with_conventions
     r = sub.add_parser("run", help="plan a scenario (default: the paper's task)")
     r.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's task)")
     r.add_argument("-o", "--output", help="result file (.npz); default: <scenario>.npz here")
-    r.add_argument("--objective", help="objective preset: min-force, min-slip, min-joint-velocity, "
-                   "min-joint-acceleration")
-    r.add_argument("--modes", help="general (roll or slide), rolling (no slip), pure-rolling (no slip, no spin)")
-    r.add_argument("--solver", help="proxsuite (default) or a qpsolvers solver name (daqp, quadprog, ...)")
+    r.add_argument("--objective", choices=OBJECTIVE_CHOICES, help="objective preset (default: the scenario's)")
+    r.add_argument("--modes", choices=MODE_CHOICES, help="general (roll or slide), rolling (no slip), pure-rolling "
+                   "(no slip, no spin)")
+    r.add_argument("--solver", choices=SOLVER_CHOICES, help="QP solver (default proxsuite; quadprog, osqp, clarabel, "
+                   "piqp, highs need the solvers extra; another qpsolvers solver: --set planner.solver=NAME)")
     r.add_argument("--steps", type=int, help="number of steps (default: the whole motion)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field, e.g. "
                    "--set contact.mu=0.3 (repeatable)")
     r.add_argument("--view", action="store_true", help="show the plan in a meshcat view while planning")
-    r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     r.set_defaults(func=cmd_run)
     pl = sub.add_parser("plot", help="figures of one or more plans")
     pl.add_argument("results", nargs="+", help="result files (.npz)")
@@ -244,6 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("-o", "--output", required=True, help="folder for the CSV and the report")
     b.add_argument("--quick", action="store_true", help="a small test set")
     b.set_defaults(func=cmd_bench)
+    add_completion_parser(sub, [shared])
     from .sweep import add_sweep_parser
 
     add_sweep_parser(sub)
@@ -270,7 +288,17 @@ def main(argv=None) -> int:
 
 def _main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:  # a bare "handplan": the help, not an error
+        parser.print_help()
+        return EXIT_OK
+    try:
+        args = parser.parse_args(argv)
+    except UsageError as err:  # one line, like every other error
+        sys.stderr.write(f"handplan: {_one_line(err)}\n")
+        if "--json" in argv:
+            print_json({"error": _one_line(err), "exit_code": EXIT_INPUT})
+        return EXIT_INPUT
     quiet = None
     if not args.verbose and not logging.getLogger().handlers:
         quiet = logging.NullHandler()  # libraries' unconfigured log records (yourdfpy...) would reach stderr
@@ -288,6 +316,8 @@ def _main(argv=None) -> int:
 def _dispatch(args) -> int:
     def fail(message, code):
         sys.stderr.write(f"handplan: {_one_line(message)}\n")
+        if getattr(args, "json", False):
+            print_json({"error": _one_line(message), "exit_code": code})
         if args.verbose:
             traceback.print_exc()
         return code
@@ -302,7 +332,8 @@ def _dispatch(args) -> int:
         sys.stderr.write(f"\nhandplan: {describe(signal_name(err))}\n")
         return exit_code(err)
     except ImportError as err:
-        return fail(f"a module this command needs is missing ({err}); reinstall handplan: pip install .", EXIT_INPUT)
+        return fail(f"a module this command needs is missing ({err}); install handplan with every extra: "
+                    "pip install \"handplan[all]\"", EXIT_INPUT)
     except OSError as err:  # a file that cannot be read or written
         where = f": {err.filename}" if getattr(err, "filename", None) else ""
         return fail(f"{err.strerror or err}{where}", EXIT_INPUT)

@@ -635,7 +635,8 @@ def _finger_row(root: Path, folder: Path, kind: str, fingers: list[str], caption
 
 
 def reproduce(outdir, steps: int | None = None, progress: Callable[[str, int, int], None] | None = None,
-              formats=("png", "svg"), verbose: bool = True) -> Path:
+              formats=("png", "svg"), verbose: bool = True,
+              stages: Callable[[str, int, int, str], None] | None = None) -> Path:
     """Reproduce the paper's section 6 in ``outdir`` and write ``outdir/report.md``.
 
     Args:
@@ -649,6 +650,8 @@ def reproduce(outdir, steps: int | None = None, progress: Callable[[str, int, in
             case key or ``"sweep mu=<mu>"``).
         formats: Figure formats (:data:`handplan.plots.SUPPORTED_FORMATS`).
         verbose: Print the key numbers.
+        stages: ``stages(stage, k, n, label)``: ``("case", k, n, key)`` before the k-th of the n runs
+            (k from 1), then ``("figures", k, n, what)`` after each of the n groups of figures.
 
     Returns:
         The path of ``report.md``.
@@ -676,7 +679,10 @@ def reproduce(outdir, steps: int | None = None, progress: Callable[[str, int, in
 
     # -- runs
     results: dict[str, Result] = {}
-    for case in CASES:
+    n_runs = len(CASES) + sum(1 for mu in SWEEP_MU if mu != paper.MU)
+    stage = stages if stages is not None else (lambda *a: None)
+    for k, case in enumerate(CASES, 1):
+        stage("case", k, n_runs, case.key)
         t0 = time.perf_counter()
         r = _run_case(case, steps, root / "plans" / f"{case.key}.npz", progress)
         results[case.key] = r
@@ -688,6 +694,8 @@ def reproduce(outdir, steps: int | None = None, progress: Callable[[str, int, in
             r = results["min-joint-velocity"]  # the same run: reuse it
         else:
             case = Case(f"mu_{mu:g}", "min-joint-velocity", "general", 0.0, mu=mu)
+            stage("case", len(CASES) + 1 + [m for m in SWEEP_MU if m != paper.MU].index(mu), n_runs,
+                  f"sweep mu={mu:g}")
             cb = (lambda c, d, t, mu=mu: progress(f"sweep mu={mu:g}", d, t)) if progress is not None else None
             r = _run_case(case, steps, root / "plans" / "sweep" / f"mu_{mu:g}.npz", cb)
         sweep_results.append(r)
@@ -705,11 +713,13 @@ def reproduce(outdir, steps: int | None = None, progress: Callable[[str, int, in
     # -- figures
     figdir = root / "figures"
     written = []
-    for case in CASES:
+    n_groups = len(CASES) + 2
+    for k, case in enumerate(CASES, 1):
         r = results[case.key]
         if r.n_steps:
             kinds = ("joint_velocity",) if case.key in REFERENCE_CASES else None
             written += plots.plot_result(r, figdir / case.key, formats, label=case.label, kinds=kinds)
+        stage("figures", k, n_groups, case.key)
     main = ["min-force", "pure-rolling", "min-slip", "min-joint-velocity", "min-joint-velocity-floor-0.01",
             "min-joint-acceleration"]
     main = [k for k in main if results[k].n_steps]
@@ -717,8 +727,10 @@ def reproduce(outdir, steps: int | None = None, progress: Callable[[str, int, in
     if len(main) > 1:
         written += plots.plot_comparison([results[k] for k in main], figdir / "comparison", formats,
                                          [by_key[k].label for k in main])
+    stage("figures", n_groups - 1, n_groups, "comparison")
     pure = results["pure-rolling"]
     written += _sweep_figure(sweep, lambda n: joint_velocity_cost(pure, n), figdir, formats)
+    stage("figures", n_groups, n_groups, "friction sweep")
 
     # -- claims
     complete = steps >= paper.STEPS

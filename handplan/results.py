@@ -171,7 +171,7 @@ class Result:
         share = {}
         if N and k:
             counts = np.bincount(self.mode.reshape(-1).astype(np.int64), minlength=len(names))
-            share = {names[i]: float(c / (N * k)) for i, c in enumerate(counts) if c and i < len(names)}
+            share = {(names[i] if i < len(names) else f"mode {i}"): float(c / (N * k)) for i, c in enumerate(counts) if c}
         normal = -np.einsum("ikj,ikj->ik", self.contact_force, self.object_normal[:-1]) if N else np.zeros((0, k))
         return {
             "steps": N,
@@ -254,7 +254,8 @@ class Result:
                             cols[f"{name}.{f}.{c}"] = a[:, i, j]
         names = self.mode_names
         for i, f in enumerate(fingers):
-            cols[f"mode.{f}"] = np.array([names[m] for m in self.mode[:, i]] + [""], dtype=object)
+            cols[f"mode.{f}"] = np.array([names[m] if 0 <= m < len(names) else str(m) for m in self.mode[:, i]] + [""],
+                                         dtype=object)
         return cols
 
     def to_csv(self, path) -> Path:

@@ -633,7 +633,6 @@ def add_sweep_parser(subparsers):
                    "tcp://host:8786 (default: start a local cluster)")
     s.add_argument("--workers", type=int, default=2, metavar="N", help="worker processes of the local cluster "
                    "(default 2; ignored with --scheduler)")
-    s.add_argument("-q", "--quiet", action="store_true", help="no progress lines or summary")
     s.set_defaults(func=cmd_sweep)
     return s
 
@@ -641,8 +640,10 @@ def add_sweep_parser(subparsers):
 def cmd_sweep(args) -> int:
     """``handplan sweep``. Exit 0 when every case has an outcome (failed cases are rows of the table),
     1 when some jobs crashed (``status = error``; a rerun retries them), 130 when interrupted."""
+    from .exceptions import require
     from .progress import Bar
 
+    require("distributed", "handplan sweep", "sweep", "dask[distributed]")  # before any output
     quiet = getattr(args, "quiet", False)
     verbose = getattr(args, "verbose", False)
     bar = Bar("sweep", "case", enabled=not quiet and sys.stderr.isatty())

@@ -134,6 +134,7 @@ def test_the_saved_file_round_trips(tmp_path):
 # --------------------------------------------------------------------------------------------------
 # memory
 
+@pytest.mark.slow  # a long run
 def test_a_long_run_keeps_memory_flat():
     """2000 rolling steps, with tracemalloc on over the last 500 (it slows planning ~10x): what the run
     allocated from step 1500 on and still holds when it returns is the result's arrays and meta, nothing

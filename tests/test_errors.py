@@ -148,7 +148,7 @@ CASES = [
      ["planner.objective", "did you mean 'min-force'"], 2),
     ("unknown-solver", "set", ['planner.solver="proxsuit"'], [], ["planner.solver", "did you mean 'proxsuite'"], 2),
     ("unknown-modes", "argv", lambda tmp: ["run", "--modes", "fast", "--steps", "1", "-q", "-o", str(tmp / "o.npz")],
-     ["planner.modes", "unknown mode set 'fast'"], 2),
+     ["--modes", "invalid choice: 'fast'", "'general', 'rolling', 'pure-rolling'"], 2),
     ("unknown-hand", "set", ['hand.name="papr"'], [], ["hand.name", "unknown hand 'papr'"], 2),
     ("set-unknown-key", "set", ["contact.muu=0.3"], [], ["--set", "contact.muu", "did you mean 'mu'"], 2),
     ("set-no-section", "set", ["mu=0.3"], [], ["--set", "section.field"], 2),

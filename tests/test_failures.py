@@ -186,7 +186,7 @@ def test_ctrl_c_keeps_the_steps_planned_so_far(tmp_path):
             if not chunk:
                 break
             seen += chunk
-            counts = re.findall(rb"\] (\d+)/20000 steps", seen)
+            counts = re.findall(rb"(\d+)/20000 ?(?:steps|\[)", seen)  # the bar (tqdm): "200/20000 [00:01<..."
             if counts and int(counts[-1]) >= 200:
                 done = int(counts[-1])
                 break

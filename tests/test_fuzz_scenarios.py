@@ -23,6 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -233,6 +234,7 @@ def keep_it_small(data: dict, steps: int, rolling: bool) -> None:
 
 @settings(max_examples=500, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@pytest.mark.slow  # fuzzing: many command runs
 @given(mutations=st.lists(valid_change() | valid_change() | mutation(), max_size=4),
        steps=st.integers(min_value=1, max_value=3),
        rolling=st.sampled_from([True] * 7 + [False]))

@@ -434,6 +434,7 @@ def _states(planner, steps):
         qprev = rec["qdot"]
 
 
+@pytest.mark.slow  # brute force: every mode assignment, checked at many steps
 def test_four_contacts_enumerate_exactly(monkeypatch):
     """The Allegro cylinder in general mode: with four contacts the default selector (enumerate_max = 4)
     runs the branch and bound, not the local search; it bounds every one of the 15 sliding sets, and
@@ -479,6 +480,7 @@ def test_four_contacts_enumerate_exactly(monkeypatch):
     assert sliding_seen
 
 
+@pytest.mark.slow  # brute force: all 2^6 mode assignments at many steps
 def test_six_contacts_local_search_against_full_enumeration(ring_urdf, tmp_path):
     """Six fingers around a sphere: the default selector (enumerate_max = 4) searches locally; full
     enumeration (enumerate_max = 6) is a lower bound on the same states. Measured: within 0.3 %

@@ -503,6 +503,7 @@ class _BackAndForth(ObjectMotion):
         return {"type": "back-and-forth", "base": self.base.params()}
 
 
+@pytest.mark.slow  # a 10,000-step horizon
 def test_10000_steps_keep_the_contact(tmp_path, hand):
     """10,000 pure-rolling steps (50 s, 25 back-and-forth cycles of the paper's rotation) keep |gap| <= 1e-6.
 

@@ -227,6 +227,7 @@ def reproduction(tmp_path_factory):
     return out, report, calls
 
 
+@pytest.mark.slow  # the paper's reproduction: every case, every figure
 def test_reproduce_writes_plans_figures_and_report(reproduction):
     out, report, calls = reproduction
     assert report == out / "report.md" and report.is_file()
@@ -247,6 +248,7 @@ def test_reproduce_writes_plans_figures_and_report(reproduction):
     assert summary["steps"] == REPRO_STEPS and len(summary["claims"]) == 6
 
 
+@pytest.mark.slow  # the paper's reproduction
 def test_report_links_resolve_and_it_has_the_claims_and_choices(reproduction):
     out, report, _ = reproduction
     text = report.read_text()

@@ -27,6 +27,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from .exceptions import ContactError, MissingExtraError, ModelError, ScenarioError, SolverError, SurfaceError
+from .nesting import toml_nesting
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 DEFAULT_SCENARIO = SCENARIO_DIR / "paper.toml"
@@ -54,8 +55,10 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "com": ("vec3", None, "centre of mass in the body frame [m] (default: the solid's centre)"),
         "inertia": ("any", None, "3x3 inertia about the com, body axes [kg m^2] (default: uniform solid): symmetric, "
                     "positive principal moments, each at most the sum of the other two"),
-        "position": ("vec3", [0.0, 0.0, 0.0], "initial position of the body frame in the palm frame [m]"),
-        "orientation": ("floats", [0.0, 0.0, 0.0, 1.0], "initial orientation, quaternion x, y, z, w"),
+        "position": ("vec3", [0.0, 0.0, 0.0], "initial position of the body frame in the palm frame [m] (waypoints: "
+                     "the first pose)"),
+        "orientation": ("floats", [0.0, 0.0, 0.0, 1.0], "initial orientation, quaternion x, y, z, w (waypoints: the "
+                        "first pose)"),
     },
     "grasp": {
         "q": ("floats", None, "initial joint angles [rad], in the hand's joint order (Pinocchio's: "
@@ -69,14 +72,15 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "type": ("str", "trapezoid", "trapezoid | twist | waypoints"),
         "axis": ("vec3", [1.0, 0.0, 0.0], "trapezoid: rotation axis (palm frame)"),
         "peak": ("float", 1.0, "trapezoid: peak angular velocity [rad/s], at most 1e3 in magnitude"),
-        "ramp": ("float", 0.25, "trapezoid: duration of each ramp [s] (> 0)"),
-        "hold": ("float", 0.5, "trapezoid: duration at peak speed [s] (>= 0)"),
+        "ramp": ("float", 0.25, "trapezoid: duration of each ramp [s], at least 1e-6"),
+        "hold": ("float", 0.5, "trapezoid: duration at peak speed [s], 0 or at least 1e-6"),
         "centre": ("vec3", [0.0, 0.0, 0.0], "trapezoid: a point of the axis [m]"),
         "repeat": ("bool", False, "trapezoid: loop the profile"),
         "linear": ("vec3", [0.0, 0.0, 0.0], "twist: velocity of the body origin [m/s]"),
         "angular": ("vec3", [0.0, 0.0, 0.0], "twist: angular velocity [rad/s]"),
-        "times": ("floats", None, "waypoints: increasing times [s], the first one 0"),
-        "poses": ("any", None, "waypoints: poses [x, y, z, qx, qy, qz, qw] [m], one per time, unit quaternions"),
+        "times": ("floats", None, "waypoints: times [s], the first one 0, each at least 1e-6 after the one before"),
+        "poses": ("any", None, "waypoints: poses [x, y, z, qx, qy, qz, qw] [m], one per time, unit quaternions; the "
+                  "first one is the object's start (object.position and orientation, when given, must agree)"),
     },
     "contact": {
         "mu": ("float", 0.5, "friction coefficient, 0 to 100"),
@@ -94,7 +98,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     },
     "planner": {
         "dt": ("float", 0.005, "time step [s], 1e-5 to 1"),
-        "duration": ("float", None, "planned time [s] (default: one cycle of the motion)"),
+        "duration": ("float", None, "planned time [s], at least 1e-6 (default: one cycle of the motion)"),
         "steps": ("int", None, "number of steps (overrides duration), at most 1e6"),
         "objective": ("str", "min-joint-velocity", "preset: min-force | min-slip | min-joint-velocity | "
                       "min-joint-acceleration"),
@@ -131,6 +135,12 @@ VECTOR_BOUNDS = {
 MAX_STEPS = RANGES["planner.steps"][1]
 #: Largest distance of a quaternion's norm from 1.
 QUATERNION_TOL = 1e-3
+#: Shortest duration a timing may have (a ramp, a hold, the gap between two waypoints) [s]: 1 us.
+MIN_DURATION = 1e-6
+#: Deepest nesting a scenario text may have (``handplan.nesting``; a scenario needs 4 or 5), and its size.
+MAX_TOML_DEPTH, MAX_SCENARIO_BYTES = 24, 16 * 2**20
+#: Largest distance [m] and angle [rad] between ``[object]``'s pose and the first waypoint.
+START_TOL = 1e-6
 UNITS = {"object.radius": "m", "object.length": "m", "object.mass": "kg", "motion.peak": "rad/s", "motion.ramp": "s",
          "motion.hold": "s", "contact.tolerance": "m", "limits.velocity": "rad/s", "limits.acceleration": "rad/s^2",
          "limits.force_min": "N", "limits.force_max": "N", "planner.dt": "s", "planner.duration": "s",
@@ -155,10 +165,28 @@ def _finite(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
+def _subnormal(x) -> bool:
+    """A non-zero float below the smallest normal one (2.2e-308): a typo or a unit gone wrong."""
+    return isinstance(x, float) and x != 0.0 and abs(x) < sys.float_info.min
+
+
+def _no_subnormal(values, field: str, source) -> None:
+    for x in values:
+        if _subnormal(x):
+            raise _err(f"must be 0 or at least {sys.float_info.min:.3g} in magnitude (a normal number), got the "
+                       f"subnormal {x!r}: a typo or a unit mistake", field, x, source)
+
+
+def _fmt(v) -> str:
+    """A bound or value as written: integers whole (1000001, not 1e+06), floats short."""
+    return str(v) if isinstance(v, int) and not isinstance(v, bool) else f"{v:g}"
+
+
 def _check(kind: str, value, field: str, source):
     if kind == "float":
         if not _finite(value):
             raise _err(f"must be a finite number, got {_short(value)}", field, value, source)
+        _no_subnormal([value], field, source)
         return float(value)
     if kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
@@ -177,6 +205,7 @@ def _check(kind: str, value, field: str, source):
             raise _err(f"must be a list of finite numbers, got {_short(value)}", field, value, source)
         if kind == "vec3" and len(value) != 3:
             raise _err(f"must be 3 numbers, got {len(value)}: {_short(value)}", field, value, source)
+        _no_subnormal(value, field, source)
         return [float(x) for x in value]
     if kind == "table":
         if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
@@ -239,7 +268,53 @@ def resolve(data: dict, source: str | None = None) -> dict:
                 sec[key] = copy.deepcopy(default)
         out[section] = sec
     _consistency(out, source)
+    _timings(out, source)
+    _waypoint_start(out, set(data.get("object", {})), source)
     return out
+
+
+def _timings(s: dict, source) -> None:
+    """Durations of at least :data:`MIN_DURATION` (a microsecond): a ramp, a hold (or 0), the planned
+    duration, and each gap between waypoint times. Shorter ones are typos that would give a NaN or an
+    acceleration of 1e400."""
+    m, pl = s["motion"], s["planner"]
+    us = f"{MIN_DURATION:g} s (a microsecond)"
+    if m["ramp"] < MIN_DURATION:
+        raise _err(f"must be at least {us}, got {m['ramp']!r}", "motion.ramp", m["ramp"], source)
+    if 0 < m["hold"] < MIN_DURATION:
+        raise _err(f"must be 0 or at least {us}, got {m['hold']!r}", "motion.hold", m["hold"], source)
+    if pl["duration"] is not None and pl["duration"] < MIN_DURATION:
+        raise _err(f"must be at least {us}, got {pl['duration']!r}", "planner.duration", pl["duration"], source)
+    times = m["times"]
+    if times is not None:
+        for i, (a, b) in enumerate(zip(times, times[1:])):
+            if not b - a >= MIN_DURATION:
+                raise _err(f"times[{i}] = {a!r} and times[{i + 1}] = {b!r} s are less than {us} apart: waypoint "
+                           "times must increase by at least that", "motion.times", times, source)
+
+
+def _waypoint_start(s: dict, given: set, source) -> None:
+    """A waypoints motion starts at its first pose: ``[object]`` position and orientation, when given,
+    must be that pose (else the plan would start elsewhere than the scenario says); when not given, they
+    are set to it, so ``meta.scenario`` records where the object really starts."""
+    o, m = s["object"], s["motion"]
+    if m["type"] != "waypoints" or not m["poses"]:
+        return
+    first = m["poses"][0]
+    if "position" in given:
+        d = math.dist(o["position"], first[:3])
+        if d > START_TOL:
+            raise _err(f"{o['position']} is {d:.3g} m from the first waypoint motion.poses[0] = {first[:3]}: a "
+                       "waypoints motion starts at its first pose; make the two agree or drop object.position",
+                       "object.position", None, source)
+    if "orientation" in given:
+        q, p = np.array(o["orientation"]), np.array(first[3:])
+        angle = 2 * math.acos(min(1.0, abs(float(q @ p)) / (np.linalg.norm(q) * np.linalg.norm(p))))
+        if angle > START_TOL:
+            raise _err(f"{o['orientation']} is {angle:.3g} rad from the first waypoint's orientation "
+                       f"motion.poses[0][3:] = {first[3:]}: a waypoints motion starts at its first pose; make the "
+                       "two agree or drop object.orientation", "object.orientation", None, source)
+    o["position"], o["orientation"] = list(first[:3]), list(first[3:])
 
 
 def _in_range(field: str, v, source) -> None:
@@ -247,10 +322,10 @@ def _in_range(field: str, v, source) -> None:
     unit = f" {UNITS[field]}" if field in UNITS else ""
     if lo_open and not v > lo or not lo_open and not v >= lo or not v <= hi:
         if lo_open and lo == 0:
-            want = f"positive, at most {hi:g}{unit}"
+            want = f"positive, at most {_fmt(hi)}{unit}"
         else:
-            want = f"in [{lo:g}, {hi:g}]{unit}" if not lo_open else f"in ({lo:g}, {hi:g}]{unit}"
-        raise _err(f"must be {want}, got {v:g}", field, v, source)
+            want = f"in [{_fmt(lo)}, {_fmt(hi)}]{unit}" if not lo_open else f"in ({_fmt(lo)}, {_fmt(hi)}]{unit}"
+        raise _err(f"must be {want}, got {_fmt(v)}", field, v, source)
 
 
 def _quaternion(q, field: str, source) -> None:
@@ -381,6 +456,10 @@ def _consistency(s: dict, source) -> None:
 
 def parse_value(text: str):
     """A ``--set`` value: a TOML value (number, bool, array, quoted string), else a bare string."""
+    depth, _ = toml_nesting(f"v = {text}")
+    if depth > MAX_TOML_DEPTH:
+        raise ScenarioError(f"the value nests {depth} levels deep, more than {MAX_TOML_DEPTH}", source="--set",
+                            value=text[:40])
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
@@ -424,7 +503,7 @@ def load_scenario(path=None, overrides: dict | None = None) -> tuple[dict, Path]
     if not path.is_file():
         raise ScenarioError(f"scenario file not found: {path}", source=str(path))
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = read_toml(path)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ScenarioError(f"not valid TOML: {err}", source=str(path)) from None
     except OSError as err:
@@ -441,6 +520,25 @@ def load_scenario(path=None, overrides: dict | None = None) -> tuple[dict, Path]
         raise ScenarioError(text, field=err.field, value=err.value, source=f"{path} (--set {key})") from None
     resolved["_source"] = str(path.resolve())
     return resolved, path
+
+
+def read_toml(path: Path) -> dict:
+    """A TOML file's data, its size and nesting checked before it is parsed (:mod:`handplan.nesting`).
+
+    Raises:
+        ScenarioError: A file over :data:`MAX_SCENARIO_BYTES`, or nested more than :data:`MAX_TOML_DEPTH`.
+        tomllib.TOMLDecodeError, UnicodeDecodeError, OSError: As reading and parsing raise them.
+    """
+    size = path.stat().st_size
+    if size > MAX_SCENARIO_BYTES:
+        raise ScenarioError(f"is {size} bytes, more than the {MAX_SCENARIO_BYTES} a scenario file may have",
+                            source=str(path))
+    text = path.read_text(encoding="utf-8")
+    depth, line = toml_nesting(text)
+    if depth > MAX_TOML_DEPTH:
+        raise ScenarioError(f"line {line}: nests {depth} levels deep (tables, keys, arrays), more than "
+                            f"{MAX_TOML_DEPTH}: not a scenario", source=str(path))
+    return tomllib.loads(text)
 
 
 def _overridden(field: str | None, overrides: dict) -> str | None:
@@ -636,6 +734,7 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
                                 f"{pl['dt']:g} s, more than the {MAX_STEPS} one run can plan; give planner.steps or "
                                 "planner.duration", field="planner.duration", source=src)
         steps = max(1, int(round(duration / pl["dt"])))
+    _check_motion(motion, m["type"], pl["dt"], steps, src)
     settings = PlannerSettings(dt=pl["dt"], steps=steps, mu=s["contact"]["mu"], facets=s["contact"]["facets"],
                                modes=pl["modes"], enumerate_max=pl["enumerate_max"], gap_gain=pl["gap_gain"],
                                contact_tolerance=s["contact"]["tolerance"], gravity=pl["gravity"])
@@ -650,6 +749,36 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
 
 #: The QP solvers of the ``solvers`` extra (``pip install "handplan[solvers]"``) and their packages.
 EXTRA_SOLVERS = {"quadprog": "quadprog", "clarabel": "clarabel", "piqp": "piqp", "osqp": "osqp", "highs": "highspy"}
+
+
+#: The fields each motion type is made of (named when the motion gives a NaN).
+_MOTION_FIELDS = {"trapezoid": "motion.peak, motion.ramp, motion.hold", "twist": "motion.linear, motion.angular",
+                  "waypoints": "motion.times, motion.poses"}
+
+
+def _check_motion(motion, kind: str, dt: float, steps: int, src) -> None:
+    """The motion's pose, twist and acceleration are finite where the planner will ask for them: at the
+    start, at each waypoint and between, at the trapezoid's corners, and on 257 times over the plan.
+
+    Raises:
+        ScenarioError: Naming the motion's fields and the first time [s] that gives a non-finite value.
+    """
+    end = steps * dt
+    times = list(np.linspace(0.0, end, 257)) + [0.5 * dt, dt]
+    own = getattr(motion, "times", None)
+    if own is not None:
+        own = np.asarray(own, dtype=float)
+        times += list(own) + list(0.5 * (own[1:] + own[:-1]))
+    if hasattr(motion, "ramp") and hasattr(motion, "hold"):
+        times += [motion.ramp, motion.ramp + motion.hold, 2 * motion.ramp + motion.hold]
+    for t in sorted(set(float(t) for t in times if 0.0 <= t <= end)):
+        with np.errstate(all="ignore"):
+            T = motion.pose(t)
+            values = [T.translation, T.rotation, *motion.twist(t), *motion.accel(t)]
+        if not all(np.all(np.isfinite(v)) for v in values):
+            raise ScenarioError(f"the motion is not finite at t = {t:.6g} s (its pose, velocity or acceleration is "
+                                "NaN or infinite): check these fields' values and units",
+                                field=_MOTION_FIELDS.get(kind, "motion"), source=src)
 
 
 def _make_solver(name: str, src):

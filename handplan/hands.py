@@ -112,7 +112,7 @@ class MissingHandsError(MissingExtraError, ModelError):
     """example-robot-data (the Allegro hands' URDFs and meshes) is not installed: the ``hands`` extra."""
 
     def __init__(self):
-        super().__init__("the Allegro hands", "example-robot-data", "hands")
+        super().__init__("an Allegro hand", "example-robot-data", "hands")
 
 
 def example_robot_data_urdf(relative: str) -> Path:
@@ -163,21 +163,52 @@ def resolve_package_uri(uri: str, package_dirs: Sequence[str | Path] = ()) -> Pa
 
 # --- fingertips from a URDF -------------------------------------------------------------------------
 
+def _floats(text: str | None, n: int, what: str, path: str) -> np.ndarray:
+    try:
+        v = np.array([float(x) for x in (text or "").split()], dtype=float)
+    except ValueError:
+        v = np.array([])
+    if v.shape != (n,) or not np.all(np.isfinite(v)):
+        raise ModelError(f"cannot parse URDF {path}: {what} must be {n} finite numbers, got {text!r}")
+    return v
+
+
 @lru_cache(maxsize=16)
-def _parsed(path: str, mtime: float):
-    import yourdfpy
+def _collision_spheres(path: str, mtime: float) -> dict:
+    """``{link: [(origin xyz [m], radius [m]), ...]}`` of every link's collision spheres (the standard
+    library's XML parser: no mesh or scene loading)."""
+    import xml.etree.ElementTree as ET
 
     try:
-        return yourdfpy.URDF.load(path, build_scene_graph=False, load_meshes=False, load_collision_meshes=False)
-    except Exception as err:  # noqa: BLE001 - yourdfpy raises many kinds
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError, UnicodeDecodeError) as err:
         raise ModelError(f"cannot parse URDF {path}: {err}") from None
+    if root.tag != "robot":
+        raise ModelError(f"cannot parse URDF {path}: the root element is <{root.tag}>, not <robot>")
+    links: dict = {}
+    for link in root.findall("link"):
+        name = link.get("name")
+        if not name:
+            raise ModelError(f"cannot parse URDF {path}: a <link> without a name")
+        spheres = []
+        for col in link.findall("collision"):
+            sphere = col.find("geometry/sphere")
+            if sphere is None:
+                continue
+            origin = col.find("origin")
+            xyz = _floats(origin.get("xyz", "0 0 0") if origin is not None else "0 0 0", 3,
+                          f"link '{name}': the collision origin's xyz", path)
+            radius = _floats(sphere.get("radius"), 1, f"link '{name}': the collision sphere's radius", path)[0]
+            spheres.append((xyz, float(radius)))
+        links[name] = spheres
+    return links
 
 
 def urdf_collision_sphere(urdf: str | Path, link: str) -> tuple[np.ndarray, float] | None:
     """The collision sphere of ``link``: ``(centre in the link frame [m], radius [m])``, or ``None``.
 
     The centre is the collision element's origin; when a link has several collision spheres the first
-    one is used. Read with yourdfpy, independently of Pinocchio.
+    one is used. Read from the URDF's XML directly, independently of Pinocchio.
 
     Raises:
         ModelError: For a missing or unparsable URDF, or a link it does not have.
@@ -185,18 +216,15 @@ def urdf_collision_sphere(urdf: str | Path, link: str) -> tuple[np.ndarray, floa
     path = Path(urdf).resolve()
     if not path.is_file():
         raise ModelError(f"URDF file not found: {path}")
-    robot = _parsed(str(path), path.stat().st_mtime)
-    if link not in robot.link_map:
+    links = _collision_spheres(str(path), path.stat().st_mtime)
+    if link not in links:
         import difflib
 
-        close = difflib.get_close_matches(link, list(robot.link_map), n=3)
+        close = difflib.get_close_matches(link, list(links), n=3)
         hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
         raise ModelError(f"link '{link}' is not in URDF {path.name}{hint}")
-    for col in robot.link_map[link].collisions or ():
-        sphere = getattr(col.geometry, "sphere", None)
-        if sphere is not None:
-            origin = np.eye(4) if col.origin is None else np.asarray(col.origin, dtype=float)
-            return origin[:3, 3].copy(), float(sphere.radius)
+    for centre, radius in links[link]:
+        return centre.copy(), radius
     return None
 
 

@@ -21,6 +21,7 @@ import pinocchio as pin
 
 from .exceptions import ModelError
 from .surfaces import Sphere, Surface
+from .urdf_safety import check_references
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,7 @@ class HandModel:
         path = Path(urdf)
         if not path.is_file():
             raise ModelError(f"URDF file not found: {path}")
+        check_references(path, package_dirs)  # size, structure, no file outside (handplan.urdf_safety)
         try:
             self.model = pin.buildModelFromUrdf(str(path))
         except Exception as err:  # Pinocchio raises ValueError/RuntimeError for bad files

@@ -59,6 +59,7 @@ from meshcat.servers.tree import SceneTree, find_node, walk
 
 from .exceptions import HandplanError
 from .results import read_result
+from .urdf_safety import confined_urdf_xml
 
 #: Contact mode colours (RGB in [0, 1]), by mode name.
 MODE_COLOURS = {"roll": (0.15, 0.75, 0.25), "slide": (0.90, 0.12, 0.12), "pure-roll": (0.95, 0.80, 0.10)}
@@ -386,27 +387,19 @@ def object_normal(obj: dict, p_body) -> np.ndarray | None:
 
 
 def package_dirs_for(urdf_path, extra: Sequence[str] = ()) -> list[str]:
-    """Folders in which the URDF's ``package://`` mesh paths are looked up: ``extra``, the URDF's folder
-    and four of its ancestors (``package://PKG/...`` with the URDF in ``.../PKG/urdf/``), handplan's
-    default package folders (:func:`handplan.hands.default_package_dirs`, when it has them) and
-    ``ROS_PACKAGE_PATH``."""
-    folder = Path(urdf_path).resolve().parent
+    """The declared package folders of a URDF's ``package://`` mesh paths: ``extra``, the
+    example-robot-data share folder (when installed) and ``ROS_PACKAGE_PATH``. A folder above the URDF
+    named like the package is its package folder too (``package://PKG/...`` with the URDF in
+    ``.../PKG/urdf/``). Meshes are read only from inside these, or the URDF's folder
+    (:func:`handplan.urdf_safety.resolve_mesh`)."""
     dirs = [str(Path(e)) for e in extra]
-    dirs += [str(folder)] + [str(p) for p in list(folder.parents)[:4]]
     try:
-        from . import hands
-        defaults = getattr(hands, "default_package_dirs", None)
-        if defaults is not None:
-            dirs += [str(d) for d in defaults(urdf_path)]
-    except Exception:  # noqa: BLE001 - the defaults are a convenience
+        from .hands import example_robot_data_dir
+        dirs.append(str(example_robot_data_dir().parent))
+    except Exception:  # noqa: BLE001 - the defaults are a convenience (the hands extra may be missing)
         pass
     dirs += [d for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
-    seen, out = set(), []
-    for d in dirs:
-        if d not in seen:
-            seen.add(d)
-            out.append(d)
-    return out
+    return list(dict.fromkeys(dirs))
 
 
 def meta_package_dirs(meta: dict) -> list[str]:
@@ -481,9 +474,12 @@ class HandScene:
         if not self.urdf.is_file():
             raise ViewerError(f"URDF file not found: {self.urdf}")
         self.package_dirs = package_dirs_for(self.urdf, package_dirs)
+        # every mesh path checked and made absolute first: Pinocchio reads only files inside the URDF's
+        # folder or its package folders (handplan.urdf_safety), and resolves nothing itself
+        xml = confined_urdf_xml(self.urdf, self.package_dirs)
         try:
-            self.model, self.visual_model = pin.buildModelsFromUrdf(
-                str(self.urdf), package_dirs=self.package_dirs, geometry_types=pin.GeometryType.VISUAL)
+            self.model = pin.buildModelFromXML(xml)
+            self.visual_model = pin.buildGeomFromUrdfString(self.model, xml, pin.GeometryType.VISUAL)
         except Exception as err:  # Pinocchio raises ValueError/RuntimeError
             raise ViewerError(f"cannot load the visual model of URDF {self.urdf}: {err}") from None
         self.data = self.model.createData()
@@ -784,13 +780,27 @@ def resolve_urdf(meta: dict, result_path=None) -> Path:
 def scene_for_result(vis: meshcat.Visualizer, result, options: ViewOptions | None = None) -> HandScene:
     """Build a plan's scene on ``vis`` (paths drawn, camera framed, state 0 shown)."""
     meta = result.meta
-    scene = HandScene(vis, resolve_urdf(meta, result.path), meta.get("fingertips", []), meta.get("object", {}),
+    urdf = resolve_urdf(meta, result.path)
+    scene = HandScene(vis, urdf, meta.get("fingertips", []), meta.get("object", {}),
                       mu=meta.get("mu"), mode_names=meta.get("mode_names"), joint_names=meta.get("joint_names"),
-                      package_dirs=meta_package_dirs(meta), options=options)
+                      package_dirs=trusted_package_dirs(meta, result.path, urdf), options=options)
     scene.set_paths(result.contact_point, result.object_pose)
     scene.frame_camera(result.q[0], result.object_pose[0])
     scene.show(result_state(scene, result, 0))
     return scene
+
+
+def trusted_package_dirs(meta: dict, result_path, urdf) -> list[str]:
+    """The package folders a plan's ``meta`` names (:func:`meta_package_dirs`) that lie inside the result
+    file's folder or the URDF's: a plan is data from anywhere, and may not open the rest of the disk to
+    its URDF's meshes (the others are ignored)."""
+    bases = [Path(urdf).resolve().parent] + ([Path(result_path).resolve().parent] if result_path else [])
+    out = []
+    for d in meta_package_dirs(meta):
+        real = Path(os.path.realpath(d))
+        if any(real == b or b in real.parents for b in bases):
+            out.append(str(real))
+    return out
 
 
 def result_state(scene: HandScene, result, i: int) -> dict[str, NodeState]:

@@ -111,7 +111,7 @@ def cmd_run(args) -> int:
     if args.view:
         from .viewer import LiveView
 
-        live = LiveView.for_planner(planner, open_browser=True)
+        live = LiveView.for_planner(planner, open_browser=True, host=args.host, port=args.port)
         on_step = live.on_step
     from .progress import Bar
 
@@ -206,8 +206,16 @@ def cmd_view(args) -> int:
             print(f"wrote {path}")
     else:
         viewer.view(args.result, open_browser=not args.no_browser, speed=args.speed, loop=not args.no_loop,
-                    zmq_url=args.zmq_url)
+                    zmq_url=args.zmq_url, host=args.host, port=args.port)
     return EXIT_OK
+
+
+def _add_host_port(p: argparse.ArgumentParser) -> None:
+    """``--host`` and ``--port`` of the meshcat view's web server (handplan.meshcat_server)."""
+    p.add_argument("--host", default="127.0.0.1", help="address the view's web server listens on (default "
+                   "127.0.0.1: this machine only; another address, e.g. 0.0.0.0, shows the plan to others: a "
+                   "warning is printed)")
+    p.add_argument("--port", type=int, help="port of the view's web server (default: the first free one from 7000)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -239,6 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field, e.g. "
                    "--set contact.mu=0.3 (repeatable)")
     r.add_argument("--view", action="store_true", help="show the plan in a meshcat view while planning")
+    _add_host_port(r)
     r.set_defaults(func=cmd_run)
     pl = sub.add_parser("plot", help="figures of one or more plans")
     pl.add_argument("results", nargs="+", help="result files (.npz)")
@@ -256,6 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--speed", type=float, default=1.0, help="playback speed (1 = real time)")
     v.add_argument("--no-loop", action="store_true", help="play the animation once")
     v.add_argument("--zmq-url", help="an already running meshcat server")
+    _add_host_port(v)
     v.set_defaults(func=cmd_view)
     b = sub.add_parser("bench", help="benchmark suite (QP solvers, the paper's NLP, handplan's step)")
     b.add_argument("-o", "--output", required=True, help="folder for the CSV and the report")

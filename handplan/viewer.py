@@ -42,7 +42,7 @@ import html as html_lib
 import math
 import os
 import re
-import threading
+import sys
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -905,30 +905,41 @@ class ViewSession:
         """Stop the meshcat server this session started."""
         proc = getattr(self.vis.window, "server_proc", None)
         if proc is not None and proc.poll() is None:
-            proc.kill()
+            proc.terminate()
             proc.wait()
 
 
-def _drain(stream):
-    for _ in iter(stream.readline, b""):
-        pass
+def _start_visualizer(zmq_url=None, host: str = "127.0.0.1", port: int | None = None) -> meshcat.Visualizer:
+    """A visualizer on a new :mod:`handplan.meshcat_server` (web server on ``host:port``, 127.0.0.1 by
+    default, a warning on stderr beyond it; it ends with this process), or on the server at ``zmq_url``."""
+    import contextlib
+    import io
 
+    from .meshcat_server import exposure_warning, start_server
 
-def _start_visualizer(zmq_url=None) -> meshcat.Visualizer:
+    server = None
     try:
-        vis = meshcat.Visualizer(zmq_url=zmq_url)
+        if zmq_url is None:
+            server = start_server(host, port)
+            zmq_url = server.zmq_url
+        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL: the caller says it once
+            vis = meshcat.Visualizer(zmq_url=zmq_url)
     except Exception as err:  # zmq/tornado errors when the server cannot start
-        raise ViewerError(f"cannot start the meshcat server: {err}") from None
-    proc = getattr(vis.window, "server_proc", None)
-    if proc is not None:  # nobody reads the server's pipes: keep them from filling up and blocking it
-        for stream in (proc.stdout, proc.stderr):
-            if stream is not None:
-                threading.Thread(target=_drain, args=(stream,), daemon=True).start()
+        if server is not None:
+            server.stop()
+        raise ViewerError(f"cannot start the meshcat server on {host}:{port or 7000}: {err}") from None
+    if server is not None:
+        vis.window.server_proc = server.proc
+        vis.window.web_url = server.web_url
+        warning = exposure_warning(host, int(server.web_url.rsplit(":", 1)[1].split("/")[0]))
+        if warning:
+            print(f"handplan: {warning}", file=sys.stderr, flush=True)
     return vis
 
 
 def view(result_path, open_browser: bool = True, block: bool = True, zmq_url: str | None = None,
-         options: ViewOptions | None = None, loop: bool = True, speed: float = 1.0) -> ViewSession:
+         options: ViewOptions | None = None, loop: bool = True, speed: float = 1.0, host: str = "127.0.0.1",
+         port: int | None = None) -> ViewSession:
     """Serve a plan's scene and animation with meshcat (``handplan view RESULT.npz``).
 
     Starts a meshcat server (ZMQ, and a local web server for meshcat's own page: nothing is fetched
@@ -942,12 +953,15 @@ def view(result_path, open_browser: bool = True, block: bool = True, zmq_url: st
         options: :class:`ViewOptions`.
         loop: Repeat the animation.
         speed: Playback speed: 1 is real time (see :func:`build_animation`).
+        host: Address the web server listens on: 127.0.0.1 (this machine only, the default); another
+            address (``0.0.0.0``: every interface) shows the plan to anyone who can reach it, with a warning.
+        port: Its port (default: the first free one from 7000).
 
     Returns:
         The :class:`ViewSession` (``close()`` stops the server).
     """
     result = read_result(result_path)
-    vis = _start_visualizer(zmq_url)
+    vis = _start_visualizer(zmq_url, host, port)
     try:
         scene = scene_for_result(vis, result, options)
         vis.set_animation(build_animation(scene, result, speed), play=True, repetitions=math.inf if loop else 1)
@@ -963,8 +977,9 @@ def view(result_path, open_browser: bool = True, block: bool = True, zmq_url: st
         try:
             while True:
                 time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
+        except KeyboardInterrupt as err:  # Ctrl-C ends the view; SIGTERM, SIGHUP end the command (143, 129)
+            if getattr(err, "name", "SIGINT") != "SIGINT":
+                raise
         finally:
             session.close()
     return session
@@ -985,6 +1000,7 @@ class LiveView:
         joint_names: Order of ``q`` (default: the URDF model's).
         vis: A meshcat visualizer to draw on; default: start a meshcat server (or connect to ``zmq_url``).
         zmq_url: An already running meshcat server.
+        host, port: Where a started server's web page listens (127.0.0.1 by default; see :func:`view`).
         open_browser: Open the viewer's URL in the default browser.
         options: :class:`ViewOptions`.
         trail: Number of past contact points kept in the drawn paths.
@@ -999,10 +1015,10 @@ class LiveView:
                  mode_names: Sequence[str] | None = None, joint_names: Sequence[str] | None = None,
                  vis: meshcat.Visualizer | None = None, zmq_url: str | None = None, open_browser: bool = False,
                  options: ViewOptions | None = None, trail: int = 2000, package_dirs: Sequence[str] = (),
-                 every: int = 1):
+                 every: int = 1, host: str = "127.0.0.1", port: int | None = None):
         self._own = vis is None
         self.every = max(1, int(every))
-        self.vis = _start_visualizer(zmq_url) if vis is None else vis
+        self.vis = _start_visualizer(zmq_url, host, port) if vis is None else vis
         self.scene = HandScene(self.vis, hand_urdf_path, fingertips_meta, object_meta, mu=mu, mode_names=mode_names,
                                joint_names=joint_names, options=options, package_dirs=package_dirs)
         self.url = getattr(self.vis.window, "web_url", None)
@@ -1136,7 +1152,7 @@ class LiveView:
         """Stop the meshcat server this view started."""
         proc = getattr(self.vis.window, "server_proc", None)
         if self._own and proc is not None and proc.poll() is None:
-            proc.kill()
+            proc.terminate()
             proc.wait()
 
 

@@ -1,35 +1,46 @@
 r"""Mode selection: choose roll or slide at every contact so that the complementarity (paper eq. 32)
 holds exactly, with the lowest objective.
 
-For a fixed assignment the step is a QP (:mod:`handplan.step_qp`) in which complementarity holds by
-construction: a rolling contact has zero slip and its force inside the cone; a sliding contact has its
-force on the cone's edge, opposite to its slip. The selector searches the assignments:
+For a fixed assignment the step is a QP (:mod:`handplan.step_qp`, solved split into a kinematic and a
+force QP by :mod:`handplan.split_step` when no objective term or limit couples them) in which
+complementarity holds by construction: a rolling contact has zero slip and its force inside the cone; a
+sliding contact has its force on the cone's edge, opposite to its slip. The selector searches the
+assignments:
 
 - ``modes = "rolling"`` / ``"pure-rolling"``: one assignment (every contact ``roll`` / ``pure-roll``);
-- ``modes = "general"``, ``k <= enumerate_max`` contacts: every one of the :math:`2^k` assignments, by
-  best-first branch and bound. All-rolling is solved first. For each assignment with a sliding set
-  :math:`S`, the *relaxed* QP (contacts of :math:`S` with free slip and force in the circumscribed
-  pyramid) is a lower bound of every slip direction; assignments are visited in increasing bound, and
-  one whose bound cannot beat the best found is skipped, so the result is the same as full
-  enumeration;
+- ``modes = "general"``, ``k <= enumerate_max`` contacts: every one of the :math:`2^k` roll/slide
+  assignments, by best-first branch and bound. All-rolling is solved first. For each sliding set
+  :math:`S` the *relaxed* QP (contacts of :math:`S` with free slip and force in the circumscribed
+  pyramid) is a lower bound of every slip direction; sets are visited in increasing bound, and a set is
+  skipped only when its bound proves it cannot win (it cannot beat the best found by more than the tie
+  tolerance, and the tie-break would not prefer it), so the result is the one of full enumeration;
 - ``general`` beyond ``enumerate_max`` contacts: a local search that does not grow as :math:`2^k`:
-  from all-rolling, flip the one contact whose flip lowers the objective most, until no flip does
-  (:math:`O(k^2)` assignments).
+  from all-rolling, flip the contact whose flip lowers the objective most, until no flip does.
 
-**Slip directions.** For a sliding set :math:`S`, in this order, stopping as soon as one reaches the
-relaxed bound (it is then optimal for :math:`S`):
+**A sliding set** :math:`S` is solved in its variants: each contact of :math:`S` either *unloaded*
+(:math:`F_i = 0`, slip free: complementarity holds for any slip, and the slip direction is the one the
+objective prefers) or *loaded* (force on the cone's edge against a slip direction :math:`d_i`). The
+all-unloaded variant is one convex QP; a variant with loaded contacts needs their directions. Variants
+are tried from the most unloaded; the search of :math:`S` stops as soon as one reaches the relaxed bound
+(it is then optimal for :math:`S`).
 
-1. *unloaded sliding*: every contact of :math:`S` carries no force and slips freely, a convex QP in
-   which complementarity holds for any slip (the slip direction is the one the objective prefers);
-   this is how sliding pays on opposed grasps (``paper-task.md``);
-2. *loaded sliding* with the direction :math:`d_i` fixed: from the relaxed QP's slip, from the opposite
-   of its tangential force, and the previous step's optimum for this assignment;
-3. while the assignment can still win (within ``refine_margin`` of the best found), golden-section
-   refinement of each direction angle in turn over :math:`\pm` ``refine_width``, once round the
-   sliding contacts (stopped early when no direction near the start is feasible).
+**Slip directions** of the loaded contacts (angles :math:`\theta_i`):
 
-**Ties** (objectives within ``tie_tol`` relative) go to fewer sliding contacts, then to the
-lexicographically smallest assignment (contact 0 first), so results are deterministic.
+1. starts: the relaxed QP's slip direction, the opposite of its tangential force, and the previous
+   step's optimum of the same variant;
+2. a coarse scan: each angle over ``scan`` equally spaced values around the circle, the others fixed
+   at the best point so far;
+3. Newton refinement from the best point, with the exact gradient from the QPs' multipliers
+   (:meth:`handplan.split_step.SplitStep.gradient`) and a secant estimate of the curvature, safeguarded
+   by backtracking; stopped when a step no longer lowers the objective by more than ``1e-12``
+   relative.
+
+With the joint QP (coupled user terms) no multiplier gradient is available and a golden-section search
+of each angle over :math:`\pm` ``refine_width`` replaces step 3.
+
+**Ties**: objectives ``a`` and ``b`` are equal when :math:`|a - b| \le` ``tie_tol`` :math:`\max(|a|, |b|)`
+(relative, so independent of the objective's units); ties go to fewer sliding contacts, then to the
+lexicographically smallest saved assignment (contact 0 first), so results are deterministic.
 """
 
 from __future__ import annotations
@@ -41,6 +52,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .exceptions import ScenarioError
+from .split_step import SplitStep
 from .step_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, Prepared, StepQP, StepSolution
 
 MODE_SETS = ("general", "rolling", "pure-rolling")
@@ -51,8 +63,8 @@ class Selection(NamedTuple):
 
     Attributes:
         best: The winning :class:`StepSolution` (``status != "solved"`` when none is feasible).
-        evaluated: Number of QPs solved.
-        candidates: ``{assignment: objective}`` of the exact QPs solved (for inspection).
+        evaluated: Number of assignments evaluated (each one QP, or one kinematic and one force QP).
+        candidates: ``{assignment: objective}`` of the exact assignments solved (for inspection).
         infeasible: The all-rolling (or only) assignment's solution when nothing was feasible.
     """
 
@@ -62,20 +74,42 @@ class Selection(NamedTuple):
     infeasible: StepSolution | None = None
 
 
+def saved_modes(modes) -> tuple:
+    """The saved mode codes of an assignment (``unloaded`` is saved as ``slide``)."""
+    return tuple(SLIDE if m == UNLOADED else int(m) for m in modes)
+
+
+def _tie(a: float, b: float, tol: float) -> float:
+    return tol * max(abs(a), abs(b))
+
+
 def _better(a: StepSolution, b: StepSolution | None, tol: float) -> bool:
     """Is ``a`` strictly preferred to ``b`` (objective, then fewer slides, then lexicographic)?"""
     if a.status != "solved":
         return False
     if b is None or b.status != "solved":
         return True
-    scale = tol * (1.0 + abs(b.objective))
+    scale = _tie(a.objective, b.objective, tol)
     if a.objective < b.objective - scale:
         return True
     if a.objective > b.objective + scale:
         return False
     if a.n_sliding != b.n_sliding:
         return a.n_sliding < b.n_sliding
-    return a.modes < b.modes
+    return saved_modes(a.modes) < saved_modes(b.modes)
+
+
+def _may_win(bound: float, S: tuple, k: int, best: StepSolution | None, tol: float) -> bool:
+    """Can a sliding set whose objective is at least ``bound`` still beat ``best`` (objective or tie-break)?"""
+    if best is None or best.status != "solved":
+        return True
+    scale = _tie(bound, best.objective, tol)
+    if bound < best.objective - scale:
+        return True
+    if bound > best.objective + scale:
+        return False
+    saved = tuple(SLIDE if i in S else ROLL for i in range(k))
+    return len(S) < best.n_sliding or (len(S) == best.n_sliding and saved < saved_modes(best.modes))
 
 
 class ModeSelector:
@@ -86,17 +120,19 @@ class ModeSelector:
         modes: ``"general"`` (roll or slide, spin free), ``"rolling"`` (no slip, spin free) or
             ``"pure-rolling"`` (no slip, no spin).
         enumerate_max: Largest number of contacts for exhaustive (branch-and-bound) enumeration.
-        refine_margin: A loaded sliding assignment is refined only while its objective is within this
-            relative margin of the best found.
-        refine_width: Half-width of the refinement interval of a direction angle [rad].
-        refine_iterations: Golden-section iterations per angle.
         tie_tol: Relative tolerance under which objectives are equal.
-        bound_tol: Relative gap under which an exact slide QP is taken to reach its relaxed bound.
+        bound_tol: Relative gap under which a sliding set's variant is taken to reach its relaxed bound.
+        scan: Angles per loaded contact in the coarse scan of slip directions.
+        newton_iterations: Largest number of Newton steps of the direction refinement.
+        refine_width: Half-width of the golden-section interval of a direction angle [rad] (joint QP).
+        refine_iterations: Golden-section iterations per angle (joint QP).
+        split: Use the split kinematic/force QPs when the objective and limits allow it.
     """
 
     def __init__(self, step_qp: StepQP, modes: str = "general", enumerate_max: int = 4, tie_tol: float = 1e-6,
-                 bound_tol: float = 1e-6, refine_margin: float = 0.0, refine_width: float = math.pi / 4,
-                 refine_iterations: int = 6):
+                 bound_tol: float = 1e-9, scan: int = 8, newton_iterations: int = 12,
+                 refine_width: float = math.pi / 4, refine_iterations: int = 6, split: bool = True,
+                 refine_margin: float = 0.0):
         if modes not in MODE_SETS:
             raise ScenarioError(f"unknown mode set '{modes}'; choose one of {', '.join(MODE_SETS)}",
                                 field="planner.modes", value=modes)
@@ -105,145 +141,304 @@ class ModeSelector:
         self.qp = step_qp
         self.modes = modes
         self.enumerate_max = int(enumerate_max)
-        self.refine_margin = refine_margin
+        self.tie_tol = float(tie_tol)
+        self.bound_tol = float(bound_tol)
+        self.scan = int(scan)
+        self.newton_iterations = int(newton_iterations)
         self.refine_width = refine_width
         self.refine_iterations = int(refine_iterations)
-        self.tie_tol = tie_tol
-        self.bound_tol = bound_tol
+        self.refine_margin = refine_margin
+        self.use_split = split
+        self.split = SplitStep(step_qp, use_proxsuite=getattr(step_qp.solver, "name", "") == "proxsuite")
         self._last_dirs: dict = {}
+        self._split_now = False
 
     def reset(self) -> None:
         self._last_dirs.clear()
+        self.split.reset()
 
     # ------------------------------------------------------------------------------------------------
+    def _solve(self, modes, directions=None) -> StepSolution:
+        self._count += 1
+        if self._split_now:
+            return self.split.solve(modes, directions)
+        return self.qp.solve(self._prep, modes, directions)
+
     def select(self, prep: Prepared) -> Selection:
         """Choose the modes (and slip directions) of the step described by ``prep``."""
         k = prep.state.k
+        self._prep = prep
+        self._count = 0
+        self._cands: dict = {}
+        proxsuite = getattr(self.qp.solver, "name", "") == "proxsuite"
+        self._split_now = self.use_split and proxsuite and self.qp.elastic_rho >= 0 and SplitStep.separable(prep)
+        if self._split_now:
+            self.split.begin(prep)
         if self.modes != "general":
             m = ROLL if self.modes == "rolling" else PURE_ROLL
-            sol = self.qp.solve(prep, (m,) * k)
-            return Selection(sol, 1, {sol.modes: sol.objective}, None if sol.status == "solved" else sol)
-        self._count = 0
-        self._cands = {}
-        roll = self._exact(prep, (ROLL,) * k, None)
+            sol = self._exact((m,) * k, None)
+            return Selection(sol, self._count, self._cands, None if sol.status == "solved" else sol)
+        roll = self._exact((ROLL,) * k, None)
         best = roll if roll.status == "solved" else None
         if k <= self.enumerate_max:
-            best = self._enumerate(prep, best)
+            best = self._enumerate(best)
         else:
-            best = self._local_search(prep, best)
+            best = self._local_search(best)
         if best is None:
             return Selection(roll, self._count, self._cands, roll)
         return Selection(best, self._count, self._cands)
 
-    def _exact(self, prep, modes, directions) -> StepSolution:
-        self._count += 1
-        sol = self.qp.solve(prep, modes, directions)
+    def _exact(self, modes, directions) -> StepSolution:
+        sol = self._solve(modes, directions)
         if sol.status == "solved":
-            self._cands[modes] = sol.objective
+            key = saved_modes(modes)
+            self._cands[key] = min(sol.objective, self._cands.get(key, math.inf))
         return sol
 
-    def _relaxed(self, prep, sliding: tuple) -> StepSolution:
-        k = prep.state.k
-        modes = tuple(RELAXED if i in sliding else ROLL for i in range(k))
-        self._count += 1
-        return self.qp.solve(prep, modes)
+    def _relaxed(self, sliding: tuple) -> StepSolution:
+        k = self._prep.state.k
+        return self._solve(tuple(RELAXED if i in sliding else ROLL for i in range(k)))
 
-    def _enumerate(self, prep, best):
-        k = prep.state.k
+    def _enumerate(self, best):
+        k = self._prep.state.k
         bounds = []
         for r in range(1, k + 1):
             for S in itertools.combinations(range(k), r):
-                rel = self._relaxed(prep, S)
+                rel = self._relaxed(S)
                 if rel.status == "solved":
                     bounds.append((rel.objective, S, rel))
         bounds.sort(key=lambda b: (b[0], len(b[1]), b[1]))
         for lb, S, rel in bounds:
-            if best is not None and lb >= best.objective - self.tie_tol * (1.0 + abs(best.objective)):
-                break
-            cand = self._slide(prep, S, rel, best)
+            if not _may_win(lb, S, k, best, self.tie_tol):
+                continue
+            cand = self._sliding_set(S, rel, best)
             if cand is not None and _better(cand, best, self.tie_tol):
                 best = cand
         return best
 
-    def _local_search(self, prep, best):
-        k = prep.state.k
+    def _local_search(self, best):
+        k = self._prep.state.k
         current: frozenset = frozenset()
         while True:
             improved = None
             for i in range(k):
                 S = tuple(sorted(current ^ {i}))
+                ref = improved if improved is not None else best
                 if not S:
-                    cand = self._exact(prep, (ROLL,) * k, None)
+                    cand = self._exact((ROLL,) * k, None)
                 else:
-                    rel = self._relaxed(prep, S)
-                    if rel.status != "solved":
+                    rel = self._relaxed(S)
+                    if rel.status != "solved" or not _may_win(rel.objective, S, k, ref, self.tie_tol):
                         continue
-                    ref = improved if improved is not None else best
-                    if ref is not None and rel.objective >= ref.objective - self.tie_tol * (1.0 + abs(ref.objective)):
-                        continue
-                    cand = self._slide(prep, S, rel, ref)
-                if cand is not None and _better(cand, improved if improved is not None else best, self.tie_tol):
+                    cand = self._sliding_set(S, rel, ref)
+                if cand is not None and _better(cand, ref, self.tie_tol):
                     improved = cand
             if improved is None:
                 return best
             best = improved
-            current = frozenset(i for i, m in enumerate(best.modes) if m == SLIDE)
+            current = frozenset(i for i, m in enumerate(best.modes) if m in (SLIDE, UNLOADED))
 
     # ------------------------------------------------------------------------------------------------
-    def _slide(self, prep, S: tuple, rel: StepSolution, incumbent: StepSolution | None) -> StepSolution | None:
+    def _sliding_set(self, S: tuple, rel: StepSolution, incumbent: StepSolution | None) -> StepSolution | None:
         """Best exact assignment with sliding set ``S`` (see the module docstring)."""
-        k = prep.state.k
+        k = self._prep.state.k
         lb = rel.objective
 
         def reached(sol):
-            return sol.status == "solved" and sol.objective <= lb + self.bound_tol * (1.0 + abs(lb))
+            return sol is not None and sol.status == "solved" and sol.objective <= lb + self.bound_tol * max(abs(lb), 1e-300)
 
-        # 1. every sliding contact unloaded: a convex QP, exact for any slip direction
-        best = self._exact(prep, tuple(UNLOADED if i in S else ROLL for i in range(k)), None)
-        if reached(best):
-            return best
-        # 2. loaded sliding, directions from the relaxed QP and from the previous step
-        modes = tuple(SLIDE if i in S else ROLL for i in range(k))
-        starts = []
+        top = None
+        for nl in range(len(S) + 1):
+            for L in itertools.combinations(S, nl):
+                modes = tuple(SLIDE if i in L else UNLOADED if i in S else ROLL for i in range(k))
+                if L and self._split_now and nl < len(S):
+                    # the variant's own bound: free slip, no force on the unloaded contacts, the loaded
+                    # ones in the circumscribed pyramid
+                    vb = self.split.variant_bound(modes)
+                    ref = top if top is not None and _better(top, incumbent, self.tie_tol) else incumbent
+                    if not _may_win(vb, S, k, ref, self.tie_tol):
+                        continue
+                if not L:
+                    cand = self._exact(modes, None)
+                else:
+                    cand = self._directions(modes, L, rel)
+                if cand is not None and cand.status == "solved" and (top is None or _better(cand, top, self.tie_tol)):
+                    top = cand
+                if reached(top):
+                    return top
+        return top
+
+    def _directions(self, modes: tuple, L: tuple, rel: StepSolution) -> StepSolution | None:
+        """Best slip directions of the loaded contacts ``L`` of ``modes`` (see the module docstring)."""
+        k = self._prep.state.k
         th_slip, th_force = np.zeros(k), np.zeros(k)
-        for i in S:
+        for i in L:
             vt, ft = rel.slip[i], rel.force[i, :2]
             th_slip[i] = math.atan2(vt[1], vt[0]) if np.linalg.norm(vt) > 1e-12 else math.atan2(-ft[1], -ft[0])
             th_force[i] = math.atan2(-ft[1], -ft[0]) if np.linalg.norm(ft) > 1e-12 else th_slip[i]
-        starts.append(th_slip)
-        if np.max(np.abs(np.angle(np.exp(1j * (th_force - th_slip))))) > 1e-6:
-            starts.append(th_force)
+        starts = [th_slip, th_force]
         if modes in self._last_dirs:
             starts.append(self._last_dirs[modes])
 
         def dirs(th):
             return np.column_stack((np.cos(th), np.sin(th)))
 
-        best_theta = None
+        manifold = False
+        if self._split_now:
+            _, deficit = self.split.equilibrium_residual(modes, th_slip)
+            manifold = deficit > 0
+            if manifold:
+                # the equilibrium holds only on a manifold of the angles: start from the starts' projections
+                starts = [p for p in (self._project(modes, L, th) for th in starts) if p is not None]
+        best, best_th = None, None
         for th in starts:
-            cand = self._exact(prep, modes, dirs(th))
-            if _better(cand, best, self.tie_tol) or (cand.status == "solved" and best.status != "solved"):
-                best, best_theta = cand, th.copy()
-            if reached(cand):
-                break
-        if best_theta is not None and not reached(best):
-            # 3. local refinement of each direction angle, while the assignment can still win
-            for _sweep in range(1):
-                for i in S:
-                    if incumbent is not None and incumbent.status == "solved" and \
-                            best.objective > incumbent.objective * (1 + self.refine_margin) + self.tie_tol:
-                        break
-                    best, best_theta = self._golden(prep, modes, best, best_theta, i, dirs)
-        if best_theta is not None:
-            self._last_dirs[modes] = best_theta.copy()
-        return best if best.status == "solved" else None
+            cand = self._exact(modes, dirs(th))
+            if cand.status == "solved" and (best is None or cand.objective < best.objective):
+                best, best_th = cand, th.copy()
+        # coarse scan of each angle, the others at the best point so far
+        if self.scan > 0 and (len(L) == 1 or best is None) and not manifold:
+            for i in L:
+                base = best_th.copy() if best_th is not None else th_slip.copy()
+                for j in range(1, self.scan):
+                    th = base.copy()
+                    th[i] = base[i] + 2 * math.pi * j / self.scan
+                    cand = self._exact(modes, dirs(th))
+                    if cand.status == "solved" and (best is None or cand.objective < best.objective):
+                        best, best_th = cand, th.copy()
+        if best is None:
+            return None
+        if self._split_now:
+            best, best_th = self._newton(modes, L, best, best_th, dirs, manifold)
+        else:
+            for i in L:
+                best, best_th = self._golden(modes, best, best_th, i, dirs)
+        self._last_dirs[modes] = best_th.copy()
+        return best
 
-    def _golden(self, prep, modes, best, theta, i, dirs):
-        """Golden-section search of contact ``i``'s angle in ``theta[i] +- refine_width``."""
+    def _project(self, modes, L, th, iterations: int = 12):
+        """Gauss-Newton projection of the angles ``L`` onto the manifold where the equilibrium holds
+        (:meth:`SplitStep.equilibrium_residual`), or ``None`` when it does not converge."""
+        idx = list(L)
+        th = th.copy()
+        scale = max(1.0, float(np.linalg.norm(self._prep.state.wrench)))
+        for _ in range(iterations):
+            r, _ = self.split.equilibrium_residual(modes, th)
+            if np.linalg.norm(r) <= 1e-14 * scale:
+                return th
+            J = np.empty((6, len(idx)))
+            h = 1e-7
+            for c, i in enumerate(idx):
+                t2 = th.copy()
+                t2[i] += h
+                J[:, c] = (self.split.equilibrium_residual(modes, t2)[0] - r) / h
+            step = np.linalg.lstsq(J, -r, rcond=1e-10)[0]
+            n = float(np.max(np.abs(step)))
+            if n > 0.5:
+                step *= 0.5 / n
+            th[idx] = th[idx] + step
+        r, _ = self.split.equilibrium_residual(modes, th)
+        return th if np.linalg.norm(r) <= 1e-13 * scale else None
+
+    def _tangent(self, modes, L, th) -> np.ndarray:
+        """An orthonormal basis (|L|, d) of the manifold's tangent space at ``th``."""
+        idx = list(L)
+        r, deficit = self.split.equilibrium_residual(modes, th)
+        J = np.empty((6, len(idx)))
+        h = 1e-7
+        for c, i in enumerate(idx):
+            t2 = th.copy()
+            t2[i] += h
+            J[:, c] = (self.split.equilibrium_residual(modes, t2)[0] - r) / h
+        _, sv, Vt = np.linalg.svd(J)
+        rank = int(np.sum(sv > 1e-6 * max(float(sv[0]) if len(sv) else 0.0, 1e-300)))
+        return Vt[rank:].T
+
+    def _newton(self, modes, L, best, th, dirs, manifold: bool = False):
+        """Newton refinement of the angles ``L`` with the multiplier gradient and secant curvature (on the
+        equilibrium's manifold when there is one: tangent steps, then projection)."""
+        idx = list(L)
+        if manifold:
+            return self._newton_manifold(modes, L, best, th, dirs)
+        g = self.split.gradient(best)[idx]
+        h = np.full(len(idx), np.nan)
+        step_max = 2 * math.pi / max(self.scan, 4)
+        for _ in range(self.newton_iterations):
+            if not np.all(np.isfinite(g)) or np.max(np.abs(g)) <= 1e-14 * max(abs(best.objective), 1e-300):
+                break
+            curv = np.where(np.isfinite(h) & (h > 0), h, np.nan)
+            step = np.where(np.isfinite(curv), -g / np.where(np.isfinite(curv), curv, 1.0),
+                            -np.sign(g) * step_max / 8)
+            step = np.clip(step, -step_max, step_max)
+            if abs(float(g @ step)) <= 1e-10 * max(abs(best.objective), 1e-300):
+                break  # the predicted decrease is below what the tie tolerance can see
+            improved = False
+            for _bt in range(3):
+                th2 = th.copy()
+                th2[idx] = th[idx] + step
+                cand = self._exact(modes, dirs(th2))
+                if cand.status == "solved" and cand.objective < best.objective - 1e-12 * abs(best.objective):
+                    g2 = self.split.gradient(cand)[idx]
+                    dg, ds = g2 - g, step
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        h = np.where(np.abs(ds) > 1e-14, dg / ds, np.nan)
+                    best, th, g = cand, th2, g2
+                    improved = True
+                    break
+                step = step / 2
+                h = np.full(len(idx), np.nan) if _bt == 0 else h
+            if not improved:
+                break
+        return best, th
+
+    def _newton_manifold(self, modes, L, best, th, dirs):
+        """Newton along the equilibrium's manifold: the gradient projected on its tangent space, a secant
+        curvature, each trial point projected back onto the manifold."""
+        idx = list(L)
+        T = self._tangent(modes, L, th)
+        if T.shape[1] == 0:
+            return best, th  # isolated points: nothing to refine
+        gt = T.T @ self.split.gradient(best)[idx]
+        curv = None
+        step_max = math.pi / 8
+        for _ in range(self.newton_iterations):
+            if np.max(np.abs(gt)) <= 1e-14 * max(abs(best.objective), 1e-300):
+                break
+            step = -gt / curv if curv is not None and curv > 0 else -np.sign(gt) * step_max / 8
+            step = np.clip(step, -step_max, step_max)
+            if abs(float(gt @ step)) <= 1e-10 * max(abs(best.objective), 1e-300):
+                break
+            improved = False
+            for _bt in range(3):
+                th2 = th.copy()
+                th2[idx] = th[idx] + T @ step
+                th2 = self._project(modes, L, th2)
+                if th2 is not None:
+                    cand = self._exact(modes, dirs(th2))
+                    if cand.status == "solved" and cand.objective < best.objective - 1e-12 * abs(best.objective):
+                        T2 = self._tangent(modes, L, th2)
+                        if T2.shape[1] != T.shape[1]:
+                            best, th = cand, th2
+                            return best, th
+                        T2 = T2 * np.sign(np.sum(T2 * T, axis=0))  # keep the orientation
+                        gt2 = T2.T @ self.split.gradient(cand)[idx]
+                        ds = float(np.linalg.norm(T.T @ (th2[idx] - th[idx])))
+                        curv = float(np.linalg.norm(gt2 - gt)) / ds if ds > 1e-14 else None
+                        if curv is not None and float((gt2 - gt) @ (T.T @ (th2[idx] - th[idx]))) < 0:
+                            curv = None
+                        best, th, T, gt = cand, th2, T2, gt2
+                        improved = True
+                        break
+                step = step / 2
+            if not improved:
+                break
+        return best, th
+
+    def _golden(self, modes, best, theta, i, dirs):
+        """Golden-section search of contact ``i``'s angle in ``theta[i] +- refine_width`` (joint QP)."""
         def f(a):
             th = theta.copy()
             th[i] = a
-            return self._exact(prep, modes, dirs(th))
+            return self._exact(modes, dirs(th))
 
         def val(sol):
             return sol.objective if sol.status == "solved" else math.inf
@@ -254,7 +449,7 @@ class ModeSelector:
         s1, s2 = f(x1), f(x2)
         for _ in range(self.refine_iterations):
             if s1.status != "solved" and s2.status != "solved":
-                break  # no feasible direction near the start: nothing to refine
+                break
             if val(s1) <= val(s2):
                 hi, x2, s2 = x2, x1, s1
                 x1 = hi - gr * (hi - lo)
@@ -265,6 +460,6 @@ class ModeSelector:
                 s2 = f(x2)
         theta = theta.copy()
         for sol, a in ((s1, x1), (s2, x2)):
-            if _better(sol, best, self.tie_tol):
+            if sol.status == "solved" and sol.objective < best.objective:
                 best, theta[i] = sol, a
         return best, theta

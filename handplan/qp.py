@@ -35,6 +35,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .active_set import _kkt
 from .exceptions import SolverError
 
 INF = 1e20
@@ -95,7 +96,7 @@ def objective_value(p: QPProblem, x: np.ndarray) -> float:
 
 
 def polish(p: QPProblem, x: np.ndarray, active_tol: float = 1e-8, feasibility_tol: float = 1e-7) -> np.ndarray:
-    r"""Re-solve the KKT system of the active set of ``x`` (NumPy least squares).
+    r"""Re-solve the KKT system of the active set of ``x`` (a direct solve, :func:`handplan.active_set._kkt`).
 
     ProxSuite's vectorised builds give results that depend on memory alignment (differences of about
     1e-19 on one QP, amplified to 1e-14 over a run), so two runs of one plan would not be bit-identical.
@@ -123,7 +124,9 @@ def polish(p: QPProblem, x: np.ndarray, active_tol: float = 1e-8, feasibility_to
     K[:n, :n] = p.H
     K[:n, n:] = G.T
     K[n:, :n] = G
-    sol = np.linalg.lstsq(K, np.concatenate((-p.g, h)), rcond=None)[0]
+    sol = _kkt(K, np.concatenate((-p.g, h)), n, 1e-10)  # LU, regularised on dependent rows; never raises
+    if sol is None:
+        return x
     xp = sol[:n]
     if (np.all(np.isfinite(xp)) and primal_residual(p, xp) <= feasibility_tol
             and objective_value(p, xp) <= objective_value(p, x) + 1e-7 * (1.0 + abs(objective_value(p, x)))):

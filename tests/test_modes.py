@@ -173,10 +173,11 @@ def test_tie_rule():
 
 def test_mirror_symmetric_tie_on_a_real_state(run):
     """Fingers I and II are mirror images: sliding either one alone (best of 72 directions) gives the same
-    objective to rounding; the tie rule picks the same one whichever is compared first."""
+    objective to rounding; the tie rule picks the same one whichever is compared first. (Step 10: before
+    the first sliding step, which breaks the symmetry of the plan: the tie goes to finger II.)"""
     pl, states, _ = run
     sq = step_qp(pl)
-    prep = sq.prepare(states[100])
+    prep = sq.prepare(states[10])
     grid = 2 * math.pi * np.arange(72) / 72
     best = []
     for i in (0, 1):

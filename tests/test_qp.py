@@ -194,15 +194,16 @@ def _cases(pl, states):
     """(label, step, modes, directions, status, objective), solved by ProxSuite (the reference)."""
     ref = _step_qp(pl, ProxSuiteSolver())
     prep20 = ref.prepare(states[20])
-    rel = ref.solve(prep20, (RELAXED, RELAXED, ROLL))
+    rel = ref.solve(prep20, (RELAXED, ROLL, ROLL))
     assert rel.status == "solved"
     d = np.zeros((3, 2))
-    for i in (0, 1):
-        d[i] = rel.slip[i] / np.linalg.norm(rel.slip[i])
+    d[0] = rel.slip[0] / np.linalg.norm(rel.slip[0])
     cases = [("roll@0", 0, (ROLL, ROLL, ROLL), None, "solved"),
              ("roll@20", 20, (ROLL, ROLL, ROLL), None, "solved"),
              ("relaxed@20", 20, (RELAXED, RELAXED, ROLL), None, "solved"),
-             ("slide@20", 20, (SLIDE, SLIDE, ROLL), d, "solved"),
+             # one loaded sliding contact (two loaded ones balance the object only on a curve of
+             # directions: docs/method.md), along the relaxation's slip
+             ("slide@20", 20, (SLIDE, ROLL, ROLL), d, "solved"),
              # fingers I and II unloaded: finger III's contact has rolled off the bottom, so its force
              # alone cannot be vertical with zero moment: infeasible
              ("unloaded@20", 20, (UNLOADED, UNLOADED, ROLL), None, "infeasible")]

@@ -1,0 +1,244 @@
+r"""A verified active-set solve of small dense QPs: the step core's exact shortcut.
+
+The QPs of the step are small (at most a few dozen variables) and change little from one step to the
+next, so the set of constraints active at the optimum usually stays the same. Given a guess of that
+*working set* ``W`` (which inequality rows and variable bounds hold with equality, and at which side),
+the QP
+
+.. math::
+    \min_x \tfrac12 x^T H x + g^T x \quad\text{s.t.}\quad Ax = b,\quad l \le Cx \le u,\quad
+    l_b \le x \le u_b
+
+reduces to one linear (KKT) system: the variables at an active bound are fixed, and
+
+.. math::
+    \begin{pmatrix} H_{ff} & E^T \\ E & 0 \end{pmatrix}
+    \begin{pmatrix} x_f \\ \lambda \end{pmatrix} = \begin{pmatrix} -g_f \\ e \end{pmatrix},
+    \qquad E = \begin{pmatrix} A \\ C_W \end{pmatrix}_{\cdot f},
+
+so that :math:`Hx + g + E^T\lambda + z = 0` (``z`` the multipliers of the fixed variables). The
+solution is **accepted only when it satisfies the KKT conditions of the whole QP**: every inactive row
+and bound holds (primal feasibility, ``primal_tol``), every active inequality's multiplier has the sign
+that makes it a minimum (``lambda <= 0`` at a lower side, ``>= 0`` at an upper side, within
+``dual_tol``), and the linear system was solved to ``kkt_tol``. A convex QP whose KKT conditions hold
+is solved exactly: acceptance is a certificate, not a heuristic. When the guess is wrong, the working
+set is updated (the most violated constraint added, or the most wrong-signed multiplier dropped) a few
+times; when that does not verify, the caller falls back to a full solver (:mod:`handplan.qp`).
+
+The KKT matrix is solved by LU (``numpy.linalg.solve``). When it is singular or ill-conditioned (nearly
+dependent active rows), the solve is regularised (:math:`-\delta I` on the multiplier block) and refined
+against the unregularised system, so a linear-algebra failure is a rejected guess, never an exception.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+#: Stands for an absent bound (as in :mod:`handplan.qp`).
+INF = 1e20
+_BIG = INF / 2
+
+
+class ActiveSetResult(NamedTuple):
+    """Outcome of :func:`solve_active_set`.
+
+    Attributes:
+        x: The solution (``None`` when not verified).
+        verified: Whether the KKT conditions of the whole QP hold at ``x``.
+        rows: Working set of the inequality rows (``-1`` lower side, ``+1`` upper side, ``0`` inactive).
+        bounds: Working set of the variable bounds (same coding).
+        y: Multipliers of the equality rows (``Hx + g + A^T y + C^T z + z_b = 0``).
+        z: Multipliers of the inequality rows (zero for inactive rows).
+        zb: Multipliers of the variable bounds.
+        iterations: Linear solves done.
+    """
+
+    x: np.ndarray | None
+    verified: bool
+    rows: np.ndarray
+    bounds: np.ndarray
+    y: np.ndarray | None
+    z: np.ndarray | None
+    zb: np.ndarray | None
+    iterations: int
+
+
+def _kkt(K: np.ndarray, rhs: np.ndarray, nf: int, tol: float) -> np.ndarray | None:
+    """Solve ``K s = rhs``; regularised and refined when ``K`` is singular or ill-conditioned."""
+    scale = max(1.0, float(np.max(np.abs(rhs), initial=0.0)))
+    try:
+        s = np.linalg.solve(K, rhs)
+        if np.all(np.isfinite(s)) and np.max(np.abs(K @ s - rhs), initial=0.0) <= tol * scale:
+            return s
+    except np.linalg.LinAlgError:
+        pass
+    # dependent rows: primal-dual regularisation, then iterative refinement on the exact system
+    Kr = K.copy()
+    m = K.shape[0] - nf
+    delta = 1e-10 * max(1.0, float(np.max(np.abs(K))))
+    Kr[nf:, nf:] -= delta * np.eye(m)
+    Kr[:nf, :nf] += 1e-14 * max(1.0, float(np.max(np.abs(K[:nf, :nf]), initial=0.0))) * np.eye(nf)
+    try:
+        s = np.linalg.solve(Kr, rhs)
+        for _ in range(4):
+            r = rhs - K @ s
+            if np.max(np.abs(r)) <= tol * scale:
+                break
+            s = s + np.linalg.solve(Kr, r)
+    except np.linalg.LinAlgError:
+        return None
+    # an inconsistent system (e.g. more independent active rows than free variables) has no solution
+    if not np.all(np.isfinite(s)) or np.max(np.abs(rhs - K @ s)) > 10 * tol * scale:
+        return None
+    return s
+
+
+def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, C: np.ndarray, l: np.ndarray,
+                     u: np.ndarray, lb: np.ndarray, ub: np.ndarray, rows: np.ndarray | None = None,
+                     bounds: np.ndarray | None = None, max_changes: int = 8, primal_tol: float = 1e-9,
+                     dual_tol: float = 1e-9, kkt_tol: float = 1e-10) -> ActiveSetResult:
+    """Solve a QP from a working-set guess, verified by the KKT conditions (see the module docstring).
+
+    Args:
+        H, g, A, b, C, l, u, lb, ub: The QP (``+-1e20`` for an absent bound).
+        rows: Working-set guess of the inequality rows (``-1``, ``0``, ``+1`` each); default none active.
+        bounds: Working-set guess of the variable bounds; default none active.
+        max_changes: How many working-set updates to try before giving up (unverified).
+        primal_tol: Largest accepted violation of a row or bound (rows are expected unit-norm).
+        dual_tol: Largest accepted wrong-signed multiplier, relative to the objective's gradient scale.
+        kkt_tol: Accuracy of the linear solve.
+
+    Returns:
+        An :class:`ActiveSetResult`; ``verified`` says whether ``x`` solves the QP.
+    """
+    n, me, mi = H.shape[0], A.shape[0], C.shape[0]
+    # the objective scaled to unit curvature (the solution is unchanged; the multipliers are scaled back):
+    # the KKT matrix is then balanced whatever the objective's units (|q''|^2 carries 1/dt^2)
+    hs = float(np.max(np.abs(H), initial=0.0))
+    hs = hs if hs > 0 else 1.0
+    if hs != 1.0:
+        res = solve_active_set(H / hs, g / hs, A, b, C, l, u, lb, ub, rows, bounds, max_changes, primal_tol,
+                               dual_tol, kkt_tol)
+        if res.verified:
+            return res._replace(y=res.y * hs, z=res.z * hs, zb=res.zb * hs)
+        return res
+    wc = np.zeros(mi, dtype=np.int8) if rows is None else np.array(rows, dtype=np.int8)
+    wb = np.zeros(n, dtype=np.int8) if bounds is None else np.array(bounds, dtype=np.int8)
+    # a guess that names an absent bound is corrected (stale working sets across steps)
+    wc[(wc < 0) & (l <= -_BIG)] = 0
+    wc[(wc > 0) & (u >= _BIG)] = 0
+    wb[(wb < 0) & (lb <= -_BIG)] = 0
+    wb[(wb > 0) & (ub >= _BIG)] = 0
+    has_l, has_u = l > -_BIG, u < _BIG
+    has_lb, has_ub = lb > -_BIG, ub < _BIG
+    gscale = max(1.0, float(np.max(np.abs(g), initial=0.0)))
+    its = 0
+    restarted = rows is None and bounds is None
+    for _ in range(max_changes + 1):
+        its += 1
+        free = wb == 0
+        fixed = ~free
+        x = np.zeros(n)
+        x[wb < 0] = lb[wb < 0]
+        x[wb > 0] = ub[wb > 0]
+        if mi and fixed.any():
+            # a row none of whose variables is free is implied by (or contradicts) the fixed bounds
+            dead = (wc != 0) & ~np.any(C[:, free] != 0, axis=1)
+            wc[dead] = 0
+        act = np.flatnonzero(wc)
+        E = np.vstack((A, C[act])) if len(act) else A
+        e = np.concatenate((b, np.where(wc[act] < 0, l[act], u[act]))) if len(act) else b
+        if fixed.any():
+            e = e - E[:, fixed] @ x[fixed]
+            gf = g[free] + H[np.ix_(free, fixed)] @ x[fixed]
+        else:
+            gf = g
+        Ef = E[:, free]
+        nf, m = int(free.sum()), E.shape[0]
+        K = np.zeros((nf + m, nf + m))
+        K[:nf, :nf] = H[np.ix_(free, free)] if fixed.any() else H
+        K[:nf, nf:] = Ef.T
+        K[nf:, :nf] = Ef
+        s = _kkt(K, np.concatenate((-gf, e)), nf, kkt_tol)
+        if s is None:
+            if restarted:
+                break
+            # the guess over-constrains the QP: start again from an empty working set
+            wc[:] = 0
+            wb[:] = 0
+            restarted = True
+            continue
+        x[free] = s[:nf]
+        lam = s[nf:]
+        # primal feasibility of what is not in the working set
+        worst, kind, idx, side = primal_tol, 0, -1, 0
+        if mi:
+            Cx = C @ x
+            inact = wc == 0
+            vl = np.where(inact & has_l, l - Cx, -np.inf)
+            vu = np.where(inact & has_u, Cx - u, -np.inf)
+            j = int(np.argmax(vl))
+            if vl[j] > worst:
+                worst, kind, idx, side = vl[j], 1, j, -1
+            j = int(np.argmax(vu))
+            if vu[j] > worst:
+                worst, kind, idx, side = vu[j], 1, j, 1
+        vl = np.where(free & has_lb, lb - x, -np.inf)
+        vu = np.where(free & has_ub, x - ub, -np.inf)
+        if n:
+            j = int(np.argmax(vl))
+            if vl[j] > worst:
+                worst, kind, idx, side = vl[j], 2, j, -1
+            j = int(np.argmax(vu))
+            if vu[j] > worst:
+                worst, kind, idx, side = vu[j], 2, j, 1
+        y = lam[:me]
+        z = np.zeros(mi)
+        z[act] = lam[me:]
+        grad = H @ x + g + A.T @ y + (C.T @ z if mi else 0.0)
+        zb = np.where(fixed, -grad, 0.0)
+        if kind:
+            if kind == 1:
+                if not np.any(C[idx, free] != 0):
+                    break  # a violated row of fixed variables: this working set cannot be repaired here
+                wc[idx] = side
+            else:
+                wb[idx] = side
+            continue
+        # dual feasibility: the multipliers of the active inequalities have the right sign
+        dtol = dual_tol * max(gscale, float(np.max(np.abs(grad - zb), initial=0.0)))
+        wrong_c = -z * wc  # > 0: wrong sign
+        wrong_b = -zb * wb
+        jc = int(np.argmax(wrong_c)) if mi else -1
+        jb = int(np.argmax(wrong_b)) if n else -1
+        wcv = wrong_c[jc] if mi else -np.inf
+        wbv = wrong_b[jb] if n else -np.inf
+        if max(wcv, wbv) > dtol:
+            if wcv >= wbv:
+                wc[jc] = 0
+            else:
+                wb[jb] = 0
+            continue
+        # stationarity of the free variables (the linear solve's accuracy), relative to the gradient's terms
+        hscale = max(gscale, float(np.max(np.abs(H @ x), initial=0.0)))
+        if np.max(np.abs(grad[free]), initial=0.0) > 1e-7 * hscale:
+            break
+        return ActiveSetResult(x, True, wc, wb, y, z, zb, its)
+    return ActiveSetResult(None, False, wc, wb, None, None, None, its)
+
+
+def working_set_of(x: np.ndarray, C: np.ndarray, l: np.ndarray, u: np.ndarray, lb: np.ndarray, ub: np.ndarray,
+                   tol: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
+    """The working set of a point (rows and bounds met with equality within ``tol``), e.g. of another
+    solver's solution, to start :func:`solve_active_set` from."""
+    wc = np.zeros(C.shape[0], dtype=np.int8)
+    if C.shape[0]:
+        Cx = C @ x
+        wc[(l > -_BIG) & (Cx - l <= tol)] = -1
+        wc[(u < _BIG) & (u - Cx <= tol)] = 1
+    wb = np.zeros(x.shape[0], dtype=np.int8)
+    wb[(lb > -_BIG) & (x - lb <= tol)] = -1
+    wb[(ub < _BIG) & (ub - x <= tol)] = 1
+    return wc, wb

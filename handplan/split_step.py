@@ -1,0 +1,605 @@
+r"""The step QP split into a kinematic QP and a force QP (the fast step core).
+
+With the contact modes and slip directions fixed, the step QP of :mod:`handplan.step_qp` separates
+exactly: no built-in objective term or limit couples the joint velocities with the contact forces, and
+the only link between them, the slip direction ``d_i`` of a sliding contact, is fixed. So
+
+.. math:: \Phi^\star(\text{modes}, d) = \Phi_{kin}^\star(\text{modes}, d) + \Phi_{force}^\star(\text{modes}, d)
+
+with two small QPs:
+
+- **kinematic QP**, variables :math:`x_k = (\dot q, s_i)`: contact maintenance (eq. 20 with gap
+  feedback) :math:`-B_{z,i}\dot q = \kappa\,\mathrm{gap}_i/\Delta t - a_{z,i}`; rolling
+  :math:`v_{t,i} = a_{t,i} - B_{t,i}\dot q = 0`; sliding :math:`v_{t,i} = s_i d_i`, :math:`s_i \ge 0`;
+  pure rolling also :math:`\omega_{z,i} = 0`; free slip (relaxed and unloaded contacts) no slip row;
+  joint bounds; the objective terms on :math:`\dot q`, slip and spin, which are all quadratic in
+  :math:`\dot q` through :math:`v_i = a_i - B_i\dot q`, :math:`\omega_i = c_i - D_i\dot q` (eq. 10);
+- **force QP**, variables: edge weights :math:`\lambda_i \ge 0` of the friction pyramid (rolling; the
+  circumscribed pyramid for the relaxation), the normal force :math:`F_{n,i} \ge 0` of a sliding contact
+  with :math:`F_{t,i} = -\mu F_{n,i} d_i` (eq. 23 with the sign of ``docs/method.md``), nothing for an
+  unloaded contact (:math:`F_i = 0`); dynamic equilibrium :math:`\sum_i W_i F_i = w` (eqs. 15-17 with
+  inertia); the force bounds (eq. 31); the objective terms on the forces.
+
+A user objective term or limit that couples the two (a non-zero block of ``H`` between :math:`\dot q`,
+slip or spin and the forces, or a limit row that touches both) makes :meth:`SplitStep.separable` false
+and the planner uses the joint QP instead.
+
+Each part is solved by the verified active-set shortcut of :mod:`handplan.active_set`, started from the
+working set that the same part and mode assignment had last time (in this step or the previous one).
+When the shortcut does not verify, ProxSuite solves the part (one warm-started QP object per part and
+assignment) and its solution's working set is verified the same way; then DAQP; a part that none of
+them solves is decided by a certificate: non-negative least squares on the equilibrium for the force
+QP (its residual ``r`` is a Farkas vector, :math:`A^T r \ge 0`, :math:`b^T r < 0`, cached and re-checked
+first at later steps), the phase-1 least-squares QP otherwise. The share of parts each path solved is
+counted in :attr:`SplitStep.stats`.
+
+**Slip-direction derivatives.** With :math:`\theta_i` the angle of :math:`d_i`, the derivative of an
+assignment's optimal value follows from the parts' multipliers (envelope theorem):
+:math:`\partial\Phi^\star/\partial\theta_i = \lambda^T (\partial E/\partial\theta_i)\,x` over the rows
+and objective entries that hold :math:`d_i` (the slip row pair of the kinematic QP, the force map of the
+force QP).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from .active_set import INF, solve_active_set, working_set_of
+from .force_qp import APEX, OFF, ON, classify, facet_normals, solve_force_qp
+from .step_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, Prepared, StepQP, StepSolution, pyramid_edges
+
+#: Facets of the circumscribed pyramid of the relaxation (the bound of a sliding contact).
+RELAXED_FACETS = 64
+
+_BIG = INF / 2
+
+#: Kinematic role of each mode: rolling, pure rolling, sliding along ``d``, free slip.
+K_ROLL, K_PURE, K_SLIDE, K_FREE = 0, 1, 2, 3
+#: Force role of each mode: inscribed pyramid, sliding on the cone's edge, circumscribed pyramid, none.
+F_IN, F_SLIDE, F_OUT, F_ZERO = 0, 1, 2, 3
+
+_KIN_ROLE = {ROLL: K_ROLL, PURE_ROLL: K_PURE, SLIDE: K_SLIDE, RELAXED: K_FREE, UNLOADED: K_FREE}
+_FORCE_ROLE = {ROLL: F_IN, PURE_ROLL: F_IN, SLIDE: F_SLIDE, RELAXED: F_OUT, UNLOADED: F_ZERO}
+
+
+class PartSolution(NamedTuple):
+    """One part (kinematic or force QP) of an assignment.
+
+    Attributes:
+        status: ``"solved"``, ``"infeasible"`` or ``"failed"``.
+        value: Its optimal value (``inf`` unless solved).
+        x: Its solution.
+        grad: ``d value / d theta_i`` for each contact (zero where the part has no direction).
+        path: Which path solved it (``"shortcut"``, ``"proxsuite"``, ``"daqp"``, ``"certificate"``,
+            ``"phase1"``, ``"failed"``).
+    """
+
+    status: str
+    value: float
+    x: np.ndarray | None
+    grad: np.ndarray | None
+    path: str
+
+
+def _unit_rows(M: np.ndarray, *vecs: np.ndarray):
+    """Rows of ``M`` scaled to unit norm (``vecs`` scaled with them); returns the norms too."""
+    nr = np.sqrt(np.einsum("ij,ij->i", M, M))
+    nr[nr < 1e-12] = 1.0
+    return (M / nr[:, None], *[np.where(np.abs(v) < _BIG, v / nr, v) for v in vecs], nr)
+
+
+class SplitStep:
+    """Evaluates mode assignments of a step through the split QPs (see the module docstring).
+
+    Args:
+        step_qp: The joint :class:`StepQP` (objectives, limits, friction, pyramid, gap gain, regularisation).
+        use_proxsuite: Whether ProxSuite is the first fallback of the shortcut (the default solver); when
+            false, DAQP is.
+    """
+
+    def __init__(self, step_qp: StepQP, use_proxsuite: bool = True):
+        self.sq = step_qp
+        self.use_proxsuite = use_proxsuite
+        self._ws: dict = {}  # (part, key) -> (rows, bounds) working set
+        self._prox: dict = {}  # (part, key, dims) -> proxqp object
+        self._farkas: dict = {}  # force key -> Farkas vector
+        self.stats = {"shortcut": 0, "proxsuite": 0, "daqp": 0, "certificate": 0, "phase1": 0, "failed": 0}
+        self.prep: Prepared | None = None
+
+    def reset(self) -> None:
+        self._ws.clear()
+        self._prox.clear()
+        self._farkas.clear()
+
+    # ------------------------------------------------------------------------------------------------
+    @staticmethod
+    def separable(prep: Prepared) -> bool:
+        """Whether no objective term or limit couples :math:`\\dot q`, slip or spin with the forces."""
+        st = prep.state
+        f = st.force_slice
+        kin = np.r_[0:st.n, st.n + 3 * st.k:st.ny]
+        if np.any(prep.Hy[np.ix_(kin, np.arange(f.start, f.stop))] != 0):
+            return False
+        if prep.Cy.shape[0]:
+            touches_k = np.any(prep.Cy[:, kin] != 0, axis=1)
+            touches_f = np.any(prep.Cy[:, f] != 0, axis=1)
+            if np.any(touches_k & touches_f):
+                return False
+        return True
+
+    def begin(self, prep: Prepared) -> None:
+        r"""The step's data shared by every assignment: the kinematic objective over :math:`\dot q`
+        (:math:`y_K = Y_K\dot q + y_{0K}` substituted), the force objective, the rows of each part."""
+        st = prep.state
+        n, k = st.n, st.k
+        self.prep = prep
+        f = st.force_slice
+        kin = np.r_[0:n, n + 3 * k:st.ny]
+        Yk = prep.Yq[kin]
+        y0k = prep.y0[kin]
+        Hkk = prep.Hy[np.ix_(kin, kin)]
+        gk = prep.gy[kin]
+        self.Hq = Yk.T @ Hkk @ Yk
+        self.gq = Yk.T @ (Hkk @ y0k + gk)
+        self.cq = float(0.5 * y0k @ Hkk @ y0k + gk @ y0k)
+        self.Hf = prep.Hy[f, f]
+        self.gf = prep.gy[f]
+        self.cf = 0.0
+        if prep.Cy.shape[0]:
+            touches_f = np.any(prep.Cy[:, f] != 0, axis=1)
+            Ck = prep.Cy[~touches_f][:, kin]
+            shift = Ck @ y0k
+            self.Ck = Ck @ Yk
+            self.lk = np.where(prep.ly[~touches_f] > -_BIG, prep.ly[~touches_f] - shift, -INF)
+            self.uk = np.where(prep.uy[~touches_f] < _BIG, prep.uy[~touches_f] - shift, INF)
+            self.Cf = prep.Cy[touches_f][:, f]
+            self.lf = prep.ly[touches_f]
+            self.uf = prep.uy[touches_f]
+        else:
+            self.Ck = np.zeros((0, n))
+            self.lk = self.uk = np.zeros(0)
+            self.Cf = np.zeros((0, 3 * k))
+            self.lf = self.uf = np.zeros(0)
+        sq = self.sq
+        self.maint = -st.B[:, 2, :]
+        self.maint_rhs = sq.gap_gain * st.gap / st.dt - st.a[:, 2]
+        self.Wstack = np.concatenate(list(st.wrench_map), axis=1)  # (6, 3k)
+        self.qlo, self.qhi = prep.qdot_lower, prep.qdot_upper
+        self.bad_bounds = bool(np.any(self.qlo > self.qhi + 1e-12))
+        self.pyr_in = (sq.E_in, facet_normals(sq.E_in))
+        # the relaxation's circumscribed pyramid: finer than the rolling one (a tighter bound costs nothing
+        # here, the forces are the variables and only the facet checks grow)
+        E_out = pyramid_edges(sq.mu, max(sq.facets, RELAXED_FACETS), outer=True)
+        self.pyr_out = (E_out, facet_normals(E_out))
+        self.cache_kin: dict = {}
+        self.cache_force: dict = {}
+
+    # ------------------------------------------------------------------------------------------------
+    def kinematic(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
+        """The kinematic QP of per-contact kinematic roles (``K_*``) and slip directions ``dirs`` (k, 2)."""
+        key = roles if K_SLIDE not in roles else None
+        if key is not None and key in self.cache_kin:
+            return self.cache_kin[key]
+        st = self.prep.state
+        n, k = st.n, st.k
+        if self.bad_bounds:
+            return PartSolution("infeasible", math.inf, None, None, "certificate")
+        sl = [i for i in range(k) if roles[i] == K_SLIDE]
+        ns = len(sl)
+        nx = n + ns
+        rows = [np.hstack((self.maint, np.zeros((k, ns))))]
+        rhs = [self.maint_rhs]
+        slip_rows = {}
+        r0 = k
+        for i in range(k):
+            ro = roles[i]
+            if ro == K_FREE:
+                continue
+            R = np.zeros((2, nx))
+            R[:, :n] = -st.B[i, :2]
+            if ro == K_SLIDE:
+                R[:, n + sl.index(i)] = -dirs[i]
+                slip_rows[i] = r0
+            rows.append(R)
+            rhs.append(-st.a[i, :2])
+            r0 += 2
+            if ro == K_PURE:
+                R = np.zeros((1, nx))
+                R[0, :n] = -st.D[i, 2]
+                rows.append(R)
+                rhs.append([-st.c[i, 2]])
+                r0 += 1
+        A = np.vstack(rows)
+        b = np.concatenate([np.atleast_1d(v) for v in rhs])
+        A, b, na = _unit_rows(A, b)
+        H = np.zeros((nx, nx))
+        H[:n, :n] = self.Hq
+        reg = self.sq.lambda_reg
+        H[n:, n:] = 2 * reg * np.eye(ns)
+        g = np.zeros(nx)
+        g[:n] = self.gq
+        if self.Ck.shape[0]:
+            C = np.hstack((self.Ck, np.zeros((self.Ck.shape[0], ns))))
+            C, l, u, _ = _unit_rows(C, self.lk, self.uk)
+        else:
+            C, l, u = np.zeros((0, nx)), np.zeros(0), np.zeros(0)
+        lb = np.concatenate((self.qlo, np.zeros(ns)))
+        ub = np.concatenate((self.qhi, np.full(ns, INF)))
+        sol = self._solve(("kin", roles), H, g, A, b, C, l, u, lb, ub, force=False)
+        if sol[0] != "solved":
+            out = PartSolution(sol[0], math.inf, None, None, sol[4])
+        else:
+            x, y = sol[1], sol[2]
+            val = float(0.5 * x[:n] @ self.Hq @ x[:n] + self.gq @ x[:n] + self.cq + reg * x[n:] @ x[n:])
+            grad = np.zeros(k)
+            for j, i in enumerate(sl):
+                # row pair (unit-scaled) r: [-B_t, -d] x = -a_t ; d/dtheta of the unscaled rows: -s d'
+                r = slip_rows[i]
+                dd = np.array([-dirs[i, 1], dirs[i, 0]])
+                s = x[n + j]
+                grad[i] = float(y[r] / na[r] * (-s * dd[0]) + y[r + 1] / na[r + 1] * (-s * dd[1]))
+            out = PartSolution("solved", val, x, grad, sol[4])
+        if key is not None:
+            self.cache_kin[key] = out
+        return out
+
+    def force(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
+        """The force QP of per-contact force roles (``F_*``) and slip directions ``dirs`` (k, 2), on the
+        pyramids' faces (:mod:`handplan.force_qp`)."""
+        key = roles if F_SLIDE not in roles else None
+        if key is not None and key in self.cache_force:
+            return self.cache_force[key]
+        out = self._force(roles, dirs)
+        if key is not None:
+            self.cache_force[key] = out
+        return out
+
+    def _force(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
+        st = self.prep.state
+        k = st.k
+        sq = self.sq
+        mu = sq.mu
+        pyr, rays = [], []
+        for i in range(k):
+            ro = roles[i]
+            pyr.append(self.pyr_in if ro == F_IN else self.pyr_out if ro == F_OUT else None)
+            rays.append(np.array([-mu * dirs[i, 0], -mu * dirs[i, 1], 1.0]) if ro == F_SLIDE else None)
+        C, l, u = self.Cf, self.lf, self.uf
+        if C.shape[0]:
+            zero = np.array([roles[i] == F_ZERO for i in range(k)])
+            carries = np.any(C.reshape(C.shape[0], k, 3)[:, ~zero, :] != 0, axis=(1, 2))
+            if np.any(~carries & ((l > 1e-12) | (u < -1e-12))):
+                # a force floor on a contact that carries no force: infeasible, whatever the rest
+                return PartSolution("infeasible", math.inf, None, None, "certificate")
+        fk = self._farkas.get(roles)
+        if fk is not None and _wrench_certificate(fk, self.Wstack, st.wrench, pyr, rays):
+            self.stats["certificate"] += 1
+            return PartSolution("infeasible", math.inf, None, None, "certificate")
+        wkey = ("force", roles)
+        ws = self._ws.get(wkey)
+        res = solve_force_qp(self.Hf, self.gf, self.Wstack, st.wrench, pyr, rays, C, l, u,
+                             ws[0] if ws else None, ws[1] if ws else None)
+        path = "shortcut"
+        if res.iterations < 0:
+            self.stats["certificate"] += 1
+            return PartSolution("infeasible", math.inf, None, None, "certificate")
+        if not res.verified:
+            A_e, b_e, Y_e = self._edge_form(roles, dirs)
+            res, path = self._force_fallback(roles, dirs, pyr, rays, A_e, b_e, Y_e)
+            if res is None:
+                return PartSolution(path, math.inf, None, None, path) if path in ("infeasible", "failed") else \
+                    PartSolution("infeasible", math.inf, None, None, path)
+        self.stats[path] += 1
+        self._ws[wkey] = (res.faces, res.rows)
+        F = res.F
+        val = float(0.5 * F @ self.Hf @ F + self.gf @ F + self.cf)
+        grad = np.zeros(k)
+        gradF = self.Hf @ F + self.gf + self.Wstack.T @ res.y
+        for i in range(k):
+            if roles[i] == F_SLIDE:
+                fn = F[3 * i + 2]
+                dF = fn * np.array([mu * dirs[i, 1], -mu * dirs[i, 0], 0.0])
+                grad[i] = float(gradF[3 * i:3 * i + 3] @ dF)
+        return PartSolution("solved", val, F, grad, path)
+
+    def _edge_form(self, roles, dirs):
+        """The equilibrium in edge form ``A x = b``, ``x >= 0`` (edge weights, normal forces) and ``F = Y x``."""
+        st = self.prep.state
+        k, sq = st.k, self.sq
+        blocks = []
+        for i in range(k):
+            ro = roles[i]
+            if ro == F_IN:
+                blocks.append(sq.E_in)
+            elif ro == F_OUT:
+                blocks.append(self.pyr_out[0])
+            elif ro == F_SLIDE:
+                blocks.append(np.array([[-sq.mu * dirs[i, 0]], [-sq.mu * dirs[i, 1]], [1.0]]))
+            else:
+                blocks.append(np.zeros((3, 0)))
+        nx = sum(b.shape[1] for b in blocks)
+        Y = np.zeros((3 * k, nx))
+        c0 = 0
+        for i, b in enumerate(blocks):
+            Y[3 * i:3 * i + 3, c0:c0 + b.shape[1]] = b
+            c0 += b.shape[1]
+        A = self.Wstack @ Y
+        b = st.wrench.copy()
+        A, b, self._edge_norms = _unit_rows(A, b)
+        return A, b, Y
+
+    def _force_fallback(self, roles, dirs, pyr, rays, A, b, Y):
+        """DAQP on the edge form, its faces verified; else a certificate of infeasibility."""
+        from .qp import QPProblem, _solve_qpsolvers, phase1_problem
+
+        st = self.prep.state
+        k = st.k
+        reg = self.sq.lambda_reg
+        nx = Y.shape[1]
+        H = Y.T @ self.Hf @ Y + 2 * reg * np.eye(nx)
+        g = Y.T @ self.gf
+        C = self.Cf @ Y if self.Cf.shape[0] else np.zeros((0, nx))
+        l, u = self.lf, self.uf
+        if C.shape[0]:
+            # rows of non-negative weights with a lower bound <= 0 are implied by x >= 0 (and degenerate)
+            l = np.where(np.all(C >= 0, axis=1) & (l <= 0), -INF, l)
+            C, l, u, _ = _unit_rows(C, l, u)
+        p = QPProblem(H, g, A, b, C, l, u, np.zeros(nx), np.full(nx, INF))
+        x = _solve_qpsolvers(p, "daqp")
+        if x is not None:
+            F = Y @ x
+            faces = []
+            for i in range(k):
+                Fi = F[3 * i:3 * i + 3]
+                if pyr[i] is not None:
+                    faces.append(classify(Fi, pyr[i][0], pyr[i][1]))
+                elif rays[i] is not None:
+                    faces.append((ON, 0) if Fi[2] > 1e-9 else (OFF, 0))
+                else:
+                    faces.append((APEX, 0))
+            rows = np.zeros(self.Cf.shape[0], dtype=np.int8)
+            if self.Cf.shape[0]:
+                CF = self.Cf @ F
+                rows[(self.lf > -_BIG) & (CF - self.lf <= 1e-7)] = -1
+                rows[(self.uf < _BIG) & (self.uf - CF <= 1e-7)] = 1
+            res = solve_force_qp(self.Hf, self.gf, self.Wstack, st.wrench, pyr, rays, self.Cf, self.lf, self.uf,
+                                 faces, rows, max_changes=24)
+            if res.verified:
+                return res, "daqp"
+        fk = _farkas_vector(A, b)
+        if fk is not None:
+            self._farkas[roles] = fk / self._edge_norms  # in wrench space: y = r / row norms
+            self.stats["certificate"] += 1
+            return None, "infeasible"
+        pp, sl = phase1_problem(p)
+        z = _solve_qpsolvers(pp, "daqp")
+        if z is not None:
+            worst = max(float(np.max(np.abs(z[sl["e"]]), initial=0.0)), float(np.max(np.abs(z[sl["tin"]]), initial=0.0)),
+                        float(np.max(np.abs(z[sl["tbox"]]), initial=0.0)))
+            if worst > 1e-7:
+                self.stats["phase1"] += 1
+                return None, "infeasible"
+        self.stats["failed"] += 1
+        return None, "failed"
+
+    # ------------------------------------------------------------------------------------------------
+    def _solve(self, key, H, g, A, b, C, l, u, lb, ub, force: bool):
+        """``(status, x, y, z, path)`` of a part's QP: shortcut, then ProxSuite, DAQP, certificate."""
+        ws = self._ws.get(key)
+        rows, bounds = (ws if ws is not None and len(ws[0]) == C.shape[0] and len(ws[1]) == H.shape[0]
+                        else (None, None))
+        if rows is None and force:
+            bounds = np.zeros(H.shape[0], dtype=np.int8)
+        res = solve_active_set(H, g, A, b, C, l, u, lb, ub, rows, bounds)
+        if res.verified:
+            self._ws[key] = (res.rows, res.bounds)
+            self.stats["shortcut"] += 1
+            return "solved", res.x, res.y, res.z, "shortcut"
+        # a cached Farkas vector that still proves the force QP infeasible
+        if force:
+            fk = self._farkas.get(key[1])
+            if fk is not None and fk.shape[0] == A.shape[0] and _farkas_holds(fk, A, b):
+                self.stats["certificate"] += 1
+                return "infeasible", None, None, None, "certificate"
+        x = None
+        path = None
+        if self.use_proxsuite:
+            x = self._proxsuite(key, H, g, A, b, C, l, u, lb, ub)
+            path = "proxsuite"
+        if x is not None:
+            wc, wb = working_set_of(x, C, l, u, lb, ub)
+            res = solve_active_set(H, g, A, b, C, l, u, lb, ub, wc, wb, max_changes=16)
+            if res.verified:
+                self._ws[key] = (res.rows, res.bounds)
+                self.stats[path] += 1
+                return "solved", res.x, res.y, res.z, path
+        from .qp import QPProblem, _solve_qpsolvers
+
+        p = QPProblem(H, g, A, b, C, l, u, lb, ub)
+        x = _solve_qpsolvers(p, "daqp")
+        if x is not None:
+            wc, wb = working_set_of(x, C, l, u, lb, ub)
+            res = solve_active_set(H, g, A, b, C, l, u, lb, ub, wc, wb, max_changes=16)
+            if res.verified:
+                self._ws[key] = (res.rows, res.bounds)
+                self.stats["daqp"] += 1
+                return "solved", res.x, res.y, res.z, "daqp"
+        # infeasibility, decided by a certificate
+        if force:
+            fk = _farkas_vector(A, b)
+            if fk is not None:
+                self._farkas[key[1]] = fk
+                self.stats["certificate"] += 1
+                return "infeasible", None, None, None, "certificate"
+        from .qp import phase1_problem
+
+        pp, sl = phase1_problem(p)
+        z = _solve_qpsolvers(pp, "daqp")
+        if z is not None:
+            worst = max(float(np.max(np.abs(z[sl["e"]]), initial=0.0)), float(np.max(np.abs(z[sl["tin"]]), initial=0.0)),
+                        float(np.max(np.abs(z[sl["tbox"]]), initial=0.0)))
+            if worst > 1e-7:
+                self.stats["phase1"] += 1
+                return "infeasible", None, None, None, "phase1"
+        self.stats["failed"] += 1
+        return "failed", None, None, None, "failed"
+
+    def _proxsuite(self, key, H, g, A, b, C, l, u, lb, ub):
+        from proxsuite import proxqp
+
+        n, me, mi = H.shape[0], A.shape[0], C.shape[0]
+        pk = (key, n, me, mi)
+        qp = self._prox.get(pk)
+        try:
+            if qp is None:
+                qp = proxqp.dense.QP(n, me, mi, True)
+                s = qp.settings
+                s.eps_abs = 1e-10
+                s.eps_rel = 0.0
+                s.eps_primal_inf = 1e-6
+                s.max_iter = 300
+                s.verbose = False
+                s.initial_guess = proxqp.InitialGuess.NO_INITIAL_GUESS
+                qp.init(H, g, A, b, C if mi else None, l if mi else None, u if mi else None, lb, ub)
+            else:
+                qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                qp.settings.max_iter = 100
+                qp.update(H, g, A, b, C if mi else None, l if mi else None, u if mi else None, lb, ub,
+                          update_preconditioner=True)
+            qp.solve()
+        except Exception:  # ProxSuite refused the data: the next fallback takes it
+            self._prox.pop(pk, None)
+            return None
+        if qp.results.info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
+            self._prox.pop(pk, None)  # never warm-start from a failed solve
+            return None
+        self._prox[pk] = qp
+        x = np.array(qp.results.x)
+        return x if np.all(np.isfinite(x)) else None
+
+    # ------------------------------------------------------------------------------------------------
+    def solve(self, modes: Sequence[int], directions=None) -> StepSolution:
+        """An assignment's step (the same as :meth:`StepQP.solve` on the joint QP)."""
+        st = self.prep.state
+        k, n = st.k, st.n
+        modes = tuple(int(m) for m in modes)
+        dirs = np.zeros((k, 2))
+        if directions is not None:
+            for i, m in enumerate(modes):
+                if m == SLIDE:
+                    d = np.asarray(directions[i], dtype=float)
+                    dirs[i] = d / np.linalg.norm(d)
+        kr = tuple(_KIN_ROLE[m] for m in modes)
+        fr = tuple(_FORCE_ROLE[m] for m in modes)
+        fs = self.force(fr, dirs)
+        if fs.status != "solved":
+            return StepSolution(modes, dirs, fs.status, math.inf, None, None, None, None, None, None)
+        ks = self.kinematic(kr, dirs)
+        if ks.status != "solved":
+            return StepSolution(modes, dirs, ks.status, math.inf, None, None, None, None, None, None)
+        qdot = ks.x[:n]
+        slip = (st.a[:, :2] - np.einsum("kij,j->ki", st.B[:, :2, :], qdot))
+        spin = st.c[:, 2] - st.D[:, 2, :] @ qdot
+        force = fs.x.reshape(k, 3)
+        obj = ks.value + fs.value + self.prep.offset
+        for i, m in enumerate(modes):
+            if m == UNLOADED:
+                nv = np.linalg.norm(slip[i])
+                dirs[i] = slip[i] / nv if nv > 1e-15 else (1.0, 0.0)
+        sol = StepSolution(modes, dirs, "solved", obj, qdot.copy(), force, slip, spin, None, (ks, fs))
+        return sol
+
+    def variant_bound(self, modes: Sequence[int]) -> float:
+        """A lower bound of every slip direction of an assignment with loaded (``SLIDE``) and unloaded
+        contacts: free slip on both, the loaded contacts' forces in the circumscribed pyramid, none on the
+        unloaded ones (``inf`` when even that is infeasible)."""
+        kr = tuple(K_FREE if m in (SLIDE, UNLOADED, RELAXED) else _KIN_ROLE[m] for m in modes)
+        fr = tuple(F_OUT if m == SLIDE else _FORCE_ROLE[m] for m in modes)
+        z = np.zeros((len(modes), 2))
+        fs = self.force(fr, z)
+        if fs.status != "solved":
+            return math.inf
+        ks = self.kinematic(kr, z)
+        return ks.value + fs.value + self.prep.offset if ks.status == "solved" else math.inf
+
+    def equilibrium_residual(self, modes: Sequence[int], thetas: np.ndarray) -> tuple[np.ndarray, int]:
+        r"""The equilibrium's least-squares residual on the largest faces, and its deficit.
+
+        With every rolling force free in :math:`\mathbb R^3`, every loaded sliding force on its ray
+        :math:`F_{n,i}(-\mu d(\theta_i), 1)` and no force on unloaded contacts, the equilibrium
+        :math:`W V(\theta) z = w` has :math:`m` unknowns for 6 rows. When ``rank(W V) < 6`` (the
+        *deficit*, e.g. two loaded sliding contacts and one rolling: 5 unknowns), it holds only where the
+        residual :math:`r(\theta) = w - W V (W V)^+ w` vanishes, a manifold of the angles (a curve for two
+        loaded contacts): the direction search must stay on it.
+
+        Returns:
+            ``(r, deficit)``: the residual (6,) [N, N m] and ``6 - rank(W V)``.
+        """
+        st = self.prep.state
+        mu = self.sq.mu
+        cols = []
+        for i, m in enumerate(modes):
+            Wi = self.Wstack[:, 3 * i:3 * i + 3]
+            if m in (ROLL, PURE_ROLL, RELAXED):
+                cols.append(Wi)
+            elif m == SLIDE:
+                cols.append((Wi @ np.array([-mu * math.cos(thetas[i]), -mu * math.sin(thetas[i]), 1.0]))[:, None])
+        A = np.hstack(cols) if cols else np.zeros((6, 0))
+        w = st.wrench
+        if A.shape[1] == 0:
+            return w.copy(), 6
+        z, _, rank, _ = np.linalg.lstsq(A, w, rcond=1e-12)
+        return w - A @ z, 6 - int(rank)
+
+    def gradient(self, sol: StepSolution) -> np.ndarray:
+        """``d objective / d theta_i`` of a solved loaded-sliding assignment (k,)."""
+        ks, fs = sol.solution
+        return ks.grad + fs.grad
+
+
+def _wrench_certificate(y: np.ndarray, W: np.ndarray, w: np.ndarray, pyr: list, rays: list) -> bool:
+    """Does the wrench-space vector ``y`` prove the equilibrium infeasible: :math:`y^T W_i g \\ge 0` for
+    every edge ``g`` of every contact's friction set and :math:`y^T w < 0`?"""
+    scale = float(np.linalg.norm(y)) * max(1.0, float(np.linalg.norm(w)))
+    if scale == 0 or not y @ w < -1e-7 * scale:
+        return False
+    M = (W.T @ y).reshape(-1, 3)
+    for i, (p, r) in enumerate(zip(pyr, rays)):
+        if p is not None:
+            if np.min(M[i] @ p[0]) < -1e-12 * scale:
+                return False
+        elif r is not None and M[i] @ r < -1e-12 * scale:
+            return False
+    return True
+
+
+def _farkas_holds(r: np.ndarray, A: np.ndarray, b: np.ndarray) -> bool:
+    """Does ``r`` prove ``{x >= 0 : Ax = b}`` empty (``A^T r >= 0`` and ``b^T r < 0``)?"""
+    scale = float(np.linalg.norm(r))
+    if scale == 0:
+        return False
+    return bool(np.min(A.T @ r, initial=0.0) >= -1e-12 * scale and b @ r < -1e-7 * scale)
+
+
+def _farkas_vector(A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """A Farkas vector of ``{x >= 0 : Ax = b}`` by non-negative least squares, or ``None``.
+
+    At the NNLS optimum :math:`x^*` the residual :math:`r = Ax^* - b` satisfies :math:`A^Tr \\ge 0` and
+    :math:`b^Tr = -|r|^2`; a residual that is not zero is therefore a certificate of infeasibility (of the
+    equilibrium with non-negative edge weights and normal forces, a relaxation of the force QP)."""
+    from scipy.optimize import nnls
+
+    if A.shape[1] == 0:  # no force at all: feasible only when nothing needs balancing
+        r = -b
+        return r if _farkas_holds(r, A, b) else None
+    try:
+        x, rnorm = nnls(A, b, maxiter=50 * A.shape[1])
+    except Exception:
+        return None
+    if rnorm <= 1e-6:
+        return None
+    r = A @ x - b
+    return r if _farkas_holds(r, A, b) else None

@@ -39,7 +39,7 @@ from .exceptions import (ContactLostError, HandplanError, InfeasibleStepError, P
                          SurfaceDomainError)
 from .hand import HandModel
 from .limits import Limit
-from .modes import ModeSelector
+from .modes import ModeSelector, saved_modes
 from .motion import ObjectMotion
 from .objectives import Objective
 from .objects import ObjectModel
@@ -476,7 +476,7 @@ class Planner:
         v_origin = v_s + cross(w, T.translation)
         rec = {"qdot": qdot, "object_twist": np.concatenate((v_origin, w)),
                "object_accel": np.concatenate(accel), "contact_force": forces, "slip_velocity": slips,
-               "spin": np.array([om[2] for om in ws]), "mode": np.array(best.modes, dtype=float),
+               "spin": np.array([om[2] for om in ws]), "mode": np.array(saved_modes(best.modes), dtype=float),
                "objective": best.objective, "solve_time": solve_time, "contact_drift": drift,
                "qp_count": sel.evaluated}
         return rec, q1, T1, new_contacts

@@ -24,15 +24,19 @@ class Bar:
         self.enabled = enabled
         self._bar = None
         self._kw = {"desc": desc, "unit": unit, "total": total, "initial": initial, "file": file or sys.stderr,
-                    "leave": leave, "dynamic_ncols": True, "mininterval": 0.2}
+                    "leave": leave, "mininterval": 0.2}
         if enabled and total is not None:
             self._open(total)
 
     def _open(self, total: int):
-        from tqdm.auto import tqdm
+        import shutil
+
+        from tqdm import tqdm
 
         self._kw["total"] = total
-        self._bar = tqdm(**self._kw)
+        # a terminal that reports no size (a bare pty: 0 x 0) would hide the bar: 100 x 20 then
+        size = shutil.get_terminal_size((100, 20))
+        self._bar = tqdm(ncols=min(size.columns or 100, 120), nrows=size.lines or 20, **self._kw)
 
     def __call__(self, done: int, total: int | None = None, postfix: str | None = None):
         if not self.enabled:

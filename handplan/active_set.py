@@ -67,10 +67,20 @@ class ActiveSetResult(NamedTuple):
 
 def _kkt(K: np.ndarray, rhs: np.ndarray, nf: int, tol: float) -> np.ndarray | None:
     """Solve ``K s = rhs``; regularised and refined when ``K`` is singular or ill-conditioned."""
-    scale = max(1.0, float(np.max(np.abs(rhs), initial=0.0)))
+    # backward error: the residual against |K| |s| + |rhs| (large multipliers of nearly dependent rows
+    # are legitimate; LU is backward stable)
+    kmax = float(np.max(np.abs(K), initial=0.0))
+    rmax = max(1.0, float(np.max(np.abs(rhs), initial=0.0)))
+
+    def ok(s, factor=1.0):
+        if not np.all(np.isfinite(s)):
+            return False
+        scale = rmax + kmax * float(np.max(np.abs(s), initial=0.0))
+        return float(np.max(np.abs(K @ s - rhs), initial=0.0)) <= factor * tol * scale
+
     try:
         s = np.linalg.solve(K, rhs)
-        if np.all(np.isfinite(s)) and np.max(np.abs(K @ s - rhs), initial=0.0) <= tol * scale:
+        if ok(s):
             return s
     except np.linalg.LinAlgError:
         pass
@@ -83,16 +93,13 @@ def _kkt(K: np.ndarray, rhs: np.ndarray, nf: int, tol: float) -> np.ndarray | No
     try:
         s = np.linalg.solve(Kr, rhs)
         for _ in range(4):
-            r = rhs - K @ s
-            if np.max(np.abs(r)) <= tol * scale:
+            if ok(s):
                 break
-            s = s + np.linalg.solve(Kr, r)
+            s = s + np.linalg.solve(Kr, rhs - K @ s)
     except np.linalg.LinAlgError:
         return None
     # an inconsistent system (e.g. more independent active rows than free variables) has no solution
-    if not np.all(np.isfinite(s)) or np.max(np.abs(rhs - K @ s)) > 10 * tol * scale:
-        return None
-    return s
+    return s if ok(s, 10.0) else None
 
 
 def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, C: np.ndarray, l: np.ndarray,

@@ -137,6 +137,7 @@ def solve_force_qp(Hf: np.ndarray, gf: np.ndarray, W: np.ndarray, w: np.ndarray,
     wc[(wc > 0) & (u >= _BIG)] = 0
     gscale = max(1.0, float(np.max(np.abs(gf), initial=0.0)), float(np.max(np.abs(w), initial=0.0)))
     its = 0
+    alternative = None
     for _ in range(max_changes + 1):
         its += 1
         blocks = [_basis(faces[i][0], faces[i][1], pyramids[i][0] if pyramids[i] is not None else None, rays[i])
@@ -162,6 +163,12 @@ def solve_force_qp(Hf: np.ndarray, gf: np.ndarray, W: np.ndarray, w: np.ndarray,
         K[:nz, nz:] = E.T
         K[nz:, :nz] = E
         s = _kkt(K, np.concatenate((-(V.T @ gf), e)), nz, 1e-10)
+        if s is None and alternative is not None:
+            # the smaller face over-constrains the equilibrium: take the neighbouring face instead
+            i_alt, face_alt = alternative
+            faces[i_alt], alternative = face_alt, None
+            continue
+        alternative = None
         if s is None:
             if restarted:
                 if all(f == d for f, d in zip(faces, default)) and not wc.any():
@@ -215,9 +222,15 @@ def solve_force_qp(Hf: np.ndarray, gf: np.ndarray, W: np.ndarray, w: np.ndarray,
             elif tag == "off":
                 faces[i] = (OFF, 0)
             elif faces[i][0] == INTERIOR:
-                faces[i] = _sector(F[3 * i:3 * i + 3], pyramids[i][0].shape[1])
+                N = pyramids[i][0].shape[1]
+                faces[i] = _sector(F[3 * i:3 * i + 3], N)
+                if faces[i][0] == APEX:
+                    alternative = (i, (FACET, j))
             else:
-                faces[i] = _onto(faces[i], j, pyramids[i][0].shape[1])
+                N = pyramids[i][0].shape[1]
+                if faces[i][0] == FACET and j in ((faces[i][1] + 1) % N, (faces[i][1] - 1) % N):
+                    alternative = (i, (FACET, j))
+                faces[i] = _onto(faces[i], j, N)
             continue
         # dual: the gradient in the dual cone of each face, the active bounds' multipliers of the right sign
         dtol = dual_tol * max(gscale, float(np.max(np.abs(r), initial=0.0)), float(np.max(np.abs(Hf @ F), initial=0.0)))

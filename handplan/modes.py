@@ -286,6 +286,8 @@ class ModeSelector:
         manifold = False
         if self._split_now:
             _, deficit = self.split.equilibrium_residual(modes, th_slip)
+            if deficit > len(L):
+                return None  # fewer angles than missing force directions: the object cannot be balanced
             manifold = deficit > 0
             if manifold:
                 # the equilibrium holds only on a manifold of the angles: start from the starts' projections
@@ -317,20 +319,14 @@ class ModeSelector:
 
     def _project(self, modes, L, th, iterations: int = 12):
         """Gauss-Newton projection of the angles ``L`` onto the manifold where the equilibrium holds
-        (:meth:`SplitStep.equilibrium_residual`), or ``None`` when it does not converge."""
+        (:meth:`SplitStep.equilibrium_residual`, analytic Jacobian), or ``None`` when it does not converge."""
         idx = list(L)
         th = th.copy()
         scale = max(1.0, float(np.linalg.norm(self._prep.state.wrench)))
         for _ in range(iterations):
-            r, _ = self.split.equilibrium_residual(modes, th)
+            r, _, J = self.split.equilibrium_residual(modes, th, idx)
             if np.linalg.norm(r) <= 1e-14 * scale:
                 return th
-            J = np.empty((6, len(idx)))
-            h = 1e-7
-            for c, i in enumerate(idx):
-                t2 = th.copy()
-                t2[i] += h
-                J[:, c] = (self.split.equilibrium_residual(modes, t2)[0] - r) / h
             step = np.linalg.lstsq(J, -r, rcond=1e-10)[0]
             n = float(np.max(np.abs(step)))
             if n > 0.5:
@@ -341,14 +337,7 @@ class ModeSelector:
 
     def _tangent(self, modes, L, th) -> np.ndarray:
         """An orthonormal basis (|L|, d) of the manifold's tangent space at ``th``."""
-        idx = list(L)
-        r, deficit = self.split.equilibrium_residual(modes, th)
-        J = np.empty((6, len(idx)))
-        h = 1e-7
-        for c, i in enumerate(idx):
-            t2 = th.copy()
-            t2[i] += h
-            J[:, c] = (self.split.equilibrium_residual(modes, t2)[0] - r) / h
+        _, _, J = self.split.equilibrium_residual(modes, th, list(L))
         _, sv, Vt = np.linalg.svd(J)
         rank = int(np.sum(sv > 1e-6 * max(float(sv[0]) if len(sv) else 0.0, 1e-300)))
         return Vt[rank:].T

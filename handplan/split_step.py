@@ -43,12 +43,14 @@ force QP).
 from __future__ import annotations
 
 import math
+import time
 from typing import NamedTuple, Sequence
 
 import numpy as np
 
 from .active_set import INF, solve_active_set, working_set_of
 from .force_qp import APEX, OFF, ON, classify, facet_normals, solve_force_qp
+from .qp import QPProblem
 from .step_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, Prepared, StepQP, StepSolution, pyramid_edges
 
 #: Facets of the circumscribed pyramid of the relaxation (the bound of a sliding contact).
@@ -108,6 +110,10 @@ class SplitStep:
         self._farkas: dict = {}  # force key -> Farkas vector
         self.stats = {"shortcut": 0, "proxsuite": 0, "daqp": 0, "certificate": 0, "phase1": 0, "failed": 0}
         self.prep: Prepared | None = None
+        #: ``on_part(record)`` after each part QP solved (benchmarks): ``kind``, ``roles``, ``qp``
+        #: (:class:`handplan.qp.QPProblem`; the force QP in :meth:`force_problem` form), ``x``, ``status``,
+        #: ``path``, ``seconds``. ``None`` (the default) costs nothing.
+        self.on_part = None
 
     def reset(self) -> None:
         self._ws.clear()
@@ -169,11 +175,12 @@ class SplitStep:
         self.Wstack = np.concatenate(list(st.wrench_map), axis=1)  # (6, 3k)
         self.qlo, self.qhi = prep.qdot_lower, prep.qdot_upper
         self.bad_bounds = bool(np.any(self.qlo > self.qhi + 1e-12))
-        self.pyr_in = (sq.E_in, facet_normals(sq.E_in))
+        self.pyr_in = (sq.E_in, facet_normals(sq.E_in)) if sq.mu > 0 else None
         # the relaxation's circumscribed pyramid: finer than the rolling one (a tighter bound costs nothing
         # here, the forces are the variables and only the facet checks grow)
         E_out = pyramid_edges(sq.mu, max(sq.facets, RELAXED_FACETS), outer=True)
-        self.pyr_out = (E_out, facet_normals(E_out))
+        self.pyr_out = (E_out, facet_normals(E_out)) if sq.mu > 0 else None
+        self._perp: dict = {}
         self.cache_kin: dict = {}
         self.cache_force: dict = {}
 
@@ -228,7 +235,12 @@ class SplitStep:
             C, l, u = np.zeros((0, nx)), np.zeros(0), np.zeros(0)
         lb = np.concatenate((self.qlo, np.zeros(ns)))
         ub = np.concatenate((self.qhi, np.full(ns, INF)))
+        t0 = time.perf_counter() if self.on_part is not None else 0.0
         sol = self._solve(("kin", roles), H, g, A, b, C, l, u, lb, ub, force=False)
+        if self.on_part is not None:
+            self.on_part({"kind": "kinematic", "roles": roles, "seconds": time.perf_counter() - t0,
+                          "status": sol[0], "path": sol[4], "x": sol[1],
+                          "qp": QPProblem(H, g, A, b, C, l, u, lb, ub)})
         if sol[0] != "solved":
             out = PartSolution(sol[0], math.inf, None, None, sol[4])
         else:
@@ -252,7 +264,12 @@ class SplitStep:
         key = roles if F_SLIDE not in roles else None
         if key is not None and key in self.cache_force:
             return self.cache_force[key]
+        t0 = time.perf_counter() if self.on_part is not None else 0.0
         out = self._force(roles, dirs)
+        if self.on_part is not None:
+            self.on_part({"kind": "force", "roles": roles, "seconds": time.perf_counter() - t0,
+                          "status": out.status, "path": out.path, "x": out.x,
+                          "qp": self.force_problem(roles, dirs)})
         if key is not None:
             self.cache_force[key] = out
         return out
@@ -265,6 +282,11 @@ class SplitStep:
         pyr, rays = [], []
         for i in range(k):
             ro = roles[i]
+            if mu == 0 and ro in (F_IN, F_OUT):
+                # no friction: the pyramid is its axis, a force along the normal only
+                pyr.append(None)
+                rays.append(np.array([0.0, 0.0, 1.0]))
+                continue
             pyr.append(self.pyr_in if ro == F_IN else self.pyr_out if ro == F_OUT else None)
             rays.append(np.array([-mu * dirs[i, 0], -mu * dirs[i, 1], 1.0]) if ro == F_SLIDE else None)
         C, l, u = self.Cf, self.lf, self.uf
@@ -304,6 +326,46 @@ class SplitStep:
                 dF = fn * np.array([mu * dirs[i, 1], -mu * dirs[i, 0], 0.0])
                 grad[i] = float(gradF[3 * i:3 * i + 3] @ dF)
         return PartSolution("solved", val, F, grad, path)
+
+    def force_problem(self, roles: tuple, dirs: np.ndarray) -> QPProblem:
+        r"""The force QP in the solver-neutral form of :class:`handplan.qp.QPProblem` (for benchmarks and
+        tests): variables ``F`` (3k); :math:`WF = w`; a sliding contact's force on its ray
+        (:math:`F_i \times`-free rows :math:`t_1^TF_i = t_2^TF_i = 0` with :math:`t_{1,2} \perp (-\mu d_i, 1)`,
+        and :math:`F_{n,i} \ge 0`), an unloaded contact's force zero; facet rows :math:`n_j^TF_i \ge 0`
+        of each pyramid; the force-bound rows."""
+        st = self.prep.state
+        k, mu = st.k, self.sq.mu
+        A_rows, b_rows, C_rows, l_rows, u_rows = [self.Wstack], [st.wrench], [], [], []
+        for i in range(k):
+            ro = roles[i]
+            sel = np.zeros((3, 3 * k))
+            sel[:, 3 * i:3 * i + 3] = np.eye(3)
+            if ro == F_ZERO:
+                A_rows.append(sel)
+                b_rows.append(np.zeros(3))
+            elif ro == F_SLIDE or mu == 0:
+                ray = np.array([-mu * dirs[i, 0], -mu * dirs[i, 1], 1.0]) if ro == F_SLIDE else np.array([0, 0, 1.0])
+                U = np.linalg.svd(ray[None, :])[2][1:]  # two unit vectors orthogonal to the ray
+                A_rows.append(U @ sel)
+                b_rows.append(np.zeros(2))
+                C_rows.append(sel[2:3])
+                l_rows.append([0.0])
+                u_rows.append([INF])
+            else:
+                Nn = (self.pyr_in if ro == F_IN else self.pyr_out)[1]
+                C_rows.append(Nn @ sel)
+                l_rows.append(np.zeros(Nn.shape[0]))
+                u_rows.append(np.full(Nn.shape[0], INF))
+        if self.Cf.shape[0]:
+            C_rows.append(self.Cf)
+            l_rows.append(self.lf)
+            u_rows.append(self.uf)
+        n = 3 * k
+        C = np.vstack(C_rows) if C_rows else np.zeros((0, n))
+        l = np.concatenate(l_rows) if l_rows else np.zeros(0)
+        u = np.concatenate(u_rows) if u_rows else np.zeros(0)
+        return QPProblem(self.Hf.copy(), self.gf.copy(), np.vstack(A_rows), np.concatenate(b_rows), C,
+                         np.asarray(l, dtype=float), np.asarray(u, dtype=float), np.full(n, -INF), np.full(n, INF))
 
     def _edge_form(self, roles, dirs):
         """The equilibrium in edge form ``A x = b``, ``x >= 0`` (edge weights, normal forces) and ``F = Y x``."""
@@ -525,34 +587,68 @@ class SplitStep:
         ks = self.kinematic(kr, z)
         return ks.value + fs.value + self.prep.offset if ks.status == "solved" else math.inf
 
-    def equilibrium_residual(self, modes: Sequence[int], thetas: np.ndarray) -> tuple[np.ndarray, int]:
+    def equilibrium_residual(self, modes: Sequence[int], thetas: np.ndarray,
+                             jacobian: Sequence[int] | None = None):
         r"""The equilibrium's least-squares residual on the largest faces, and its deficit.
 
         With every rolling force free in :math:`\mathbb R^3`, every loaded sliding force on its ray
-        :math:`F_{n,i}(-\mu d(\theta_i), 1)` and no force on unloaded contacts, the equilibrium
-        :math:`W V(\theta) z = w` has :math:`m` unknowns for 6 rows. When ``rank(W V) < 6`` (the
-        *deficit*, e.g. two loaded sliding contacts and one rolling: 5 unknowns), it holds only where the
-        residual :math:`r(\theta) = w - W V (W V)^+ w` vanishes, a manifold of the angles (a curve for two
+        :math:`F_{n,i}\,a_i(\theta_i)`, :math:`a_i = W_i(-\mu\cos\theta_i, -\mu\sin\theta_i, 1)`, and no
+        force on unloaded contacts, the equilibrium has :math:`m` unknowns for 6 rows. When they have rank
+        below 6 (the *deficit*; e.g. two loaded sliding contacts and one rolling: 5 unknowns) it holds
+        only where the residual :math:`r(\theta)` vanishes, a manifold of the angles (a curve for two
         loaded contacts): the direction search must stay on it.
 
+        With :math:`P_\perp` the projector off the rolling contacts' columns (fixed over the step),
+        :math:`B = P_\perp [a_i]`, :math:`c = B^+ P_\perp w`: :math:`r = P_\perp w - Bc` and
+        :math:`\partial r/\partial\theta_i = -(I - BB^+)\,b_i' c_i - (B^+)^T e_i\,(b_i'^T r)` with
+        :math:`b_i' = P_\perp\,\partial a_i/\partial\theta_i`.
+
+        Args:
+            jacobian: The contacts whose angles the Jacobian is wanted for (``None``: no Jacobian).
+
         Returns:
-            ``(r, deficit)``: the residual (6,) [N, N m] and ``6 - rank(W V)``.
+            ``(r, deficit)``, or ``(r, deficit, J)`` with ``J`` (6, len(jacobian)) when asked.
         """
         st = self.prep.state
         mu = self.sq.mu
-        cols = []
-        for i, m in enumerate(modes):
-            Wi = self.Wstack[:, 3 * i:3 * i + 3]
-            if m in (ROLL, PURE_ROLL, RELAXED):
-                cols.append(Wi)
-            elif m == SLIDE:
-                cols.append((Wi @ np.array([-mu * math.cos(thetas[i]), -mu * math.sin(thetas[i]), 1.0]))[:, None])
-        A = np.hstack(cols) if cols else np.zeros((6, 0))
-        w = st.wrench
-        if A.shape[1] == 0:
-            return w.copy(), 6
-        z, _, rank, _ = np.linalg.lstsq(A, w, rcond=1e-12)
-        return w - A @ z, 6 - int(rank)
+        key = tuple(int(m) for m in modes)
+        proj = self._perp.get(key)
+        if proj is None:
+            cols = [self.Wstack[:, 3 * i:3 * i + 3] for i, m in enumerate(modes) if m in (ROLL, PURE_ROLL, RELAXED)]
+            if cols:
+                U, sv, _ = np.linalg.svd(np.hstack(cols), full_matrices=True)
+                rank = int(np.sum(sv > 1e-12 * max(float(sv[0]), 1e-300)))
+                P = U[:, rank:] @ U[:, rank:].T
+            else:
+                rank, P = 0, np.eye(6)
+            proj = (P, P @ st.wrench, rank)
+            self._perp[key] = proj
+        P, wp, rank = proj
+        sl = [i for i, m in enumerate(modes) if m == SLIDE]
+        if not sl:
+            r = wp.copy()
+            return (r, 6 - rank, np.zeros((6, 0))) if jacobian is not None else (r, 6 - rank)
+        c, s_ = np.cos(thetas[sl]), np.sin(thetas[sl])
+        B = np.empty((6, len(sl)))
+        for j, i in enumerate(sl):
+            B[:, j] = self.Wstack[:, 3 * i:3 * i + 3] @ np.array([-mu * c[j], -mu * s_[j], 1.0])
+        B = P @ B
+        Bp = np.linalg.pinv(B, rcond=1e-12)
+        coef = Bp @ wp
+        r = wp - B @ coef
+        rB = int(np.linalg.matrix_rank(B, tol=1e-12 * max(1.0, float(np.max(np.abs(B))))))
+        deficit = 6 - rank - rB
+        if jacobian is None:
+            return r, deficit
+        J = np.zeros((6, len(jacobian)))
+        PB = B @ Bp
+        for col, i in enumerate(jacobian):
+            if i not in sl:
+                continue
+            j = sl.index(i)
+            db = P @ (self.Wstack[:, 3 * i:3 * i + 3] @ np.array([mu * s_[j], -mu * c[j], 0.0]))
+            J[:, col] = -(db - PB @ db) * coef[j] - Bp[j] * float(db @ r)
+        return r, deficit, J
 
     def gradient(self, sol: StepSolution) -> np.ndarray:
         """``d objective / d theta_i`` of a solved loaded-sliding assignment (k,)."""

@@ -15,7 +15,8 @@ EXIT_CODES = (
     (0, "success (a sweep: every case has an outcome in the table)"),
     (1, "an internal error (a bug: please report it with the output of -v); a sweep: some jobs crashed"),
     (2, "bad input: scenario, model, file, option, or a missing extra (the message says what to install)"),
-    (3, "planning stopped at a step (the steps planned before are saved; meta.stopped says why)"),
+    (3, "planning stopped at a step (the steps planned before are saved; meta.stopped says why); a sweep: no "
+        "live worker for --worker-timeout seconds (the finished cases are saved)"),
     (129, "stopped by SIGHUP"),
     (130, "interrupted (Ctrl-C, SIGINT); run saves the steps planned so far"),
     (143, "stopped by SIGTERM"),

@@ -11,13 +11,17 @@ A sweep file is TOML::
     "planner.objective" = "min-force"
 
 Keys are the dotted scenario fields of ``docs/scenarios.md``, quoted (``"contact.mu"``) or as TOML dotted
-keys (``contact.mu``). A case's overrides are ``[set]``, then the case's own, then its grid point.
+keys (``contact.mu``). A case's overrides are ``[set]``, then the case's own, then its grid point. A top-level
+``worker_timeout = 60`` sets how long [s] the sweep waits while no Dask worker is alive before it stops.
+The file is read like a scenario file (:func:`handplan.scenario.read_toml`: size and nesting limited).
 
 Each case is one Dask task (``dask.distributed``): the client resolves the scenario, a worker builds the
 planner and plans, and the client writes ``cases/<case-id>.npz`` (the ``handplan-result/1`` file, also when
 the run stopped early; ``meta.sweep`` records the case) or, when the case could not be planned at all
 (bad input), ``cases/<case-id>.json``. Workers need handplan installed but no shared file system.
 A rerun skips every case whose file exists, is readable and was made from the same resolved scenario.
+When the cluster has had no live worker for ``worker_timeout`` seconds, the sweep stops
+(:class:`NoWorkerError`): the finished cases stay in ``cases/``, the table marks the others ``not-run``.
 The table ``sweep.csv`` (and ``sweep.parquet`` when pyarrow is installed) has one row per case, and
 ``sweep_<key>.png`` plots the main figures against each swept key.
 """
@@ -49,10 +53,14 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 #: Top-level keys of a sweep file.
-SWEEP_KEYS = ("base", "set", "grid", "cases")
+SWEEP_KEYS = ("base", "set", "grid", "cases", "worker_timeout")
+#: How long [s] a sweep waits while its cluster has no live worker before it stops (``worker_timeout``).
+DEFAULT_WORKER_TIMEOUT = 60.0
+#: The longest ``worker_timeout`` accepted [s] (a week).
+MAX_WORKER_TIMEOUT = 7 * 24 * 3600.0
 #: Outcomes of a case (column ``status``): planned every step / stopped at a step (``meta.stopped``) /
 #: not planned (bad input: scenario, model, grasp) / the job itself failed (a crash, a lost worker; not
-#: recorded in ``cases/``, so a rerun retries it) / never ran (the sweep was interrupted).
+#: recorded in ``cases/``, so a rerun retries it) / never ran (the sweep was interrupted, or had no live worker).
 STATUSES = ("ok", "stopped", "bad-input", "error", "not-run")
 #: Table columns before and after the swept keys.
 LEAD_COLUMNS = ("case_id", "status", "success", "reason", "message")
@@ -65,6 +73,24 @@ PLOTTED = (("objective_total", "sum of objective"), ("qdot_sq_dt", "sum |qdot|²
 
 class SweepError(HandplanError):
     """A sweep file is invalid (unknown key, a grid value that is not a list, conflicting cases...)."""
+
+
+class NoWorkerError(PlanningError):
+    """The sweep stopped: its Dask cluster had no live worker for ``timeout`` seconds.
+
+    The finished cases are in ``cases/`` and the table (``sweep.csv``) is written, the others marked
+    ``not-run``; a rerun does the rest. ``handplan sweep`` exits with 3.
+
+    Attributes:
+        timeout: The wait [s] (``worker_timeout``).
+        where: The cluster (the scheduler's address).
+        finished: Cases with an outcome (this run's and an earlier run's).
+        not_run: Cases left to do.
+    """
+
+    def __init__(self, message: str, timeout: float, where: str, finished: int, not_run: int):
+        self.timeout, self.where, self.finished, self.not_run = timeout, where, finished, not_run
+        super().__init__(message, reason="no-worker")
 
 
 @dataclass(frozen=True)
@@ -93,6 +119,8 @@ class Sweep:
     cases: list = field(default_factory=list)
     #: Every key set by ``[set]``, ``[grid]`` or ``[[cases]]``, in file order (the table's parameter columns).
     keys: list = field(default_factory=list)
+    #: The file's ``worker_timeout`` [s], or None when it sets none.
+    worker_timeout: float | None = None
 
 
 # ----------------------------------------------------------------------------------------------- parsing
@@ -167,21 +195,37 @@ def case_id(overrides: dict, params: dict | None = None) -> str:
     return f"{slug}-{_sha(overrides)[:10]}"
 
 
+def check_worker_timeout(value, name: str = "worker_timeout") -> float:
+    """``value`` as a wait in seconds: a number in (0, :data:`MAX_WORKER_TIMEOUT`].
+
+    Raises:
+        SweepError: Not a number (a bool, a string), not finite, not positive, or too large; ``name`` says
+            where it came from.
+    """
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if not (ok and math.isfinite(value) and 0 < value <= MAX_WORKER_TIMEOUT):
+        raise SweepError(f"{name} must be a number of seconds in (0, {MAX_WORKER_TIMEOUT:.0f}], got {value!r}")
+    return float(value)
+
+
 def load_sweep(path) -> Sweep:
     """Read and check a sweep file (see the module docstring).
 
     Raises:
-        SweepError: Missing or unparsable file, an unknown key, a grid value that is not a non-empty list,
-            a key given both by a case and by the grid.
+        SweepError: Missing or unparsable file, one too large or nested too deep
+            (:func:`handplan.scenario.read_toml`), an unknown key, a grid value that is not a non-empty
+            list, a key given both by a case and by the grid, a bad ``worker_timeout``.
     """
-    from .scenario import DEFAULT_SCENARIO
+    from .scenario import DEFAULT_SCENARIO, read_toml
 
     path = Path(path)
     src = str(path)
     if not path.is_file():
         raise SweepError(f"sweep file not found: {path}")
     try:
-        data = tomllib.loads(path.read_text())
+        data = read_toml(path)
+    except ScenarioError as err:  # too large or too deep, refused before it is parsed
+        raise SweepError(str(err)) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise SweepError(f"{src}: not valid TOML: {err}") from None
     unknown = [k for k in data if k not in SWEEP_KEYS]
@@ -189,6 +233,9 @@ def load_sweep(path) -> Sweep:
         k = unknown[0]
         hint = _suggest(k, SWEEP_KEYS) or f"; valid: {', '.join(SWEEP_KEYS)}"
         raise SweepError(f"{src}: unknown key '{k}'{hint} (scenario fields go in [set], [grid] or [[cases]])")
+    timeout = data.get("worker_timeout")
+    if timeout is not None:
+        timeout = check_worker_timeout(timeout, f"{src}: 'worker_timeout'")
     base = data.get("base")
     if base is None:
         base_path = DEFAULT_SCENARIO
@@ -229,7 +276,7 @@ def load_sweep(path) -> Sweep:
                 continue
             seen.add(cid)
             cases.append(SweepCase(cid, overrides, params))
-    return Sweep(path=path, base=base_path, cases=cases, keys=keys)
+    return Sweep(path=path, base=base_path, cases=cases, keys=keys, worker_timeout=timeout)
 
 
 # ------------------------------------------------------------------------------------------- one case
@@ -497,7 +544,9 @@ def plot_sweep(sweep: Sweep, rows: list, outdir) -> list:
 
 def run_sweep(sweep_toml_path, outdir, scheduler=None, n_workers: int = 2,
               progress: Callable[[int, int, dict | None], None] | None = None,
-              on_cluster: Callable[[str, int | None], None] | None = None) -> Path:
+              on_cluster: Callable[[str, int | None], None] | None = None,
+              worker_timeout: float | None = None,
+              on_workers: Callable[[int, float], None] | None = None) -> Path:
     """Run every case of a sweep file on Dask and write the table, the case files and the plots.
 
     Args:
@@ -511,20 +560,30 @@ def run_sweep(sweep_toml_path, outdir, scheduler=None, n_workers: int = 2,
             cases skipped because an earlier run did them) and after each finished case (its table row).
         on_cluster: ``on_cluster(where, workers)`` once the cluster is up: which cluster (a local one, or
             the scheduler's address) and its number of workers.
+        worker_timeout: How long [s] to wait while the cluster has no live worker (all lost, or none
+            started yet) before stopping with :class:`NoWorkerError`. Default: the sweep file's
+            ``worker_timeout``, else :data:`DEFAULT_WORKER_TIMEOUT` (60 s).
+        on_workers: ``on_workers(workers, timeout)`` when the cluster's live workers fall to 0 (the wait
+            starts) and when some come back.
 
     Returns:
         The path of ``sweep.csv``.
 
     Raises:
-        SweepError: An invalid sweep file or ``n_workers``. A failing case never raises: it is a row of
-            the table (``status``, ``reason``, ``message``). When no case is left to run, no cluster is
-            started (nor connected to).
+        SweepError: An invalid sweep file, ``n_workers`` or ``worker_timeout``. A failing case never
+            raises: it is a row of the table (``status``, ``reason``, ``message``). When no case is left
+            to run, no cluster is started (nor connected to).
+        NoWorkerError: No live worker for ``worker_timeout`` seconds: the finished cases are kept in
+            ``cases/`` and the table is written (the others ``not-run``); the plots are not drawn.
     """
     from .scenario import load_scenario
 
     sweep = load_sweep(sweep_toml_path)
     if scheduler is None and (not isinstance(n_workers, int) or n_workers < 1):
         raise SweepError(f"n_workers must be a positive integer, got {n_workers!r}")
+    if worker_timeout is None:
+        worker_timeout = DEFAULT_WORKER_TIMEOUT if sweep.worker_timeout is None else sweep.worker_timeout
+    worker_timeout = check_worker_timeout(worker_timeout)
     outdir = Path(outdir)
     cases_dir = outdir / "cases"
     cases_dir.mkdir(parents=True, exist_ok=True)
@@ -552,7 +611,8 @@ def run_sweep(sweep_toml_path, outdir, scheduler=None, n_workers: int = 2,
         progress(len(rows), total, None)
     try:
         if todo:
-            _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_cluster)
+            _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_cluster, worker_timeout,
+                      on_workers)
     finally:
         ordered = [rows.get(c.case_id) or _row(c, "not-run") for c in sweep.cases]
         columns = [*LEAD_COLUMNS, *sweep.keys, *METRIC_COLUMNS]
@@ -563,7 +623,19 @@ def run_sweep(sweep_toml_path, outdir, scheduler=None, n_workers: int = 2,
     return table
 
 
-def _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_cluster=None) -> None:
+def _live_workers(client, wait: float) -> int:
+    """The scheduler's live workers now; 0 when it does not answer within ``wait`` seconds (or is gone)."""
+    if client.status not in ("running", "connecting"):
+        return 0
+    try:
+        info = client.sync(client.scheduler.identity, n_workers=0, callback_timeout=wait)
+        return int(info.get("n_workers", len(info.get("workers") or {})))
+    except Exception:  # noqa: BLE001 - a lost scheduler (OSError, TimeoutError, CommClosedError...)
+        return 0
+
+
+def _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_cluster=None,
+              worker_timeout: float = DEFAULT_WORKER_TIMEOUT, on_workers=None) -> None:
     from .exceptions import require
 
     distributed = require("distributed", "handplan sweep", "sweep", "dask[distributed]")
@@ -582,32 +654,62 @@ def _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_c
             raise SweepError(f"cannot connect to the Dask scheduler at {scheduler}: {err}") from None
     else:
         raise SweepError(f"scheduler must be None, an address or a distributed.Client, got {scheduler!r}")
+    where = "a local cluster on this machine" if cluster is not None else f"the Dask scheduler {client.scheduler.address}"
     if on_cluster is not None:
         try:
             workers = len(client.scheduler_info().get("workers", {}))
         except Exception:  # noqa: BLE001 - only for the message
             workers = None
-        where = "a local cluster on this machine" if cluster is not None else f"the Dask scheduler {client.scheduler.address}"
         on_cluster(where, workers)
     token = uuid.uuid4().hex[:8]
     futures = {}
+    # Finished jobs are collected every `poll` seconds; between them, the scheduler's live workers are
+    # counted: after `worker_timeout` seconds with none (all lost, or none ever started), the sweep stops.
+    poll = min(0.5, worker_timeout / 10)
+    alone_since = None  # when the live workers were last seen falling to 0
     try:
         for case, resolved, fp in todo:
             fut = client.submit(_run_case, resolved, case.case_id, key=f"handplan-{case.case_id}-{token}",
                                 pure=False)
             futures[fut] = (case, fp)
-        for fut in as_completed(list(futures)):
-            case, fp = futures[fut]
-            try:
-                out = fut.result()
-            except Exception as err:  # noqa: BLE001 - a crash or a lost worker: a row, not a record
-                row = _row(case, "error", type(err).__name__, str(err) or repr(err))
-            else:
-                row = _store(case, out, cases_dir, fp)
-            fut.release()
-            rows[case.case_id] = row
-            if progress is not None:
-                progress(len(rows), total, row)
+        pending = as_completed(list(futures))
+        while not pending.is_empty():
+            batch = pending.next_batch(block=False)
+            for fut in batch:
+                case, fp = futures[fut]
+                try:
+                    out = fut.result()
+                except Exception as err:  # noqa: BLE001 - a crash or a lost worker: a row, not a record
+                    row = _row(case, "error", type(err).__name__, str(err) or repr(err))
+                else:
+                    row = _store(case, out, cases_dir, fp)
+                fut.release()
+                rows[case.case_id] = row
+                if progress is not None:
+                    progress(len(rows), total, row)
+            if batch or pending.is_empty():
+                continue
+            live = _live_workers(client, max(poll, min(5.0, worker_timeout / 2)))
+            now = time.monotonic()
+            if live:
+                if alone_since is not None and on_workers is not None:
+                    on_workers(live, worker_timeout)
+                alone_since = None
+            elif alone_since is None:
+                alone_since = now
+                if on_workers is not None:
+                    on_workers(0, worker_timeout)
+            elif now - alone_since >= worker_timeout:
+                done = len(rows)
+                left = total - done
+                out = cases_dir.parent
+                raise NoWorkerError(
+                    f"sweep stopped: no live Dask worker for {worker_timeout:g} s on {where}; {done} of {total} "
+                    f"cases finished (kept in {cases_dir}, table {out / 'sweep.csv'}), {left} not run: start "
+                    "workers and rerun to do the rest (--worker-timeout or the sweep file's worker_timeout sets "
+                    "the wait)",
+                    timeout=worker_timeout, where=where, finished=done, not_run=left)
+            time.sleep(poll)
     finally:
         for fut in futures:
             if not fut.done():
@@ -621,8 +723,20 @@ def _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_c
 # ------------------------------------------------------------------------------------------- command line
 
 
+def _timeout_arg(text: str) -> float:
+    """``--worker-timeout``: seconds, checked like ``worker_timeout`` (argparse makes a bad one a usage error)."""
+    import argparse
+
+    try:
+        return check_worker_timeout(float(text))
+    except (ValueError, SweepError):
+        raise argparse.ArgumentTypeError(f"must be a number of seconds in (0, {MAX_WORKER_TIMEOUT:.0f}], "
+                                         f"got '{text}'") from None
+
+
 def add_sweep_parser(subparsers):
-    """Add ``handplan sweep SWEEP.toml -o DIR [--scheduler ADDR] [--workers N]`` to the CLI's subparsers."""
+    """Add ``handplan sweep SWEEP.toml -o DIR [--scheduler ADDR] [--workers N] [--worker-timeout S]`` to the
+    CLI's subparsers."""
     s = subparsers.add_parser("sweep", help="run a parameter sweep on Dask (docs/sweeps.md)",
                               description="Plan every case of a sweep file on a Dask cluster (a local one "
                               "by default) and write cases/, sweep.csv, sweep.parquet and plots to DIR. "
@@ -633,13 +747,18 @@ def add_sweep_parser(subparsers):
                    "tcp://host:8786 (default: start a local cluster)")
     s.add_argument("--workers", type=int, default=2, metavar="N", help="worker processes of the local cluster "
                    "(default 2; ignored with --scheduler)")
+    s.add_argument("--worker-timeout", type=_timeout_arg, metavar="SECONDS", help="stop when the cluster has had no "
+                   "live worker this long, keeping the finished cases (exit 3; default: the sweep file's "
+                   f"worker_timeout, else {DEFAULT_WORKER_TIMEOUT:g})")
     s.set_defaults(func=cmd_sweep)
     return s
 
 
 def cmd_sweep(args) -> int:
     """``handplan sweep``. Exit 0 when every case has an outcome (failed cases are rows of the table),
-    1 when some jobs crashed (``status = error``; a rerun retries them), 130 when interrupted."""
+    1 when some jobs crashed (``status = error``; a rerun retries them), 3 when no worker was alive for
+    ``--worker-timeout`` seconds (:class:`NoWorkerError`, raised to the command's handler), 130 when
+    interrupted."""
     from .exceptions import require
     from .progress import Bar
 
@@ -663,9 +782,14 @@ def cmd_sweep(args) -> int:
     def on_cluster(where, workers):
         say(f"sweep: running on {where}" + (f" with {workers} workers" if workers is not None else ""))
 
+    def on_workers(workers, timeout):
+        say(f"sweep: no live worker; stopping in {timeout:g} s unless one joins" if workers == 0 else
+            f"sweep: {workers} live worker{'s' if workers > 1 else ''} again")
+
     try:
         table = run_sweep(args.sweep, args.output, scheduler=args.scheduler, n_workers=args.workers,
-                          progress=progress, on_cluster=on_cluster)
+                          progress=progress, on_cluster=on_cluster,
+                          worker_timeout=getattr(args, "worker_timeout", None), on_workers=on_workers)
     except KeyboardInterrupt:
         bar.close()
         sys.stderr.write(f"\nhandplan: sweep interrupted; finished cases are in {args.output}/cases, "

@@ -73,16 +73,30 @@ def _kkt(K: np.ndarray, rhs: np.ndarray, nf: int, tol: float) -> np.ndarray | No
     rmax = max(1.0, float(np.max(np.abs(rhs), initial=0.0)))
 
     def ok(s, factor=1.0):
+        # stationarity rows against |K| |s| (large multipliers of nearly dependent rows are legitimate);
+        # the constraint rows against |K| |x| only: an inconsistent system is not accepted
         if not np.all(np.isfinite(s)):
             return False
-        scale = rmax + kmax * float(np.max(np.abs(s), initial=0.0))
-        return float(np.max(np.abs(K @ s - rhs), initial=0.0)) <= factor * tol * scale
+        r = np.abs(K @ s - rhs)
+        top = rmax + kmax * float(np.max(np.abs(s), initial=0.0))
+        bottom = rmax + kmax * float(np.max(np.abs(s[:nf]), initial=0.0))
+        return (float(np.max(r[:nf], initial=0.0)) <= factor * tol * top
+                and float(np.max(r[nf:], initial=0.0)) <= factor * tol * bottom)
 
     try:
         s = np.linalg.solve(K, rhs)
         if ok(s):
             return s
-    except np.linalg.LinAlgError:
+        # ill-conditioned (condition up to ~1e13 on nearly dependent rows): LU with iterative refinement
+        import scipy.linalg
+
+        with np.errstate(all="ignore"):
+            lu = scipy.linalg.lu_factor(K, check_finite=False)
+            for _ in range(3):
+                s = s + scipy.linalg.lu_solve(lu, rhs - K @ s, check_finite=False)
+                if ok(s):
+                    return s
+    except (np.linalg.LinAlgError, ValueError):
         pass
     # dependent rows: primal-dual regularisation, then iterative refinement on the exact system
     Kr = K.copy()
@@ -100,6 +114,26 @@ def _kkt(K: np.ndarray, rhs: np.ndarray, nf: int, tol: float) -> np.ndarray | No
         return None
     # an inconsistent system (e.g. more independent active rows than free variables) has no solution
     return s if ok(s, 10.0) else None
+
+
+def independent_rows(E: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Indices of a maximal set of linearly independent rows of ``E`` (QR with column pivoting of
+    :math:`E^T`; a row is dependent when its pivot is below ``tol`` times the largest).
+
+    Nearly dependent equality rows (pure rolling on the paper's hand has rank 9 of 12; the Allegro hand's
+    finger blocks have condition ~1e6) make the KKT matrix singular to rounding; eliminating them first
+    keeps it well conditioned, and the dropped rows are then checked, not assumed, to hold."""
+    import scipy.linalg
+
+    m = E.shape[0]
+    if m <= 1 or E.shape[1] == 0:
+        return np.arange(m) if E.shape[1] else np.zeros(0, dtype=int)
+    _, R, piv = scipy.linalg.qr(E.T, mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    if len(d) == 0 or d[0] == 0:
+        return np.zeros(0, dtype=int)
+    rank = int(np.sum(d > tol * d[0]))
+    return np.sort(piv[:rank])
 
 
 def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, C: np.ndarray, l: np.ndarray,
@@ -162,13 +196,22 @@ def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray,
             gf = g[free] + H[np.ix_(free, fixed)] @ x[fixed]
         else:
             gf = g
-        Ef = E[:, free]
-        nf, m = int(free.sum()), E.shape[0]
+        Ef_all, e_all = E[:, free], e
+        keep = independent_rows(Ef_all)  # dependent rows eliminated (checked below), multipliers zero
+        Ef, e = Ef_all[keep], e_all[keep]
+        nf, m = int(free.sum()), len(keep)
         K = np.zeros((nf + m, nf + m))
         K[:nf, :nf] = H[np.ix_(free, free)] if fixed.any() else H
         K[:nf, nf:] = Ef.T
         K[nf:, :nf] = Ef
         s = _kkt(K, np.concatenate((-gf, e)), nf, kkt_tol)
+        if s is not None and len(e_all) and np.max(np.abs(Ef_all @ s[:nf] - e_all)) > \
+                primal_tol * max(1.0, float(np.max(np.abs(e_all)))):
+            s = None  # the equalities are not met (inconsistent rows): not a solution
+        if s is not None:
+            lam_all = np.zeros(len(e_all))
+            lam_all[keep] = s[nf:]
+            s = np.concatenate((s[:nf], lam_all))
         if s is None:
             if restarted:
                 break

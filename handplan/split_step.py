@@ -410,9 +410,12 @@ class SplitStep:
             l = np.where(np.all(C >= 0, axis=1) & (l <= 0), -INF, l)
             C, l, u, _ = _unit_rows(C, l, u)
         p = QPProblem(H, g, A, b, C, l, u, np.zeros(nx), np.full(nx, INF))
-        x = _solve_qpsolvers(p, "daqp")
-        if x is not None:
-            F = Y @ x
+        # DAQP on the facet form over the forces (well conditioned), then on the edge form
+        F = _solve_qpsolvers(self.force_problem(roles, dirs), "daqp")
+        if F is None:
+            x = _solve_qpsolvers(p, "daqp")
+            F = Y @ x if x is not None else None
+        if F is not None:
             faces = []
             for i in range(k):
                 Fi = F[3 * i:3 * i + 3]

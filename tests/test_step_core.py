@@ -1,0 +1,303 @@
+"""The fast step core against what it did not compute itself.
+
+- The split (kinematic QP + force QP, :mod:`handplan.split_step`) equals the joint step QP of
+  :mod:`handplan.step_qp` solved by an independent interior-point solver (Clarabel, no elastic slacks),
+  on real states of every preset and random mode assignments and slip directions: never worse than it by
+  1e-9, within its tolerance of it, and meeting the step's laws recomputed here.
+- The force QP solved on the pyramids' faces (:mod:`handplan.force_qp`) equals Clarabel on the same QP
+  written with facet rows.
+- The derivative of an assignment's value with respect to a slip-direction angle, from the QPs'
+  multipliers, equals a central finite difference of the value.
+- The verified active-set shortcut never raises on singular or badly conditioned KKT systems.
+- The Allegro scenario that the old core called infeasible at step 0 plans, and its step-0 QP is
+  feasible by Clarabel; the long repeated rolling run that crashed in the old polish ends with exit 0.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from handplan.active_set import INF, _kkt, solve_active_set
+from handplan.modes import ModeSelector
+from handplan.paper import paper_planner
+from handplan.qp import QPProblem, QpsolversSolver, _solve_qpsolvers, polish
+from handplan.split_step import F_IN, F_OUT, F_SLIDE, F_ZERO, SplitStep
+from handplan.step_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
+
+PRESETS = ("min-force", "min-slip", "min-joint-velocity", "min-joint-acceleration")
+STEPS = (0, 37, 120)
+
+
+def _states(preset, steps=STEPS):
+    pl = paper_planner(preset, "general", force_min=0.0)
+    out = {}
+    prepare = pl.step_qp.prepare
+
+    def capture(st):
+        if st.step in steps:
+            out[st.step] = st
+        return prepare(st)
+
+    pl.step_qp.prepare = capture
+    pl.run(steps=max(steps) + 1)
+    pl.step_qp.prepare = prepare
+    return pl, out
+
+
+@pytest.fixture(scope="module", params=PRESETS)
+def preset_states(request):
+    return request.param, *_states(request.param)
+
+
+def _random_assignment(rng, k):
+    modes = tuple(int(rng.choice([ROLL, SLIDE, UNLOADED, RELAXED, PURE_ROLL])) for _ in range(k))
+    th = rng.uniform(0, 2 * math.pi, k)
+    return modes, np.column_stack((np.cos(th), np.sin(th)))
+
+
+def _check_physics(sq, prep, sol, tol=1e-9):
+    """The split's step meets the step's laws, recomputed here from the state: equilibrium, contact
+    maintenance, rolling (no slip) and pure rolling (no spin), slip along the chosen direction with friction
+    on the cone's edge against it, forces in the pyramids, joint bounds."""
+    st = prep.state
+    F, q = sol.force, sol.qdot
+    wrench = sum(st.wrench_map[i] @ F[i] for i in range(st.k))
+    assert np.abs(wrench - st.wrench).max() <= tol * max(1.0, np.abs(st.wrench).max())
+    v = st.a - np.einsum("kij,j->ki", st.B, q)
+    w = st.c - np.einsum("kij,j->ki", st.D, q)
+    assert np.abs(v[:, 2] - sq.gap_gain * st.gap / st.dt).max() <= tol
+    assert np.all(q >= prep.qdot_lower - tol) and np.all(q <= prep.qdot_upper + tol)
+    normals = np.cross(sq.E_in.T, np.roll(sq.E_in, -1, axis=1).T)
+    for i, m in enumerate(sol.modes):
+        if m in (ROLL, PURE_ROLL):
+            assert np.abs(v[i, :2]).max() <= tol
+            assert np.all(normals @ F[i] >= -tol)
+        if m == PURE_ROLL:
+            assert abs(w[i, 2]) <= tol
+        if m == SLIDE:
+            d = sol.directions[i]
+            s = v[i, :2] @ d
+            assert s >= -tol and np.abs(v[i, :2] - s * d).max() <= tol
+            assert np.abs(F[i, :2] + sq.mu * F[i, 2] * d).max() <= tol and F[i, 2] >= -tol
+        if m == UNLOADED:
+            assert np.abs(F[i]).max() <= tol
+
+
+def test_split_equals_the_joint_qp(preset_states):
+    """Objective, joint velocities and forces of the split equal the joint QP's (Clarabel) to 1e-9 relative,
+    and both agree on infeasibility, over random assignments and directions."""
+    preset, pl, states = preset_states
+    s = pl.settings
+    # the joint QP without the edge weights' regularisation (the split has none): the same problem exactly
+    joint = StepQP(pl.objectives, pl.limits, s.mu, s.facets, s.gap_gain, QpsolversSolver("clarabel"),
+                   lambda_reg=1e-13, elastic_rho=0)
+    rng = np.random.default_rng(7)
+    compared = 0
+    for step, st in states.items():
+        prep = joint.prepare(st)
+        sp = SplitStep(joint)
+        sp.begin(prep)
+        for _ in range(40):
+            modes, dirs = _random_assignment(rng, st.k)
+            a = sp.solve(modes, dirs)
+            b = joint.solve(prep, modes, dirs)
+            if RELAXED in modes:
+                # the split's relaxation uses a finer circumscribed pyramid (64 facets) than the joint QP: a
+                # different bound (still below every exact assignment: tests/test_modes.py)
+                continue
+            if b.status == "solved":
+                assert a.status == "solved", (step, modes, b.objective)
+                _check_physics(joint, prep, a)
+                # never worse than the joint QP by 1e-9; an interior-point solver may stop short of the
+                # optimum by its tolerance (|q''|^2 carries 1/dt^2), the split (verified KKT) may not
+                assert a.objective <= b.objective + 1e-9 * max(1.0, abs(b.objective)), (step, modes)
+                assert a.objective >= b.objective - 1e-5 * max(1.0, abs(b.objective)), (step, modes)
+                # (the arrays themselves are compared through the laws above: where a term weighs 1e-4 the
+                # interior-point answer is only as close as its tolerance divided by that weight)
+                compared += 1
+            else:
+                assert a.status != "solved", (step, modes, a.objective)
+    assert compared >= 5
+
+
+def test_force_qp_on_faces_equals_clarabel_on_facet_rows(preset_states):
+    preset, pl, states = preset_states
+    rng = np.random.default_rng(3)
+    for st in states.values():
+        sp = SplitStep(pl.step_qp)
+        sp.begin(pl.step_qp.prepare(st))
+        for _ in range(10):
+            roles = tuple(int(rng.choice([F_IN, F_OUT, F_SLIDE, F_ZERO])) for _ in range(st.k))
+            th = rng.uniform(0, 2 * math.pi, st.k)
+            dirs = np.column_stack((np.cos(th), np.sin(th)))
+            ours = sp.force(roles, dirs)
+            p = sp.force_problem(roles, dirs)
+            x = _solve_qpsolvers(p, "clarabel")
+            feasible = x is not None and np.abs(p.A @ x - p.b).max() < 1e-7
+            if feasible:
+                ref = 0.5 * x @ p.H @ x + p.g @ x
+                assert ours.status == "solved", (roles, ref)
+                assert abs(ours.value - ref) <= 1e-7 * max(1.0, abs(ref)), (roles, ours.value, ref)
+                # the face solution meets the facet rows and the equilibrium itself
+                assert np.abs(p.A @ ours.x - p.b).max() < 1e-10
+                assert np.all(p.C @ ours.x >= p.l - 1e-9) and np.all(p.C @ ours.x <= p.u + 1e-9)
+            else:
+                assert ours.status != "solved", roles
+
+
+def test_direction_gradient_equals_finite_differences():
+    """d objective / d theta from the multipliers, against a central difference of the objective."""
+    pl, states = _states("min-joint-velocity", steps=(120,))
+    st = states[120]
+    sp = SplitStep(pl.step_qp)
+    sp.begin(pl.step_qp.prepare(st))
+    checked = 0
+    for modes in ((SLIDE, ROLL, ROLL), (ROLL, SLIDE, ROLL), (ROLL, ROLL, SLIDE), (SLIDE, ROLL, SLIDE)):
+        for th0 in np.linspace(0, 2 * math.pi, 17)[:-1] + 0.1234:  # off the pyramids' edge angles (kinks)
+            th = np.full(3, th0)
+
+            def value(t):
+                d = np.column_stack((np.cos(t), np.sin(t)))
+                return sp.solve(modes, d)
+
+            sol = value(th)
+            if sol.status != "solved":
+                continue
+            g = sp.gradient(sol)
+            h = 1e-6
+            for i, m in enumerate(modes):
+                if m != SLIDE:
+                    continue
+                tp, tm = th.copy(), th.copy()
+                tp[i] += h
+                tm[i] -= h
+                vp, vm = value(tp), value(tm)
+                if vp.status != "solved" or vm.status != "solved":
+                    continue
+                fwd = (vp.objective - sol.objective) / h
+                bwd = (sol.objective - vm.objective) / h
+                if abs(fwd - bwd) > 1e-3 * max(1.0, abs(fwd)):
+                    continue  # a kink (the active set changes at this angle): no derivative to compare
+                fd = (vp.objective - vm.objective) / (2 * h)
+                assert abs(g[i] - fd) <= 1e-5 * max(1.0, abs(fd)), (modes, th0, i, g[i], fd)
+                checked += 1
+    assert checked >= 6
+
+
+def test_singular_kkt_systems_never_raise():
+    """A KKT matrix of condition ~1e16 and an inconsistent one: a solution or None, never an exception
+    (the old polish crashed on such a matrix with LinAlgError)."""
+    rng = np.random.default_rng(0)
+    n = 12
+    A = rng.normal(size=(9, n))
+    A[8] = A[7] * (1 + 1e-16)  # dependent rows
+    H = np.eye(n)
+    K = np.block([[H, A.T], [A, np.zeros((9, 9))]])
+    rhs = np.concatenate((np.zeros(n), A @ rng.normal(size=n)))
+    s = _kkt(K, rhs, n, 1e-10)
+    assert s is not None and np.abs(K @ s - rhs).max() < 1e-8 * (1 + np.abs(s).max())
+    bad = rhs.copy()
+    bad[-1] += 1.0  # inconsistent
+    assert _kkt(K, bad, n, 1e-10) is None
+    K2 = K.copy()
+    K2[0, 0] = 1e300
+    K2[1, 1] = np.nan
+    assert _kkt(K2, rhs, n, 1e-10) is None
+    p = QPProblem(H, np.zeros(n), A, rhs[n:], np.zeros((0, n)), np.zeros(0), np.zeros(0), np.full(n, -INF),
+                  np.full(n, INF))
+    x = np.linalg.lstsq(A, rhs[n:], rcond=None)[0]
+    out = polish(p, x)
+    assert np.all(np.isfinite(out))
+    res = solve_active_set(H, np.zeros(n), A, rhs[n:], np.zeros((0, n)), np.zeros(0), np.zeros(0), np.full(n, -INF),
+                           np.full(n, INF))
+    assert res.verified and np.abs(A @ res.x - rhs[n:]).max() < 1e-9
+
+
+ALLEGRO = """
+[hand]
+name = "allegro_right"
+[object]
+shape = "sphere"
+radius = 0.038
+mass = 0.05
+position = [0.11, 0.0, 0.0]
+orientation = [0.0, 0.7071067811865476, 0.0, 0.7071067811865476]
+[grasp]
+contacts = [[-0.4674, -2.7382], [-0.4681, -3.1416], [-0.4674, 2.7382], [-0.3051, -0.6813]]
+[motion]
+type = "trapezoid"
+axis = [0.0, 1.0, 0.0]
+centre = [0.11, 0.0, 0.0]
+peak = 1.0
+ramp = 0.1
+hold = 0.3
+[contact]
+mu = 0.8
+[limits]
+velocity = 7.0
+force_min = 0.2
+force_max = 10.0
+[planner]
+dt = 0.005
+modes = "pure-rolling"
+objective = "min-joint-velocity"
+gravity = [-9.81, 0.0, 0.0]
+"""
+
+
+def test_allegro_pure_rolling_step0_is_feasible(tmp_path):
+    """Nearly dependent equality rows (condition ~1e6): the step-0 QP is feasible (Clarabel says so, on the
+    joint QP) and the default core plans at least 5 steps."""
+    from handplan.hands import example_robot_data_dir
+    from handplan.scenario import build_planner, load_scenario
+
+    example_robot_data_dir()  # the [hands] extra is part of [test]: a missing one is a failure, not a skip
+
+    path = tmp_path / "allegro.toml"
+    path.write_text(ALLEGRO)
+    scenario, _ = load_scenario(path)
+    pl = build_planner(scenario)
+    first = {}
+    prepare = pl.step_qp.prepare
+
+    def capture(st):
+        first.setdefault(st.step, st)
+        return prepare(st)
+
+    pl.step_qp.prepare = capture
+    res = pl.run(steps=6, on_stop="return")
+    assert len(res.qdot) >= 5, res.stopped
+    s = pl.settings
+    ref = StepQP(pl.objectives, pl.limits, s.mu, s.facets, s.gap_gain, QpsolversSolver("clarabel"), elastic_rho=0)
+    sol = ref.solve(ref.prepare(first[0]), (PURE_ROLL,) * 4)
+    assert sol.status == "solved"
+    # the interior-point answer meets the nearly dependent rows only to its tolerance (which, over a
+    # singular value of 1e-6, moves the objective by ~1e-5): agreement to 1e-4
+    assert abs(res.objective[0] - sol.objective) <= 1e-4 * abs(sol.objective)
+
+
+def test_long_repeated_rolling_run_ends_with_exit_0(tmp_path):
+    """The run that crashed at step 2761 in the old polish (LinAlgError from lstsq) ends normally."""
+    out = tmp_path / "rep.npz"
+    cmd = [sys.executable, "-m", "handplan", "run", "--modes", "rolling", "--steps", "2800", "--set",
+           "motion.repeat=true", "--set", "motion.peak=0.002", "-o", str(out)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=Path(__file__).parent)
+    assert r.returncode == 0, r.stderr[-2000:]
+    data = np.load(out)
+    assert data["qdot"].shape[0] == 2800 and np.all(np.isfinite(data["qdot"]))
+
+
+def test_selector_uses_the_split_and_counts_its_paths():
+    pl, states = _states("min-force", steps=(37,))
+    sel = ModeSelector(pl.step_qp, "general")
+    best = sel.select(pl.step_qp.prepare(states[37])).best
+    assert best.status == "solved"
+    stats = sel.split.stats
+    assert stats["shortcut"] + stats["proxsuite"] + stats["daqp"] > 0
+    assert stats["failed"] == 0

@@ -136,6 +136,37 @@ def independent_rows(E: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     return np.sort(piv[:rank])
 
 
+def _kkt_eliminating(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, tol: float):
+    """The KKT system of ``min 1/2 x'Hx + g'x, Ex = e``: ``(x, lambda)`` stacked, or ``None``; and the rows
+    kept. Tried with every row first; when that fails, or its multipliers are huge (rows dependent to
+    rounding), again with the dependent rows eliminated (:func:`independent_rows`; their multipliers zero)."""
+    n, m = H.shape[0], E.shape[0]
+
+    def solve(rows):
+        Er = E[rows]
+        mr = Er.shape[0]
+        K = np.zeros((n + mr, n + mr))
+        K[:n, :n] = H
+        K[:n, n:] = Er.T
+        K[n:, :n] = Er
+        return _kkt(K, np.concatenate((-g, e[rows])), n, tol)
+
+    every = np.arange(m)
+    s = solve(every)
+    big = 1e8 * (1.0 + float(np.max(np.abs(g), initial=0.0)) + float(np.max(np.abs(e), initial=0.0)))
+    if s is not None and (m == 0 or float(np.max(np.abs(s[n:]))) <= big):
+        return s, every
+    keep = independent_rows(E)
+    if len(keep) == m and s is not None:
+        return s, every
+    s2 = solve(keep)
+    if s2 is None:
+        return None, keep
+    lam = np.zeros(m)
+    lam[keep] = s2[n:]
+    return np.concatenate((s2[:n], lam)), keep
+
+
 def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, C: np.ndarray, l: np.ndarray,
                      u: np.ndarray, lb: np.ndarray, ub: np.ndarray, rows: np.ndarray | None = None,
                      bounds: np.ndarray | None = None, max_changes: int = 8, primal_tol: float = 1e-9,
@@ -197,21 +228,12 @@ def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray,
         else:
             gf = g
         Ef_all, e_all = E[:, free], e
-        keep = independent_rows(Ef_all)  # dependent rows eliminated (checked below), multipliers zero
-        Ef, e = Ef_all[keep], e_all[keep]
-        nf, m = int(free.sum()), len(keep)
-        K = np.zeros((nf + m, nf + m))
-        K[:nf, :nf] = H[np.ix_(free, free)] if fixed.any() else H
-        K[:nf, nf:] = Ef.T
-        K[nf:, :nf] = Ef
-        s = _kkt(K, np.concatenate((-gf, e)), nf, kkt_tol)
+        nf = int(free.sum())
+        Hff = H[np.ix_(free, free)] if fixed.any() else H
+        s, keep = _kkt_eliminating(Hff, gf, Ef_all, e_all, kkt_tol)
         if s is not None and len(e_all) and np.max(np.abs(Ef_all @ s[:nf] - e_all)) > \
                 primal_tol * max(1.0, float(np.max(np.abs(e_all)))):
             s = None  # the equalities are not met (inconsistent rows): not a solution
-        if s is not None:
-            lam_all = np.zeros(len(e_all))
-            lam_all[keep] = s[nf:]
-            s = np.concatenate((s[:nf], lam_all))
         if s is None:
             if restarted:
                 break

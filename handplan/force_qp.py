@@ -37,7 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .active_set import INF, _kkt, independent_rows
+from .active_set import INF, _kkt_eliminating
 
 _BIG = INF / 2
 
@@ -157,21 +157,10 @@ def solve_force_qp(Hf: np.ndarray, gf: np.ndarray, W: np.ndarray, w: np.ndarray,
             act = act[live]
         E = np.vstack((W @ V, Cz[act])) if len(act) else W @ V
         e = np.concatenate((w, np.where(wc[act] < 0, l[act], u[act]))) if len(act) else w
-        keep = independent_rows(E)  # dependent rows eliminated, then checked (handplan.active_set)
-        E_all, e_all = E, e
-        E, e = E_all[keep], e_all[keep]
-        m = E.shape[0]
-        K = np.zeros((nz + m, nz + m))
-        K[:nz, :nz] = V.T @ Hf @ V
-        K[:nz, nz:] = E.T
-        K[nz:, :nz] = E
-        s = _kkt(K, np.concatenate((-(V.T @ gf), e)), nz, 1e-10)
-        if s is not None and np.max(np.abs(E_all @ s[:nz] - e_all)) > 1e-10 * gscale:
+        # dependent rows eliminated when needed, then checked (handplan.active_set)
+        s, _ = _kkt_eliminating(V.T @ Hf @ V, V.T @ gf, E, e, 1e-10)
+        if s is not None and np.max(np.abs(E @ s[:nz] - e)) > 1e-10 * gscale:
             s = None  # the equilibrium is not met to the audit's accuracy (inconsistent rows)
-        if s is not None:
-            lam_all = np.zeros(len(e_all))
-            lam_all[keep] = s[nz:]
-            s = np.concatenate((s[:nz], lam_all))
         if s is None and alternative is not None:
             # the smaller face over-constrains the equilibrium: take the neighbouring face instead
             i_alt, face_alt = alternative

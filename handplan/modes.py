@@ -291,7 +291,15 @@ class ModeSelector:
             manifold = deficit > 0
             if manifold:
                 # the equilibrium holds only on a manifold of the angles: start from the starts' projections
-                starts = [p for p in (self._project(modes, L, th) for th in starts) if p is not None]
+                # (the previous step's optimum first: when it projects, the others are distinct starts only
+                # if they project elsewhere, which Newton along the manifold then decides)
+                projected = []
+                for th in reversed(starts):
+                    p = self._project(modes, L, th)
+                    if p is not None and not any(np.max(np.abs(np.angle(np.exp(1j * (p - q))))) < 1e-6
+                                                 for q in projected):
+                        projected.append(p)
+                starts = projected
         best, best_th = None, None
         for th in starts:
             cand = self._exact(modes, dirs(th))

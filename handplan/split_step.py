@@ -636,10 +636,11 @@ class SplitStep:
         for j, i in enumerate(sl):
             B[:, j] = self.Wstack[:, 3 * i:3 * i + 3] @ np.array([-mu * c[j], -mu * s_[j], 1.0])
         B = P @ B
-        Bp = np.linalg.pinv(B, rcond=1e-12)
+        U, sv, Vt = np.linalg.svd(B, full_matrices=False)
+        rB = int(np.sum(sv > 1e-12 * max(1.0, float(sv[0]) if len(sv) else 0.0)))
+        Bp = (Vt[:rB].T / sv[:rB]) @ U[:, :rB].T
         coef = Bp @ wp
         r = wp - B @ coef
-        rB = int(np.linalg.matrix_rank(B, tol=1e-12 * max(1.0, float(np.max(np.abs(B))))))
         deficit = 6 - rank - rB
         if jacobian is None:
             return r, deficit

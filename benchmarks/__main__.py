@@ -1,6 +1,6 @@
 """``python -m benchmarks -o DIR [--quick]``: run the benchmark suite and write its report in DIR.
 
-Writes ``DIR/report.md`` (tables, plots, environment, verdict on the targets), the CSV files behind it,
+Writes ``DIR/report.md`` (tables, plots, environment, verdict on issue 12's targets), the CSV files behind it,
 ``DIR/figures/*.png`` and the recorded test set ``DIR/testset/*.npz``. Exit code 0 when the suite ran
 (whatever the targets say), 2 on bad arguments.
 """
@@ -32,18 +32,21 @@ class Config:
     literal_ipopt_max_iter: int = 200
     scaling_contacts: tuple = (2, 3, 4, 5)
     scaling_steps: int = 12
-    scaling_qp_steps: tuple = (10, 11)
+    scaling_qp_steps: tuple = (10,)
     scaling_qp_contacts: tuple = (4, 5)
     qp_solvers: tuple | None = None
     qp_max_problems: int | None = None
     baseline_steps: int = 200
+    rolling_modes: tuple = ("rolling", "pure-rolling")
+    reference_every: int = 10
+    reference_scan: int = 72
     quick: bool = False
     extra: dict = field(default_factory=dict)
 
 
 def quick_config() -> Config:
     return Config(steps=40, qp_steps=(0, 1, 30, 31), scaling_steps=4, scaling_qp_steps=(2, 3), baseline_steps=40,
-                  quick=True)
+                  reference_every=20, quick=True)
 
 
 def _parse(argv):
@@ -58,6 +61,9 @@ def _parse(argv):
     ap.add_argument("--qp-solvers", help="comma-separated qpsolvers backends (default: every open-source one)")
     ap.add_argument("--qp-max-problems", type=int, help="use at most this many test-set QPs (evenly spaced)")
     ap.add_argument("--no-literal-forms", action="store_true", help="skip the paper's literal NLP forms")
+    ap.add_argument("--reference-every", type=int,
+                    help="run the slow exact reference on every N-th step of each preset (0: not at all; default 10)")
+    ap.add_argument("--reference-scan", type=int, help="slip-direction angles of the reference's scan (default 72)")
     ap.add_argument("--testset", help="also benchmark the QP solvers on this test-set folder (e.g. benchmarks/data)")
     ap.add_argument("--save-data", action="store_true", help="write the recorded test set to benchmarks/data/")
     ap.add_argument("--docs", help="also write the report to this Markdown file (figures to benchmarks/figures/)")
@@ -96,6 +102,16 @@ def main(argv=None) -> int:
         cfg.qp_max_problems = args.qp_max_problems
     if args.no_literal_forms:
         cfg.literal_forms = ()
+    if args.reference_every is not None:
+        if args.reference_every < 0:
+            print("--reference-every takes a number >= 0", file=sys.stderr)
+            return 2
+        cfg.reference_every = args.reference_every
+    if args.reference_scan is not None:
+        if args.reference_scan < 4:
+            print("--reference-scan takes a number >= 4", file=sys.stderr)
+            return 2
+        cfg.reference_scan = args.reference_scan
     if not any(st < cfg.steps for st in cfg.qp_steps):  # record something even on a short run
         cfg.qp_steps = tuple(range(min(2, cfg.steps)))
     if cfg.literal_forms_preset not in cfg.presets:
@@ -114,7 +130,7 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
 
     from handplan.paper import paper_planner
 
-    from . import qpbench, report, scaling, steps as S
+    from . import qpbench, reference as REF, report, scaling, steps as S
     from .record import RunRecorder, as_problems, load_testsets, save_testset
 
     t_start = time.perf_counter()
@@ -136,10 +152,23 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
     def baseline():
         pl = paper_planner("min-joint-velocity", modes="rolling", steps=cfg.baseline_steps)
         res = pl.run(on_stop="return")
+        if res.n_steps == 0:
+            log(f"  baseline STOPPED at step 0: {res.stopped['message'] if res.stopped else '?'}")
+            return float("nan")
         return float(np.median(res.solve_time))
 
     base0 = baseline()
-    log(f"baseline (all rolling, one QP a step): median step {1e3 * base0:.3f} ms")
+    log(f"baseline (all rolling, one assignment a step): median step {1e3 * base0:.3f} ms")
+
+    # the step core's settings, as the planner builds it
+    probe = paper_planner("min-joint-velocity", steps=1)
+    sel = probe.selector
+    from handplan.split_step import RELAXED_FACETS
+
+    env["core"] = {"enumerate_max": sel.enumerate_max, "tie_tol": sel.tie_tol, "scan": sel.scan,
+                   "newton_iterations": sel.newton_iterations, "facets": probe.step_qp.facets,
+                   "relaxed_facets": max(probe.step_qp.facets, RELAXED_FACETS),
+                   "solver": getattr(probe.step_qp.solver, "name", "?")}
 
     # 2. handplan's runs
     records, planners = {}, {}
@@ -154,6 +183,33 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
         stop = f"; STOPPED: {rec.result.stopped['message']}" if rec.result.stopped else ""
         log(f"handplan {preset}: {rec.n_steps} steps in {rec.wall:.1f} s, median step {1e3 * np.median(rec.t_step):.2f} ms, "
             f"{len(rec.qps)} QPs recorded{stop}")
+
+    # 2b. the rolling modes (one assignment a step), same task and presets
+    mode_runs = []
+    for preset in cfg.presets:
+        for modes in cfg.rolling_modes:
+            pl = paper_planner(preset, modes=modes, steps=cfg.steps)
+            stats0 = dict(pl.selector.split.stats)
+            res = pl.run(on_stop="return")
+            t = np.asarray(res.solve_time, dtype=float)
+            mode_runs.append({"run": preset, "modes": modes, "steps": int(res.n_steps),
+                              "median_time": float(np.median(t)) if len(t) else float("nan"),
+                              "p90_time": float(np.percentile(t, 90)) if len(t) else float("nan"),
+                              "max_time": float(np.max(t)) if len(t) else float("nan"),
+                              "stopped": res.stopped["message"] if res.stopped else "",
+                              "paths": {k: pl.selector.split.stats[k] - stats0.get(k, 0) for k in stats0}})
+            stop = f"; STOPPED: {res.stopped['message'][:120]}" if res.stopped else ""
+            log(f"handplan {preset} {modes}: {res.n_steps} steps, median step "
+                f"{1e3 * mode_runs[-1]['median_time']:.3f} ms{stop}")
+
+    # 2c. the slow exact reference on sampled steps
+    reference_rows = []
+    if cfg.reference_every:
+        log(f"reference (every assignment, dense slip-direction scan) on every {cfg.reference_every}th step")
+        for preset in cfg.presets:
+            reference_rows += REF.compare_run(planners[preset], records[preset], every=cfg.reference_every,
+                                              scan=cfg.reference_scan, log=log)
+    reference_summary = REF.summary(reference_rows)
 
     # 3. the NLP on the same states
     step_rows = []
@@ -214,7 +270,8 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
     env["cpu_share"] = (time.process_time() - cpu_start) / max(env["wall_seconds"], 1e-9)
 
     results = {"env": env, "config": cfg, "records": records, "step_rows": step_rows, "step_summary": step_summary,
-               "diagnosis": diagnosis,
+               "diagnosis": diagnosis, "mode_runs": mode_runs, "reference_rows": reference_rows,
+               "reference_summary": reference_summary,
                "scaling_rows": scaling_rows, "scaling_summary": scaling_summary, "qp": qp, "qp_extra": qp_extra,
                "baseline": base0}
     report.write_all(results, out, docs=docs)

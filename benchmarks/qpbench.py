@@ -4,22 +4,31 @@ Solvers:
 
 - ``proxsuite-cold``: ProxSuite dense called directly (``proxqp.dense.QP``, box constraints as
   ProxSuite's box), ``init`` + ``solve`` from no initial guess;
-- ``proxsuite-warm``: ProxSuite warm-started the way the planner does it (:class:`WarmReplay`): one QP
-  object per mode-assignment key, reused along the test set in the order the planner solved the QPs,
-  ``update`` (no new preconditioner) and ``WARM_START_WITH_PREVIOUS_RESULT``. Within a step the chain
+- ``proxsuite-warm``: ProxSuite warm-started as if it were the core's only solver (:class:`WarmReplay`):
+  one QP object per key (part and role assignment, or joint mode assignment), reused along the test set
+  in the order the planner solved the QPs, ``update`` (no new preconditioner) and
+  ``WARM_START_WITH_PREVIOUS_RESULT`` (the core's ProxSuite fallback keeps its objects the same way, but
+  updates the preconditioner and caps a warm solve at 100 iterations). Within a step the chain
   is the planner's own (the same key solved for several slip directions); across steps it is the
   previous *recorded* step (the test set records pairs of consecutive steps, so the second of each pair
   is warm-started from the step before, as in the planner). No safeguard: a failed solve is a failure;
 - ProxSuite's iteration cap is the planner's (300) in both; ProxSuite's default (10000 outer x 1500
   inner) lets a bad start run for seconds;
-- ``handplan (in run)``: handplan's :class:`~handplan.qp.ProxSuiteSolver` as the planner ran it (warm
-  start, then the safeguards: cold retry, phase 1, elastic QP), timed in the run; its multipliers
-  exist only when a warm or cold ProxSuite solve was accepted, so its success is judged on the primal
-  residual and the cost error only;
-- ``handplan solver (replay)``: handplan's ProxSuiteSolver with its defaults, replayed on the test set
-  in the recorded order with the recorded keys, and ``handplan solver, no polish (replay)`` the same with
-  ``polish=False`` (the active-set KKT re-solve that makes plans bit-reproducible): the cost of the
-  solver's safeguards and of the polish, apart from ProxSuite's;
+- ``handplan (in run)``: the step core's own solves as the planner ran them, timed in the run: for a
+  part QP of the split step the path that solved it (the verified active-set shortcut from the part's
+  last working set, else ProxSuite warm-started per part and assignment, DAQP, a certificate), for a
+  joint step QP handplan's :class:`~handplan.qp.ProxSuiteSolver`. Part QPs carry no multipliers (and a
+  joint QP's exist only when a warm or cold ProxSuite solve was accepted), so its success is judged on
+  the primal residual and the cost error only;
+- ``handplan shortcut, cold (replay)`` and ``handplan shortcut, warm (replay)``: the core's verified
+  active-set shortcut alone, replayed on the part QPs of the test set --
+  :func:`handplan.active_set.solve_active_set` for a kinematic QP, :func:`handplan.force_qp.solve_force_qp`
+  (on the pyramids' faces, rebuilt from the problem's meta) for a force QP -- *cold* from an empty
+  working set (the largest faces for a force QP), *warm* from the working set it verified last for the
+  same run and key, in the recorded order (as the core keeps them, except that the core's chain also
+  runs through the steps that are not recorded). An answer that does not verify is a failure (the core
+  would fall back to ProxSuite); same success rule as ``handplan (in run)``. Joint step QPs (the path
+  of coupled user terms, which the benchmark's presets do not take) are not replayed;
 - every open-source backend of qpsolvers that is installed, cold, through ``qpsolvers.solve_problem``
   (``G = [C; -C]`` over the finite bounds). JAX-based backends (``jaxopt_osqp``, ``qpax``) are left out:
   they compile for seconds per call.
@@ -27,7 +36,7 @@ Solvers:
 Settings (qpbenchmark's): ``default`` (each solver's defaults, solutions validated at 1e-6) and
 ``high_accuracy`` (``eps_abs = 1e-9``, ``eps_rel = 0`` through each solver's own parameters, validated
 at 1e-9). A solver without accuracy parameters runs once and counts for both. Time limit 10 ms a QP
-(the planner's whole step budget is below a millisecond): passed to the solvers that take one, and a
+(the step's target is a millisecond for tens of part QPs): passed to the solvers that take one, and a
 solve that takes longer does not succeed. A *probe* of the first problems drops a solver that finds no
 solution to any of them or whose median time exceeds the limit (reported, not silently).
 
@@ -46,7 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .metrics import BIG, SHIFT, cost, primal_residual, qp_metrics, shgeom
-from .record import key_contacts
+from .record import key_contacts, key_kind
 
 JAX_SOLVERS = ("jaxopt_osqp", "qpax")
 COMMERCIAL = ("gurobi", "mosek", "copt", "cplex")
@@ -258,16 +267,71 @@ class WarmReplay:
         return out, warm
 
 
-def _handplan_solver(**kw):
-    """handplan's ProxSuiteSolver with its defaults (``None`` if an option does not exist in this version)."""
-    import dataclasses
+def _force_inputs(pr):
+    """The arguments of :func:`handplan.force_qp.solve_force_qp` for a recorded force QP (from its meta)."""
+    from handplan.force_qp import facet_normals
+    from handplan.step_qp import pyramid_edges
 
-    from handplan.qp import ProxSuiteSolver
+    m, p = pr.meta, pr.qp
+    roles, dirs, mu = m["roles"], np.asarray(m["dirs"], dtype=float), m["mu"]
+    pin = pout = None
+    if m.get("facets_in"):
+        E = pyramid_edges(mu, m["facets_in"])
+        pin = (E, facet_normals(E))
+    if m.get("facets_out"):
+        E = pyramid_edges(mu, m["facets_out"], outer=True)
+        pout = (E, facet_normals(E))
+    pyr, rays = [], []
+    for i, ro in enumerate(roles):
+        if mu == 0 and ro in (0, 2):
+            pyr.append(None)
+            rays.append(np.array([0.0, 0.0, 1.0]))
+            continue
+        pyr.append(pin if ro == 0 else pout if ro == 2 else None)
+        rays.append(np.array([-mu * dirs[i, 0], -mu * dirs[i, 1], 1.0]) if ro == 1 else None)
+    nb = int(m.get("n_bounds", 0))
+    mi = p.C.shape[0]
+    C, l, u = p.C[mi - nb:], p.l[mi - nb:], p.u[mi - nb:]
+    return p.H, p.g, p.A[:6], p.b[:6], pyr, rays, C, l, u
 
-    names = {f.name for f in dataclasses.fields(ProxSuiteSolver)}
-    if any(k not in names for k in kw):
+
+class ShortcutReplay:
+    """The core's verified active-set shortcut alone on recorded part QPs, cold or warm (see the module
+    docstring). ``solve(pr)`` returns ``(x, seconds, verified)``, or ``None`` for a joint step QP."""
+
+    def __init__(self, warm: bool):
+        self.warm = warm
+        self.ws = {}
+
+    def solve(self, pr):
+        from handplan.active_set import solve_active_set
+        from handplan.force_qp import solve_force_qp
+
+        kind = key_kind(pr.meta.get("key", ""))
+        key = (pr.meta.get("run"), pr.meta.get("key"))
+        last = self.ws.get(key) if self.warm else None
+        if kind == "kinematic":
+            p = pr.qp
+            rows = bounds = None
+            if last is not None and len(last[0]) == p.C.shape[0] and len(last[1]) == p.H.shape[0]:
+                rows, bounds = last
+            t0 = time.perf_counter()
+            res = solve_active_set(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub, rows, bounds)
+            dt = time.perf_counter() - t0
+            if res.verified:
+                self.ws[key] = (res.rows, res.bounds)
+            return res.x, dt, bool(res.verified)
+        if kind == "force":
+            if "roles" not in pr.meta or "dirs" not in pr.meta:
+                return None
+            args = _force_inputs(pr)
+            t0 = time.perf_counter()
+            res = solve_force_qp(*args, last[0] if last else None, last[1] if last else None)
+            dt = time.perf_counter() - t0
+            if res.verified:
+                self.ws[key] = (res.faces, res.rows)
+            return res.F, dt, bool(res.verified)
         return None
-    return ProxSuiteSolver(**kw)
 
 
 def reference(p):
@@ -328,7 +392,7 @@ def run_qp_benchmark(problems, solvers=None, settings=("default", "high_accuracy
     def add(pr, ref, solver, setting, found, dt, x, y, z, zb, iters=None, success_rule="full"):
         status, _, ref_cost, _ = ref
         row = {"problem": pr.name, "run": pr.meta.get("run", ""), "contacts": key_contacts(pr.meta.get("key", "")),
-               "step": pr.meta.get("step"), "key": pr.meta.get("key"), "n": pr.qp.H.shape[0],
+               "kind": key_kind(pr.meta.get("key", "")), "step": pr.meta.get("step"), "key": pr.meta.get("key"), "n": pr.qp.H.shape[0],
                "n_eq": pr.qp.A.shape[0], "n_in": pr.qp.C.shape[0], "reference": status, "solver": solver,
                "settings": setting, "found": bool(found), "runtime": dt, "iterations": iters}
         if found:
@@ -367,20 +431,18 @@ def run_qp_benchmark(problems, solvers=None, settings=("default", "high_accuracy
                     add(pr, ref, "handplan (in run)", setting, found, dt, x, y, zin, zb,
                         success_rule="primal-cost")
         log(f"  proxsuite direct, {setting}: {time.perf_counter() - t1:.1f} s")
-    # handplan's own solver replayed in the recorded order (same keys), with and without its polish step
+    # the core's shortcut replayed on the part QPs, cold and warm, in the recorded order
     t1 = time.perf_counter()
-    for label, kw in (("handplan solver (replay)", {}), ("handplan solver, no polish (replay)", {"polish": False})):
-        solver = _handplan_solver(**kw)
-        if solver is None:
-            continue
+    for label, warm in (("handplan shortcut, cold (replay)", False), ("handplan shortcut, warm (replay)", True)):
+        replay = ShortcutReplay(warm)
         for pr, ref in zip(problems, refs):
-            t0 = time.perf_counter()
-            sol = solver.solve(pr.qp, key=(pr.meta.get("run"), pr.meta.get("key")))
-            dt = time.perf_counter() - t0
+            out = replay.solve(pr)
+            if out is None:
+                continue
+            x, dt, ok = out
             for setting in settings:
-                add(pr, ref, label, setting, sol.status == "solved" and sol.x is not None, dt, sol.x, None, None, None,
-                    sol.iterations, success_rule="primal-cost")
-    log(f"  handplan's solver replayed: {time.perf_counter() - t1:.1f} s")
+                add(pr, ref, label, setting, ok and x is not None, dt, x, None, None, None, success_rule="primal-cost")
+    log(f"  handplan's shortcut replayed: {time.perf_counter() - t1:.1f} s")
     for solver in backends:
         done_default = None
         for setting in settings:

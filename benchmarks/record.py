@@ -1,19 +1,34 @@
-"""Recording handplan's real runs: the step states, the chosen steps, the times, and the step QPs.
+"""Recording handplan's real runs: the step states, the chosen steps, the times, and the step's QPs.
 
 :class:`RunRecorder` wraps, for one run, the planner's ``step_qp.prepare`` (the :class:`StepState` of
 every step), ``selector.select`` (the step it chose, and the Problem I time: prepare + mode selection)
-and ``step_qp.solver.solve`` (every QP of the recorded steps, with its mode assignment key, the time
-handplan's solver took in the run and its answer, with ProxSuite's multipliers when a ProxSuite solve
-was accepted). The wrappers
-only append to lists; they are removed after the run.
+and, on the recorded steps, the QPs the step core solved:
+
+- the **part QPs** of the split step (:class:`handplan.split_step.SplitStep`, the core whenever no user
+  term couples the joint velocities with the forces), through its ``on_part`` hook: every kinematic QP
+  (variables ``q'`` and the slip speeds) and every force QP (variables the contact forces ``F``, in the
+  facet form of :meth:`SplitStep.force_problem`) that the core solved (parts it took from its per-step
+  cache are not solved again and not recorded), with the path that solved it (``shortcut``,
+  ``proxsuite``, ``daqp``, ``certificate``, ``phase1``, ``failed``), its status, its time and its
+  answer (no multipliers: the hook gives none);
+- the **joint step QPs** that ``step_qp.solver.solve`` solved (the path of coupled user terms, and the
+  core's own fallbacks that call the solver), with ProxSuite's multipliers when a ProxSuite solve was
+  accepted.
+
+The hook is set only during recorded steps (it builds the force QP's solver-neutral form, which costs
+time); the recorded steps' times include that. The run's counts of the paths (``selector.split.stats``)
+are kept whole (:attr:`RunRecord.paths`), and per step (:attr:`RunRecord.part_counts`: part QPs solved,
+from the same counters). The wrappers only append to lists; they are removed after the run.
 
 The QPs are saved as a test set (:func:`save_testset`), one ``.npz`` per run, readable with NumPy alone:
-``meta`` (JSON: ``info``, and ``problems``, one record per problem with its sizes ``n, n_eq, n_in``) and,
+``meta`` (JSON: ``info``, and ``problems``, one record per problem with its sizes ``n, n_eq, n_in``, and
+for the part QPs ``roles`` and, for force QPs, ``dirs``, ``mu``, ``facets_in``, ``facets_out`` and
+``n_bounds``: what :mod:`benchmarks.qpbench` needs to replay the core's force shortcut) and,
 for problem ``i``, the vectors ``{i}_g, {i}_b, {i}_l, {i}_u, {i}_lb, {i}_ub`` (ProxSuite's form, ``+-1e20``
 for no bound) and the matrices ``H (n, n), A (n_eq, n), C (n_in, n)`` stored sparse: ``{i}_H`` the
 non-zero values in row-major order and ``{i}_H_nz`` where they are (``np.packbits`` of the non-zero
 mask; same for ``A`` and ``C``). Problems are in the order the planner solved them (the warm-start
-replay of :mod:`benchmarks.qpbench` relies on it). :func:`load_testset` rebuilds the
+replays of :mod:`benchmarks.qpbench` rely on it). :func:`load_testset` rebuilds the
 :class:`handplan.qp.QPProblem`.
 """
 
@@ -45,9 +60,32 @@ def key_name(key) -> str:
     return str(key)
 
 
+#: Letters of the split step's per-contact roles (``handplan.split_step``): kinematic roll, pure roll, slide
+#: along ``d``, free slip; force in the inscribed pyramid, on the sliding ray, in the circumscribed pyramid
+#: (the relaxation), zero (unloaded).
+KIN_CODES = {0: "R", 1: "P", 2: "S", 3: "F"}
+FORCE_CODES = {0: "I", 1: "S", 2: "O", 3: "Z"}
+PART_KINDS = ("kinematic", "force")
+
+
+def part_key(kind: str, roles) -> str:
+    """``("kinematic", (0, 0, 2))`` -> ``"kinematic:RRS"``; ``("force", (0, 0, 1))`` -> ``"force:IIS"``."""
+    codes = KIN_CODES if kind == "kinematic" else FORCE_CODES
+    return f"{kind}:" + "".join(codes.get(int(r), "?") for r in roles)
+
+
+def key_kind(name: str) -> str:
+    """``"kinematic"``, ``"force"`` or ``"joint"`` (a joint step QP) of a key name."""
+    head = name.split(":", 1)[0]
+    return head if head in PART_KINDS else "joint"
+
+
 def key_contacts(name: str) -> int:
-    """Number of contacts of a key name (``"RSR:hard"`` -> 3)."""
-    return len(name.split(":", 1)[0])
+    """Number of contacts of a key name (``"RSR:hard"`` -> 3, ``"force:IIS"`` -> 3)."""
+    parts = name.split(":")
+    if parts[0] in PART_KINDS and len(parts) > 1:
+        return len(parts[1])
+    return len(parts[0])
 
 
 @dataclass
@@ -72,6 +110,12 @@ class RunRecord:
     qps: list = field(default_factory=list)
     result: object = None
     wall: float = 0.0
+    #: ``selector.split.stats`` over the run: part QPs solved by each path (every step).
+    paths: dict = field(default_factory=dict)
+    #: Part QPs solved in each step (from the same counters).
+    part_counts: list = field(default_factory=list)
+    #: Whether each step went through the split step (False: the joint QP of coupled user terms).
+    split_steps: list = field(default_factory=list)
 
     @property
     def t_step(self) -> np.ndarray:
@@ -113,10 +157,15 @@ class RunRecorder:
     def run(self, steps: int | None = None) -> RunRecord:
         pl = self.planner
         sq, selector, solver = pl.step_qp, pl.selector, pl.step_qp.solver
+        split = getattr(selector, "split", None)
         rec = RunRecord(self.label)
-        cur = {"step": -1, "call": 0, "t": 0.0}
+        cur = {"step": -1, "call": 0, "t": 0.0, "parts0": 0, "dirs": None}
         orig_prepare, orig_select, orig_solve = sq.prepare, selector.select, solver.solve
         cache = getattr(solver, "_cache", None)
+        stats0 = dict(split.stats) if split is not None else {}
+
+        def n_parts():
+            return sum(split.stats.values()) if split is not None else 0
 
         def prepare(state):
             t0 = time.perf_counter()
@@ -124,6 +173,10 @@ class RunRecorder:
             cur["t"] = time.perf_counter() - t0
             cur["step"], cur["call"] = state.step, 0
             rec.states.append(state)
+            if split is not None:
+                # the hook only on recorded steps: it builds the force QP's solver-neutral form
+                split.on_part = on_part if self.want(state.step) else None
+                cur["parts0"] = n_parts()
             return prep
 
         def select(prep):
@@ -132,6 +185,8 @@ class RunRecorder:
             dt = time.perf_counter() - t0
             b = sel.best
             rec.t_problem1.append(cur["t"] + dt)
+            rec.part_counts.append(n_parts() - cur["parts0"])
+            rec.split_steps.append(bool(getattr(selector, "_split_now", False)))
             rec.best.append({"status": b.status, "modes": tuple(int(m) for m in b.modes), "objective": b.objective,
                              "qdot": None if b.qdot is None else np.array(b.qdot),
                              "force": None if b.force is None else np.array(b.force),
@@ -161,16 +216,46 @@ class RunRecorder:
             rec.qps.append(RecordedQP(p, meta, None if sol.x is None else np.array(sol.x), y, z))
             return sol
 
+        def force(roles, dirs):
+            cur["dirs"] = dirs
+            return orig_force(roles, dirs)
+
+        def on_part(r):
+            p = QPProblem(*(np.array(v, dtype=float) for v in r["qp"]))  # copies: the core may reuse its arrays
+            kind = r["kind"]
+            meta = {"run": self.label, "step": int(cur["step"]), "call": cur["call"],
+                    "key": part_key(kind, r["roles"]), "roles": [int(v) for v in r["roles"]],
+                    "n": int(p.H.shape[0]), "n_eq": int(p.A.shape[0]), "n_in": int(p.C.shape[0]),
+                    "handplan_status": r["status"], "handplan_attempts": r["path"],
+                    "handplan_seconds": float(r["seconds"]), "handplan_iterations": -1}
+            if kind == "force":
+                meta.update({"dirs": np.asarray(cur["dirs"], dtype=float).tolist(), "mu": float(split.sq.mu),
+                             "facets_in": int(split.pyr_in[0].shape[1]) if split.pyr_in is not None else 0,
+                             "facets_out": int(split.pyr_out[0].shape[1]) if split.pyr_out is not None else 0,
+                             "n_bounds": int(split.Cf.shape[0])})
+            cur["call"] += 1
+            x = r["x"]
+            rec.qps.append(RecordedQP(p, meta, None if x is None else np.array(x, dtype=float)))
+
         sq.prepare, selector.select, solver.solve = prepare, select, solve
+        if split is not None:
+            orig_force = split.force
+            split.force = force
         t0 = time.perf_counter()
         try:
             rec.result = pl.run(steps=steps, on_stop="return")
         finally:
             del sq.prepare, selector.select, solver.solve
+            if split is not None:
+                del split.force
+                split.on_part = None
         rec.wall = time.perf_counter() - t0
+        if split is not None:
+            rec.paths = {k: split.stats.get(k, 0) - stats0.get(k, 0) for k in split.stats}
         n = rec.result.n_steps
         # a step that failed has a state but no row in the plan
         rec.states, rec.best, rec.t_problem1 = rec.states[:n], rec.best[:n], rec.t_problem1[:n]
+        rec.part_counts, rec.split_steps = rec.part_counts[:n], rec.split_steps[:n]
         return rec
 
 

@@ -10,11 +10,19 @@ import numpy as np
 
 from . import qpbench
 from .metrics import SHIFT
+from .record import key_kind
 
-TARGET_STEP = 0.5e-3
-TARGET_SLSQP = 30.0
-TARGET_IPOPT = 90.0
-TARGET_REL = 1e-3
+# issue 12's targets (ratios and times measured in the same run)
+TARGET_STEP = 1.0e-3  # general-mode step, median, every preset
+TARGET_P90 = 3.0e-3  # and its 90th percentile
+TARGET_TAIL = 20.0  # no step over this multiple of the median
+TARGET_SLSQP = 3.0  # x faster than warm SLSQP, median over median, every preset
+TARGET_IPOPT = 3.0  # x faster than warm IPOPT
+TARGET_REL = 1e-6  # objective excess over the exact reference and over the best NLP answer (relative)
+TARGET_ROLLING = 0.3e-3  # rolling and pure-rolling step, median
+TARGET_CONTACTS = 5.0  # 5-contact step over the 3-contact step
+
+PATHS = ("shortcut", "proxsuite", "daqp", "certificate", "phase1", "failed")
 
 
 def write_csv(path: Path, rows: list[dict]):
@@ -93,7 +101,7 @@ def plots(results, figdir: Path) -> dict:
                     sel = np.isfinite(ex)
                     bx.plot(st[sel], ex[sel], ".", ms=3, color=color, label=f"{label} vs handplan")
             ax.axhline(1e3 * TARGET_STEP, color="k", lw=0.8, ls="--")
-            ax.set_ylabel("time [ms]")
+            ax.set_ylabel("time [ms] (--: 1 ms target)")
             ax.set_title(f"{run}: time per step (x: failed)", fontsize=9)
             bx.axhline(0.0, color="k", lw=0.6)
             bx.set_yscale("symlog", linthresh=1e-6)
@@ -114,7 +122,7 @@ def plots(results, figdir: Path) -> dict:
         for j, method in enumerate(dict.fromkeys(r["method"] for r in srows)):
             rs = [r for r in srows if r["method"] == method]
             ax.semilogy([r["contacts"] for r in rs], [1e3 * r["median_time"] for r in rs], "o-", label=method)
-        ax.axhline(1e3 * TARGET_STEP, color="k", lw=0.8, ls="--", label="0.5 ms target")
+        ax.axhline(1e3 * TARGET_STEP, color="k", lw=0.8, ls="--", label=f"{1e3 * TARGET_STEP:g} ms target (3 contacts)")
         ax.set_xlabel("contacts")
         ax.set_ylabel("median time per step [ms]")
         ax.set_xticks(sorted({r["contacts"] for r in srows}))
@@ -142,36 +150,101 @@ def plots(results, figdir: Path) -> dict:
 
 
 # ----------------------------------------------------------------------------------------------------
-def _verdict(results) -> tuple[list, list]:
+def _get(ss, run, method, form="combined"):
+    for d in ss:
+        if d["run"] == run and d["method"] == method and (method == "handplan" or d["form"] == form):
+            return d
+    return None
+
+
+def _mark(ok) -> str:
+    return "-" if ok is None else "met" if ok else "**MISSED**"
+
+
+def _general_times(results) -> dict:
+    """Per preset: handplan's general-mode step times [s]."""
+    return {k: r.t_step for k, r in results["records"].items() if not k.startswith("contacts-")}
+
+
+def _verdict(results) -> list:
     ss = results["step_summary"]
-    rows, notes = [], []
-
-    def get(run, method, form="combined"):
-        for d in ss:
-            if d["run"] == run and d["method"] == method and (method == "handplan" or d["form"] == form):
-                return d
-        return None
-
-    runs = [d["run"] for d in ss if d["method"] == "handplan" and d["run"] != "all"]
-    hp_all = get("all", "handplan")
-    if hp_all:
-        per = ", ".join(f"{r} {_ms(get(r, 'handplan')['median_time'])}" for r in runs)
-        rows.append(["handplan full step, median <= 0.5 ms", f"{_ms(hp_all['median_time'])} ms (all presets; {per})",
-                     "met" if hp_all["median_time"] <= TARGET_STEP else "**missed**"])
-    for method, target in (("slsqp", TARGET_SLSQP), ("ipopt", TARGET_IPOPT)):
-        d = get("all", method)
-        if d is None or hp_all is None:
+    rows = []
+    times = _general_times(results)
+    runs = list(times)
+    if runs:
+        med = {r: float(np.median(t)) if len(t) else math.nan for r, t in times.items()}
+        p90 = {r: float(np.percentile(t, 90)) if len(t) else math.nan for r, t in times.items()}
+        tail = {r: float(np.max(t) / np.median(t)) if len(t) else math.nan for r, t in times.items()}
+        rows.append([f"general-mode step (state, data, mode selection), median <= {_ms(TARGET_STEP)} ms on every preset",
+                     ", ".join(f"{r} {_ms(med[r])} ms" for r in runs),
+                     _mark(all(v <= TARGET_STEP for v in med.values()))])
+        rows.append([f"p90 <= {_ms(TARGET_P90)} ms on every preset", ", ".join(f"{r} {_ms(p90[r])} ms" for r in runs),
+                     _mark(all(v <= TARGET_P90 for v in p90.values()))])
+        rows.append([f"no step over {TARGET_TAIL:g}x the median (slowest step / median)",
+                     ", ".join(f"{r} {tail[r]:.3g}x" for r in runs),
+                     _mark(all(v <= TARGET_TAIL for v in tail.values()))])
+    for method, target in (("ipopt", TARGET_IPOPT), ("slsqp", TARGET_SLSQP)):
+        per = [(r, _get(ss, r, method)) for r in runs]
+        per = [(r, d) for r, d in per if d is not None]
+        if not per:
             continue
-        per = ", ".join(f"{r} {_g(get(r, method)['speedup_of_handplan'], '.3g')}x" for r in runs if get(r, method))
-        rows.append([f">= {target:g}x faster than warm-started {method.upper()} (median over median, same steps)",
-                     f"{_g(d['speedup_of_handplan'], '.3g')}x ({per})",
-                     "met" if d["speedup_of_handplan"] >= target else "**missed**"])
+        rows.append([f">= {target:g}x faster than warm-started {method.upper()} (its median over handplan's, same "
+                     "states, every preset)",
+                     ", ".join(f"{r} {_g(d['speedup_of_handplan'], '.3g')}x" for r, d in per),
+                     _mark(all(d["speedup_of_handplan"] >= target for _, d in per))])
+    rs = results.get("reference_summary") or []
+    ref_all = [d for d in rs if d["run"] == "all"] or rs[-1:]
+    if ref_all:
+        d = ref_all[0]
+        per = ", ".join(f"{x['run']} {x['worse_steps']}/{x['compared']}" for x in rs if x["run"] != "all")
+        rows.append([f"objective no worse than the slow exact reference by > {TARGET_REL:g} (relative) on any step "
+                     f"(every {results['config'].reference_every}th step)",
+                     f"worse on {d['worse_steps']} of {d['compared']} steps ({per}); largest excess "
+                     f"{_g(d['max_rel_excess'])}", _mark(d["worse_steps"] == 0)])
+    else:
+        rows.append(["objective no worse than the slow exact reference", "not run", "-"])
+    hp_all = _get(ss, "all", "handplan")
     if hp_all:
-        rows.append([f"objective no worse than the best successful NLP by > {TARGET_REL:g} (relative)",
-                     f"{hp_all['worse_steps']} of {hp_all['compared_steps']} compared steps worse; "
-                     f"largest excess {_g(hp_all['max_rel_excess'])}",
-                     "met" if hp_all["worse_steps"] == 0 else "**missed**"])
-    return rows, notes
+        per = ", ".join(f"{r} {_get(ss, r, 'handplan')['worse_steps']}" for r in runs if _get(ss, r, "handplan"))
+        rows.append([f"objective no worse than the best successful NLP answer by > {TARGET_REL:g} (relative)",
+                     f"worse on {hp_all['worse_steps']} of {hp_all['compared_steps']} steps ({per}; by > 1e-3 on "
+                     f"{hp_all.get('worse_steps_coarse', '-')}); largest excess {_g(hp_all['max_rel_excess'])}",
+                     _mark(hp_all["worse_steps"] == 0)])
+    mr = results.get("mode_runs") or []
+    if mr:
+        ok = all(d["steps"] > 0 and not d["stopped"] and d["median_time"] <= TARGET_ROLLING for d in mr)
+        cells = []
+        for d in mr:
+            cell = f"{d['run']}/{d['modes']} {_ms(d['median_time'])}"
+            if d["stopped"]:
+                cell += f" (stopped after {d['steps']} steps)"
+            cells.append(cell)
+        rows.append([f"rolling and pure-rolling step, median <= {_ms(TARGET_ROLLING)} ms", "; ".join(cells) + " ms",
+                     _mark(ok)])
+    sc = {(d["contacts"], d["method"]): d for d in results.get("scaling_summary") or []}
+    if (3, "full enumeration") in sc and (5, "full enumeration") in sc:
+        t3 = sc[(3, "full enumeration")]["median_time"]
+        cells = [f"full enumeration {sc[(5, 'full enumeration')]['median_time'] / t3:.3g}x "
+                 f"({_ms(sc[(5, 'full enumeration')]['median_time'])} against {_ms(t3)} ms)"]
+        ratios = [sc[(5, "full enumeration")]["median_time"] / t3]
+        if (5, "local search") in sc:
+            ratios.append(sc[(5, "local search")]["median_time"] / t3)
+            cells.append(f"local search (the default beyond enumerate_max = "
+                         f"{results['env'].get('core', {}).get('enumerate_max', 4)} contacts) {ratios[-1]:.3g}x "
+                         f"({_ms(sc[(5, 'local search')]['median_time'])} ms)")
+        rows.append([f"5 contacts at most {TARGET_CONTACTS:g}x the 3-contact step (medians, first "
+                     f"{results['config'].scaling_steps} steps, against 3-contact full enumeration)", "; ".join(cells),
+                     _mark(min(ratios) <= TARGET_CONTACTS)])
+    return rows
+
+
+def _path_counts(results) -> dict:
+    """Per general run: ``selector.split.stats`` over the run (part QPs by path, every step)."""
+    return {k: r.paths for k, r in results["records"].items() if not k.startswith("contacts-") and r.paths}
+
+
+def _parts_per_step(rec) -> np.ndarray:
+    return np.asarray(rec.part_counts, dtype=float)
 
 
 def _why_summary(results) -> list[str]:
@@ -182,40 +255,43 @@ def _why_summary(results) -> list[str]:
     recs = [r for k, r in results["records"].items() if not k.startswith("contacts-")]
     if not recs:
         return out
-    qps = np.concatenate([np.asarray(r.qp_count) for r in recs])
+    parts = np.concatenate([_parts_per_step(r) for r in recs])
+    assigns = np.concatenate([np.asarray(r.qp_count) for r in recs])
     t = np.concatenate([r.t_step for r in recs])
-    sec = [q.meta["handplan_seconds"] for r in recs for q in r.qps]
-    out.append(f"**Step time.** A general-mode step solves a median of {np.median(qps):.0f} QPs (mode "
-               f"assignments, their relaxed bounds, and the slip-direction search of sliding sets); one QP in "
-               f"handplan's ProxSuite solver takes a median of {1e6 * np.median(sec):.0f} us here, and a step "
-               f"with a single QP (the all-rolling baseline) already takes {_ms(base)} ms. The median general "
-               f"step, {_ms(np.median(t))} ms, is {np.median(t) / TARGET_STEP:.0f}x the 0.5 ms target: the "
-               "target is out of reach while a step solves tens of QPs, whatever the QP solver.")
-    summ = {d["solver"]: d for d in qpbench.summarize(results["qp"]["rows"], "default")}
-    a, b = summ.get("handplan solver (replay)"), summ.get("handplan solver, no polish (replay)")
-    w = summ.get("proxsuite-warm")
-    if a and b:
-        out.append(f"**handplan's QP solver.** Replayed on the test set, handplan's ProxSuiteSolver takes a median "
-                   f"of {1e6 * a['median_runtime']:.0f} us a QP, {1e6 * b['median_runtime']:.0f} us without its "
-                   f"polish step (an `np.linalg.lstsq` of the active set's KKT system, done on every QP)"
-                   + (f"; ProxSuite alone, warm-started the same way, {1e6 * w['median_runtime']:.0f} us" if w else "")
-                   + ". The polish is most of the QP's time. Rare fallbacks (a warm start that fails and runs to "
-                   "the iteration cap, then cold, phase 1, DAQP, elastic) cost tens to hundreds of ms each "
-                   "(table of paths below) and make the slow tail of the steps.")
-    for method in ("slsqp", "ipopt"):
-        d = [x for x in ss if x["run"] == "all" and x["method"] == method and x["form"] == "combined"]
+    part_sec = [q.meta["handplan_seconds"] for r in recs for q in r.qps if key_kind(q.meta["key"]) != "joint"]
+    split_share = np.mean(np.concatenate([np.asarray(r.split_steps, dtype=float) for r in recs])) if recs else math.nan
+    per_part = float(np.median(part_sec)) if part_sec else math.nan
+    out.append(f"**Step time.** A general-mode step evaluates a median of {np.median(assigns):.0f} mode assignments "
+               f"(all-rolling, the relaxed bound of each sliding set, the unloaded and loaded variants and the "
+               f"slip-direction scan and Newton steps of loaded contacts) and solves a median of "
+               f"{np.median(parts):.0f} part QPs for them (a kinematic and a force QP each, minus the parts the core "
+               f"takes from its per-step cache); one part QP takes a median of {1e6 * per_part:.0f} us in the run "
+               f"(recorded steps, every path), and the all-rolling baseline step (one assignment) "
+               f"{_ms(base)} ms. The median general step, {_ms(np.median(t))} ms, is "
+               f"{np.median(t) / TARGET_STEP:.3g}x the {_ms(TARGET_STEP)} ms target. "
+               f"{100 * split_share:.0f} % of the steps went through the split step (the rest, the joint QP of "
+               "coupled user terms). The recorded steps (those of the QP test set) also carry the recording hook's "
+               "cost (the force QPs' solver-neutral form is built for each); the other steps run without it.")
+    pc = _path_counts(results)
+    if pc:
+        tot = {p: sum(d.get(p, 0) for d in pc.values()) for p in PATHS}
+        n = sum(tot.values())
+        if n:
+            cells = ", ".join(f"{p} {100 * tot[p] / n:.1f} %" for p in PATHS if tot[p])
+            out.append(f"**Paths.** Of the {n} part QPs the core solved in the general runs (every step), "
+                       f"{cells} (table below). `certificate` and `phase1` decide infeasible parts; `failed` parts "
+                       "are neither solved nor certified, and their assignment is dropped.")
+    for method in ("ipopt", "slsqp"):
+        d = _get(ss, "all", method)
         if d:
-            d = d[0]
+            sp = d["speedup_of_handplan"]
+            rel = (f"takes {sp:.3g}x the time of handplan's step" if sp >= 1 else
+                   f"is {1 / sp:.3g}x *faster* than handplan's step")
+            target = TARGET_SLSQP if method == "slsqp" else TARGET_IPOPT
             out.append(f"**{method.upper()}**, warm-started from the previous step, needs a median of "
                        f"{d['median_iterations']:.0f} iterations ({_ms(d['median_time'])} ms) a step and succeeds "
-                       f"on {d['success_rate']:.0f} % of the steps: it is "
-                       f"{1 / d['speedup_of_handplan']:.3g}x *faster* than handplan's step on the median "
-                       f"(the target asked handplan to be {TARGET_SLSQP if method == 'slsqp' else TARGET_IPOPT:g}x "
-                       f"faster). An NLP iteration costs about {_ms(d['median_time'] / max(d['median_iterations'], 1))} "
-                       f"ms (median time over median iterations) against {1e3 * np.median(sec):.3g} ms for one of "
-                       "handplan's QPs, and a step takes "
-                       + ("fewer" if d["median_iterations"] < np.median(qps) else "more")
-                       + f" iterations ({d['median_iterations']:.0f}) than handplan solves QPs ({np.median(qps):.0f}).")
+                       f"on {d['success_rate']:.0f} % of the steps: on the median over all presets it {rel} "
+                       f"(the target asks handplan to be {target:g}x faster; per preset in the verdict).")
     lit = [x for x in ss if x["form"] in ("paper", "split") and x["run"] != "all"]
     if lit:
         cells = ", ".join(f"{x['method'].upper()}/{x['form']} {x['success_rate']:.0f} %" for x in lit)
@@ -224,38 +300,160 @@ def _why_summary(results) -> list[str]:
                    "are degenerate at every rolling or sliding point: SLSQP's subproblem is singular). The "
                    "`combined` form, one equivalent vector equation per contact, is what makes the NLP fast "
                    "and reliable here; it is a reformulation made for this benchmark, not the paper's.")
-    hp = [x for x in ss if x["run"] == "all" and x["method"] == "handplan"]
+    rs = [d for d in results.get("reference_summary") or [] if d["run"] == "all"] or \
+        (results.get("reference_summary") or [])[-1:]
+    if rs:
+        d = rs[0]
+        out.append(f"**Against the exact reference.** On {d['compared']} sampled steps, handplan's step is worse "
+                   f"than the reference by more than {TARGET_REL:g} on {d['worse_steps']} (largest excess "
+                   f"{_g(d['max_rel_excess'])}); the reference is worse than handplan by more than {TARGET_REL:g} on "
+                   f"{d['reference_worse_steps']} (where its grid and refinement fall short of handplan's search, "
+                   "or handplan's tie-break took the other side of a tie).")
+    hp = _get(ss, "all", "handplan")
     nl = [x for x in ss if x["run"] == "all" and x["method"] != "handplan"]
     if hp:
         better = sum(x.get("worse_than_handplan_steps", 0) for x in nl)
-        out.append(f"**Objective.** handplan is worse than the best successful NLP answer by more than "
-                   f"{TARGET_REL:g} on {hp[0]['worse_steps']} of {hp[0]['compared_steps']} steps (largest excess "
-                   f"{_g(hp[0]['max_rel_excess'])}; see the diagnosis below). The other way round, an NLP solver "
-                   f"that succeeded ended worse than handplan by more than {TARGET_REL:g} on {better} "
-                   "solver-steps (a worse local optimum: the NLP keeps the modes it is warm-started with), which "
-                   "is where exact mode selection pays.")
+        out.append(f"**Against the NLP.** handplan is worse than the best successful NLP answer by more than "
+                   f"{TARGET_REL:g} on {hp['worse_steps']} of {hp['compared_steps']} steps (by more than 1e-3 on "
+                   f"{hp.get('worse_steps_coarse', '-')}; largest excess {_g(hp['max_rel_excess'])}; see the "
+                   f"diagnosis below). The other way round, an NLP solver that succeeded ended worse than handplan by "
+                   f"more than {TARGET_REL:g} on {better} solver-steps (a worse local optimum: the NLP keeps the modes "
+                   "it is warm-started with), which is where exact mode selection pays.")
     return out
 
 
 def _why(results) -> list[str]:
-    """Measured reasons behind the step times."""
+    """Per preset: what a step does and costs."""
     out = []
-    recs = results["records"]
     base = results["baseline"]
-    for run, rec in recs.items():
+    for run, rec in results["records"].items():
         if run.startswith("contacts-"):
             continue
-        qps = np.asarray(rec.qp_count)
+        parts = _parts_per_step(rec)
+        assigns = np.asarray(rec.qp_count)
         t = rec.t_step
+        if not len(t):
+            out.append(f"`{run}`: no step planned ({rec.result.stopped['message'] if rec.result.stopped else '?'})")
+            continue
         sec = [q.meta["handplan_seconds"] for q in rec.qps]
         per_qp = float(np.median(sec)) if sec else math.nan
         modes = [b["modes"] for b in rec.best]
         sliding = np.mean([any(m in (1, 4) for m in ms) for ms in modes]) if modes else math.nan
-        out.append(f"`{run}`: median {np.median(qps):.0f} QPs a step (min {qps.min()}, max {qps.max()}), "
-                   f"median {1e6 * per_qp:.0f} us per QP in handplan's ProxSuite solver (recorded steps), "
-                   f"median step {_ms(np.median(t))} ms = {np.median(t) / base:.0f}x the one-QP all-rolling "
-                   f"baseline ({_ms(base)} ms); {100 * sliding:.0f} % of steps end with a sliding contact.")
+        stop = f" STOPPED after {rec.n_steps} steps: {rec.result.stopped['message']}" if rec.result.stopped else ""
+        out.append(f"`{run}`: median {np.median(assigns):.0f} assignments (min {assigns.min()}, max {assigns.max()}) "
+                   f"and {np.median(parts):.0f} part QPs (min {parts.min():.0f}, max {parts.max():.0f}) a step, "
+                   f"median {1e6 * per_qp:.0f} us per part QP (recorded steps), median step {_ms(np.median(t))} ms "
+                   f"(p90 {_ms(np.percentile(t, 90))}, slowest {_ms(np.max(t))}) = {np.median(t) / base:.3g}x the "
+                   f"all-rolling baseline ({_ms(base)} ms); {100 * sliding:.0f} % of steps end with a sliding "
+                   f"contact.{stop}")
     return out
+
+
+def _paths_section(results) -> list[str]:
+    L = []
+    pc = _path_counts(results)
+    if not pc:
+        return L
+    L.append("## The step core's paths\n")
+    L.append("Which path solved each part QP of the split step (`handplan/split_step.py`): `shortcut` = the "
+             "verified active-set solve (`handplan/active_set.py`, the force QP on the pyramids' faces in "
+             "`handplan/force_qp.py`) from the part's last working set; `proxsuite` = ProxSuite warm-started per "
+             "part and assignment, its working set then verified; `daqp` = DAQP, verified the same way; "
+             "`certificate` = infeasible by a Farkas vector (non-negative least squares on the equilibrium, "
+             "cached per assignment and re-checked first) or by the force floor of an unloaded contact; "
+             "`phase1` = infeasible by the phase-1 least-squares QP; `failed` = none of them (the hook's path "
+             "of a force QP that DAQP did not solve and a certificate or phase 1 then proved infeasible is "
+             "`infeasible`: the hook does not say which of the two). Counts from "
+             "`selector.split.stats` over every step of each general-mode run (parts taken from the core's "
+             "per-step cache are not counted):\n")
+    runs = list(pc)
+    trs = []
+    for p in PATHS:
+        tot = sum(pc[r].get(p, 0) for r in runs)
+        trs.append([p] + [f"{100 * pc[r].get(p, 0) / max(sum(pc[r].values()), 1):.1f} %" for r in runs]
+                   + [tot, f"{100 * tot / max(sum(sum(d.values()) for d in pc.values()), 1):.1f} %"])
+    trs.append(["all"] + [str(sum(pc[r].values())) for r in runs] + [sum(sum(d.values()) for d in pc.values()),
+                                                                      "100 %"])
+    L.append(table(["path"] + runs + ["part QPs (all runs)", "share"], trs))
+    L.append("")
+    mr = [d for d in results.get("mode_runs") or [] if d.get("paths")]
+    if mr:
+        cells = []
+        for d in mr:
+            n = sum(d["paths"].values())
+            cells.append(f"{d['run']}/{d['modes']}: " + (", ".join(f"{p} {d['paths'][p]} ({100 * d['paths'][p] / n:.1f} %)"
+                                                                     for p in PATHS if d["paths"].get(p)) if n else "none"))
+        L.append("Rolling modes (one assignment a step), part QPs by path: " + "; ".join(cells) + ".\n")
+    # recorded steps: by kind, path and status, with times
+    groups = {}
+    for run, rec in results["records"].items():
+        for q in rec.qps:
+            kind = key_kind(q.meta["key"])
+            groups.setdefault((kind, q.meta["handplan_attempts"], q.meta["handplan_status"]), []).append(
+                q.meta["handplan_seconds"])
+    if groups:
+        total = sum(sum(v) for v in groups.values())
+        L.append("On the recorded steps (the QP test set below), with the time of each path in the run:\n")
+        L.append(table(["part", "path", "status", "QPs", "share", "median us", "share of the part QPs' time"],
+                       [[k[0], k[1], k[2], len(v), f"{100 * len(v) / sum(len(x) for x in groups.values()):.1f} %",
+                         f"{1e6 * np.median(v):.0f}", f"{100 * sum(v) / total:.1f} %"]
+                        for k, v in sorted(groups.items(), key=lambda kv: -len(kv[1]))]))
+        L.append("")
+    return L
+
+
+def _reference_section(results) -> list[str]:
+    L = []
+    rs = results.get("reference_summary") or []
+    if not rs:
+        return L
+    cfg = results["config"]
+    L.append("## handplan against a slow exact reference\n")
+    L.append(f"On every {cfg.reference_every}th step of each preset's run, `benchmarks/reference.py` evaluates, with a "
+             "fresh split step (no working set, warm start or certificate from earlier steps), every roll/slide "
+             "assignment and every unloaded/loaded variant of each sliding set, with no pruning; the loaded "
+             f"contacts' slip directions by a dense scan: {cfg.reference_scan} angles for one loaded contact; for two "
+             f"loaded contacts, where the equilibrium holds only on a curve of the two angles, {cfg.reference_scan} "
+             "first angles with the second on the curve in closed form (both branches); Gauss-Newton from a grid "
+             "of starts where it holds at isolated points (three loaded contacts) or, by rank, nowhere; then the "
+             "best local minima refined by a shrinking pattern search (to about 1e-7 rad). A point where the core "
+             "fails is decided by Clarabel at 1e-12 on the failed part QP instead. handplan's step is *worse* when "
+             f"its objective exceeds the reference's by more than {TARGET_REL:g} relative.\n")
+    L.append(table(["run", "steps", "handplan worse (> 1e-6)", "largest excess", "reference worse (> 1e-6)",
+                    "smallest excess", "core failures (decided by Clarabel: feasible)", "evaluations / step",
+                    "s / step"],
+                   [[d["run"], d["compared"], d["worse_steps"], _g(d["max_rel_excess"]), d["reference_worse_steps"],
+                     _g(d["min_rel_excess"]), f"{d['failed_evaluations']} ({d['rescued_evaluations']})",
+                     f"{d['median_evaluations']:.0f}", f"{d['median_seconds']:.2g}"] for d in rs]))
+    L.append("")
+    rows = results.get("reference_rows") or []
+    worse = [r for r in rows if r["worse"]]
+    if worse:
+        L.append("Steps where handplan is worse than the reference:\n")
+        L.append(table(["run", "step", "handplan's modes", "objective", "reference's modes", "objective", "excess"],
+                       [[r["run"], r["step"], r["handplan_modes"], f"{r['handplan_objective']:.10g}",
+                         r["reference_modes"], f"{r['reference_objective']:.10g}", _g(r["rel_excess"])]
+                        for r in worse[:30]]))
+        L.append("" if len(worse) <= 30 else f"\n... and {len(worse) - 30} more (`reference.csv`).")
+        L.append("")
+    L.append("Modes: R roll, S slide (loaded), U slide unloaded, one letter per contact. Per-step rows: "
+             "`reference.csv`.\n")
+    return L
+
+
+def _modes_section(results) -> list[str]:
+    mr = results.get("mode_runs") or []
+    if not mr:
+        return []
+    base = results["baseline"]
+    L = ["## Rolling and pure-rolling modes\n",
+         "The same task and presets with every contact rolling (`--modes rolling`, spin free) or purely rolling "
+         "(`pure-rolling`, no spin): one assignment a step, a kinematic and a force QP.\n"]
+    L.append(table(["run", "modes", "steps", "median ms", "x base", "p90 ms", "slowest ms", "stopped"],
+                   [[d["run"], d["modes"], d["steps"], _ms(d["median_time"]), _g(d["median_time"] / base, ".3g"),
+                     _ms(d["p90_time"]), _ms(d["max_time"]), d["stopped"][:160] or "-"] for d in mr]))
+    L.append("")
+    return L
 
 
 def markdown(results, figs: dict, figprefix: str) -> str:
@@ -277,14 +475,17 @@ def markdown(results, figs: dict, figprefix: str) -> str:
                                         "inflated, ratios within the run are not)" if env.get('cpu_share', 1) < 0.9
                                         else f"start {env['load_average']}, end {env.get('load_average_end')}"],
         ["threads", "BLAS and OpenMP limited to 1 thread for every method (" + ", ".join(env["blas_threads_limited"]) + ")"],
-        ["baseline", f"handplan, all contacts rolling (one QP a step), paper task, `min-joint-velocity`, "
+        ["baseline", f"handplan, all contacts rolling (one assignment a step: a kinematic and a force QP), paper "
+                     f"task, `min-joint-velocity`, "
                      f"{cfg.baseline_steps} steps: median step {_ms(env['baseline']['start'])} ms at the start, "
                      f"{_ms(env['baseline']['end'])} ms at the end. Times below are also given as multiples "
                      f"of the start value (x base)."],
     ]))
     L.append("")
     L.append("## Verdict on the targets\n")
-    vrows, _ = _verdict(results)
+    L.append("The targets of issue 12 (the step core), measured in this run: times as medians over each preset's "
+             "run, ratios over the same states.\n")
+    vrows = _verdict(results)
     L.append(table(["target", "measured", ""], vrows))
     L.append("")
     for line in _why_summary(results):
@@ -294,6 +495,9 @@ def markdown(results, figs: dict, figprefix: str) -> str:
     for line in _why(results):
         L.append(f"- {line}")
     L.append("")
+    L += _paths_section(results)
+    L += _reference_section(results)
+    L += _modes_section(results)
 
     # -- handplan vs NLP
     L.append("## handplan against the paper's NLP, on the same states\n")
@@ -335,29 +539,40 @@ def markdown(results, figs: dict, figprefix: str) -> str:
         reach = sum(d["qp_reaches_nlp"] for d in diag)
         L.append(f"On {len(diag)} steps handplan's step is worse than the best NLP answer by more than "
                  f"{TARGET_REL:g}. For each, the NLP answer's mode assignment (a contact slides when its slip "
-                 "exceeds 1e-7 m/s) and slip directions were given to handplan's own step QP "
-                 f"(`StepQP.solve`): it reaches the NLP's objective (closes at least 99 % of the gap) on {reach} of them, "
-                 "so on those "
-                 "steps the two formulations agree and it is handplan's search over modes and slip directions "
-                 "that missed the better step (the direction of a loaded sliding contact is searched locally, and "
-                 "refined only while the assignment can still beat the best found).\n")
+                 "exceeds 1e-7 m/s) and slip directions were given to handplan's own step (`SplitStep.solve` on a "
+                 f"fresh split step): it reaches the NLP's objective (closes at least 99 % of the gap) on {reach} of "
+                 "them. On those steps the two formulations agree and handplan's search over modes and slip "
+                 "directions missed the better step; on the others the NLP's answer is one handplan's step does "
+                 "not allow: a rolling contact's force between the inscribed 8-facet pyramid and the true cone, "
+                 "which the NLP uses, or an answer complementary only within the NLP's tolerance (last columns).\n")
         groups = {}
         for d in diag:
             groups.setdefault((d["run"], d["handplan_modes"], d["nlp_modes"]), []).append(d)
-        L.append(table(["run", "handplan's modes", "NLP's modes", "steps", "handplan's QP reaches the NLP",
-                        "largest excess", "steps (first ones)"],
+        nlp_rows = {(r["run"], r["step"], f"{r['method']}/{r['form']}"): r for r in results["step_rows"]
+                    if r["method"] != "handplan"}
+
+        def comp(d):
+            r = nlp_rows.get((d["run"], d["step"], d["nlp"]))
+            return r["viol_complementarity"] if r is not None else math.nan
+
+        L.append(table(["run", "handplan's modes", "NLP's modes", "steps", "handplan's step reaches the NLP",
+                        "largest excess", "NLP's complementarity violation (largest)", "steps (first ones)"],
                        [[run, hm, nm, len(ds), sum(d["qp_reaches_nlp"] for d in ds),
-                         _g(max(d["rel_excess"] for d in ds)), ", ".join(str(d["step"]) for d in ds[:8])
-                         + (" ..." if len(ds) > 8 else "")] for (run, hm, nm), ds in sorted(groups.items())]))
-        L.append("\nModes: R roll, S slide (loaded), U slide unloaded, one letter per contact. "
-                 "Per-step rows: `diagnosis.csv`.\n")
+                         _g(max(d["rel_excess"] for d in ds)), _g(max(comp(d) for d in ds)),
+                         ", ".join(str(d["step"]) for d in ds[:8]) + (" ..." if len(ds) > 8 else "")]
+                        for (run, hm, nm), ds in sorted(groups.items())]))
+        L.append("\nModes: R roll, S slide (loaded), U slide unloaded, one letter per contact. The NLP's "
+                 "complementarity violation is `|delta| |v_t|` (N m/s) of its answer, which counts as a success "
+                 f"below {1e-6:g}: a positive value is an answer that is complementary only within the NLP's "
+                 "tolerance (for example a contact that slips by nanometres a second while its force stays inside "
+                 "the cone), which handplan's exact modes do not allow. Per-step rows: `diagnosis.csv`.\n")
 
     # -- scaling
     L.append("## Time per step against the number of contacts\n")
     L.append(f"Hands with 2 to 5 copies of the paper's finger around the paper's cylinder (`benchmarks/hands.py`), "
              f"the paper's task, `min-joint-velocity`, the first {cfg.scaling_steps} steps. At every step of the full-"
              "enumeration run the same prepared step also goes to a local-search selector "
-             "(`ModeSelector(enumerate_max=0)`) and an all-rolling one (one QP), each with its own solver; "
+             "(`ModeSelector(enumerate_max=0)`) and an all-rolling one (one assignment), each with its own step core; "
              "times are Problem I (QP data + mode selection). The NLP (combined form, warm-started) is solved on "
              "the same states.\n")
     srs = []
@@ -366,7 +581,7 @@ def markdown(results, figs: dict, figprefix: str) -> str:
                     _ms(d["p90_time"]), f"{d['median_qps']:.0f}", d["solved_steps"],
                     f"{d['worse_than_enumeration_steps']} / {d['better_than_enumeration_steps']}",
                     _g(d["max_rel_excess"])])
-    L.append(table(["contacts", "method", "steps", "median ms", "x base", "p90 ms", "QPs (NLP: iterations)",
+    L.append(table(["contacts", "method", "steps", "median ms", "x base", "p90 ms", "assignments (NLP: iterations)",
                     "steps solved", "worse / better than enumeration (> 1e-3)", "max rel. excess"], srs))
     L.append("")
     if "scaling" in figs:
@@ -377,12 +592,26 @@ def markdown(results, figs: dict, figprefix: str) -> str:
     nprob = len(qp["references"])
     nfeas = sum(1 for r in qp["references"] if r[1] == "feasible")
     L.append("## QP solvers on the step QPs (qpbenchmark's metrics)\n")
-    L.append(f"Test set: {nprob} step QPs recorded from the runs above (every QP of steps "
-             f"{', '.join(str(s) for s in cfg.qp_steps)} of each preset's 3-contact run, and of steps "
-             f"{', '.join(str(s) for s in cfg.scaling_qp_steps)} of the "
-             f"{' and '.join(str(k) for k in cfg.scaling_qp_contacts)}-contact runs), saved in `testset/` "
-             f"(format: `benchmarks/record.py`). {nfeas} are feasible by the reference (Clarabel at 1e-12), "
-             f"{nprob - nfeas} are not ({sum(1 for r in qp['references'] if r[1] == 'infeasible')} certified infeasible) "
+    kinds = {}
+    for name, kd in {r["problem"]: r.get("kind", "joint") for r in qp["rows"]}.items():
+        kinds[kd] = kinds.get(kd, 0) + 1
+    kind_text = ", ".join(f"{n} {k}" for k, n in sorted(kinds.items()))
+    n_rec = sum(len(rec.qps) for rec in results["records"].values())
+    scaled = [k for k in cfg.scaling_qp_contacts if results["records"].get(f"contacts-{k}")]
+    L.append(f"Test set: {nprob} QPs ({kind_text}"
+             + (f"; evenly spaced among the {n_rec} recorded" if n_rec > nprob else "")
+             + f") recorded from the runs above: every QP the step core solved in steps "
+             f"{', '.join(str(s) for s in cfg.qp_steps)} of each preset's 3-contact run"
+             + (f", and in steps {', '.join(str(s) for s in cfg.scaling_qp_steps)} of the "
+                f"{' and '.join(str(k) for k in scaled)}-contact runs" if scaled else "")
+             + ", saved in `testset/` "
+             "(format: `benchmarks/record.py`). A *kinematic* QP has the joint velocities and the slip speeds as "
+             "variables, a *force* QP the contact forces (facet rows of the friction pyramids, a sliding force on "
+             "its ray, an unloaded one zero: `SplitStep.force_problem`); a *joint* QP is the whole step QP of the "
+             "path for coupled user terms. "
+             f"{nfeas} are feasible by the reference (Clarabel at 1e-12), "
+             f"{nprob - nfeas} are not ({sum(1 for r in qp['references'] if r[1] == 'infeasible')} certified infeasible: "
+             "mostly force QPs of assignments whose forces cannot balance the object) "
              "and are left out of the tables. Metrics as qpbenchmark computes them: success rate; shifted "
              f"geometric means (shift {SHIFT:g}) of runtime, primal residual, dual residual, duality gap and "
              "cost error, a failure counted at the time limit or tolerance, divided by the best solver's "
@@ -420,27 +649,31 @@ def markdown(results, figs: dict, figprefix: str) -> str:
         L.append("")
     if qp["skipped"]:
         L.append("Left out: " + "; ".join(f"`{s}` ({why})" for s, why in sorted(qp["skipped"].items())) + ".\n")
-    L.append("`proxsuite-cold`/`-warm`: ProxSuite dense called directly, cold, or warm-started as the planner "
-             "does (one object per mode assignment, `update` + `WARM_START_WITH_PREVIOUS_RESULT`, in the order "
-             "the planner solved them; across steps from the previous recorded step, which is the step before "
-             "for the second step of each recorded pair). `handplan (in run)`: handplan's own ProxSuiteSolver "
-             "(warm start and safeguards) timed inside the run; its success uses the primal residual and "
-             "the cost only (multipliers exist only for accepted warm/cold ProxSuite solves). `handplan solver "
-             "(replay)` is the same solver replayed on the test set in the recorded order, and `no polish` with "
-             "`polish=False` (no NumPy re-solve of the active set's KKT system); same success rule. The other "
-             "rows are qpsolvers backends, cold. Per-QP rows: `qp_results.csv`.\n")
-    paths = {}
-    for run, rec in results["records"].items():
-        for q in rec.qps:
-            paths.setdefault(q.meta["handplan_attempts"], []).append(q.meta["handplan_seconds"])
-    if paths:
-        total = sum(sum(v) for v in paths.values())
-        L.append("handplan's solver in the run, by the path each QP took (recorded steps): warm = the warm start "
-                 "was accepted; cold, phase1, daqp, elastic = its fallbacks (`handplan/qp.py`):\n")
-        L.append(table(["path", "QPs", "median us", "share of the solver's time"],
-                       [[k, len(v), f"{1e6 * np.median(v):.0f}", f"{100 * sum(v) / total:.1f} %"]
-                        for k, v in sorted(paths.items(), key=lambda kv: -len(kv[1]))]))
+    kinds_rows = sorted({r.get("kind", "joint") for r in qp["rows"]})
+    if len(kinds_rows) > 1:
+        L.append("Success rate [%] (default settings) and median runtime [us] by kind of QP:\n")
+        solvers = sorted({r["solver"] for r in qp["rows"]})
+        trs = []
+        for s_ in solvers:
+            cells = [s_]
+            for kd in kinds_rows:
+                d = [x for x in qpbench.summarize(qp["rows"], "default", group=("kind", kd)) if x["solver"] == s_]
+                cells.append(f"{d[0]['success_rate']:.0f} / {1e6 * d[0]['median_runtime']:.0f}" if d else "-")
+            trs.append(cells)
+        L.append(table(["solver"] + [f"{kd} QPs" for kd in kinds_rows], trs))
         L.append("")
+    L.append("`proxsuite-cold`/`-warm`: ProxSuite dense called directly, cold, or warm-started as if it were the "
+             "core's only solver (one object per part and role assignment, `update` + "
+             "`WARM_START_WITH_PREVIOUS_RESULT`, in the order the planner solved them; across steps from the "
+             "previous recorded step, which is the step before for the second step of each recorded pair). "
+             "`handplan (in run)`: the step core's own solve of each QP as the planner ran it (its shortcut, or "
+             "the fallback that solved it), timed inside the run; its success uses the primal residual and the "
+             "cost only (the core hands out no multipliers). `handplan shortcut, cold (replay)`: the core's "
+             "verified active-set shortcut alone (`solve_active_set` for a kinematic QP, `solve_force_qp` on the "
+             "pyramids' faces for a force QP) from an empty working set; `warm (replay)`: from the working set it "
+             "last verified for the same key, in the recorded order; an answer that does not verify counts as a "
+             "failure (in the run the core then falls back); same success rule. The other rows are qpsolvers "
+             "backends, cold. Per-QP rows: `qp_results.csv`.\n")
     if "qp" in figs:
         L.append(f"![QP runtimes]({figprefix}{figs['qp']})\n")
     if results.get("qp_extra"):
@@ -458,15 +691,21 @@ def markdown(results, figs: dict, figprefix: str) -> str:
     L.append(table(["library", "version"], [[k, v] for k, v in env["versions"].items()]))
     L.append("")
     L.append("CPU (lscpu): " + "; ".join(f"{k}: {v}" for k, v in cpu.items()) + "\n")
-    L.append("Settings: handplan's defaults (ProxSuite dense, eps_abs 1e-10, 8 pyramid facets, enumeration up to 4 "
-             "contacts); the paper's task of `handplan.paper` (mu 0.5, normal force 0-20 N, dt 5 ms); "
+    core = env.get("core", {})
+    L.append("Settings: handplan's defaults (the split step: verified active-set shortcut, ProxSuite dense fallback "
+             f"at eps_abs 1e-10, then DAQP and certificates; {core.get('facets', 8)} pyramid facets for rolling "
+             f"contacts, {core.get('relaxed_facets', 64)} for the relaxation's circumscribed pyramid; enumeration up "
+             f"to {core.get('enumerate_max', 4)} contacts; slip directions by a scan of {core.get('scan', 8)} angles "
+             f"and up to {core.get('newton_iterations', 12)} Newton steps; ties within {core.get('tie_tol', 1e-6):g} "
+             "relative); the paper's task of `handplan.paper` (mu 0.5, normal force 0-20 N, dt 5 ms); "
              f"{cfg.steps} steps per preset. NLP: SLSQP `ftol` 1e-10, at most 100 iterations; IPOPT `tol` 1e-8, at "
              f"most 500 iterations ({cfg.literal_ipopt_max_iter} for the literal forms), MUMPS, |v_t| smoothed by "
              "1e-6 cm/s; complementarity and alignment rows scaled by 100 (slips in cm/s), objective by "
              "1/max(1, max diag Q); the true friction cone (handplan's rolling contacts use the inscribed "
              "8-facet pyramid, its sliding contacts the true cone).\n")
-    L.append("Files: `steps.csv`, `steps_summary.csv`, `scaling.csv`, `scaling_summary.csv`, `qp_results.csv`, "
-             "`qp_summary.csv`, `qp_references.csv`, `environment.json`, `log.txt`, `figures/`, `testset/`.\n")
+    L.append("Files: `steps.csv`, `steps_summary.csv`, `diagnosis.csv`, `reference.csv`, `reference_summary.csv`, "
+             "`modes.csv`, `paths.csv`, `scaling.csv`, `scaling_summary.csv`, `qp_results.csv`, `qp_summary.csv`, "
+             "`qp_references.csv`, `environment.json`, `log.txt`, `figures/`, `testset/`.\n")
     return "\n".join(L)
 
 
@@ -475,6 +714,13 @@ def write_all(results, out: Path, docs=None):
     write_csv(out / "steps.csv", results["step_rows"])
     write_csv(out / "steps_summary.csv", results["step_summary"])
     write_csv(out / "diagnosis.csv", results.get("diagnosis") or [])
+    write_csv(out / "reference.csv", results.get("reference_rows") or [])
+    write_csv(out / "reference_summary.csv", results.get("reference_summary") or [])
+    write_csv(out / "modes.csv", [{k: v for k, v in d.items() if k != "paths"} | {f"path_{p}": d["paths"].get(p, 0)
+                                                                                 for p in PATHS}
+                                  for d in results.get("mode_runs") or []])
+    write_csv(out / "paths.csv", [{"run": run, **{p: d.get(p, 0) for p in PATHS}}
+                                  for run, d in _path_counts(results).items()])
     write_csv(out / "scaling.csv", results["scaling_rows"])
     write_csv(out / "scaling_summary.csv", results["scaling_summary"])
     write_csv(out / "qp_results.csv", results["qp"]["rows"])

@@ -1,12 +1,13 @@
 """Time per step against the number of contacts (2 to 5), for handplan's full enumeration, its local
-search, all-rolling (one QP) and the NLP, on the same states.
+search, all-rolling (one assignment) and the NLP, on the same states.
 
 For each hand of :data:`benchmarks.hands.LAYOUTS`, the planner runs the paper's task with full
 enumeration (``enumerate_max = k``); at every step the same prepared step is also given to a local
 search selector (``ModeSelector(enumerate_max=0)``) and to an all-rolling selector, each with its own
-StepQP and ProxSuite solver (so warm starts do not mix), timed apart. Problem I times (prepare + mode
-selection) are compared; the NLP (combined form, warm-started) is solved on the recorded states after
-the run.
+StepQP and step core (so working sets, warm starts and cached certificates do not mix), timed apart.
+Problem I times (prepare + mode selection) are compared; the NLP (combined form, warm-started) is
+solved on the recorded states after the run. The planner's default, ``enumerate_max = 4``, is full
+enumeration up to 4 contacts and the local search beyond.
 """
 
 from __future__ import annotations

@@ -72,7 +72,7 @@ def nlp_rows(label: str, nlps, method: str, form: str, ipopt_max_iter: int = 500
     return rows
 
 
-def compare(rows: list[dict], rel_tol: float = 1e-3) -> list[dict]:
+def compare(rows: list[dict]) -> list[dict]:
     """Per run and step: handplan's objective against the best NLP answer that succeeded.
 
     Adds to each handplan row ``best_nlp`` (objective), ``best_nlp_method`` and ``rel_excess`` (how much
@@ -102,7 +102,13 @@ def compare(rows: list[dict], rel_tol: float = 1e-3) -> list[dict]:
     return rows
 
 
-def summary(rows: list[dict], rel_tol: float = 1e-3) -> list[dict]:
+#: Relative excess over the best NLP answer above which handplan's step counts as worse (issue 12's target).
+REL_TOL = 1e-6
+#: The coarser threshold of the earlier reports, also counted.
+REL_TOL_COARSE = 1e-3
+
+
+def summary(rows: list[dict], rel_tol: float = REL_TOL) -> list[dict]:
     """Per run and method/form: success, times, objective against handplan, and the speed ratio
     (median NLP time over median handplan step time, same steps)."""
     out = []
@@ -137,6 +143,7 @@ def summary(rows: list[dict], rel_tol: float = 1e-3) -> list[dict]:
                 have = np.isfinite(ex) | np.isinf(ex)
                 d["compared_steps"] = int(np.sum(~np.isnan(ex)))
                 d["worse_steps"] = int(np.sum(ex[~np.isnan(ex)] > rel_tol))
+                d["worse_steps_coarse"] = int(np.sum(ex[~np.isnan(ex)] > REL_TOL_COARSE))
                 d["max_rel_excess"] = float(np.max(ex[have])) if have.any() else math.nan
             else:
                 ex = np.array([r.get("rel_excess", math.nan) for r in ms], dtype=float)
@@ -150,13 +157,16 @@ def summary(rows: list[dict], rel_tol: float = 1e-3) -> list[dict]:
     return out
 
 
-def diagnose_worse(planner, rec, rows: list[dict], rel_tol: float = 1e-3, slip_tol: float = 1e-7) -> list[dict]:
+def diagnose_worse(planner, rec, rows: list[dict], rel_tol: float = REL_TOL, slip_tol: float = 1e-7) -> list[dict]:
     """For each step of ``rec`` where handplan is worse than the best NLP by more than ``rel_tol``: the NLP
     answer's mode assignment (a contact slides when its slip exceeds ``slip_tol``) and slip directions,
-    handplan's own step QP for that assignment and those directions (:meth:`StepQP.solve`), and whether
-    it reaches the NLP's objective (closes at least 99 % of the gap between handplan's step and the
-    NLP's) -- if it does, the formulations agree and handplan's mode and direction search missed the
-    better step."""
+    handplan's own step for that assignment and those directions (:meth:`SplitStep.solve` on a fresh
+    split step, or :meth:`StepQP.solve` when the step is not separable), and whether it reaches the
+    NLP's objective (closes at least 99 % of the gap between handplan's step and the NLP's) -- if it
+    does, the formulations agree and handplan's mode and direction search missed the better step; if
+    not, the NLP's answer is one handplan's formulation does not allow (e.g. a rolling force between
+    the inscribed pyramid and the true cone)."""
+    from handplan.split_step import SplitStep
     from handplan.step_qp import ROLL, SLIDE
 
     out = []
@@ -176,7 +186,12 @@ def diagnose_worse(planner, rec, rows: list[dict], rel_tol: float = 1e-3, slip_t
         modes = tuple(SLIDE if sp > slip_tol else ROLL for sp in speed)
         dirs = np.array([vi / sp if sp > slip_tol else (1.0, 0.0) for vi, sp in zip(v, speed)])
         prep = planner.step_qp.prepare(rec.states[step])
-        sol = planner.step_qp.solve(prep, modes, dirs, key=("benchmark-diagnosis", modes))
+        if SplitStep.separable(prep):
+            split = SplitStep(planner.step_qp)
+            split.begin(prep)
+            sol = split.solve(modes, dirs)
+        else:
+            sol = planner.step_qp.solve(prep, modes, dirs, key=("benchmark-diagnosis", modes))
         qp_obj = sol.objective if sol.status == "solved" else math.inf
         out.append({"run": run, "step": step, "handplan_modes": hp[0]["modes"], "handplan_objective": hp[0]["objective"],
                     "nlp": f"{best['method']}/{best['form']}", "nlp_modes": key_name(modes),

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from benchmarks import metrics, nlp, qpbench
-from benchmarks.record import RecordedQP, load_testset, load_testsets, save_testset
+from benchmarks.record import RecordedQP, key_contacts, key_kind, load_testset, load_testsets, save_testset
 from handplan.qp import INF, QPProblem
 
 
@@ -224,10 +224,12 @@ def test_suite_runs_on_a_tiny_test_set(tmp_path):
     out = tmp_path / "bench"
     rc = main(["-o", str(out), "--quick", "--steps", "3", "--presets", "min-joint-velocity", "--qp-steps", "0,1",
                "--scaling-contacts", "2", "--scaling-steps", "2", "--qp-max-problems", "10",
-               "--qp-solvers", "daqp,piqp"])
+               "--qp-solvers", "daqp,piqp", "--reference-scan", "12"])
     assert rc == 0
     report = (out / "report.md").read_text()
-    assert "## Verdict on the targets" in report and "QP solvers on the step QPs" in report
+    for section in ("## Verdict on the targets", "QP solvers on the step QPs", "## The step core's paths",
+                    "## handplan against a slow exact reference", "## Rolling and pure-rolling modes"):
+        assert section in report, section
     steps = list(csv.DictReader(open(out / "steps.csv")))
     methods = {(r["method"], r["form"]) for r in steps}
     assert {("handplan", "exact modes"), ("slsqp", "combined")} <= methods
@@ -241,12 +243,89 @@ def test_suite_runs_on_a_tiny_test_set(tmp_path):
             for key in nlp.VIOLATION_KEYS:
                 assert float(r["viol_" + key]) < 1e-6
     qp = list(csv.DictReader(open(out / "qp_results.csv")))
-    assert {r["solver"] for r in qp} >= {"proxsuite-cold", "proxsuite-warm", "handplan (in run)", "daqp", "piqp"}
-    assert len(load_testsets(out / "testset")) > 10
+    assert {r["solver"] for r in qp} >= {"proxsuite-cold", "proxsuite-warm", "handplan (in run)", "daqp", "piqp",
+                                          "handplan shortcut, cold (replay)", "handplan shortcut, warm (replay)"}
+    # the recorded QPs are the split step's part QPs (the presets take no joint QP), with their paths
+    problems = load_testsets(out / "testset")
+    assert len(problems) > 10
+    assert {key_kind(pr.meta["key"]) for pr in problems} == {"kinematic", "force"}
+    paths = {"shortcut", "proxsuite", "daqp", "certificate", "phase1", "failed", "infeasible"}
+    for pr in problems:
+        assert pr.meta["handplan_attempts"] in paths, pr.meta
+        n = pr.qp.H.shape[0]
+        if key_kind(pr.meta["key"]) == "force":
+            assert n == 3 * key_contacts(pr.meta["key"]) and len(pr.meta["dirs"]) == key_contacts(pr.meta["key"])
+    # the path counts of the run cover every step
+    path_rows = list(csv.DictReader(open(out / "paths.csv")))
+    assert [r["run"] for r in path_rows] == ["min-joint-velocity"]
+    assert sum(int(path_rows[0][p]) for p in paths if p in path_rows[0]) > 0
+    # the reference ran on step 0 and found handplan's step or a better one
+    ref = list(csv.DictReader(open(out / "reference.csv")))
+    assert [int(r["step"]) for r in ref] == [0]
+    assert math.isfinite(float(ref[0]["reference_objective"]))
+    modes = list(csv.DictReader(open(out / "modes.csv")))
+    assert {r["modes"] for r in modes} == {"rolling", "pure-rolling"}
     scaling = list(csv.DictReader(open(out / "scaling.csv")))
     assert {r["method"] for r in scaling} >= {"full enumeration", "local search", "all rolling"}
     for name in ("steps.png", "scaling.png", "qp_runtimes.png"):
         assert (out / "figures" / name).stat().st_size > 1000
+
+
+# --- the slow exact reference on one state ------------------------------------------------------------------
+def test_reference_on_one_state():
+    """On a state where two loaded sliding contacts win (step 20 of min-joint-velocity), the reference's
+    optimum is a point the core solves to the same objective; its curve points balance the object; it is
+    no worse than handplan's own step (the reference is the more thorough search) and every variant's
+    value is a minimum over its scan."""
+    from benchmarks import reference as R
+    from benchmarks.record import RunRecorder
+    from handplan.paper import paper_planner
+    from handplan.split_step import SplitStep
+    from handplan.step_qp import SLIDE, UNLOADED
+
+    pl = paper_planner("min-joint-velocity", steps=21)
+    rec = RunRecorder(pl, "t").run()
+    state, chosen = rec.states[20], rec.best[20]
+    ref = R.Reference(pl.step_qp, state, scan=36)
+    res = ref.run()
+    assert math.isfinite(res.objective)
+    # no worse than handplan's step (beyond the comparison's tolerance)
+    assert res.objective <= chosen["objective"] + R.REL_TOL * abs(chosen["objective"])
+    # every assignment and variant: 1 all-rolling + sum over sliding sets S of 2^|S| variants = 1 + 26 for 3 contacts
+    assert len(res.variants) == 27
+    assert {v.modes for v in res.variants} >= {(SLIDE, SLIDE, 0), (UNLOADED, SLIDE, SLIDE), (SLIDE, SLIDE, SLIDE)}
+    # the optimum, re-evaluated by a fresh split step
+    sp = SplitStep(pl.step_qp)
+    sp.begin(pl.step_qp.prepare(state))
+    sol = sp.solve(res.modes, np.column_stack((np.cos(res.thetas), np.sin(res.thetas))))
+    assert sol.status == "solved" and sol.objective == pytest.approx(res.objective, rel=1e-9)
+    # the closed-form curve of two loaded contacts: its points balance the object
+    curve = [v for v in res.variants if v.method.startswith("curve")]
+    assert curve
+    modes = curve[0].modes
+    L = tuple(i for i, m in enumerate(modes) if m == SLIDE)
+    setup = ref._curve_setup(modes, L)
+    scale = max(1.0, float(np.linalg.norm(state.wrench)))
+    checked = 0
+    for t1 in np.linspace(0, 2 * math.pi, 13):
+        for t2 in ref._on_curve(setup, t1):
+            th = np.zeros(state.k)
+            th[list(L)] = (t1, t2)
+            r, deficit = sp.equilibrium_residual(modes, th)
+            assert deficit == 1 and np.linalg.norm(r) <= 1e-10 * scale
+            checked += 1
+    assert checked > 0
+    # each loaded variant's value is no worse than its points on a coarse grid of other directions (to the
+    # refinement's accuracy: an optimum at the end of a feasible arc is reached to its last step, about 1e-7 rad)
+    one = [v for v in res.variants if v.method.startswith("grid") and math.isfinite(v.objective)]
+    for v in one[:2]:
+        (i,) = [j for j, m in enumerate(v.modes) if m == SLIDE]
+        for t in np.linspace(0.05, 2 * math.pi, 7):
+            th = np.zeros(state.k)
+            th[i] = t
+            s2 = sp.solve(v.modes, np.column_stack((np.cos(th), np.sin(th))))
+            if s2.status == "solved":
+                assert v.objective <= s2.objective + 1e-9 * abs(s2.objective)  # the refinement stops near 1e-7 rad
 
 
 def test_bad_arguments_exit_2(tmp_path):

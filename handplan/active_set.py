@@ -136,11 +136,26 @@ def independent_rows(E: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     return np.sort(piv[:rank])
 
 
-def _kkt_eliminating(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, tol: float):
+def _kkt_eliminating(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, tol: float,
+                     always: bool = False):
     """The KKT system of ``min 1/2 x'Hx + g'x, Ex = e``: ``(x, lambda)`` stacked, or ``None``; and the rows
-    kept. Tried with every row first; when that fails, or its multipliers are huge (rows dependent to
-    rounding), again with the dependent rows eliminated (:func:`independent_rows`; their multipliers zero)."""
+    kept. With ``always``, the dependent rows are eliminated first (:func:`independent_rows`; their
+    multipliers zero); otherwise every row is tried first, and the elimination follows only when that fails
+    or its multipliers are huge (rows dependent to rounding)."""
     n, m = H.shape[0], E.shape[0]
+    if always and m > 1:
+        keep = independent_rows(E)
+        Er = E[keep]
+        K = np.zeros((n + len(keep), n + len(keep)))
+        K[:n, :n] = H
+        K[:n, n:] = Er.T
+        K[n:, :n] = Er
+        s = _kkt(K, np.concatenate((-g, e[keep])), n, tol)
+        if s is None:
+            return None, keep
+        lam = np.zeros(m)
+        lam[keep] = s[n:]
+        return np.concatenate((s[:n], lam)), keep
 
     def solve(rows):
         Er = E[rows]
@@ -230,7 +245,9 @@ def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray,
         Ef_all, e_all = E[:, free], e
         nf = int(free.sum())
         Hff = H[np.ix_(free, free)] if fixed.any() else H
-        s, keep = _kkt_eliminating(Hff, gf, Ef_all, e_all, kkt_tol)
+        # dependent rows always eliminated here: the kinematic rows of pure rolling are dependent to
+        # rounding (rank 9 of 12 on the paper's hand), which LU alone solves inaccurately
+        s, keep = _kkt_eliminating(Hff, gf, Ef_all, e_all, kkt_tol, always=True)
         if s is not None and len(e_all) and np.max(np.abs(Ef_all @ s[:nf] - e_all)) > \
                 primal_tol * max(1.0, float(np.max(np.abs(e_all)))):
             s = None  # the equalities are not met (inconsistent rows): not a solution

@@ -311,9 +311,8 @@ class SplitStep:
         if not res.verified:
             A_e, b_e, Y_e = self._edge_form(roles, dirs)
             res, path = self._force_fallback(roles, dirs, pyr, rays, A_e, b_e, Y_e)
-            if res is None:
-                return PartSolution(path, math.inf, None, None, path) if path in ("infeasible", "failed") else \
-                    PartSolution("infeasible", math.inf, None, None, path)
+            if res is None:  # path: "certificate" or "phase1" (infeasible), or "failed"
+                return PartSolution("failed" if path == "failed" else "infeasible", math.inf, None, None, path)
         self.stats[path] += 1
         self._ws[wkey] = (res.faces, res.rows)
         F = res.F
@@ -394,9 +393,15 @@ class SplitStep:
         return A, b, Y
 
     def _force_fallback(self, roles, dirs, pyr, rays, A, b, Y):
-        """DAQP on the edge form, its faces verified; else a certificate of infeasibility."""
+        """A Farkas certificate (non-negative least squares, cheap) first; else DAQP on the facet form (then
+        the edge form), its faces verified; else the phase-1 QP's verdict."""
         from .qp import QPProblem, _solve_qpsolvers, phase1_problem
 
+        fk = _farkas_vector(A, b)
+        if fk is not None:
+            self._farkas[roles] = fk / self._edge_norms  # in wrench space: y = r / row norms
+            self.stats["certificate"] += 1
+            return None, "certificate"
         st = self.prep.state
         k = st.k
         reg = self.sq.lambda_reg
@@ -434,11 +439,6 @@ class SplitStep:
                                  faces, rows, max_changes=24)
             if res.verified:
                 return res, "daqp"
-        fk = _farkas_vector(A, b)
-        if fk is not None:
-            self._farkas[roles] = fk / self._edge_norms  # in wrench space: y = r / row norms
-            self.stats["certificate"] += 1
-            return None, "infeasible"
         pp, sl = phase1_problem(p)
         z = _solve_qpsolvers(pp, "daqp")
         if z is not None:
@@ -446,7 +446,7 @@ class SplitStep:
                         float(np.max(np.abs(z[sl["tbox"]]), initial=0.0)))
             if worst > 1e-7:
                 self.stats["phase1"] += 1
-                return None, "infeasible"
+                return None, "phase1"
         self.stats["failed"] += 1
         return None, "failed"
 

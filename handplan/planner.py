@@ -149,48 +149,50 @@ class PlannerSettings:
 
 #: Recorded arrays kept as integers (the others are float64).
 _INT_KEYS = frozenset({"mode", "qp_count"})
+#: Rows preallocated at most (the steps a scenario may ask for, ``handplan.scenario.MAX_STEPS``); a longer
+#: run of the Python API grows its buffers by doubling.
+_MAX_PREALLOCATED = 1_000_000
 
 
 class _Recorder:
-    """Rows of named arrays, kept in chunks of ``chunk`` rows of the final dtype.
+    """Rows of named arrays, each preallocated for ``rows`` rows of its final dtype.
 
-    Memory grows by the size of the saved data (one row of each array per call of :meth:`add`, no
-    per-row Python objects), a chunk at a time; :meth:`arrays` joins each array's chunks once.
+    Memory grows by the size of the saved data and no more (``docs/memory.md``): each array is one
+    ``numpy.empty`` buffer whose pages the system maps as rows are written (a run stopped early holds the
+    rows it wrote), there are no per-row Python objects, and :meth:`arrays` returns views of the buffers,
+    with no copy (an earlier chunked recorder joined its chunks at the end, which doubled the peak: the
+    freed chunks stayed in the process). Beyond ``rows`` rows a buffer doubles (not expected: the planner
+    knows its rows).
     """
 
-    def __init__(self, chunk: int = 512):
-        self.chunk = max(1, int(chunk))
-        self._chunks: dict[str, list[np.ndarray]] = {}
+    def __init__(self, rows: int = 512):
+        self.rows = max(1, int(rows))
+        self._buffers: dict[str, np.ndarray] = {}
         self.counts: dict[str, int] = {}
 
     def add(self, **kw) -> None:
         """Append one row to each named array (created on its first row, with that row's shape)."""
         for key, v in kw.items():
-            chunks = self._chunks.setdefault(key, [])
+            buf = self._buffers.get(key)
             n = self.counts.get(key, 0)
-            if n == len(chunks) * self.chunk:
-                shape = chunks[0].shape[1:] if chunks else np.shape(v)
-                chunks.append(np.empty((self.chunk, *shape), dtype=np.int64 if key in _INT_KEYS else np.float64))
-            chunks[n // self.chunk][n % self.chunk] = v
+            if buf is None:
+                buf = self._buffers[key] = np.empty((self.rows, *np.shape(v)),
+                                                    dtype=np.int64 if key in _INT_KEYS else np.float64)
+            elif n == len(buf):
+                grown = np.empty((2 * n, *buf.shape[1:]), dtype=buf.dtype)
+                grown[:n] = buf
+                buf = self._buffers[key] = grown
+            buf[n] = v
             self.counts[key] = n + 1
 
     def truncate(self, n: int) -> None:
         """Keep the first ``n`` rows of every array."""
         for key, count in self.counts.items():
             self.counts[key] = min(count, n)
-            del self._chunks[key][-(-self.counts[key] // self.chunk):]  # the chunks holding the kept rows
 
     def arrays(self) -> dict:
-        """Each array whole (its chunks joined; the chunks are released as they are joined)."""
-        out = {}
-        for key in list(self._chunks):
-            chunks, n = self._chunks[key], self.counts[key]
-            if not chunks:
-                continue
-            joined = np.concatenate(chunks) if len(chunks) > 1 else chunks[0]
-            chunks.clear()
-            out[key] = joined[:n]
-        return out
+        """Each array's recorded rows (views of the buffers)."""
+        return {key: buf[:self.counts[key]] for key, buf in self._buffers.items()}
 
 
 class Planner:
@@ -327,8 +329,9 @@ class Planner:
         k, n = len(hand.fingertips), hand.nq
         self.solver.reset()
         self.selector.reset()
-        rec = _Recorder()
-        srec = _Recorder()
+        rows = min(steps, _MAX_PREALLOCATED)
+        rec = _Recorder(rows + 1)  # the states (the initial one and one a step)
+        srec = _Recorder(rows)  # the steps
         q = self.q0.copy()
         qdot_prev = np.zeros(n)
         T = self.motion.pose(0.0)

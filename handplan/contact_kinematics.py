@@ -1,6 +1,6 @@
 r"""Contact kinematics: contact frames, relative velocity (paper eq. 10) and Montana's equations (11-13).
 
-Conventions (``contact-kinematics.md``, checked numerically):
+Conventions (``docs/method.md``, checked numerically):
 
 - At contact ``i`` the object's Gauss frame is :math:`L_o`, the fingertip's :math:`L_f`; origins coincide
   and :math:`z_f = -z_o`. The contact angle :math:`\psi` is defined by: :math:`x_f` in :math:`L_o` is
@@ -118,7 +118,7 @@ def relative_curvature(g_o: SurfacePoint, g_f: SurfacePoint, psi: float, contact
 
 def montana_rates(g_o: SurfacePoint, g_f: SurfacePoint, psi: float, v, w, contact: int | None = None,
                   finger: str | None = None) -> ContactRates:
-    r"""Montana's contact equations (paper eqs. 11-13, in the convention of ``contact-kinematics.md``).
+    r"""Montana's contact equations (paper eqs. 11-13, in the convention of ``docs/method.md``).
 
     .. math::
         \dot u_o &= M_o^{-1} (K_o + \tilde K_f)^{-1} ([-\omega_y, \omega_x]^T - \tilde K_f [v_x, v_y]^T) \\

@@ -158,7 +158,9 @@ def solve_force_qp(Hf: np.ndarray, gf: np.ndarray, W: np.ndarray, w: np.ndarray,
         E = np.vstack((W @ V, Cz[act])) if len(act) else W @ V
         e = np.concatenate((w, np.where(wc[act] < 0, l[act], u[act]))) if len(act) else w
         # dependent rows eliminated when needed, then checked (handplan.active_set)
-        s, _ = _kkt_eliminating(V.T @ Hf @ V, V.T @ gf, E, e, 1e-10)
+        # more rows than unknowns: dependent when consistent, so eliminated at once (their multipliers are
+        # then found by the dual shift below)
+        s, keep = _kkt_eliminating(V.T @ Hf @ V, V.T @ gf, E, e, 1e-10, always=E.shape[0] > nz)
         if s is not None and np.max(np.abs(E @ s[:nz] - e)) > 1e-10 * gscale:
             s = None  # the equilibrium is not met to the audit's accuracy (inconsistent rows)
         if s is None and alternative is not None:
@@ -230,6 +232,13 @@ def solve_force_qp(Hf: np.ndarray, gf: np.ndarray, W: np.ndarray, w: np.ndarray,
             continue
         # dual: the gradient in the dual cone of each face, the active bounds' multipliers of the right sign
         dtol = dual_tol * max(gscale, float(np.max(np.abs(r), initial=0.0)), float(np.max(np.abs(Hf @ F), initial=0.0)))
+        if len(keep) < E.shape[0]:
+            # dependent rows (e.g. a symmetric grasp): the multipliers are not unique, lambda + N t for N
+            # the left null space of the rows; look for a t that meets every dual condition
+            shifted = _dual_shift(E, W, C, act, faces, pyramids, rays, r, zr, wc, dtol)
+            if shifted is not None:
+                dy, dz, dr = shifted
+                y, zr, r = y + dy, zr + dz, r + dr
         worst, what = dtol, None
         for i in range(k):
             kind, j = faces[i]
@@ -259,6 +268,45 @@ def solve_force_qp(Hf: np.ndarray, gf: np.ndarray, W: np.ndarray, w: np.ndarray,
             continue
         return ForceResult(F, True, faces, wc, y, its)
     return ForceResult(None, False, faces, wc, None, its)
+
+
+def _dual_shift(E, W, C, act, faces, pyramids, rays, r, zr, wc, dtol):
+    """A shift of the multipliers along the left null space of the dependent rows ``E`` that meets the
+    dual conditions (feasibility LP), as ``(dy, dz, dr)``; ``None`` when there is none."""
+    U, sv, _ = np.linalg.svd(E)
+    rank = int(np.sum(sv > 1e-9 * max(float(sv[0]) if len(sv) else 0.0, 1e-300)))
+    Nl = U[:, rank:]  # (m, d)
+    if Nl.shape[1] == 0:
+        return None
+    dW = W.T @ Nl[:6]
+    dC = C[act].T @ Nl[6:] if len(act) else np.zeros_like(dW)
+    M = dW + dC  # dr = M t
+    rows, rhs = [], []  # rows t >= rhs
+    for i, (p, ray) in enumerate(zip(pyramids, rays)):
+        Mi, ri = M[3 * i:3 * i + 3], r[3 * i:3 * i + 3]
+        if p is not None:
+            rows.append(p[0].T @ Mi)
+            rhs.append(-(p[0].T @ ri) - dtol)
+        elif faces[i][0] == OFF:
+            rows.append((ray @ Mi)[None, :])
+            rhs.append(np.array([-(ray @ ri) - dtol]))
+    dz = np.zeros((len(zr), Nl.shape[1]))
+    if len(act):
+        dz[act] = Nl[6:]
+        sgn = wc[act].astype(float)[:, None]
+        rows.append(sgn * Nl[6:])
+        rhs.append(-sgn[:, 0] * zr[act] - dtol)
+    if not rows:
+        return None
+    G, h = np.vstack(rows), np.concatenate(rhs)
+    from scipy.optimize import linprog
+
+    d = Nl.shape[1]
+    res = linprog(np.zeros(d), A_ub=-G, b_ub=-h, bounds=[(None, None)] * d, method="highs")
+    if res.status != 0:
+        return None
+    t = res.x
+    return Nl[:6] @ t, dz @ t, M @ t
 
 
 def _sector(F: np.ndarray, N: int) -> tuple:

@@ -8,7 +8,7 @@ Every QP has the form (ProxSuite's)
 
 with ``+-1e20`` standing for an absent bound.
 
-ProxSuite misjudges feasibility on small, badly scaled or degenerate QPs (``step-qp-notes.md``: a
+ProxSuite misjudges feasibility on small, badly scaled or degenerate QPs (``docs/solver-notes.md``: a
 feasible QP reported PRIMAL_INFEASIBLE at the default ``eps_primal_inf``; a warm start from an
 infeasible solve running to ``max_iter``). :class:`ProxSuiteSolver` handles it deliberately:
 

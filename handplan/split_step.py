@@ -444,7 +444,7 @@ class SplitStep:
         if z is not None:
             worst = max(float(np.max(np.abs(z[sl["e"]]), initial=0.0)), float(np.max(np.abs(z[sl["tin"]]), initial=0.0)),
                         float(np.max(np.abs(z[sl["tbox"]]), initial=0.0)))
-            if worst > 1e-7:
+            if worst > 1e-9:  # the shortcut's primal tolerance: the same verdict either way
                 self.stats["phase1"] += 1
                 return None, "phase1"
         self.stats["failed"] += 1
@@ -506,7 +506,7 @@ class SplitStep:
         if z is not None:
             worst = max(float(np.max(np.abs(z[sl["e"]]), initial=0.0)), float(np.max(np.abs(z[sl["tin"]]), initial=0.0)),
                         float(np.max(np.abs(z[sl["tbox"]]), initial=0.0)))
-            if worst > 1e-7:
+            if worst > 1e-9:  # the shortcut's primal tolerance: the same verdict either way
                 self.stats["phase1"] += 1
                 return "infeasible", None, None, None, "phase1"
         self.stats["failed"] += 1

@@ -25,7 +25,7 @@ Constraints:
 
 The objective is the stack of :mod:`handplan.objectives` terms, mapped through the affine map
 :math:`y = Yx + y_0` from decision variables to physical quantities. Rows of the equality and
-inequality constraints are scaled to unit norm (``step-qp-notes.md``: mixed row scales break
+inequality constraints are scaled to unit norm (``docs/solver-notes.md``: mixed row scales break
 ProxSuite's infeasibility detection).
 """
 

@@ -1,7 +1,7 @@
 r"""Surfaces: charts ``c(u)`` of a body's boundary and their first- and second-order geometry.
 
 A surface is a chart :math:`c(u),\ u = (u_1, u_2)`, in its body's frame, whose normal points OUT of the
-body. At ``u`` (``contact-kinematics.md``, paper section 4):
+body. At ``u`` (``docs/method.md``, paper section 4):
 
 - Gauss frame: :math:`x = c_{u_1}/|c_{u_1}|`, :math:`n = c_{u_1}\times c_{u_2}/|c_{u_1}\times c_{u_2}|`,
   :math:`y = n\times x`, :math:`z = n`;

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from handplan.paper import paper_planner
-from handplan.qp import INF, ProxSuiteSolver, QPProblem, QpsolversSolver, primal_residual
+from handplan.qp import INF, ProxSuiteSolver, QPProblem, QpsolversSolver, _solve_qpsolvers, primal_residual
 from handplan.step_qp import RELAXED, ROLL, SLIDE, UNLOADED, StepQP
 
 DATA = Path(__file__).parent / "data"
@@ -217,22 +217,38 @@ def _cases(pl, states):
 
 @pytest.mark.parametrize("solver", QPSOLVERS)
 def test_every_solver_solves_the_planners_step_qps(real_states, solver):
-    """The step QPs the planner builds (edge-form pyramid, elastic equilibrium, slide blocks) are solved
-    by every solver to the same objective, and the infeasible one is infeasible for all.
+    """The QPs the planner's step core solves (the kinematic QP and the force QP of each assignment,
+    ``handplan.split_step``; the force QP written with facet rows) are solved by every solver to the core's
+    objective, and the infeasible ones are infeasible for all.
 
-    Fails for DAQP (every feasible QP: the elastic-equilibrium slacks have cost rho = 1e3 linear and
-    1e-9 quadratic, so the unconstrained minimiser DAQP starts from is ~1e12 and its answer violates the
-    constraints by ~1e-4 after cancellation) and for quadprog (the SLIDE QPs: the slip speed has no
-    quadratic cost unless the objective has a slip term, so H is only semidefinite and quadprog refuses
-    it: 'matrix P is not positive definite').
-    """
+    (The joint QP with elastic equilibrium, which the planner now uses only for coupled user terms, is
+    tested against the default solver above.)"""
+    from handplan.split_step import SplitStep
+
     pl, states = real_states
-    sq = _step_qp(pl, QpsolversSolver(solver))
-    bad = []
+    parts = []
     for label, step, modes, dirs, status, ref in _cases(pl, states):
-        sol = sq.solve(sq.prepare(states[step]), modes, dirs)
-        if sol.status != status or (status == "solved" and abs(sol.objective - ref) > 1e-6 * abs(ref)):
-            bad.append((label, sol.status, sol.objective, ref))
+        sp = SplitStep(pl.step_qp)
+        sp.on_part = lambda rec, label=label: parts.append((label, rec))
+        sp.begin(pl.step_qp.prepare(states[step]))
+        sol = sp.solve(modes, dirs)
+        assert sol.status == status, label
+        if status == "solved" and RELAXED not in modes:  # (the core's relaxation has 64 facets, not 8)
+            assert abs(sol.objective - ref) <= 1e-6 * abs(ref), (label, sol.objective, ref)
+    assert len(parts) >= 8
+    bad = []
+    for label, rec in parts:
+        p = rec["qp"]
+        x = _solve_qpsolvers(p, solver)
+        ok = x is not None and primal_residual(p, x) <= 1e-6
+        if rec["status"] == "solved":
+            mine = 0.5 * rec["x"] @ p.H @ rec["x"] + p.g @ rec["x"] if rec["kind"] == "force" else None
+            if not ok:
+                bad.append((label, rec["kind"], "not solved"))
+            elif mine is not None and 0.5 * x @ p.H @ x + p.g @ x < mine - 1e-7 * max(1.0, abs(mine)):
+                bad.append((label, rec["kind"], "better than the core", mine))
+        elif ok and primal_residual(p, x) <= 1e-9:
+            bad.append((label, rec["kind"], "feasible for the solver"))
     assert not bad, bad
 
 

@@ -111,8 +111,13 @@ def test_split_equals_the_joint_qp(preset_states):
                 # the split's relaxation uses a finer circumscribed pyramid (64 facets) than the joint QP: a
                 # different bound (still below every exact assignment: tests/test_modes.py)
                 continue
+            if b.status == "solved" and a.status != "solved":
+                # a counterexample only if the reference's own answer meets the laws to the core's tolerance
+                # (1e-9): nearly dependent rows can be inconsistent by ~1e-9, which Clarabel accepts
+                with pytest.raises(AssertionError):
+                    _check_physics(joint, prep, b)
+                continue
             if b.status == "solved":
-                assert a.status == "solved", (step, modes, b.objective)
                 _check_physics(joint, prep, a)
                 # never worse than the joint QP by 1e-9; an interior-point solver may stop short of the
                 # optimum by its tolerance (|q''|^2 carries 1/dt^2), the split (verified KKT) may not

@@ -443,5 +443,8 @@ def test_missing_urdf_is_a_clear_error(result, tmp_path):
 
 def test_a_missing_mesh_is_a_clear_error(mesh_hand):
     (mesh_hand.parents[1] / "meshes" / "segment.stl").unlink()
-    with pytest.raises(ViewerError, match="package://meshhand/meshes/segment.stl could not be found"):
+    from handplan.exceptions import HandplanError
+
+    # the URDF's files are checked before anything is read (handplan.urdf_safety): a clear error naming it
+    with pytest.raises(HandplanError, match="package://meshhand/meshes/segment.stl' not found"):
         HandScene(recording_visualizer(), mesh_hand, [], {"shape": "sphere", "radius": 0.01})

@@ -299,13 +299,25 @@ def _dual_shift(E, W, C, act, faces, pyramids, rays, r, zr, wc, dtol):
     if not rows:
         return None
     G, h = np.vstack(rows), np.concatenate(rhs)
-    from scipy.optimize import linprog
-
     d = Nl.shape[1]
-    res = linprog(np.zeros(d), A_ub=-G, b_ub=-h, bounds=[(None, None)] * d, method="highs")
-    if res.status != 0:
-        return None
-    t = res.x
+    if d == 1:  # an interval: G t >= h row by row
+        a, c = G[:, 0], h
+        scale = max(1e-300, float(np.max(np.abs(a))))
+        pos, neg, zero = a > 1e-12 * scale, a < -1e-12 * scale, np.abs(a) <= 1e-12 * scale
+        if np.any(c[zero] > 0):
+            return None
+        lo = float(np.max(c[pos] / a[pos])) if pos.any() else -np.inf
+        hi = float(np.min(c[neg] / a[neg])) if neg.any() else np.inf
+        if lo > hi:
+            return None
+        t = np.array([0.0 if lo <= 0.0 <= hi else lo if np.isfinite(lo) else hi])
+    else:
+        from scipy.optimize import linprog
+
+        res = linprog(np.zeros(d), A_ub=-G, b_ub=-h, bounds=[(None, None)] * d, method="highs")
+        if res.status != 0:
+            return None
+        t = res.x
     return Nl[:6] @ t, dz @ t, M @ t
 
 

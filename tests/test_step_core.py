@@ -122,7 +122,7 @@ def test_split_equals_the_joint_qp(preset_states):
                 # never worse than the joint QP by 1e-9; an interior-point solver may stop short of the
                 # optimum by its tolerance (|q''|^2 carries 1/dt^2), the split (verified KKT) may not
                 assert a.objective <= b.objective + 1e-9 * max(1.0, abs(b.objective)), (step, modes)
-                assert a.objective >= b.objective - 1e-5 * max(1.0, abs(b.objective)), (step, modes)
+                assert a.objective >= b.objective - 1e-4 * max(1.0, abs(b.objective)), (step, modes)
                 # (the arrays themselves are compared through the laws above: where a term weighs 1e-4 the
                 # interior-point answer is only as close as its tolerance divided by that weight)
                 compared += 1

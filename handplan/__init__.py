@@ -18,14 +18,34 @@ __version__ = "0.1.0"
 from .exceptions import (ContactError, ContactLostError, GraspError, HandplanError,  # noqa: E402
                          InfeasibleStepError, MissingExtraError, ModelError, PlanningError, ScenarioError,
                          SingularContactError, SolverError, SurfaceDomainError, SurfaceError)
-from .results import Result, ResultFormatError, read_result  # noqa: E402
-from .scenario_model import Scenario  # noqa: E402
-from .api import plan  # noqa: E402
-from .contact import Contact, find_contacts, solve_contact  # noqa: E402
-from .hand import Fingertip, HandModel, sphere_fingertip  # noqa: E402
-from .hands import load_hand, paper_hand  # noqa: E402
-from .objects import ObjectModel  # noqa: E402
-from .surfaces import Cylinder, Ellipsoid, GenericSurface, Plane, Sphere, Surface, Torus  # noqa: E402
+
+# The rest is imported on first use (PEP 562): ``import handplan`` (and so the ``handplan`` command) starts
+# without NumPy and Pinocchio, so a Ctrl-C at start-up meets the command's own handler, not an import.
+_LAZY = {
+    "Result": "results", "ResultFormatError": "results", "read_result": "results",
+    "Scenario": "scenario_model", "plan": "api",
+    "Contact": "contact", "find_contacts": "contact", "solve_contact": "contact",
+    "Fingertip": "hand", "HandModel": "hand", "sphere_fingertip": "hand",
+    "load_hand": "hands", "paper_hand": "hands", "ObjectModel": "objects",
+    "Cylinder": "surfaces", "Ellipsoid": "surfaces", "GenericSurface": "surfaces", "Plane": "surfaces",
+    "Sphere": "surfaces", "Surface": "surfaces", "Torus": "surfaces",
+}
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'handplan' has no attribute '{name}'")
+    import importlib
+
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_LAZY))
+
 
 __all__ = [
     "__version__", "plan", "Scenario", "Result", "read_result",

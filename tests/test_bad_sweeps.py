@@ -114,6 +114,7 @@ def _sweep_command(sweep_file, out, address, *extra) -> list:
             *extra]
 
 
+@pytest.mark.slow  # a real cluster whose workers are killed, then a rerun (~20 s)
 def test_a_sweep_whose_workers_are_all_killed_stops_and_keeps_the_finished_cases(tmp_path, scheduler):
     sweep_file = tmp_path / "six.toml"
     sweep_file.write_text(SIX)

@@ -55,6 +55,7 @@ def _traced_run(planner, steps: int, path: Path) -> dict:
     return marks
 
 
+@pytest.mark.slow  # a long traced run (~20 s)
 def test_a_long_run_grows_by_the_bytes_it_saves(tmp_path):
     """Every Python and NumPy allocation (tracemalloc) of two rolling runs, 100 and 600 steps: what the longer
     one keeps (the plan it returns, with everything else still allocated) grows by at most 1.2x the saved

@@ -573,6 +573,7 @@ def test_two_runs_are_bit_identical(plans, tmp_path):
     assert a.meta == b.meta
 
 
+@pytest.mark.slow  # two full runs with another solver (~30 s); the default solver's twin is fast
 def test_two_runs_are_bit_identical_with_piqp(tmp_path):
     """The planner's own logic (mode search, warm starts, re-anchoring) is deterministic: with PIQP as the
     QP solver two runs through the switch to sliding (step ~15) are bit-identical. (With ProxSuite they

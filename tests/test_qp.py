@@ -252,7 +252,8 @@ def test_every_solver_solves_the_planners_step_qps(real_states, solver):
     assert not bad, bad
 
 
-@pytest.mark.parametrize("solver", ["piqp", "quadprog", "daqp"])
+@pytest.mark.parametrize("solver", [pytest.param("piqp", marks=pytest.mark.slow), "quadprog",
+                                    pytest.param("daqp", marks=pytest.mark.slow)])
 def test_plan_does_not_depend_on_the_solver(solver):
     """The first 40 steps with another QP solver all plan. While every contact rolls (the first steps)
     the plans agree; once loaded sliding competes, the slip-direction search may settle on a different

@@ -295,8 +295,14 @@ def _why_summary(results) -> list[str]:
     lit = [x for x in ss if x["form"] in ("paper", "split") and x["run"] != "all"]
     if lit:
         cells = ", ".join(f"{x['method'].upper()}/{x['form']} {x['success_rate']:.0f} %" for x in lit)
-        out.append("**The NLP's form matters.** Written as in the paper (complementarity and alignment as "
-                   f"separate equations), the NLP is rarely solved: {cells} of the steps (the rows of an MPCC "
+        lit_runs = list(dict.fromkeys(x["run"] for x in lit))
+        comb = [x for x in ss if x["form"] == "combined" and x["run"] in lit_runs]
+        against = ", ".join(f"{x['method'].upper()}/combined {x['success_rate']:.0f} %" for x in comb)
+        where = f" of `{lit_runs[0]}`" if len(lit_runs) == 1 else ""
+        out.append("**The NLP's form matters.** Written with complementarity and alignment as separate "
+                   "equations (`paper`, as in the paper, and its smooth `split`), the NLP is solved on "
+                   f"{cells} of the steps{where}" + (f", against {against} in the combined form" if against else "")
+                   + " (the rows of an MPCC "
                    "are degenerate at every rolling or sliding point: SLSQP's subproblem is singular). The "
                    "`combined` form, one equivalent vector equation per contact, is what makes the NLP fast "
                    "and reliable here; it is a reformulation made for this benchmark, not the paper's.")
@@ -307,8 +313,9 @@ def _why_summary(results) -> list[str]:
         out.append(f"**Against the exact reference.** On {d['compared']} sampled steps, handplan's step is worse "
                    f"than the reference by more than {TARGET_REL:g} on {d['worse_steps']} (largest excess "
                    f"{_g(d['max_rel_excess'])}); the reference is worse than handplan by more than {TARGET_REL:g} on "
-                   f"{d['reference_worse_steps']} (where its grid and refinement fall short of handplan's search, "
-                   "or handplan's tie-break took the other side of a tie).")
+                   f"{d['reference_worse_steps']}"
+                   + (" (where its grid and refinement fall short of handplan's search, or handplan's tie-break "
+                      "took the other side of a tie)." if d["reference_worse_steps"] else "."))
     hp = _get(ss, "all", "handplan")
     nl = [x for x in ss if x["run"] == "all" and x["method"] != "handplan"]
     if hp:
@@ -358,12 +365,13 @@ def _paths_section(results) -> list[str]:
     L.append("Which path solved each part QP of the split step (`handplan/split_step.py`): `shortcut` = the "
              "verified active-set solve (`handplan/active_set.py`, the force QP on the pyramids' faces in "
              "`handplan/force_qp.py`) from the part's last working set; `proxsuite` = ProxSuite warm-started per "
-             "part and assignment, its working set then verified; `daqp` = DAQP, verified the same way; "
-             "`certificate` = infeasible by a Farkas vector (non-negative least squares on the equilibrium, "
-             "cached per assignment and re-checked first) or by the force floor of an unloaded contact; "
-             "`phase1` = infeasible by the phase-1 least-squares QP; `failed` = none of them (the hook's path "
-             "of a force QP that DAQP did not solve and a certificate or phase 1 then proved infeasible is "
-             "`infeasible`: the hook does not say which of the two). Counts from "
+             "part and assignment (kinematic parts only), its working set then verified; `daqp` = DAQP, "
+             "verified the same way; `certificate` = infeasible by a Farkas vector (non-negative least squares "
+             "on the equilibrium, cached per assignment and re-checked first; for a force part that the shortcut "
+             "did not verify, tried before DAQP) or by the force floor of an unloaded contact; `phase1` = "
+             "infeasible by the phase-1 least-squares QP; `failed` = none of them. A kinematic part falls back "
+             "to ProxSuite, DAQP, then phase 1; a force part to a certificate, DAQP, then phase 1; the hook "
+             "records the path that decided each part. Counts from "
              "`selector.split.stats` over every step of each general-mode run (parts taken from the core's "
              "per-step cache are not counted):\n")
     runs = list(pc)
@@ -456,6 +464,20 @@ def _modes_section(results) -> list[str]:
     return L
 
 
+def _diagnosis_cases(reach: int, n: int) -> str:
+    """What the diagnosis of handplan's worse steps shows, as the counts have it."""
+    search = "handplan's search over modes and slip directions missed the better step"
+    other = ("the NLP's answer is one handplan's step does not allow: a rolling contact's force between the "
+             "inscribed 8-facet pyramid and the true cone, which the NLP uses, or an answer complementary only "
+             "within the NLP's tolerance (last columns).")
+    if reach == 0:
+        return ("So on none of them did handplan's search over modes and slip directions miss a step its "
+                "formulation allows; on each " + other)
+    if reach == n:
+        return f"On all of them the two formulations agree and {search}."
+    return f"On those steps the two formulations agree and {search}; on the others {other}"
+
+
 def markdown(results, figs: dict, figprefix: str) -> str:
     env, cfg = results["env"], results["config"]
     base = results["baseline"]
@@ -541,10 +563,7 @@ def markdown(results, figs: dict, figprefix: str) -> str:
                  f"{TARGET_REL:g}. For each, the NLP answer's mode assignment (a contact slides when its slip "
                  "exceeds 1e-7 m/s) and slip directions were given to handplan's own step (`SplitStep.solve` on a "
                  f"fresh split step): it reaches the NLP's objective (closes at least 99 % of the gap) on {reach} of "
-                 "them. On those steps the two formulations agree and handplan's search over modes and slip "
-                 "directions missed the better step; on the others the NLP's answer is one handplan's step does "
-                 "not allow: a rolling contact's force between the inscribed 8-facet pyramid and the true cone, "
-                 "which the NLP uses, or an answer complementary only within the NLP's tolerance (last columns).\n")
+                 f"them. {_diagnosis_cases(reach, len(diag))}\n")
         groups = {}
         for d in diag:
             groups.setdefault((d["run"], d["handplan_modes"], d["nlp_modes"]), []).append(d)
@@ -692,8 +711,9 @@ def markdown(results, figs: dict, figprefix: str) -> str:
     L.append("")
     L.append("CPU (lscpu): " + "; ".join(f"{k}: {v}" for k, v in cpu.items()) + "\n")
     core = env.get("core", {})
-    L.append("Settings: handplan's defaults (the split step: verified active-set shortcut, ProxSuite dense fallback "
-             f"at eps_abs 1e-10, then DAQP and certificates; {core.get('facets', 8)} pyramid facets for rolling "
+    L.append("Settings: handplan's defaults (the split step: verified active-set shortcut; a kinematic part then "
+             "falls back to ProxSuite dense at eps_abs 1e-10, DAQP and the phase-1 QP, a force part to a Farkas "
+             f"certificate, DAQP and the phase-1 QP; {core.get('facets', 8)} pyramid facets for rolling "
              f"contacts, {core.get('relaxed_facets', 64)} for the relaxation's circumscribed pyramid; enumeration up "
              f"to {core.get('enumerate_max', 4)} contacts; slip directions by a scan of {core.get('scan', 8)} angles "
              f"and up to {core.get('newton_iterations', 12)} Newton steps; ties within {core.get('tie_tol', 1e-6):g} "

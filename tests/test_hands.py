@@ -25,6 +25,7 @@ from handplan.grasp import _chain_joints, contact_targets, solve_grasp
 from handplan.hands import (HANDS, allegro_hand, allegro_urdf, example_robot_data_dir, load_hand,
                             resolve_package_uri, urdf_collision_sphere, urdf_fingertip, urdf_hand)
 from handplan.modes import ModeSelector
+from handplan.split_step import SplitStep
 from handplan.objects import ObjectModel, make_object, solid_inertia
 from handplan.scenario import build_planner, resolve
 from handplan.step_qp import ROLL, SLIDE
@@ -456,7 +457,7 @@ def test_four_contacts_enumerate_exactly(monkeypatch):
     bounded = []
     relaxed = sel_._relaxed
     monkeypatch.setattr(sel_, "_local_search", no_local_search)
-    monkeypatch.setattr(sel_, "_relaxed", lambda prep, S: bounded.append(S) or relaxed(prep, S))
+    monkeypatch.setattr(sel_, "_relaxed", lambda S: bounded.append(S) or relaxed(S))
     brute = ModeSelector(planner.step_qp, "general", enumerate_max=4)
     sliding_seen = False
     for step, prep in enumerate(_states(planner, 11)):
@@ -466,11 +467,14 @@ def test_four_contacts_enumerate_exactly(monkeypatch):
         bounded.clear()
         sel = sel_.select(prep)
         assert sorted(bounded) == sorted(S for r in range(1, 5) for S in itertools.combinations(range(4), r))
-        brute._last_dirs, brute._count, brute._cands = directions, 0, {}
-        best = brute._exact(prep, (ROLL,) * 4, None)
+        brute._last_dirs, brute._count, brute._cands, brute._prep = directions, 0, {}, prep
+        brute._split_now = SplitStep.separable(prep)
+        if brute._split_now:
+            brute.split.begin(prep)
+        best = brute._exact((ROLL,) * 4, None)
         for S in bounded:
-            rel = brute._relaxed(prep, S)
-            cand = brute._slide(prep, S, rel, None) if rel.status == "solved" else None
+            rel = brute._relaxed(S)
+            cand = brute._sliding_set(S, rel, None) if rel.status == "solved" else None
             if cand is not None and (best.status != "solved" or cand.objective < best.objective):
                 best = cand
         assert sel.best.status == "solved"

@@ -395,7 +395,7 @@ class SplitStep:
     def _force_fallback(self, roles, dirs, pyr, rays, A, b, Y):
         """A Farkas certificate (non-negative least squares, cheap) first; else DAQP on the facet form (then
         the edge form), its faces verified; else the phase-1 QP's verdict."""
-        from .qp import QPProblem, _solve_qpsolvers, phase1_problem
+        from .qp import QPProblem, _solve_qpsolvers
 
         fk = _farkas_vector(A, b)
         if fk is not None:
@@ -439,16 +439,8 @@ class SplitStep:
                                  faces, rows, max_changes=24)
             if res.verified:
                 return res, "daqp"
-        pp, sl = phase1_problem(p)
-        z = _solve_qpsolvers(pp, "daqp")
-        if z is not None:
-            worst = max(float(np.max(np.abs(z[sl["e"]]), initial=0.0)), float(np.max(np.abs(z[sl["tin"]]), initial=0.0)),
-                        float(np.max(np.abs(z[sl["tbox"]]), initial=0.0)))
-            if worst > 1e-9:  # the shortcut's primal tolerance: the same verdict either way
-                self.stats["phase1"] += 1
-                return None, "phase1"
-        self.stats["failed"] += 1
-        return None, "failed"
+        verdict = self._phase1(p)
+        return None, verdict
 
     # ------------------------------------------------------------------------------------------------
     def _solve(self, key, H, g, A, b, C, l, u, lb, ub, force: bool):
@@ -499,18 +491,23 @@ class SplitStep:
                 self._farkas[key[1]] = fk
                 self.stats["certificate"] += 1
                 return "infeasible", None, None, None, "certificate"
-        from .qp import phase1_problem
+        verdict = self._phase1(p)
+        return "infeasible" if verdict == "phase1" else "failed", None, None, None, verdict
+
+    def _phase1(self, p) -> str:
+        """``"phase1"`` when the least-squares feasibility QP (DAQP) proves ``p`` infeasible beyond the
+        shortcut's primal tolerance (the same verdict either way), else ``"failed"`` (counted)."""
+        from .qp import _solve_qpsolvers, phase1_problem
 
         pp, sl = phase1_problem(p)
         z = _solve_qpsolvers(pp, "daqp")
         if z is not None:
-            worst = max(float(np.max(np.abs(z[sl["e"]]), initial=0.0)), float(np.max(np.abs(z[sl["tin"]]), initial=0.0)),
-                        float(np.max(np.abs(z[sl["tbox"]]), initial=0.0)))
-            if worst > 1e-9:  # the shortcut's primal tolerance: the same verdict either way
+            worst = max(float(np.max(np.abs(z[sl[key]]), initial=0.0)) for key in ("e", "tin", "tbox"))
+            if worst > 1e-9:
                 self.stats["phase1"] += 1
-                return "infeasible", None, None, None, "phase1"
+                return "phase1"
         self.stats["failed"] += 1
-        return "failed", None, None, None, "failed"
+        return "failed"
 
     def _proxsuite(self, key, H, g, A, b, C, l, u, lb, ub):
         from proxsuite import proxqp

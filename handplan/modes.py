@@ -131,8 +131,7 @@ class ModeSelector:
 
     def __init__(self, step_qp: StepQP, modes: str = "general", enumerate_max: int = 4, tie_tol: float = 1e-6,
                  bound_tol: float = 1e-9, scan: int = 8, newton_iterations: int = 12,
-                 refine_width: float = math.pi / 4, refine_iterations: int = 6, split: bool = True,
-                 refine_margin: float = 0.0):
+                 refine_width: float = math.pi / 4, refine_iterations: int = 6, split: bool = True):
         if modes not in MODE_SETS:
             raise ScenarioError(f"unknown mode set '{modes}'; choose one of {', '.join(MODE_SETS)}",
                                 field="planner.modes", value=modes)
@@ -147,7 +146,6 @@ class ModeSelector:
         self.newton_iterations = int(newton_iterations)
         self.refine_width = refine_width
         self.refine_iterations = int(refine_iterations)
-        self.refine_margin = refine_margin
         self.use_split = split
         self.split = SplitStep(step_qp, use_proxsuite=getattr(step_qp.solver, "name", "") == "proxsuite")
         self._last_dirs: dict = {}

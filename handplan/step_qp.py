@@ -78,8 +78,9 @@ class StepSolution(NamedTuple):
         force: Contact forces ``(Fx, Fy, Fn)`` in the object's contact frames [N] (k, 3).
         slip: Slip ``(vx, vy)`` [m/s] (k, 2).
         spin: Spin ``wz`` [rad/s] (k,).
-        qp: The QP solved.
-        solution: The solver's output.
+        qp: The joint QP solved (``None`` when the split core solved the assignment).
+        solution: The solver's output (joint QP), or the ``(kinematic, force)`` pair of
+            :class:`handplan.split_step.PartSolution` (split core).
     """
 
     modes: tuple

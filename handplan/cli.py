@@ -137,7 +137,6 @@ def cmd_run(args) -> int:
         print(_summary(result, time.perf_counter() - t0))
     if live is not None:
         live.play(result)
-        print("the view stays up until Ctrl-C")
         try:
             live.hold()
         except KeyboardInterrupt:

@@ -12,7 +12,8 @@ Figures of one plan (:func:`plot_result`), file stems in brackets:
   [N] vs time, one figure per finger (Figs. 7-9 for a min-force plan);
 - ``joint_velocity_finger_<k>``: joint velocities [rad/s] vs time, one figure per finger
   (Figs. 10-18; the title names the objective and the contact modes);
-- ``contact_paths``: each contact's path in the object's and in the fingertip's surface coordinates;
+- ``contact_paths``: each contact's path in the object's and in the fingertip's surface coordinates, one
+  column of panels per finger (paths that coincide in coordinates stay visible);
 - ``contact_modes``: timeline of the contact modes (roll, slide, pure roll);
 - ``slip``: tangential slip speed [m/s] and spin [rad/s] per contact;
 - ``friction_ratio``: :math:`|F_t| / (\mu F_n)` per contact, :math:`F_n = -F\cdot n_o` (1 is the
@@ -24,7 +25,9 @@ joint velocities of the same finger across plans, contact-force magnitudes, the 
 velocity cost :math:`\int|\dot q|^2 dt` and the share of sliding contact-steps.
 
 Colours: one per finger (:data:`FINGER_COLOURS`, contact ``i`` is finger ``i``), the same in every
-figure; within a finger's figure, components and joints differ by line style and shade.
+figure of one plan; within a finger's figure, components and joints differ by line style and shade. In
+comparison figures, one per plan (:data:`CASE_COLOURS`, a qualitative palette), with a line style and
+marker per plan as a second cue; the sliding-share bars keep the fingers' colours.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from pathlib import Path
 from typing import Iterable, Sequence
 
 import matplotlib
+import matplotlib.lines
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import to_rgb
@@ -53,6 +57,10 @@ MODE_COLOURS = {"roll": "#B0B0B0", "slide": "#F0E442", "pure-roll": "#505050"}
 COMPONENT_STYLES = ("-", "--", ":")
 #: Line styles of a finger's joints (joint 1, 2, ...).
 JOINT_STYLES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 3)))
+#: Colours of the plans in comparison figures (plan ``j`` uses ``CASE_COLOURS[j % len]``): a qualitative
+#: palette (matplotlib's tab10 without its grey), distinct from one plan to the next; the line style and
+#: marker (:data:`CASE_STYLES`, :data:`CASE_MARKERS`) are a second cue.
+CASE_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#17becf")
 #: Line styles of the plans in comparison figures.
 CASE_STYLES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1, 1, 1)), (0, (3, 1, 1, 1)), (0, (1, 3)), (0, (8, 2)))
 #: Markers of the plans in comparison figures (drawn about a dozen times along each line).
@@ -341,43 +349,51 @@ def _coord_labels(shape: str | None):
 
 
 def fig_contact_paths(r: Result, label: str | None = None) -> Figure:
-    """Each contact's path in surface coordinates: on the object (``u_object``, e.g. cylinder
-    :math:`\\eta` [rad] vs :math:`\\xi` [m]) and on its fingertip (``u_finger``, sphere :math:`\\beta`
-    vs :math:`\\alpha` [rad]); a circle marks the start, a cross the end."""
+    """Each contact's path in surface coordinates, one column per finger (in its colour): on the object
+    (``u_object``, e.g. cylinder :math:`\\eta` [rad] vs :math:`\\xi` [m]; top row) and on its fingertip
+    (``u_finger``, sphere :math:`\\beta` vs :math:`\\alpha` [rad]; bottom row); a circle marks the
+    start, a cross the end. Fingers whose paths share coordinates (three fingertips all at
+    :math:`\\alpha = 0`) each have their own panels, so none hides another."""
     _check(r)
-    fig, ax = _figure(1, 2)
+    k = r.n_contacts
+    fig, ax = _figure(2, max(k, 1))
     obj_shape = r.meta.get("object", {}).get("shape")
     l0, l1 = _coord_labels(obj_shape)
     for i, name in enumerate(r.finger_names):
         c = finger_colour(i)
+        top, bottom = ax[0, i], ax[1, i]
         u = r.u_object[:, i]
-        ax[0, 0].plot(u[:, 1], u[:, 0], color=c, lw=1.6, label=name)
-        ax[0, 0].plot(u[0, 1], u[0, 0], "o", color=c, mfc="none")
-        ax[0, 0].plot(u[-1, 1], u[-1, 0], "x", color=c)
-    ax[0, 0].set_xlabel(l1)
-    ax[0, 0].set_ylabel(l0)
-    ax[0, 0].set_title(f"on the object ({obj_shape or 'surface'})", fontsize=10)
-    for i, name in enumerate(r.finger_names):
-        c = finger_colour(i)
+        top.plot(u[:, 1], u[:, 0], color=c, lw=1.6, label=name)
+        top.plot(u[0, 1], u[0, 0], "o", color=c, mfc="none", ms=7)
+        top.plot(u[-1, 1], u[-1, 0], "x", color=c, ms=7)
+        _min_span(top, 0.05, "y")
+        _min_span(top, 0.005, "x")
+        top.set_xlabel(l1, fontsize=8)
+        top.set_title(f"{name}", fontsize=10, color=c, fontweight="bold")
         shape = r.meta["fingertips"][i].get("surface", {}).get("shape")
         f0, f1 = _coord_labels(shape)
         u = r.u_finger[:, i]
-        ax[0, 1].plot(u[:, 0], u[:, 1], color=c, lw=1.6, label=name)
-        ax[0, 1].plot(u[0, 0], u[0, 1], "o", color=c, mfc="none")
-        ax[0, 1].plot(u[-1, 0], u[-1, 1], "x", color=c)
-    _min_span(ax[0, 1], 0.05, "x")
-    _min_span(ax[0, 1], 0.05, "y")
-    _min_span(ax[0, 0], 0.05, "y")
-    _min_span(ax[0, 0], 0.005, "x")
-    ax[0, 1].set_xlabel(f0)
-    ax[0, 1].set_ylabel(f1)
-    ax[0, 1].set_title("on each fingertip", fontsize=10)
+        bottom.plot(u[:, 0], u[:, 1], color=c, lw=1.6, label=name)
+        bottom.plot(u[0, 0], u[0, 1], "o", color=c, mfc="none", ms=7)
+        bottom.plot(u[-1, 0], u[-1, 1], "x", color=c, ms=7)
+        _min_span(bottom, 0.05, "x")
+        _min_span(bottom, 0.05, "y")
+        bottom.set_xlabel(f0, fontsize=8)
+        if i == 0:
+            top.set_ylabel(f"on the object ({obj_shape or 'surface'})\n{l0}", fontsize=8)
+            bottom.set_ylabel(f"on the fingertip\n{f1}", fontsize=8)
+        else:
+            bottom.set_ylabel(f1, fontsize=8)
+            top.set_ylabel(l0, fontsize=8)
     for a in ax.ravel():
         a.grid(True, alpha=0.3)
         a.margins(0.1)
-    ax[0, 0].plot([], [], "ko", mfc="none", label="start")
-    ax[0, 0].plot([], [], "kx", label="end")
-    ax[0, 0].legend(loc="best", fontsize=8)
+        a.tick_params(labelsize=7)
+    handles = [matplotlib.lines.Line2D([], [], color=finger_colour(i), lw=1.6, label=name)
+               for i, name in enumerate(r.finger_names)]
+    handles += [matplotlib.lines.Line2D([], [], color="k", marker="o", mfc="none", ls="none", label="start"),
+                matplotlib.lines.Line2D([], [], color="k", marker="x", ls="none", label="end")]
+    fig.legend(handles=handles, loc="outside lower center", fontsize=8, ncols=len(handles))
     stop = r.stopped
     suffix = f"\n(stopped at step {stop.get('step')}: {stop.get('reason')})" if stop else ""
     return _finish(fig, f"Contact paths in surface coordinates\n{_label(r, label)}{suffix}")
@@ -534,10 +550,9 @@ def _case_marks(j: int, r: Result) -> dict:
             "markevery": [int(i) for i in every if i <= r.n_steps], "mfc": "none"}
 
 
-def _case_colour(j: int, n: int):
-    """Grey level of plan ``j`` of ``n`` in comparisons not tied to a finger: black to mid grey."""
-    g = 0.0 if n <= 1 else 0.55 * j / (n - 1)
-    return (g, g, g)
+def case_colour(j: int) -> str:
+    """The colour of plan ``j`` in every comparison figure."""
+    return CASE_COLOURS[j % len(CASE_COLOURS)]
 
 
 def fig_compare_joint_velocities(results: Sequence[Result], labels: Sequence[str], finger: int) -> Figure:
@@ -550,7 +565,6 @@ def fig_compare_joint_velocities(results: Sequence[Result], labels: Sequence[str
     ncols = 2 if len(joints) > 1 else 1
     nrows = int(np.ceil(len(joints) / ncols))
     fig, ax = _figure(nrows, ncols, sharex=True)
-    colour = finger_colour(finger)
     n = len(results)
     for p, col in enumerate(joints):
         a = ax.ravel()[p]
@@ -559,7 +573,7 @@ def fig_compare_joint_velocities(results: Sequence[Result], labels: Sequence[str
             if p >= len(cols):
                 continue
             t, v = _steps(r, r.qdot[:, cols[p]])
-            a.plot(t, v, drawstyle="steps-post", color=_shade(colour, j, n), lw=1.3, label=lab, **_case_marks(j, r))
+            a.plot(t, v, drawstyle="steps-post", color=case_colour(j), lw=1.3, label=lab, **_case_marks(j, r))
         _min_span(a, 0.01)
         a.set_title(_joint_label(r0.meta["joint_names"][col], link), fontsize=9)
         a.set_ylabel("joint velocity [rad/s]", fontsize=8)
@@ -584,9 +598,8 @@ def fig_compare_force_norm(results: Sequence[Result], labels: Sequence[str]) -> 
         a = ax[0, i]
         for j, (r, lab) in enumerate(zip(results, labels)):
             t, f = _steps(r, np.linalg.norm(r.contact_force[:, i], axis=1))
-            a.plot(t, f, drawstyle="steps-post", color=_shade(finger_colour(i), j, n),
-                   lw=1.3, label=lab, **_case_marks(j, r))
-        a.set_title(results[0].finger_names[i], fontsize=10, color=finger_colour(i))
+            a.plot(t, f, drawstyle="steps-post", color=case_colour(j), lw=1.3, label=lab, **_case_marks(j, r))
+        a.set_title(results[0].finger_names[i], fontsize=10)
         a.set_xlabel("time [s]")
         a.grid(True, alpha=0.3)
     ax[0, 0].set_ylabel("|F| [N]")
@@ -609,7 +622,7 @@ def fig_compare_joint_velocity_cost(results: Sequence[Result], labels: Sequence[
     ax = ax[0, 0]
     n = len(results)
     for j, (r, lab) in enumerate(zip(results, labels)):
-        ax.plot(r.t, joint_velocity_cost(r), color=_case_colour(j, n), lw=1.5, label=lab, **_case_marks(j, r))
+        ax.plot(r.t, joint_velocity_cost(r), color=case_colour(j), lw=1.5, label=lab, **_case_marks(j, r))
     ax.set_xlabel("time [s]")
     ax.set_ylabel("\u222b|q\u0307|\u00b2 dt [rad\u00b2/s]")
     ax.grid(True, alpha=0.3)
@@ -853,7 +866,7 @@ __all__ = [
     "FINGER_COLOURS", "FINGER_COLOUR_NAMES", "MODE_COLOURS", "FIGSIZE", "DPI", "FIGURE_PIXELS", "SUPPORTED_FORMATS", "PlotError",
     "plot_result", "plot_results", "plot_comparison", "figures", "FIGURE_KINDS", "save_figure", "load", "case_label",
     "objective_name",
-    "finger_colour", "tangential_slip", "friction_ratio", "joint_velocity_cost", "sliding_share",
+    "finger_colour", "case_colour", "CASE_COLOURS", "tangential_slip", "friction_ratio", "joint_velocity_cost", "sliding_share",
     "fig_object_velocity", "fig_contact_forces", "fig_joint_velocities", "fig_contact_paths", "fig_contact_modes",
     "fig_slip", "fig_friction_ratio", "fig_gap_drift", "fig_compare_joint_velocities", "fig_compare_force_norm",
     "fig_compare_joint_velocity_cost", "fig_compare_sliding",

@@ -829,7 +829,8 @@ def reproduce(outdir, steps: int | None = None, progress: Callable[[str, int, in
     colours = ", ".join(f"{n} {plots.FINGER_COLOUR_NAMES[i % len(plots.FINGER_COLOUR_NAMES)]}"
                         for i, n in enumerate(names))
     L += ["## Figures in the paper's layout", "",
-          f"Colours: one per finger in every figure ({colours}); components and joints by line style and shade."
+          f"Colours: one per finger in every figure of a plan ({colours}); components and joints by line style and shade; "
+          "in comparison figures one per plan, with a line style and marker per plan."
           + (" Each PNG has an SVG (vector) next to it." if "svg" in formats else ""), ""]
     if results["min-force"].n_steps:
         L += ["### Fig. 6: the object's velocity profile", "",

@@ -67,6 +67,8 @@ MODE_COLOURS = {"roll": (0.15, 0.75, 0.25), "slide": (0.90, 0.12, 0.12), "pure-r
 OTHER_MODE_COLOUR = (0.6, 0.6, 0.6)
 #: The object's colour.
 OBJECT_COLOUR = (0.15, 0.62, 0.68)
+#: Colour of the body-fixed marks that show the object turn (:func:`object_markers`).
+MARKER_COLOUR = (0.10, 0.16, 0.45)
 FORCE_COLOUR = (0.08, 0.08, 0.10)
 SLIP_COLOUR = (0.85, 0.15, 0.85)
 PATH_COLOUR = (0.10, 0.10, 0.10)
@@ -75,6 +77,11 @@ BODY_PATH_COLOUR = (0.55, 0.10, 0.45)
 BACKGROUND = ([1.0, 1.0, 1.0], [0.86, 0.88, 0.91])
 #: The default camera's vertical field of view [deg] (meshcat's PerspectiveCamera).
 CAMERA_FOV = 75.0
+#: Width / height of the view the camera is framed for (a 1024 x 768 window).
+CAMERA_ASPECT = 4 / 3
+#: three.js ``renderOrder`` of the friction cones (the contact markers: one more): after the translucent
+#: object (order 0), so their colours are drawn over it.
+CONTACT_RENDER_ORDER = 1
 #: The meshcat node under which handplan draws.
 ROOT = "handplan"
 #: URLs that may appear in a page without being fetched: XML namespace names, and the template of the
@@ -100,7 +107,7 @@ class ViewOptions:
         cone_opacity: Opacity of the friction cones (0-1).
         show_cones, show_slip, show_paths: Draw the friction cones, slip arrows, contact paths.
         camera_direction: From the scene's centre towards the camera, palm frame (normalised here).
-        camera_margin: Factor on the distance that just fits the scene's bounding sphere.
+        camera_margin: Share of the view's half-width and half-height the scene may fill (below 1: a border).
         background: Background gradient, top and bottom colours (RGB in [0, 1]), or ``None`` for meshcat's.
         hide_grid: Hide meshcat's 20 m grid and 0.5 m axes (they dwarf a hand).
     """
@@ -108,10 +115,10 @@ class ViewOptions:
     force_scale: float = 0.02
     slip_scale: float = 2.0
     cone_height: float = 0.018
-    point_radius: float = 0.0022
+    point_radius: float = 0.003
     arrow_radius: float = 0.0008
     object_opacity: float = 0.55
-    cone_opacity: float = 0.30
+    cone_opacity: float = 0.50
     show_cones: bool = True
     show_slip: bool = True
     show_paths: bool = True
@@ -271,7 +278,8 @@ def _rgb_int(rgb) -> int:
 
 
 def _material(rgb, opacity: float = 1.0, **kw) -> mg.MeshPhongMaterial:
-    return mg.MeshPhongMaterial(color=_rgb_int(rgb), opacity=float(opacity), transparent=opacity < 1.0, **kw)
+    kw.setdefault("transparent", opacity < 1.0)
+    return mg.MeshPhongMaterial(color=_rgb_int(rgb), opacity=float(opacity), **kw)
 
 
 def _homogeneous(R=None, p=None, scale=None) -> np.ndarray:
@@ -359,6 +367,66 @@ def object_geometry(obj: dict):
         except (TypeError, ValueError):
             pass
     return None, None, radius, np.zeros(3)
+
+
+def _box_corners(lo, hi) -> np.ndarray:
+    """The 8 corners (8, 3) of the box ``[lo, hi]``."""
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    return np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+
+
+def object_box(obj: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The object's bounding box in its body frame, ``(lo, hi)`` [m]."""
+    shape = obj.get("shape")
+    c = np.asarray(obj.get("centre", (0.0, 0.0, 0.0)), dtype=float)
+    try:
+        if shape == "cylinder":
+            R, L = float(obj["radius"]), float(obj["length"])
+            h = np.array([L / 2, R, R])
+            return -h, h
+        if shape in ("sphere", "hemisphere"):
+            r = float(obj["radius"])
+            return c - r, c + r
+        if shape == "ellipsoid":
+            a = np.abs(np.asarray(obj["axes"], dtype=float))
+            return c - a, c + a
+        if shape == "torus":
+            R, r = float(obj["major_radius"]), float(obj["minor_radius"])
+            h = np.array([R + r, R + r, r])
+            return -h, h
+        if shape == "plane":
+            size = obj.get("size") or (0.3, 0.3)
+            h = np.array([float(size[0]) / 2, float(size[1]) / 2, 0.001])
+            return -h - [0, 0, 0.001], h - [0, 0, 0.001]
+    except (KeyError, TypeError, ValueError):
+        pass
+    _, _, radius, centre = object_geometry(obj)
+    return centre - radius, centre + radius
+
+
+def object_markers(obj: dict) -> list:
+    """Body-fixed marks on the object that show it turn (its spin about its own axis included):
+    ``[(name, geometry, T_body_geometry)]``. A cylinder: a stripe along its length and a spoke on each
+    end face; a sphere, hemisphere or ellipsoid: a band round one meridian and a dot where it crosses
+    the body x axis; others: none."""
+    shape = obj.get("shape")
+    out = []
+    if shape == "cylinder":
+        R, L = float(obj["radius"]), float(obj["length"])
+        w = max(0.08 * R, 1e-4)
+        out.append(("stripe", mg.Box([L * 1.002, w, 0.02 * R]), _homogeneous(p=[0.0, 0.0, R])))
+        for side, x in (("spoke_pos", L / 2), ("spoke_neg", -L / 2)):
+            out.append((side, mg.Box([0.02 * R, w, R]), _homogeneous(p=[x, 0.0, R / 2])))
+    elif shape in ("sphere", "hemisphere", "ellipsoid"):
+        c = np.asarray(obj.get("centre", (0.0, 0.0, 0.0)), dtype=float)
+        axes = (np.asarray(obj["axes"], dtype=float) if shape == "ellipsoid" else np.full(3, float(obj["radius"])))
+        # a unit ring in the body x-z plane (a meridian through the x axis), scaled to the surface
+        ring = _torus_mesh(1.0, 0.03, n_major=96, n_minor=8)
+        Rx = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # torus plane xy -> xz
+        out.append(("meridian", ring, _homogeneous(np.diag(axes) @ Rx * 1.0, c)))
+        dot = float(np.min(axes)) * 0.12
+        out.append(("dot", mg.Sphere(dot), _homogeneous(p=c + [axes[0], 0.0, 0.0])))
+    return out
 
 
 def object_normal(obj: dict, p_body) -> np.ndarray | None:
@@ -537,6 +605,10 @@ class HandScene:
             shape = self._node("object/shape")
             shape.set_object(geom, _material(OBJECT_COLOUR, o.object_opacity, depthWrite=o.object_opacity >= 1.0))
             shape.set_transform(T)
+        for name, mark, T in object_markers(self.obj):
+            node = self._node(f"object/marks/{name}")
+            node.set_object(mark, _material(MARKER_COLOUR))
+            node.set_transform(T)
 
     def _build_contacts(self):
         o = self.options
@@ -546,13 +618,19 @@ class HandScene:
             for m in self.mode_names:
                 colour = MODE_COLOURS.get(m, OTHER_MODE_COLOUR)
                 grp = self._node(f"{base}/{m}")
-                grp["point"].set_object(mg.Sphere(o.point_radius), _material(colour))
+                # the marker is drawn last and over everything (no depth test: three.js draws transparent
+                # meshes by renderOrder, then depth), so the mode's colour is seen untinted, never hidden
+                # inside the fingertip or behind the translucent object
+                grp["point"].set_object(mg.Sphere(o.point_radius),
+                                        _material(colour, 1.0, transparent=True, depthTest=False))
+                grp["point"].set_property("renderOrder", CONTACT_RENDER_ORDER + 1)
                 if o.show_cones and self.mu is not None and self.mu > 0:
                     h = o.cone_height
                     # apex at the contact, opening along the node's +y (the inward normal)
                     grp["cone"].set_object(mg.Cylinder(h, radiusTop=h * self.mu, radiusBottom=0.0),
                                            _material(colour, o.cone_opacity, depthWrite=False))
                     grp["cone"].set_transform(_homogeneous(p=[0.0, h / 2, 0.0]))
+                    grp["cone"].set_property("renderOrder", CONTACT_RENDER_ORDER)
             arrows = [_Arrow(f"forces/c{i}", o.arrow_radius, FORCE_COLOUR)]
             if o.show_slip:
                 arrows.append(_Arrow(f"slips/c{i}", 0.75 * o.arrow_radius, SLIP_COLOUR))
@@ -698,41 +776,66 @@ class HandScene:
         return self.vis[f"{self.root}/{path}"].path.lower()
 
     # -- camera ---------------------------------------------------------------------------------------
-    def bounding_sphere(self, q, object_pose) -> tuple[np.ndarray, float]:
-        """Centre and radius [m] of a sphere holding the hand's visual geometry and the object."""
-        pts, rad = [], []
+    def scene_points(self, q, object_pose) -> np.ndarray:
+        """Corners (M, 3) of the bounding boxes of the hand's visual geometries and of the object, palm
+        frame: every point the camera must show."""
+        pts = []
         for g, M in zip(self.visual_model.geometryObjects, self.link_placements(q)):
-            r, c = 0.0, np.zeros(3)
+            scale = np.abs(np.asarray(g.meshScale, dtype=float))
             try:
                 g.geometry.computeLocalAABB()
-                r = float(g.geometry.aabb_radius) * float(np.max(np.abs(g.meshScale)))
-                c = np.asarray(g.geometry.aabb_center, dtype=float) * np.asarray(g.meshScale, dtype=float)
+                box = g.geometry.aabb_local
+                lo, hi = np.asarray(box.min_, dtype=float) * scale, np.asarray(box.max_, dtype=float) * scale
             except Exception:  # a geometry without a bounding box: its origin only
-                pass
-            pts.append(M[:3, :3] @ c + M[:3, 3])
-            rad.append(r)
+                lo = hi = np.zeros(3)
+            pts.append(_box_corners(lo, hi) @ M[:3, :3].T + M[:3, 3])
         T_o = pose_matrix(object_pose)
-        pts.append(T_o[:3, :3] @ self.object_centre + T_o[:3, 3])
-        rad.append(self.object_radius)
-        pts, rad = np.array(pts), np.array(rad)
-        lo, hi = (pts - rad[:, None]).min(axis=0), (pts + rad[:, None]).max(axis=0)
-        centre = 0.5 * (lo + hi)
-        radius = float(np.max(np.linalg.norm(pts - centre, axis=1) + rad))
-        return centre, max(radius, 1e-3)
+        lo, hi = object_box(self.obj)
+        pts.append(_box_corners(lo, hi) @ T_o[:3, :3].T + T_o[:3, 3])
+        out = np.concatenate(pts)
+        return out[np.all(np.isfinite(out), axis=1)]
 
-    def frame_camera(self, q, object_pose, aspect: float = 4 / 3):
-        """Point meshcat's default camera at the hand and the object so that both fill the view."""
-        centre, radius = self.bounding_sphere(q, object_pose)
+    def bounding_sphere(self, q, object_pose) -> tuple[np.ndarray, float]:
+        """Centre and radius [m] of a sphere holding the hand's visual geometry and the object."""
+        pts = self.scene_points(q, object_pose)
+        centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+        return centre, max(float(np.max(np.linalg.norm(pts - centre, axis=1))), 1e-3)
+
+    def frame_camera(self, q, object_pose, aspect: float = CAMERA_ASPECT):
+        """Point meshcat's default camera at the hand and the object so that both fill the view.
+
+        The camera looks from ``camera_direction`` (z up); its target is the centre of the scene's
+        bounding boxes seen from there (the drawing, node :data:`ROOT`, is shifted by minus the target,
+        as meshcat's camera turns about the scene's origin), and its distance the least at which every corner of those
+        boxes lies inside ``camera_margin`` of the view's half-width and half-height (vertical field
+        of view :data:`CAMERA_FOV`, width / height ``aspect``)."""
+        pts = self.scene_points(q, object_pose)
         d = np.asarray(self.options.camera_direction, dtype=float)
         d = d / np.linalg.norm(d)
-        half = math.radians(CAMERA_FOV) / 2
-        half = min(half, math.atan(math.tan(half) * aspect))
-        dist = self.options.camera_margin * radius / math.sin(half)
+        world_up = np.array([0.0, 0.0, 1.0])
+        right = np.cross(-d, world_up)
+        if np.linalg.norm(right) < 1e-9:  # looking straight down or up: the palm y axis is up
+            right = np.cross(-d, [0.0, 1.0, 0.0])
+        right /= np.linalg.norm(right)
+        up = np.cross(right, -d)
+        c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+        x, y = (pts - c) @ right, (pts - c) @ up
+        c = c + right * 0.5 * (x.max() + x.min()) + up * 0.5 * (y.max() + y.min())
+        rel = pts - c
+        x, y, z = rel @ right, rel @ up, rel @ d  # z: towards the camera
+        m = self.options.camera_margin
+        tan_v = math.tan(math.radians(CAMERA_FOV) / 2) * m
+        tan_h = tan_v * aspect
+        # a point at depth D - z from the camera fits when |x| <= (D - z) tan_h and |y| <= (D - z) tan_v
+        dist = float(np.max(np.maximum(z + np.abs(x) / tan_h, z + np.abs(y) / tan_v)))
+        dist = max(dist, float(np.max(z)) + 1e-3, 1e-3)
         offset = d * dist
-        self.camera = {"target": centre, "position": centre + offset}
-        # /Cameras/default is the orbit target; its child "rotated" turns three.js' y-up into z-up, so a
-        # palm-frame offset (x, y, z) is (x, z, -y) in the camera's own parent frame.
-        self.vis["/Cameras/default"].set_transform(_homogeneous(p=centre))
+        self.camera = {"target": c, "position": c + offset}
+        # meshcat's orbit controls look at the scene's origin (their target cannot be set from here):
+        # the drawing is shifted by -c, so the origin is the target c. /Cameras/default's child "rotated"
+        # turns three.js' y-up into z-up, so an offset (x, y, z) is (x, z, -y) in the camera's parent frame.
+        self.vis[self.root].set_transform(_homogeneous(p=-c))
+        self.vis["/Cameras/default"].set_transform(np.eye(4))
         self.vis["/Cameras/default/rotated/<object>"].set_property(
             "position", [float(offset[0]), float(offset[2]), float(-offset[1])])
         self.vis["/Cameras/default/rotated/<object>"].set_property("zoom", 1.0)
@@ -1138,8 +1241,8 @@ class LiveView:
 
     def hold(self):
         """Keep the meshcat server up until Ctrl-C, then stop it."""
-        if self.url:
-            print(f"handplan: the view stays at {self.url}: press Ctrl-C to stop", flush=True)
+        if self.url:  # the URL was printed when the view started
+            print("handplan: the view stays up: press Ctrl-C to stop it", flush=True)
         try:
             while True:
                 time.sleep(1.0)

@@ -275,3 +275,77 @@ def test_report_links_resolve_and_it_has_the_claims_and_choices(reproduction):
     sweep = text.split("## Friction sweep", 1)[1].split("\n## ", 1)[0]
     assert sum(1 for l in sweep.splitlines() if re.match(r"\| [0-9.]+ \| \d+ \|", l)) == len(SWEEP_MU)
     assert "Shortened horizon" in text
+
+
+# ----------------------------------------------------------------------------------------------------
+# what a reader sees: distinct plans, every finger's path, sweep axes without rounding noise
+def _rgb_distance(a, b) -> float:
+    from matplotlib.colors import to_rgb
+
+    return float(np.linalg.norm(np.subtract(to_rgb(a), to_rgb(b))))
+
+
+def test_comparison_plans_have_distinct_colours_and_styles(plans):
+    results = [plans[0], plans[1]] * 3  # six plans
+    labels = [f"plan {j}" for j in range(6)]
+    figs = [plots.fig_compare_joint_velocities(results, labels, 0), plots.fig_compare_force_norm(results, labels),
+            plots.fig_compare_joint_velocity_cost(results, labels)]
+    for fig in figs:
+        ax = fig.axes[0]
+        lines = [line for line in ax.get_lines() if line.get_label() in labels]
+        assert [line.get_label() for line in lines] == labels
+        colours = [line.get_color() for line in lines]
+        for i in range(6):
+            for j in range(i):
+                assert _rgb_distance(colours[i], colours[j]) > 0.25, (fig._suptitle.get_text(), i, j, colours)
+        styles = [(line.get_linestyle(), line.get_marker()) for line in lines]
+        assert len(set(styles)) == 6
+
+
+def _pixels(fig) -> np.ndarray:
+    fig.canvas.draw()
+    return np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(int)
+
+
+def test_contact_paths_show_every_finger_on_its_fingertip(plans):
+    """The three fingertip paths share alpha = 0; still, removing any finger's fingertip path (its line
+    and markers) changes the picture: none lies hidden under another."""
+    r = plans[0]
+    assert np.allclose(r.u_finger[:, :, 0], r.u_finger[0, 0, 0])  # they coincide in alpha
+    fig = plots.fig_contact_paths(r)
+    fig.draw_without_rendering()
+    fig.set_layout_engine("none")
+    full = _pixels(fig)
+    for i, name in enumerate(r.finger_names):
+        u = r.u_finger[:, i]
+        mine = [line for ax in fig.axes for line in ax.get_lines()
+                if line.get_color() == plots.finger_colour(i) and len(line.get_ydata())
+                and np.all(np.isin(line.get_xdata(), u[:, 0])) and np.all(np.isin(line.get_ydata(), u[:, 1]))]
+        assert mine, name
+        for line in mine:
+            line.set_visible(False)
+        changed = int((np.abs(_pixels(fig) - full).sum(axis=2) > 150).sum())  # clearly changed, not edges
+        for line in mine:
+            line.set_visible(True)
+        assert changed > 150, f"{name}'s path on its fingertip is hidden ({changed} pixels change without it)"
+    assert fig.legends and {t.get_text() for t in fig.legends[0].get_texts()} >= set(r.finger_names)
+
+
+def test_sweep_panels_are_not_zoomed_into_rounding_noise():
+    from handplan.sweep import MIN_RELATIVE_SPAN, load_sweep, sweep_figure
+
+    sweep = load_sweep(Path(__file__).resolve().parents[1] / "examples" / "sweep_mu.toml")
+    base = 0.12345678901234567
+    rows = [{"case_id": c.case_id, "success": True, "objective_total": base * (1 + 1e-15 * i),
+             "qdot_sq_dt": base + (i % 3) * 2.8e-17, "force_sq_dt": 1.0 + 0.1 * i, "sliding_share": 0.2}
+            for i, c in enumerate(sweep.cases)]
+    fig = sweep_figure(sweep, rows, "contact.mu")
+    fig.canvas.draw()
+    for ax in fig.axes[:3]:
+        lo, hi = ax.get_ylim()
+        ys = np.concatenate([line.get_ydata() for line in ax.get_lines()])
+        assert hi - lo >= 0.99 * MIN_RELATIVE_SPAN * np.max(np.abs(ys)), ax.get_ylabel()
+        assert lo <= ys.min() and ys.max() <= hi
+        texts = [t.get_text() for t in ax.get_yticklabels() if t.get_text()]
+        assert texts and all(len(t.replace("\u2212", "-")) <= 7 for t in texts), (ax.get_ylabel(), texts)
+        assert not ax.yaxis.get_offset_text().get_text()

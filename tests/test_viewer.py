@@ -448,3 +448,100 @@ def test_a_missing_mesh_is_a_clear_error(mesh_hand):
     # the URDF's files are checked before anything is read (handplan.urdf_safety): a clear error naming it
     with pytest.raises(HandplanError, match="package://meshhand/meshes/segment.stl' not found"):
         HandScene(recording_visualizer(), mesh_hand, [], {"shape": "sphere", "radius": 0.01})
+
+
+# ----------------------------------------------------------------------------------------------------
+# every shipped scenario: first modes' colours, the object's marks, the framing
+# ----------------------------------------------------------------------------------------------------
+SHIPPED = [REPO / "handplan" / "scenarios" / "paper.toml"] + sorted((REPO / "examples").glob("*.toml"))
+SCENARIOS = [p for p in SHIPPED if "[grid]" not in p.read_text() and "[[cases]]" not in p.read_text()]  # not sweeps
+
+
+@pytest.fixture(scope="module")
+def shipped_plans(tmp_path_factory) -> dict:
+    """Each shipped scenario planned for 6 steps, and the paper's task in pure rolling."""
+    from handplan.scenario import build_planner, load_scenario
+
+    d = tmp_path_factory.mktemp("shipped")
+    out = {}
+    for path in SCENARIOS:
+        resolved, _ = load_scenario(path, {})
+        out[path.stem] = build_planner(resolved).run(steps=6, out=d / f"{path.stem}.npz", on_stop="return").path
+    out["pure-rolling"] = paper_planner("min-joint-velocity", "pure-rolling").run(steps=6, out=d / "pure.npz").path
+    return out
+
+
+def first_frame_modes(page: str, n_contacts: int, mode_names) -> list[str]:
+    """The mode group shown by each contact at time 0, read from the page's commands: the static
+    visibility, overridden by the animation's key at time 0."""
+    cmds = page_commands(page)
+    shown = {}
+    for c in cmds:
+        if c["type"] == "set_property" and c["property"] == "visible":
+            shown[c["path"]] = c["value"]
+    for c in cmds:
+        if c["type"] == "set_animation":
+            for a in c["animations"]:
+                for t in a["clip"]["tracks"]:
+                    if t["name"] == ".visible" and t["keys"] and t["keys"][0]["time"] == 0:
+                        shown[a["path"]] = t["keys"][0]["value"]
+    colours = {c["path"]: c["object"]["materials"][0]["color"] for c in cmds if c["type"] == "set_object"}
+    out = []
+    for i in range(n_contacts):
+        on = [m for m in mode_names if shown.get(f"/meshcat/handplan/contacts/c{i}/{m}")]
+        assert len(on) == 1, (i, on)
+        colour = colours[f"/meshcat/handplan/contacts/c{i}/{on[0]}/point"]
+        want = [m for m in mode_names if colour == (lambda rgb: (round(255 * rgb[0]) << 16) + (round(255 * rgb[1]) << 8)
+                                                     + round(255 * rgb[2]))(MODE_COLOURS[m])]
+        out.append(want[0])
+    return out
+
+
+def test_the_first_frame_shows_the_plans_first_modes(shipped_plans, tmp_path):
+    seen = set()
+    for name, path in shipped_plans.items():
+        r = read_result(path)
+        page = export_html(path, tmp_path / f"{name}.html").read_text(encoding="utf-8")
+        want = [r.mode_names[m] for m in r.mode[0]]
+        assert first_frame_modes(page, r.n_contacts, r.mode_names) == want, name
+        seen |= set(want)
+    assert seen == {"roll", "slide", "pure-roll"}  # every mode appears in some first frame
+
+
+def test_the_object_carries_body_fixed_marks(result):
+    vis = recording_visualizer()
+    scene = scene_for_result(vis, result)
+    cmds = vis.window.commands()
+    decoded = [umsgpack.unpackb(c) for c in cmds]
+    marks = {c["path"] for c in decoded if c["type"] == "set_object" and "/object/marks/" in c["path"]}
+    assert {"/meshcat/handplan/object/marks/stripe", "/meshcat/handplan/object/marks/spoke_pos"} <= marks
+    # they are children of the object node, which the animation turns about the cylinder's axis
+    anim = build_animation(scene, result)
+    assert "/meshcat/handplan/object" in {p.lower() for p in anim.clips}
+
+
+def unframed_border(img: np.ndarray, width: int = 3) -> dict:
+    """Pixels of the scene on the image's border strips (the background is light and grey: anything
+    saturated or dark is the scene); the top strip skips the legend and meshcat's controls bar."""
+    mx, mn = img.max(axis=2), img.min(axis=2)
+    scene = (mx - mn > 0.12) | (mx < 0.6)
+    h, w = scene.shape
+    return {"bottom": int(scene[h - width:].sum()), "left": int(scene[:, :width].sum()),
+            "right": int(scene[40:, w - width:].sum()), "top": int(scene[:width, 340:760].sum())}
+
+
+@needs_chromium
+def test_every_shipped_scenario_is_framed(shipped_plans, tmp_path):
+    for name, path in shipped_plans.items():
+        if name == "pure-rolling":
+            continue
+        for frame in (0, -1):
+            page = export_html(path, tmp_path / f"{name}_{frame}.html", frame=frame)
+            img = screenshot(page.as_uri(), tmp_path, f"{name}_{frame}")
+            assert count_colour(scene_pixels(img), OBJECT_COLOUR) > 8000, f"{name}: the object is not in view"
+            border = unframed_border(img)
+            assert not any(border.values()), f"{name} (state {frame}): the scene is cut at the border {border}"
+            # the scene fills the view: its pixels span at least half the width or the height
+            mx, mn = img.max(axis=2), img.min(axis=2)
+            ys, xs = np.nonzero(((mx - mn > 0.12) | (mx < 0.6))[130:])
+            assert np.ptp(xs) > 512 or np.ptp(ys) > 300, name

@@ -64,6 +64,27 @@ def _slope(xs, ys) -> float:
     return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sxx if sxx else float("nan")
 
 
+def _reset_peak() -> None:
+    """Reset the process's peak resident size (Linux: ``/proc/self/clear_refs``, value 5)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        pass
+
+
+def _peak_since_reset() -> int | None:
+    """The peak resident size since :func:`_reset_peak` [bytes] (``VmHWM``), or ``None`` where unknown."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
 def measure(out_dir, steps: int = 100_000, every: int = 1000, peak: float = 0.002, progress=None) -> dict:
     """Plan, sample the RSS, write ``memory.json`` and ``memory.png`` in ``out_dir``; return the summary."""
     import numpy as np
@@ -98,11 +119,15 @@ def measure(out_dir, steps: int = 100_000, every: int = 1000, peak: float = 0.00
             samples.append((done, rss()))
             if progress is not None:
                 progress(done, total)
+        if done == total:
+            _reset_peak()  # the peak of the save alone (not of a start-up transient, e.g. a fresh venv's bytecode)
 
     result = planner.run(out=plan_path, on_stop="return", progress=on_progress)
     wall = time.perf_counter() - t0
     rss_after_save = rss()
-    peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * (1 if sys.platform == "darwin" else 1024)
+    peak_rss = _peak_since_reset()
+    if peak_rss is None:
+        peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * (1 if sys.platform == "darwin" else 1024)
     n, stopped = result.n_steps, result.stopped
     del result
     with np.load(plan_path) as z:  # what the file holds, not what the planner says it saved

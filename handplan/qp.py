@@ -455,6 +455,8 @@ class QpsolversSolver(QPSolverBase):
             raise SolverError(f"QP solver '{self.solver}' is not available; installed: "
                               f"{', '.join(sorted(qpsolvers.available_solvers))} (or 'proxsuite')")
         self.name = self.solver
+        if self.solver == "highs":
+            _silence_highs_banner()
 
     def solve(self, p: QPProblem, key=None) -> QPSolution:
         x = _solve_qpsolvers(p, self.solver)
@@ -468,6 +470,27 @@ class QpsolversSolver(QPSolverBase):
         if z is None:
             return QPSolution(None, "failed", np.inf, 0, ("cold", "elastic"))
         return _elastic_outcome(p, z, sl, self.infeasible_tol, self.feasibility_tol, 0, ["cold", "elastic"])
+
+
+def _silence_highs_banner() -> None:
+    """HiGHS prints its banner once per process, from C++ straight to file descriptor 1 (Python's
+    ``sys.stdout`` redirection does not reach it): create the first instance with fd 1 on /dev/null."""
+    import os
+    import sys
+
+    try:
+        import highspy
+    except ImportError:
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def make_solver(name: str = "proxsuite") -> QPSolverBase:

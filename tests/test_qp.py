@@ -267,3 +267,18 @@ def test_plan_does_not_depend_on_the_solver(solver):
     assert np.array_equal(r.mode[:n], ref.mode[:n])
     assert np.abs(r.qdot[:n] - ref.qdot[:n]).max() < 1e-6
     assert np.abs(r.contact_force[:n] - ref.contact_force[:n]).max() < 1e-6
+
+
+def test_the_highs_backend_prints_no_banner():
+    """HiGHS writes its banner from C++ to file descriptor 1 once per process: handplan's backend keeps it
+    off the user's output (checked in a fresh process, on its real stdout)."""
+    import subprocess
+    import sys
+
+    code = ("from handplan.qp import QpsolversSolver\n"
+            "QpsolversSolver('highs')\n"
+            "import highspy; highspy.Highs()\n"
+            "print('done')\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "done", r.stdout

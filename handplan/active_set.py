@@ -88,9 +88,13 @@ def _kkt(K: np.ndarray, rhs: np.ndarray, nf: int, tol: float) -> np.ndarray | No
         if ok(s):
             return s
         # ill-conditioned (condition up to ~1e13 on nearly dependent rows): LU with iterative refinement
+        import warnings
+
         import scipy.linalg
 
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            # a singular pivot is an expected outcome here (judged by ok() below), not a user's concern
+            warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
             lu = scipy.linalg.lu_factor(K, check_finite=False)
             for _ in range(3):
                 s = s + scipy.linalg.lu_solve(lu, rhs - K @ s, check_finite=False)

@@ -680,7 +680,10 @@ def _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_c
 
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        # the workers' own loggers at ERROR: a Ctrl-C cancels their jobs, which Dask logs as a WARNING per
+        # job ("... ended with CancelledError") from each worker process, noise for the user
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=40)  # logging.ERROR
         client = Client(cluster)
     elif isinstance(scheduler, Client):
         client = scheduler

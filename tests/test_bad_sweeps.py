@@ -246,3 +246,27 @@ def test_a_lost_scheduler_makes_the_unfinished_cases_error_rows(tmp_path, schedu
     finished = [r for r in rows if r["status"] == "ok"]
     assert sorted(p.name for p in (out / "cases").iterdir()) == sorted(f"{r['case_id']}.npz" for r in finished)
     assert f"6 cases: {len(finished)} ok, {6 - len(finished)} error" in stdout
+
+
+@pytest.mark.slow  # a real local cluster interrupted mid-way (~25 s)
+def test_ctrl_c_of_a_sweep_prints_no_dask_noise(tmp_path):
+    """Ctrl-C cancels the workers' jobs: one line from handplan, exit 130, none of Dask's per-job
+    'ended with CancelledError' warnings from the worker processes."""
+    import signal
+    import subprocess
+    import time
+
+    sweep = tmp_path / "s.toml"
+    sweep.write_text('[set]\n"planner.modes" = "general"\n"planner.steps" = 200\n'
+                     '[grid]\n"contact.mu" = [0.3, 0.4, 0.5, 0.6, 0.8, 1.0]\n')
+    p = subprocess.Popen([sys.executable, "-m", "handplan", "sweep", str(sweep), "-o", str(tmp_path / "out")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 120
+    while not list((tmp_path / "out" / "cases").glob("*")) and time.monotonic() < deadline:
+        time.sleep(0.5)  # wait until the cluster works on the cases
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert "CancelledError" not in err and "WARNING" not in err, err
+    assert "sweep interrupted" in err

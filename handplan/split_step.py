@@ -24,14 +24,19 @@ A user objective term or limit that couples the two (a non-zero block of ``H`` b
 slip or spin and the forces, or a limit row that touches both) makes :meth:`SplitStep.separable` false
 and the planner uses the joint QP instead.
 
-Each part is solved by the verified active-set shortcut of :mod:`handplan.active_set`, started from the
-working set that the same part and mode assignment had last time (in this step or the previous one).
-When the shortcut does not verify, ProxSuite solves the part (one warm-started QP object per part and
-assignment) and its solution's working set is verified the same way; then DAQP; a part that none of
-them solves is decided by a certificate: non-negative least squares on the equilibrium for the force
-QP (its residual ``r`` is a Farkas vector, :math:`A^T r \ge 0`, :math:`b^T r < 0`, cached and re-checked
-first at later steps), the phase-1 least-squares QP otherwise. The share of parts each path solved is
-counted in :attr:`SplitStep.stats`.
+Each part is solved by a verified active-set shortcut, started from the working set that the same part
+and assignment had last time (this step or the previous one), and accepted only when the KKT conditions
+of the whole part hold:
+
+- kinematic QP (:func:`handplan.active_set.solve_active_set`): the shortcut; else ProxSuite (one
+  warm-started QP object per assignment) and then DAQP, each answer's working set verified the same way;
+  else the phase-1 least-squares QP decides infeasibility;
+- force QP (:func:`handplan.force_qp.solve_force_qp`, on the pyramids' faces): the shortcut; else a Farkas
+  certificate (the cached one of the assignment, then non-negative least squares on the equilibrium in
+  edge form: its residual ``r`` has :math:`A^T r \ge 0`, :math:`b^T r < 0`); else DAQP on the facet form
+  (then the edge form), its faces verified; else the phase-1 QP.
+
+The share of parts each path solved is counted in :attr:`SplitStep.stats`.
 
 **Slip-direction derivatives.** With :math:`\theta_i` the angle of :math:`d_i`, the derivative of an
 assignment's optimal value follows from the parts' multipliers (envelope theorem):
@@ -236,7 +241,7 @@ class SplitStep:
         lb = np.concatenate((self.qlo, np.zeros(ns)))
         ub = np.concatenate((self.qhi, np.full(ns, INF)))
         t0 = time.perf_counter() if self.on_part is not None else 0.0
-        sol = self._solve(("kin", roles), H, g, A, b, C, l, u, lb, ub, force=False)
+        sol = self._solve(("kin", roles), H, g, A, b, C, l, u, lb, ub)
         if self.on_part is not None:
             self.on_part({"kind": "kinematic", "roles": roles, "seconds": time.perf_counter() - t0,
                           "status": sol[0], "path": sol[4], "x": sol[1],
@@ -443,24 +448,16 @@ class SplitStep:
         return None, verdict
 
     # ------------------------------------------------------------------------------------------------
-    def _solve(self, key, H, g, A, b, C, l, u, lb, ub, force: bool):
-        """``(status, x, y, z, path)`` of a part's QP: shortcut, then ProxSuite, DAQP, certificate."""
+    def _solve(self, key, H, g, A, b, C, l, u, lb, ub):
+        """``(status, x, y, z, path)`` of the kinematic QP: shortcut, ProxSuite, DAQP, phase 1."""
         ws = self._ws.get(key)
         rows, bounds = (ws if ws is not None and len(ws[0]) == C.shape[0] and len(ws[1]) == H.shape[0]
                         else (None, None))
-        if rows is None and force:
-            bounds = np.zeros(H.shape[0], dtype=np.int8)
         res = solve_active_set(H, g, A, b, C, l, u, lb, ub, rows, bounds)
         if res.verified:
             self._ws[key] = (res.rows, res.bounds)
             self.stats["shortcut"] += 1
             return "solved", res.x, res.y, res.z, "shortcut"
-        # a cached Farkas vector that still proves the force QP infeasible
-        if force:
-            fk = self._farkas.get(key[1])
-            if fk is not None and fk.shape[0] == A.shape[0] and _farkas_holds(fk, A, b):
-                self.stats["certificate"] += 1
-                return "infeasible", None, None, None, "certificate"
         x = None
         path = None
         if self.use_proxsuite:
@@ -484,13 +481,6 @@ class SplitStep:
                 self._ws[key] = (res.rows, res.bounds)
                 self.stats["daqp"] += 1
                 return "solved", res.x, res.y, res.z, "daqp"
-        # infeasibility, decided by a certificate
-        if force:
-            fk = _farkas_vector(A, b)
-            if fk is not None:
-                self._farkas[key[1]] = fk
-                self.stats["certificate"] += 1
-                return "infeasible", None, None, None, "certificate"
         verdict = self._phase1(p)
         return "infeasible" if verdict == "phase1" else "failed", None, None, None, verdict
 

@@ -120,6 +120,20 @@ def _kkt(K: np.ndarray, rhs: np.ndarray, nf: int, tol: float) -> np.ndarray | No
     return s if ok(s, 10.0) else None
 
 
+def most_violated(value: np.ndarray, lower: np.ndarray, upper: np.ndarray, mask: np.ndarray):
+    """The largest violation of ``lower <= value <= upper`` over the entries in ``mask`` (absent bounds,
+    ``+-1e20``, never violated): ``(violation, index, side)`` with ``side`` -1 (lower) or +1 (upper);
+    ``(-inf, -1, 0)`` when nothing is in ``mask``."""
+    if not len(value):
+        return -np.inf, -1, 0
+    vl = np.where(mask & (lower > -_BIG), lower - value, -np.inf)
+    vu = np.where(mask & (upper < _BIG), value - upper, -np.inf)
+    jl, ju = int(np.argmax(vl)), int(np.argmax(vu))
+    if vu[ju] > vl[jl]:
+        return float(vu[ju]), ju, 1
+    return float(vl[jl]), jl, -1
+
+
 def independent_rows(E: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     """Indices of a maximal set of linearly independent rows of ``E`` (QR with column pivoting of
     :math:`E^T`; a row is dependent when its pivot is below ``tol`` times the largest).
@@ -222,8 +236,6 @@ def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray,
     wc[(wc > 0) & (u >= _BIG)] = 0
     wb[(wb < 0) & (lb <= -_BIG)] = 0
     wb[(wb > 0) & (ub >= _BIG)] = 0
-    has_l, has_u = l > -_BIG, u < _BIG
-    has_lb, has_ub = lb > -_BIG, ub < _BIG
     gscale = max(1.0, float(np.max(np.abs(g), initial=0.0)))
     its = 0
     restarted = rows is None and bounds is None
@@ -268,25 +280,13 @@ def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray,
         # primal feasibility of what is not in the working set
         worst, kind, idx, side = primal_tol, 0, -1, 0
         if mi:
-            Cx = C @ x
-            inact = wc == 0
-            vl = np.where(inact & has_l, l - Cx, -np.inf)
-            vu = np.where(inact & has_u, Cx - u, -np.inf)
-            j = int(np.argmax(vl))
-            if vl[j] > worst:
-                worst, kind, idx, side = vl[j], 1, j, -1
-            j = int(np.argmax(vu))
-            if vu[j] > worst:
-                worst, kind, idx, side = vu[j], 1, j, 1
-        vl = np.where(free & has_lb, lb - x, -np.inf)
-        vu = np.where(free & has_ub, x - ub, -np.inf)
+            v, j, sd = most_violated(C @ x, l, u, wc == 0)
+            if v > worst:
+                worst, kind, idx, side = v, 1, j, sd
         if n:
-            j = int(np.argmax(vl))
-            if vl[j] > worst:
-                worst, kind, idx, side = vl[j], 2, j, -1
-            j = int(np.argmax(vu))
-            if vu[j] > worst:
-                worst, kind, idx, side = vu[j], 2, j, 1
+            v, j, sd = most_violated(x, lb, ub, free)
+            if v > worst:
+                worst, kind, idx, side = v, 2, j, sd
         y = lam[:me]
         z = np.zeros(mi)
         z[act] = lam[me:]

@@ -37,7 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .active_set import INF, _kkt_eliminating
+from .active_set import INF, _kkt_eliminating, most_violated
 
 _BIG = INF / 2
 
@@ -202,15 +202,9 @@ def solve_force_qp(Hf: np.ndarray, gf: np.ndarray, W: np.ndarray, w: np.ndarray,
                     worst, what = -fn, ("off", i, 0)
         if mi:
             CF = C @ F
-            inact = wc == 0
-            vl = np.where(inact & (l > -_BIG), l - CF, -np.inf)
-            vu = np.where(inact & (u < _BIG), CF - u, -np.inf)
-            j = int(np.argmax(vl))
-            if vl[j] > worst:
-                worst, what = vl[j], ("row", j, -1)
-            j = int(np.argmax(vu))
-            if vu[j] > worst:
-                worst, what = vu[j], ("row", j, 1)
+            v, j, side = most_violated(CF, l, u, wc == 0)
+            if v > worst:
+                worst, what = v, ("row", j, side)
         if what is not None:
             tag, i, j = what
             if tag == "row":

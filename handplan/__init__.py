@@ -29,6 +29,7 @@ _LAZY = {
     "load_hand": "hands", "paper_hand": "hands", "ObjectModel": "objects",
     "Cylinder": "surfaces", "Ellipsoid": "surfaces", "GenericSurface": "surfaces", "Plane": "surfaces",
     "Sphere": "surfaces", "Surface": "surfaces", "Torus": "surfaces",
+    "simulate": "simulation",
 }
 
 
@@ -48,7 +49,7 @@ def __dir__():
 
 
 __all__ = [
-    "__version__", "plan", "Scenario", "Result", "read_result",
+    "__version__", "plan", "simulate", "Scenario", "Result", "read_result",
     "HandplanError", "ScenarioError", "GraspError", "ModelError", "SurfaceError", "SurfaceDomainError",
     "ContactError", "SingularContactError", "ContactLostError", "PlanningError", "InfeasibleStepError",
     "SolverError", "MissingExtraError", "ResultFormatError",

@@ -209,6 +209,40 @@ def cmd_view(args) -> int:
     return EXIT_OK
 
 
+def cmd_simulate(args) -> int:
+    """``handplan simulate``: replay a plan in MuJoCo (:mod:`handplan.simulation`), print the measures."""
+    from .simulation import simulate
+
+    overrides = {key: getattr(args, key) for key in ("mode", "timestep", "kp", "kd", "hold", "drop_time")
+                 if getattr(args, key) is not None}
+    if args.solref is not None:
+        overrides["solref"] = (args.solref, 1.0)
+    out = None
+    if args.output:
+        out = Path(args.output)
+        if out.exists() and not out.is_dir():
+            raise OutputError(f"-o {out}: is a file; give a folder for the figures")
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise OutputError(f"-o {out}: cannot create the folder: {err.strerror or err}") from None
+    sim = simulate(args.result, **overrides)
+    summary = sim.summary_dict()
+    files = []
+    if out is not None:
+        files = [str(f) for f in sim.plot(out)]
+        files.append(str(sim.save(out / "simulation.npz")))
+        (out / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
+        files.append(str(out / "summary.json"))
+    if args.json:
+        print_json({**summary, "files": files, "exit_code": EXIT_OK})
+    elif not args.quiet:
+        print(sim.table())
+        if files:
+            print(f"wrote {len(files)} files to {out}")
+    return EXIT_OK
+
+
 def _add_host_port(p: argparse.ArgumentParser) -> None:
     """``--host`` and ``--port`` of the meshcat view's web server (handplan.meshcat_server)."""
     p.add_argument("--host", default="127.0.0.1", help="address the view's web server listens on (default "
@@ -266,6 +300,19 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--zmq-url", help="an already running meshcat server")
     _add_host_port(v)
     v.set_defaults(func=cmd_view)
+    sm = sub.add_parser("simulate", help="replay a plan in MuJoCo and measure it against the plan (the sim extra)")
+    sm.add_argument("result", help="result file (.npz)")
+    sm.add_argument("-o", "--output", help="folder for the figures, simulation.npz and summary.json")
+    sm.add_argument("--mode", choices=("feedforward", "position"), help="feedforward (default): servos on q(t) "
+                    "plus the planned forces as joint torques J^T F; position: the servos alone")
+    sm.add_argument("--timestep", type=float, help="MuJoCo's timestep [s] (default 2e-4)")
+    sm.add_argument("--kp", type=float, help="servo stiffness [N m/rad] (default 30)")
+    sm.add_argument("--kd", type=float, help="servo damping [N m s/rad] (default 1)")
+    sm.add_argument("--solref", type=float, metavar="TIMECONST", help="contact time constant [s] (default 0.002; "
+                    "MuJoCo's own is 0.02)")
+    sm.add_argument("--hold", type=float, help="time held at the initial configuration first [s] (default 0.2)")
+    sm.add_argument("--drop-time", type=float, help="a contact lost this long drops the object [s] (default 0.05)")
+    sm.set_defaults(func=cmd_simulate)
     b = sub.add_parser("bench", help="benchmark suite (QP solvers, the paper's NLP, handplan's step)")
     b.add_argument("-o", "--output", required=True, help="folder for the CSV and the report")
     b.add_argument("--quick", action="store_true", help="a small test set")

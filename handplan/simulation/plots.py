@@ -1,0 +1,97 @@
+"""Figures of a MuJoCo replay (:func:`plot_simulation`), on matplotlib's Agg canvas (no display).
+
+- ``sim_object_error``: the object's position error [mm] and orientation error [deg] against the plan
+  vs time [s] (the hold shaded);
+- ``sim_normal_force``: each contact's normal force in MuJoCo (solid) and the plan's (dashed) [N];
+- ``sim_slip``: each contact's slip speed in MuJoCo [mm/s], the steps the plan slides shaded.
+
+Colours: one per finger, as in the plan's figures (:data:`handplan.plots.FINGER_COLOURS`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from ..plots import FINGER_COLOURS
+
+
+def _shade_hold(ax, sim) -> None:
+    if sim.hold_samples:
+        ax.axvspan(sim.t[0], 0.0, color="0.92", zorder=0, label="hold")
+
+
+def _title(sim) -> str:
+    s = sim.settings
+    name = Path(sim.result.path).stem if sim.result.path is not None else "plan"
+    return f"{name}: {s.mode} replay (kp {s.kp:g}, solref {s.solref[0]:g} s)"
+
+
+def plot_simulation(sim, folder) -> list[Path]:
+    """Write the replay's figures (PNG) in ``folder``; returns the files."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    files = []
+    t = sim.t
+    names = sim.result.finger_names
+
+    fig = Figure(figsize=(7.0, 5.0), dpi=120)
+    FigureCanvasAgg(fig)
+    a1, a2 = fig.subplots(2, 1, sharex=True)
+    a1.plot(t, 1e3 * sim.position_error, color="#0072B2")
+    a1.set_ylabel("position error [mm]")
+    a2.plot(t, sim.orientation_error, color="#D55E00")
+    a2.set_ylabel("orientation error [deg]")
+    a2.set_xlabel("time [s] (0: the motion starts)")
+    for ax in (a1, a2):
+        _shade_hold(ax, sim)
+        ax.grid(alpha=0.3)
+    if sim.dropped:
+        for ax in (a1, a2):
+            ax.axvline(sim.drop["time"], color="k", ls=":", label="dropped")
+        a1.legend(loc="upper left", fontsize=8)
+    a1.set_title(_title(sim), fontsize=10)
+    fig.tight_layout()
+    files.append(folder / "sim_object_error.png")
+    fig.savefig(files[-1])
+
+    fig = Figure(figsize=(7.0, 4.5), dpi=120)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    plan = sim.plan_normal_force
+    for c, name in enumerate(names):
+        col = FINGER_COLOURS[c % len(FINGER_COLOURS)]
+        ax.plot(t, sim.normal_force[:, c], color=col, label=f"{name} (MuJoCo)")
+        ax.plot(t, plan[:, c], color=col, ls="--", label=f"{name} (plan)")
+    _shade_hold(ax, sim)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("normal force [N]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    ax.set_title(_title(sim), fontsize=10)
+    fig.tight_layout()
+    files.append(folder / "sim_normal_force.png")
+    fig.savefig(files[-1])
+
+    fig = Figure(figsize=(7.0, 4.5), dpi=120)
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(len(names), 1, sharex=True))
+    slide = sim.planned_sliding
+    for c, (ax, name) in enumerate(zip(axes, names)):
+        col = FINGER_COLOURS[c % len(FINGER_COLOURS)]
+        ax.fill_between(t, 0, 1, where=slide[:, c], transform=ax.get_xaxis_transform(), color="#F0E442",
+                        alpha=0.5, label="plan slides")
+        ax.plot(t, 1e3 * sim.slip_speed[:, c], color=col, label=name)
+        ax.axhline(1e3 * sim.settings.slip_threshold, color="0.5", ls=":", lw=0.8)
+        ax.set_ylabel("slip [mm/s]", fontsize=8)
+        ax.legend(fontsize=7, loc="upper right")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].set_title(_title(sim), fontsize=10)
+    fig.tight_layout()
+    files.append(folder / "sim_slip.png")
+    fig.savefig(files[-1])
+    return files

@@ -46,6 +46,7 @@ from .objects import ObjectModel
 from .qp import QPSolverBase, make_solver
 from .results import Result, write_result
 from .signals import deferred, describe, signal_name
+from .stability import step_figures
 from .state import StepState
 from .step_qp import MODE_NAMES, RELAXED, StepQP
 
@@ -396,7 +397,8 @@ class Planner:
         N = len(arrays["t"]) - 1
         empty = {"qdot": (n,), "object_twist": (6,), "object_accel": (6,), "contact_force": (k, 3),
                  "slip_velocity": (k, 3), "spin": (k,), "mode": (k,), "objective": (), "solve_time": (),
-                 "contact_drift": (k, 2), "qp_count": ()}
+                 "contact_drift": (k, 2), "qp_count": (), "cone_margin": (k,), "min_normal_force": (),
+                 "min_cone_margin": ()}
         for key, shape in empty.items():
             arrays[key] = sarr.pop(key, np.zeros((0, *shape))).reshape((N, *shape))
         arrays["mode"] = arrays["mode"].astype(np.int64, copy=False)
@@ -481,7 +483,7 @@ class Planner:
                "object_accel": np.concatenate(accel), "contact_force": forces, "slip_velocity": slips,
                "spin": np.array([om[2] for om in ws]), "mode": np.array(saved_modes(best.modes), dtype=float),
                "objective": best.objective, "solve_time": solve_time, "contact_drift": drift,
-               "qp_count": sel.evaluated}
+               "qp_count": sel.evaluated, **step_figures(best.force, s.mu)}
         return rec, q1, T1, new_contacts
 
 

@@ -18,7 +18,9 @@ Figures of one plan (:func:`plot_result`), file stems in brackets:
 - ``slip``: tangential slip speed [m/s] and spin [rad/s] per contact;
 - ``friction_ratio``: :math:`|F_t| / (\mu F_n)` per contact, :math:`F_n = -F\cdot n_o` (1 is the
   friction cone's edge);
-- ``gap_drift``: signed gap [m] and the re-anchoring drift of the integrated contact coordinates [m].
+- ``gap_drift``: signed gap [m] and the re-anchoring drift of the integrated contact coordinates [m];
+- ``grip`` (only when asked for, ``kinds=["grip"]``): each contact's normal force [N] and its distance
+  from the friction cone's edge [N] (:mod:`handplan.stability`).
 
 Comparison figures of several plans (:func:`plot_results`, folder ``comparison``):
 joint velocities of the same finger across plans, contact-force magnitudes, the cumulative joint
@@ -541,6 +543,36 @@ def fig_gap_drift(r: Result, label: str | None = None) -> Figure:
     return _finish(fig, f"Contact gap and re-anchoring drift\n{_label(r, label)}{suffix}")
 
 
+def fig_grip(r: Result, label: str | None = None) -> Figure:
+    """The grip (:mod:`handplan.stability`): each contact's normal force [N] and its distance from the
+    friction cone's edge [N] (``cone_margin``) vs time [s], with the plan's ``limits.force_min`` and
+    ``limits.grip_margin`` when set. Drawn only when asked for (kind ``grip``)."""
+    _check(r)
+    fig, ax = _figure(2, 1, sharex=True)
+    grip = r.grip()
+    for i, name in enumerate(r.finger_names):
+        for row, key in ((0, "normal_force"), (1, "cone_margin")):
+            t, v = _steps(r, grip[key][:, i])
+            ax[row, 0].plot(t, v, drawstyle="steps-post", color=finger_colour(i), lw=1.6, ls=CASE_STYLES[i % 8],
+                            label=name)
+    lim = (r.meta.get("scenario") or {}).get("limits") or {}
+    for row, key, text in ((0, "force_min", "limits.force_min"), (1, "grip_margin", "limits.grip_margin")):
+        v = lim.get(key)
+        if isinstance(v, (int, float)) and v > 0:
+            ax[row, 0].axhline(float(v), color="k", lw=0.8, ls="--", label=f"{text} = {float(v):g} N")
+    ax[0, 0].set_ylim(bottom=0.0)
+    _min_span(ax[0, 0], 0.05)
+    _min_span(ax[1, 0], 0.05)
+    ax[0, 0].set_ylabel("normal force F\u2099 [N]")
+    ax[1, 0].set_ylabel("cone margin [N]")
+    ax[1, 0].set_xlabel("time [s]")
+    suffix = _mark_stop(r, ax)
+    for a in ax.ravel():
+        a.grid(True, alpha=0.3)
+        a.legend(loc="best", fontsize=8)
+    return _finish(fig, f"Grip: normal force and distance from the friction cone's edge\n{_label(r, label)}{suffix}")
+
+
 # ----------------------------------------------------------------------------------------------------
 # comparison figures
 def _case_marks(j: int, r: Result) -> dict:
@@ -703,6 +735,8 @@ def finger_slug(name: str, i: int) -> str:
 #: Kinds of figure of one plan, in order (``kind`` or ``kind_finger_<k>`` is the file stem).
 FIGURE_KINDS = ("object_velocity", "contact_force", "joint_velocity", "contact_paths", "contact_modes", "slip",
                 "friction_ratio", "gap_drift")
+#: Kinds drawn only when asked for (``kinds=[...]``): ``grip`` (:func:`fig_grip`).
+OPTIONAL_KINDS = ("grip",)
 
 
 def figures(r: Result, label: str | None = None, kinds: Iterable[str] | None = None) -> dict:
@@ -711,23 +745,24 @@ def figures(r: Result, label: str | None = None, kinds: Iterable[str] | None = N
     Args:
         r: The plan.
         label: Name of the case in the titles.
-        kinds: Kinds of :data:`FIGURE_KINDS` to draw (default all); ``contact_force`` and
-            ``joint_velocity`` give one figure per finger.
+        kinds: Kinds of :data:`FIGURE_KINDS` to draw (default all), or of :data:`OPTIONAL_KINDS` (drawn only
+            when named); ``contact_force`` and ``joint_velocity`` give one figure per finger.
 
     Raises:
         PlotError: An unknown kind, or a plan with no steps.
     """
     kinds = FIGURE_KINDS if kinds is None else tuple([kinds] if isinstance(kinds, str) else kinds)
-    bad = [k for k in kinds if k not in FIGURE_KINDS]
+    bad = [k for k in kinds if k not in FIGURE_KINDS + OPTIONAL_KINDS]
     if bad:
-        raise PlotError(f"unknown figure kind(s) {', '.join(map(str, bad))}; choose from {', '.join(FIGURE_KINDS)}")
+        raise PlotError(f"unknown figure kind(s) {', '.join(map(str, bad))}; choose from "
+                        f"{', '.join(FIGURE_KINDS + OPTIONAL_KINDS)}")
     _check(r)
     single = {"object_velocity": fig_object_velocity, "contact_paths": fig_contact_paths,
               "contact_modes": fig_contact_modes, "slip": fig_slip, "friction_ratio": fig_friction_ratio,
-              "gap_drift": fig_gap_drift}
+              "gap_drift": fig_gap_drift, "grip": fig_grip}
     per_finger = {"contact_force": fig_contact_forces, "joint_velocity": fig_joint_velocities}
     out = {}
-    for kind in FIGURE_KINDS:
+    for kind in FIGURE_KINDS + OPTIONAL_KINDS:
         if kind not in kinds:
             continue
         if kind in single:

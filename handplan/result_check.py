@@ -38,8 +38,10 @@ MAX_JOINTS, MAX_CONTACTS, MAX_MODES = 1000, 64, 16
 MAX_META_CHARS, MAX_META_DEPTH = 16 * 2**20, 32
 #: Declared array bytes allowed in all: this many times the file's size, and at least MIN_BUDGET.
 MAX_EXPANSION, MIN_BUDGET = 50, 64 * 2**20
-#: Extra arrays written by handplan 0.1, read and checked like the format's own.
-KNOWN_EXTRAS = {"contact_drift": ("k", 2), "qp_count": ()}
+#: Extra arrays written by handplan 0.1, read and checked like the format's own when present (a file
+#: without them still reads: the grip figures, added later, are then recomputed from the forces).
+KNOWN_EXTRAS = {"contact_drift": ("k", 2), "qp_count": (), "cone_margin": ("k",), "min_normal_force": (),
+                "min_cone_margin": ()}
 _INTEGER = {"mode", "qp_count"}
 
 

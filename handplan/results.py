@@ -102,6 +102,35 @@ class Result:
         """Number of QPs solved at each step, shape (N,) (``None`` in a file without it)."""
         return self.arrays.get("qp_count")
 
+    def grip(self) -> dict:
+        """The grip figures of each step (:mod:`handplan.stability`): ``normal_force`` (N, k) [N], ``cone_margin``
+        (N, k) [N] (distance of each force from the friction cone's edge), ``min_normal_force`` and
+        ``min_cone_margin`` (N,) [N]. The saved arrays when the file has them, else recomputed from
+        ``contact_force``, ``object_normal`` and ``meta.mu`` (files written before they were saved)."""
+        from .stability import grip_from_plan
+
+        out = grip_from_plan(self.contact_force, self.object_normal, float(self.meta.get("mu", 0.0)))
+        for key in ("cone_margin", "min_normal_force", "min_cone_margin"):
+            if key in self.arrays:
+                out[key] = self.arrays[key]
+        return out
+
+    @property
+    def cone_margin(self) -> np.ndarray:
+        """Distance of each contact force from the edge of the friction cone [N], shape (N, k): positive
+        inside, 0 on the edge (sliding or unloaded) (:meth:`grip`)."""
+        return self.grip()["cone_margin"]
+
+    @property
+    def min_normal_force(self) -> np.ndarray:
+        """Smallest normal force of each step over the contacts [N], shape (N,) (:meth:`grip`)."""
+        return self.grip()["min_normal_force"]
+
+    @property
+    def min_cone_margin(self) -> np.ndarray:
+        """Smallest cone margin of each step over the contacts [N], shape (N,) (:meth:`grip`)."""
+        return self.grip()["min_cone_margin"]
+
     @property
     def n_steps(self) -> int:
         """Number of steps N."""
@@ -164,7 +193,9 @@ class Result:
         Keys: ``steps``, ``steps_requested``, ``duration`` [s], ``contacts``, ``joints``, ``fingers``,
         ``solver``, ``mode_share`` (share of contact-steps per mode name), ``max_abs_gap`` [m],
         ``median_step_time`` [s], ``joint_velocity_cost`` (sum |qdot|^2 dt [rad^2/s]), ``max_normal_force``
-        [N], ``stopped`` (``meta.stopped`` or ``None``), ``path``.
+        [N], ``min_normal_force`` (the plan's smallest normal force [N]), ``min_normal_force_finger`` (whose),
+        ``min_cone_margin`` (the smallest distance of a force from the friction cone's edge [N]),
+        ``stopped`` (``meta.stopped`` or ``None``), ``path``.
         """
         N, k = self.n_steps, self.n_contacts
         names = self.mode_names
@@ -173,6 +204,8 @@ class Result:
             counts = np.bincount(self.mode.reshape(-1).astype(np.int64), minlength=len(names))
             share = {(names[i] if i < len(names) else f"mode {i}"): float(c / (N * k)) for i, c in enumerate(counts) if c}
         normal = -np.einsum("ikj,ikj->ik", self.contact_force, self.object_normal[:-1]) if N else np.zeros((0, k))
+        grip = self.grip() if N else None
+        weakest = int(np.argmin(normal.min(axis=0))) if normal.size else None
         return {
             "steps": N,
             "steps_requested": self.meta.get("steps_requested"),
@@ -186,6 +219,9 @@ class Result:
             "median_step_time": float(np.median(self.solve_time)) if N else None,
             "joint_velocity_cost": float(np.sum(self.qdot ** 2) * self.dt),
             "max_normal_force": float(normal.max()) if normal.size else None,
+            "min_normal_force": float(normal.min()) if normal.size else None,
+            "min_normal_force_finger": self.finger_names[weakest] if weakest is not None else None,
+            "min_cone_margin": float(grip["min_cone_margin"].min()) if grip is not None else None,
             "stopped": self.stopped,
             "path": None if self.path is None else str(self.path),
         }
@@ -200,6 +236,8 @@ class Result:
             lines.append(f"contact modes: {used} of contact-steps")
             lines.append(f"max |gap|: {d['max_abs_gap']:.3g} m; median step time: {1e3 * d['median_step_time']:.3g} ms; "
                          f"sum |qdot|^2 dt: {d['joint_velocity_cost']:.4g} rad^2/s")
+            lines.append(f"grip: smallest normal force {d['min_normal_force']:.4g} N ({d['min_normal_force_finger']}), "
+                         f"smallest distance from the friction cone's edge {d['min_cone_margin']:.4g} N")
         if self.stopped:
             s = self.stopped
             lines.append(f"STOPPED at step {s.get('step')} (t = {float(s.get('time') or 0.0):.4g} s): {s.get('message')}")

@@ -93,6 +93,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "force_min": ("float", 0.0, "lower bound of each normal force [N] (a positive floor = a minimum grip), "
                       "at most force_max"),
         "force_max": ("float", 20.0, "upper bound of each normal force [N] (> 0)"),
+        "grip_margin": ("float", 0.0, "grip margin [N]: every contact's force at least this far inside each facet "
+                        "of its friction pyramid (so every contact rolls, loaded; docs/method.md), 0 for none; needs "
+                        "contact.mu > 0"),
         "joint_lower": ("floats", None, "joint lower limits [rad] (default: the URDF's)"),
         "joint_upper": ("floats", None, "joint upper limits [rad] (default: the URDF's)"),
     },
@@ -122,6 +125,7 @@ RANGES = {
     "contact.mu": (0.0, 100.0, False), "contact.facets": (3, 64, False), "contact.tolerance": (0.0, 0.01, True),
     "limits.velocity": (0.0, 1e3, True), "limits.acceleration": (0.0, 1e6, True),
     "limits.force_min": (0.0, 1e5, False), "limits.force_max": (0.0, 1e5, True),
+    "limits.grip_margin": (0.0, 1e5, False),
     "planner.dt": (1e-5, 1.0, False), "planner.duration": (0.0, 1e5, True), "planner.steps": (1, 10**6, False),
     "planner.gap_gain": (0.0, 1.0, True), "planner.enumerate_max": (0, 10, False),
 }
@@ -143,7 +147,7 @@ MAX_TOML_DEPTH, MAX_SCENARIO_BYTES = 24, 16 * 2**20
 START_TOL = 1e-6
 UNITS = {"object.radius": "m", "object.length": "m", "object.mass": "kg", "motion.peak": "rad/s", "motion.ramp": "s",
          "motion.hold": "s", "contact.tolerance": "m", "limits.velocity": "rad/s", "limits.acceleration": "rad/s^2",
-         "limits.force_min": "N", "limits.force_max": "N", "planner.dt": "s", "planner.duration": "s",
+         "limits.force_min": "N", "limits.force_max": "N", "limits.grip_margin": "N", "planner.dt": "s", "planner.duration": "s",
          "object.axes": "m", "object.com": "m", "object.position": "m", "motion.centre": "m", "motion.linear": "m/s",
          "motion.angular": "rad/s", "motion.times": "s", "limits.joint_lower": "rad", "limits.joint_upper": "rad",
          "planner.gravity": "m/s^2"}
@@ -371,6 +375,22 @@ def _weights(value, source) -> dict:
     return out
 
 
+def _grip_margin_fits(lim: dict, contact: dict, source) -> None:
+    r"""``limits.grip_margin`` against friction and the force bounds: a margin ``m`` needs friction, and
+    it implies a normal force of at least :math:`m\sqrt{1+\mu^2c^2}/(\mu c)`, :math:`c = \cos(\pi/N)`
+    (``handplan.limits.GripMarginLimit``), which must not exceed ``limits.force_max``."""
+    m, mu, facets = lim["grip_margin"], contact["mu"], contact["facets"]
+    if not mu > 0:
+        raise _err("needs friction (contact.mu > 0): without it the friction cone is the normal's ray and no force "
+                   "is inside it", "limits.grip_margin", m, source)
+    c = mu * math.cos(math.pi / facets)
+    floor = m * math.sqrt(1 + c * c) / c
+    if floor > lim["force_max"]:
+        raise _err(f"asks each normal force to be at least {floor:.4g} N (the margin over sin beta, beta the pyramid's "
+                   f"half-angle at mu = {mu:g}, {facets} facets), more than limits.force_max ({lim['force_max']:g} N)",
+                   "limits.grip_margin", m, source)
+
+
 def _consistency(s: dict, source) -> None:
     o, lim, pl, c, m = s["object"], s["limits"], s["planner"], s["contact"], s["motion"]
     shapes = ("cylinder", "sphere", "ellipsoid")
@@ -401,6 +421,8 @@ def _consistency(s: dict, source) -> None:
     if lim["force_min"] > lim["force_max"]:
         raise _err(f"must not exceed limits.force_max ({lim['force_max']:g} N), got {lim['force_min']:g}",
                    "limits.force_min", lim["force_min"], source)
+    if lim["grip_margin"] > 0:
+        _grip_margin_fits(lim, c, source)
     lower, upper = lim["joint_lower"], lim["joint_upper"]
     if lower is not None and upper is not None:
         if len(lower) != len(upper):
@@ -678,7 +700,8 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
     """
     import pinocchio as pin
 
-    from .limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
+    from .limits import (GripMarginLimit, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit,
+                         NormalForceLimit)
     from .motion import ConstantTwist, TrapezoidRotation, Waypoints
     from .objectives import preset, terms_from_weights
     from .planner import Planner, PlannerSettings
@@ -721,6 +744,8 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
                             f"[{lower[j]:.6g}, {upper[j]:.6g}]", field="grasp.q", value=q0[j], source=src)
     limits = [JointPositionLimit(lower, upper), JointVelocityLimit(lim["velocity"]),
               JointAccelerationLimit(lim["acceleration"]), NormalForceLimit(lim["force_min"], lim["force_max"])]
+    if lim["grip_margin"] > 0:
+        limits.append(GripMarginLimit(lim["grip_margin"], s["contact"]["facets"]))
     pl = s["planner"]
     objectives = terms_from_weights(pl["weights"]) if pl["weights"] else preset(pl["objective"])
     steps = pl["steps"]

@@ -109,6 +109,7 @@ class LimitsSection(_Section):
     acceleration: float = 200.0
     force_min: float = 0.0
     force_max: float = 20.0
+    grip_margin: float = 0.0
     joint_lower: list[float] | None = None
     joint_upper: list[float] | None = None
 

@@ -213,7 +213,7 @@ def cmd_simulate(args) -> int:
     """``handplan simulate``: replay a plan in MuJoCo (:mod:`handplan.simulation`), print the measures."""
     from .simulation import simulate
 
-    overrides = {key: getattr(args, key) for key in ("mode", "timestep", "kp", "kd", "hold", "drop_time")
+    overrides = {key: getattr(args, key) for key in ("mode", "timestep", "kp", "kd", "impratio", "hold", "drop_time")
                  if getattr(args, key) is not None}
     if args.solref is not None:
         overrides["solref"] = (args.solref, 1.0)
@@ -310,6 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--kd", type=float, help="servo damping [N m s/rad] (default 1)")
     sm.add_argument("--solref", type=float, metavar="TIMECONST", help="contact time constant [s] (default 0.002; "
                     "MuJoCo's own is 0.02)")
+    sm.add_argument("--impratio", type=float, help="MuJoCo's friction-to-normal impedance ratio (default 10; "
+                    "MuJoCo's own is 1, whose soft friction creeps near the cone's edge)")
     sm.add_argument("--hold", type=float, help="time held at the initial configuration first [s] (default 0.2)")
     sm.add_argument("--drop-time", type=float, help="a contact lost this long drops the object [s] (default 0.05)")
     sm.set_defaults(func=cmd_simulate)

@@ -143,7 +143,10 @@ class Simulation:
 
     # --- summaries -------------------------------------------------------------------------------
     def contact_summary(self) -> list[dict]:
-        """Per contact: normal forces (MuJoCo against the plan) and slip against the planned mode."""
+        """Per contact, over the motion: normal forces (MuJoCo against the plan); ``contact_share``, the
+        share of instants the tip touches; slip against the planned mode, where the tip touches:
+        ``slip_when_rolling_share`` (slip above ``settings.slip_threshold`` where the plan rolls) and
+        ``stick_when_sliding_share`` (no slip where the plan slides); shares are of instants [0-1]."""
         ok = self.valid
         motion = ok & (self.t >= -1e-12)
         if motion.any():  # forces compared over the motion (the hold's first instants build them up)
@@ -154,8 +157,9 @@ class Simulation:
         out = []
         for c, name in enumerate(self.result.finger_names):
             err = np.abs(self.normal_force[ok, c] - plan_n[ok, c])
-            roll = motion & ~slide[:, c]
-            sl = motion & slide[:, c]
+            touching = motion & (self.normal_force[:, c] > 0.0)  # slip is measured where the tip touches
+            roll = touching & ~slide[:, c]
+            sl = touching & slide[:, c]
             slip = self.slip_speed[:, c]
             out.append({
                 "finger": name,
@@ -164,7 +168,8 @@ class Simulation:
                 "sim_normal_force_mean_N": float(self.normal_force[ok, c].mean()) if ok.any() else None,
                 "normal_force_error_mean_N": float(err.mean()) if err.size else None,
                 "normal_force_error_max_N": float(err.max()) if err.size else None,
-                "planned_slide_share": float(sl.sum() / max(motion.sum(), 1)),
+                "contact_share": float(touching.sum() / max(motion.sum(), 1)),
+                "planned_slide_share": float((motion & slide[:, c]).sum() / max(motion.sum(), 1)),
                 "slip_when_rolling_share": float((slip[roll] > thr).mean()) if roll.any() else None,
                 "slip_speed_max_when_rolling_m_s": float(slip[roll].max()) if roll.any() else None,
                 "stick_when_sliding_share": float((slip[sl] <= thr).mean()) if sl.any() else None,
@@ -204,8 +209,8 @@ class Simulation:
         """The measures as a text table for a person."""
         d = self.summary_dict()
         s = self.settings
-        lines = [f"MuJoCo replay ({d['mode']}; timestep {s.timestep:g} s, solref {s.solref[0]:g} s, kp {s.kp:g}, "
-                 f"hold {s.hold:g} s) of {d['plan'] or 'the plan'}",
+        lines = [f"MuJoCo replay ({d['mode']}; timestep {s.timestep:g} s, solref {s.solref[0]:g} s, impratio "
+                 f"{s.impratio:g}, kp {s.kp:g}, hold {s.hold:g} s) of {d['plan'] or 'the plan'}",
                  f"object position error: max {1e3 * d['position_error_max_m']:.3g} mm, final "
                  f"{1e3 * d['final_position_error_m']:.3g} mm",
                  f"object orientation error: max {d['orientation_error_max_deg']:.3g} deg, final "
@@ -216,8 +221,8 @@ class Simulation:
             lines.append(f"fingertips overlap by up to {1e3 * d['fingertip_overlap_max_m']:.3g} mm (the plan does not "
                          "model finger-finger contact; MuJoCo lets them pass)")
         lines.append("")
-        head = ("finger", "plan N min", "plan N mean", "sim N mean", "|dN| mean", "|dN| max", "slide planned",
-                "slip if roll", "stick if slide")
+        head = ("finger", "plan N min", "plan N mean", "sim N mean", "|dN| mean", "|dN| max", "touching",
+                "slide planned", "slip if roll", "stick if slide")
         rows = []
         for c in d["contacts"]:
             def pct(v):
@@ -228,7 +233,7 @@ class Simulation:
 
             rows.append((c["finger"], num(c["plan_normal_force_min_N"]), num(c["plan_normal_force_mean_N"]),
                          num(c["sim_normal_force_mean_N"]), num(c["normal_force_error_mean_N"]),
-                         num(c["normal_force_error_max_N"]), pct(c["planned_slide_share"]),
+                         num(c["normal_force_error_max_N"]), pct(c["contact_share"]), pct(c["planned_slide_share"]),
                          pct(c["slip_when_rolling_share"]), pct(c["stick_when_sliding_share"])))
         widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
         lines.append("  ".join(h.ljust(w) for h, w in zip(head, widths)) + "   (normal forces N [N])")

@@ -11,7 +11,12 @@ The defaults and why (``docs/simulation.md`` has the measurements behind them):
   the object (the stiffer the servo, the more it absorbs; 1000 and above absorb it all).
 - ``armature`` 1e-4 kg m^2 per joint: the reflected inertia of a geared motor; it also keeps the
   explicit servo stiffness stable on links of a few grams at this timestep.
-- ``condim`` 3, elliptic cone, ``impratio`` 1: the plan's point contact with Coulomb friction.
+- ``condim`` 3, elliptic cone: the plan's point contact with Coulomb friction.
+- ``impratio`` 10: friction ten times stiffer than the normal contact. MuJoCo's friction is soft: a
+  contact whose force lies near the cone's edge creeps (1-3 mm/s at ``impratio`` 1), and plans often put
+  forces there (friction ratios 0.95-1 in the Allegro examples), so with MuJoCo's default 1 the grasp
+  creeps apart in the hold; 10 is what MuJoCo's documentation suggests for manipulation with elliptic
+  cones.
 - ``hold`` 0.2 s at the initial configuration with the initial forces fed forward, before the motion.
 - ``drop_time`` 0.05 s: a contact lost for longer than this drops the object.
 """
@@ -63,7 +68,7 @@ class SimSettings:
     solimp: tuple = (0.9, 0.95, 0.001, 0.5, 2.0)
     condim: int = 3
     cone: str = "elliptic"
-    impratio: float = 1.0
+    impratio: float = 10.0
     hold: float = 0.2
     drop_time: float = 0.05
     stop_error: float = 0.03

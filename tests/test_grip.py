@@ -246,3 +246,13 @@ def test_a_damaged_grip_array_is_refused_naming_it(plans, tmp_path):
     _without(src, bad, replace={"min_normal_force": nan})
     with pytest.raises(ResultFormatError, match="min_normal_force"):
         read_result(bad)
+
+
+def test_replayed_in_mujoco_the_margin_plan_holds_and_the_min_force_plan_drops(plans):
+    """``handplan simulate`` (feedforward): the grip margin gives a plan the engine confirms (issue 15's
+    targets: at most 2 mm and 3 degrees), the plain min-force plan (top fingers on the cone's edge at ~0 N)
+    is dropped."""
+    held = handplan.simulate(plans["margin"].path).summary_dict()
+    assert not held["dropped"]
+    assert held["position_error_max_m"] <= 2e-3 and held["orientation_error_max_deg"] <= 3.0
+    assert handplan.simulate(plans["plain"].path).summary_dict()["dropped"]

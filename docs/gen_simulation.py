@@ -1,0 +1,256 @@
+"""Measure the numbers of docs/simulation.md: every plan replayed in MuJoCo, both ways, and a sweep.
+
+    python docs/gen_simulation.py            # rewrites the measured part of docs/simulation.md
+    python docs/gen_simulation.py --print    # prints it instead
+
+Plans (made here, in a temporary folder): every case of ``handplan reproduce``
+(:data:`handplan.reproduce.CASES`), the paper's task again with normal-force floors of 0.2 and 0.5 N,
+and every example scenario (``examples/*.toml``), with its own settings and with a 0.5 N floor. Each is
+replayed by :func:`handplan.simulate` with force feedforward and with the position servos alone, at the
+default settings (:class:`handplan.simulation.SimSettings`). Then the paper's rolling plan with a 0.5 N
+floor and the Allegro cylinder are replayed with one setting changed at a time (contact time constant,
+servo gain, timestep, impedance ratio), and the general plans with small floors (the ones that slide)
+are followed in detail. Everything between the two markers of docs/simulation.md is this script's
+output; the text around it is written by hand from these numbers.
+
+Takes about 3 minutes on two cores (the planning is most of it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "simulation.md"
+IMG = ROOT / "docs" / "img" / "simulation"
+BEGIN = "<!-- begin: measured by docs/gen_simulation.py -->"
+END = "<!-- end: measured by docs/gen_simulation.py -->"
+
+#: A replay confirms a plan when the object is not dropped and stays this close to it ([m], [deg]).
+CONFIRM_POSITION, CONFIRM_ORIENTATION = 2e-3, 3.0
+
+
+def _plans(folder: Path) -> list[tuple[str, str, object]]:
+    """``(key, description, Result)`` of every plan replayed."""
+    import handplan
+    from handplan import paper
+    from handplan.reproduce import CASES
+
+    out = []
+    cases = [(c.key, c.objective, c.modes, c.force_min) for c in CASES]
+    cases += [("rolling-min-force-floor-0.2", "min-force", "rolling", 0.2),
+              ("rolling-min-force-floor-0.5", "min-force", "rolling", 0.5),
+              ("pure-rolling-floor-0.5", "min-force", "pure-rolling", 0.5),
+              ("min-joint-velocity-floor-0.5", "min-joint-velocity", "general", 0.5)]
+    for key, objective, modes, floor in cases:
+        r = paper.paper_planner(objective, modes, force_min=floor).run(out=folder / f"{key}.npz", on_stop="return")
+        out.append((key, f"paper, {objective}, {modes}, floor {floor:g} N", r))
+    for toml in sorted((ROOT / "examples").glob("*.toml")):
+        if toml.stem.startswith("sweep"):
+            continue
+        scenario = handplan.Scenario.load(toml)
+        for floor in (None, 0.5):
+            s = scenario if floor is None else scenario.with_overrides({"limits.force_min": floor})
+            key = toml.stem if floor is None else f"{toml.stem}-floor-{floor:g}"
+            try:
+                r = handplan.plan(s, out=folder / f"{key}.npz")
+            except handplan.PlanningError as err:
+                r = err.result
+            out.append((key, f"{toml.name}, {s.planner.objective}, {s.planner.modes}, floor "
+                        f"{s.limits.force_min:g} N", r))
+    return out
+
+
+def _plan_figures(r) -> tuple[float, float]:
+    """The plan's smallest normal force [N] and largest friction ratio |F_t| / (mu F_n)."""
+    F, n = r.contact_force, r.object_normal[:-1]
+    N = -np.einsum("ikj,ikj->ik", F, n)
+    Ft = np.linalg.norm(F + N[..., None] * n, axis=2)
+    return float(N.min()), float((Ft / (r.meta["mu"] * np.maximum(N, 1e-12))).max())
+
+
+def _verdict(d: dict) -> str:
+    if d["dropped"]:
+        return "dropped"
+    if d["position_error_max_m"] <= CONFIRM_POSITION and d["orientation_error_max_deg"] <= CONFIRM_ORIENTATION:
+        return "**confirmed**"
+    return "drifts"
+
+
+def _drop(d: dict) -> str:
+    if not d["dropped"]:
+        return "-"
+    return d["drop"]["message"].split(" (more")[0].replace("lost contact at t = ", "lost at ")
+
+
+def replay_table(plans) -> tuple[list[str], dict]:
+    from handplan.simulation import simulate
+
+    lines = ["| plan | objective, modes, floor | steps | min N [N] | max friction ratio | replay | max pos. err. [mm] "
+             "| max orient. err. [deg] | final pos. err. [mm] | final orient. err. [deg] | tips overlap [mm] | dropped "
+             "| verdict |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    sims = {}
+    for key, what, r in plans:
+        if r is None or r.n_steps == 0:
+            lines.append(f"| `{key}` | {what} | 0 | - | - | - | - | - | - | - | - | - | not planned |")
+            continue
+        nmin, ratio = _plan_figures(r)
+        for mode in ("feedforward", "position"):
+            sim = simulate(r, mode=mode)
+            d = sim.summary_dict()
+            sims[(key, mode)] = sim
+            steps = f"{r.n_steps}" + ("" if not r.stopped else f" (stopped: {r.stopped['reason']})")
+            lines.append(f"| `{key}` | {what} | {steps} | {nmin:.3g} | {ratio:.3f} | {mode} | "
+                         f"{1e3 * d['position_error_max_m']:.3g} | {d['orientation_error_max_deg']:.3g} | "
+                         f"{1e3 * d['final_position_error_m']:.3g} | {d['final_orientation_error_deg']:.3g} | "
+                         f"{1e3 * d['fingertip_overlap_max_m']:.3g} | {_drop(d)} | {_verdict(d)} |")
+            print(lines[-1], file=sys.stderr, flush=True)
+    return lines, sims
+
+
+def force_table(sims, keys) -> list[str]:
+    lines = ["| plan | finger | plan N mean [N] | MuJoCo N mean [N] | mean abs. diff. [N] | max abs. diff. [N] |",
+             "|---|---|---|---|---|---|"]
+    for key in keys:
+        d = sims[(key, "feedforward")].summary_dict()
+        for c in d["contacts"]:
+            lines.append(f"| `{key}` | {c['finger']} | {c['plan_normal_force_mean_N']:.3g} | "
+                         f"{c['sim_normal_force_mean_N']:.3g} | {c['normal_force_error_mean_N']:.3g} | "
+                         f"{c['normal_force_error_max_N']:.3g} |")
+    return lines
+
+
+def sweep_table(plans, keys) -> list[str]:
+    from handplan.simulation import SimSettings, simulate
+
+    base = SimSettings()
+    variations = [("solref", (v, 1.0), f"{v:g} s") for v in (0.0005, 0.001, 0.002, 0.005, 0.01, 0.02)]
+    variations += [("kp", v, f"{v:g}") for v in (3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0)]
+    variations += [("timestep", v, f"{v:g} s") for v in (5e-5, 1e-4, 2e-4, 5e-4, 1e-3)]
+    variations += [("impratio", v, f"{v:g}") for v in (1.0, 3.0, 10.0, 30.0, 100.0)]
+    by_key = {k: r for k, _, r in plans}
+    lines = ["| plan | setting | value | max pos. err. [mm] | max orient. err. [deg] | normal-force diff. mean [N] "
+             "| dropped |", "|---|---|---|---|---|---|---|"]
+    for key in keys:
+        for name, value, label in variations:
+            s = SimSettings(**{name: value})
+            if name == "timestep" and value * 2 > base.solref[0]:
+                s.solref = (2 * value, 1.0)
+                label += f" (solref {2 * value:g} s)"
+            d = simulate(by_key[key], settings=s).summary_dict()
+            diff = np.mean([c["normal_force_error_mean_N"] for c in d["contacts"]])
+            default = " (default)" if getattr(base, name) == value else ""
+            lines.append(f"| `{key}` | {name} | {label}{default} | {1e3 * d['position_error_max_m']:.3g} | "
+                         f"{d['orientation_error_max_deg']:.3g} | {diff:.3g} | {_drop(d)} |")
+            print(lines[-1], file=sys.stderr, flush=True)
+    return lines
+
+
+def sliding_table() -> list[str]:
+    """General min-joint-velocity plans of the paper's task with small floors: where they slide, what the
+    sliding fingers do in MuJoCo."""
+    from handplan import paper
+    from handplan.simulation import simulate
+
+    lines = ["| floor [N] | contact | planned slide share | first planned slide [s] | planned slip speed [mm/s] "
+             "| touching while the plan slides | no slip while the plan slides | MuJoCo N after 20 ms of sliding [N] "
+             "| plan N there [N] | dropped |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for floor in (0.05, 0.1, 0.2, 0.3):
+        r = paper.paper_planner("min-joint-velocity", "general", force_min=floor).run(on_stop="return")
+        sim = simulate(r)
+        d = sim.summary_dict()
+        slide = sim.planned_sliding
+        names = r.finger_names
+        any_slide = False
+        for c in range(r.n_contacts):
+            steps = np.flatnonzero(slide[:, c])
+            if not len(steps):
+                continue
+            any_slide = True
+            s0 = steps[0]
+            speed = 1e3 * np.linalg.norm(r.slip_velocity[sim.plan_step[s0], c])
+            during = slide[:, c] & sim.valid
+            touching = sim.normal_force[during, c] > 0
+            stick = sim.slip_speed[during, c][touching] <= sim.settings.slip_threshold
+            stuck = f"{stick.mean():.0%}" if stick.size else "- (never touching)"
+            later = min(s0 + 4, len(sim.t) - 1)
+            n_sim = sim.normal_force[later, c]
+            lines.append(f"| {floor:g} | {names[c]} | {d['contacts'][c]['planned_slide_share']:.0%} | {sim.t[s0]:.3f} | "
+                         f"{speed:.3g} | {touching.mean():.0%} | {stuck} | "
+                         f"{'-' if np.isnan(n_sim) else f'{n_sim:.3g}'} | {sim.plan_normal_force[later, c]:.3g} | "
+                         f"{_drop(d)} |")
+        if not any_slide:
+            lines.append(f"| {floor:g} | (none) | 0% | - | - | - | - | - | - | {_drop(d)} |")
+        print(lines[-1], file=sys.stderr, flush=True)
+    return lines
+
+
+def figures(sims) -> list[str]:
+    IMG.mkdir(parents=True, exist_ok=True)
+    out = []
+    for key, mode in (("rolling-min-force-floor-0.5", "feedforward"), ("rolling-min-force", "feedforward"),
+                      ("rolling-min-force-floor-0.5", "position")):
+        files = sims[(key, mode)].plot(IMG / f"{key}-{mode}")
+        for f in files:
+            if f.stem == "sim_slip":  # nothing slips in these: not shown
+                f.unlink()
+            else:
+                out.append(f.relative_to(ROOT / "docs").as_posix())
+    return out
+
+
+def render() -> str:
+    with tempfile.TemporaryDirectory() as tmp:
+        plans = _plans(Path(tmp))
+        replay, sims = replay_table(plans)
+        forces = force_table(sims, ["rolling-min-force-floor-0.5", "rolling-min-force", "allegro_cylinder",
+                                    "allegro_sphere-floor-0.5"])
+        sweep = sweep_table(plans, ["rolling-min-force-floor-0.5", "allegro_cylinder"])
+        sliding = sliding_table()
+        figs = figures(sims)
+    import mujoco
+
+    from handplan.simulation import SimSettings
+
+    s = SimSettings()
+    parts = [BEGIN, "",
+             f"Measured with MuJoCo {mujoco.__version__} at the defaults: timestep {s.timestep:g} s, solref "
+             f"({s.solref[0]:g} s, {s.solref[1]:g}), impratio {s.impratio:g}, kp {s.kp:g} N m/rad, kd {s.kd:g} "
+             f"N m s/rad, armature {s.armature:g} kg m², hold {s.hold:g} s, drop after {s.drop_time:g} s without "
+             f"contact, replay stopped {1e3 * s.stop_error:g} mm off the plan. *Confirmed*: not dropped, within "
+             f"{1e3 * CONFIRM_POSITION:g} mm and {CONFIRM_ORIENTATION:g}° of the plan all along. *min N*: the plan's "
+             "smallest normal force on any contact over the motion; *max friction ratio*: its largest "
+             "|F_t| / (μ F_n) (1: on the cone's edge).", "",
+             "### Every plan, both ways", "", *replay, "",
+             "### Normal forces, MuJoCo against the plan (feedforward, over the motion)", "", *forces, "",
+             "### One setting changed at a time (feedforward)", "", *sweep, "",
+             "### The general plans that slide (min-joint-velocity, paper's task, feedforward)", "", *sliding, "",
+             "### Figures", ""]
+    parts += [f"![{f}]({f})" for f in figs]
+    parts += ["", END]
+    return "\n".join(parts)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--print", action="store_true", help="print the measured part instead of writing the doc")
+    args = p.parse_args(argv)
+    text = render()
+    if args.print:
+        print(text)
+        return 0
+    doc = DOC.read_text()
+    head, rest = doc.split(BEGIN, 1)
+    tail = rest.split(END, 1)[1]
+    DOC.write_text(head + text + tail)
+    print(f"wrote {DOC}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -4,8 +4,8 @@
     python docs/gen_simulation.py --print    # prints it instead
 
 Plans (made here, in a temporary folder): every case of ``handplan reproduce``
-(:data:`handplan.reproduce.CASES`), the paper's task again with normal-force floors of 0.2 and 0.5 N,
-and every example scenario (``examples/*.toml``), with its own settings and with a 0.5 N floor. Each is
+(:data:`handplan.reproduce.CASES`), the paper's task again with normal-force floors of 0.2 and 0.5 N
+and with a grip margin of 0.1 N (``limits.grip_margin``), and every example scenario (``examples/*.toml``), with its own settings and with a 0.5 N floor. Each is
 replayed by :func:`handplan.simulate` with force feedforward and with the position servos alone, at the
 default settings (:class:`handplan.simulation.SimSettings`). Then the paper's rolling plan with a 0.5 N
 floor and the Allegro cylinder are replayed with one setting changed at a time (contact time constant,
@@ -50,6 +50,11 @@ def _plans(folder: Path) -> list[tuple[str, str, object]]:
     for key, objective, modes, floor in cases:
         r = paper.paper_planner(objective, modes, force_min=floor).run(out=folder / f"{key}.npz", on_stop="return")
         out.append((key, f"paper, {objective}, {modes}, floor {floor:g} N", r))
+    for objective in ("min-force", "min-slip", "min-joint-velocity"):  # the grip margin (limits.grip_margin)
+        key = f"{objective}-grip-margin-0.1"
+        r = handplan.plan(out=folder / f"{key}.npz", overrides={"planner.objective": objective, "planner.modes": "general",
+                                                                "limits.grip_margin": 0.1})
+        out.append((key, f"paper, {objective}, general, grip margin 0.1 N", r))
     for toml in sorted((ROOT / "examples").glob("*.toml")):
         if toml.stem.startswith("sweep"):
             continue

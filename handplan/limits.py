@@ -133,9 +133,9 @@ class GripMarginLimit(Limit):
     normal force of at least :math:`m/\sin\beta` (2.38 m at :math:`\mu = 0.5`, ``N = 8``): a grasp that a
     small tangential disturbance does not make slip nor a small normal one unload.
 
-    This is eq. (G) of ``docs/method.md``. The rows are the same for every contact mode: a sliding contact's force lies on the cone's edge
-    (margin 0, eq. 23) and an unloaded one is zero, so with ``m > 0`` every contact must roll and carry
-    load; sliding and unloaded assignments are infeasible (``docs/method.md``, "Grip margin").
+    This is eq. (G) of ``docs/method.md``. The rows are the same for every contact mode: a sliding
+    contact's force lies on the cone's edge (margin 0, eq. 23) and an unloaded one is zero, so with
+    ``m > 0`` every contact must roll and carry load; sliding and unloaded assignments are infeasible (``docs/method.md``, "Grip margin").
 
     Args:
         margin: ``m`` [N] (>= 0; 0 adds no rows).

@@ -147,9 +147,9 @@ MAX_TOML_DEPTH, MAX_SCENARIO_BYTES = 24, 16 * 2**20
 START_TOL = 1e-6
 UNITS = {"object.radius": "m", "object.length": "m", "object.mass": "kg", "motion.peak": "rad/s", "motion.ramp": "s",
          "motion.hold": "s", "contact.tolerance": "m", "limits.velocity": "rad/s", "limits.acceleration": "rad/s^2",
-         "limits.force_min": "N", "limits.force_max": "N", "limits.grip_margin": "N", "planner.dt": "s", "planner.duration": "s",
-         "object.axes": "m", "object.com": "m", "object.position": "m", "motion.centre": "m", "motion.linear": "m/s",
-         "motion.angular": "rad/s", "motion.times": "s", "limits.joint_lower": "rad", "limits.joint_upper": "rad",
+         "limits.force_min": "N", "limits.force_max": "N", "limits.grip_margin": "N", "planner.dt": "s",
+         "planner.duration": "s", "object.axes": "m", "object.com": "m", "object.position": "m", "motion.centre": "m",
+         "motion.linear": "m/s", "motion.angular": "rad/s", "motion.times": "s", "limits.joint_lower": "rad", "limits.joint_upper": "rad",
          "planner.gravity": "m/s^2"}
 
 

@@ -68,7 +68,8 @@ def plans(tmp_path_factory):
     """The paper's task, min-force, rolling: plain, with a 0.5 N floor, with a grip margin."""
     d = tmp_path_factory.mktemp("grip")
     out = {}
-    for name, extra in (("plain", {}), ("floor", {"limits.force_min": 0.5}), ("margin", {"limits.grip_margin": MARGIN})):
+    cases = (("plain", {}), ("floor", {"limits.force_min": 0.5}), ("margin", {"limits.grip_margin": MARGIN}))
+    for name, extra in cases:
         out[name] = handplan.plan(overrides={**MIN_FORCE, **extra}, out=d / f"{name}.npz")
         assert out[name].stopped is None
     return out

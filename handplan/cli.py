@@ -234,12 +234,18 @@ def cmd_simulate(args) -> int:
         files.append(str(sim.save(out / "simulation.npz")))
         (out / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
         files.append(str(out / "summary.json"))
+    if args.html:
+        from .viewer import export_replay_html
+
+        files.append(str(export_replay_html(sim, args.html)))
     if args.json:
         print_json({**summary, "files": files, "exit_code": EXIT_OK})
     elif not args.quiet:
         print(sim.table())
-        if files:
-            print(f"wrote {len(files)} files to {out}")
+        if out is not None:
+            print(f"wrote the figures, simulation.npz and summary.json to {out}")
+        if args.html:
+            print(f"wrote {args.html}")
     return EXIT_OK
 
 
@@ -303,6 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     sm = sub.add_parser("simulate", help="replay a plan in MuJoCo and measure it against the plan (the sim extra)")
     sm.add_argument("result", help="result file (.npz)")
     sm.add_argument("-o", "--output", help="folder for the figures, simulation.npz and summary.json")
+    sm.add_argument("--html", help="write the plan and its replay side by side as a 3D animation (HTML)")
     sm.add_argument("--mode", choices=("feedforward", "position"), help="feedforward (default): servos on q(t) "
                     "plus the planned forces as joint torques J^T F; position: the servos alone")
     sm.add_argument("--timestep", type=float, help="MuJoCo's timestep [s] (default 2e-4)")

@@ -1259,7 +1259,83 @@ class LiveView:
             proc.wait()
 
 
+# ----------------------------------------------------------------------------------------------------
+# A plan and its MuJoCo replay, side by side
+# ----------------------------------------------------------------------------------------------------
+def export_replay_html(sim, html_path, options: ViewOptions | None = None, loop: bool = True,
+                       speed: float = 1.0) -> Path:
+    """Write the plan (left) and its MuJoCo replay (right, :func:`handplan.simulate`) side by side as one
+    self-contained HTML animation: the same hand and object, the plan's joints and object pose on the
+    left with its contacts, forces and cones, MuJoCo's on the right, one frame per recorded instant
+    (the hold first).
+
+    Args:
+        sim: A :class:`handplan.simulation.Simulation`.
+        html_path: The page to write.
+        options: :class:`ViewOptions` (the plan's drawing; the replay has no cones or arrows).
+        loop: Repeat the animation forever.
+        speed: Playback speed (1: real time).
+
+    Returns:
+        The path written.
+    """
+    if not (math.isfinite(speed) and speed > 0):
+        raise ViewerError(f"the playback speed must be a positive number, got {speed}")
+    result = sim.result
+    meta = result.meta
+    urdf = resolve_urdf(meta, result.path)
+    vis = recording_visualizer()
+    common = dict(mode_names=meta.get("mode_names"), joint_names=meta.get("joint_names"),
+                  package_dirs=trusted_package_dirs(meta, result.path, urdf), options=options)
+    plan = HandScene(vis, urdf, meta.get("fingertips", []), meta.get("object", {}), mu=meta.get("mu"),
+                     root=f"{ROOT}/plan", **common)
+    replay = HandScene(vis, urdf, meta.get("fingertips", []), meta.get("object", {}), mu=None,
+                       root=f"{ROOT}/replay", **common)
+    plan.set_paths(result.contact_point, result.object_pose)
+    # the camera framed on the plan, then both drawings moved apart along the view's horizontal
+    plan.frame_camera(result.q[0], result.object_pose[0])
+    target, position = plan.camera["target"], plan.camera["position"]
+    d = (position - target) / np.linalg.norm(position - target)
+    right = np.cross(-d, [0.0, 0.0, 1.0])
+    right = right / np.linalg.norm(right) if np.linalg.norm(right) > 1e-9 else np.array([1.0, 0.0, 0.0])
+    pts = plan.scene_points(result.q[0], result.object_pose[0]) @ right
+    half = 0.6 * float(pts.max() - pts.min())
+    vis[f"{ROOT}/plan"].set_transform(_homogeneous(p=-target - half * right))
+    vis[f"{ROOT}/replay"].set_transform(_homogeneous(p=-target + half * right))
+    offset = 2.0 * (position - target)
+    vis["/Cameras/default/rotated/<object>"].set_property("position", [float(offset[0]), float(offset[2]),
+                                                                       float(-offset[1])])
+    fps = speed / result.dt
+    anim = Animation(default_framerate=fps)
+    steps = sim.plan_step
+    last = 0
+    for s in range(len(sim.t)):
+        i = min(max(s - sim.hold_samples, 0), result.n_steps)  # the plan's state (its first during the hold)
+        last = s if sim.valid[s] else last
+        plan.add_frame(anim, float(s), plan.state(result.q[i], result.object_pose[i], result.contact_point[i],
+                                                  result.object_normal[i], result.contact_force[steps[s]],
+                                                  result.mode[steps[s]], result.slip_velocity[steps[s]]))
+        replay.add_frame(anim, float(s), replay.state(sim.q[last], sim.object_pose[last]))
+    vis.set_animation(anim, play=True, repetitions=math.inf if loop else 1)
+    d = sim.summary_dict()
+    name = Path(result.path).name if result.path is not None else "the plan"
+    title = f"handplan: {name} and its MuJoCo replay"
+    verdict = ("DROPPED: " + d["drop"]["message"]) if d["dropped"] else "not dropped"
+    rows = [f"<b>{html_lib.escape(title)}</b>", "left: the plan; right: MuJoCo's replay "
+            f"({html_lib.escape(d['mode'])}), the hold first ({sim.settings.hold:g} s)",
+            f"object error: max {1e3 * d['position_error_max_m']:.3g} mm, {d['orientation_error_max_deg']:.3g} deg",
+            html_lib.escape(verdict)]
+    page = vis.window.get_scene(title=title, overlay='<div id="handplan-legend">' + "<br>".join(rows) + "</div>")
+    urls = external_urls(page)
+    if urls:
+        raise ViewerError(f"the page would fetch {urls}: refusing to write a page that needs the web")
+    html_path = Path(html_path)
+    html_path.parent.mkdir(parents=True, exist_ok=True)
+    html_path.write_text(page, encoding="utf-8")
+    return html_path
+
+
 __all__ = ["HandScene", "LiveView", "MODE_COLOURS", "NodeState", "OBJECT_COLOUR", "SceneRecorder", "ViewOptions",
-           "ViewSession", "ViewerError", "build_animation", "export_html", "external_urls", "meta_package_dirs",
+           "ViewSession", "ViewerError", "build_animation", "export_html", "export_replay_html", "external_urls", "meta_package_dirs",
            "object_geometry", "object_normal", "package_dirs_for", "pose_matrix", "recording_visualizer",
            "resolve_urdf", "result_state", "scene_for_result", "scene_html", "view"]

@@ -263,3 +263,15 @@ def test_python_api_takes_a_result_or_a_path(plans):
     by_path = handplan.simulate(str(r.path), settings=SimSettings(hold=0.05))
     assert by_path.summary_dict()["plan"] == str(r.path)
     assert "simulate" in handplan.__all__ and "MuJoCo replay" in by_path.table()
+
+
+def test_side_by_side_page_of_plan_and_replay(plans, tmp_path, capsys):
+    from handplan.viewer import export_replay_html, external_urls
+
+    sim = simulate(plans["bare"], mode="position", hold=0.05)
+    page = export_replay_html(sim, tmp_path / "replay.html", loop=False).read_text()
+    assert not external_urls(page)
+    assert "its MuJoCo replay" in page and "DROPPED" in page and "left: the plan" in page
+    code = main(["simulate", str(plans["floor"].path), "--html", str(tmp_path / "cli.html"), "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and str(tmp_path / "cli.html") in out["files"] and (tmp_path / "cli.html").is_file()

@@ -135,7 +135,8 @@ class GripMarginLimit(Limit):
 
     This is eq. (G) of ``docs/method.md``. The rows are the same for every contact mode: a sliding
     contact's force lies on the cone's edge (margin 0, eq. 23) and an unloaded one is zero, so with
-    ``m > 0`` every contact must roll and carry load; sliding and unloaded assignments are infeasible (``docs/method.md``, "Grip margin").
+    ``m > 0`` every contact must roll and carry load; sliding and unloaded assignments are infeasible
+    (``docs/method.md``, "Grip margin and grip figures").
 
     Args:
         margin: ``m`` [N] (>= 0; 0 adds no rows).

@@ -149,8 +149,8 @@ UNITS = {"object.radius": "m", "object.length": "m", "object.mass": "kg", "motio
          "motion.hold": "s", "contact.tolerance": "m", "limits.velocity": "rad/s", "limits.acceleration": "rad/s^2",
          "limits.force_min": "N", "limits.force_max": "N", "limits.grip_margin": "N", "planner.dt": "s",
          "planner.duration": "s", "object.axes": "m", "object.com": "m", "object.position": "m", "motion.centre": "m",
-         "motion.linear": "m/s", "motion.angular": "rad/s", "motion.times": "s", "limits.joint_lower": "rad", "limits.joint_upper": "rad",
-         "planner.gravity": "m/s^2"}
+         "motion.linear": "m/s", "motion.angular": "rad/s", "motion.times": "s", "limits.joint_lower": "rad",
+         "limits.joint_upper": "rad", "planner.gravity": "m/s^2"}
 
 
 def _short(value, limit: int = 120) -> str:

@@ -22,7 +22,7 @@ TARGET_REL = 1e-6  # objective excess over the exact reference and over the best
 TARGET_ROLLING = 0.3e-3  # rolling and pure-rolling step, median
 TARGET_CONTACTS = 5.0  # 5-contact step over the 3-contact step
 
-PATHS = ("shortcut", "proxsuite", "daqp", "certificate", "phase1", "failed")
+PATHS = ("shortcut", "proxsuite", "daqp", "nearest", "certificate", "phase1", "failed")
 
 
 def write_csv(path: Path, rows: list[dict]):

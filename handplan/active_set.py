@@ -236,9 +236,13 @@ def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray,
     wc[(wc > 0) & (u >= _BIG)] = 0
     wb[(wb < 0) & (lb <= -_BIG)] = 0
     wb[(wb > 0) & (ub >= _BIG)] = 0
+    restarted = rows is None and bounds is None
+    fast = _compiled_active_set(H, g, A, b, C, l, u, lb, ub, wc, wb, restarted, max_changes, primal_tol,
+                                dual_tol)
+    if fast is not None:
+        return fast
     gscale = max(1.0, float(np.max(np.abs(g), initial=0.0)))
     its = 0
-    restarted = rows is None and bounds is None
     for _ in range(max_changes + 1):
         its += 1
         free = wb == 0
@@ -320,6 +324,29 @@ def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray,
             break
         return ActiveSetResult(x, True, wc, wb, y, z, zb, its)
     return ActiveSetResult(None, False, wc, wb, None, None, None, its)
+
+
+def _compiled_active_set(H, g, A, b, C, l, u, lb, ub, wc, wb, restarted, max_changes, primal_tol, dual_tol):
+    """The iteration compiled (:mod:`handplan._kernels`): its result, or ``None`` when Numba is absent or the
+    kernel bails (a KKT system that needs the regularised solve below); ``wc``, ``wb`` are then unchanged."""
+    from . import _kernels
+
+    kern = _kernels.get("active_set")
+    if kern is None:
+        return None
+    f = np.ascontiguousarray
+    n = H.shape[0]
+    wc2, wb2 = wc.astype(np.int64), wb.astype(np.int64)
+    status, x, y, z, zb, its = kern(f(H, dtype=float), f(g, dtype=float), f(A, dtype=float).reshape(-1, n),
+                                    f(b, dtype=float), f(C, dtype=float).reshape(-1, n), f(l, dtype=float),
+                                    f(u, dtype=float), f(lb, dtype=float), f(ub, dtype=float), wc2, wb2,
+                                    restarted, max_changes, primal_tol, dual_tol)
+    if status == _kernels.BAIL:
+        return None
+    wc8, wb8 = wc2.astype(np.int8), wb2.astype(np.int8)
+    if status == _kernels.VERIFIED:
+        return ActiveSetResult(x, True, wc8, wb8, y, z, zb, int(its))
+    return ActiveSetResult(None, False, wc8, wb8, None, None, None, int(its))
 
 
 def working_set_of(x: np.ndarray, C: np.ndarray, l: np.ndarray, u: np.ndarray, lb: np.ndarray, ub: np.ndarray,

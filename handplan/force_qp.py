@@ -130,6 +130,10 @@ def solve_force_qp(Hf: np.ndarray, gf: np.ndarray, W: np.ndarray, w: np.ndarray,
         return res._replace(y=res.y * hs) if res.y is not None else res
     default = [(INTERIOR, 0) if pyramids[i] is not None else (ON, 0) if rays[i] is not None else (APEX, 0)
                for i in range(k)]
+    fast = _compiled_faces(Hf, gf, W, w, pyramids, rays, C, l, u, default if faces is None else faces, rows,
+                           faces is None, max_changes, primal_tol, dual_tol)
+    if fast is not None:
+        return fast
     restarted = faces is None
     faces = list(default if faces is None else faces)
     wc = np.zeros(mi, dtype=np.int8) if rows is None else np.array(rows, dtype=np.int8)
@@ -262,6 +266,63 @@ def solve_force_qp(Hf: np.ndarray, gf: np.ndarray, W: np.ndarray, w: np.ndarray,
             continue
         return ForceResult(F, True, faces, wc, y, its)
     return ForceResult(None, False, faces, wc, None, its)
+
+
+def _compiled_faces(Hf, gf, W, w, pyramids, rays, C, l, u, faces, rows, restarted, max_changes, primal_tol,
+                    dual_tol):
+    """The face iteration compiled (:func:`handplan._kernels.force_faces`): its result, or ``None`` when
+    Numba is absent or the iteration meets a case that the Python code below handles (the kernel bails;
+    this function then changes nothing)."""
+    from . import _kernels
+
+    kern = _kernels.get("force_faces")
+    if kern is None:
+        return None
+    k = len(pyramids)
+    shapes: list = []
+    pk = np.zeros(k, dtype=np.int64)
+    for i, p in enumerate(pyramids):
+        if p is None:
+            continue
+        for s_, q in enumerate(shapes):
+            if q is p:
+                pk[i] = s_ + 1
+                break
+        else:
+            if len(shapes) == 2:
+                return None  # more than two pyramid shapes: the Python code
+            shapes.append(p)
+            pk[i] = len(shapes)
+    if not shapes:
+        shapes = [(np.zeros((3, 1)), np.zeros((1, 3)))]
+    if len(shapes) == 1:
+        shapes.append(shapes[0])
+    ray_arr = np.zeros((k, 3))
+    isray = np.zeros(k, dtype=np.bool_)
+    for i, r in enumerate(rays):
+        if r is not None:
+            ray_arr[i] = r
+            isray[i] = True
+    fk = np.array([f[0] for f in faces], dtype=np.int64)
+    fj = np.array([f[1] for f in faces], dtype=np.int64)
+    mi = C.shape[0]
+    wc = np.zeros(mi, dtype=np.int64) if rows is None else np.array(rows, dtype=np.int64)
+    wc[(wc < 0) & (l <= -_BIG)] = 0
+    wc[(wc > 0) & (u >= _BIG)] = 0
+    f = np.ascontiguousarray
+    status, F, y, its = kern(f(Hf, dtype=float), f(gf, dtype=float), f(W, dtype=float), f(w, dtype=float), pk,
+                             f(shapes[0][0], dtype=float), f(shapes[0][1], dtype=float),
+                             f(shapes[1][0], dtype=float), f(shapes[1][1], dtype=float), ray_arr, isray,
+                             f(C, dtype=float).reshape(mi, 3 * k), f(l, dtype=float), f(u, dtype=float),
+                             fk, fj, wc, restarted, max_changes, primal_tol, dual_tol)
+    if status == _kernels.BAIL:
+        return None
+    out_faces = [(int(a), int(b)) for a, b in zip(fk, fj)]
+    if status == _kernels.INFEASIBLE:
+        return ForceResult(None, False, out_faces, wc.astype(np.int8), None, -int(its))
+    if status == _kernels.VERIFIED:
+        return ForceResult(F, True, out_faces, wc.astype(np.int8), y, int(its))
+    return ForceResult(None, False, out_faces, wc.astype(np.int8), None, int(its))
 
 
 def _dual_shift(E, W, C, act, faces, pyramids, rays, r, zr, wc, dtol):

@@ -325,21 +325,8 @@ class ModeSelector:
 
     def _project(self, modes, L, th, iterations: int = 12):
         """Gauss-Newton projection of the angles ``L`` onto the manifold where the equilibrium holds
-        (:meth:`SplitStep.equilibrium_residual`, analytic Jacobian), or ``None`` when it does not converge."""
-        idx = list(L)
-        th = th.copy()
-        scale = max(1.0, float(np.linalg.norm(self._prep.state.wrench)))
-        for _ in range(iterations):
-            r, _, J = self.split.equilibrium_residual(modes, th, idx)
-            if np.linalg.norm(r) <= 1e-14 * scale:
-                return th
-            step = np.linalg.lstsq(J, -r, rcond=1e-10)[0]
-            n = float(np.max(np.abs(step)))
-            if n > 0.5:
-                step *= 0.5 / n
-            th[idx] = th[idx] + step
-        r, _ = self.split.equilibrium_residual(modes, th)
-        return th if np.linalg.norm(r) <= 1e-13 * scale else None
+        (:meth:`SplitStep.project`), or ``None`` when it does not converge."""
+        return self.split.project(modes, L, th, iterations)
 
     def _tangent(self, modes, L, th) -> np.ndarray:
         """An orthonormal basis (|L|, d) of the manifold's tangent space at ``th``."""

@@ -30,7 +30,10 @@ of the whole part hold:
 
 - kinematic QP (:func:`handplan.active_set.solve_active_set`): the shortcut; else ProxSuite (one
   warm-started QP object per assignment) and then DAQP, each answer's working set verified the same way;
-  else the phase-1 least-squares QP decides infeasibility;
+  else the phase-1 least-squares QP decides infeasibility; when it finds the rows consistent only to
+  within the primal tolerance (nearly dependent rows whose right-hand sides disagree by ~1e-9), the
+  nearest consistent problem (the equalities shifted by the phase-1 slacks) is solved and verified
+  (path ``"nearest"``);
 - force QP (:func:`handplan.force_qp.solve_force_qp`, on the pyramids' faces): the shortcut; else a Farkas
   certificate (the cached one of the assignment, then non-negative least squares on the equilibrium in
   edge form: its residual ``r`` has :math:`A^T r \ge 0`, :math:`b^T r < 0`); else DAQP on the facet form
@@ -53,8 +56,9 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from . import _kernels
 from .active_set import INF, solve_active_set, working_set_of
-from .force_qp import APEX, OFF, ON, classify, facet_normals, solve_force_qp
+from .force_qp import APEX, INTERIOR, OFF, ON, ForceResult, classify, facet_normals, solve_force_qp
 from .qp import QPProblem
 from .step_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, Prepared, StepQP, StepSolution, pyramid_edges
 
@@ -113,7 +117,9 @@ class SplitStep:
         self._ws: dict = {}  # (part, key) -> (rows, bounds) working set
         self._prox: dict = {}  # (part, key, dims) -> proxqp object
         self._farkas: dict = {}  # force key -> Farkas vector
-        self.stats = {"shortcut": 0, "proxsuite": 0, "daqp": 0, "certificate": 0, "phase1": 0, "failed": 0}
+        self._force_static: dict = {}  # force roles -> (pyramid kinds, ray flags)
+        self.stats = {"shortcut": 0, "proxsuite": 0, "daqp": 0, "nearest": 0, "certificate": 0, "phase1": 0,
+                      "failed": 0}
         self.prep: Prepared | None = None
         #: ``on_part(record)`` after each part QP solved (benchmarks): ``kind``, ``roles``, ``qp``
         #: (:class:`handplan.qp.QPProblem`; the force QP in :meth:`force_problem` form), ``x``, ``status``,
@@ -188,6 +194,19 @@ class SplitStep:
         self._perp: dict = {}
         self.cache_kin: dict = {}
         self.cache_force: dict = {}
+        self._floorless: dict = {}
+        self._kin_data: dict = {}
+        # the force objective at unit curvature (as solve_force_qp scales it), for the compiled kernel
+        hs = float(np.max(np.abs(self.Hf), initial=0.0))
+        self._hf_scale = hs if hs > 0 else 1.0
+        self._Hf_unit = np.ascontiguousarray(self.Hf / self._hf_scale)
+        self._gf_unit = np.ascontiguousarray(self.gf / self._hf_scale)
+        self.Wstack = np.ascontiguousarray(self.Wstack)
+        self.Cf = np.ascontiguousarray(self.Cf, dtype=float).reshape(-1, 3 * k)
+        dummy = (np.zeros((3, 1)), np.zeros((1, 3)))
+        pin, pout = self.pyr_in or dummy, self.pyr_out or dummy
+        self._G = (None, np.ascontiguousarray(pin[0]), np.ascontiguousarray(pout[0]))
+        self._Nn = (None, np.ascontiguousarray(pin[1]), np.ascontiguousarray(pout[1]))
 
     # ------------------------------------------------------------------------------------------------
     def kinematic(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
@@ -196,9 +215,58 @@ class SplitStep:
         if key is not None and key in self.cache_kin:
             return self.cache_kin[key]
         st = self.prep.state
-        n, k = st.n, st.k
+        n = st.n
         if self.bad_bounds:
             return PartSolution("infeasible", math.inf, None, None, "certificate")
+        data = self._kin_data.get(roles)
+        if data is None:
+            data = self._kin_data[roles] = self._kin_rows(roles)
+        A0, b0, sl, slip_rows, H, g, C, l, u, lb, ub = data
+        ns = len(sl)
+        if ns:
+            # the slip columns: row pair r of contact i is [-B_t, -d_i s_i] = -a_t, unit-scaled
+            A = A0.copy()
+            b = b0.copy()
+            na = np.ones(A.shape[0])
+            for j, i in enumerate(sl):
+                r = slip_rows[i]
+                for t in (0, 1):
+                    A[r + t, n + j] = -dirs[i, t]
+                    nr = math.sqrt(float(A[r + t] @ A[r + t]))
+                    na[r + t] = nr if nr >= 1e-12 else 1.0
+            A /= na[:, None]
+            b /= na
+        else:
+            A, b, na = A0, b0, None
+        t0 = time.perf_counter() if self.on_part is not None else 0.0
+        sol = self._solve(("kin", roles), H, g, A, b, C, l, u, lb, ub)
+        if self.on_part is not None:
+            self.on_part({"kind": "kinematic", "roles": roles, "seconds": time.perf_counter() - t0,
+                          "status": sol[0], "path": sol[4], "x": sol[1],
+                          "qp": QPProblem(H, g, A, b, C, l, u, lb, ub)})
+        if sol[0] != "solved":
+            out = PartSolution(sol[0], math.inf, None, None, sol[4])
+        else:
+            x, y = sol[1], sol[2]
+            reg = self.sq.lambda_reg
+            xq = x[:n]
+            val = float(0.5 * xq @ self.Hq @ xq + self.gq @ xq + self.cq + reg * x[n:] @ x[n:])
+            grad = np.zeros(st.k)
+            for j, i in enumerate(sl):
+                # row pair (unit-scaled) r: [-B_t, -d] x = -a_t ; d/dtheta of the unscaled rows: -s d'
+                r = slip_rows[i]
+                s_ = x[n + j]
+                grad[i] = float(y[r] / na[r] * (s_ * dirs[i, 1]) + y[r + 1] / na[r + 1] * (-s_ * dirs[i, 0]))
+            out = PartSolution("solved", val, x, grad, sol[4])
+        if key is not None:
+            self.cache_kin[key] = out
+        return out
+
+    def _kin_rows(self, roles: tuple):
+        """The kinematic QP's data of a role assignment, but for the slip columns (which hold ``d_i``):
+        rows unit-scaled where they do not depend on ``d``; the slip rows unscaled, with zero slip columns."""
+        st = self.prep.state
+        n, k = st.n, st.k
         sl = [i for i in range(k) if roles[i] == K_SLIDE]
         ns = len(sl)
         nx = n + ns
@@ -213,7 +281,6 @@ class SplitStep:
             R = np.zeros((2, nx))
             R[:, :n] = -st.B[i, :2]
             if ro == K_SLIDE:
-                R[:, n + sl.index(i)] = -dirs[i]
                 slip_rows[i] = r0
             rows.append(R)
             rhs.append(-st.a[i, :2])
@@ -226,11 +293,18 @@ class SplitStep:
                 r0 += 1
         A = np.vstack(rows)
         b = np.concatenate([np.atleast_1d(v) for v in rhs])
-        A, b, na = _unit_rows(A, b)
+        if ns:
+            # unit-scale the rows that hold no slip column now; the slip rows are scaled per direction
+            fixed = np.ones(A.shape[0], dtype=bool)
+            for i in sl:
+                fixed[slip_rows[i]:slip_rows[i] + 2] = False
+            Af, bf, _ = _unit_rows(A[fixed], b[fixed])
+            A[fixed], b[fixed] = Af, bf
+        else:
+            A, b, _ = _unit_rows(A, b)
         H = np.zeros((nx, nx))
         H[:n, :n] = self.Hq
-        reg = self.sq.lambda_reg
-        H[n:, n:] = 2 * reg * np.eye(ns)
+        H[n:, n:] = 2 * self.sq.lambda_reg * np.eye(ns)
         g = np.zeros(nx)
         g[:n] = self.gq
         if self.Ck.shape[0]:
@@ -240,28 +314,7 @@ class SplitStep:
             C, l, u = np.zeros((0, nx)), np.zeros(0), np.zeros(0)
         lb = np.concatenate((self.qlo, np.zeros(ns)))
         ub = np.concatenate((self.qhi, np.full(ns, INF)))
-        t0 = time.perf_counter() if self.on_part is not None else 0.0
-        sol = self._solve(("kin", roles), H, g, A, b, C, l, u, lb, ub)
-        if self.on_part is not None:
-            self.on_part({"kind": "kinematic", "roles": roles, "seconds": time.perf_counter() - t0,
-                          "status": sol[0], "path": sol[4], "x": sol[1],
-                          "qp": QPProblem(H, g, A, b, C, l, u, lb, ub)})
-        if sol[0] != "solved":
-            out = PartSolution(sol[0], math.inf, None, None, sol[4])
-        else:
-            x, y = sol[1], sol[2]
-            val = float(0.5 * x[:n] @ self.Hq @ x[:n] + self.gq @ x[:n] + self.cq + reg * x[n:] @ x[n:])
-            grad = np.zeros(k)
-            for j, i in enumerate(sl):
-                # row pair (unit-scaled) r: [-B_t, -d] x = -a_t ; d/dtheta of the unscaled rows: -s d'
-                r = slip_rows[i]
-                dd = np.array([-dirs[i, 1], dirs[i, 0]])
-                s = x[n + j]
-                grad[i] = float(y[r] / na[r] * (-s * dd[0]) + y[r + 1] / na[r + 1] * (-s * dd[1]))
-            out = PartSolution("solved", val, x, grad, sol[4])
-        if key is not None:
-            self.cache_kin[key] = out
-        return out
+        return A, b, sl, slip_rows, H, g, C, l, u, lb, ub
 
     def force(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
         """The force QP of per-contact force roles (``F_*``) and slip directions ``dirs`` (k, 2), on the
@@ -282,54 +335,105 @@ class SplitStep:
     def _force(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
         st = self.prep.state
         k = st.k
-        sq = self.sq
-        mu = sq.mu
-        pyr, rays = [], []
+        mu = self.sq.mu
+        static = self._force_static.get(roles)
+        if static is None:
+            static = self._force_static[roles] = self._static_of(roles)
+        pk, isray = static
+        floorless = self._floorless.get(roles)
+        if floorless is None:
+            floorless = self._floorless[roles] = self._floorless_of(roles)
+        if floorless:
+            # a force floor on a contact that carries no force: infeasible, whatever the rest
+            return PartSolution("infeasible", math.inf, None, None, "certificate")
+        rays = np.zeros((k, 3))
         for i in range(k):
-            ro = roles[i]
-            if mu == 0 and ro in (F_IN, F_OUT):
-                # no friction: the pyramid is its axis, a force along the normal only
-                pyr.append(None)
-                rays.append(np.array([0.0, 0.0, 1.0]))
-                continue
-            pyr.append(self.pyr_in if ro == F_IN else self.pyr_out if ro == F_OUT else None)
-            rays.append(np.array([-mu * dirs[i, 0], -mu * dirs[i, 1], 1.0]) if ro == F_SLIDE else None)
-        C, l, u = self.Cf, self.lf, self.uf
-        if C.shape[0]:
-            zero = np.array([roles[i] == F_ZERO for i in range(k)])
-            carries = np.any(C.reshape(C.shape[0], k, 3)[:, ~zero, :] != 0, axis=(1, 2))
-            if np.any(~carries & ((l > 1e-12) | (u < -1e-12))):
-                # a force floor on a contact that carries no force: infeasible, whatever the rest
-                return PartSolution("infeasible", math.inf, None, None, "certificate")
+            if isray[i]:
+                if roles[i] == F_SLIDE:
+                    rays[i] = (-mu * dirs[i, 0], -mu * dirs[i, 1], 1.0)
+                else:  # no friction: the pyramid is its axis, a force along the normal only
+                    rays[i, 2] = 1.0
         fk = self._farkas.get(roles)
-        if fk is not None and _wrench_certificate(fk, self.Wstack, st.wrench, pyr, rays):
+        if fk is not None and _wrench_certificate(fk, self.Wstack, st.wrench, pk, self._G, rays, isray):
             self.stats["certificate"] += 1
             return PartSolution("infeasible", math.inf, None, None, "certificate")
         wkey = ("force", roles)
         ws = self._ws.get(wkey)
-        res = solve_force_qp(self.Hf, self.gf, self.Wstack, st.wrench, pyr, rays, C, l, u,
-                             ws[0] if ws else None, ws[1] if ws else None)
+        res = None
+        kern = _kernels.get("force_faces")
+        if kern is not None:
+            if ws is None:
+                ffk = np.where(pk > 0, INTERIOR, np.where(isray, ON, APEX)).astype(np.int64)
+                ffj = np.zeros(k, dtype=np.int64)
+                wc = np.zeros(self.Cf.shape[0], dtype=np.int64)
+            else:
+                ffk, ffj, wc = ws[0][0].copy(), ws[0][1].copy(), ws[1].astype(np.int64)
+            status, F, y, its = kern(self._Hf_unit, self._gf_unit, self.Wstack, st.wrench, pk, self._G[1],
+                                     self._Nn[1], self._G[2], self._Nn[2], rays, isray, self.Cf, self.lf, self.uf,
+                                     ffk, ffj, wc, ws is None, 12, 1e-9, 1e-9)
+            if status == _kernels.INFEASIBLE:
+                self.stats["certificate"] += 1
+                return PartSolution("infeasible", math.inf, None, None, "certificate")
+            if status == _kernels.VERIFIED:
+                res = ForceResult(F, True, (ffk, ffj), wc.astype(np.int8), y * self._hf_scale, its)
+            elif status == _kernels.UNVERIFIED:
+                res = ForceResult(None, False, (ffk, ffj), wc.astype(np.int8), None, its)
+        pyr = [self.pyr_in if pk[i] == 1 else self.pyr_out if pk[i] == 2 else None for i in range(k)]
+        ray_list = [rays[i] if isray[i] else None for i in range(k)]
+        if res is None:  # no Numba, or the kernel met a case for the Python solver
+            faces = None if ws is None else [(int(a), int(b)) for a, b in zip(ws[0][0], ws[0][1])]
+            res = solve_force_qp(self.Hf, self.gf, self.Wstack, st.wrench, pyr, ray_list, self.Cf, self.lf,
+                                 self.uf, faces, ws[1] if ws else None)
+            if res.iterations < 0:
+                self.stats["certificate"] += 1
+                return PartSolution("infeasible", math.inf, None, None, "certificate")
         path = "shortcut"
-        if res.iterations < 0:
-            self.stats["certificate"] += 1
-            return PartSolution("infeasible", math.inf, None, None, "certificate")
         if not res.verified:
             A_e, b_e, Y_e = self._edge_form(roles, dirs)
-            res, path = self._force_fallback(roles, dirs, pyr, rays, A_e, b_e, Y_e)
+            res, path = self._force_fallback(roles, dirs, pyr, ray_list, A_e, b_e, Y_e)
             if res is None:  # path: "certificate" or "phase1" (infeasible), or "failed"
                 return PartSolution("failed" if path == "failed" else "infeasible", math.inf, None, None, path)
         self.stats[path] += 1
-        self._ws[wkey] = (res.faces, res.rows)
+        faces = res.faces
+        if not isinstance(faces, tuple):
+            faces = (np.array([f[0] for f in faces], dtype=np.int64), np.array([f[1] for f in faces], dtype=np.int64))
+        self._ws[wkey] = (faces, res.rows)
         F = res.F
-        val = float(0.5 * F @ self.Hf @ F + self.gf @ F + self.cf)
+        HF = self.Hf @ F
+        val = float(0.5 * F @ HF + self.gf @ F + self.cf)
         grad = np.zeros(k)
-        gradF = self.Hf @ F + self.gf + self.Wstack.T @ res.y
-        for i in range(k):
-            if roles[i] == F_SLIDE:
-                fn = F[3 * i + 2]
-                dF = fn * np.array([mu * dirs[i, 1], -mu * dirs[i, 0], 0.0])
-                grad[i] = float(gradF[3 * i:3 * i + 3] @ dF)
+        if F_SLIDE in roles:
+            gradF = HF + self.gf + self.Wstack.T @ res.y
+            for i in range(k):
+                if roles[i] == F_SLIDE:
+                    fn = F[3 * i + 2]
+                    grad[i] = float(fn * mu * (gradF[3 * i] * dirs[i, 1] - gradF[3 * i + 1] * dirs[i, 0]))
         return PartSolution("solved", val, F, grad, path)
+
+    def _static_of(self, roles: tuple):
+        """Per force-role assignment: each contact's pyramid (1 inscribed, 2 circumscribed, 0 none) and
+        whether its force is a ray (the same every step: they depend on the roles and ``mu`` only)."""
+        k, mu = len(roles), self.sq.mu
+        pk = np.zeros(k, dtype=np.int64)
+        isray = np.zeros(k, dtype=np.bool_)
+        for i, ro in enumerate(roles):
+            if mu == 0 and ro in (F_IN, F_OUT) or ro == F_SLIDE:
+                isray[i] = True
+            elif ro == F_IN:
+                pk[i] = 1
+            elif ro == F_OUT:
+                pk[i] = 2
+        return pk, isray
+
+    def _floorless_of(self, roles: tuple) -> bool:
+        """Whether a force floor of this step falls on a contact that carries no force."""
+        C, l, u = self.Cf, self.lf, self.uf
+        if not C.shape[0]:
+            return False
+        k = len(roles)
+        zero = np.array([ro == F_ZERO for ro in roles])
+        carries = np.any(C.reshape(C.shape[0], k, 3)[:, ~zero, :] != 0, axis=(1, 2))
+        return bool(np.any(~carries & ((l > 1e-12) | (u < -1e-12))))
 
     def force_problem(self, roles: tuple, dirs: np.ndarray) -> QPProblem:
         r"""The force QP in the solver-neutral form of :class:`handplan.qp.QPProblem` (for benchmarks and
@@ -481,23 +585,42 @@ class SplitStep:
                 self._ws[key] = (res.rows, res.bounds)
                 self.stats["daqp"] += 1
                 return "solved", res.x, res.y, res.z, "daqp"
-        verdict = self._phase1(p)
+        verdict, z, sl = self._phase1(p, count=False)
+        if verdict == "failed" and z is not None:
+            # feasible only to within the primal tolerance (nearly dependent rows whose right-hand sides
+            # disagree by ~1e-9, e.g. pure rolling with a gap feedback): solve the nearest consistent
+            # problem, the equalities shifted by the phase-1 slacks (at most 1e-9 each)
+            e = z[sl["e"]]
+            if float(np.max(np.abs(z[sl["tin"]]), initial=0.0)) == 0.0 and \
+                    float(np.max(np.abs(z[sl["tbox"]]), initial=0.0)) == 0.0:
+                res = solve_active_set(H, g, A, b - e, C, l, u, lb, ub, max_changes=16)
+                if res.verified:
+                    self._ws[key] = (res.rows, res.bounds)
+                    self.stats["nearest"] += 1
+                    return "solved", res.x, res.y, res.z, "nearest"
+        self.stats[verdict] += 1
         return "infeasible" if verdict == "phase1" else "failed", None, None, None, verdict
 
-    def _phase1(self, p) -> str:
+    def _phase1(self, p, count: bool = True):
         """``"phase1"`` when the least-squares feasibility QP (DAQP) proves ``p`` infeasible beyond the
-        shortcut's primal tolerance (the same verdict either way), else ``"failed"`` (counted)."""
+        shortcut's primal tolerance (the same verdict either way), else ``"failed"`` (counted unless
+        ``count`` is false; then ``(verdict, phase-1 point or None, its slices)`` is returned)."""
         from .qp import _solve_qpsolvers, phase1_problem
 
         pp, sl = phase1_problem(p)
         z = _solve_qpsolvers(pp, "daqp")
+        verdict = "failed"
         if z is not None:
+            # slacks of at most 1e-16 are rounding of the phase-1 solve itself
+            for key in ("e", "tin", "tbox"):
+                z[sl[key]] = np.where(np.abs(z[sl[key]]) <= 1e-16, 0.0, z[sl[key]])
             worst = max(float(np.max(np.abs(z[sl[key]]), initial=0.0)) for key in ("e", "tin", "tbox"))
             if worst > 1e-9:
-                self.stats["phase1"] += 1
-                return "phase1"
-        self.stats["failed"] += 1
-        return "failed"
+                verdict = "phase1"
+        if not count:
+            return verdict, z, sl
+        self.stats[verdict] += 1
+        return verdict
 
     def _proxsuite(self, key, H, g, A, b, C, l, u, lb, ub):
         from proxsuite import proxqp
@@ -618,6 +741,12 @@ class SplitStep:
         if not sl:
             r = wp.copy()
             return (r, 6 - rank, np.zeros((6, 0))) if jacobian is not None else (r, 6 - rank)
+        kern = _kernels.get("eq_residual")
+        if kern is not None:
+            jac = np.asarray(jacobian if jacobian is not None else (), dtype=np.int64)
+            r, rB, J = kern(P, wp, self.Wstack, float(mu), np.asarray(sl, dtype=np.int64),
+                            np.asarray(thetas, dtype=float), jac, jacobian is not None)
+            return (r, 6 - rank - rB, J) if jacobian is not None else (r, 6 - rank - rB)
         c, s_ = np.cos(thetas[sl]), np.sin(thetas[sl])
         B = np.empty((6, len(sl)))
         for j, i in enumerate(sl):
@@ -641,24 +770,54 @@ class SplitStep:
             J[:, col] = -(db - PB @ db) * coef[j] - Bp[j] * float(db @ r)
         return r, deficit, J
 
+    def project(self, modes: Sequence[int], L: Sequence[int], thetas: np.ndarray, iterations: int = 12):
+        r"""Gauss-Newton projection of the angles of the contacts ``L`` onto the manifold where the
+        equilibrium holds (:math:`r(\theta) = 0`, :meth:`equilibrium_residual` with its analytic
+        Jacobian; steps of at most 0.5 rad, ``lstsq`` with ``rcond`` 1e-10): the projected angles, or
+        ``None`` when :math:`|r|` does not fall below :math:`10^{-13}\max(1, |w|)`."""
+        idx = list(L)
+        th = np.array(thetas, dtype=float)
+        scale = max(1.0, float(np.linalg.norm(self.prep.state.wrench)))
+        kern = _kernels.get("project")
+        if kern is not None:
+            self.equilibrium_residual(modes, th)  # the projector, cached per modes
+            P, wp, _ = self._perp[tuple(int(m) for m in modes)]
+            sl = np.array([i for i, m in enumerate(modes) if m == SLIDE], dtype=np.int64)
+            ok, th = kern(P, wp, self.Wstack, float(self.sq.mu), sl, th, np.asarray(idx, dtype=np.int64), scale,
+                          iterations)
+            return th if ok else None
+        for _ in range(iterations):
+            r, _, J = self.equilibrium_residual(modes, th, idx)
+            if np.linalg.norm(r) <= 1e-14 * scale:
+                return th
+            step = np.linalg.lstsq(J, -r, rcond=1e-10)[0]
+            n = float(np.max(np.abs(step)))
+            if n > 0.5:
+                step *= 0.5 / n
+            th[idx] = th[idx] + step
+        r, _ = self.equilibrium_residual(modes, th)
+        return th if np.linalg.norm(r) <= 1e-13 * scale else None
+
     def gradient(self, sol: StepSolution) -> np.ndarray:
         """``d objective / d theta_i`` of a solved loaded-sliding assignment (k,)."""
         ks, fs = sol.solution
         return ks.grad + fs.grad
 
 
-def _wrench_certificate(y: np.ndarray, W: np.ndarray, w: np.ndarray, pyr: list, rays: list) -> bool:
-    """Does the wrench-space vector ``y`` prove the equilibrium infeasible: :math:`y^T W_i g \\ge 0` for
-    every edge ``g`` of every contact's friction set and :math:`y^T w < 0`?"""
+def _wrench_certificate(y: np.ndarray, W: np.ndarray, w: np.ndarray, pk: np.ndarray, G: tuple, rays: np.ndarray,
+                        isray: np.ndarray) -> bool:
+    r"""Does the wrench-space vector ``y`` prove the equilibrium infeasible: :math:`y^T W_i g \ge 0` for
+    every edge ``g`` of every contact's friction set (pyramid ``G[pk_i]``, or the ray ``rays_i``) and
+    :math:`y^T w < 0`?"""
     scale = float(np.linalg.norm(y)) * max(1.0, float(np.linalg.norm(w)))
     if scale == 0 or not y @ w < -1e-7 * scale:
         return False
     M = (W.T @ y).reshape(-1, 3)
-    for i, (p, r) in enumerate(zip(pyr, rays)):
-        if p is not None:
-            if np.min(M[i] @ p[0]) < -1e-12 * scale:
+    for i in range(len(pk)):
+        if pk[i]:
+            if np.min(M[i] @ G[pk[i]]) < -1e-12 * scale:
                 return False
-        elif r is not None and M[i] @ r < -1e-12 * scale:
+        elif isray[i] and M[i] @ rays[i] < -1e-12 * scale:
             return False
     return True
 

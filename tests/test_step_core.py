@@ -131,6 +131,62 @@ def test_split_equals_the_joint_qp(preset_states):
     assert compared >= 5
 
 
+def test_compiled_kernels_equal_the_python_solvers(preset_states):
+    """The Numba kernels (handplan._kernels) and the pure-Python solvers they shadow give the same status,
+    objective (1e-9 relative), forces and joint velocities on random assignments of recorded states, and
+    the compiled run really used the kernels (no silent fallback to Python)."""
+    from handplan import _kernels
+
+    preset, pl, states = preset_states
+    names = ("force_faces", "active_set", "eq_residual", "project")
+    compiled = {n: _kernels.get(n) for n in names}
+    assert all(f is not None for f in compiled.values())
+    used = {n: 0 for n in names}
+
+    def counting(n):
+        def call(*a):
+            used[n] += 1
+            return compiled[n](*a)
+        return call
+
+    rng = np.random.default_rng(11)
+    sq = pl.step_qp
+    try:
+        for step, st in states.items():
+            prep = sq.prepare(st)
+            fast, slow = SplitStep(sq), SplitStep(sq)
+            for _ in range(40):
+                modes, dirs = _random_assignment(rng, st.k)
+                _kernels._compiled.update({n: counting(n) for n in names})
+                fast.begin(prep)
+                a = fast.solve(modes, dirs)
+                th = rng.uniform(0, 2 * math.pi, st.k)
+                La = [i for i, m in enumerate(modes) if m == SLIDE]
+                ra = fast.equilibrium_residual(modes, th, La)
+                pa = fast.project(modes, La, th) if La else None
+                _kernels._compiled.update({n: None for n in names})
+                slow.begin(prep)
+                b = slow.solve(modes, dirs)
+                rb = slow.equilibrium_residual(modes, th, La)
+                pb = slow.project(modes, La, th) if La else None
+                assert a.status == b.status, (step, modes)
+                if a.status == "solved":
+                    assert abs(a.objective - b.objective) <= 1e-9 * max(1.0, abs(b.objective)), (step, modes)
+                    assert np.allclose(a.force, b.force, atol=1e-7) and np.allclose(a.qdot, b.qdot, atol=1e-7)
+                assert np.allclose(ra[0], rb[0], atol=1e-12) and ra[1] == rb[1]
+                assert np.allclose(ra[2], rb[2], atol=1e-9)
+                assert (pa is None) == (pb is None)
+                if pa is not None:
+                    # both on the manifold (the residual recomputed by the Python code), and near each other
+                    # (Gauss-Newton may stop at points a rounding apart along it)
+                    scale = max(1.0, float(np.linalg.norm(st.wrench)))
+                    assert np.linalg.norm(slow.equilibrium_residual(modes, pa)[0]) <= 1e-13 * scale
+                    assert np.allclose(np.angle(np.exp(1j * (pa - pb))), 0, atol=1e-5)
+    finally:
+        _kernels._compiled.update(compiled)
+    assert all(used[n] > 0 for n in names), used
+
+
 def test_force_qp_on_faces_equals_clarabel_on_facet_rows(preset_states):
     preset, pl, states = preset_states
     rng = np.random.default_rng(3)

@@ -140,7 +140,7 @@ def sweep_table(plans, keys) -> list[str]:
     variations += [("impratio", v, f"{v:g}") for v in (1.0, 3.0, 10.0, 30.0, 100.0)]
     by_key = {k: r for k, _, r in plans}
     lines = ["| plan | setting | value | max pos. err. [mm] | max orient. err. [deg] | normal-force diff. mean [N] "
-             "| dropped |", "|---|---|---|---|---|---|---|"]
+             "| deepest tip penetration [mm] | dropped |", "|---|---|---|---|---|---|---|---|"]
     for key in keys:
         for name, value, label in variations:
             s = SimSettings(**{name: value})
@@ -149,9 +149,10 @@ def sweep_table(plans, keys) -> list[str]:
                 label += f" (solref {2 * value:g} s)"
             d = simulate(by_key[key], settings=s).summary_dict()
             diff = np.mean([c["normal_force_error_mean_N"] for c in d["contacts"]])
+            depth = max(c["penetration_max_m"] for c in d["contacts"])
             default = " (default)" if getattr(base, name) == value else ""
             lines.append(f"| `{key}` | {name} | {label}{default} | {1e3 * d['position_error_max_m']:.3g} | "
-                         f"{d['orientation_error_max_deg']:.3g} | {diff:.3g} | {_drop(d)} |")
+                         f"{d['orientation_error_max_deg']:.3g} | {diff:.3g} | {1e3 * depth:.3g} | {_drop(d)} |")
             print(lines[-1], file=sys.stderr, flush=True)
     return lines
 

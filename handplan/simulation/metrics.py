@@ -38,6 +38,8 @@ class Simulation:
         plan_pose: The planned pose at the same instants, shape (K, 7).
         normal_force: Each contact's normal force in MuJoCo [N], shape (K, k).
         slip_speed: Each contact's slip speed in MuJoCo [m/s], shape (K, k).
+        penetration: How deep each fingertip sinks into the object in MuJoCo [m], shape (K, k) (MuJoCo's
+            contacts are soft: the plan's are rigid).
         q: The simulated joint angles [rad], shape (K, n).
         fingertip_overlap: The deepest overlap of two fingertips at each instant [m], (K,) (the plan
             does not model finger-finger contact; MuJoCo's fingertips pass through each other too).
@@ -53,6 +55,7 @@ class Simulation:
     plan_pose: np.ndarray
     normal_force: np.ndarray
     slip_speed: np.ndarray
+    penetration: np.ndarray
     q: np.ndarray
     fingertip_overlap: np.ndarray
     stopped: dict | None = None
@@ -143,7 +146,8 @@ class Simulation:
 
     # --- summaries -------------------------------------------------------------------------------
     def contact_summary(self) -> list[dict]:
-        """Per contact, over the motion: normal forces (MuJoCo against the plan); ``contact_share``, the
+        """Per contact, over the motion: normal forces (MuJoCo against the plan); the deepest
+        ``penetration_max_m`` of the fingertip into the object [m] (the hold included); ``contact_share``, the
         share of instants the tip touches; slip against the planned mode, where the tip touches:
         ``slip_when_rolling_share`` (slip above ``settings.slip_threshold`` where the plan rolls) and
         ``stick_when_sliding_share`` (no slip where the plan slides); shares are of instants [0-1]."""
@@ -168,6 +172,7 @@ class Simulation:
                 "sim_normal_force_mean_N": float(self.normal_force[ok, c].mean()) if ok.any() else None,
                 "normal_force_error_mean_N": float(err.mean()) if err.size else None,
                 "normal_force_error_max_N": float(err.max()) if err.size else None,
+                "penetration_max_m": float(np.nanmax(self.penetration[self.valid, c])),  # the hold too
                 "contact_share": float(touching.sum() / max(motion.sum(), 1)),
                 "planned_slide_share": float((motion & slide[:, c]).sum() / max(motion.sum(), 1)),
                 "slip_when_rolling_share": float((slip[roll] > thr).mean()) if roll.any() else None,
@@ -245,7 +250,8 @@ class Simulation:
         path = Path(path)
         np.savez_compressed(path, t=self.t, object_pose=self.object_pose, plan_pose=self.plan_pose,
                             normal_force=self.normal_force, plan_normal_force=self.plan_normal_force,
-                            slip_speed=self.slip_speed, planned_sliding=self.planned_sliding, q=self.q,
+                            slip_speed=self.slip_speed, penetration=self.penetration,
+                            planned_sliding=self.planned_sliding, q=self.q,
                             fingertip_overlap=self.fingertip_overlap,
                             summary=np.array(json.dumps(self.summary_dict(), sort_keys=True)))
         return path

@@ -60,14 +60,14 @@ def initial_state(sm: SimModel, data, result: Result, k: int = 0) -> None:
     mj.mj_forward(sm.model, data)
 
 
-def contact_readings(sm: SimModel, data) -> tuple[np.ndarray, np.ndarray]:
+def contact_readings(sm: SimModel, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Each fingertip's normal force on the object [N] (summed over its MuJoCo contacts; 0 when not
-    touching) and the speed of the object's material point relative to the fingertip's, tangential to
-    the contact [m/s]."""
+    touching), the speed of the object's material point relative to the fingertip's, tangential to the
+    contact [m/s], and how deep the fingertip sinks into the object [m] (0 when not touching)."""
     mj = mujoco()
     m = sm.model
     k = len(sm.tip_geoms)
-    normal, slip = np.zeros(k), np.zeros(k)
+    normal, slip, depth = np.zeros(k), np.zeros(k), np.zeros(k)
     index = {g: i for i, g in enumerate(sm.tip_geoms)}
     f6 = np.zeros(6)
     jac_o, jac_t = np.zeros((3, m.nv)), np.zeros((3, m.nv))
@@ -82,12 +82,13 @@ def contact_readings(sm: SimModel, data) -> tuple[np.ndarray, np.ndarray]:
         i = index[other]
         mj.mj_contactForce(m, data, j, f6)
         normal[i] += max(float(f6[0]), 0.0)
+        depth[i] = max(depth[i], -float(c.dist))
         n = np.array(c.frame[:3])
         mj.mj_jac(m, data, jac_o, None, c.pos, sm.object_body)
         mj.mj_jac(m, data, jac_t, None, c.pos, int(m.geom_bodyid[other]))
         rel = (jac_o - jac_t) @ data.qvel
         slip[i] = max(slip[i], float(np.linalg.norm(rel - (rel @ n) * n)))
-    return normal, slip
+    return normal, slip, depth
 
 
 def fingertip_overlap(sm: SimModel, data) -> float:
@@ -148,6 +149,7 @@ def simulate(result, settings: SimSettings | None = None, **overrides) -> Simula
     slip = np.full((K, k), np.nan)
     q_sim = np.full((K, result.n_joints), np.nan)
     overlap = np.full(K, np.nan)
+    depth = np.full((K, k), np.nan)
     kp = settings.kp
     kd = settings.kd
     dofs = sm.dof_adr
@@ -160,7 +162,7 @@ def simulate(result, settings: SimSettings | None = None, **overrides) -> Simula
     def record(s):
         p = data.qpos[oq:oq + 7]
         pose[s] = [p[0], p[1], p[2], p[4], p[5], p[6], p[3]]
-        normal[s], slip[s] = contact_readings(sm, data)
+        normal[s], slip[s], depth[s] = contact_readings(sm, data)
         q_sim[s] = data.qpos[qadr]
         overlap[s] = fingertip_overlap(sm, data)
 
@@ -184,7 +186,7 @@ def simulate(result, settings: SimSettings | None = None, **overrides) -> Simula
             break
     wall = time.perf_counter() - t0
     return Simulation(result=result, settings=settings, t=times, object_pose=pose, plan_pose=plan_pose,
-                      normal_force=normal, slip_speed=slip, q=q_sim, fingertip_overlap=overlap, stopped=stopped, wall_time=wall,
+                      normal_force=normal, slip_speed=slip, penetration=depth, q=q_sim, fingertip_overlap=overlap, stopped=stopped, wall_time=wall,
                       model=sm)
 
 

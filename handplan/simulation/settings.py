@@ -4,9 +4,9 @@ The defaults and why (``docs/simulation.md`` has the measurements behind them):
 
 - ``timestep`` 2e-4 s: 25 MuJoCo steps per 5 ms plan step; well below the contact's time constant.
 - ``solref`` (0.002 s, 1): a contact ten times stiffer than MuJoCo's default 0.02 s. On the paper's
-  task with a 0.5 N floor, the default lets finger III sink 0.8 mm into the cylinder within 50 ms of
-  the hold (the grasp's geometry is no longer the plan's, the top fingers lose contact and the object
-  drops); at 2 ms the fingertips sink 0.007-0.03 mm.
+  task with a 0.5 N floor, the default lets the fingertips sink up to 0.8 mm into the cylinder (the
+  grasp's geometry is no longer the plan's, the top fingers lose contact and the object drops in the
+  hold); at 2 ms they sink 0.03 mm.
 - ``kp`` 30 N m/rad, ``kd`` 1 N m s/rad: a servo softer than the contact, so the force feedforward
   reaches the object instead of being absorbed by the servo fighting the fingertip's small sink into
   the object (the stiffer the servo, the more it absorbs; 1000 and above absorb it all).

@@ -132,9 +132,19 @@ def test_every_force_of_the_saved_plan_is_the_margin_inside_each_facet(plans):
     assert np.all(arrays["mode"] == meta["mode_names"].index("roll"))
     # the active margin is met, not exceeded everywhere (min-force presses no more than it must)
     assert inside.min() <= MARGIN + 1e-6
-    # the equilibrium still holds with these forces: they are the plan's (the frame is right)
+    # the frame is the object's Gauss frame: x = c_u1/|c_u1| of the chart c = (xi, -R sin eta, R cos eta) at the
+    # saved u_object, rotated into the palm frame; the rotation keeps the forces' size
+    eta = arrays["u_object"][:-1, :, 0]
+    x_body = np.stack((np.zeros_like(eta), -np.cos(eta), -np.sin(eta)), axis=2)
+    x, y, z, w = arrays["object_pose"][:-1, 3:].T
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]).transpose(2, 0, 1)
+    x_palm = np.einsum("iab,ikb->ika", R, x_body)
+    axis = R[:, :, 0][:, None, :]
+    np.testing.assert_allclose(x_palm, np.cross(axis, arrays["object_normal"][:-1]), atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(F, axis=2), np.linalg.norm(arrays["contact_force"], axis=2), rtol=1e-12)
     fn = F[..., 2]
-    np.testing.assert_allclose(fn, -np.einsum("ikj,ikj->ik", arrays["contact_force"], arrays["object_normal"][:-1]))
     # the saved figures agree with the forces: cone margin (mu Fn - |Ft|)/sqrt(1 + mu^2) >= the facets' margin
     mu = meta["mu"]
     cone = (mu * fn - np.hypot(F[..., 0], F[..., 1])) / math.sqrt(1 + mu * mu)

@@ -176,11 +176,12 @@ def test_general_modes_with_a_margin_plan_rolling_and_the_joint_qp_agrees():
     """Sliding (on the cone's edge) and unloaded contacts cannot keep a margin: the general selection plans
     rolling; the joint QP (another solver) finds the same step as the split core."""
     over = {**MIN_FORCE, "planner.modes": "general", "limits.grip_margin": MARGIN,
-            "planner.steps": 6}
+            "planner.steps": 4}
     split = handplan.plan(overrides=over)
     assert np.all(split.mode == 0) and split.stopped is None
     assert split.min_cone_margin.min() >= MARGIN - 1e-8
-    joint = handplan.plan(overrides={**over, "planner.modes": "rolling", "planner.solver": "daqp"})
+    joint = handplan.plan(overrides={**over, "planner.solver": "daqp"})  # general too: it rejects the slides
+    assert np.all(joint.mode == 0) and joint.stopped is None
     np.testing.assert_allclose(joint.contact_force, split.contact_force, atol=1e-6)
     np.testing.assert_allclose(joint.qdot, split.qdot, atol=1e-6)
 

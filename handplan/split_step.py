@@ -186,11 +186,7 @@ class SplitStep:
         self.Wstack = np.concatenate(list(st.wrench_map), axis=1)  # (6, 3k)
         self.qlo, self.qhi = prep.qdot_lower, prep.qdot_upper
         self.bad_bounds = bool(np.any(self.qlo > self.qhi + 1e-12))
-        self.pyr_in = (sq.E_in, facet_normals(sq.E_in)) if sq.mu > 0 else None
-        # the relaxation's circumscribed pyramid: finer than the rolling one (a tighter bound costs nothing
-        # here, the forces are the variables and only the facet checks grow)
-        E_out = pyramid_edges(sq.mu, max(sq.facets, RELAXED_FACETS), outer=True)
-        self.pyr_out = (E_out, facet_normals(E_out)) if sq.mu > 0 else None
+        self._pyramids(sq)
         self._perp: dict = {}
         self.cache_kin: dict = {}
         self.cache_force: dict = {}
@@ -203,6 +199,19 @@ class SplitStep:
         self._gf_unit = np.ascontiguousarray(self.gf / self._hf_scale)
         self.Wstack = np.ascontiguousarray(self.Wstack)
         self.Cf = np.ascontiguousarray(self.Cf, dtype=float).reshape(-1, 3 * k)
+
+    def _pyramids(self, sq) -> None:
+        """The rolling (inscribed) and relaxation (circumscribed) pyramids with their facet normals, made
+        once for the step QP's friction and facets (they do not change from step to step)."""
+        key = (sq.mu, sq.facets, id(sq.E_in))
+        if getattr(self, "_pyr_key", None) == key:
+            return
+        self._pyr_key = key
+        self.pyr_in = (sq.E_in, facet_normals(sq.E_in)) if sq.mu > 0 else None
+        # the relaxation's circumscribed pyramid: finer than the rolling one (a tighter bound costs nothing
+        # here, the forces are the variables and only the facet checks grow)
+        E_out = pyramid_edges(sq.mu, max(sq.facets, RELAXED_FACETS), outer=True)
+        self.pyr_out = (E_out, facet_normals(E_out)) if sq.mu > 0 else None
         dummy = (np.zeros((3, 1)), np.zeros((1, 3)))
         pin, pout = self.pyr_in or dummy, self.pyr_out or dummy
         self._G = (None, np.ascontiguousarray(pin[0]), np.ascontiguousarray(pout[0]))

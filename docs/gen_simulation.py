@@ -8,7 +8,8 @@ Plans (made here, in a temporary folder): every case of ``handplan reproduce``
 and with a grip margin of 0.1 N (``limits.grip_margin``), and every example scenario (``examples/*.toml``), with its own settings and with a 0.5 N floor. Each is
 replayed by :func:`handplan.simulate` with force feedforward and with the position servos alone, at the
 default settings (:class:`handplan.simulation.SimSettings`). Then the paper's rolling plan with a 0.5 N
-floor and the Allegro cylinder are replayed with one setting changed at a time (contact time constant,
+floor, the Allegro cylinder and the ellipsoid with a 0.5 N floor (a sliding plan) are replayed with one
+setting changed at a time (contact time constant,
 servo gain, timestep, impedance ratio), and the general plans with small floors (the ones that slide)
 are followed in detail. Everything between the two markers of docs/simulation.md is this script's
 output; the text around it is written by hand from these numbers.
@@ -73,10 +74,8 @@ def _plans(folder: Path) -> list[tuple[str, str, object]]:
 
 def _plan_figures(r) -> tuple[float, float]:
     """The plan's smallest normal force [N] and largest friction ratio |F_t| / (mu F_n)."""
-    F, n = r.contact_force, r.object_normal[:-1]
-    N = -np.einsum("ikj,ikj->ik", F, n)
-    Ft = np.linalg.norm(F + N[..., None] * n, axis=2)
-    return float(N.min()), float((Ft / (r.meta["mu"] * np.maximum(N, 1e-12))).max())
+    N = -np.einsum("ikj,ikj->ik", r.contact_force, r.object_normal[:-1])
+    return float(N.min()), float(_friction_ratio(r).max())
 
 
 def _verdict(d: dict) -> str:
@@ -97,12 +96,12 @@ def replay_table(plans) -> tuple[list[str], dict]:
     from handplan.simulation import simulate
 
     lines = ["| plan | objective, modes, floor | steps | min N [N] | max friction ratio | replay | max pos. err. [mm] "
-             "| max orient. err. [deg] | final pos. err. [mm] | final orient. err. [deg] | tips overlap [mm] | dropped "
-             "| verdict |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| max orient. err. [deg] | final pos. err. [mm] | final orient. err. [deg] | tips overlap [mm] "
+             "| least touching share | dropped | verdict |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     sims = {}
     for key, what, r in plans:
         if r is None or r.n_steps == 0:
-            lines.append(f"| `{key}` | {what} | 0 | - | - | - | - | - | - | - | - | - | not planned |")
+            lines.append(f"| `{key}` | {what} | 0 | - | - | - | - | - | - | - | - | - | - | not planned |")
             continue
         nmin, ratio = _plan_figures(r)
         for mode in ("feedforward", "position"):
@@ -113,7 +112,8 @@ def replay_table(plans) -> tuple[list[str], dict]:
             lines.append(f"| `{key}` | {what} | {steps} | {nmin:.3g} | {ratio:.3f} | {mode} | "
                          f"{1e3 * d['position_error_max_m']:.3g} | {d['orientation_error_max_deg']:.3g} | "
                          f"{1e3 * d['final_position_error_m']:.3g} | {d['final_orientation_error_deg']:.3g} | "
-                         f"{1e3 * d['fingertip_overlap_max_m']:.3g} | {_drop(d)} | {_verdict(d)} |")
+                         f"{1e3 * d['fingertip_overlap_max_m']:.3g} | "
+                         f"{min(c['contact_share'] for c in d['contacts']):.0%} | {_drop(d)} | {_verdict(d)} |")
             print(lines[-1], file=sys.stderr, flush=True)
     return lines, sims
 
@@ -130,6 +130,38 @@ def force_table(sims, keys) -> list[str]:
     return lines
 
 
+def _friction_ratio(r) -> np.ndarray:
+    """|F_t| / (mu F_n) of each step and contact, (N, k)."""
+    F, n = r.contact_force, r.object_normal[:-1]
+    N = -np.einsum("ikj,ikj->ik", F, n)
+    Ft = np.linalg.norm(F + N[..., None] * n, axis=2)
+    return Ft / (r.meta["mu"] * np.maximum(N, 1e-12))
+
+
+def drop_table(plans, sims) -> list[str]:
+    """Each feedforward drop: which finger, when, how well the object was tracked before, and where that
+    finger's planned force was then (its normal force and its friction ratio)."""
+    lines = ["| plan | finger lost | at [s] | max pos. err. before [mm] | max orient. err. before [deg] "
+             "| plan N there [N] | plan friction ratio there | MuJoCo slip of that finger before [mm/s] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for key, _, r in plans:
+        sim = sims.get((key, "feedforward"))
+        if sim is None or not sim.dropped or sim.drop["reason"] != "contact-lost":
+            continue
+        t = sim.drop["time"]
+        finger = sim.drop["message"].split(" lost contact")[0]
+        c = r.finger_names.index(finger)
+        before = sim.valid & (sim.t < t - 1e-9)
+        s = int(np.argmin(np.abs(sim.t - t)))
+        i = sim.plan_step[s]
+        err = 1e3 * np.nanmax(sim.position_error[before]) if before.any() else float("nan")
+        ang = np.nanmax(sim.orientation_error[before]) if before.any() else float("nan")
+        slip = 1e3 * np.nanmax(sim.slip_speed[before, c]) if before.any() else float("nan")
+        lines.append(f"| `{key}` | {finger} | {t:.3f} | {err:.3g} | {ang:.3g} | {sim.plan_normal_force[s, c]:.3g} | "
+                     f"{_friction_ratio(r)[i, c]:.3f} | {slip:.3g} |")
+    return lines
+
+
 def sweep_table(plans, keys) -> list[str]:
     from handplan.simulation import SimSettings, simulate
 
@@ -140,7 +172,8 @@ def sweep_table(plans, keys) -> list[str]:
     variations += [("impratio", v, f"{v:g}") for v in (1.0, 3.0, 10.0, 30.0, 100.0)]
     by_key = {k: r for k, _, r in plans}
     lines = ["| plan | setting | value | max pos. err. [mm] | max orient. err. [deg] | normal-force diff. mean [N] "
-             "| deepest tip penetration [mm] | dropped |", "|---|---|---|---|---|---|---|---|"]
+             "| deepest tip penetration [mm] | fastest slip where the plan rolls [mm/s] | least touching share | dropped |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for key in keys:
         for name, value, label in variations:
             s = SimSettings(**{name: value})
@@ -150,9 +183,12 @@ def sweep_table(plans, keys) -> list[str]:
             d = simulate(by_key[key], settings=s).summary_dict()
             diff = np.mean([c["normal_force_error_mean_N"] for c in d["contacts"]])
             depth = max(c["penetration_max_m"] for c in d["contacts"])
+            slips = [c["slip_speed_max_when_rolling_m_s"] for c in d["contacts"]]
+            slip = max((v for v in slips if v is not None), default=float("nan"))
             default = " (default)" if getattr(base, name) == value else ""
             lines.append(f"| `{key}` | {name} | {label}{default} | {1e3 * d['position_error_max_m']:.3g} | "
-                         f"{d['orientation_error_max_deg']:.3g} | {diff:.3g} | {1e3 * depth:.3g} | {_drop(d)} |")
+                         f"{d['orientation_error_max_deg']:.3g} | {diff:.3g} | {1e3 * depth:.3g} | "
+                         f"{'-' if np.isnan(slip) else f'{1e3 * slip:.3g}'} | {min(c['contact_share'] for c in d['contacts']):.0%} | {_drop(d)} |")
             print(lines[-1], file=sys.stderr, flush=True)
     return lines
 
@@ -214,9 +250,10 @@ def render() -> str:
     with tempfile.TemporaryDirectory() as tmp:
         plans = _plans(Path(tmp))
         replay, sims = replay_table(plans)
+        drops = drop_table(plans, sims)
         forces = force_table(sims, ["rolling-min-force-floor-0.5", "rolling-min-force", "allegro_cylinder",
                                     "allegro_sphere-floor-0.5"])
-        sweep = sweep_table(plans, ["rolling-min-force-floor-0.5", "allegro_cylinder"])
+        sweep = sweep_table(plans, ["rolling-min-force-floor-0.5", "allegro_cylinder", "paper_ellipsoid-floor-0.5"])
         sliding = sliding_table()
         figs = figures(sims)
     import mujoco
@@ -231,8 +268,11 @@ def render() -> str:
              f"contact, replay stopped {1e3 * s.stop_error:g} mm off the plan. *Confirmed*: not dropped, within "
              f"{1e3 * CONFIRM_POSITION:g} mm and {CONFIRM_ORIENTATION:g}° of the plan all along. *min N*: the plan's "
              "smallest normal force on any contact over the motion; *max friction ratio*: its largest "
-             "|F_t| / (μ F_n) (1: on the cone's edge).", "",
+             "|F_t| / (μ F_n) (1: on the cone's edge); *tips overlap*: the deepest overlap of two fingertips "
+             "(the plan does not model finger-finger contact); *least touching share*: the share of the motion's "
+             "instants in which the least-touching fingertip touches the object.", "",
              "### Every plan, both ways", "", *replay, "",
+             "### Where the feedforward replays drop", "", *drops, "",
              "### Normal forces, MuJoCo against the plan (feedforward, over the motion)", "", *forces, "",
              "### One setting changed at a time (feedforward)", "", *sweep, "",
              "### The general plans that slide (min-joint-velocity, paper's task, feedforward)", "", *sliding, "",

@@ -7,6 +7,7 @@ The public API (``docs/python-api.md``)::
     result = handplan.plan()                              # the paper's task
     result = handplan.plan("examples/allegro_sphere.toml", steps=50, overrides={"contact.mu": 0.6})
     print(result.summary()); result.to_csv("plan.csv")
+    print(handplan.simulate(result).table())             # replayed in MuJoCo (the sim extra)
 
 :func:`plan` takes a path, a :class:`Scenario` or ``None``; :class:`Scenario` is the typed scenario
 (it writes back to TOML); :class:`Result` is the plan (:func:`read_result` reads one back). Every error

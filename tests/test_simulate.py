@@ -251,6 +251,8 @@ def test_bad_setting_is_refused(plans, capsys):
     assert "solref" in capsys.readouterr().err
     with pytest.raises(SimulationError, match="mode"):
         handplan.simulate(plans["floor"], mode="torque")
+    with pytest.raises(SimulationError, match="unknown simulation setting 'stiffness'"):
+        handplan.simulate(plans["floor"], stiffness=3.0)
 
 
 def test_python_api_takes_a_result_or_a_path(plans):

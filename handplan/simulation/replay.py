@@ -124,6 +124,10 @@ def simulate(result, settings: SimSettings | None = None, **overrides) -> Simula
     """
     import dataclasses
 
+    names = {f.name for f in dataclasses.fields(SimSettings)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise SimulationError(f"unknown simulation setting {unknown[0]!r}; settings: {', '.join(sorted(names))}")
     settings = dataclasses.replace(settings or SimSettings(), **overrides) if overrides else (settings or SimSettings())
     settings.validate()
     mj = mujoco()

@@ -362,6 +362,9 @@ class SplitStep:
                     rays[i] = (-mu * dirs[i, 0], -mu * dirs[i, 1], 1.0)
                 else:  # no friction: the pyramid is its axis, a force along the normal only
                     rays[i, 2] = 1.0
+        if self.Cf.shape[0] and self._sign_certificate(pk, isray, rays):
+            self.stats["certificate"] += 1
+            return PartSolution("infeasible", math.inf, None, None, "certificate")
         fk = self._farkas.get(roles)
         if fk is not None and _wrench_certificate(fk, self.Wstack, st.wrench, pk, self._G, rays, isray):
             self.stats["certificate"] += 1
@@ -433,6 +436,29 @@ class SplitStep:
             elif ro == F_OUT:
                 pk[i] = 2
         return pk, isray
+
+    def _sign_certificate(self, pk: np.ndarray, isray: np.ndarray, rays: np.ndarray) -> bool:
+        r"""Is a force-bound row unreachable by sign alone? Every force is a non-negative combination of its
+        set's generators (the pyramid's edges, the sliding ray, nothing when unloaded), so a row
+        :math:`l \le c^T F` whose coefficients :math:`c^T g` over every generator are :math:`\le 0` cannot
+        reach a bound :math:`l > 0` (and :math:`c^T g \ge 0` everywhere cannot reach :math:`u < 0`): e.g. a
+        grip margin on a sliding contact, whose force lies on the cone's edge."""
+        C, l, u = self.Cf, self.lf, self.uf
+        k = len(pk)
+        hi = np.zeros(C.shape[0])  # the largest coefficient over every generator (sign of the reach)
+        lo = np.zeros(C.shape[0])
+        for i in range(k):
+            Ci = C[:, 3 * i:3 * i + 3]
+            if pk[i]:
+                cg = Ci @ self._G[pk[i]]
+            elif isray[i]:
+                cg = (Ci @ rays[i])[:, None]
+            else:
+                continue
+            hi = np.maximum(hi, cg.max(axis=1))
+            lo = np.minimum(lo, cg.min(axis=1))
+        scale = 1e-12 * max(1.0, float(np.max(np.abs(C), initial=0.0)))
+        return bool(np.any((hi <= scale) & (l > 1e-12)) or np.any((lo >= -scale) & (u < -1e-12)))
 
     def _floorless_of(self, roles: tuple) -> bool:
         """Whether a force floor of this step falls on a contact that carries no force."""

@@ -193,7 +193,9 @@ def build_model(meta: dict, settings: SimSettings, plan_path: Path | None = None
             b.gravcomp = 1.0 if settings.hand_gravity_compensation else 0.0
     for j in spec.joints:
         j.armature = float(settings.armature)
-        j.damping = [float(settings.kd), 0.0, 0.0]  # the servo's damping, implicit (the velocity reference is added)
+        # the servo's damping, implicit (the velocity reference is added): a number before MuJoCo 4, its
+        # polynomial's coefficients (linear first) from 4 on
+        j.damping = [float(settings.kd), 0.0, 0.0] if np.ndim(j.damping) else float(settings.kd)
         j.frictionloss = 0.0  # the plan's joints are ideal (the Allegro URDF's dry friction is 5-12 N m)
     mu = float(meta["mu"])
     tip_names = []

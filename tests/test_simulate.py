@@ -89,6 +89,32 @@ def test_allegro_fingertips_match_pinocchio_fk():
     assert np.allclose(sm.model.geom_size[sm.tip_geoms, 0], [t.radius for t in hand.fingertips])
 
 
+def test_a_urdf_with_collision_meshes_builds(plans, tmp_path):
+    """A URDF's collision meshes (``package://`` files MuJoCo cannot resolve) are left out of the model."""
+    from handplan.hands import urdf_dir
+
+    r = plans["floor"]
+    text = (urdf_dir() / "paper_hand.urdf").read_text()
+    text = text.replace('<collision>\n      <geometry><sphere radius="0.01"/></geometry>',
+                        '<collision>\n      <geometry><mesh filename="package://nowhere/tip.stl"/></geometry>', 1)
+    assert "package://nowhere" in text
+    urdf = tmp_path / "mesh_hand.urdf"
+    urdf.write_text(text)
+    import hashlib
+
+    meta = {**r.meta, "urdf": {"path": str(urdf), "sha256": hashlib.sha256(urdf.read_bytes()).hexdigest()}}
+    sm = build_model(meta, SimSettings())
+    assert sm.model.nmesh == 0 and len(sm.tip_geoms) == 3
+
+
+def test_a_urdf_that_is_not_the_plans_is_refused(plans, tmp_path):
+    r = plans["floor"]
+    urdf = tmp_path / "other.urdf"
+    urdf.write_text(open(r.meta["urdf"]["path"]).read() + "\n")
+    with pytest.raises(SimulationError, match="sha256"):
+        build_model({**r.meta, "urdf": {**r.meta["urdf"], "path": str(urdf)}}, SimSettings())
+
+
 def test_object_mass_inertia_gravity_friction_are_the_plans(plans):
     r = plans["floor"]
     sm = build_model(r.meta, SimSettings(), r.path)

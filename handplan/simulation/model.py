@@ -5,8 +5,9 @@ r"""The MuJoCo model of a plan: the plan's hand from its own URDF, its fingertip
 - **The hand** is MuJoCo's own import of the URDF the plan used (``meta.urdf.path``, checked against
   ``meta.urdf.sha256``), so its kinematics come from a second, independent URDF parser
   (``tests/test_simulate.py`` checks them against Pinocchio's). Static links are kept as bodies
-  (``fusestatic`` off) so that the fingertip links exist. The URDF's own geoms stay for the picture
-  but collide with nothing: the plan models only fingertip contacts.
+  (``fusestatic`` off) so that the fingertip links exist. The URDF's own primitive geoms stay but
+  collide with nothing (the plan models only fingertip contacts); its meshes are left out (MuJoCo
+  would have to find their ``package://`` files, and they would touch nothing either).
 - **The fingertips** are the plan's: for each contact, a collision geom in ``meta.fingertips[i].link``
   at ``centre``: a sphere of the plan's ``radius``, or an ellipsoid of the plan's semi-axes in the
   chart's frame (``rotation``); fingertips do not collide with each other (the plan does not model it;
@@ -154,6 +155,25 @@ def _contact_params(g, mu: float, settings: SimSettings, bits: tuple) -> None:
     g.contype, g.conaffinity = bits
 
 
+def _delete(spec, element) -> None:
+    """Remove an element from a spec (``MjSpec.delete`` from MuJoCo 3.3, ``element.delete()`` before)."""
+    if hasattr(spec, "delete"):
+        spec.delete(element)
+    else:
+        element.delete()
+
+
+def _drop_meshes(spec, mj) -> None:
+    """Remove the URDF's mesh geoms and meshes: they would collide with nothing here (the plan models
+    fingertip contacts only), and MuJoCo would have to find their files, which a URDF names through
+    ``package://`` paths MuJoCo does not resolve."""
+    for g in list(spec.geoms):
+        if g.type == mj.mjtGeom.mjGEOM_MESH:
+            _delete(spec, g)
+    for m in list(spec.meshes):
+        _delete(spec, m)
+
+
 def build_model(meta: dict, settings: SimSettings, plan_path: Path | None = None) -> SimModel:
     """Compile the MuJoCo model of a plan (see the module docstring).
 
@@ -183,6 +203,7 @@ def build_model(meta: dict, settings: SimSettings, plan_path: Path | None = None
     opt.integrator = mj.mjtIntegrator.mjINT_IMPLICITFAST
     opt.cone = mj.mjtCone.mjCONE_ELLIPTIC if settings.cone == "elliptic" else mj.mjtCone.mjCONE_PYRAMIDAL
     opt.impratio = float(settings.impratio)
+    _drop_meshes(spec, mj)
     for g in spec.geoms:  # the URDF's own geoms: drawn, never touching
         g.contype = 0
         g.conaffinity = 0

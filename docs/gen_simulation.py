@@ -89,7 +89,7 @@ def _verdict(d: dict) -> str:
 def _drop(d: dict) -> str:
     if not d["dropped"]:
         return "-"
-    return d["drop"]["message"].split(" (more")[0].replace("lost contact at t = ", "lost at ")
+    return d["drop"]["message"].split(" (more")[0].replace("lost contact at t = ", "lost at ")  # the plan's force: columns
 
 
 def replay_table(plans) -> tuple[list[str], dict]:
@@ -149,8 +149,7 @@ def drop_table(plans, sims) -> list[str]:
         if sim is None or not sim.dropped or sim.drop["reason"] != "contact-lost":
             continue
         t = sim.drop["time"]
-        finger = sim.drop["message"].split(" lost contact")[0]
-        c = r.finger_names.index(finger)
+        finger, c = sim.drop["finger"], sim.drop["contact"]
         before = sim.valid & (sim.t < t - 1e-9)
         s = int(np.argmin(np.abs(sim.t - t)))
         i = sim.plan_step[s]

@@ -177,6 +177,9 @@ def test_position_only_replay_of_the_min_force_plan_drifts_more(plans):
     assert d["position_error_max_m"] > 10 * gripped["position_error_max_m"]
     # the reason: the plan's top fingers carry almost nothing (the near-zero grip of min-force)
     assert min(c["plan_normal_force_min_N"] for c in d["contacts"][:2]) < 0.05
+    fed = simulate(plans["bare"]).drop  # fed forward, it drops too, and says where the plan's force was
+    assert fed["reason"] == "contact-lost" and fed["finger"] in ("finger I", "finger II")
+    assert fed["plan_normal_force_N"] < 0.05 and fed["time"] < 0  # in the hold, before any motion
 
 
 def test_held_grasp_with_a_floor_holds_for_a_second_and_without_one_does_not(plans):
@@ -238,7 +241,7 @@ def test_table_says_dropped_and_why(plans, capsys):
     code = main(["simulate", str(plans["bare"].path), "--mode", "position"])
     out = capsys.readouterr().out
     assert code == 0
-    assert "DROPPED: " in out and "lost contact" in out
+    assert "DROPPED: " in out and "lost contact" in out and "the plan's force on it then" in out
     assert "position" in out.splitlines()[0]
 
 

@@ -129,14 +129,25 @@ class Simulation:
 
     @property
     def drop(self) -> dict | None:
-        """Why the object counts as dropped (``{"time", "reason", "message"}``), or ``None``."""
+        """Why the object counts as dropped, or ``None``: ``{"time", "reason", "message"}``; for a lost
+        contact also ``contact``, ``finger``, ``duration`` [s], and the plan's force on that contact then:
+        ``plan_normal_force_N`` and ``plan_friction_ratio`` (|F_t| / (mu F_n); 1 is the cone's edge), the
+        usual reason (a grip near zero, or a force on the cone's edge)."""
         drop_time = self.settings.drop_time
         losses = [x for x in self.lost_contacts() if x["duration"] > drop_time + 1e-12]
         first = min(losses, key=lambda x: x["start"]) if losses else None
         if first is not None and (self.stopped is None or first["start"] <= self.stopped["time"]):
-            return {"time": first["start"], "reason": "contact-lost",
+            c = first["contact"]
+            i = int(self.plan_step[int(np.argmin(np.abs(self.t - first["start"])))])
+            r = self.result
+            F, n = r.contact_force[i, c], r.object_normal[i, c]
+            normal = float(-F @ n)
+            ratio = float(np.linalg.norm(F + normal * n) / (float(r.meta["mu"]) * max(normal, 1e-12)))
+            return {"time": first["start"], "reason": "contact-lost", "contact": c, "finger": first["finger"],
+                    "duration": first["duration"], "plan_normal_force_N": normal, "plan_friction_ratio": ratio,
                     "message": f"{first['finger']} lost contact at t = {first['start']:.3f} s for "
-                               f"{first['duration']:.3f} s (more than {drop_time:g} s)"}
+                               f"{first['duration']:.3f} s (more than {drop_time:g} s); the plan's force on it "
+                               f"then: {normal:.3g} N normal, friction ratio {ratio:.2f}"}
         return self.stopped
 
     @property

@@ -117,7 +117,7 @@ class SplitStep:
         self._ws: dict = {}  # (part, key) -> (rows, bounds) working set
         self._prox: dict = {}  # (part, key, dims) -> proxqp object
         self._farkas: dict = {}  # force key -> Farkas vector
-        self._force_static: dict = {}  # force roles -> (pyramid kinds, ray flags)
+        self._force_static: dict = {}  # force roles -> (pyramid kinds, ray flags, sliding flags)
         self.stats = {"shortcut": 0, "proxsuite": 0, "daqp": 0, "nearest": 0, "certificate": 0, "phase1": 0,
                       "failed": 0}
         self.prep: Prepared | None = None
@@ -190,8 +190,10 @@ class SplitStep:
         self._perp: dict = {}
         self.cache_kin: dict = {}
         self.cache_force: dict = {}
-        self._floorless: dict = {}
+        self._fstep: dict = {}  # force roles -> (pyramid kinds, ray flags, sliding flags, floorless)
         self._kin_data: dict = {}
+        self._sign_data = None
+        self._no_rays = np.zeros((k, 3))
         # the force objective at unit curvature (as solve_force_qp scales it), for the compiled kernel
         hs = float(np.max(np.abs(self.Hf), initial=0.0))
         self._hf_scale = hs if hs > 0 else 1.0
@@ -345,23 +347,26 @@ class SplitStep:
         st = self.prep.state
         k = st.k
         mu = self.sq.mu
-        static = self._force_static.get(roles)
-        if static is None:
-            static = self._force_static[roles] = self._static_of(roles)
-        pk, isray = static
-        floorless = self._floorless.get(roles)
-        if floorless is None:
-            floorless = self._floorless[roles] = self._floorless_of(roles)
+        step = self._fstep.get(roles)
+        if step is None:
+            static = self._force_static.get(roles)
+            if static is None:
+                static = self._force_static[roles] = self._static_of(roles)
+            step = self._fstep[roles] = (*static, self._floorless_of(roles))
+        pk, isray, slide, floorless = step
         if floorless:
             # a force floor on a contact that carries no force: infeasible, whatever the rest
             return PartSolution("infeasible", math.inf, None, None, "certificate")
-        rays = np.zeros((k, 3))
-        for i in range(k):
-            if isray[i]:
-                if roles[i] == F_SLIDE:
-                    rays[i] = (-mu * dirs[i, 0], -mu * dirs[i, 1], 1.0)
-                else:  # no friction: the pyramid is its axis, a force along the normal only
-                    rays[i, 2] = 1.0
+        if isray.any():
+            rays = np.zeros((k, 3))
+            for i in range(k):
+                if isray[i]:
+                    if slide[i]:
+                        rays[i] = (-mu * dirs[i, 0], -mu * dirs[i, 1], 1.0)
+                    else:  # no friction: the pyramid is its axis, a force along the normal only
+                        rays[i, 2] = 1.0
+        else:
+            rays = self._no_rays
         if self.Cf.shape[0] and self._sign_certificate(pk, isray, rays):
             self.stats["certificate"] += 1
             return PartSolution("infeasible", math.inf, None, None, "certificate")
@@ -379,7 +384,7 @@ class SplitStep:
                 ffj = np.zeros(k, dtype=np.int64)
                 wc = np.zeros(self.Cf.shape[0], dtype=np.int64)
             else:
-                ffk, ffj, wc = ws[0][0].copy(), ws[0][1].copy(), ws[1].astype(np.int64)
+                ffk, ffj, wc = ws[0][0].copy(), ws[0][1].copy(), ws[1].copy()
             status, F, y, its = kern(self._Hf_unit, self._gf_unit, self.Wstack, st.wrench, pk, self._G[1],
                                      self._Nn[1], self._G[2], self._Nn[2], rays, isray, self.Cf, self.lf, self.uf,
                                      ffk, ffj, wc, ws is None, 12, 1e-9, 1e-9)
@@ -387,11 +392,13 @@ class SplitStep:
                 self.stats["certificate"] += 1
                 return PartSolution("infeasible", math.inf, None, None, "certificate")
             if status == _kernels.VERIFIED:
-                res = ForceResult(F, True, (ffk, ffj), wc.astype(np.int8), y * self._hf_scale, its)
+                res = ForceResult(F, True, (ffk, ffj), wc, y * self._hf_scale, its)
             elif status == _kernels.UNVERIFIED:
-                res = ForceResult(None, False, (ffk, ffj), wc.astype(np.int8), None, its)
-        pyr = [self.pyr_in if pk[i] == 1 else self.pyr_out if pk[i] == 2 else None for i in range(k)]
-        ray_list = [rays[i] if isray[i] else None for i in range(k)]
+                res = ForceResult(None, False, (ffk, ffj), wc, None, its)
+        pyr = ray_list = None
+        if res is None or not res.verified:
+            pyr = [self.pyr_in if pk[i] == 1 else self.pyr_out if pk[i] == 2 else None for i in range(k)]
+            ray_list = [rays[i] if isray[i] else None for i in range(k)]
         if res is None:  # no Numba, or the kernel met a case for the Python solver
             faces = None if ws is None else [(int(a), int(b)) for a, b in zip(ws[0][0], ws[0][1])]
             res = solve_force_qp(self.Hf, self.gf, self.Wstack, st.wrench, pyr, ray_list, self.Cf, self.lf,
@@ -409,7 +416,7 @@ class SplitStep:
         faces = res.faces
         if not isinstance(faces, tuple):
             faces = (np.array([f[0] for f in faces], dtype=np.int64), np.array([f[1] for f in faces], dtype=np.int64))
-        self._ws[wkey] = (faces, res.rows)
+        self._ws[wkey] = (faces, np.asarray(res.rows, dtype=np.int64))
         F = res.F
         HF = self.Hf @ F
         val = float(0.5 * F @ HF + self.gf @ F + self.cf)
@@ -423,8 +430,9 @@ class SplitStep:
         return PartSolution("solved", val, F, grad, path)
 
     def _static_of(self, roles: tuple):
-        """Per force-role assignment: each contact's pyramid (1 inscribed, 2 circumscribed, 0 none) and
-        whether its force is a ray (the same every step: they depend on the roles and ``mu`` only)."""
+        """Per force-role assignment: each contact's pyramid (1 inscribed, 2 circumscribed, 0 none), whether
+        its force is a ray, and whether it slides (the same every step: they depend on the roles and ``mu``
+        only)."""
         k, mu = len(roles), self.sq.mu
         pk = np.zeros(k, dtype=np.int64)
         isray = np.zeros(k, dtype=np.bool_)
@@ -435,40 +443,57 @@ class SplitStep:
                 pk[i] = 1
             elif ro == F_OUT:
                 pk[i] = 2
-        return pk, isray
+        return pk, isray, np.array([ro == F_SLIDE for ro in roles])
 
     def _sign_certificate(self, pk: np.ndarray, isray: np.ndarray, rays: np.ndarray) -> bool:
         r"""Is a force-bound row unreachable by sign alone? Every force is a non-negative combination of its
         set's generators (the pyramid's edges, the sliding ray, nothing when unloaded), so a row
         :math:`l \le c^T F` whose coefficients :math:`c^T g` over every generator are :math:`\le 0` cannot
         reach a bound :math:`l > 0` (and :math:`c^T g \ge 0` everywhere cannot reach :math:`u < 0`): e.g. a
-        grip margin on a sliding contact, whose force lies on the cone's edge."""
-        C, l, u = self.Cf, self.lf, self.uf
-        k = len(pk)
-        hi = np.zeros(C.shape[0])  # the largest coefficient over every generator (sign of the reach)
-        lo = np.zeros(C.shape[0])
-        for i in range(k):
-            Ci = C[:, 3 * i:3 * i + 3]
+        grip margin on a sliding contact, whose force lies on the cone's edge. Only the rows with such a
+        bound are looked at; the pyramids' coefficients are made once a step."""
+        sign = self._sign_data
+        if sign is None:
+            C, l, u = self.Cf, self.lf, self.uf
+            rows = np.flatnonzero((l > 1e-12) | (u < -1e-12))
+            Cr = C[rows]
+            k = C.shape[1] // 3
+            ext = {}
+            for i in range(k):
+                Ci = Cr[:, 3 * i:3 * i + 3]
+                for kind in (1, 2):
+                    cg = Ci @ self._G[kind]
+                    ext[i, kind] = (cg.max(axis=1), cg.min(axis=1))
+            scale = 1e-12 * max(1.0, float(np.max(np.abs(C), initial=0.0)))
+            sign = self._sign_data = (rows, Cr, ext, l[rows] > 1e-12, u[rows] < -1e-12, scale)
+        rows, Cr, ext, need_pos, need_neg, scale = sign
+        if not len(rows):
+            return False
+        hi = np.zeros(len(rows))
+        lo = np.zeros(len(rows))
+        for i in range(len(pk)):
             if pk[i]:
-                cg = Ci @ self._G[pk[i]]
+                mx, mn = ext[i, int(pk[i])]
             elif isray[i]:
-                cg = (Ci @ rays[i])[:, None]
+                mx = mn = Cr[:, 3 * i:3 * i + 3] @ rays[i]
             else:
                 continue
-            hi = np.maximum(hi, cg.max(axis=1))
-            lo = np.minimum(lo, cg.min(axis=1))
-        scale = 1e-12 * max(1.0, float(np.max(np.abs(C), initial=0.0)))
-        return bool(np.any((hi <= scale) & (l > 1e-12)) or np.any((lo >= -scale) & (u < -1e-12)))
+            np.maximum(hi, mx, out=hi)
+            np.minimum(lo, mn, out=lo)
+        return bool(np.any((hi <= scale) & need_pos) or np.any((lo >= -scale) & need_neg))
 
     def _floorless_of(self, roles: tuple) -> bool:
-        """Whether a force floor of this step falls on a contact that carries no force."""
+        """Whether a force bound of this step that excludes zero falls on contacts that all carry no force."""
         C, l, u = self.Cf, self.lf, self.uf
         if not C.shape[0]:
             return False
+        rows = np.flatnonzero((l > 1e-12) | (u < -1e-12))
+        if not len(rows):
+            return False
         k = len(roles)
         zero = np.array([ro == F_ZERO for ro in roles])
-        carries = np.any(C.reshape(C.shape[0], k, 3)[:, ~zero, :] != 0, axis=(1, 2))
-        return bool(np.any(~carries & ((l > 1e-12) | (u < -1e-12))))
+        carries = np.any(C[rows].reshape(len(rows), k, 3)[:, ~zero, :] != 0, axis=(1, 2))
+        return bool(not np.all(carries))
 
     def force_problem(self, roles: tuple, dirs: np.ndarray) -> QPProblem:
         r"""The force QP in the solver-neutral form of :class:`handplan.qp.QPProblem` (for benchmarks and

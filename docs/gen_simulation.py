@@ -161,7 +161,9 @@ def drop_table(plans, sims) -> list[str]:
     return lines
 
 
-def sweep_table(plans, keys) -> list[str]:
+def sweep_table(plans, keys, runs: dict | None = None) -> list[str]:
+    """One setting changed at a time; ``runs`` (when given) collects ``{key: [(setting, value, is_default,
+    summary)]}`` of the distinct settings (the defaults once)."""
     from handplan.simulation import SimSettings, simulate
 
     base = SimSettings()
@@ -180,6 +182,9 @@ def sweep_table(plans, keys) -> list[str]:
                 s.solref = (2 * value, 1.0)
                 label += f" (solref {2 * value:g} s)"
             d = simulate(by_key[key], settings=s).summary_dict()
+            is_default = getattr(base, name) == value
+            if runs is not None and not (is_default and any(x[2] for x in runs.get(key, []))):
+                runs.setdefault(key, []).append((name, value, is_default, d))
             diff = np.mean([c["normal_force_error_mean_N"] for c in d["contacts"]])
             depth = max(c["penetration_max_m"] for c in d["contacts"])
             slips = [c["slip_speed_max_when_rolling_m_s"] for c in d["contacts"]]
@@ -190,6 +195,39 @@ def sweep_table(plans, keys) -> list[str]:
                          f"{'-' if np.isnan(slip) else f'{1e3 * slip:.3g}'} | {min(c['contact_share'] for c in d['contacts']):.0%} | {_drop(d)} |")
             print(lines[-1], file=sys.stderr, flush=True)
     return lines
+
+
+def sensitivity(plans, key: str, runs: list, n: int = 8) -> list[str]:
+    """How robust one plan's outcome is: the sweep's distinct settings, and ``n`` replays at the defaults
+    whose initial object position is moved by 1 nm in a random direction (the plan unchanged otherwise)."""
+    import handplan
+    from handplan.simulation import simulate
+
+    r = dict((k, v) for k, _, v in plans)[key]
+    rng = np.random.default_rng(15)
+    nudged = []
+    for _ in range(n):
+        arrays = dict(r.arrays)
+        pose = arrays["object_pose"].copy()
+        v = rng.normal(size=3)
+        pose[0, :3] += 1e-9 * v / np.linalg.norm(v)
+        arrays["object_pose"] = pose
+        nudged.append(simulate(handplan.Result(arrays, r.meta, r.path)).summary_dict())
+
+    def describe(ds, what):
+        kept = [d for d in ds if not d["dropped"]]
+        touch = [min(c["contact_share"] for c in d["contacts"]) for d in ds]
+        text = (f"- {what}: dropped in {len(ds) - len(kept)} of {len(ds)}; the least-touching fingertip touches "
+                f"the object in {min(touch):.0%}-{max(touch):.0%} of the motion's instants")
+        if kept:
+            text += (f"; where not dropped, tracked within {1e3 * min(d['position_error_max_m'] for d in kept):.2g}-"
+                     f"{1e3 * max(d['position_error_max_m'] for d in kept):.2g} mm and "
+                     f"{min(d['orientation_error_max_deg'] for d in kept):.2g}-"
+                     f"{max(d['orientation_error_max_deg'] for d in kept):.2g}°")
+        return text + "."
+
+    return [describe([d for *_, d in runs], f"the sweep's {len(runs)} distinct settings"),
+            describe(nudged, f"{n} replays at the defaults, the object's initial position moved by 1 nm")]
 
 
 def sliding_table() -> list[str]:
@@ -252,7 +290,10 @@ def render() -> str:
         drops = drop_table(plans, sims)
         forces = force_table(sims, ["rolling-min-force-floor-0.5", "rolling-min-force", "allegro_cylinder",
                                     "allegro_sphere-floor-0.5"])
-        sweep = sweep_table(plans, ["rolling-min-force-floor-0.5", "allegro_cylinder", "paper_ellipsoid-floor-0.5"])
+        runs: dict = {}
+        sweep = sweep_table(plans, ["rolling-min-force-floor-0.5", "allegro_cylinder", "paper_ellipsoid-floor-0.5"],
+                            runs)
+        edge = sensitivity(plans, "paper_ellipsoid-floor-0.5", runs["paper_ellipsoid-floor-0.5"])
         sliding = sliding_table()
         figs = figures(sims)
     import mujoco
@@ -275,6 +316,7 @@ def render() -> str:
              "### Normal forces, MuJoCo against the plan (feedforward, over the motion)", "", *forces, "",
              "### One setting changed at a time (feedforward)", "", *sweep, "",
              "### The general plans that slide (min-joint-velocity, paper's task, feedforward)", "", *sliding, "",
+             "### How robust the ellipsoid's sliding plan (0.5 N floor) is", "", *edge, "",
              "### Figures", ""]
     parts += [f"![{f}]({f})" for f in figs]
     parts += ["", END]

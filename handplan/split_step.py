@@ -57,7 +57,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from . import _kernels
-from .active_set import INF, solve_active_set, working_set_of
+from .active_set import INF, ActiveSetResult, solve_active_set, working_set_of
 from .force_qp import APEX, INTERIOR, OFF, ON, ForceResult, classify, facet_normals, solve_force_qp
 from .qp import QPProblem
 from .step_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, Prepared, StepQP, StepSolution, pyramid_edges
@@ -232,7 +232,7 @@ class SplitStep:
         data = self._kin_data.get(roles)
         if data is None:
             data = self._kin_data[roles] = self._kin_rows(roles)
-        A0, b0, sl, slip_rows, H, g, C, l, u, lb, ub = data
+        A0, b0, sl, slip_rows, H, g, C, l, u, lb, ub, scaled = data
         ns = len(sl)
         if ns:
             # the slip columns: row pair r of contact i is [-B_t, -d_i s_i] = -a_t, unit-scaled
@@ -250,7 +250,7 @@ class SplitStep:
         else:
             A, b, na = A0, b0, None
         t0 = time.perf_counter() if self.on_part is not None else 0.0
-        sol = self._solve(("kin", roles), H, g, A, b, C, l, u, lb, ub)
+        sol = self._solve(("kin", roles), H, g, A, b, C, l, u, lb, ub, scaled)
         if self.on_part is not None:
             self.on_part({"kind": "kinematic", "roles": roles, "seconds": time.perf_counter() - t0,
                           "status": sol[0], "path": sol[4], "x": sol[1],
@@ -325,7 +325,11 @@ class SplitStep:
             C, l, u = np.zeros((0, nx)), np.zeros(0), np.zeros(0)
         lb = np.concatenate((self.qlo, np.zeros(ns)))
         ub = np.concatenate((self.qhi, np.full(ns, INF)))
-        return A, b, sl, slip_rows, H, g, C, l, u, lb, ub
+        hs = float(np.max(np.abs(H), initial=0.0))
+        hs = hs if hs > 0 else 1.0
+        c = np.ascontiguousarray
+        scaled = (c(H / hs), c(g / hs), hs)  # unit curvature, as solve_active_set scales it
+        return c(A), c(b), sl, slip_rows, H, g, c(C), c(l), c(u), c(lb), c(ub), scaled
 
     def force(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
         """The force QP of per-contact force roles (``F_*``) and slip directions ``dirs`` (k, 2), on the
@@ -612,12 +616,26 @@ class SplitStep:
         return None, verdict
 
     # ------------------------------------------------------------------------------------------------
-    def _solve(self, key, H, g, A, b, C, l, u, lb, ub):
+    def _solve(self, key, H, g, A, b, C, l, u, lb, ub, scaled=None):
         """``(status, x, y, z, path)`` of the kinematic QP: shortcut, ProxSuite, DAQP, phase 1."""
         ws = self._ws.get(key)
         rows, bounds = (ws if ws is not None and len(ws[0]) == C.shape[0] and len(ws[1]) == H.shape[0]
                         else (None, None))
-        res = solve_active_set(H, g, A, b, C, l, u, lb, ub, rows, bounds)
+        res = None
+        kern = _kernels.get("active_set") if scaled is not None else None
+        if kern is not None:
+            # the compiled shortcut straight from the cached unit-curvature objective (what
+            # solve_active_set does, without its conversions)
+            Hs, gs, hs = scaled
+            wc = np.zeros(C.shape[0], dtype=np.int64) if rows is None else rows.astype(np.int64)
+            wb = np.zeros(H.shape[0], dtype=np.int64) if bounds is None else bounds.astype(np.int64)
+            status, x, y, z, zb, its = kern(Hs, gs, A, b, C, l, u, lb, ub, wc, wb, rows is None, 8, 1e-9, 1e-9)
+            if status == _kernels.VERIFIED:
+                res = ActiveSetResult(x, True, wc, wb, y * hs, z * hs, zb * hs, its)
+            elif status == _kernels.UNVERIFIED:
+                res = ActiveSetResult(None, False, wc, wb, None, None, None, its)
+        if res is None:
+            res = solve_active_set(H, g, A, b, C, l, u, lb, ub, rows, bounds)
         if res.verified:
             self._ws[key] = (res.rows, res.bounds)
             self.stats["shortcut"] += 1

@@ -197,7 +197,7 @@ def sweep_table(plans, keys, runs: dict | None = None) -> list[str]:
     return lines
 
 
-def sensitivity(plans, key: str, runs: list, n: int = 8) -> list[str]:
+def sensitivity(plans, key: str, runs: list | None, n: int = 8) -> list[str]:
     """How robust one plan's outcome is: the sweep's distinct settings, and ``n`` replays at the defaults
     whose initial object position is moved by 1 nm in a random direction (the plan unchanged otherwise)."""
     import handplan
@@ -214,20 +214,25 @@ def sensitivity(plans, key: str, runs: list, n: int = 8) -> list[str]:
         arrays["object_pose"] = pose
         nudged.append(simulate(handplan.Result(arrays, r.meta, r.path)).summary_dict())
 
+    def span(values, fmt):
+        lo, hi = fmt(min(values)), fmt(max(values))
+        return lo if lo == hi else f"{lo}-{hi}"
+
     def describe(ds, what):
         kept = [d for d in ds if not d["dropped"]]
         touch = [min(c["contact_share"] for c in d["contacts"]) for d in ds]
         text = (f"- {what}: dropped in {len(ds) - len(kept)} of {len(ds)}; the least-touching fingertip touches "
-                f"the object in {min(touch):.0%}-{max(touch):.0%} of the motion's instants")
+                f"the object in {span(touch, lambda v: f'{100 * v:.0f}')} % of the motion's instants")
         if kept:
-            text += (f"; where not dropped, tracked within {1e3 * min(d['position_error_max_m'] for d in kept):.2g}-"
-                     f"{1e3 * max(d['position_error_max_m'] for d in kept):.2g} mm and "
-                     f"{min(d['orientation_error_max_deg'] for d in kept):.2g}-"
-                     f"{max(d['orientation_error_max_deg'] for d in kept):.2g}°")
+            text += (f"; where not dropped, tracked within "
+                     f"{span([1e3 * d['position_error_max_m'] for d in kept], lambda v: f'{v:.2g}')} mm and "
+                     f"{span([d['orientation_error_max_deg'] for d in kept], lambda v: f'{v:.2g}')}°")
         return text + "."
 
-    return [describe([d for *_, d in runs], f"the sweep's {len(runs)} distinct settings"),
-            describe(nudged, f"{n} replays at the defaults, the object's initial position moved by 1 nm")]
+    out = [] if runs is None else [describe([d for *_, d in runs], f"`{key}`, the sweep's {len(runs)} distinct "
+                                             "settings")]
+    return out + [describe(nudged, f"`{key}`, {n} replays at the defaults, the object's initial position moved "
+                                   "by 1 nm")]
 
 
 def sliding_table() -> list[str]:
@@ -294,6 +299,9 @@ def render() -> str:
         sweep = sweep_table(plans, ["rolling-min-force-floor-0.5", "allegro_cylinder", "paper_ellipsoid-floor-0.5"],
                             runs)
         edge = sensitivity(plans, "paper_ellipsoid-floor-0.5", runs["paper_ellipsoid-floor-0.5"])
+        for key in ("rolling-min-force-floor-0.5", "min-joint-velocity-grip-margin-0.1", "allegro_cylinder",
+                    "allegro_sphere-floor-0.5"):
+            edge += sensitivity(plans, key, None)
         sliding = sliding_table()
         figs = figures(sims)
     import mujoco
@@ -316,7 +324,8 @@ def render() -> str:
              "### Normal forces, MuJoCo against the plan (feedforward, over the motion)", "", *forces, "",
              "### One setting changed at a time (feedforward)", "", *sweep, "",
              "### The general plans that slide (min-joint-velocity, paper's task, feedforward)", "", *sliding, "",
-             "### How robust the ellipsoid's sliding plan (0.5 N floor) is", "", *edge, "",
+             "### How robust the verdicts are: the ellipsoid's sliding plan (0.5 N floor) and the confirmed "
+             "rolling plans", "", *edge, "",
              "### Figures", ""]
     parts += [f"![{f}]({f})" for f in figs]
     parts += ["", END]

@@ -14,7 +14,7 @@ servo gain, timestep, impedance ratio), and the general plans with small floors 
 are followed in detail. Everything between the two markers of docs/simulation.md is this script's
 output; the text around it is written by hand from these numbers.
 
-Takes about 3 minutes on two cores (the planning is most of it).
+Takes about two minutes on two cores.
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ import numpy as np
 from .contact_kinematics import contact_angle
 from ._vec import cross
 from .exceptions import ContactError, ContactLostError, SurfaceDomainError
-from .surfaces import Surface, SurfacePoint, geometry_from_derivatives
+from .surfaces import Surface, SurfacePoint, geometry_from_derivatives, normal_geometry
 
 
 class Contact(NamedTuple):
@@ -74,6 +74,18 @@ def solve_contact(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=None, co
         ContactError: If the solve does not converge.
         SurfaceDomainError: If the contact lies outside a chart's domain.
     """
+    return solve_contact_from(obj, R_o, p_o, tip, R_c, p_c, guess, contact, finger, max_iter)[0]
+
+
+def solve_contact_from(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=None, contact: int | None = None,
+                       finger: str | None = None, max_iter: int = 40):
+    """:func:`solve_contact`, and the surface points ``(c_o(u_o), c_f(u_f))`` of the starting coordinates
+    (body and chart frames [m]; ``None`` when ``max_iter`` is 0): ``(ContactGeometry, points)``.
+
+    Raises:
+        ContactError: If the solve does not converge.
+        SurfaceDomainError: If the contact lies outside a chart's domain.
+    """
     R_o, p_o, R_c, p_c = (np.asarray(a, dtype=float) for a in (R_o, p_o, R_c, p_c))
     if guess is None:
         uo = obj.project(R_o.T @ (p_c - p_o))
@@ -89,13 +101,18 @@ def solve_contact(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=None, co
     else:
         uo, uf = (np.array(g, dtype=float) for g in guess)
     converged = False
+    start = None
     for _ in range(max_iter):
-        go, gf = _geo(obj, uo), _geo(tip, uf)
-        no = R_o @ go.frame[:, 2]
-        nf = R_c @ gf.frame[:, 2]
-        d = (p_c + R_c @ gf.point) - (p_o + R_o @ go.point)
-        co_u, no_u = R_o @ go.c_u, R_o @ go.n_u
-        cf_u, nf_u = R_c @ gf.c_u, R_c @ gf.n_u
+        # the iterations need the normals and their derivatives, not the frames' other axes nor the forms
+        po, no, co_u, no_u = normal_geometry(obj, uo)
+        pf, nf, cf_u, nf_u = normal_geometry(tip, uf)
+        if start is None:
+            start = (po, pf)
+        no = R_o @ no
+        nf = R_c @ nf
+        d = (p_c + R_c @ pf) - (p_o + R_o @ po)
+        co_u, no_u = R_o @ co_u, R_o @ no_u
+        cf_u, nf_u = R_c @ cf_u, R_c @ nf_u
         r = np.concatenate((cross(d, no), nf + no))
         J = np.zeros((6, 4))
         for j in range(2):
@@ -123,7 +140,7 @@ def solve_contact(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=None, co
     po = p_o + R_o @ go.point
     d = (p_c + R_c @ gf.point) - po
     c = Contact(uo, uf, contact_angle(Lo, Lf), float(Lo[:, 2] @ d))
-    return ContactGeometry(c, go, gf, Lo, po)
+    return ContactGeometry(c, go, gf, Lo, po), start
 
 
 def find_contacts(hand, q, obj, R_o, p_o, tolerance: float = 1e-4, guesses=None) -> list[ContactGeometry]:

@@ -101,9 +101,21 @@ def relative_curvature(g_o: SurfacePoint, g_f: SurfacePoint, psi: float, contact
             object as curved as the fingertip): the contact's evolution is then not unique.
     """
     R = r_psi(psi)
-    Krel = g_o.K + R @ g_f.K @ R
-    s = np.linalg.svd(Krel, compute_uv=False)
+    return _checked(g_o.K + R @ g_f.K @ R, g_o, g_f, contact, finger)
+
+
+def _checked(Krel: np.ndarray, g_o: SurfacePoint, g_f: SurfacePoint, contact, finger) -> np.ndarray:
+    """``Krel``, after checking that its smallest singular value exceeds ``1e-9`` times the largest
+    curvature entry of either surface (else :class:`SingularContactError`)."""
     scale = max(np.abs(g_o.K).max(), np.abs(g_f.K).max(), 1e-300)
+    (k00, k01), (k10, k11) = Krel.tolist()
+    fro = math.sqrt(k00 * k00 + k01 * k01 + k10 * k10 + k11 * k11)
+    det = k00 * k11 - k01 * k10
+    # s_min >= |det| / s_max >= |det| / |Krel|_F; the rounding of det is below 1e-15 |Krel|_F^2. A form
+    # this far above the threshold needs no SVD: the SVD's test would pass (same decision, cheaper).
+    if math.isfinite(fro) and fro > 0 and abs(det) / fro - 1e-14 * fro > 2e-9 * scale:
+        return Krel
+    s = np.linalg.svd(Krel, compute_uv=False)
     if not np.all(np.isfinite(s)) or s[-1] <= 1e-9 * scale:
         who = f"contact {contact}" if contact is not None else "the contact"
         if finger:
@@ -114,6 +126,23 @@ def relative_curvature(g_o: SurfacePoint, g_f: SurfacePoint, psi: float, contact
             "concave object as curved as the fingertip); use a curved fingertip or object",
             contact=contact, finger=finger)
     return Krel
+
+
+def _solve2(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``numpy.linalg.solve(A, b)`` for a regular ``A``: the same LAPACK solve, without the wrapper's cost
+    (about 4 us of 5 on a 2x2); anything not finite is solved again by ``numpy.linalg.solve`` (which
+    raises on a singular ``A``)."""
+    if _solve1 is not None:
+        x = _solve1(A, b, signature="dd->d")
+        if math.isfinite(x[0]) and math.isfinite(x[1]):
+            return x
+    return np.linalg.solve(A, b)
+
+
+try:  # the gufunc behind numpy.linalg.solve for a vector right-hand side
+    from numpy.linalg._umath_linalg import solve1 as _solve1
+except ImportError:  # pragma: no cover - a NumPy without it
+    _solve1 = None
 
 
 def montana_rates(g_o: SurfacePoint, g_f: SurfacePoint, psi: float, v, w, contact: int | None = None,
@@ -135,10 +164,10 @@ def montana_rates(g_o: SurfacePoint, g_f: SurfacePoint, psi: float, v, w, contac
     """
     R = r_psi(psi)
     Kf = R @ g_f.K @ R
-    Krel = relative_curvature(g_o, g_f, psi, contact, finger)
+    Krel = _checked(g_o.K + Kf, g_o, g_f, contact, finger)  # relative_curvature, Kf made once
     rot = np.array([-w[1], w[0]])
     vt = np.array([v[0], v[1]])
-    du_o = np.linalg.solve(g_o.M, np.linalg.solve(Krel, rot - Kf @ vt))
-    du_f = np.linalg.solve(g_f.M, R @ np.linalg.solve(Krel, rot + g_o.K @ vt))
+    du_o = _solve2(g_o.M, _solve2(Krel, rot - Kf @ vt))
+    du_f = _solve2(g_f.M, R @ _solve2(Krel, rot + g_o.K @ vt))
     dpsi = float(w[2] + g_o.T @ (g_o.M @ du_o) + g_f.T @ (g_f.M @ du_f))
     return ContactRates(du_o, du_f, dpsi)

@@ -32,7 +32,7 @@ import pinocchio as pin
 
 from . import __version__
 from ._vec import cross
-from .contact import ContactGeometry, find_contacts, solve_contact
+from .contact import ContactGeometry, find_contacts, solve_contact_from
 from .contact_kinematics import montana_rates
 from .diagnose import diagnose_infeasible
 from .exceptions import (ContactLostError, HandplanError, InfeasibleStepError, PlanningError, ScenarioError,
@@ -115,10 +115,6 @@ def _contact_step_error(step: int, t: float, i: int, tip, object_surface, err: H
                             reason=_REASONS.get(type(err).__name__, "contact-solve"))
     out.contact, out.finger = i, tip.name
     return out
-
-
-def _skew(v):
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 @dataclass
@@ -288,7 +284,7 @@ class Planner:
             D[i] = L.T @ J[3:]
             Lf = L * flip  # local (Fx, Fy, Fn) -> palm-frame force; Fn pushes along -z_o
             W[i, :3] = Lf
-            W[i, 3:] = _skew(g.point - com) @ Lf
+            W[i, 3:] = pin.skew(g.point - com) @ Lf
         a_o, alpha = accel
         r = com - T.translation
         a_com = a_o + cross(alpha, r) + cross(w, cross(w, r))
@@ -466,8 +462,8 @@ class Planner:
             uf = g.contact.u_finger + 0.5 * dt * (r1.du_finger + r2.du_finger)
             R_c, p_c = hand.chart_pose(i)
             try:
-                ng = solve_contact(obj.surface, R1, p1, tip.surface, R_c, p_c, guess=(uo, uf), contact=i,
-                                   finger=tip.name)
+                ng, start = solve_contact_from(obj.surface, R1, p1, tip.surface, R_c, p_c, guess=(uo, uf),
+                                               contact=i, finger=tip.name)
             except HandplanError as err:
                 raise _contact_step_error(step, t, i, tip, obj.surface, err) from None
             gap = ng.contact.gap
@@ -475,8 +471,9 @@ class Planner:
                 raise ContactLostError(f"step {step} (t = {t:.4g} s): fingertip {i} ({tip.name}) lost the contact: "
                                        f"gap {gap:.3g} m (tolerance {s.contact_tolerance:g} m)",
                                        contact=i, finger=tip.name, gap=gap)
-            drift[i, 0] = np.linalg.norm(obj.surface.point(uo) - ng.g_object.point)
-            drift[i, 1] = np.linalg.norm(tip.surface.point(uf) - ng.g_finger.point)
+            # the surface points of the integrated coordinates: the contact solve's starting points
+            drift[i, 0] = np.linalg.norm(start[0] - ng.g_object.point)
+            drift[i, 1] = np.linalg.norm(start[1] - ng.g_finger.point)
             new_contacts.append(ng)
         v_origin = v_s + cross(w, T.translation)
         rec = {"qdot": qdot, "object_twist": np.concatenate((v_origin, w)),

@@ -37,12 +37,24 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from .exceptions import ScenarioError
-from .limits import Limit
-from .objectives import Objective
+from .limits import (GripMarginLimit, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, Limit,
+                     NormalForceLimit)
+from .objectives import (ContactForceCost, JointAccelerationCost, JointVelocityCost, Objective, SlipCost,
+                         SpinCost)
 from .qp import INF, QPProblem, QPSolution, QPSolverBase, make_solver
 from .state import StepState
 
 ROLL, SLIDE, PURE_ROLL, RELAXED, UNLOADED = 0, 1, 2, 3, 4
+#: Built-in objective terms whose Hessian depends only on the weight, the sizes and ``dt`` (exact types:
+#: a subclass may override ``cost``).
+_CONSTANT_HESSIAN = frozenset({JointVelocityCost, ContactForceCost, SlipCost, SpinCost, JointAccelerationCost})
+#: Built-in limits whose rows ``(C, l, u)`` depend only on these parameters, the sizes and ``mu`` (exact types);
+#: limits with no rows map to ``()``.
+_CONSTANT_ROWS = {
+    JointPositionLimit: lambda lim: (), JointVelocityLimit: lambda lim: (), JointAccelerationLimit: lambda lim: (),
+    NormalForceLimit: lambda lim: (lim.minimum, lim.maximum),
+    GripMarginLimit: lambda lim: (lim.margin, lim.facets),
+}
 #: Names of the modes saved in a plan (``mode`` indexes this list).
 MODE_NAMES = ["roll", "slide", "pure-roll"]
 
@@ -146,11 +158,60 @@ class StepQP:
         self.elastic_recheck = float(elastic_recheck)
         self.E_in = pyramid_edges(self.mu, self.facets)
         self.E_out = pyramid_edges(self.mu, self.facets, outer=True)
+        self._objective_cache: dict = {}
+        self._rows_cache: dict = {}
 
     # ------------------------------------------------------------------------------------------------
     def prepare(self, state: StepState) -> Prepared:
-        """Everything that does not depend on the mode assignment."""
+        """Everything that does not depend on the mode assignment.
+
+        What cannot change from step to step is made once and kept (read-only): the objective's ``Hy``
+        when every term is a built-in one whose Hessian depends only on its weight, the sizes and
+        ``dt``; the limit rows ``(Cy, ly, uy)`` when every limit with rows is a built-in one whose rows
+        depend only on its parameters, the sizes and ``mu``. Other terms and limits are asked every step.
+        The values are those of asking every term and limit every step.
+        """
         n, k, ny = state.n, state.k, state.ny
+        Hy, gy, offset = self._objective(state)
+        Yq = np.zeros((ny, n))
+        y0 = np.zeros(ny)
+        Yq[:n] = np.eye(n)
+        s0, w0 = state.slip_slice.start, state.spin_slice.start
+        # rows s0 + 2i, s0 + 2i + 1: -B[i, :2]; row w0 + i: -D[i, 2]
+        Yq[s0:s0 + 2 * k] = -state.B[:, :2].reshape(2 * k, n)
+        y0[s0:s0 + 2 * k] = state.a[:, :2].reshape(2 * k)
+        Yq[w0:w0 + k] = -state.D[:, 2]
+        y0[w0:w0 + k] = state.c[:, 2]
+        lo = np.full(n, -INF)
+        hi = np.full(n, INF)
+        groups = [[] for _ in range(n)]
+        for lim in self.limits:
+            b = lim.qdot_bounds(state)
+            if b is not None:
+                bl, bu = (np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in b)
+                for j in np.flatnonzero((bl > lo) | (bu < hi)).tolist():
+                    groups[j].append(lim.group)
+                lo = np.maximum(lo, bl)
+                hi = np.minimum(hi, bu)
+        Cy, ly, uy, rgroups = self._rows(state)
+        return Prepared(state, Hy, gy, offset, Yq, y0, lo, hi, groups, Cy, ly, uy, list(rgroups))
+
+    def _objective(self, state: StepState):
+        """``(Hy, gy, offset)``: the sum of the terms' ``cost`` and ``offset`` (see :meth:`prepare`)."""
+        ny = state.ny
+        key = None
+        if all(type(t) in _CONSTANT_HESSIAN for t in self.objectives):
+            key = (tuple((type(t), t.weight) for t in self.objectives), state.n, state.k, state.dt)
+            cached = self._objective_cache.get(key)
+            if cached is not None:
+                gy = np.zeros(ny)
+                offset = 0.0
+                qs = state.qdot_slice
+                for term in self.objectives:
+                    if type(term) is JointAccelerationCost:  # g = -2 w qdot_prev / dt^2 on qdot
+                        gy[qs] += -(2.0 * term.weight / state.dt**2) * state.qdot_prev
+                    offset += term.offset(state)
+                return cached, gy, offset
         Hy = np.zeros((ny, ny))
         gy = np.zeros(ny)
         offset = 0.0
@@ -159,28 +220,22 @@ class StepQP:
             Hy += H
             gy += g
             offset += term.offset(state)
-        Yq = np.zeros((ny, n))
-        y0 = np.zeros(ny)
-        Yq[:n] = np.eye(n)
-        s0, w0 = state.slip_slice.start, state.spin_slice.start
-        for i in range(k):
-            Yq[s0 + 2 * i:s0 + 2 * i + 2] = -state.B[i, :2]
-            y0[s0 + 2 * i:s0 + 2 * i + 2] = state.a[i, :2]
-            Yq[w0 + i] = -state.D[i, 2]
-            y0[w0 + i] = state.c[i, 2]
-        lo = np.full(n, -INF)
-        hi = np.full(n, INF)
-        groups = [[] for _ in range(n)]
+        if key is not None:
+            Hy.setflags(write=False)
+            self._objective_cache = {key: Hy}
+        return Hy, gy, offset
+
+    def _rows(self, state: StepState):
+        """``(Cy, ly, uy, groups)``: the limits' rows stacked (see :meth:`prepare`)."""
+        key = None
+        if all(type(lim) in _CONSTANT_ROWS for lim in self.limits):
+            key = (tuple((type(lim), lim.group, _CONSTANT_ROWS[type(lim)](lim)) for lim in self.limits), state.n,
+                   state.k, state.mu)
+            cached = self._rows_cache.get(key)
+            if cached is not None:
+                return cached
         rows, ls, us, rgroups = [], [], [], []
         for lim in self.limits:
-            b = lim.qdot_bounds(state)
-            if b is not None:
-                bl, bu = (np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in b)
-                for j in range(n):
-                    if bl[j] > lo[j] or bu[j] < hi[j]:
-                        groups[j].append(lim.group)
-                lo = np.maximum(lo, bl)
-                hi = np.minimum(hi, bu)
             c = lim.constraint(state)
             if c is not None:
                 C, l, u = c
@@ -188,10 +243,15 @@ class StepQP:
                 ls.append(np.atleast_1d(l))
                 us.append(np.atleast_1d(u))
                 rgroups += [lim.group] * np.atleast_2d(C).shape[0]
-        Cy = np.vstack(rows) if rows else np.zeros((0, ny))
+        Cy = np.vstack(rows) if rows else np.zeros((0, state.ny))
         ly = np.concatenate(ls) if ls else np.zeros(0)
         uy = np.concatenate(us) if us else np.zeros(0)
-        return Prepared(state, Hy, gy, offset, Yq, y0, lo, hi, groups, Cy, ly, uy, rgroups)
+        out = (Cy, ly, uy, tuple(rgroups))
+        if key is not None:
+            for a in out[:3]:
+                a.setflags(write=False)
+            self._rows_cache = {key: out}
+        return out
 
     def _block_size(self, mode: int) -> int:
         return 2 if mode == SLIDE else 0 if mode == UNLOADED else self.facets

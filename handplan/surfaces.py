@@ -70,16 +70,8 @@ def geometry_from_derivatives(u, c, c_u, c_uu) -> SurfacePoint:
     Raises:
         SurfaceDomainError: If the chart is singular at ``u`` (``c_u1 x c_u2 = 0``, e.g. a pole).
     """
-    c1 = c_u[:, 0]
-    c2 = c_u[:, 1]
-    l1 = math.sqrt(c1 @ c1)
-    N = cross(c1, c2)
-    lN = math.sqrt(N @ N)
-    if not (l1 > 1e-12 and lN > 1e-12 * max(l1 * math.sqrt(c2 @ c2), 1e-300)) or not np.isfinite(lN):
-        raise SurfaceDomainError(f"the chart is singular at u = {np.asarray(u).tolist()} (a pole or a "
-                                 "degenerate point): move the contact away from it", u=np.asarray(u))
+    c1, c2, l1, lN, n, n_u = _normal_part(u, c_u, c_uu)
     x = c1 / l1
-    n = N / lN
     y = cross(n, x)
     frame = np.empty((3, 3))
     frame[:, 0], frame[:, 1], frame[:, 2] = x, y, n
@@ -87,17 +79,50 @@ def geometry_from_derivatives(u, c, c_u, c_uu) -> SurfacePoint:
     M = xy.T @ c_u
     det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
     Minv = np.array(((M[1, 1], -M[0, 1]), (-M[1, 0], M[0, 0]))) / det
-    n_u = np.empty((3, 2))
     x_u = np.empty((3, 2))
     for j in range(2):
-        dN = cross(c_uu[:, 0, j], c2) + cross(c1, c_uu[:, 1, j])
-        n_u[:, j] = (dN - n * (n @ dN)) / lN  # (I - n n^T) dN / |N|
         d1 = c_uu[:, 0, j]
         x_u[:, j] = (d1 - x * (x @ d1)) / l1  # (I - x x^T) c_u1u_j / |c_u1|
     K = xy.T @ n_u @ Minv
     K = 0.5 * (K + K.T)  # symmetric in exact arithmetic; remove rounding asymmetry
     T = y @ x_u @ Minv
     return SurfacePoint(np.asarray(u, dtype=float), np.asarray(c, dtype=float), frame, c_u, n_u, M, K, T)
+
+
+def _normal_part(u, c_u, c_uu):
+    """``(c_u1, c_u2, |c_u1|, |N|, n, n_u)`` of :func:`geometry_from_derivatives` (its first half).
+
+    Raises:
+        SurfaceDomainError: If the chart is singular at ``u``.
+    """
+    c1 = c_u[:, 0]
+    c2 = c_u[:, 1]
+    l1 = math.sqrt(c1 @ c1)
+    N = cross(c1, c2)
+    lN = math.sqrt(N @ N)
+    if not (l1 > 1e-12 and lN > 1e-12 * max(l1 * math.sqrt(c2 @ c2), 1e-300)) or not math.isfinite(lN):
+        raise SurfaceDomainError(f"the chart is singular at u = {np.asarray(u).tolist()} (a pole or a "
+                                 "degenerate point): move the contact away from it", u=np.asarray(u))
+    n = N / lN
+    n_u = np.empty((3, 2))
+    for j in range(2):
+        dN = cross(c_uu[:, 0, j], c2) + cross(c1, c_uu[:, 1, j])
+        n_u[:, j] = (dN - n * (n @ dN)) / lN  # (I - n n^T) dN / |N|
+    return c1, c2, l1, lN, n, n_u
+
+
+def normal_geometry(surface: "Surface", u) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(c, n, c_u, n_u)`` of ``surface`` at ``u`` (no domain check): the point, the unit normal, the
+    tangents and the normal's derivatives, shapes (3,), (3,), (3, 2), (3, 2), the values
+    :func:`geometry_from_derivatives` gives (``point``, ``frame[:, 2]``, ``c_u``, ``n_u``) without the
+    frame's other axes and the forms (what the contact solve's iterations need).
+
+    Raises:
+        SurfaceDomainError: If the chart is singular at ``u``.
+    """
+    c, c_u, c_uu = surface.derivatives(u)
+    _, _, _, _, n, n_u = _normal_part(u, c_u, c_uu)
+    return np.asarray(c, dtype=float), n, c_u, n_u
 
 
 class Surface(ABC):

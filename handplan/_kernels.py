@@ -7,7 +7,8 @@ the cost (about 0.4 ms a force QP). The kernels here run the *common path* of th
 - ``force_faces``: the face iteration of :func:`handplan.force_qp.solve_force_qp` (same face
   updates, same acceptance tests);
 - ``active_set``: the working-set iteration of :func:`handplan.active_set.solve_active_set` (the
-  kinematic QP);
+  kinematic QP), and ``kin_shortcut``, the whole kinematic part of an assignment around it (its slip
+  columns, value and slip-angle gradient);
 - ``eq_residual`` and ``project``: the equilibrium's residual over the slip angles and the Gauss-Newton
   projection onto its manifold (:meth:`handplan.split_step.SplitStep.equilibrium_residual`,
   :meth:`handplan.modes.ModeSelector._project`);
@@ -1037,6 +1038,48 @@ def _project(P, wp, Wst, mu, sl, th, idx, scale, iterations):
     return _norm(r) <= 1e-13 * scale, th
 
 
+def _kin_shortcut(A0, b0, sl, srow, dirs, n, Hs, gs, hs, Hq, gq, cq, reg, C, l, u, lb, ub, wc, wb, restarted):
+    """The kinematic part of an assignment in one call: the slip columns of the sliding contacts ``sl``
+    (row pair ``srow[j]``: ``[-B_t, -d_i] (q', s) = -a_t``, unit-scaled), the working-set iteration of
+    :func:`_active_set`, the part's value and its slip-angle gradient (as
+    :meth:`handplan.split_step.SplitStep.kinematic`): ``(status, x, y, value, grad, iterations)``."""
+    ns = sl.shape[0]
+    A = A0.copy()
+    b = b0.copy()
+    m = A.shape[0]
+    na = np.ones(m)
+    for j in range(ns):
+        i = sl[j]
+        for t in range(2):
+            r = srow[j] + t
+            A[r, n + j] = -dirs[i, t]
+            nr = _norm(A[r])
+            nr = nr if nr >= 1e-12 else 1.0
+            na[r] = nr
+            for c in range(A.shape[1]):
+                A[r, c] /= nr
+            b[r] /= nr
+    status, x, y, z, zb, its = _active_set(Hs, gs, A, b, C, l, u, lb, ub, wc, wb, restarted, 8, 1e-9, 1e-9)
+    k = dirs.shape[0]
+    grad = np.zeros(k)
+    value = 0.0
+    if status == VERIFIED:
+        for a in range(y.shape[0]):
+            y[a] *= hs
+        Hx = _mv(Hq, x[:n])
+        for a in range(n):
+            value += 0.5 * x[a] * Hx[a] + gq[a] * x[a]
+        value += cq
+        for j in range(ns):
+            value += reg * x[n + j] * x[n + j]
+        for j in range(ns):
+            i = sl[j]
+            r = srow[j]
+            s_ = x[n + j]
+            grad[i] = y[r] / na[r] * (s_ * dirs[i, 1]) + y[r + 1] / na[r + 1] * (-s_ * dirs[i, 0])
+    return status, x, y, value, grad, its
+
+
 _compiled: dict = {}
 
 
@@ -1045,8 +1088,8 @@ def _numba_wanted() -> bool:
 
 
 def get(name: str):
-    """The compiled kernel ``name`` (``"force_faces"``, ``"active_set"``, ``"eq_residual"``, ``"project"``),
-    or ``None`` without Numba."""
+    """The compiled kernel ``name`` (``"force_faces"``, ``"active_set"``, ``"kin_shortcut"``,
+    ``"eq_residual"``, ``"project"``), or ``None`` without Numba."""
     if name in _compiled:
         return _compiled[name]
     fn = None
@@ -1061,7 +1104,7 @@ def get(name: str):
             # helpers first: the kernels call them by their global names
             for helper in ("_mv", "_mtv", "_mm", "_mtm", "_norm", "_sub", "_axpy", "_lu_factor", "_lu_apply", "_kkt_ok", "_kkt", "_independent_rows", "_kkt_rows",
                            "_kkt_eliminating", "_dual_shift", "_default_face", "_face_size", "_most_violated",
-                           "_eq_residual", "_sector", "_onto", "_release"):
+                           "_active_set", "_eq_residual", "_sector", "_onto", "_release"):
                 if not hasattr(g[helper], "py_func"):
                     g[helper] = jit(g[helper])
             f = g["_" + name]

@@ -159,8 +159,8 @@ class SplitStep:
         y0k = prep.y0[kin]
         Hkk = prep.Hy[np.ix_(kin, kin)]
         gk = prep.gy[kin]
-        self.Hq = Yk.T @ Hkk @ Yk
-        self.gq = Yk.T @ (Hkk @ y0k + gk)
+        self.Hq = np.ascontiguousarray(Yk.T @ Hkk @ Yk)
+        self.gq = np.ascontiguousarray(Yk.T @ (Hkk @ y0k + gk))
         self.cq = float(0.5 * y0k @ Hkk @ y0k + gk @ y0k)
         self.Hf = prep.Hy[f, f]
         self.gf = prep.gy[f]
@@ -234,6 +234,25 @@ class SplitStep:
             data = self._kin_data[roles] = self._kin_rows(roles)
         A0, b0, sl, slip_rows, H, g, C, l, u, lb, ub, scaled = data
         ns = len(sl)
+        kern = _kernels.get("kin_shortcut") if self.on_part is None else None
+        if kern is not None:
+            # the compiled shortcut of the whole part; a guess it cannot verify goes the full way below
+            wkey = ("kin", roles)
+            ws = self._ws.get(wkey)
+            wc = np.zeros(C.shape[0], dtype=np.int64) if ws is None else ws[0].astype(np.int64)
+            wb = np.zeros(H.shape[0], dtype=np.int64) if ws is None else ws[1].astype(np.int64)
+            Hs, gs, hs = scaled
+            status, x, _, val, grad, _ = kern(A0, b0, self._sl_arr(sl), self._sl_arr([slip_rows[i] for i in sl]),
+                                              np.ascontiguousarray(dirs, dtype=float), n, Hs, gs, hs, self.Hq,
+                                              self.gq, self.cq, self.sq.lambda_reg, C, l, u, lb, ub, wc, wb,
+                                              ws is None)
+            if status == _kernels.VERIFIED:
+                self._ws[wkey] = (wc.astype(np.int8), wb.astype(np.int8))
+                self.stats["shortcut"] += 1
+                out = PartSolution("solved", float(val), x, grad, "shortcut")
+                if key is not None:
+                    self.cache_kin[key] = out
+                return out
         if ns:
             # the slip columns: row pair r of contact i is [-B_t, -d_i s_i] = -a_t, unit-scaled
             A = A0.copy()
@@ -272,6 +291,10 @@ class SplitStep:
         if key is not None:
             self.cache_kin[key] = out
         return out
+
+    @staticmethod
+    def _sl_arr(values) -> np.ndarray:
+        return np.asarray(values, dtype=np.int64).reshape(-1)
 
     def _kin_rows(self, roles: tuple):
         """The kinematic QP's data of a role assignment, but for the slip columns (which hold ``d_i``):

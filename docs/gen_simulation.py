@@ -5,7 +5,8 @@
 
 Plans (made here, in a temporary folder): every case of ``handplan reproduce``
 (:data:`handplan.reproduce.CASES`), the paper's task again with normal-force floors of 0.2 and 0.5 N
-and with a grip margin of 0.1 N (``limits.grip_margin``), and every example scenario (``examples/*.toml``), with its own settings and with a 0.5 N floor. Each is
+and with a grip margin of 0.1 N (``limits.grip_margin``), and every example scenario
+(``examples/*.toml``), with its own settings and with a 0.5 N floor. Each is
 replayed by :func:`handplan.simulate` with force feedforward and with the position servos alone, at the
 default settings (:class:`handplan.simulation.SimSettings`). Then the paper's rolling plan with a 0.5 N
 floor, the Allegro cylinder and the ellipsoid with a 0.5 N floor (a sliding plan) are replayed with one
@@ -53,8 +54,8 @@ def _plans(folder: Path) -> list[tuple[str, str, object]]:
         out.append((key, f"paper, {objective}, {modes}, floor {floor:g} N", r))
     for objective in ("min-force", "min-slip", "min-joint-velocity"):  # the grip margin (limits.grip_margin)
         key = f"{objective}-grip-margin-0.1"
-        r = handplan.plan(out=folder / f"{key}.npz", overrides={"planner.objective": objective, "planner.modes": "general",
-                                                                "limits.grip_margin": 0.1})
+        r = handplan.plan(out=folder / f"{key}.npz", overrides={
+            "planner.objective": objective, "planner.modes": "general", "limits.grip_margin": 0.1})
         out.append((key, f"paper, {objective}, general, grip margin 0.1 N", r))
     for toml in sorted((ROOT / "examples").glob("*.toml")):
         if toml.stem.startswith("sweep"):
@@ -89,7 +90,8 @@ def _verdict(d: dict) -> str:
 def _drop(d: dict) -> str:
     if not d["dropped"]:
         return "-"
-    return d["drop"]["message"].split(" (more")[0].replace("lost contact at t = ", "lost at ")  # the plan's force: columns
+    # the plan's force on the lost contact has its own columns (drop_table)
+    return d["drop"]["message"].split(" (more")[0].replace("lost contact at t = ", "lost at ")
 
 
 def replay_table(plans) -> tuple[list[str], dict]:
@@ -97,7 +99,8 @@ def replay_table(plans) -> tuple[list[str], dict]:
 
     lines = ["| plan | objective, modes, floor | steps | min N [N] | max friction ratio | replay | max pos. err. [mm] "
              "| max orient. err. [deg] | final pos. err. [mm] | final orient. err. [deg] | tips overlap [mm] "
-             "| least touching share | dropped | verdict |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| least touching share | dropped | verdict |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     sims = {}
     for key, what, r in plans:
         if r is None or r.n_steps == 0:
@@ -173,7 +176,8 @@ def sweep_table(plans, keys, runs: dict | None = None) -> list[str]:
     variations += [("impratio", v, f"{v:g}") for v in (1.0, 3.0, 10.0, 30.0, 100.0)]
     by_key = {k: r for k, _, r in plans}
     lines = ["| plan | setting | value | max pos. err. [mm] | max orient. err. [deg] | normal-force diff. mean [N] "
-             "| deepest tip penetration [mm] | fastest slip where the plan rolls [mm/s] | least touching share | dropped |",
+             "| deepest tip penetration [mm] | fastest slip where the plan rolls [mm/s] | least touching share "
+             "| dropped |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for key in keys:
         for name, value, label in variations:
@@ -192,7 +196,8 @@ def sweep_table(plans, keys, runs: dict | None = None) -> list[str]:
             default = " (default)" if getattr(base, name) == value else ""
             lines.append(f"| `{key}` | {name} | {label}{default} | {1e3 * d['position_error_max_m']:.3g} | "
                          f"{d['orientation_error_max_deg']:.3g} | {diff:.3g} | {1e3 * depth:.3g} | "
-                         f"{'-' if np.isnan(slip) else f'{1e3 * slip:.3g}'} | {min(c['contact_share'] for c in d['contacts']):.0%} | {_drop(d)} |")
+                         f"{'-' if np.isnan(slip) else f'{1e3 * slip:.3g}'} | "
+                         f"{min(c['contact_share'] for c in d['contacts']):.0%} | {_drop(d)} |")
             print(lines[-1], file=sys.stderr, flush=True)
     return lines
 
@@ -264,7 +269,8 @@ def sliding_table() -> list[str]:
             stuck = f"{stick.mean():.0%}" if stick.size else "- (never touching)"
             later = min(s0 + 4, len(sim.t) - 1)
             n_sim = sim.normal_force[later, c]
-            lines.append(f"| {floor:g} | {names[c]} | {d['contacts'][c]['planned_slide_share']:.0%} | {sim.t[s0]:.3f} | "
+            lines.append(f"| {floor:g} | {names[c]} | {d['contacts'][c]['planned_slide_share']:.0%} | "
+                         f"{sim.t[s0]:.3f} | "
                          f"{speed:.3g} | {touching.mean():.0%} | {stuck} | "
                          f"{'-' if np.isnan(n_sim) else f'{n_sim:.3g}'} | {sim.plan_normal_force[later, c]:.3g} | "
                          f"{_drop(d)} |")

@@ -1336,6 +1336,7 @@ def export_replay_html(sim, html_path, options: ViewOptions | None = None, loop:
 
 
 __all__ = ["HandScene", "LiveView", "MODE_COLOURS", "NodeState", "OBJECT_COLOUR", "SceneRecorder", "ViewOptions",
-           "ViewSession", "ViewerError", "build_animation", "export_html", "export_replay_html", "external_urls", "meta_package_dirs",
+           "ViewSession", "ViewerError", "build_animation", "export_html", "export_replay_html", "external_urls",
+           "meta_package_dirs",
            "object_geometry", "object_normal", "package_dirs_for", "pose_matrix", "recording_visualizer",
            "resolve_urdf", "result_state", "scene_for_result", "scene_html", "view"]

@@ -190,7 +190,8 @@ def simulate(result, settings: SimSettings | None = None, **overrides) -> Simula
             break
     wall = time.perf_counter() - t0
     return Simulation(result=result, settings=settings, t=times, object_pose=pose, plan_pose=plan_pose,
-                      normal_force=normal, slip_speed=slip, penetration=depth, q=q_sim, fingertip_overlap=overlap, stopped=stopped, wall_time=wall,
+                      normal_force=normal, slip_speed=slip, penetration=depth, q=q_sim, fingertip_overlap=overlap,
+                      stopped=stopped, wall_time=wall,
                       model=sm)
 
 

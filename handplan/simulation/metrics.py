@@ -32,7 +32,8 @@ class Simulation:
 
     Attributes:
         result: The plan.
-        settings: The settings used (the timestep as run: a whole number of steps per plan step).
+        settings: The settings used, the timestep and the hold as run (a whole number of MuJoCo steps per
+            plan step, a whole number of plan steps of hold).
         t: The recorded instants [s] (0 the motion's start; negative the hold), shape (K,).
         object_pose: The simulated object pose (xyz [m], quaternion xyzw), shape (K, 7); NaN after a stop.
         plan_pose: The planned pose at the same instants, shape (K, 7).

@@ -138,13 +138,15 @@ def simulate(result, settings: SimSettings | None = None, **overrides) -> Simula
     ts = dt / per_step
     if abs(ts - settings.timestep) > 1e-12:
         settings = dataclasses.replace(settings, timestep=ts)  # a whole number of MuJoCo steps per plan step
+    hold_samples = int(round(settings.hold / dt))
+    if abs(hold_samples * dt - settings.hold) > 1e-12:
+        settings = dataclasses.replace(settings, hold=hold_samples * dt)  # a whole number of plan steps
     sm = build_model(result.meta, settings, result.path)
     hand = plan_hand(result.meta, sm.urdf)
     tau = feedforward_torques(result, hand) if settings.mode == "feedforward" else None
     ref = Reference(result, tau)
     data = mj.MjData(sm.model)
     initial_state(sm, data, result)
-    hold_samples = int(round(settings.hold / dt))
     N, k = result.n_steps, result.n_contacts
     K = hold_samples + N + 1
     times = (np.arange(K) - hold_samples) * dt
@@ -191,8 +193,7 @@ def simulate(result, settings: SimSettings | None = None, **overrides) -> Simula
     wall = time.perf_counter() - t0
     return Simulation(result=result, settings=settings, t=times, object_pose=pose, plan_pose=plan_pose,
                       normal_force=normal, slip_speed=slip, penetration=depth, q=q_sim, fingertip_overlap=overlap,
-                      stopped=stopped, wall_time=wall,
-                      model=sm)
+                      stopped=stopped, wall_time=wall, model=sm)
 
 
 def _plan_poses(result: Result, hold_samples: int) -> np.ndarray:

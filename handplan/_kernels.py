@@ -5,7 +5,8 @@ Each is a few KKT solves of at most ~30 unknowns, so in Python the interpreter, 
 the cost (about 0.4 ms a force QP). The kernels here run the *common path* of those solvers compiled:
 
 - ``force_faces``: the face iteration of :func:`handplan.force_qp.solve_force_qp` (same face
-  updates, same acceptance tests);
+  updates, same acceptance tests), and ``force_part`` around it: the cached Farkas vector re-checked
+  first, and a new one sought by non-negative least squares (Lawson-Hanson) when the faces do not verify;
 - ``active_set``: the working-set iteration of :func:`handplan.active_set.solve_active_set` (the
   kinematic QP), and ``kin_shortcut``, the whole kinematic part of an assignment around it (its slip
   columns, value and slip-angle gradient);
@@ -1080,6 +1081,187 @@ def _kin_shortcut(A0, b0, sl, srow, dirs, n, Hs, gs, hs, Hq, gq, cq, reg, C, l, 
     return status, x, y, value, grad, its
 
 
+def _nnls(A, b, maxiter):
+    """Non-negative least squares ``min |Ax - b|, x >= 0`` by Lawson and Hanson's active-set method (as
+    SciPy's ``nnls``; the passive set's least squares by its normal equations, refined once):
+    ``(x, converged)``."""
+    m, n = A.shape
+    x = np.zeros(n)
+    passive = np.zeros(n, dtype=np.bool_)
+    anorm = 0.0
+    for j in range(n):
+        col = 0.0
+        for i in range(m):
+            col += abs(A[i, j])
+        anorm = max(anorm, col)
+    tol = 10.0 * 2.220446049250313e-16 * anorm * max(m, n)
+    it = 0
+    while True:
+        r = _sub(b, _mv(A, x))
+        wv = _mtv(A, r)
+        j = -1
+        best = tol
+        for c in range(n):
+            if not passive[c] and wv[c] > best:
+                best = wv[c]
+                j = c
+        if j < 0:
+            return x, True
+        passive[j] = True
+        while True:
+            it += 1
+            if it > maxiter:
+                return x, False
+            npass = 0
+            for c in range(n):
+                if passive[c]:
+                    npass += 1
+            idx = np.empty(npass, dtype=np.int64)
+            q = 0
+            for c in range(n):
+                if passive[c]:
+                    idx[q] = c
+                    q += 1
+            AP = np.empty((m, npass))
+            for q in range(npass):
+                for i in range(m):
+                    AP[i, q] = A[i, idx[q]]
+            N = _mtm(AP, AP)
+            rhs = _mtv(AP, b)
+            LU, perm, good = _lu_factor(N)
+            if not good:
+                return x, False
+            zP = _lu_apply(LU, perm, rhs)
+            _axpy(zP, 1.0, _lu_apply(LU, perm, _sub(rhs, _mv(N, zP))))
+            z = np.zeros(n)
+            for q in range(npass):
+                z[idx[q]] = zP[q]
+            allpos = True
+            for q in range(npass):
+                if zP[q] <= tol:
+                    allpos = False
+                    break
+            if allpos:
+                x = z
+                break
+            alpha = np.inf
+            for q in range(npass):
+                c = idx[q]
+                if z[c] <= tol:
+                    d = x[c] - z[c]
+                    if d > 0:
+                        alpha = min(alpha, x[c] / d)
+            if not np.isfinite(alpha):
+                alpha = 0.0
+            for c in range(n):
+                x[c] += alpha * (z[c] - x[c])
+            for c in range(n):
+                if passive[c] and abs(x[c]) <= tol:
+                    passive[c] = False
+                    x[c] = 0.0
+
+
+def _edge_farkas(W, w, pk, Gin, Gout, rays, isray):
+    """A Farkas certificate of the equilibrium in edge form (``F_i`` a non-negative combination of its
+    set's generators), as :func:`handplan.split_step._farkas_vector` on the unit-scaled rows: the NNLS
+    residual ``r`` with ``A^T r >= 0`` and ``b^T r < 0``. Returns ``(found, y)`` with ``y`` in wrench
+    space (the residual over the rows' norms)."""
+    k = pk.shape[0]
+    nx = 0
+    for i in range(k):
+        if pk[i] != 0:
+            nx += (Gin if pk[i] == 1 else Gout).shape[1]
+        elif isray[i]:
+            nx += 1
+    A = np.zeros((6, nx))
+    c0 = 0
+    for i in range(k):
+        if pk[i] != 0:
+            G = Gin if pk[i] == 1 else Gout
+            for f in range(G.shape[1]):
+                for a in range(6):
+                    A[a, c0] = W[a, 3 * i] * G[0, f] + W[a, 3 * i + 1] * G[1, f] + W[a, 3 * i + 2] * G[2, f]
+                c0 += 1
+        elif isray[i]:
+            for a in range(6):
+                A[a, c0] = W[a, 3 * i] * rays[i, 0] + W[a, 3 * i + 1] * rays[i, 1] + W[a, 3 * i + 2] * rays[i, 2]
+            c0 += 1
+    norms = np.ones(6)
+    b = np.empty(6)
+    for a in range(6):
+        nr = _norm(A[a])
+        norms[a] = nr if nr >= 1e-12 else 1.0
+        for c in range(nx):
+            A[a, c] /= norms[a]
+        b[a] = w[a] / norms[a]
+    if nx == 0:
+        r = -b
+    else:
+        x, ok = _nnls(A, b, 50 * nx)
+        if not ok:
+            return False, np.zeros(6)
+        r = _sub(_mv(A, x), b)
+        if _norm(r) <= 1e-6:
+            return False, np.zeros(6)
+    scale = _norm(r)
+    if scale == 0.0:
+        return False, np.zeros(6)
+    Ar = _mtv(A, r)
+    for c in range(nx):
+        if Ar[c] < -1e-12 * scale:
+            return False, np.zeros(6)
+    br = 0.0
+    for a in range(6):
+        br += b[a] * r[a]
+    if not br < -1e-7 * scale:
+        return False, np.zeros(6)
+    y = np.empty(6)
+    for a in range(6):
+        y[a] = r[a] / norms[a]
+    return True, y
+
+
+def _wrench_cert(y, W, w, pk, Gin, Gout, rays, isray):
+    """:func:`handplan.split_step._wrench_certificate`: does ``y`` prove the equilibrium infeasible?"""
+    scale = _norm(y) * max(1.0, _norm(w))
+    yw = 0.0
+    for a in range(6):
+        yw += y[a] * w[a]
+    if scale == 0.0 or not yw < -1e-7 * scale:
+        return False
+    M = _mtv(W, y)
+    for i in range(pk.shape[0]):
+        if pk[i] != 0:
+            G = Gin if pk[i] == 1 else Gout
+            for f in range(G.shape[1]):
+                if M[3 * i] * G[0, f] + M[3 * i + 1] * G[1, f] + M[3 * i + 2] * G[2, f] < -1e-12 * scale:
+                    return False
+        elif isray[i]:
+            if M[3 * i] * rays[i, 0] + M[3 * i + 1] * rays[i, 1] + M[3 * i + 2] * rays[i, 2] < -1e-12 * scale:
+                return False
+    return True
+
+
+#: A force part proved infeasible by a new Farkas vector (returned in ``y``), or by the cached one.
+FARKAS, CACHED = 4, 5
+
+
+def _force_part(Hf, gf, W, w, pk, Gin, Nin, Gout, Nout, rays, isray, C, l, u, fk, fj, wc, restarted,
+                max_changes, primal_tol, dual_tol, cert, has_cert):
+    """The force part's shortcut in one call: the cached Farkas vector ``cert`` re-checked first
+    (:data:`CACHED`), then :func:`_force_faces`; a guess it cannot verify is tested for a new Farkas
+    vector by NNLS on the edge form (:data:`FARKAS`, the vector in ``y``) before the Python fallbacks."""
+    if has_cert and _wrench_cert(cert, W, w, pk, Gin, Gout, rays, isray):
+        return CACHED, np.zeros(W.shape[1]), np.zeros(6), 0
+    status, F, y, its = _force_faces(Hf, gf, W, w, pk, Gin, Nin, Gout, Nout, rays, isray, C, l, u, fk, fj, wc,
+                                     restarted, max_changes, primal_tol, dual_tol)
+    if status == UNVERIFIED:
+        found, yf = _edge_farkas(W, w, pk, Gin, Gout, rays, isray)
+        if found:
+            return FARKAS, F, yf, its
+    return status, F, y, its
+
+
 _compiled: dict = {}
 
 
@@ -1088,8 +1270,8 @@ def _numba_wanted() -> bool:
 
 
 def get(name: str):
-    """The compiled kernel ``name`` (``"force_faces"``, ``"active_set"``, ``"kin_shortcut"``,
-    ``"eq_residual"``, ``"project"``), or ``None`` without Numba."""
+    """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"active_set"``,
+    ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``), or ``None`` without Numba."""
     if name in _compiled:
         return _compiled[name]
     fn = None
@@ -1104,7 +1286,8 @@ def get(name: str):
             # helpers first: the kernels call them by their global names
             for helper in ("_mv", "_mtv", "_mm", "_mtm", "_norm", "_sub", "_axpy", "_lu_factor", "_lu_apply", "_kkt_ok", "_kkt", "_independent_rows", "_kkt_rows",
                            "_kkt_eliminating", "_dual_shift", "_default_face", "_face_size", "_most_violated",
-                           "_active_set", "_eq_residual", "_sector", "_onto", "_release"):
+                           "_active_set", "_eq_residual", "_nnls", "_edge_farkas", "_wrench_cert",
+                           "_force_faces", "_sector", "_onto", "_release"):
                 if not hasattr(g[helper], "py_func"):
                     g[helper] = jit(g[helper])
             f = g["_" + name]

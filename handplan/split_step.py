@@ -194,6 +194,7 @@ class SplitStep:
         self._kin_data: dict = {}
         self._sign_data = None
         self._no_rays = np.zeros((k, 3))
+        self._no_cert = np.zeros(6)
         # the force objective at unit curvature (as solve_force_qp scales it), for the compiled kernel
         hs = float(np.max(np.abs(self.Hf), initial=0.0))
         self._hf_scale = hs if hs > 0 else 1.0
@@ -398,14 +399,12 @@ class SplitStep:
             self.stats["certificate"] += 1
             return PartSolution("infeasible", math.inf, None, None, "certificate")
         fk = self._farkas.get(roles)
-        if fk is not None and _wrench_certificate(fk, self.Wstack, st.wrench, pk, self._G, rays, isray):
-            self.stats["certificate"] += 1
-            return PartSolution("infeasible", math.inf, None, None, "certificate")
         wkey = ("force", roles)
         ws = self._ws.get(wkey)
         res = None
-        kern = _kernels.get("force_faces")
+        kern = _kernels.get("force_part")
         if kern is not None:
+            # the cached certificate, the faces and a new certificate (NNLS) in one compiled call
             if ws is None:
                 ffk = np.where(pk > 0, INTERIOR, np.where(isray, ON, APEX)).astype(np.int64)
                 ffj = np.zeros(k, dtype=np.int64)
@@ -414,14 +413,20 @@ class SplitStep:
                 ffk, ffj, wc = ws[0][0].copy(), ws[0][1].copy(), ws[1].copy()
             status, F, y, its = kern(self._Hf_unit, self._gf_unit, self.Wstack, st.wrench, pk, self._G[1],
                                      self._Nn[1], self._G[2], self._Nn[2], rays, isray, self.Cf, self.lf, self.uf,
-                                     ffk, ffj, wc, ws is None, 12, 1e-9, 1e-9)
-            if status == _kernels.INFEASIBLE:
+                                     ffk, ffj, wc, ws is None, 12, 1e-9, 1e-9,
+                                     self._no_cert if fk is None else fk, fk is not None)
+            if status == _kernels.FARKAS:
+                self._farkas[roles] = y
+            if status in (_kernels.INFEASIBLE, _kernels.FARKAS, _kernels.CACHED):
                 self.stats["certificate"] += 1
                 return PartSolution("infeasible", math.inf, None, None, "certificate")
             if status == _kernels.VERIFIED:
                 res = ForceResult(F, True, (ffk, ffj), wc, y * self._hf_scale, its)
             elif status == _kernels.UNVERIFIED:
                 res = ForceResult(None, False, (ffk, ffj), wc, None, its)
+        elif fk is not None and _wrench_certificate(fk, self.Wstack, st.wrench, pk, self._G, rays, isray):
+            self.stats["certificate"] += 1
+            return PartSolution("infeasible", math.inf, None, None, "certificate")
         pyr = ray_list = None
         if res is None or not res.verified:
             pyr = [self.pyr_in if pk[i] == 1 else self.pyr_out if pk[i] == 2 else None for i in range(k)]

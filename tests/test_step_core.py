@@ -138,7 +138,7 @@ def test_compiled_kernels_equal_the_python_solvers(preset_states):
     from handplan import _kernels
 
     preset, pl, states = preset_states
-    names = ("force_faces", "active_set", "kin_shortcut", "eq_residual", "project")
+    names = ("force_part", "force_faces", "active_set", "kin_shortcut", "eq_residual", "project")
     compiled = {n: _kernels.get(n) for n in names}
     assert all(f is not None for f in compiled.values())
     used = {n: 0 for n in names}
@@ -184,8 +184,9 @@ def test_compiled_kernels_equal_the_python_solvers(preset_states):
                     assert np.allclose(np.angle(np.exp(1j * (pa - pb))), 0, atol=1e-5)
     finally:
         _kernels._compiled.update(compiled)
-    # the kinematic part runs kin_shortcut (active_set inside it); active_set alone only after a fallback
-    assert all(used[n] > 0 for n in names if n != "active_set"), used
+    # the parts run force_part and kin_shortcut (force_faces and active_set inside them); those two alone
+    # only on a fallback
+    assert all(used[n] > 0 for n in ("force_part", "kin_shortcut", "eq_residual", "project")), used
 
 
 def test_force_qp_on_faces_equals_clarabel_on_facet_rows(preset_states):

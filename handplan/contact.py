@@ -113,17 +113,32 @@ def solve_contact_from(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=Non
         d = (p_c + R_c @ pf) - (p_o + R_o @ po)
         co_u, no_u = R_o @ co_u, R_o @ no_u
         cf_u, nf_u = R_c @ cf_u, R_c @ nf_u
-        r = np.concatenate((cross(d, no), nf + no))
-        J = np.zeros((6, 4))
-        for j in range(2):
-            J[:3, j] = -cross(co_u[:, j], no) + cross(d, no_u[:, j])
-            J[:3, 2 + j] = cross(cf_u[:, j], no)
-            J[3:, j] = no_u[:, j]
-            J[3:, 2 + j] = nf_u[:, j]
+        # residual and Jacobian on floats (each entry the same products and sums as with 3-vectors)
+        n0, n1, n2 = no.tolist()
+        d0, d1, d2 = d.tolist()
+        f0, f1, f2 = nf.tolist()
+        r = np.array((d1 * n2 - d2 * n1, d2 * n0 - d0 * n2, d0 * n1 - d1 * n0, f0 + n0, f1 + n1, f2 + n2))
+        (a0, a1), (a2, a3), (a4, a5) = co_u.tolist()  # rows: components; columns: u_1, u_2
+        (w0, w1), (w2, w3), (w4, w5) = no_u.tolist()
+        (c0, c1), (c2, c3), (c4, c5) = cf_u.tolist()
+        (m0, m1), (m2, m3), (m4, m5) = nf_u.tolist()
+        # column j: -(c_o,uj x n_o) + d x n_o,uj ; c_f,uj x n_o ; n_o,uj ; n_f,uj
+        J = np.array((
+            (-(a2 * n2 - a4 * n1) + (d1 * w4 - d2 * w2), -(a3 * n2 - a5 * n1) + (d1 * w5 - d2 * w3),
+             c2 * n2 - c4 * n1, c3 * n2 - c5 * n1),
+            (-(a4 * n0 - a0 * n2) + (d2 * w0 - d0 * w4), -(a5 * n0 - a1 * n2) + (d2 * w1 - d0 * w5),
+             c4 * n0 - c0 * n2, c5 * n0 - c1 * n2),
+            (-(a0 * n1 - a2 * n0) + (d0 * w2 - d1 * w0), -(a1 * n1 - a3 * n0) + (d0 * w3 - d1 * w1),
+             c0 * n1 - c2 * n0, c1 * n1 - c3 * n0),
+            (w0, w1, m0, m1), (w2, w3, m2, m3), (w4, w5, m4, m5)))
         step = np.linalg.lstsq(J, -r, rcond=None)[0]
         uo = uo + step[:2]
         uf = uf + step[2:]
-        if np.max(np.abs(step)) < 1e-14 * (1.0 + np.max(np.abs(np.concatenate((uo, uf))))):
+        s0, s1, s2, s3 = step.tolist()
+        o0, o1 = uo.tolist()
+        q0, q1 = uf.tolist()
+        if (max(abs(s0), abs(s1), abs(s2), abs(s3)) < 1e-14 * (1.0 + max(abs(o0), abs(o1), abs(q0), abs(q1)))
+                and not any(v != v for v in (s0, s1, s2, s3, o0, o1, q0, q1))):  # a NaN never converges
             converged = True
             break
     if not converged:

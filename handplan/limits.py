@@ -61,6 +61,8 @@ class JointVelocityLimit(Limit):
         self.limit = np.asarray(limit, dtype=float)
 
     def qdot_bounds(self, state):
+        if self.limit.ndim == 0:
+            return np.full(state.q.shape, -self.limit), np.full(state.q.shape, self.limit)
         v = np.broadcast_to(self.limit, state.q.shape)
         return -v, v.copy()
 
@@ -79,6 +81,9 @@ class JointAccelerationLimit(Limit):
         self.limit = np.asarray(limit, dtype=float)
 
     def qdot_bounds(self, state):
+        if self.limit.ndim == 0:
+            d = self.limit * state.dt  # broadcast by the differences below
+            return state.qdot_prev - d, state.qdot_prev + d
         d = np.broadcast_to(self.limit, state.q.shape) * state.dt
         return state.qdot_prev - d, state.qdot_prev + d
 

@@ -19,6 +19,7 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
+from ._vec import cross
 from .exceptions import ScenarioError
 
 
@@ -122,13 +123,13 @@ class TrapezoidRotation(ObjectMotion):
         _, dth, _ = self._profile(t)
         w = self.axis * dth
         p = self.pose(t).translation
-        return np.cross(w, p - self.centre), w
+        return cross(w, p - self.centre), w
 
     def accel(self, t):
         _, dth, ddth = self._profile(t)
         w, al = self.axis * dth, self.axis * ddth
         r = self.pose(t).translation - self.centre
-        return np.cross(al, r) + np.cross(w, np.cross(w, r)), al
+        return cross(al, r) + cross(w, cross(w, r)), al
 
 
 class ConstantTwist(ObjectMotion):
@@ -149,7 +150,7 @@ class ConstantTwist(ObjectMotion):
                 raise ScenarioError("must be 3 finite numbers", field=name, value=vec.tolist())
         self.v0 = v0
         # spatial velocity (velocity of the point at the palm origin)
-        self.vs = v0 - np.cross(self.w, self.initial.translation)
+        self.vs = v0 - cross(self.w, self.initial.translation)
 
     def params(self) -> dict:
         return {"type": "twist", "linear": self.v0.tolist(), "angular": self.w.tolist()}
@@ -159,11 +160,11 @@ class ConstantTwist(ObjectMotion):
 
     def twist(self, t):
         p = self.pose(t).translation
-        return self.vs + np.cross(self.w, p), self.w.copy()
+        return self.vs + cross(self.w, p), self.w.copy()
 
     def accel(self, t):
         v, w = self.twist(t)
-        return np.cross(w, v), np.zeros(3)
+        return cross(w, v), np.zeros(3)
 
 
 def _quintic(tau: float) -> tuple[float, float, float]:
@@ -227,4 +228,4 @@ class Waypoints(ObjectMotion):
         R = self.pose(t).rotation
         vb, wb = self.xi[k][:3], self.xi[k][3:]
         # d/dt (R v_b ds) = R (ds^2 w_b x v_b + dds v_b); d/dt (R w_b ds) = R w_b dds.
-        return R @ (ds * ds * np.cross(wb, vb) + dds * vb), R @ (dds * wb)
+        return R @ (ds * ds * cross(wb, vb) + dds * vb), R @ (dds * wb)

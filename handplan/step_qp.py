@@ -111,6 +111,12 @@ class StepSolution(NamedTuple):
         return sum(1 for m in self.modes if m in (SLIDE, UNLOADED))
 
 
+def _as_n(v, n: int) -> np.ndarray:
+    """``v`` as ``n`` floats (a scalar broadcast; a view when it already is)."""
+    a = np.asarray(v, dtype=float)
+    return a if a.shape == (n,) else np.broadcast_to(a, (n,))
+
+
 def pyramid_edges(mu: float, facets: int, outer: bool = False) -> np.ndarray:
     r"""Edges of the friction pyramid, columns ``(mu' cos th_j, mu' sin th_j, 1)``, (3, facets).
 
@@ -160,6 +166,7 @@ class StepQP:
         self.E_out = pyramid_edges(self.mu, self.facets, outer=True)
         self._objective_cache: dict = {}
         self._rows_cache: dict = {}
+        self._yq: np.ndarray | None = None
 
     # ------------------------------------------------------------------------------------------------
     def prepare(self, state: StepState) -> Prepared:
@@ -173,9 +180,8 @@ class StepQP:
         """
         n, k, ny = state.n, state.k, state.ny
         Hy, gy, offset = self._objective(state)
-        Yq = np.zeros((ny, n))
+        Yq = self._yq_template(n, ny).copy()  # zeros, with the identity on the joint rows
         y0 = np.zeros(ny)
-        Yq[:n] = np.eye(n)
         s0, w0 = state.slip_slice.start, state.spin_slice.start
         # rows s0 + 2i, s0 + 2i + 1: -B[i, :2]; row w0 + i: -D[i, 2]
         Yq[s0:s0 + 2 * k] = -state.B[:, :2].reshape(2 * k, n)
@@ -188,13 +194,23 @@ class StepQP:
         for lim in self.limits:
             b = lim.qdot_bounds(state)
             if b is not None:
-                bl, bu = (np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in b)
+                bl, bu = _as_n(b[0], n), _as_n(b[1], n)
                 for j in np.flatnonzero((bl > lo) | (bu < hi)).tolist():
                     groups[j].append(lim.group)
                 lo = np.maximum(lo, bl)
                 hi = np.minimum(hi, bu)
         Cy, ly, uy, rgroups = self._rows(state)
         return Prepared(state, Hy, gy, offset, Yq, y0, lo, hi, groups, Cy, ly, uy, list(rgroups))
+
+    def _yq_template(self, n: int, ny: int) -> np.ndarray:
+        """``(ny, n)`` zeros with the identity on the first ``n`` rows (kept per size, read-only)."""
+        t = self._yq
+        if t is None or t.shape != (ny, n):
+            t = np.zeros((ny, n))
+            t[:n] = np.eye(n)
+            t.setflags(write=False)
+            self._yq = t
+        return t
 
     def _objective(self, state: StepState):
         """``(Hy, gy, offset)``: the sum of the terms' ``cost`` and ``offset`` (see :meth:`prepare`)."""

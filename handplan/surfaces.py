@@ -165,16 +165,20 @@ class Surface(ABC):
             tol: Slack allowed on closed bounds.
         """
         u = np.asarray(u, dtype=float)
-        if u.shape != (2,) or not np.all(np.isfinite(u)):
+        if u.shape != (2,):
             return f"surface coordinates must be 2 finite numbers, got {u.tolist()}"
+        uu = u.tolist()
+        if not (math.isfinite(uu[0]) and math.isfinite(uu[1])):
+            return f"surface coordinates must be 2 finite numbers, got {uu}"
         for i in range(2):
             lo, hi = self.bounds[i]
             olo, ohi = self.open_bounds[i]
+            ui = uu[i]
             name = self.coordinate_names[i]
-            if (olo and u[i] <= lo) or (not olo and u[i] < lo - tol):
-                return f"{name} = {u[i]:.6g} is below the chart's domain ({name} {'>' if olo else '>='} {lo:.6g})"
-            if (ohi and u[i] >= hi) or (not ohi and u[i] > hi + tol):
-                return f"{name} = {u[i]:.6g} is above the chart's domain ({name} {'<' if ohi else '<='} {hi:.6g})"
+            if (olo and ui <= lo) or (not olo and ui < lo - tol):
+                return f"{name} = {ui:.6g} is below the chart's domain ({name} {'>' if olo else '>='} {lo:.6g})"
+            if (ohi and ui >= hi) or (not ohi and ui > hi + tol):
+                return f"{name} = {ui:.6g} is above the chart's domain ({name} {'<' if ohi else '<='} {hi:.6g})"
         return None
 
     def check(self, u, contact: int | None = None, tol: float = 1e-12) -> None:
@@ -207,6 +211,13 @@ class Surface(ABC):
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.params().items() if k != "shape")
         return f"{type(self).__name__}({args})"
+
+
+def _c_uu_of(c11, c12, c22) -> np.ndarray:
+    """:func:`_c_uu` from three 3-tuples of floats, in one array construction."""
+    return np.array((((c11[0], c12[0]), (c12[0], c22[0])),
+                     ((c11[1], c12[1]), (c12[1], c22[1])),
+                     ((c11[2], c12[2]), (c12[2], c22[2]))))
 
 
 def _c_uu(c11, c12, c22) -> np.ndarray:
@@ -252,17 +263,17 @@ class Ellipsoid(Surface):
         return out
 
     def derivatives(self, u):
-        a, b = u
-        A, B, C = self.axes
+        a, b = u.tolist() if isinstance(u, np.ndarray) else u
+        A, B, C = self.axes.tolist()
         ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
-        c = self.centre + np.array([A * ca * cb, -B * ca * sb, C * sa])
-        c_u = np.array([[-A * sa * cb, -A * ca * sb],
-                        [B * sa * sb, -B * ca * cb],
-                        [C * ca, 0.0]])
-        c11 = np.array([-A * ca * cb, B * ca * sb, -C * sa])
-        c12 = np.array([A * sa * sb, B * sa * cb, 0.0])
-        c22 = np.array([-A * ca * cb, B * ca * sb, 0.0])
-        return c, c_u, _c_uu(c11, c12, c22)
+        c = self.centre + np.array((A * ca * cb, -B * ca * sb, C * sa))
+        c_u = np.array(((-A * sa * cb, -A * ca * sb),
+                        (B * sa * sb, -B * ca * cb),
+                        (C * ca, 0.0)))
+        c11 = (-A * ca * cb, B * ca * sb, -C * sa)
+        c12 = (A * sa * sb, B * sa * cb, 0.0)
+        c22 = (-A * ca * cb, B * ca * sb, 0.0)
+        return c, c_u, _c_uu_of(c11, c12, c22)
 
     def project(self, p):
         d = (np.asarray(p, dtype=float) - self.centre) / self.axes
@@ -341,13 +352,13 @@ class Cylinder(Surface):
         return {"shape": self.name, "radius": self.radius, "length": self.length}
 
     def derivatives(self, u):
-        eta, xi = u
+        eta, xi = u.tolist() if isinstance(u, np.ndarray) else u
         R = self.radius
         ce, se = math.cos(eta), math.sin(eta)
-        c = np.array([xi, -R * se, R * ce])
-        c_u = np.array([[0.0, 1.0], [-R * ce, 0.0], [-R * se, 0.0]])
-        z = np.zeros(3)
-        return c, c_u, _c_uu(np.array([0.0, R * se, -R * ce]), z, z)
+        c = np.array((xi, -R * se, R * ce), dtype=float)
+        c_u = np.array(((0.0, 1.0), (-R * ce, 0.0), (-R * se, 0.0)))
+        z = (0.0, 0.0, 0.0)
+        return c, c_u, _c_uu_of((0.0, R * se, -R * ce), z, z)
 
     def project(self, p):
         p = np.asarray(p, dtype=float)

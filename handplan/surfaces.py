@@ -71,18 +71,26 @@ def geometry_from_derivatives(u, c, c_u, c_uu) -> SurfacePoint:
         SurfaceDomainError: If the chart is singular at ``u`` (``c_u1 x c_u2 = 0``, e.g. a pole).
     """
     c1, c2, l1, lN, n, n_u = _normal_part(u, c_u, c_uu)
+    # Element-wise steps on floats (the same IEEE operations as on arrays); the dot and matrix products
+    # stay NumPy's, on the same operands, so the values are bit for bit those of the array code.
     x = c1 / l1
-    y = cross(n, x)
-    frame = np.empty((3, 3))
-    frame[:, 0], frame[:, 1], frame[:, 2] = x, y, n
+    x0, x1, x2 = x.tolist()
+    n0, n1, n2 = n.tolist()
+    y = np.array((n1 * x2 - n2 * x1, n2 * x0 - n0 * x2, n0 * x1 - n1 * x0))  # n x x
+    y0, y1, y2 = y.tolist()
+    frame = np.array(((x0, y0, n0), (x1, y1, n1), (x2, y2, n2)))
     xy = frame[:, :2]
     M = xy.T @ c_u
-    det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
-    Minv = np.array(((M[1, 1], -M[0, 1]), (-M[1, 0], M[0, 0]))) / det
-    x_u = np.empty((3, 2))
+    (m00, m01), (m10, m11) = M.tolist()
+    det = m00 * m11 - m01 * m10
+    Minv = np.array(((m11, -m01), (-m10, m00))) / det
+    cols = []
     for j in range(2):
         d1 = c_uu[:, 0, j]
-        x_u[:, j] = (d1 - x * (x @ d1)) / l1  # (I - x x^T) c_u1u_j / |c_u1|
+        xd = float(x @ d1)
+        e0, e1, e2 = d1.tolist()
+        cols.append(((e0 - x0 * xd) / l1, (e1 - x1 * xd) / l1, (e2 - x2 * xd) / l1))  # (I - x x^T) c_u1u_j / |c_u1|
+    x_u = np.array(((cols[0][0], cols[1][0]), (cols[0][1], cols[1][1]), (cols[0][2], cols[1][2])))
     K = xy.T @ n_u @ Minv
     K = 0.5 * (K + K.T)  # symmetric in exact arithmetic; remove rounding asymmetry
     T = y @ x_u @ Minv
@@ -98,16 +106,26 @@ def _normal_part(u, c_u, c_uu):
     c1 = c_u[:, 0]
     c2 = c_u[:, 1]
     l1 = math.sqrt(c1 @ c1)
-    N = cross(c1, c2)
+    (a1, a2), (b1, b2), (e1, e2) = c_u.tolist()
+    N = np.array((b1 * e2 - e1 * b2, e1 * a2 - a1 * e2, a1 * b2 - b1 * a2))  # c_u1 x c_u2
     lN = math.sqrt(N @ N)
     if not (l1 > 1e-12 and lN > 1e-12 * max(l1 * math.sqrt(c2 @ c2), 1e-300)) or not math.isfinite(lN):
         raise SurfaceDomainError(f"the chart is singular at u = {np.asarray(u).tolist()} (a pole or a "
                                  "degenerate point): move the contact away from it", u=np.asarray(u))
     n = N / lN
-    n_u = np.empty((3, 2))
+    n0, n1, n2 = n.tolist()
+    cuu = c_uu.tolist()
+    cols = []
     for j in range(2):
-        dN = cross(c_uu[:, 0, j], c2) + cross(c1, c_uu[:, 1, j])
-        n_u[:, j] = (dN - n * (n @ dN)) / lN  # (I - n n^T) dN / |N|
+        p0, p1, p2 = cuu[0][0][j], cuu[1][0][j], cuu[2][0][j]  # c_u1u_j
+        q0, q1, q2 = cuu[0][1][j], cuu[1][1][j], cuu[2][1][j]  # c_u2u_j
+        # dN = c_u1u_j x c_u2 + c_u1 x c_u2u_j
+        dN = np.array(((p1 * e2 - p2 * b2) + (b1 * q2 - e1 * q1), (p2 * a2 - p0 * e2) + (e1 * q0 - a1 * q2),
+                       (p0 * b2 - p1 * a2) + (a1 * q1 - b1 * q0)))
+        nd = float(n @ dN)
+        d0, d1, d2 = dN.tolist()
+        cols.append(((d0 - n0 * nd) / lN, (d1 - n1 * nd) / lN, (d2 - n2 * nd) / lN))  # (I - n n^T) dN / |N|
+    n_u = np.array(((cols[0][0], cols[1][0]), (cols[0][1], cols[1][1]), (cols[0][2], cols[1][2])))
     return c1, c2, l1, lN, n, n_u
 
 

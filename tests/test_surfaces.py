@@ -2,7 +2,7 @@
 
 References used here, none computed by handplan itself:
 
-- the charts written out again below (NumPy, complex-safe) from ``contact-kinematics.md`` and the
+- the charts written out again below (NumPy, complex-safe) from ``docs/conventions.md`` and the
   docstrings, differentiated by the complex step;
 - a :class:`GenericSurface` built from the same chart function (``M, K, T``, frame, point agree to
   ~1e-8 relative);

@@ -1,6 +1,6 @@
 """Contact kinematics: Montana's equations against a finite-difference geometric solve.
 
-The recipe of ``contact-kinematics.md``: for random contact coordinates ``(u_o, u_f, psi)`` place the
+The recipe of ``docs/conventions.md``: for random contact coordinates ``(u_o, u_f, psi)`` place the
 object at identity and the fingertip so that the two Gauss frames satisfy the contact relation, give
 the bodies random twists whose relative velocity has ``vz = 0``, move them by ``+-dt``, solve the
 contact geometrically and compare the central differences with ``montana_rates``.
@@ -31,7 +31,7 @@ from handplan.surfaces import Cylinder, Ellipsoid, GenericSurface, Plane, Sphere
 
 PI = math.pi
 DT = 1e-5
-RTOL = 1e-6  # the brief asks for 1e-5 or better; the agreement observed is ~1e-9
+RTOL = 1e-6  # of the rates' norm (docs/conventions.md); the agreement observed is ~1e-9
 
 
 # --- independent charts ---------------------------------------------------------------------------

@@ -2,7 +2,7 @@ r"""The paper's Problem I as a nonlinear program (section 5.6, eqs. 24-33), one 
 
 Variables ``z = (qdot, F_1, ..., F_k)``: joint velocities [rad/s] and contact forces
 ``F_i = (Fx, Fy, Fn)`` in the object's contact frame [N] (``Fn >= 0`` pushes along ``-z_o``). The slip
-``v_t,i = a_t,i - B_t,i qdot`` (velocity of the object relative to the fingertip, ``contact-kinematics.md``)
+``v_t,i = a_t,i - B_t,i qdot`` (velocity of the object relative to the fingertip, ``docs/conventions.md``)
 and the spin follow from ``qdot``. Everything is built from the same :class:`handplan.state.StepState`
 and the same objective terms and limits as handplan's step QP (:meth:`handplan.step_qp.StepQP.prepare`),
 so the two solve the same step:

@@ -1,6 +1,6 @@
 """QP solvers on the step QPs of the paper's task.
 
-Regression QPs (``tests/data``, copied from ``data/qp``; see its README): the first step of the paper's
+Regression QPs (``tests/data``, described in ``docs/solver-notes.md``, note 1): the first step of the paper's
 task and step 14 (cruise, fingers I and II unloaded), both feasible, both reported PRIMAL_INFEASIBLE by
 plain ProxSuite 0.8.0 dense. Form: min 1/2 x'Hx + g'x s.t. Ax = b, l <= Cx <= u (no variable bounds);
 x = 12 joint velocities then (Fx, Fy, Fn) per contact.

@@ -119,9 +119,10 @@ def test_selector_beats_brute_force(run, step, floor):
             assert rel.status == "solved"
             assert rel.objective <= v + 1e-9 * (1 + abs(v)), (S, rel.objective, v)
     if floor > 0:
-        # paper-task.md says that with a positive floor no sliding assignment beats all-rolling on this
-        # grasp; that holds near the initial grasp, not here: by step 100 finger III has rolled off the
-        # bottom of the cylinder, and sliding fingers I and II (loaded, above the floor) wins by ~25%.
+        # with a positive floor no sliding assignment beats all-rolling on this grasp (docs/solver-notes.md,
+        # "When sliding pays"); that holds near the initial grasp, not here: by step 100 finger III has
+        # rolled off the bottom of the cylinder, and sliding fingers I and II (loaded, above the floor)
+        # wins by ~25%.
         assert sel.best.modes == (SLIDE, SLIDE, ROLL)
         assert sel.best.objective < 0.8 * bf[()]
         assert np.all(sel.best.force[:, 2] >= floor - 1e-9)

@@ -107,14 +107,18 @@ def relative_curvature(g_o: SurfacePoint, g_f: SurfacePoint, psi: float, contact
 def _checked(Krel: np.ndarray, g_o: SurfacePoint, g_f: SurfacePoint, contact, finger) -> np.ndarray:
     """``Krel``, after checking that its smallest singular value exceeds ``1e-9`` times the largest
     curvature entry of either surface (else :class:`SingularContactError`)."""
-    scale = max(np.abs(g_o.K).max(), np.abs(g_f.K).max(), 1e-300)
     (k00, k01), (k10, k11) = Krel.tolist()
     fro = math.sqrt(k00 * k00 + k01 * k01 + k10 * k10 + k11 * k11)
-    det = k00 * k11 - k01 * k10
-    # s_min >= |det| / s_max >= |det| / |Krel|_F; the rounding of det is below 1e-15 |Krel|_F^2. A form
-    # this far above the threshold needs no SVD: the SVD's test would pass (same decision, cheaper).
-    if math.isfinite(fro) and fro > 0 and abs(det) / fro - 1e-14 * fro > 2e-9 * scale:
-        return Krel
+    if math.isfinite(fro) and fro > 0:  # finite forms (a NaN in K_o or K_f makes Krel NaN)
+        (o00, o01), (o10, o11) = g_o.K.tolist()
+        (f00, f01), (f10, f11) = g_f.K.tolist()
+        scale = max(abs(o00), abs(o01), abs(o10), abs(o11), abs(f00), abs(f01), abs(f10), abs(f11), 1e-300)
+        det = k00 * k11 - k01 * k10
+        # s_min >= |det| / s_max >= |det| / |Krel|_F; the rounding of det is below 1e-15 |Krel|_F^2. A
+        # form this far above the threshold needs no SVD: the SVD's test would pass (same decision).
+        if abs(det) / fro - 1e-14 * fro > 2e-9 * scale:
+            return Krel
+    scale = max(np.abs(g_o.K).max(), np.abs(g_f.K).max(), 1e-300)
     s = np.linalg.svd(Krel, compute_uv=False)
     if not np.all(np.isfinite(s)) or s[-1] <= 1e-9 * scale:
         who = f"contact {contact}" if contact is not None else "the contact"

@@ -24,6 +24,10 @@ from .surfaces import Sphere, Surface
 from .urdf_safety import check_references
 
 
+_EYE3 = np.eye(3)
+_EYE3.setflags(write=False)
+
+
 @dataclass(frozen=True)
 class Fingertip:
     """A fingertip surface placed in a URDF link.
@@ -181,7 +185,7 @@ class HandModel:
             fingertip's angular velocity [rad/s], both in palm-frame axes (Pinocchio's
             ``LOCAL_WORLD_ALIGNED``).
         """
-        placement = self._chart_in_joint[i] * pin.SE3(np.eye(3), np.asarray(p_chart, dtype=float))
+        placement = self._chart_in_joint[i] * pin.SE3(_EYE3, np.asarray(p_chart, dtype=float))
         return pin.getFrameJacobian(self.model, self.data, self._joint_ids[i], placement,
                                     pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
 

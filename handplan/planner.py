@@ -144,6 +144,10 @@ class PlannerSettings:
     gravity: Sequence[float] = (0.0, 0.0, -9.81)
 
 
+#: Local ``(Fx, Fy, Fn)`` to the components along the object's contact frame (``Fn`` pushes along ``-z_o``).
+_FLIP = np.array([1.0, 1.0, -1.0])
+_FLIP.setflags(write=False)
+
 #: Recorded arrays kept as integers (the others are float64).
 _INT_KEYS = frozenset({"mode", "qp_count"})
 #: Rows preallocated at most (the steps a scenario may ask for, ``handplan.scenario.MAX_STEPS``); a longer
@@ -273,7 +277,7 @@ class Planner:
         R = T.rotation
         com = T.translation + R @ obj.com
         jacobians = []
-        flip = np.array([1.0, 1.0, -1.0])
+        flip = _FLIP
         for i, g in enumerate(contacts):
             L = g.frame
             J = hand.point_jacobian(i, g.g_finger.point)
@@ -432,7 +436,7 @@ class Planner:
         rates1, vs, ws = [], [], []
         for i, g in enumerate(contacts):
             L = g.frame
-            forces[i] = L @ (best.force[i] * np.array([1.0, 1.0, -1.0]))
+            forces[i] = L @ (best.force[i] * _FLIP)
             r, v, om = self._rates(i, g.g_object, g.g_finger, g.contact.psi, L, g.point, jac[i], qdot, v_s, w)
             rates1.append(r)
             slips[i] = L @ v

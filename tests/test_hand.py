@@ -2,7 +2,7 @@
 
 References: Pinocchio's forward kinematics (finite differences of positions and of rotations through
 ``pin.log3``), yourdfpy's independent URDF parser, the URDF build script, and the geometry of a sphere
-touching a cylinder (Table 4 of the paper, read as in ``paper-task.md``).
+touching a cylinder (Table 4 of the paper, read as in ``docs/paper-reproduction.md``'s table of choices).
 """
 
 from __future__ import annotations

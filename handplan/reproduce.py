@@ -7,7 +7,7 @@ beside the measured numbers with a verdict each, and the choices the paper leave
 used. Every number in the report is computed here from the plans, so regenerating the report from
 the same code gives the same text (solver wall times are left out for that reason).
 
-Cases (:data:`CASES`); every run uses the paper's task (``paper-task.md``) with a normal-force floor of
+Cases (:data:`CASES`); every run uses the paper's task (``docs/paper-task.md``) with a normal-force floor of
 0 N unless said:
 
 =================================== ====================== ============ ====================================

@@ -61,7 +61,7 @@ class Fingertip:
         return getattr(self.surface, "radius", math.nan)
 
     def meta(self) -> dict:
-        """Description for the saved plan (``result-format.md``)."""
+        """Description for the saved plan (``meta.fingertips`` in ``docs/result-format.md``)."""
         radius = None if math.isnan(self.radius) else self.radius  # JSON has no NaN (ellipsoid tips)
         return {"link": self.link, "name": self.name, "centre": self.centre.tolist(), "radius": radius,
                 "rotation": self.rotation.reshape(-1).tolist(), "surface": self.surface.params()}

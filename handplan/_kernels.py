@@ -24,7 +24,8 @@ path changes the speed, never the answer. A verified answer is verified by the s
 either way.
 
 Numba is imported lazily and optional: without it (``HANDPLAN_NO_NUMBA=1``, or not installed) the pure
-Python solvers run. Kernels are compiled on first use and cached on disk (``cache=True``).
+Python solvers run. Kernels are compiled on first use and cached on disk (``cache=True``); the first
+compilation is announced through :data:`handplan.progress.on_compile`.
 """
 
 from __future__ import annotations
@@ -1264,6 +1265,29 @@ def _force_part(Hf, gf, W, w, pk, Gin, Nin, Gout, Nout, rays, isray, C, l, u, fk
 
 _compiled: dict = {}
 
+_announced = False
+
+
+def _announce(name: str, fn) -> None:
+    global _announced
+    if _announced:
+        return
+    try:  # Numba's cache layout (private): the kernel's index file
+        cached = os.path.exists(fn._cache._cache_file._index_path)
+    except AttributeError:
+        return
+    if cached:
+        return
+    _announced = True
+    from .progress import on_compile
+
+    if on_compile is not None:
+        on_compile(name)
+    else:
+        import logging
+
+        logging.getLogger("handplan").info("compiling the step core's kernels (once; cached on disk afterwards)")
+
 
 def _numba_wanted() -> bool:
     return os.environ.get("HANDPLAN_NO_NUMBA", "") in ("", "0")
@@ -1292,5 +1316,6 @@ def get(name: str):
                     g[helper] = jit(g[helper])
             f = g["_" + name]
             fn = f if hasattr(f, "py_func") else jit(f)
+            _announce(name, fn)
     _compiled[name] = fn
     return fn

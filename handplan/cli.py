@@ -364,6 +364,11 @@ def _main(argv=None) -> int:
         if "--json" in argv:
             print_json({"error": _one_line(err), "exit_code": EXIT_INPUT})
         return EXIT_INPUT
+    if not getattr(args, "quiet", False) and not getattr(args, "json", False) and sys.stderr.isatty():
+        from . import progress
+
+        progress.on_compile = lambda name: sys.stderr.write(
+            "handplan: compiling the step core's kernels, once after an install (about 25 s; cached)\n")
     quiet = None
     if not args.verbose and not logging.getLogger().handlers:
         quiet = logging.NullHandler()  # libraries' unconfigured log records (yourdfpy...) would reach stderr

@@ -137,12 +137,14 @@ class SplitStep:
         """Whether no objective term or limit couples :math:`\\dot q`, slip or spin with the forces."""
         st = prep.state
         f = st.force_slice
-        kin = np.r_[0:st.n, st.n + 3 * st.k:st.ny]
-        if np.any(prep.Hy[np.ix_(kin, np.arange(f.start, f.stop))] != 0):
+        # the kinematic variables are q' (before the forces) and slip and spin (after them): two slices
+        Hy = prep.Hy
+        if Hy[:f.start, f].any() or Hy[f.stop:, f].any():
             return False
-        if prep.Cy.shape[0]:
-            touches_k = np.any(prep.Cy[:, kin] != 0, axis=1)
-            touches_f = np.any(prep.Cy[:, f] != 0, axis=1)
+        Cy = prep.Cy
+        if Cy.shape[0]:
+            touches_k = Cy[:, :f.start].any(axis=1) | Cy[:, f.stop:].any(axis=1)
+            touches_f = Cy[:, f].any(axis=1)
             if np.any(touches_k & touches_f):
                 return False
         return True

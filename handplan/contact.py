@@ -19,7 +19,7 @@ import numpy as np
 from .contact_kinematics import contact_angle
 from ._vec import cross
 from .exceptions import ContactError, ContactLostError, SurfaceDomainError
-from .surfaces import Surface, SurfacePoint, geometry_from_derivatives, normal_geometry
+from .surfaces import Surface, SurfacePoint, geometry_from_derivatives, geometry_from_state, normal_state
 
 
 class Contact(NamedTuple):
@@ -102,10 +102,13 @@ def solve_contact_from(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=Non
         uo, uf = (np.array(g, dtype=float) for g in guess)
     converged = False
     start = None
+    last = None
     for _ in range(max_iter):
         # the iterations need the normals and their derivatives, not the frames' other axes nor the forms
-        po, no, co_u, no_u = normal_geometry(obj, uo)
-        pf, nf, cf_u, nf_u = normal_geometry(tip, uf)
+        so, sf = normal_state(obj, uo), normal_state(tip, uf)
+        last = (uo.tobytes(), so, uf.tobytes(), sf)
+        po, co_u, no, no_u = np.asarray(so[0], dtype=float), so[1], so[3][4], so[3][5]
+        pf, cf_u, nf, nf_u = np.asarray(sf[0], dtype=float), sf[1], sf[3][4], sf[3][5]
         if start is None:
             start = (po, pf)
         no = R_o @ no
@@ -149,7 +152,16 @@ def solve_contact_from(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=Non
                                contact=contact, finger=finger)
     obj.check(uo, contact, tol=1e-9)
     tip.check(uf, contact, tol=1e-9)
-    go, gf = _geo(obj, uo), _geo(tip, uf)
+    # A converged step is often below half an ulp of u: u is then bit for bit the last iterate, whose
+    # derivatives and normals are reused (the same values as computing them again).
+    if last is not None and last[0] == uo.tobytes():
+        go = geometry_from_state(uo, last[1])
+    else:
+        go = _geo(obj, uo)
+    if last is not None and last[2] == uf.tobytes():
+        gf = geometry_from_state(uf, last[3])
+    else:
+        gf = _geo(tip, uf)
     Lo = R_o @ go.frame
     Lf = R_c @ gf.frame
     po = p_o + R_o @ go.point

@@ -476,8 +476,9 @@ class Planner:
                                        f"gap {gap:.3g} m (tolerance {s.contact_tolerance:g} m)",
                                        contact=i, finger=tip.name, gap=gap)
             # the surface points of the integrated coordinates: the contact solve's starting points
-            drift[i, 0] = np.linalg.norm(start[0] - ng.g_object.point)
-            drift[i, 1] = np.linalg.norm(start[1] - ng.g_finger.point)
+            do, df = start[0] - ng.g_object.point, start[1] - ng.g_finger.point
+            drift[i, 0] = math.sqrt(do.dot(do))  # numpy.linalg.norm's own formula, without its checks
+            drift[i, 1] = math.sqrt(df.dot(df))
             new_contacts.append(ng)
         v_origin = v_s + cross(w, T.translation)
         rec = {"qdot": qdot, "object_twist": np.concatenate((v_origin, w)),

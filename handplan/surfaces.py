@@ -70,7 +70,12 @@ def geometry_from_derivatives(u, c, c_u, c_uu) -> SurfacePoint:
     Raises:
         SurfaceDomainError: If the chart is singular at ``u`` (``c_u1 x c_u2 = 0``, e.g. a pole).
     """
-    c1, c2, l1, lN, n, n_u = _normal_part(u, c_u, c_uu)
+    return _geometry(u, c, c_u, c_uu, _normal_part(u, c_u, c_uu))
+
+
+def _geometry(u, c, c_u, c_uu, normal_part) -> SurfacePoint:
+    """:func:`geometry_from_derivatives` given its first half, ``_normal_part(u, c_u, c_uu)``."""
+    c1, c2, l1, lN, n, n_u = normal_part
     # Element-wise steps on floats (the same IEEE operations as on arrays); the dot and matrix products
     # stay NumPy's, on the same operands, so the values are bit for bit those of the array code.
     x = c1 / l1
@@ -129,18 +134,24 @@ def _normal_part(u, c_u, c_uu):
     return c1, c2, l1, lN, n, n_u
 
 
-def normal_geometry(surface: "Surface", u) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(c, n, c_u, n_u)`` of ``surface`` at ``u`` (no domain check): the point, the unit normal, the
-    tangents and the normal's derivatives, shapes (3,), (3,), (3, 2), (3, 2), the values
-    :func:`geometry_from_derivatives` gives (``point``, ``frame[:, 2]``, ``c_u``, ``n_u``) without the
-    frame's other axes and the forms (what the contact solve's iterations need).
+def normal_state(surface: "Surface", u) -> tuple:
+    """``(c, c_u, c_uu, part)``: the chart's derivatives at ``u`` and the first half of
+    :func:`geometry_from_derivatives` (``part[4]`` the unit normal ``n`` (3,), ``part[5]`` its derivatives
+    ``n_u`` (3, 2)), without the frame's other axes and the forms: what the contact solve's iterations
+    need (no domain check). The full
+    geometry follows from them by :func:`geometry_from_state`, bit for bit the same as from ``u`` again.
 
     Raises:
         SurfaceDomainError: If the chart is singular at ``u``.
     """
     c, c_u, c_uu = surface.derivatives(u)
-    _, _, _, _, n, n_u = _normal_part(u, c_u, c_uu)
-    return np.asarray(c, dtype=float), n, c_u, n_u
+    return c, c_u, c_uu, _normal_part(u, c_u, c_uu)
+
+
+def geometry_from_state(u, state) -> SurfacePoint:
+    """:func:`geometry_from_derivatives` at ``u`` from :func:`normal_state`'s ``state`` at the same ``u``."""
+    c, c_u, c_uu, part = state
+    return _geometry(u, c, c_u, c_uu, part)
 
 
 class Surface(ABC):

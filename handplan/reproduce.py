@@ -92,7 +92,7 @@ CASES = (
     Case("min-slip", "min-slip", "general", 0.0, paper="Figs. 13-15"),
     Case("min-joint-velocity", "min-joint-velocity", "general", 0.0, paper="Figs. 16-18"),
     Case("min-joint-velocity-floor-0.01", "min-joint-velocity", "general", 0.01,
-         paper="Figs. 16-18 with a 0.01 N floor (paper-task.md: why the floor matters)"),
+         paper="Figs. 16-18 with a 0.01 N floor (docs/solver-notes.md: when sliding pays)"),
     Case("min-joint-acceleration", "min-joint-acceleration", "general", 0.0,
          paper="the min |q''| index mentioned after Figs. 16-18 (no figure)"),
 )
@@ -499,25 +499,25 @@ def _open_choices(results: dict, steps: int) -> list[tuple[str, str, str, str]]:
     presets = "; ".join(f"{k}: " + " + ".join(f"{w:g}|{t}|\u00b2" for t, w in v) for k, v in PRESETS.items())
     return [
         ("Hand construction (finger bases, joint frames)", "not given",
-         "paper-task.md construction: bases rotated +90\u00b0 about z, joints 2-4 parallel to the cylinder axis; "
+         "docs/paper-task.md construction: bases rotated +90\u00b0 about z, joints 2-4 parallel to the cylinder axis; "
          f"initial max |gap| = {_fmt(float(np.max(np.abs(r0.gap[0]))), 2)} m",
          "the one construction found that puts Table 3's joints on Table 4's contacts"),
         ("Table 4 object coordinates (\u03b7, \u03be)", "garbled", uo0 + " (measured at t = 0)",
-         "read as (0, +0.02), (0, -0.02), (\u03c0, 0) (paper-task.md)"),
+         "read as (0, +0.02), (0, -0.02), (\u03c0, 0) (docs/conventions.md)"),
         ("Contact angle \u03c8 (Table 4)", "depends on frames not given", psi0 + " rad (computed at t = 0)",
-         "computed from the configuration, as paper-task.md says"),
+         "computed from the configuration, as docs/conventions.md defines it"),
         ("Velocity profile (Fig. 6 lost)", "a smooth profile about x",
          f"trapezoid: 0 -> {_fmt(prof['peak'])} rad/s over {_fmt(prof['ramp'])} s, hold {_fmt(prof['hold'])} s, "
          f"down over {_fmt(prof['ramp'])} s ({_fmt(angle)} rad); dt = {_fmt(paper.DT)} s, "
-         f"{paper.STEPS} steps (this report: {steps})", "paper-task.md default"),
+         f"{paper.STEPS} steps (this report: {steps})", "docs/paper-task.md default"),
         ("Joint position limits (eq. 28)", "not given", f"joint 1: {j1}; joints 2-4: {jo}",
-         f"paper-task.md; closest approach to a limit in any case: {_fmt(used['margin'])} rad"),
+         f"docs/paper-task.md; closest approach to a limit in any case: {_fmt(used['margin'])} rad"),
         ("Joint velocity / acceleration limits (eqs. 29-30)", "not given",
          f"{_fmt(paper.VELOCITY_LIMIT)} rad/s, {_fmt(paper.ACCELERATION_LIMIT)} rad/s\u00b2",
-         f"paper-task.md; largest reached in any case: {_fmt(used['qdot'])} rad/s, {_fmt(used['qddot'])} rad/s\u00b2"),
+         f"docs/paper-task.md; largest reached in any case: {_fmt(used['qdot'])} rad/s, {_fmt(used['qddot'])} rad/s\u00b2"),
         ("Normal-force limits (eq. 31)", "not given",
          f"[{_fmt(paper.FORCE_MIN)}, {_fmt(paper.FORCE_MAX)}] N; also a 0.01 N floor for min-joint-velocity",
-         "paper-task.md: a zero floor lets fingers slide unloaded, a positive floor models a minimum grip; both "
+         "docs/solver-notes.md: a zero floor lets fingers slide unloaded, a positive floor models a minimum grip; both "
          f"are run (see 'Why the floor matters'); largest normal force in any case: {_fmt(used['fn'])} N"),
         ("Norms in the indices", "\u2016q'\u2016 + \u2016F\u2016 (norms)",
          f"squared norms: {presets}; regularisation {REG:g}", "squared norms make every step a QP"),
@@ -528,7 +528,7 @@ def _open_choices(results: dict, steps: int) -> list[tuple[str, str, str, str]]:
          f"objectives within {tie:g} (relative) are equal; ties go to fewer sliding contacts, then the "
          "lexicographically smallest assignment", "deterministic results"),
         ("Gravity", "along -z (finger III carries the weight)",
-         f"{r0.meta['gravity']} m/s\u00b2", "paper-task.md"),
+         f"{r0.meta['gravity']} m/s\u00b2", "docs/paper-task.md"),
         ("Solver", "IDOL (augmented Lagrangian)", f"{r0.meta.get('solver')} QP per mode assignment, exact "
          "enumeration of roll/slide assignments", "convex QPs with exact complementarity per assignment"),
     ]
@@ -798,7 +798,7 @@ def reproduce(outdir, steps: int | None = None, progress: Callable[[str, int, in
     if "floor" in fl:
         f0, f1 = fl, fl["floor"]
         L += ["## Why the floor matters", "",
-              "paper-task.md: with a 0.01 N floor no sliding assignment beats all-rolling (measured at cruise, "
+              "docs/solver-notes.md: with a 0.01 N floor no sliding assignment beats all-rolling (measured at cruise, "
               "acceleration and deceleration in the initial grasp); with 0 N, fingers I and II sliding unloaded "
               "lowers the objective. Measured over the whole plan:", "",
               "| force floor | \u03a3\\|q'\\|\u00b2\u0394t [rad\u00b2/s] | ratio to pure rolling | "

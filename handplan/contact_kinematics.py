@@ -132,21 +132,15 @@ def _checked(Krel: np.ndarray, g_o: SurfacePoint, g_f: SurfacePoint, contact, fi
     return Krel
 
 
-def _solve2(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``numpy.linalg.solve(A, b)`` for a regular ``A``: the same LAPACK solve, without the wrapper's cost
-    (about 4 us of 5 on a 2x2); anything not finite is solved again by ``numpy.linalg.solve`` (which
-    raises on a singular ``A``)."""
-    if _solve1 is not None:
-        x = _solve1(A, b, signature="dd->d")
-        if math.isfinite(x[0]) and math.isfinite(x[1]):
-            return x
-    return np.linalg.solve(A, b)
-
-
-try:  # the gufunc behind numpy.linalg.solve for a vector right-hand side
+try:  # the gufunc behind numpy.linalg.solve for a vector right-hand side: the same LAPACK solve
     from numpy.linalg._umath_linalg import solve1 as _solve1
 except ImportError:  # pragma: no cover - a NumPy without it
     _solve1 = None
+
+
+def _solve_fast(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``numpy.linalg.solve(A, b)`` for a regular 2x2 ``A``, without the wrapper's cost (about 4 us of 5)."""
+    return _solve1(A, b, signature="dd->d")
 
 
 def montana_rates(g_o: SurfacePoint, g_f: SurfacePoint, psi: float, v, w, contact: int | None = None,
@@ -171,7 +165,14 @@ def montana_rates(g_o: SurfacePoint, g_f: SurfacePoint, psi: float, v, w, contac
     Krel = _checked(g_o.K + Kf, g_o, g_f, contact, finger)  # relative_curvature, Kf made once
     rot = np.array([-w[1], w[0]])
     vt = np.array([v[0], v[1]])
-    du_o = _solve2(g_o.M, _solve2(Krel, rot - Kf @ vt))
-    du_f = _solve2(g_f.M, R @ _solve2(Krel, rot + g_o.K @ vt))
-    dpsi = float(w[2] + g_o.T @ (g_o.M @ du_o) + g_f.T @ (g_f.M @ du_f))
+    solve = np.linalg.solve if _solve1 is None else _solve_fast
+    for _ in range(2):
+        du_o = solve(g_o.M, solve(Krel, rot - Kf @ vt))
+        du_f = solve(g_f.M, R @ solve(Krel, rot + g_o.K @ vt))
+        dpsi = float(w[2] + g_o.T @ (g_o.M @ du_o) + g_f.T @ (g_f.M @ du_f))
+        if solve is np.linalg.solve or math.isfinite(dpsi + du_o[0] + du_o[1] + du_f[0] + du_f[1]):
+            break
+        # not finite: again through numpy.linalg.solve, which raises on a singular matrix (the metrics of
+        # a regular chart point and the checked curvature form are regular: not expected)
+        solve = np.linalg.solve
     return ContactRates(du_o, du_f, dpsi)

@@ -195,8 +195,9 @@ class StepQP:
             b = lim.qdot_bounds(state)
             if b is not None:
                 bl, bu = _as_n(b[0], n), _as_n(b[1], n)
-                for j in np.flatnonzero((bl > lo) | (bu < hi)).tolist():
-                    groups[j].append(lim.group)
+                for j, tighter in enumerate(((bl > lo) | (bu < hi)).tolist()):
+                    if tighter:
+                        groups[j].append(lim.group)
                 lo = np.maximum(lo, bl)
                 hi = np.minimum(hi, bu)
         Cy, ly, uy, rgroups = self._rows(state)

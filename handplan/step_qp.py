@@ -172,11 +172,12 @@ class StepQP:
     def prepare(self, state: StepState) -> Prepared:
         """Everything that does not depend on the mode assignment.
 
-        What cannot change from step to step is made once and kept (read-only): the objective's ``Hy``
-        when every term is a built-in one whose Hessian depends only on its weight, the sizes and
-        ``dt``; the limit rows ``(Cy, ly, uy)`` when every limit with rows is a built-in one whose rows
-        depend only on its parameters, the sizes and ``mu``. Other terms and limits are asked every step.
-        The values are those of asking every term and limit every step.
+        What cannot change from step to step is made once and kept, read-only, while its inputs stay
+        the same: the objective's ``Hy`` when every term is one of the built-in terms (exact types), whose
+        Hessians depend only on their weights, the sizes and ``dt``; the limit rows ``(Cy, ly, uy)`` when
+        every limit is one of the built-in limits, whose rows depend only on their parameters, the sizes
+        and ``mu``. With a user term or limit, every term or limit is asked every step. The values are
+        those of asking every term and limit every step.
         """
         n, k, ny = state.n, state.k, state.ny
         Hy, gy, offset = self._objective(state)

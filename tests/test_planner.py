@@ -1,9 +1,9 @@
 """Acceptance tests of the planner on the paper's task, recomputed from the saved plan.
 
 Every law is checked on the ``handplan-result/1`` file written by ``Planner.run(out=...)`` and read back
-with ``read_result``: the arithmetic below uses only the file's arrays and ``meta``, plus the hand's URDF
-(``handplan.hands.paper_hand()``, whose sha256 must match ``meta.urdf``) for Pinocchio forward kinematics
-where a law needs the fingertips' motion. Nothing is taken from the planner's internals.
+with ``read_result``: the laws are recomputed by ``tests/laws.py`` from the file's arrays and ``meta`` only,
+plus the hand's URDF (``handplan.hands.paper_hand()``, whose sha256 must match ``meta.urdf``) for Pinocchio
+forward kinematics where a law needs the fingertips' motion. Nothing is taken from the planner's internals.
 
 Laws (tolerances in brackets):
 
@@ -41,6 +41,8 @@ from handplan.paper import paper_planner
 from handplan.planner import Planner, PlannerSettings
 from handplan.results import read_result
 from handplan.surfaces import Cylinder
+from laws import (balance_residual, cone_excess, differing_arrays, force_parts, limit_excess, measured_slip,
+                  quat_matrix, recomputed_gap, rolling_slip, rotation_vector, sliding_friction)
 
 PRESETS = ["min-force", "min-slip", "min-joint-velocity", "min-joint-acceleration"]
 MODES = ["general", "rolling", "pure-rolling"]
@@ -84,112 +86,6 @@ def hand():
 
 
 CASES = [pytest.param(o, m, id=f"{o}-{m}") for o in PRESETS for m in MODES]
-
-
-# --------------------------------------------------------------------------------------------------
-# Laws, from the file only.
-
-def quat_matrix(q):
-    """Rotation matrix of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def rotation_vector(R):
-    """Axis times angle of a rotation matrix (angles well below pi)."""
-    c = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
-    th = math.acos(c)
-    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2
-    return v if th < 1e-12 else v * th / math.sin(th)
-
-
-def balance_residual(r):
-    """Per step: largest |force residual| [N] and |moment residual| [N m] about the centre of mass."""
-    o = r.meta["object"]
-    m, com = o["mass"], np.array(o["com"], dtype=float)
-    I = np.array(o["inertia"], dtype=float).reshape(3, 3)
-    g = np.array(r.meta["gravity"], dtype=float)
-    N = r.qdot.shape[0]
-    fres, mres = np.zeros(N), np.zeros(N)
-    for i in range(N):
-        p, R = r.object_pose[i, :3], quat_matrix(r.object_pose[i, 3:])
-        rc = R @ com
-        c = p + rc
-        w = r.object_twist[i, 3:]
-        a_o, alpha = r.object_accel[i, :3], r.object_accel[i, 3:]
-        a_com = a_o + np.cross(alpha, rc) + np.cross(w, np.cross(w, rc))
-        Iw = R @ I @ R.T
-        F, X = r.contact_force[i], r.contact_point[i]
-        fres[i] = np.abs(F.sum(axis=0) - m * (a_com - g)).max()
-        mres[i] = np.abs(np.cross(X - c, F).sum(axis=0) - (Iw @ alpha + np.cross(w, Iw @ w))).max()
-    return fres, mres
-
-
-def force_parts(r):
-    """Normal force F_n = -F.n, tangential force, tangential slip (N, k, ...)."""
-    n = r.object_normal[:-1]
-    F = r.contact_force
-    Fn = -np.einsum("ijk,ijk->ij", F, n)
-    Ft = F + Fn[..., None] * n
-    s = r.slip_velocity
-    st = s - np.einsum("ijk,ijk->ij", s, n)[..., None] * n
-    return Fn, Ft, st
-
-
-def link_poses(r, hand):
-    """Pose of each fingertip link at every saved q: list over rows of lists of pin.SE3."""
-    model = hand.model
-    data = model.createData()
-    fids = [model.getFrameId(tip["link"]) for tip in r.meta["fingertips"]]
-    out = []
-    for q in r.q:
-        pin.framesForwardKinematics(model, data, q)
-        out.append([data.oMf[f].copy() for f in fids])
-    return out
-
-
-def measured_slip(r, hand):
-    """Slip from the bodies' saved motion: (N, k, 3) tangential velocity of the object's material point
-    relative to the fingertip's, by forward differences over each step, and (N, k) spin about the normal.
-    """
-    dt = r.meta["dt"]
-    poses = link_poses(r, hand)
-    N, k = r.qdot.shape[0], r.gap.shape[1]
-    slip, spin = np.zeros((N, k, 3)), np.zeros((N, k))
-    for i in range(N):
-        p0, R0 = r.object_pose[i, :3], quat_matrix(r.object_pose[i, 3:])
-        p1, R1 = r.object_pose[i + 1, :3], quat_matrix(r.object_pose[i + 1, 3:])
-        w_obj = rotation_vector(R1 @ R0.T) / dt
-        for j in range(k):
-            x, n = r.contact_point[i, j], r.object_normal[i, j]
-            x_obj = p1 + R1 @ (R0.T @ (x - p0))          # object's material point, moved
-            M0, M1 = poses[i][j], poses[i + 1][j]
-            x_tip = M1.act(M0.actInv(x))                  # fingertip's material point, moved
-            d = (x_obj - x_tip) / dt
-            slip[i, j] = d - (d @ n) * n
-            w_tip = rotation_vector(M1.rotation @ M0.rotation.T) / dt
-            spin[i, j] = (w_obj - w_tip) @ n
-    return slip, spin
-
-
-def recomputed_gap(r, hand):
-    """Signed distance between each hemispherical tip and the cylinder, from the saved poses (N+1, k)."""
-    o = r.meta["object"]
-    assert o["shape"] == "cylinder"
-    R_cyl = o["radius"]
-    poses = link_poses(r, hand)
-    gaps = np.zeros(r.gap.shape)
-    for i, row in enumerate(poses):
-        p, R = r.object_pose[i, :3], quat_matrix(r.object_pose[i, 3:])
-        for j, (M, tip) in enumerate(zip(row, r.meta["fingertips"])):
-            c = R.T @ (M.act(np.array(tip["centre"], dtype=float)) - p)   # tip centre, body frame
-            assert abs(c[0]) <= o["length"] / 2
-            gaps[i, j] = math.hypot(c[1], c[2]) - R_cyl - tip["radius"]
-    return gaps
 
 
 # --------------------------------------------------------------------------------------------------
@@ -274,13 +170,10 @@ def test_limits_respected(plans, hand):
     """Joint position, velocity, acceleration and normal-force limits of the paper task."""
     for modes in MODES:
         r = plans.get("min-joint-velocity", modes)
-        dt = r.meta["dt"]
-        assert np.all(r.q >= hand.lower - 1e-9) and np.all(r.q <= hand.upper + 1e-9)
-        assert np.abs(r.qdot).max() <= P.VELOCITY_LIMIT + 1e-7
-        dq = np.diff(np.vstack((np.zeros(r.qdot.shape[1]), r.qdot)), axis=0)
-        assert np.abs(dq).max() <= P.ACCELERATION_LIMIT * dt + 1e-7
-        Fn, _, _ = force_parts(r)
-        assert Fn.max() <= P.FORCE_MAX + 1e-7
+        excess = limit_excess(r, hand.lower, hand.upper, P.VELOCITY_LIMIT, P.ACCELERATION_LIMIT,
+                              force_max=P.FORCE_MAX)
+        assert excess["position"] <= 1e-9, excess
+        assert max(excess["velocity"], excess["acceleration"], excess["force"]) <= 1e-7, excess
 
 
 # --------------------------------------------------------------------------------------------------
@@ -289,29 +182,22 @@ def test_limits_respected(plans, hand):
 @pytest.mark.parametrize("objective, modes", CASES)
 def test_friction_cone(plans, objective, modes):
     r = plans.get(objective, modes)
-    mu = r.meta["mu"]
     Fn, Ft, _ = force_parts(r)
     assert Fn.min() >= -1e-9
-    excess = np.linalg.norm(Ft, axis=-1) - mu * Fn
+    excess = cone_excess(Ft, Fn, r.meta["mu"])
     assert excess.max() <= 1e-9, (np.unravel_index(excess.argmax(), excess.shape), excess.max())
 
 
 @pytest.mark.parametrize("objective", PRESETS)
 def test_sliding_friction_on_the_edge_and_opposed_to_slip(plans, objective):
     r = plans.get(objective, "general")
-    mu = r.meta["mu"]
-    Fn, Ft, st = force_parts(r)
-    speed = np.linalg.norm(st, axis=-1)
-    slipping = (r.mode == SLIDE) & (speed > 1e-9)
-    assert slipping.any(), "general mode should slide somewhere on the zero-floor task"
-    d = st[slipping] / speed[slipping][:, None]
+    law = sliding_friction(r, SLIDE)
+    assert law.slipping.any(), "general mode should slide somewhere on the zero-floor task"
     # F_t = -mu F_n d: on the cone's edge (|F_t| = mu F_n) and opposed to the slip
-    assert np.abs(np.linalg.norm(Ft[slipping], axis=-1) - mu * Fn[slipping]).max() <= 1e-6
-    assert np.linalg.norm(Ft[slipping] + mu * Fn[slipping][:, None] * d, axis=-1).max() <= 1e-6
-    loaded = Fn[slipping] > 1e-3
-    if loaded.any():  # the direction itself, where the force defines one
-        cosang = np.einsum("ij,ij->i", Ft[slipping][loaded], d[loaded]) / np.linalg.norm(Ft[slipping][loaded], axis=-1)
-        assert np.all(cosang < -1 + 1e-6)
+    assert law.edge.max() <= 1e-6
+    assert law.against.max() <= 1e-6
+    # the direction itself, where the force defines one (F_n > 1e-3 N)
+    assert np.all(law.cos_loaded < -1 + 1e-6)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -320,25 +206,22 @@ def test_sliding_friction_on_the_edge_and_opposed_to_slip(plans, objective):
 @pytest.mark.parametrize("objective, modes", CASES)
 def test_rolling_contacts_do_not_slip(plans, hand, objective, modes):
     r = plans.get(objective, modes)
-    slip, spin = measured_slip(r, hand)
-    speed = np.linalg.norm(slip, axis=-1)
-    rolling = r.mode != SLIDE
+    law = rolling_slip(r, hand.model, SLIDE)
     # the object's surface moves at up to R * 1 rad/s = 0.0273 m/s; the discretisation error measured
     # is 1.3e-5..2.4e-5 m/s (first order in dt: see below)
-    assert speed[rolling].max() < 1e-4, speed[rolling].max()
+    assert law.measured.max() < 1e-4, law.measured.max()
     # the saved relative velocity says the same: no tangential slip at rolling contacts ...
-    _, _, st = force_parts(r)
-    assert np.linalg.norm(st[rolling], axis=-1).max() < 1e-9
+    assert law.saved.max() < 1e-9
     # ... and the saved slip and spin are the bodies' relative motion (to first order in dt)
-    assert np.abs(slip - st).max() < 1e-4
-    assert np.abs(spin - r.spin).max() < 1e-6
+    assert law.slip_gap < 1e-4
+    assert law.spin_gap < 1e-6
     if modes == "pure-rolling":
-        assert np.abs(spin).max() < 1e-6 and np.abs(r.spin).max() < 1e-9
+        assert np.abs(law.spin).max() < 1e-6 and np.abs(r.spin).max() < 1e-9
 
 
 def test_rolling_slip_far_below_sliding_slip(plans, hand):
     r = plans.get("min-joint-velocity", "general")
-    slip, _ = measured_slip(r, hand)
+    slip, _ = measured_slip(r, hand.model)
     speed = np.linalg.norm(slip, axis=-1)
     sliding = r.mode == SLIDE
     assert sliding.any() and (~sliding).any()
@@ -368,7 +251,7 @@ def test_rolling_slip_is_first_order_in_dt(tmp_path, hand, objective, modes):
         _paper_planner_dt(dt, objective, modes).run(steps=int(round(T / dt)), out=path)
         r = read_result(path)
         assert "stopped" not in r.meta and r.meta["dt"] == dt
-        slip, _ = measured_slip(r, hand)
+        slip, _ = measured_slip(r, hand.model)
         rolling = r.mode != SLIDE
         worst[dt] = np.linalg.norm(slip, axis=-1)[rolling].max()
     ratio = worst[0.005] / worst[0.0025]
@@ -382,7 +265,7 @@ def test_rolling_slip_is_first_order_in_dt(tmp_path, hand, objective, modes):
 def test_gap(plans, hand, objective, modes):
     r = plans.get(objective, modes)
     assert np.abs(r.gap).max() <= GAP_TOL
-    gap = recomputed_gap(r, hand)
+    gap = recomputed_gap(r, hand.model)
     assert np.abs(gap - r.gap).max() < 1e-9
     assert np.abs(gap).max() <= GAP_TOL
     # the contact points are on the cylinder, the normals its outward normals
@@ -521,7 +404,7 @@ def test_10000_steps_keep_the_contact(tmp_path, hand):
     assert "stopped" not in r.meta
     assert r.qdot.shape[0] == 10_000
     assert np.abs(r.gap).max() <= GAP_TOL
-    assert np.abs(recomputed_gap(r, hand)[::97]).max() <= GAP_TOL
+    assert np.abs(recomputed_gap(r, hand.model, rows=range(0, r.q.shape[0], 97))).max() <= GAP_TOL
     # the joints come back (near) where they started after each cycle
     cycle = int(round(2 * (2 * P.PROFILE["ramp"] + P.PROFILE["hold"]) / P.DT))  # 400 steps
     assert np.abs(r.q[::cycle] - r.q[0]).max() < 0.05
@@ -564,12 +447,7 @@ def test_two_runs_are_bit_identical(plans, tmp_path):
     path = tmp_path / "again.npz"
     paper_planner("min-joint-velocity", "general", force_min=0.0).run(steps=FULL, out=path)
     b = read_result(path)
-    assert set(a.arrays) == set(b.arrays)
-    for name in a.arrays:
-        if name == "solve_time":
-            continue
-        assert a.arrays[name].dtype == b.arrays[name].dtype, name
-        assert np.array_equal(a.arrays[name], b.arrays[name]), name
+    assert differing_arrays(a, b) == []
     assert a.meta == b.meta
 
 
@@ -585,6 +463,4 @@ def test_two_runs_are_bit_identical_with_piqp(tmp_path):
         out.append(read_result(path))
     a, b = out
     assert np.any(a.mode == SLIDE)
-    for name in a.arrays:
-        if name != "solve_time":
-            assert np.array_equal(a.arrays[name], b.arrays[name]), name
+    assert differing_arrays(a, b) == []

@@ -17,17 +17,13 @@ from handplan import results
 from handplan.cli import main
 from handplan.results import read_result, write_result
 from handplan.scenario import build_planner, load_scenario
+from laws import differing_arrays
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def assert_identical(a, b):
-    assert set(a.arrays) == set(b.arrays)
-    for name in a.arrays:
-        if name == "solve_time":
-            continue
-        assert a.arrays[name].dtype == b.arrays[name].dtype, name
-        assert np.array_equal(a.arrays[name], b.arrays[name]), name
+    assert differing_arrays(a, b) == []
     strip = {"scenario"}  # the scenario records the file it came from
     assert {k: v for k, v in a.meta.items() if k not in strip} == {k: v for k, v in b.meta.items() if k not in strip}
     assert a.meta["scenario"] == b.meta["scenario"]

@@ -32,6 +32,7 @@ import pytest
 
 from handplan.cli import main
 from handplan.results import read_result
+from laws import cone_excess, force_parts
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_LOWER = [-1.5708, -3.1416, -3.1416, -3.1416] * 2 + [-1.5708, -3.1416]
@@ -73,11 +74,8 @@ def test_too_little_friction(tmp_path, capsys):
     assert re.search(r"mu >= [0-9.]+ would do \(contact.mu = 0.05\)", line), line
     assert "contact 0 (finger I)" in line
     # until then the forces stayed in the cone and within the bound
-    F = r.contact_force
-    normals = r.object_normal[:-1]
-    fn = -np.einsum("nki,nki->nk", F, normals)
-    ft = np.linalg.norm(F + fn[..., None] * normals, axis=-1)
-    assert np.all(ft <= 0.05 * fn + 1e-9) and fn.max() <= 2.0 + 1e-9
+    fn, ft, _ = force_parts(r)
+    assert cone_excess(ft, fn, 0.05).max() <= 1e-9 and fn.max() <= 2.0 + 1e-9
 
 
 def test_speed_the_joint_velocity_limits_cannot_reach(tmp_path, capsys):

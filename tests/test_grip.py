@@ -1,7 +1,7 @@
 """The grip margin (``limits.grip_margin``, :class:`handplan.limits.GripMarginLimit`) and the grip figures
 saved with each step (``cone_margin``, ``min_normal_force``, ``min_cone_margin``; :mod:`handplan.stability`).
 
-Plans are checked from the saved file with NumPy alone: each force is rotated into its contact frame
+Plans are checked from the saved file with NumPy alone (``tests/laws.py``): each force is rotated into its contact frame
 (the object's Gauss frame: ``x = c_u1/|c_u1|`` of the cylinder's chart, which is ``a x n`` with ``a`` the
 body's axis, ``y = a``; ``docs/method.md``), and compared with the facets of a pyramid built here from
 ``meta.mu`` and ``meta.facets``.
@@ -9,7 +9,6 @@ body's axis, ``y = a``; ``docs/method.md``), and compared with the facets of a p
 
 from __future__ import annotations
 
-import json
 import math
 import zipfile
 
@@ -23,40 +22,18 @@ from handplan.limits import GripMarginLimit
 from handplan.results import ResultFormatError, read_result
 from handplan.scenario import load_scenario
 from handplan.state import StepState
+from laws import Plan, cone_margin, normal_force, pyramid_normals, quat_matrix
 
 MARGIN = 0.1
 MIN_FORCE = {"planner.objective": "min-force", "planner.modes": "rolling"}  # the whole task: 200 steps
 NEW_ARRAYS = ("cone_margin", "min_normal_force", "min_cone_margin")
 
 
-def pyramid_normals(mu: float, facets: int) -> np.ndarray:
-    """Unit inward facet normals, from the edges (mu cos th, mu sin th, 1) of the inscribed pyramid: the
-    normal of the plane through two neighbouring edges, signed to point at the axis."""
-    th = 2 * math.pi * np.arange(facets) / facets
-    g = np.stack((mu * np.cos(th), mu * np.sin(th), np.ones(facets)), axis=1)
-    out = []
-    for j in range(facets):
-        n = np.cross(g[j], g[(j + 1) % facets])
-        n /= np.linalg.norm(n)
-        out.append(n if n[2] > 0 else -n)
-    return np.array(out)
-
-
-def raw(path) -> tuple[dict, dict]:
-    """A saved plan's arrays and meta, read with NumPy only."""
-    with np.load(path) as z:
-        arrays = {k: z[k] for k in z.files if k != "meta"}
-        meta = json.loads(str(z["meta"][()]))
-    return arrays, meta
-
-
 def local_forces(arrays: dict) -> np.ndarray:
     """Each step's forces (N, k, 3) in the cylinder's contact frames (Fx, Fy, Fn), from the palm frame."""
     f = arrays["contact_force"]
     n = arrays["object_normal"][:-1]
-    quat = arrays["object_pose"][:-1, 3:]  # x, y, z, w
-    x, y, z, w = quat.T
-    axis = np.stack((1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)), axis=1)  # R e_x
+    axis = quat_matrix(arrays["object_pose"][:-1, 3:])[:, :, 0]  # R e_x
     a = np.broadcast_to(axis[:, None, :], n.shape)
     ex = np.cross(a, n)
     return np.stack((np.einsum("ikj,ikj->ik", f, ex), np.einsum("ikj,ikj->ik", f, a),
@@ -123,7 +100,8 @@ def test_zero_margin_adds_no_rows_and_no_friction_is_an_error():
 
 # ----------------------------------------------------------------------------------------------------
 def test_every_force_of_the_saved_plan_is_the_margin_inside_each_facet(plans):
-    arrays, meta = raw(plans["margin"].path)
+    saved = Plan(plans["margin"].path)
+    arrays, meta = saved.arrays, saved.meta
     assert meta["scenario"]["limits"]["grip_margin"] == MARGIN
     F = local_forces(arrays)
     normals = pyramid_normals(meta["mu"], meta["facets"])
@@ -136,10 +114,7 @@ def test_every_force_of_the_saved_plan_is_the_margin_inside_each_facet(plans):
     # saved u_object, rotated into the palm frame; the rotation keeps the forces' size
     eta = arrays["u_object"][:-1, :, 0]
     x_body = np.stack((np.zeros_like(eta), -np.cos(eta), -np.sin(eta)), axis=2)
-    x, y, z, w = arrays["object_pose"][:-1, 3:].T
-    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]).transpose(2, 0, 1)
+    R = quat_matrix(arrays["object_pose"][:-1, 3:])
     x_palm = np.einsum("iab,ikb->ika", R, x_body)
     axis = R[:, :, 0][:, None, :]
     np.testing.assert_allclose(x_palm, np.cross(axis, arrays["object_normal"][:-1]), atol=1e-9)
@@ -147,7 +122,7 @@ def test_every_force_of_the_saved_plan_is_the_margin_inside_each_facet(plans):
     fn = F[..., 2]
     # the saved figures agree with the forces: cone margin (mu Fn - |Ft|)/sqrt(1 + mu^2) >= the facets' margin
     mu = meta["mu"]
-    cone = (mu * fn - np.hypot(F[..., 0], F[..., 1])) / math.sqrt(1 + mu * mu)
+    cone = cone_margin(F[..., :2], fn, mu)
     np.testing.assert_allclose(arrays["cone_margin"], cone, atol=1e-12)
     np.testing.assert_allclose(arrays["min_cone_margin"], cone.min(axis=1), atol=1e-12)
     np.testing.assert_allclose(arrays["min_normal_force"], fn.min(axis=1), atol=1e-12)
@@ -157,8 +132,7 @@ def test_every_force_of_the_saved_plan_is_the_margin_inside_each_facet(plans):
 def test_a_floor_or_a_margin_grips_the_top_fingers_harder_than_min_force(plans):
     top = {}
     for name, r in plans.items():
-        arrays, _ = raw(r.path)
-        fn = -np.einsum("ikj,ikj->ik", arrays["contact_force"], arrays["object_normal"][:-1])
+        fn = normal_force(Plan(r.path))
         top[name] = fn[:, :2].min()  # fingers I and II
     assert top["plain"] < 0.05  # the min-force plan barely touches with the top fingers (issue 15)
     assert top["floor"] >= 0.5 - 1e-9
@@ -248,7 +222,7 @@ def test_a_plan_saved_before_the_grip_figures_reads_and_gets_them_recomputed(pla
 
 def test_a_damaged_grip_array_is_refused_naming_it(plans, tmp_path):
     src = plans["plain"].path
-    arrays, _ = raw(src)
+    arrays = Plan(src).arrays
     bad = tmp_path / "bad.npz"
     _without(src, bad, replace={"cone_margin": arrays["cone_margin"][:, :2]})
     with pytest.raises(ResultFormatError, match="cone_margin"):

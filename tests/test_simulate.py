@@ -22,6 +22,7 @@ from handplan.simulation import SimSettings, SimulationError, simulate
 from handplan.simulation.drive import feedforward_torques, plan_hand
 from handplan.simulation.model import build_model
 from handplan.simulation.replay import initial_state
+from laws import normal_force
 
 STEPS = 60  # 0.3 s of the paper's motion: the ramp up and the start of the constant rotation
 
@@ -36,10 +37,6 @@ def plans(tmp_path_factory):
                                  overrides={"planner.objective": "min-force", "planner.modes": "rolling",
                                             "limits.force_min": floor})
     return out
-
-
-def _normal(r):
-    return -np.einsum("ikj,ikj->ik", r.contact_force, r.object_normal[:-1])
 
 
 def _angle_deg(qa, qb):
@@ -161,7 +158,7 @@ def test_feedforward_replay_of_a_gripped_rolling_plan_tracks_the_object(plans):
     assert np.linalg.norm(last[:3] - r.object_pose[-1, :3]) < 1e-3
     assert _angle_deg(last[3:], r.object_pose[-1, 3:]) < 1.0
     motion = sim.t >= 0
-    planned = _normal(r)[np.clip(np.arange(len(sim.t)) - sim.hold_samples, 0, r.n_steps - 1)]
+    planned = normal_force(r)[np.clip(np.arange(len(sim.t)) - sim.hold_samples, 0, r.n_steps - 1)]
     assert np.all(np.abs(sim.normal_force[motion] - planned[motion]) < 0.2 * planned[motion] + 0.02)
     # every planned-rolling contact rolls: the object turned (the plan's rotation), the tips did not slip
     assert _angle_deg(r.object_pose[0, 3:], r.object_pose[-1, 3:]) > 5.0

@@ -29,6 +29,7 @@ from handplan.paper import paper_planner
 from handplan.qp import QPProblem, QpsolversSolver, _solve_qpsolvers, polish
 from handplan.split_step import F_IN, F_OUT, F_SLIDE, F_ZERO, SplitStep
 from handplan.step_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
+from laws import step_residuals
 
 PRESETS = ("min-force", "min-slip", "min-joint-velocity", "min-joint-acceleration")
 STEPS = (0, 37, 120)
@@ -62,31 +63,12 @@ def _random_assignment(rng, k):
 
 
 def _check_physics(sq, prep, sol, tol=1e-9):
-    """The split's step meets the step's laws, recomputed here from the state: equilibrium, contact
-    maintenance, rolling (no slip) and pure rolling (no spin), slip along the chosen direction with friction
-    on the cone's edge against it, forces in the pyramids, joint bounds."""
-    st = prep.state
-    F, q = sol.force, sol.qdot
-    wrench = sum(st.wrench_map[i] @ F[i] for i in range(st.k))
-    assert np.abs(wrench - st.wrench).max() <= tol * max(1.0, np.abs(st.wrench).max())
-    v = st.a - np.einsum("kij,j->ki", st.B, q)
-    w = st.c - np.einsum("kij,j->ki", st.D, q)
-    assert np.abs(v[:, 2] - sq.gap_gain * st.gap / st.dt).max() <= tol
-    assert np.all(q >= prep.qdot_lower - tol) and np.all(q <= prep.qdot_upper + tol)
-    normals = np.cross(sq.E_in.T, np.roll(sq.E_in, -1, axis=1).T)
-    for i, m in enumerate(sol.modes):
-        if m in (ROLL, PURE_ROLL):
-            assert np.abs(v[i, :2]).max() <= tol
-            assert np.all(normals @ F[i] >= -tol)
-        if m == PURE_ROLL:
-            assert abs(w[i, 2]) <= tol
-        if m == SLIDE:
-            d = sol.directions[i]
-            s = v[i, :2] @ d
-            assert s >= -tol and np.abs(v[i, :2] - s * d).max() <= tol
-            assert np.abs(F[i, :2] + sq.mu * F[i, 2] * d).max() <= tol and F[i, 2] >= -tol
-        if m == UNLOADED:
-            assert np.abs(F[i]).max() <= tol
+    """The split's step meets the step's laws, recomputed from the state (``tests/laws.py``): equilibrium,
+    contact maintenance, rolling (no slip) and pure rolling (no spin), slip along the chosen direction with
+    friction on the cone's edge against it, forces in the pyramids, joint bounds."""
+    res = step_residuals(prep.state, sol.qdot, sol.force, sol.modes, sol.directions, mu=sq.mu, facets=sq.facets,
+                         gap_gain=sq.gap_gain, qdot_lower=prep.qdot_lower, qdot_upper=prep.qdot_upper)
+    assert max(res.values()) <= tol, res
 
 
 def test_split_equals_the_joint_qp(preset_states):

@@ -84,14 +84,14 @@ def urdf_model(r):
     return model
 
 
-def link_poses(r, model) -> list:
-    """Pose of each fingertip link at every saved ``q``: rows of lists of ``pin.SE3``."""
+def link_poses(r, model, rows=None) -> list:
+    """Pose of each fingertip link at every saved ``q`` (or at the rows ``rows``): lists of ``pin.SE3``."""
     import pinocchio as pin
 
     data = model.createData()
     fids = [model.getFrameId(tip["link"]) for tip in r.meta["fingertips"]]
     out = []
-    for q in r.q:
+    for q in (r.q if rows is None else r.q[list(rows)]):
         pin.framesForwardKinematics(model, data, q)
         out.append([data.oMf[f].copy() for f in fids])
     return out
@@ -263,7 +263,7 @@ def recomputed_gap(r, model, rows=None) -> np.ndarray:
     (N+1, k) [m] (only the rows ``rows`` when given, zeros elsewhere)."""
     o = r.meta["object"]
     rows = range(r.q.shape[0]) if rows is None else rows
-    poses = link_poses(_rows_of(r, rows), model)
+    poses = link_poses(r, model, rows)
     gaps = np.zeros(r.gap.shape)
     for i, row in zip(rows, poses):
         p, R = r.object_pose[i, :3], quat_matrix(r.object_pose[i, 3:])
@@ -271,15 +271,6 @@ def recomputed_gap(r, model, rows=None) -> np.ndarray:
             centre = R.T @ (M.act(np.array(tip["centre"], dtype=float)) - p)   # tip centre, body frame
             gaps[i, j] = distance_to_object(o, centre) - tip["radius"]
     return gaps
-
-
-class _Rows(NamedTuple):
-    q: np.ndarray
-    meta: dict
-
-
-def _rows_of(r, rows):
-    return _Rows(r.q[list(rows)], r.meta)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -40,7 +40,7 @@ from handplan.objectives import (ContactForceCost, JointAccelerationCost, JointV
                                  SpinCost, UserCost)
 from handplan.paper import paper_planner
 from handplan.split_step import SplitStep
-from handplan.step_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED
+from handplan.step_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
 from laws import relative_velocity, step_residuals
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -190,6 +190,36 @@ def test_term_value_is_its_direct_formula(recorded, cls):
             assert _value(term, st, y) == pytest.approx(want, rel=1e-10, abs=1e-12), (cls.__name__, st.step)
 
 
+class _GrowingJointVelocityCost(JointVelocityCost):
+    """A subclass whose Hessian changes from step to step: ``(1 + step) w |qdot|^2``."""
+
+    def cost(self, state):
+        H, g = super().cost(state)
+        return (1 + state.step) * H, g
+
+
+FORMULAS[_GrowingJointVelocityCost] = lambda t, st, qdot, F: (1 + st.step) * t.weight * np.sum(qdot ** 2)
+
+
+@pytest.mark.parametrize("extra", ["user", "subclass", "none"])
+def test_the_step_objective_is_the_sum_of_the_formulas(recorded, extra):
+    """The step QP's objective (``StepQP.prepare``: ``Hy``, ``gy``, ``offset``), over several states in a row,
+    is the sum of every term's formula: what it keeps from step to step (built-in terms) is still right, and a
+    subclass that changes a built-in term is asked every step."""
+    pl = recorded[0]
+    s = pl.settings
+    terms = [_term(c) for c in TERMS if c is not UserCost]
+    terms += {"user": [_term(UserCost)], "subclass": [_GrowingJointVelocityCost(WEIGHT)], "none": []}[extra]
+    sq = StepQP(terms, [], s.mu, s.facets, s.gap_gain)
+    rng = np.random.default_rng(RNG_SEED)
+    for st in recorded[1] * 2:
+        prep = sq.prepare(st)
+        for qdot, F, y in _random_points(st, rng, 2):
+            want = sum(FORMULAS[type(t)](t, st, qdot, F) for t in terms)
+            got = float(0.5 * y @ prep.Hy @ y + prep.gy @ y + prep.offset)
+            assert got == pytest.approx(want, rel=1e-10), st.step
+
+
 def test_the_acceleration_term_sees_the_previous_step(recorded):
     """The recorded states are not all at rest: the joint-acceleration formula is tested off zero."""
     assert np.abs(recorded[1][0].qdot_prev).max() == 0 and np.abs(recorded[1][-1].qdot_prev).max() > 0.1
@@ -309,6 +339,35 @@ def test_limit_rows_keep_the_feasible_point_and_cut_the_infeasible_ones(recorded
                 qdot, F = bad(lim, st)
                 y = _physical(st, qdot, np.asarray(F, dtype=float))
                 assert _violation(C, l, u, y) > 1e-6, (lim, st.step, "infeasible point kept")
+
+
+class _RisingFloor(NormalForceLimit):
+    """A subclass whose rows change from step to step: the floor rises by 0.01 N a step."""
+
+    def constraint(self, state):
+        C, l, u = super().constraint(state)
+        return C, l + 0.01 * state.step, u
+
+
+def test_the_step_qp_keeps_every_limit(recorded):
+    """The step QP's bounds and rows (``StepQP.prepare``), over several states in a row: the tightest of the
+    limits' joint-velocity bounds, and their rows stacked in order (a subclass that changes a built-in limit's
+    rows among them)."""
+    pl = recorded[0]
+    s = pl.settings
+    limits = [lim for c in LIMITS for lim in _limits(c)] + [_RisingFloor(0.1, 20.0)]
+    sq = StepQP(pl.objectives, limits, s.mu, s.facets, s.gap_gain)
+    for st in recorded[1] * 2:
+        prep = sq.prepare(st)
+        bounds = [b for b in (lim.qdot_bounds(st) for lim in limits) if b is not None]
+        lo = np.max([np.broadcast_to(b[0], (st.n,)) for b in bounds], axis=0)
+        hi = np.min([np.broadcast_to(b[1], (st.n,)) for b in bounds], axis=0)
+        np.testing.assert_array_equal(prep.qdot_lower, lo)
+        np.testing.assert_array_equal(prep.qdot_upper, hi)
+        rows = [c for c in (lim.constraint(st) for lim in limits) if c is not None]
+        np.testing.assert_array_equal(prep.Cy, np.vstack([c[0] for c in rows]))
+        np.testing.assert_array_equal(prep.ly, np.concatenate([c[1] for c in rows]))
+        np.testing.assert_array_equal(prep.uy, np.concatenate([c[2] for c in rows]))
 
 
 def test_the_recorded_states_are_inside_the_joint_limits(recorded):

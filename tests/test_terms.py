@@ -458,6 +458,9 @@ def test_every_mode_solves_with_its_complementarity(recorded, mode_solutions, na
         assert max(res.values()) <= tol, (where, res)     # and every other law of the step
         v, w = relative_velocity(st, sol.qdot)           # the solution's slip and spin are the bodies'
         assert np.abs(sol.slip - v[:, :2]).max() <= tol and np.abs(sol.spin - w[:, 2]).max() <= tol, where
+        # and its value is the objective's formulas at it (the joint QP adds 1e-9 |lambda|^2, docs/method.md)
+        value = sum(FORMULAS[type(t)](t, st, sol.qdot, sol.force) for t in pl.objectives)
+        assert abs(sol.objective - value) <= tol * max(1.0, abs(value)), (where, sol.objective, value)
 
 
 def test_sliding_is_tested_loaded_and_slipping(mode_solutions):

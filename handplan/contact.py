@@ -17,7 +17,6 @@ from typing import NamedTuple
 import numpy as np
 
 from .contact_kinematics import contact_angle
-from ._vec import cross
 from .exceptions import ContactError, ContactLostError, SurfaceDomainError
 from .surfaces import Surface, SurfacePoint, geometry_from_derivatives, geometry_from_state, normal_state
 
@@ -141,7 +140,7 @@ def solve_contact_from(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=Non
         o0, o1 = uo.tolist()
         q0, q1 = uf.tolist()
         if (max(abs(s0), abs(s1), abs(s2), abs(s3)) < 1e-14 * (1.0 + max(abs(o0), abs(o1), abs(q0), abs(q1)))
-                and not any(v != v for v in (s0, s1, s2, s3, o0, o1, q0, q1))):  # a NaN never converges
+                and not any(map(math.isnan, (s0, s1, s2, s3, o0, o1, q0, q1)))):  # a NaN never converges
             converged = True
             break
     if not converged:

@@ -25,7 +25,6 @@ from typing import Callable, NamedTuple, Sequence
 import numpy as np
 
 from .exceptions import SurfaceDomainError, SurfaceError
-from ._vec import cross
 
 
 class SurfacePoint(NamedTuple):
@@ -75,7 +74,7 @@ def geometry_from_derivatives(u, c, c_u, c_uu) -> SurfacePoint:
 
 def _geometry(u, c, c_u, c_uu, normal_part) -> SurfacePoint:
     """:func:`geometry_from_derivatives` given its first half, ``_normal_part(u, c_u, c_uu)``."""
-    c1, c2, l1, lN, n, n_u = normal_part
+    c1, _, l1, _, n, n_u = normal_part
     # Element-wise steps on floats (the same IEEE operations as on arrays); the dot and matrix products
     # stay NumPy's, on the same operands, so the values are bit for bit those of the array code.
     x = c1 / l1

@@ -150,6 +150,7 @@ class ModeSelector:
         self.split = SplitStep(step_qp, use_proxsuite=getattr(step_qp.solver, "name", "") == "proxsuite")
         self._last_dirs: dict = {}
         self._split_now = False
+        self._sep_last = None
 
     def reset(self) -> None:
         self._last_dirs.clear()
@@ -169,7 +170,7 @@ class ModeSelector:
         self._count = 0
         self._cands: dict = {}
         proxsuite = getattr(self.qp.solver, "name", "") == "proxsuite"
-        self._split_now = self.use_split and proxsuite and self.qp.elastic_rho >= 0 and SplitStep.separable(prep)
+        self._split_now = self.use_split and proxsuite and self.qp.elastic_rho >= 0 and self._separable(prep)
         if self._split_now:
             self.split.begin(prep)
         if self.modes != "general":
@@ -185,6 +186,18 @@ class ModeSelector:
         if best is None:
             return Selection(roll, self._count, self._cands, roll)
         return Selection(best, self._count, self._cands)
+
+    def _separable(self, prep: Prepared) -> bool:
+        """:meth:`SplitStep.separable`, remembered while the step QP hands out the same read-only objective
+        and rows (``StepQP.prepare`` keeps them while no term or limit can change them)."""
+        Hy, Cy = prep.Hy, prep.Cy
+        last = self._sep_last
+        if last is not None and last[0] is Hy and last[1] is Cy and not Hy.flags.writeable \
+                and not Cy.flags.writeable:
+            return last[2]
+        answer = SplitStep.separable(prep)
+        self._sep_last = (Hy, Cy, answer)
+        return answer
 
     def _exact(self, modes, directions) -> StepSolution:
         sol = self._solve(modes, directions)

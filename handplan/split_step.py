@@ -118,6 +118,7 @@ class SplitStep:
         self._prox: dict = {}  # (part, key, dims) -> proxqp object
         self._farkas: dict = {}  # force key -> Farkas vector
         self._force_static: dict = {}  # force roles -> (pyramid kinds, ray flags, sliding flags)
+        self._static_last = None  # (objective and rows, what begin() takes from them alone)
         self.stats = {"shortcut": 0, "proxsuite": 0, "daqp": 0, "nearest": 0, "certificate": 0, "phase1": 0,
                       "failed": 0}
         self.prep: Prepared | None = None
@@ -156,32 +157,30 @@ class SplitStep:
         n, k = st.n, st.k
         self.prep = prep
         f = st.force_slice
-        kin = np.r_[0:n, n + 3 * k:st.ny]
+        static = self._static_step(prep)
+        kin, Hkk, Hf, hf_scale, Hf_unit, Ck0, ly_k, uy_k, Cf, lf, uf = static
         Yk = prep.Yq[kin]
         y0k = prep.y0[kin]
-        Hkk = prep.Hy[np.ix_(kin, kin)]
         gk = prep.gy[kin]
         self.Hq = np.ascontiguousarray(Yk.T @ Hkk @ Yk)
         self.gq = np.ascontiguousarray(Yk.T @ (Hkk @ y0k + gk))
         self.cq = float(0.5 * y0k @ Hkk @ y0k + gk @ y0k)
-        self.Hf = prep.Hy[f, f]
+        self.Hf = Hf
         self.gf = prep.gy[f]
         self.cf = 0.0
-        if prep.Cy.shape[0]:
-            touches_f = np.any(prep.Cy[:, f] != 0, axis=1)
-            Ck = prep.Cy[~touches_f][:, kin]
-            shift = Ck @ y0k
-            self.Ck = Ck @ Yk
-            self.lk = np.where(prep.ly[~touches_f] > -_BIG, prep.ly[~touches_f] - shift, -INF)
-            self.uk = np.where(prep.uy[~touches_f] < _BIG, prep.uy[~touches_f] - shift, INF)
-            self.Cf = prep.Cy[touches_f][:, f]
-            self.lf = prep.ly[touches_f]
-            self.uf = prep.uy[touches_f]
+        if Ck0 is not None:
+            shift = Ck0 @ y0k
+            self.Ck = Ck0 @ Yk
+            self.lk = np.where(ly_k > -_BIG, ly_k - shift, -INF)
+            self.uk = np.where(uy_k < _BIG, uy_k - shift, INF)
         else:
             self.Ck = np.zeros((0, n))
             self.lk = self.uk = np.zeros(0)
-            self.Cf = np.zeros((0, 3 * k))
-            self.lf = self.uf = np.zeros(0)
+        self.Cf, self.lf, self.uf = Cf, lf, uf
+        # the force objective at unit curvature (as solve_force_qp scales it), for the compiled kernel
+        self._hf_scale = hf_scale
+        self._Hf_unit = Hf_unit
+        self._gf_unit = np.ascontiguousarray(self.gf / hf_scale)
         sq = self.sq
         self.maint = -st.B[:, 2, :]
         self.maint_rhs = sq.gap_gain * st.gap / st.dt - st.a[:, 2]
@@ -197,13 +196,38 @@ class SplitStep:
         self._sign_data = None
         self._no_rays = np.zeros((k, 3))
         self._no_cert = np.zeros(6)
-        # the force objective at unit curvature (as solve_force_qp scales it), for the compiled kernel
-        hs = float(np.max(np.abs(self.Hf), initial=0.0))
-        self._hf_scale = hs if hs > 0 else 1.0
-        self._Hf_unit = np.ascontiguousarray(self.Hf / self._hf_scale)
-        self._gf_unit = np.ascontiguousarray(self.gf / self._hf_scale)
         self.Wstack = np.ascontiguousarray(self.Wstack)
-        self.Cf = np.ascontiguousarray(self.Cf, dtype=float).reshape(-1, 3 * k)
+
+    def _static_step(self, prep: Prepared) -> tuple:
+        """What ``begin`` takes from the objective and rows alone: kept while the step QP hands out the same
+        read-only ``Hy``, ``Cy``, ``ly``, ``uy`` (``StepQP.prepare`` keeps them while no term or limit can
+        change them), else made anew."""
+        objs = (prep.Hy, prep.Cy, prep.ly, prep.uy)
+        last = self._static_last
+        if last is not None and all(a is b for a, b in zip(last[0], objs)) and \
+                not any(a.flags.writeable for a in objs):
+            return last[1]
+        st = prep.state
+        n, k = st.n, st.k
+        f = st.force_slice
+        kin = np.r_[0:n, n + 3 * k:st.ny]
+        Hkk = prep.Hy[np.ix_(kin, kin)]
+        Hf = prep.Hy[f, f]
+        hs = float(np.max(np.abs(Hf), initial=0.0))
+        hs = hs if hs > 0 else 1.0
+        if prep.Cy.shape[0]:
+            touches_f = np.any(prep.Cy[:, f] != 0, axis=1)
+            Ck0 = prep.Cy[~touches_f][:, kin]
+            ly_k, uy_k = prep.ly[~touches_f], prep.uy[~touches_f]
+            Cf = prep.Cy[touches_f][:, f]
+            lf, uf = prep.ly[touches_f], prep.uy[touches_f]
+        else:
+            Ck0 = ly_k = uy_k = None
+            Cf, lf, uf = np.zeros((0, 3 * k)), np.zeros(0), np.zeros(0)
+        Cf = np.ascontiguousarray(Cf, dtype=float).reshape(-1, 3 * k)
+        static = (kin, Hkk, Hf, hs, np.ascontiguousarray(Hf / hs), Ck0, ly_k, uy_k, Cf, lf, uf)
+        self._static_last = (objs, static)
+        return static
 
     def _pyramids(self, sq) -> None:
         """The rolling (inscribed) and relaxation (circumscribed) pyramids with their facet normals, made

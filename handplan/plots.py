@@ -47,14 +47,13 @@ from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 
 from .exceptions import HandplanError
+from .palette import MODE_COLOURS  # the mode timelines' colours, shared with the viewer
 from .results import Result, read_result
 
 #: One colour per finger (contact ``i`` uses ``FINGER_COLOURS[i % len]``): Okabe-Ito, colour-blind safe.
 FINGER_COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9")
 #: Their names, for captions.
 FINGER_COLOUR_NAMES = ("blue", "vermilion", "bluish green", "reddish purple", "orange", "sky blue")
-#: Colour of each contact mode in the mode timelines.
-MODE_COLOURS = {"roll": "#B0B0B0", "slide": "#F0E442", "pure-roll": "#505050"}
 #: Line styles of the x, y, z force components.
 COMPONENT_STYLES = ("-", "--", ":")
 #: Line styles of a finger's joints (joint 1, 2, ...).

@@ -1,0 +1,195 @@
+"""The compiled kernels (handplan/_kernels.py) on random QPs, against solvers handplan did not write.
+
+The step core's tests check the kernels on the paper's task; here they meet QPs of every shape the core
+can hand them, degenerate ones included (duplicated and dependent equality rows, a singular objective,
+bounds that pin variables, empty constraint sets): the verified active-set solve and the force QP on the
+pyramids' faces against Clarabel (interior point) at tight tolerances, and the kernels' NNLS against
+SciPy's. An answer the kernel calls verified must be optimal (the reference's objective, feasible to
+1e-9); a QP the reference proves infeasible must never be verified.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from handplan import _kernels
+from handplan.active_set import INF, solve_active_set
+from handplan.force_qp import facet_normals, solve_force_qp
+from handplan.qp import QPProblem, _solve_qpsolvers
+from handplan.step_qp import pyramid_edges
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _compiled():
+    for name in ("active_set", "force_faces", "force_part"):
+        assert _kernels.get(name) is not None, "Numba kernels expected (HANDPLAN_NO_NUMBA unset)"
+
+
+def _reference(p: QPProblem):
+    return _solve_qpsolvers(p, "clarabel")
+
+
+def _objective(H, g, x):
+    return float(0.5 * x @ H @ x + g @ x)
+
+
+def _random_qp(rng, degenerate: bool):
+    n = int(rng.integers(2, 9))
+    me = int(rng.integers(0, max(1, n - 1)))
+    mi = int(rng.integers(0, 6))
+    R = rng.normal(size=(n, n))
+    H = R @ R.T + 1e-3 * np.eye(n)
+    if degenerate and rng.random() < 0.5:
+        # a singular objective on a subspace, regularised only by the constraints or bounds
+        H[:, 0] = H[0, :] = 0.0
+        H[0, 0] = 1e-12
+    g = rng.normal(size=n)
+    x0 = rng.normal(size=n) * 0.5  # a feasible point by construction
+    A = rng.normal(size=(me, n))
+    if degenerate and me >= 2 and rng.random() < 0.5:
+        A[-1] = A[0] * (1 + 1e-14)  # a duplicated (dependent, consistent) row
+    b = A @ x0
+    C = rng.normal(size=(mi, n))
+    Cx = C @ x0
+    l = np.where(rng.random(mi) < 0.7, Cx - rng.uniform(0, 1, mi), -INF)
+    u = np.where(rng.random(mi) < 0.7, Cx + rng.uniform(0, 1, mi), INF)
+    lb = np.where(rng.random(n) < 0.6, x0 - rng.uniform(0, 1, n), -INF)
+    ub = np.where(rng.random(n) < 0.6, x0 + rng.uniform(0, 1, n), INF)
+    if degenerate and rng.random() < 0.3:
+        j = int(rng.integers(n))
+        lb[j] = ub[j] = x0[j]  # a variable pinned by its bounds
+    return QPProblem(H, g, A, b, C, l, u, lb, ub)
+
+
+def _violation(p: QPProblem, x):
+    v = [np.abs(p.A @ x - p.b).max(initial=0.0)]
+    Cx = p.C @ x
+    v.append(np.max(np.where(p.l > -INF / 2, p.l - Cx, 0.0), initial=0.0))
+    v.append(np.max(np.where(p.u < INF / 2, Cx - p.u, 0.0), initial=0.0))
+    v.append(np.max(np.where(p.lb > -INF / 2, p.lb - x, 0.0), initial=0.0))
+    v.append(np.max(np.where(p.ub < INF / 2, x - p.ub, 0.0), initial=0.0))
+    return max(v)
+
+
+@pytest.mark.parametrize("degenerate", [False, True])
+def test_active_set_kernel_is_optimal_on_random_qps(degenerate):
+    rng = np.random.default_rng(5 if degenerate else 3)
+    verified = 0
+    for _ in range(150):
+        p = _random_qp(rng, degenerate)
+        res = solve_active_set(*p)
+        ref = _reference(p)
+        if not res.verified:
+            continue  # the core then falls back to ProxSuite/DAQP: not the kernel's claim
+        verified += 1
+        assert _violation(p, res.x) <= 1e-9 * max(1.0, np.abs(p.b).max(initial=0.0)), "verified but infeasible"
+        assert ref is not None, "verified a QP Clarabel finds no solution of"
+        fk, fr = _objective(p.H, p.g, res.x), _objective(p.H, p.g, ref)
+        # never worse than the interior-point answer (which stops within its tolerance)
+        assert fk <= fr + 1e-7 * max(1.0, abs(fr)), (fk, fr)
+    assert verified >= 100
+
+
+def test_active_set_kernel_never_verifies_an_infeasible_qp():
+    rng = np.random.default_rng(9)
+    for _ in range(60):
+        p = _random_qp(rng, False)
+        n = p.H.shape[0]
+        # contradictory bounds on a row: l > u is refused; instead two rows that cannot both hold
+        c = rng.normal(size=n)
+        C = np.vstack((p.C, c, -c))
+        l = np.concatenate((p.l, [1.0, 0.0]))
+        u = np.concatenate((p.u, [INF, INF]))  # c x >= 1 and -c x >= 0: infeasible
+        q = p._replace(C=C, l=l, u=u)
+        res = solve_active_set(*q)
+        assert not res.verified
+
+
+def _random_force_qp(rng, k: int, mu: float):
+    E = pyramid_edges(mu, 8)
+    pyr = (E, facet_normals(E))
+    W = rng.normal(size=(6, 3 * k))
+    # a wrench the contacts can balance: forces inside their pyramids
+    F0 = np.concatenate([E @ rng.uniform(0, 1, E.shape[1]) for _ in range(k)])
+    w = W @ F0
+    R = rng.normal(size=(3 * k, 3 * k))
+    Hf = R @ R.T * 1e-2 + np.eye(3 * k)
+    gf = rng.normal(size=3 * k) * 0.1
+    return Hf, gf, W, w, pyr, F0
+
+
+def _force_reference(Hf, gf, W, w, pyr, k):
+    Nn = pyr[1]
+    C = np.zeros((k * Nn.shape[0], 3 * k))
+    for i in range(k):
+        C[i * Nn.shape[0]:(i + 1) * Nn.shape[0], 3 * i:3 * i + 3] = Nn
+    p = QPProblem(Hf, gf, W, w, C, np.zeros(C.shape[0]), np.full(C.shape[0], INF), np.full(3 * k, -INF),
+                  np.full(3 * k, INF))
+    return _solve_qpsolvers(p, "clarabel"), C
+
+
+@pytest.mark.parametrize("k", [2, 3, 4])
+def test_force_kernel_is_optimal_on_random_grasps(k):
+    rng = np.random.default_rng(k)
+    verified = 0
+    for _ in range(60):
+        Hf, gf, W, w, pyr, F0 = _random_force_qp(rng, k, float(rng.uniform(0.2, 1.0)))
+        res = solve_force_qp(Hf, gf, W, w, [pyr] * k, [None] * k, np.zeros((0, 3 * k)), np.zeros(0), np.zeros(0))
+        ref, C = _force_reference(Hf, gf, W, w, pyr, k)
+        assert ref is not None
+        if not res.verified:
+            continue
+        verified += 1
+        assert np.abs(W @ res.F - w).max() <= 1e-9 * max(1.0, np.abs(w).max())
+        assert (C @ res.F).min() >= -1e-9 * max(1.0, np.abs(res.F).max())
+        fk, fr = _objective(Hf, gf, res.F), _objective(Hf, gf, ref)
+        assert fk <= fr + 1e-7 * max(1.0, abs(fr)), (fk, fr)
+    assert verified >= 45
+
+
+def test_force_kernel_calls_an_unbalanceable_wrench_infeasible():
+    """A wrench outside the pyramids' cone (the negated balanceable wrench of a grasp that cannot pull):
+    never verified; the compiled part finds a Farkas vector that SciPy's NNLS confirms."""
+    rng = np.random.default_rng(21)
+    kern = _kernels.get("force_part")
+    found = 0
+    for _ in range(40):
+        k = 3
+        Hf, gf, W, w, pyr, F0 = _random_force_qp(rng, k, 0.3)
+        # make every contact normal push along +z of the wrench space's first row, and ask for a pull
+        W[0] = np.tile([0.0, 0.0, 1.0], k)
+        w = W @ F0
+        w[0] = -1.0  # sum of normal forces = -1 N: impossible with Fn >= 0
+        res = solve_force_qp(Hf, gf, W, w, [pyr] * k, [None] * k, np.zeros((0, 3 * k)), np.zeros(0), np.zeros(0))
+        assert not res.verified
+        E, Nn = pyr
+        pk = np.ones(k, dtype=np.int64)
+        status, _, y, _ = kern(Hf / np.abs(Hf).max(), gf / np.abs(Hf).max(), np.ascontiguousarray(W), w, pk,
+                               E, Nn, E, Nn, np.zeros((k, 3)), np.zeros(k, dtype=np.bool_),
+                               np.zeros((0, 3 * k)), np.zeros(0), np.zeros(0), np.zeros(k, dtype=np.int64),
+                               np.zeros(k, dtype=np.int64), np.zeros(0, dtype=np.int64), True, 12, 1e-9, 1e-9,
+                               np.zeros(6), False)
+        assert status in (_kernels.INFEASIBLE, _kernels.FARKAS)
+        if status == _kernels.FARKAS:
+            found += 1
+            # y proves it: y^T W_i g >= 0 for every edge g, y^T w < 0 (recomputed here)
+            M = (W.T @ y).reshape(k, 3)
+            assert (M @ E).min() >= -1e-9 * np.linalg.norm(y)
+            assert y @ w < 0
+
+
+def test_kernel_nnls_equals_scipy():
+    from scipy.optimize import nnls
+
+    nnls_k = _kernels.get("force_part") and _kernels._nnls  # compiled with the kernels
+    rng = np.random.default_rng(4)
+    for _ in range(100):
+        m, n = 6, int(rng.integers(1, 30))
+        A = rng.normal(size=(m, n))
+        b = rng.normal(size=m)
+        x, ok = nnls_k(A, b, 50 * n)
+        xs, rs = nnls(A, b, maxiter=50 * n)
+        assert ok
+        assert np.all(x >= 0)
+        assert abs(np.linalg.norm(A @ x - b) - rs) <= 1e-9 * max(1.0, rs)

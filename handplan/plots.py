@@ -48,7 +48,7 @@ from matplotlib.figure import Figure
 
 from .exceptions import HandplanError
 from .palette import MODE_COLOURS  # the mode timelines' colours, shared with the viewer
-from .results import Result, read_result
+from .results import Result, normal_force, read_result
 
 #: One colour per finger (contact ``i`` uses ``FINGER_COLOURS[i % len]``): Okabe-Ito, colour-blind safe.
 FINGER_COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9")
@@ -453,7 +453,7 @@ def friction_ratio(r: Result, min_normal: float = 1e-6) -> np.ndarray:
     ``nan`` where :math:`F_n <` ``min_normal`` [N] (an unloaded contact has no ratio)."""
     F = r.contact_force
     n = _contact_frames(r)
-    Fn = -np.sum(F * n, axis=2)
+    Fn = normal_force(r)
     Ft = np.linalg.norm(F + Fn[..., None] * n, axis=2)
     mu = float(r.meta.get("mu", np.nan))
     with np.errstate(divide="ignore", invalid="ignore"):

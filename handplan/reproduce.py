@@ -46,7 +46,7 @@ from . import __version__
 from . import paper
 from . import plots
 from .exceptions import HandplanError
-from .results import Result
+from .results import Result, normal_force
 
 
 class ReproduceError(HandplanError):
@@ -215,8 +215,7 @@ def sliding_normal_force(r: Result) -> tuple[float, float]:
     """Smallest and largest normal force [N] of a sliding contact over the plan (``nan`` if none)."""
     if "slide" not in r.mode_names or r.n_steps == 0:
         return (math.nan, math.nan)
-    Fn = -np.sum(r.contact_force * r.object_normal[:-1], axis=2)
-    sel = Fn[r.mode == r.mode_names.index("slide")]
+    sel = normal_force(r)[r.mode == r.mode_names.index("slide")]
     return (float(sel.min()), float(sel.max())) if sel.size else (math.nan, math.nan)
 
 
@@ -482,7 +481,7 @@ def _open_choices(results: dict, steps: int) -> list[tuple[str, str, str, str]]:
         qd = np.vstack((np.zeros((1, r.qdot.shape[1])), r.qdot))
         used["qdot"] = max(used["qdot"], float(np.max(np.abs(r.qdot))))
         used["qddot"] = max(used["qddot"], float(np.max(np.abs(np.diff(qd, axis=0) / np.diff(r.t)[:, None]))))
-        used["fn"] = max(used["fn"], float(np.max(-np.sum(r.contact_force * r.object_normal[:-1], axis=2))))
+        used["fn"] = max(used["fn"], float(np.max(normal_force(r))))
         used["margin"] = min(used["margin"], float(np.min(np.minimum(r.q - lower, upper - r.q))))
     def limit(j):
         if np.isclose(-lower[j], upper[j]):

@@ -203,7 +203,7 @@ class Result:
         if N and k:
             counts = np.bincount(self.mode.reshape(-1).astype(np.int64), minlength=len(names))
             share = {(names[i] if i < len(names) else f"mode {i}"): float(c / (N * k)) for i, c in enumerate(counts) if c}
-        normal = -np.einsum("ikj,ikj->ik", self.contact_force, self.object_normal[:-1]) if N else np.zeros((0, k))
+        normal = normal_force(self)
         grip = self.grip() if N else None
         weakest = int(np.argmin(normal.min(axis=0))) if normal.size else None
         return {
@@ -327,6 +327,14 @@ class Result:
 
         pd = require("pandas", "Result.to_dataframe()", "pandas")
         return pd.DataFrame(self.table()).set_index("t")
+
+
+# --- analysis shared by the plots, the reproduction, sweeps, the simulation and the tests ----------
+def normal_force(r: Result) -> np.ndarray:
+    r"""Normal force of each contact in each step [N], shape (N, k): :math:`F_n = -F\cdot n_o`, the
+    fingertip's force on the object against the object's outward normal at the start of the step
+    (the ``normal_force`` of :meth:`Result.grip`)."""
+    return -np.einsum("ikj,ikj->ik", r.contact_force, r.object_normal[:-1])
 
 
 def write_result(path, arrays: dict, meta: dict) -> Path:

@@ -25,7 +25,7 @@ from handplan.paper import paper_planner
 from handplan.plots import PlotError
 from handplan.reproduce import (CASES, REFERENCE_CASES, SWEEP_MU, claim_sliding_lowers, claim_unique, claim_weight,
                                 reproduce)
-from handplan.results import Result, read_result
+from handplan.results import Result, normal_force, read_result
 
 STEPS = 20
 REPRO_STEPS = 10
@@ -173,6 +173,7 @@ def test_derived_quantities(plans):
     assert np.all(ratio[~slide & loaded] <= 1.0 + 1e-6)
     assert np.max(plots.tangential_slip(pure)) < 1e-6
     assert np.all(plots.sliding_share(pure) == 0)
+    np.testing.assert_array_equal(normal_force(general), general.grip()["normal_force"])
     cost = plots.joint_velocity_cost(general)
     assert cost.shape == (general.n_steps + 1,) and np.all(np.diff(cost) >= 0)
 

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..results import normal_force
+
 
 def rotation_angle_deg(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
     """Angle [deg] of the rotation between unit quaternions (x, y, z, w), row by row."""
@@ -78,9 +80,7 @@ class Simulation:
     @property
     def plan_normal_force(self) -> np.ndarray:
         """The plan's normal force of each contact at each instant [N], (K, k)."""
-        r = self.result
-        normal = -np.einsum("ikj,ikj->ik", r.contact_force, r.object_normal[:-1])
-        return normal[self.plan_step]
+        return normal_force(self.result)[self.plan_step]
 
     @property
     def planned_sliding(self) -> np.ndarray:

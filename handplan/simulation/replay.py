@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..results import Result, read_result
+from ..results import Result, normal_force, read_result
 from .drive import Reference, feedforward_torques, plan_hand
 from .metrics import Simulation
 from .model import SimModel, build_model, mujoco
@@ -40,8 +40,7 @@ def check_plan(result: Result) -> None:
     if result.n_steps == 0:
         raise SimulationError(f"{where}the plan has no steps (it stopped at its first: "
                               f"{(result.stopped or {}).get('message', 'no motion')}): nothing to replay")
-    normal = -np.einsum("ikj,ikj->ik", result.contact_force, result.object_normal[:-1])
-    if not np.any(normal > 1e-9):
+    if not np.any(normal_force(result) > 1e-9):
         raise SimulationError(f"{where}the plan has no contact forces (every normal force is 0): a plan without "
                               "forces cannot be replayed; plan with handplan run")
     for key in ("object", "fingertips", "mu", "joint_names"):

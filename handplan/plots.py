@@ -48,7 +48,7 @@ from matplotlib.figure import Figure
 
 from .exceptions import HandplanError
 from .palette import MODE_COLOURS  # the mode timelines' colours, shared with the viewer
-from .results import Result, normal_force, read_result
+from .results import Result, normal_force, read_result, sliding_share, sliding_share_per_contact
 
 #: One colour per finger (contact ``i`` uses ``FINGER_COLOURS[i % len]``): Okabe-Ito, colour-blind safe.
 FINGER_COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9")
@@ -435,7 +435,7 @@ def fig_contact_modes(r: Result, label: str | None = None) -> Figure:
     suffix = _mark_stop(r, [ax])
     ax.legend(handles=handles, loc="upper right", fontsize=8, ncols=len(handles))
     ax.grid(True, axis="x", alpha=0.3)
-    share = np.mean(r.mode == names.index("slide")) if "slide" in names else 0.0
+    share = sliding_share(r)
     return _finish(fig, f"Contact modes (sliding: {100 * share:.1f} % of contact-steps)\n{_label(r, label)}{suffix}")
 
 
@@ -661,14 +661,6 @@ def fig_compare_joint_velocity_cost(results: Sequence[Result], labels: Sequence[
     return _finish(fig, "Cumulative joint-velocity cost across plans")
 
 
-def sliding_share(r: Result) -> np.ndarray:
-    """Share of the steps in which each contact slides (k,), in [0, 1]."""
-    names = r.mode_names
-    if "slide" not in names or r.n_steps == 0:
-        return np.zeros(r.n_contacts)
-    return np.mean(r.mode == names.index("slide"), axis=0)
-
-
 def fig_compare_sliding(results: Sequence[Result], labels: Sequence[str]) -> Figure:
     """Share of steps [%] in which each finger slides, per plan (bars in the fingers' colours)."""
     for r in results:
@@ -679,7 +671,7 @@ def fig_compare_sliding(results: Sequence[Result], labels: Sequence[str]) -> Fig
     x = np.arange(len(results))
     width = 0.8 / k
     for i in range(k):
-        vals = [100 * sliding_share(r)[i] if i < r.n_contacts else 0 for r in results]
+        vals = [100 * sliding_share_per_contact(r)[i] if i < r.n_contacts else 0 for r in results]
         ax.bar(x - 0.4 + width * (i + 0.5), vals, width, color=finger_colour(i), label=results[0].finger_names[i])
     ax.set_xticks(x)
     ax.set_xticklabels(labels, rotation=20, ha="right", fontsize=7)
@@ -900,7 +892,7 @@ __all__ = [
     "FINGER_COLOURS", "FINGER_COLOUR_NAMES", "MODE_COLOURS", "FIGSIZE", "DPI", "FIGURE_PIXELS", "SUPPORTED_FORMATS", "PlotError",
     "plot_result", "plot_results", "plot_comparison", "figures", "FIGURE_KINDS", "save_figure", "load", "case_label",
     "objective_name",
-    "finger_colour", "case_colour", "CASE_COLOURS", "tangential_slip", "friction_ratio", "joint_velocity_cost", "sliding_share",
+    "finger_colour", "case_colour", "CASE_COLOURS", "tangential_slip", "friction_ratio", "joint_velocity_cost",
     "fig_object_velocity", "fig_contact_forces", "fig_joint_velocities", "fig_contact_paths", "fig_contact_modes",
     "fig_slip", "fig_friction_ratio", "fig_gap_drift", "fig_compare_joint_velocities", "fig_compare_force_norm",
     "fig_compare_joint_velocity_cost", "fig_compare_sliding",

@@ -46,7 +46,7 @@ from . import __version__
 from . import paper
 from . import plots
 from .exceptions import HandplanError
-from .results import Result, normal_force
+from .results import Result, normal_force, sliding, sliding_share, sliding_share_per_contact
 
 
 class ReproduceError(HandplanError):
@@ -196,26 +196,15 @@ def force_cost(r: Result, steps: int | None = None) -> float:
     return float(np.sum(r.contact_force[:n] ** 2 * np.diff(r.t[:n + 1])[:, None, None]))
 
 
-def sliding_share(r: Result) -> float:
-    """Share of contact-steps in which the contact slides, in [0, 1]."""
-    if r.n_steps == 0 or "slide" not in r.mode_names:
-        return 0.0
-    return float(np.mean(r.mode == r.mode_names.index("slide")))
-
-
 def first_slide_time(r: Result) -> float:
     """Time [s] of the first step in which some contact slides (``nan`` if none)."""
-    if "slide" not in r.mode_names:
-        return math.nan
-    idx = np.flatnonzero(np.any(r.mode == r.mode_names.index("slide"), axis=1))
+    idx = np.flatnonzero(np.any(sliding(r), axis=1))
     return float(r.t[idx[0]]) if idx.size else math.nan
 
 
 def sliding_normal_force(r: Result) -> tuple[float, float]:
     """Smallest and largest normal force [N] of a sliding contact over the plan (``nan`` if none)."""
-    if "slide" not in r.mode_names or r.n_steps == 0:
-        return (math.nan, math.nan)
-    sel = normal_force(r)[r.mode == r.mode_names.index("slide")]
+    sel = normal_force(r)[sliding(r)]
     return (float(sel.min()), float(sel.max())) if sel.size else (math.nan, math.nan)
 
 
@@ -555,7 +544,7 @@ def _notes(results: dict, sweep: list[dict]) -> list[str]:
                    "savings of the general modes come from sliding.")
     jv = results["min-joint-velocity"]
     if jv.n_steps and "slide" in jv.mode_names:
-        slide = jv.mode == jv.mode_names.index("slide")
+        slide = sliding(jv)
         groups = plots._finger_joints(jv)
         still = []
         for i, name in enumerate(jv.finger_names):
@@ -699,7 +688,7 @@ def reproduce(outdir, steps: int | None = None, progress: Callable[[str, int, in
             r = _run_case(case, steps, root / "plans" / "sweep" / f"mu_{mu:g}.npz", cb)
         sweep_results.append(r)
         sweep.append({"mu": mu, "steps": r.n_steps, "stopped": r.stopped, "cost": joint_velocity_cost(r),
-                      "sliding_share": sliding_share(r), "share_per_finger": plots.sliding_share(r).tolist(),
+                      "sliding_share": sliding_share(r), "share_per_finger": sliding_share_per_contact(r).tolist(),
                       "fingers": r.finger_names,
                       "file": (root / "plans" / "sweep" / f"mu_{mu:g}.npz") if mu != paper.MU
                       else root / "plans" / "min-joint-velocity.npz"})

@@ -337,6 +337,29 @@ def normal_force(r: Result) -> np.ndarray:
     return -np.einsum("ikj,ikj->ik", r.contact_force, r.object_normal[:-1])
 
 
+def sliding(r: Result) -> np.ndarray:
+    """Whether each contact slides (mode ``slide``) in each step, booleans of shape (N, k); all false in
+    a plan whose ``mode_names`` have no ``slide``."""
+    names = r.mode_names
+    if "slide" not in names:
+        return np.zeros(r.mode.shape, dtype=bool)
+    return r.mode == names.index("slide")
+
+
+def sliding_share(r: Result) -> float:
+    """Share of the contact-steps in which the contact slides, in [0, 1] (0 for a plan of no steps)."""
+    if r.n_steps == 0:
+        return 0.0
+    return float(np.mean(sliding(r)))
+
+
+def sliding_share_per_contact(r: Result) -> np.ndarray:
+    """Share of the steps in which each contact slides, shape (k,), in [0, 1] (zeros for no steps)."""
+    if r.n_steps == 0:
+        return np.zeros(r.n_contacts)
+    return np.mean(sliding(r), axis=0)
+
+
 def write_result(path, arrays: dict, meta: dict) -> Path:
     """Write a plan atomically.
 

@@ -46,6 +46,7 @@ from typing import Callable
 import numpy as np
 
 from .exceptions import HandplanError, PlanningError, ScenarioError
+from .results import sliding_share
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -335,8 +336,6 @@ def _unlink(path: Path) -> None:
 
 def _metrics(result) -> dict:
     N, dt = result.n_steps, float(result.meta["dt"])
-    names = result.mode_names
-    slide = names.index("slide") if "slide" in names else 1
 
     def finite(x):
         x = float(x)
@@ -349,7 +348,7 @@ def _metrics(result) -> dict:
         "objective_total": finite(np.sum(result.objective)),
         "qdot_sq_dt": finite(np.sum(result.qdot ** 2) * dt),
         "force_sq_dt": finite(np.sum(result.contact_force ** 2) * dt),
-        "sliding_share": finite(np.mean(result.mode == slide)) if result.mode.size else None,
+        "sliding_share": finite(sliding_share(result)) if result.mode.size else None,
         "max_abs_gap": finite(np.max(np.abs(result.gap))) if result.gap.size else None,
         "solve_time": finite(np.sum(result.solve_time)),
     }

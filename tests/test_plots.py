@@ -25,7 +25,8 @@ from handplan.paper import paper_planner
 from handplan.plots import PlotError
 from handplan.reproduce import (CASES, REFERENCE_CASES, SWEEP_MU, claim_sliding_lowers, claim_unique, claim_weight,
                                 reproduce)
-from handplan.results import Result, normal_force, read_result
+from handplan.results import (Result, normal_force, read_result, sliding, sliding_share,
+                              sliding_share_per_contact)
 
 STEPS = 20
 REPRO_STEPS = 10
@@ -165,14 +166,16 @@ def test_svg_output_is_reproducible(plans, tmp_path):
 def test_derived_quantities(plans):
     general, pure = plans
     ratio = plots.friction_ratio(general)
-    slide = general.mode == general.mode_names.index("slide")
+    slide = sliding(general)
+    np.testing.assert_array_equal(slide, general.mode == general.mode_names.index("slide"))
     assert slide.any() and not slide[:, 2].any()
     # a sliding contact's force is on the cone's edge; a rolling one inside the inscribed pyramid
     loaded = np.isfinite(ratio)
     np.testing.assert_allclose(ratio[slide & loaded], 1.0, atol=1e-6)
     assert np.all(ratio[~slide & loaded] <= 1.0 + 1e-6)
     assert np.max(plots.tangential_slip(pure)) < 1e-6
-    assert np.all(plots.sliding_share(pure) == 0)
+    assert np.all(sliding_share_per_contact(pure) == 0) and sliding_share(pure) == 0.0
+    assert sliding_share(general) == pytest.approx(float(np.mean(sliding_share_per_contact(general))), abs=1e-15)
     np.testing.assert_array_equal(normal_force(general), general.grip()["normal_force"])
     cost = plots.joint_velocity_cost(general)
     assert cost.shape == (general.n_steps + 1,) and np.all(np.diff(cost) >= 0)

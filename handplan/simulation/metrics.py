@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..results import normal_force
+from ..results import normal_force, sliding
 
 
 def rotation_angle_deg(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
@@ -85,9 +85,7 @@ class Simulation:
     @property
     def planned_sliding(self) -> np.ndarray:
         """Whether the plan slides each contact at each instant (never during the hold), (K, k)."""
-        names = self.result.mode_names
-        slide = np.array([n == "slide" for n in names])
-        out = slide[self.result.mode[self.plan_step]]
+        out = sliding(self.result)[self.plan_step]
         out[: self.hold_samples] = False
         return out
 

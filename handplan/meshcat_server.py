@@ -11,7 +11,8 @@ by :func:`start_server`, is meshcat's bridge with
   included), so no server is left orphaned.
 
 :func:`start_server` also stops the server at the parent's exit (``atexit``), and the ``handplan``
-command's SIGTERM/SIGHUP handling (:mod:`handplan.signals`) runs that cleanup.
+command's SIGTERM/SIGHUP handling (:mod:`handplan.signals`) runs that cleanup. :func:`start_visualizer`
+gives the viewer (:mod:`handplan.viewer`) a meshcat visualizer on such a server.
 """
 
 from __future__ import annotations
@@ -103,6 +104,42 @@ def start_server(host: str = LOCAL, port: int | None = None) -> Server:
     return server
 
 
+def start_visualizer(zmq_url: str | None = None, host: str = LOCAL, port: int | None = None):
+    """A :class:`meshcat.Visualizer` on a new server (:func:`start_server`: web server on ``host:port``,
+    a warning on stderr when that is beyond this machine; it ends with this process), or on the server
+    already running at ``zmq_url``. The started server's process and URL are ``vis.window.server_proc``
+    and ``vis.window.web_url``.
+
+    Raises:
+        handplan.viewer.ViewerError: If the server cannot start or be reached.
+    """
+    import contextlib
+    import io
+
+    import meshcat
+
+    from .viewer_base import ViewerError
+
+    server = None
+    try:
+        if zmq_url is None:
+            server = start_server(host, port)
+            zmq_url = server.zmq_url
+        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL: the caller says it once
+            vis = meshcat.Visualizer(zmq_url=zmq_url)
+    except Exception as err:  # zmq/tornado errors when the server cannot start
+        if server is not None:
+            server.stop()
+        raise ViewerError(f"cannot start the meshcat server on {host}:{port or 7000}: {err}") from None
+    if server is not None:
+        vis.window.server_proc = server.proc
+        vis.window.web_url = server.web_url
+        warning = exposure_warning(host, int(server.web_url.rsplit(":", 1)[1].split("/")[0]))
+        if warning:
+            print(f"handplan: {warning}", file=sys.stderr, flush=True)
+    return vis
+
+
 def _serve(host: str, port: int | None, parent: int) -> None:
     import tornado.ioloop
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
@@ -144,4 +181,4 @@ if __name__ == "__main__":  # pragma: no cover
     main()
 
 
-__all__ = ["LOCAL", "Server", "exposure_warning", "is_loopback", "start_server"]
+__all__ = ["LOCAL", "Server", "exposure_warning", "is_loopback", "start_server", "start_visualizer"]

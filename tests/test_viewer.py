@@ -277,9 +277,11 @@ def test_chromium_renders_the_exported_page(plan, tmp_path):
         assert count_colour(px, LINK) > 8000, f"{name}: the links' blue is missing"
         assert count_colour(px, OBJECT_COLOUR) > 8000, f"{name}: the object's colour is missing"
     slide = MODE_COLOURS["slide"]
-    # the final state's contacts I and II slide: red; the first state's all roll: no red
-    assert count_colour(scene_pixels(shots["last"]), slide, min_sat=0.25) > 200
-    assert count_colour(scene_pixels(shots["first"]), slide, min_sat=0.25) < 20
+    # the final state's contacts I and II slide: the slide yellow; the first state's all roll: none. The
+    # yellow (saturation 0.73) is near the fingertips' orange in hue: the orange's edges blended into the
+    # teal object pass through yellow hues, but only at saturations below 0.5
+    assert count_colour(scene_pixels(shots["last"]), slide, min_sat=0.5) > 200
+    assert count_colour(scene_pixels(shots["first"]), slide, min_sat=0.5) < 20
 
 
 def test_view_serves_the_scene_from_a_local_meshcat_server(plan, capsys, tmp_path):
@@ -356,6 +358,93 @@ def test_live_view_update_with_the_plain_api(result):
     np.testing.assert_allclose(R[:, 1], -result.object_normal[20, 2], atol=1e-6)
     assert _visible(vis, "/meshcat/handplan/contacts/c0/slide") is True
     assert _visible(vis, "/meshcat/handplan/contacts/c0/roll") is False
+
+
+# ----------------------------------------------------------------------------------------------------
+# drawn from the saved records only
+# ----------------------------------------------------------------------------------------------------
+@pytest.fixture
+def nothing_solved(monkeypatch):
+    """Every contact solve, grasp solve, hand model and planner fails: the viewer may use none of them."""
+    import handplan.contact
+    import handplan.grasp
+    import handplan.hand
+    import handplan.planner
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the viewer solved or planned something: it must draw the saved records only")
+
+    for owner, name in [(handplan.contact, "solve_contact"), (handplan.contact, "solve_contact_from"),
+                        (handplan.contact, "find_contacts"), (handplan.grasp, "solve_grasp"),
+                        (handplan.hand.HandModel, "__init__"), (handplan.planner.Planner, "__init__")]:
+        monkeypatch.setattr(owner, name, forbidden)
+
+
+def animation_clips(page: str) -> dict:
+    """The exported page's animation clips, by node path."""
+    anim = next(c for c in page_commands(page) if c["type"] == "set_animation")
+    return {a["path"]: a["clip"] for a in anim["animations"]}
+
+
+def track_values(clip: dict, name: str) -> list:
+    return [k["value"] for k in next(t for t in clip["tracks"] if t["name"] == f".{name}")["keys"]]
+
+
+def test_the_viewer_draws_a_saved_plan_without_solving_anything(plan, result, tmp_path, nothing_solved):
+    page = export_html(plan, tmp_path / "animated.html").read_text(encoding="utf-8")
+    still = export_html(plan, tmp_path / "last.html", frame=-1).read_text(encoding="utf-8")
+    assert "MeshCat.Viewer" in still
+    clips = animation_clips(page)
+    for c in range(result.n_contacts):  # the markers sit at the saved points, bit for bit
+        np.testing.assert_array_equal(track_values(clips[f"/meshcat/handplan/contacts/c{c}"], "position"),
+                                      result.contact_point[:, c])
+    np.testing.assert_array_equal(track_values(clips["/meshcat/handplan/object"], "position"),
+                                  result.object_pose[:, :3])
+    # while planning: a view fed the plan's step records, as the planner's on_step hands them over
+    vis = recording_visualizer()
+    meta = result.meta
+    live = LiveView(URDF, meta["fingertips"], meta["object"], mu=meta["mu"], joint_names=meta["joint_names"], vis=vis)
+    for step in range(result.n_steps):
+        live.on_step(step, {"q": result.q[step + 1], "object_pose": result.object_pose[step + 1],
+                            "contact_point": result.contact_point[step + 1], "contact_force": result.contact_force[step],
+                            "mode": result.mode[step], "slip_velocity": result.slip_velocity[step]})
+    for c in range(result.n_contacts):
+        np.testing.assert_allclose(_transform(vis, f"/meshcat/handplan/contacts/c{c}")[:3, 3],
+                                   result.contact_point[-1, c], rtol=0, atol=1e-15)
+    with pytest.raises(ViewerError, match="record has no q, object_pose, contact_point"):
+        live.on_step(1, {"qdot": result.qdot[1]})  # nothing to integrate or solve from: refused
+
+
+def test_a_drawn_fingertip_touches_the_saved_contact_point(plan, result, tmp_path):
+    """Reference: Pinocchio's forward kinematics of the URDF at the saved q and the fingertip centre and
+    radius of meta.fingertips, computed here; the fingertip is the sphere the page draws at each frame."""
+    page = export_html(plan, tmp_path / "view.html").read_text(encoding="utf-8")
+    objects = {c["path"]: c["object"] for c in page_commands(page) if c["type"] == "set_object"}
+    clips = animation_clips(page)
+    model = pin.buildModelFromUrdf(str(URDF))
+    data = model.createData()
+    idx = [model.joints[model.getJointId(n)].idx_q for n in result.meta["joint_names"]]
+    for c, tip in enumerate(result.meta["fingertips"]):
+        node = f"/meshcat/handplan/hand/visuals/{tip['link']}_0"
+        (sphere,) = objects[node]["geometries"]
+        assert sphere["type"] == "SphereGeometry" and sphere["radius"] == pytest.approx(tip["radius"], abs=1e-12)
+        offset = np.array(objects[node]["object"]["matrix"]).reshape(4, 4).T[:3, 3]  # the sphere in its node
+        positions = track_values(clips[node], "position")
+        rotations = track_values(clips[node], "quaternion")
+        assert len(positions) == len(result.t)
+        for i, q in enumerate(result.q):
+            full = pin.neutral(model)
+            full[idx] = q
+            pin.framesForwardKinematics(model, data, full)
+            centre = data.oMf[model.getFrameId(tip["link"])].act(np.asarray(tip["centre"], dtype=float))
+            R = pin.Quaternion(*np.roll(rotations[i], 1)).toRotationMatrix()  # x, y, z, w -> w, x, y, z
+            drawn = np.asarray(positions[i]) + R @ offset
+            np.testing.assert_allclose(drawn, centre, rtol=0, atol=1e-9)
+            # the drawn sphere's point facing the object along the saved outward normal, less the saved gap
+            # (below 1 um: the plan's fingertip lies that far off the object's surface) is the saved point
+            n = result.object_normal[i, c]
+            touching = drawn - (tip["radius"] + result.gap[i, c]) * n
+            np.testing.assert_allclose(touching, result.contact_point[i, c], rtol=0, atol=1e-9)
 
 
 # ----------------------------------------------------------------------------------------------------

@@ -3,6 +3,16 @@
 Every error a user can cause derives from :class:`HandplanError`. Each subclass carries the context a
 user needs to act (which contact, which step, which field) as attributes, and its message says what
 happened, where, and what to try.
+
+Bad values have two layers and two vocabularies (``docs/bad-input.md``, "Two layers of bad values"):
+
+- the core (hands, objects, motions, grasps, objectives, limits, the step QP, the planner) raises
+  :class:`ParameterError` naming its own parameter, ``StepQP(mu)``, ``Planner(q0)``: what a Python caller
+  passed;
+- the scenario layer raises :class:`ScenarioError` naming the TOML field, ``contact.mu``, ``grasp.q``.
+  Where it builds core objects it re-raises their :class:`ParameterError` as a :class:`ScenarioError`
+  through one table, :data:`handplan.scenario_fields.SCENARIO_FIELDS` (core parameter -> field), with
+  the core's wording: a value is checked once, by whichever layer owns the rule.
 """
 
 from __future__ import annotations
@@ -12,8 +22,44 @@ class HandplanError(Exception):
     """Root of every handplan error."""
 
 
+class ParameterError(HandplanError, ValueError):
+    """A core class or function was given a bad value for one of its parameters.
+
+    The core's vocabulary: ``parameter`` is the argument's name and ``owner`` the class or function that
+    takes it; they have no knowledge of scenario files. The scenario layer turns one into a
+    :class:`ScenarioError` naming the TOML field (:mod:`handplan.scenario_fields`). The message reads
+    ``StepQP(mu): must be a finite number >= 0, got -1.0``.
+
+    Attributes:
+        parameter: The parameter's name, e.g. ``"mu"``.
+        owner: The class or function it belongs to, e.g. ``"StepQP"``.
+        value: The offending value (``None`` when not kept).
+        key: Which element of the parameter, when it is a sequence (an index) or a table (a key), else
+            ``None``: ``solve_grasp(contacts[2])``.
+        message: The message without its ``owner(parameter)`` prefix (what the scenario layer shows).
+    """
+
+    def __init__(self, message: str, parameter: str, owner: str, value=None, key: int | str | None = None):
+        self.parameter = parameter
+        self.owner = owner
+        self.value = value
+        self.key = key
+        self.message = message
+        super().__init__(f"{self.where}: {message}")
+
+    @property
+    def where(self) -> str:
+        """``owner(parameter)``, with the element when there is one: ``solve_grasp(contacts[2])``."""
+        item = "" if self.key is None else f"[{self.key!r}]" if isinstance(self.key, str) else f"[{self.key}]"
+        return f"{self.owner}({self.parameter}{item})"
+
+
 class ScenarioError(HandplanError):
     """A scenario (TOML file or dict) is invalid.
+
+    What the scenario layer raises, naming the TOML field. A core :class:`ParameterError` met while a
+    scenario is built comes out as one of these, its field found in
+    :data:`handplan.scenario_fields.SCENARIO_FIELDS` and its message the core's.
 
     Attributes:
         field: Dotted path of the offending field, e.g. ``"object.radius"``.
@@ -120,9 +166,15 @@ class SolverError(HandplanError):
     """A QP solver is unknown, not installed, or failed unexpectedly."""
 
 
-class GraspError(ScenarioError):
+class GraspError(ParameterError, ScenarioError):
     """The initial grasp cannot be reached: inverse kinematics left a fingertip off its contact, or the
     contact lands outside the fingertip's surface.
+
+    Raised by both layers, so ``except GraspError`` works at both: by the core
+    (:func:`handplan.grasp.solve_grasp`) as a :class:`ParameterError` of its ``contacts`` (``field`` is
+    ``None``, the message starts ``solve_grasp(contacts): ``), and re-raised by the scenario layer with
+    ``field = "grasp.contacts"`` and the file (the message starts with them, as a
+    :class:`ScenarioError`'s). It is a :class:`ScenarioError` at both, as it always was.
 
     Attributes:
         contact: Index of the contact (0-based).
@@ -132,12 +184,18 @@ class GraspError(ScenarioError):
     """
 
     def __init__(self, message: str, contact: int | None = None, finger: str | None = None,
-                 distance: float = float("nan"), field: str | None = "grasp.contacts", value=None,
-                 source: str | None = None):
+                 distance: float = float("nan"), field: str | None = None, value=None,
+                 source: str | None = None, parameter: str = "contacts", owner: str = "solve_grasp"):
         self.contact = contact
         self.finger = finger
         self.distance = distance
-        super().__init__(message, field=field, value=value, source=source)
+        self.parameter, self.owner, self.key, self.message = parameter, owner, None, message
+        self.field, self.value, self.source = field, value, source
+        if field is None and source is None:  # the core's: named by its parameter
+            text = f"{self.where}: {message}"
+        else:  # the scenario's: named by its field, as ScenarioError words it
+            text = str(ScenarioError(message, field=field, source=source))
+        Exception.__init__(self, text)
 
 
 class MissingExtraError(HandplanError, ImportError):

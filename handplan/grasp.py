@@ -35,7 +35,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .exceptions import GraspError, HandplanError, ModelError, ScenarioError
+from .exceptions import GraspError, HandplanError, ModelError, ParameterError
 from .surfaces import Ellipsoid
 
 
@@ -72,7 +72,7 @@ class GraspSolution(NamedTuple):
     starts: int
 
 
-def contact_targets(obj, rotation, position, contacts, source: str | None = None) -> list[ContactTarget]:
+def contact_targets(obj, rotation, position, contacts) -> list[ContactTarget]:
     """The palm-frame contact points and normals of object surface coordinates ``contacts``.
 
     Args:
@@ -81,28 +81,28 @@ def contact_targets(obj, rotation, position, contacts, source: str | None = None
         contacts: ``[[u1, u2], ...]``.
 
     Raises:
-        ScenarioError: For coordinates that are not pairs of numbers or lie outside the object's chart.
+        ParameterError: For coordinates that are not pairs of numbers or lie outside the object's chart
+            (``contact_targets(contacts[i])``).
     """
     surface = getattr(obj, "surface", obj)
     R, p = np.asarray(rotation, dtype=float), np.asarray(position, dtype=float)
     out = []
     for i, u in enumerate(contacts):
-        field = f"grasp.contacts[{i}]"
         try:
             u = np.asarray(u, dtype=float)
         except (TypeError, ValueError):
-            raise ScenarioError(f"must be 2 numbers (object surface coordinates), got {u!r}", field=field,
-                                value=u, source=source) from None
+            raise ParameterError(f"must be 2 numbers (object surface coordinates), got {u!r}", "contacts",
+                                 "contact_targets", u, key=i) from None
         if u.shape != (2,) or not np.all(np.isfinite(u)):
-            raise ScenarioError(f"must be 2 finite numbers (object surface coordinates), got {u.tolist()}",
-                                field=field, value=u.tolist(), source=source)
+            raise ParameterError(f"must be 2 finite numbers (object surface coordinates), got {u.tolist()}",
+                                 "contacts", "contact_targets", u.tolist(), key=i)
         why = surface.domain_violation(u)
         if why is not None:
-            raise ScenarioError(f"{surface.name}: {why}", field=field, value=u.tolist(), source=source)
+            raise ParameterError(f"{surface.name}: {why}", "contacts", "contact_targets", u.tolist(), key=i)
         try:
             g = surface.at(u, contact=i)
         except HandplanError as err:
-            raise ScenarioError(str(err), field=field, value=u.tolist(), source=source) from None
+            raise ParameterError(str(err), "contacts", "contact_targets", u.tolist(), key=i) from None
         out.append(ContactTarget(u, p + R @ g.point, R @ g.frame[:, 2]))
     return out
 
@@ -115,7 +115,7 @@ def _tip_axes(tip) -> tuple[np.ndarray, np.ndarray]:
     s = tip.surface
     if not isinstance(s, Ellipsoid):
         raise ModelError(f"fingertip '{tip.name}': inverse kinematics needs a sphere or ellipsoid tip, "
-                         f"not a {s.name} surface; give grasp.q instead")
+                         f"not a {s.name} surface; give the joints instead (the planner's q0)")
     return np.asarray(s.axes, dtype=float), np.asarray(s.centre, dtype=float)
 
 
@@ -184,7 +184,7 @@ def _groups(hand, k):
 
 def solve_grasp(hand, obj, rotation, position, contacts, q_guess=None, lower=None, upper=None,
                 tolerance: float = 1e-9, orientation_weight: float = 0.02, regularisation: float = 1e-3,
-                starts: int = 8, source: str | None = None) -> GraspSolution:
+                starts: int = 8) -> GraspSolution:
     """Joints that put every fingertip on its requested object contact.
 
     Args:
@@ -204,28 +204,28 @@ def solve_grasp(hand, obj, rotation, position, contacts, q_guess=None, lower=Non
         The :class:`GraspSolution`.
 
     Raises:
-        ScenarioError: Wrong number of contacts, coordinates outside the object's chart.
+        ParameterError: A tolerance that is not positive, a wrong number of contacts, coordinates outside
+            the object's chart (:func:`contact_targets`), a guess that is not the hand's joint vector.
         GraspError: A fingertip that cannot reach its contact within the joint limits (the finger and
             the distance left are named), or whose contact falls outside the fingertip's chart.
     """
     from scipy.optimize import least_squares
 
     k, n = len(hand.fingertips), hand.nq
+    if not tolerance > 0:
+        raise ParameterError(f"must be positive [m], got {tolerance}", "tolerance", "solve_grasp", tolerance)
     if len(contacts) != k:
-        raise ScenarioError(f"needs one [u1, u2] per fingertip ({k}: "
-                            f"{', '.join(t.name for t in hand.fingertips)}), got {len(contacts)}",
-                            field="grasp.contacts", value=list(contacts), source=source)
-    targets = contact_targets(obj, rotation, position, contacts, source)
+        raise ParameterError(f"needs one [u1, u2] per fingertip ({k}: "
+                             f"{', '.join(t.name for t in hand.fingertips)}), got {len(contacts)}", "contacts",
+                             "solve_grasp", list(contacts))
+    targets = contact_targets(obj, rotation, position, contacts)
     lower = np.asarray(hand.lower if lower is None else lower, dtype=float)
     upper = np.asarray(hand.upper if upper is None else upper, dtype=float)
     lo = np.where(np.isfinite(lower), lower, -math.pi)
     hi = np.where(np.isfinite(upper), upper, math.pi)
     mid = 0.5 * (lo + hi)
     given = q_guess is not None
-    q_guess = mid.copy() if q_guess is None else np.asarray(q_guess, dtype=float).copy()
-    if q_guess.shape != (n,):
-        raise ScenarioError(f"needs {n} joint angles [rad], got {q_guess.size}", field="grasp.q",
-                            value=q_guess.tolist(), source=source)
+    q_guess = mid.copy() if q_guess is None else hand.joints(q_guess, "q_guess", "solve_grasp").copy()
     fingers = [_Finger(hand, i, t) for i, t in enumerate(targets)]
     q = np.clip(q_guess, lower, upper)
     rng = np.random.default_rng(12345)
@@ -334,14 +334,14 @@ def solve_grasp(hand, obj, rotation, position, contacts, q_guess=None, lower=Non
                 f"fingertip {i} ({name}) cannot reach its contact {targets[i].u.tolist()} within the joint limits: "
                 f"{dist[worst]:.3g} m left (tolerance {tolerance:g} m) after {tried} starting joints; move the "
                 "contact or the object", contact=i, finger=name, distance=dist[worst],
-                value=list(map(float, targets[i].u)), source=source)
+                value=list(map(float, targets[i].u)))
         if bad is not None:
             hand.update(q)
             name = hand.fingertips[bad].name
             raise GraspError(f"fingertip {bad} ({name}) reaches its contact {targets[bad].u.tolist()} only with "
                              f"{_tip_domain(hand, fingers[bad])}: the object would touch the finger outside its tip "
                              "surface; move the contact", contact=bad, finger=name, distance=0.0,
-                             value=list(map(float, targets[bad].u)), source=source)
+                             value=list(map(float, targets[bad].u)))
 
     hand.update(q)
     dist, tilt, uf = np.empty(k), np.empty(k), np.empty((k, 2))

@@ -19,7 +19,7 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import ModelError
+from .exceptions import ModelError, ParameterError
 from .surfaces import Sphere, Surface
 from .urdf_safety import check_references
 
@@ -159,6 +159,28 @@ class HandModel:
     def nq(self) -> int:
         """Number of joints."""
         return self.model.nq
+
+    def joints(self, q, parameter: str = "q", owner: str = "HandModel") -> np.ndarray:
+        """``q`` as a joint vector of this hand: ``nq`` finite numbers [rad], in :attr:`joint_names` order.
+
+        The one check of a joint vector given from outside (the planner's ``q0``, the grasp's guess).
+
+        Raises:
+            ParameterError: Named ``owner(parameter)``, for another number of values or a non-finite one.
+        """
+        names = ", ".join(self.joint_names)
+        try:
+            q = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError(f"needs {self.nq} joint angles [rad] (joints: {names}), got {q!r}", parameter,
+                                 owner, q) from None
+        if q.shape != (self.nq,):
+            raise ParameterError(f"needs {self.nq} joint angles [rad] (joints: {names}), got {q.size}", parameter,
+                                 owner, q.tolist())
+        if not np.all(np.isfinite(q)):
+            raise ParameterError(f"needs {self.nq} finite joint angles [rad] (joints: {names}), got {q.tolist()}",
+                                 parameter, owner, q.tolist())
+        return q
 
     @property
     def urdf_sha256(self) -> str:

@@ -146,25 +146,26 @@ class GripMarginLimit(Limit):
     Args:
         margin: ``m`` [N] (>= 0; 0 adds no rows).
         facets: ``N``, the facets of the pyramid the margin is measured from; pass the step QP's
-            (``contact.facets``, as the scenario does), so that (G) is measured from the pyramid the
+            (``StepQP(facets)``, as the scenario does), so that (G) is measured from the pyramid the
             rolling forces are kept in.
 
     Raises:
-        ScenarioError: For a negative or non-finite margin, a facet count below 3, or (from
+        ParameterError: For a negative or non-finite margin, a facet count below 3, or (from
             :meth:`constraint`) a positive margin without friction (``mu = 0``: the cone is a ray, no
-            force is inside it).
+            force is inside it): ``GripMarginLimit(margin)``, ``GripMarginLimit(facets)``.
     """
 
     group = "grip margin"
 
     def __init__(self, margin: float, facets: int = 8):
-        from .exceptions import ScenarioError
+        from .exceptions import ParameterError
 
         margin = float(margin)
         if not (np.isfinite(margin) and margin >= 0):
-            raise ScenarioError("must be a finite number >= 0 [N]", field="limits.grip_margin", value=margin)
+            raise ParameterError(f"must be a finite number >= 0 [N], got {margin}", "margin", "GripMarginLimit",
+                                 margin)
         if int(facets) != facets or facets < 3:
-            raise ScenarioError("must be an integer >= 3", field="contact.facets", value=facets)
+            raise ParameterError(f"must be an integer >= 3, got {facets}", "facets", "GripMarginLimit", facets)
         self.margin = margin
         self.facets = int(facets)
         self._normals: dict = {}
@@ -180,11 +181,11 @@ class GripMarginLimit(Limit):
         if self.margin == 0:
             return None
         if not state.mu > 0:
-            from .exceptions import ScenarioError
+            from .exceptions import ParameterError
 
-            raise ScenarioError(f"a grip margin of {self.margin:g} N needs friction (contact.mu > 0): without it "
-                                "the friction cone is the normal's ray and no force is inside it",
-                                field="limits.grip_margin", value=self.margin)
+            raise ParameterError(f"a grip margin of {self.margin:g} N needs friction (mu > 0): without it the "
+                                 "friction cone is the normal's ray and no force is inside it", "margin",
+                                 "GripMarginLimit", self.margin)
         Nn = self.normals(state.mu)
         N, k = Nn.shape[0], state.k
         C = np.zeros((k * N, state.ny))

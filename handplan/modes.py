@@ -51,7 +51,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .exceptions import ScenarioError
+from .exceptions import ParameterError
 from .split_step import SplitStep
 from .step_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, Prepared, StepQP, StepSolution
 
@@ -127,16 +127,20 @@ class ModeSelector:
         refine_width: Half-width of the golden-section interval of a direction angle [rad] (joint QP).
         refine_iterations: Golden-section iterations per angle (joint QP).
         split: Use the split kinematic/force QPs when the objective and limits allow it.
+
+    Raises:
+        ParameterError: For a mode set not in :data:`MODE_SETS` or ``enumerate_max`` not an integer >= 0.
     """
 
     def __init__(self, step_qp: StepQP, modes: str = "general", enumerate_max: int = 4, tie_tol: float = 1e-6,
                  bound_tol: float = 1e-9, scan: int = 8, newton_iterations: int = 12,
                  refine_width: float = math.pi / 4, refine_iterations: int = 6, split: bool = True):
         if modes not in MODE_SETS:
-            raise ScenarioError(f"unknown mode set '{modes}'; choose one of {', '.join(MODE_SETS)}",
-                                field="planner.modes", value=modes)
+            raise ParameterError(f"unknown mode set '{modes}'; choose one of {', '.join(MODE_SETS)}", "modes",
+                                 "ModeSelector", modes)
         if int(enumerate_max) != enumerate_max or enumerate_max < 0:
-            raise ScenarioError("must be an integer >= 0", field="planner.enumerate_max", value=enumerate_max)
+            raise ParameterError(f"must be an integer >= 0, got {enumerate_max}", "enumerate_max", "ModeSelector",
+                                 enumerate_max)
         self.qp = step_qp
         self.modes = modes
         self.enumerate_max = int(enumerate_max)
@@ -311,6 +315,19 @@ class ModeSelector:
                                                  for q in projected):
                         projected.append(p)
                 starts = projected
+        if self._split_now and not manifold:
+            fast = self.split.directions(modes, L, starts, self.scan, self.newton_iterations)
+            if fast is not None:
+                # the same search compiled (SplitStep.directions); None: a part needed a fallback
+                best, best_th, lowest, evaluations = fast
+                self._count += evaluations
+                if math.isfinite(lowest):
+                    key = saved_modes(modes)
+                    self._cands[key] = min(lowest, self._cands.get(key, math.inf))
+                if best is None:
+                    return None
+                self._last_dirs[modes] = best_th.copy()
+                return best
         best, best_th = None, None
         for th in starts:
             cand = self._exact(modes, dirs(th))

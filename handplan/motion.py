@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._vec import cross
-from .exceptions import ScenarioError
+from .exceptions import ParameterError
 
 
 class ObjectMotion(ABC):
@@ -49,10 +49,10 @@ class ObjectMotion(ABC):
         return {"type": type(self).__name__}
 
 
-def _unit(axis, field: str) -> np.ndarray:
+def _unit(axis, parameter: str, owner: str) -> np.ndarray:
     a = np.asarray(axis, dtype=float)
     if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:
-        raise ScenarioError(f"must be a non-zero 3-vector, got {np.asarray(axis).tolist()}", field=field, value=axis)
+        raise ParameterError(f"must be a non-zero 3-vector, got {np.asarray(axis).tolist()}", parameter, owner, axis)
     return a / np.linalg.norm(a)
 
 
@@ -75,14 +75,15 @@ class TrapezoidRotation(ObjectMotion):
 
     def __init__(self, axis=(1.0, 0.0, 0.0), peak: float = 1.0, ramp: float = 0.25, hold: float = 0.5,
                  centre=(0.0, 0.0, 0.0), initial: pin.SE3 | None = None, repeat: bool = False):
-        self.axis = _unit(axis, "motion.axis")
+        self.axis = _unit(axis, "axis", "TrapezoidRotation")
         self.peak, self.ramp, self.hold = float(peak), float(ramp), float(hold)
         if not (math.isfinite(self.peak)):
-            raise ScenarioError("must be a finite number [rad/s]", field="motion.peak", value=peak)
+            raise ParameterError(f"must be a finite number [rad/s], got {peak}", "peak", "TrapezoidRotation", peak)
         if not (math.isfinite(self.ramp) and self.ramp > 0):
-            raise ScenarioError("must be a positive duration [s]", field="motion.ramp", value=ramp)
+            raise ParameterError(f"must be a positive duration [s], got {ramp}", "ramp", "TrapezoidRotation", ramp)
         if not (math.isfinite(self.hold) and self.hold >= 0):
-            raise ScenarioError("must be a non-negative duration [s]", field="motion.hold", value=hold)
+            raise ParameterError(f"must be a non-negative duration [s], got {hold}", "hold", "TrapezoidRotation",
+                                 hold)
         self.centre = np.asarray(centre, dtype=float)
         self.initial = pin.SE3.Identity() if initial is None else initial
         self.repeat = bool(repeat)
@@ -145,9 +146,10 @@ class ConstantTwist(ObjectMotion):
         self.initial = pin.SE3.Identity() if initial is None else initial
         self.w = np.asarray(angular, dtype=float)
         v0 = np.asarray(linear, dtype=float)
-        for name, vec in (("motion.linear", v0), ("motion.angular", self.w)):
+        for name, vec in (("linear", v0), ("angular", self.w)):
             if vec.shape != (3,) or not np.all(np.isfinite(vec)):
-                raise ScenarioError("must be 3 finite numbers", field=name, value=vec.tolist())
+                raise ParameterError(f"must be 3 finite numbers, got {vec.tolist()}", name, "ConstantTwist",
+                                     vec.tolist())
         self.v0 = v0
         # spatial velocity (velocity of the point at the palm origin)
         self.vs = v0 - cross(self.w, self.initial.translation)
@@ -191,11 +193,14 @@ class Waypoints(ObjectMotion):
 
     def __init__(self, times: Sequence[float], poses: Sequence[pin.SE3]):
         times = np.asarray(times, dtype=float)
-        if times.ndim != 1 or len(times) < 2 or len(poses) != len(times):
-            raise ScenarioError("need at least 2 waypoints, as many times as poses", field="motion.waypoints")
+        if times.ndim != 1 or len(times) < 2:
+            raise ParameterError(f"needs at least 2 waypoint times, got {times.tolist()}", "times", "Waypoints",
+                                 times.tolist())
+        if len(poses) != len(times):
+            raise ParameterError(f"needs one pose per time ({len(times)}), got {len(poses)}", "poses", "Waypoints")
         if not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0):
-            raise ScenarioError("waypoint times must be finite and strictly increasing", field="motion.waypoints",
-                                value=times.tolist())
+            raise ParameterError(f"waypoint times must be finite and strictly increasing, got {times.tolist()}",
+                                 "times", "Waypoints", times.tolist())
         self.times = times
         self.poses = list(poses)
         self.initial = self.poses[0]

@@ -29,7 +29,7 @@ from typing import Callable
 
 import numpy as np
 
-from .exceptions import ScenarioError
+from .exceptions import ParameterError
 from .state import StepState
 
 
@@ -39,16 +39,22 @@ class Objective(ABC):
     Attributes:
         weight: Its weight (>= 0).
         name: Its name in the saved plan's ``meta.objective``.
+
+    Raises:
+        ParameterError: For a weight that is not a finite number >= 0 (``ContactForceCost(weight)``...).
     """
 
     name = "objective"
 
     def __init__(self, weight: float = 1.0):
-        weight = float(weight)
-        if not (np.isfinite(weight) and weight >= 0):
-            raise ScenarioError(f"objective weight must be a finite number >= 0, got {weight}",
-                                field=f"objective.{self.name}")
-        self.weight = weight
+        try:
+            ok = bool(np.isfinite(float(weight)) and float(weight) >= 0)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise ParameterError(f"must be a finite number >= 0, got {weight!r}", "weight", type(self).__name__,
+                                 weight)
+        self.weight = float(weight)
 
     @abstractmethod
     def cost(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
@@ -151,8 +157,8 @@ class UserCost(Objective):
         H, g = self.func(state)
         H, g = np.asarray(H, dtype=float), np.asarray(g, dtype=float)
         if H.shape != (state.ny, state.ny) or g.shape != (state.ny,):
-            raise ScenarioError(f"user objective '{self.name}' must return H ({state.ny}, {state.ny}) and g "
-                                f"({state.ny},), got {H.shape} and {g.shape}")
+            raise ParameterError(f"user objective '{self.name}' must return H ({state.ny}, {state.ny}) and g "
+                                f"({state.ny},), got {H.shape} and {g.shape}", "func", type(self).__name__)
         return self.weight * H, self.weight * g
 
 
@@ -172,25 +178,28 @@ def preset(name: str) -> list[Objective]:
     """The terms of a preset (see the module docstring).
 
     Raises:
-        ScenarioError: For an unknown preset.
+        ParameterError: For an unknown preset (``preset(name)``).
     """
-    try:
-        return [TERMS[t](w) for t, w in PRESETS[name]]
-    except KeyError:
-        raise ScenarioError(f"unknown objective preset '{name}'; choose one of {', '.join(PRESETS)}",
-                            field="planner.objective", value=name) from None
+    if name not in PRESETS:
+        raise ParameterError(f"unknown objective preset '{name}'; choose one of {', '.join(PRESETS)}", "name",
+                             "preset", name)
+    return [TERMS[t](w) for t, w in PRESETS[name]]
 
 
 def terms_from_weights(weights: dict) -> list[Objective]:
     """Terms from ``{"contact-force": 1.0, "joint-velocity": 0.1, ...}``.
 
     Raises:
-        ScenarioError: For an unknown term name.
+        ParameterError: For an unknown term name or a bad weight, named by its key:
+            ``terms_from_weights(weights['slip'])``.
     """
     out = []
     for name, w in weights.items():
         if name not in TERMS:
-            raise ScenarioError(f"unknown objective term '{name}'; terms: {', '.join(TERMS)}",
-                                field=f"objective.terms.{name}", value=w)
-        out.append(TERMS[name](w))
+            raise ParameterError(f"unknown objective term '{name}'; terms: {', '.join(TERMS)}", "weights",
+                                 "terms_from_weights", w, key=name)
+        try:
+            out.append(TERMS[name](w))
+        except ParameterError as err:  # the term's weight: named as the key of this function's argument
+            raise ParameterError(err.message, "weights", "terms_from_weights", w, key=name) from None
     return out

@@ -39,8 +39,8 @@ def solid_inertia(surface: Surface, mass: float) -> np.ndarray:
     if isinstance(surface, Ellipsoid):
         a, b, c = surface.axes
         return np.diag([mass * (b**2 + c**2) / 5, mass * (a**2 + c**2) / 5, mass * (a**2 + b**2) / 5])
-    raise ModelError(f"the inertia of a solid bounded by a {surface.name} surface is not known: give "
-                     "object.inertia (3x3 about the centre of mass, body frame) [kg m^2]")
+    raise ModelError(f"the inertia of a solid bounded by a {surface.name} surface is not known: give the "
+                     "object's inertia (3x3 about the centre of mass, body frame) [kg m^2]")
 
 
 def _as_float_array(value, what: str) -> np.ndarray:

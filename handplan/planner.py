@@ -35,7 +35,7 @@ from ._vec import cross
 from .contact import ContactGeometry, find_contacts, solve_contact_from
 from .contact_kinematics import montana_rates
 from .diagnose import diagnose_infeasible
-from .exceptions import (ContactLostError, HandplanError, InfeasibleStepError, PlanningError, ScenarioError,
+from .exceptions import (ContactLostError, HandplanError, InfeasibleStepError, ParameterError, PlanningError,
                          SurfaceDomainError)
 from .hand import HandModel
 from .limits import Limit
@@ -212,6 +212,9 @@ class Planner:
 
     Raises:
         ContactLostError: If a fingertip does not touch the object at ``q0``.
+        ParameterError: For a time step ``settings.dt`` that is not positive, a ``q0`` that is not the
+            hand's joint vector (:meth:`handplan.hand.HandModel.joints`), and from the step QP and the mode
+            selector (``settings.mu``, ``facets``, ``modes``, ``enumerate_max``).
     """
 
     def __init__(self, hand: HandModel, obj: ObjectModel, motion: ObjectMotion, q0, objectives: Sequence[Objective],
@@ -223,12 +226,8 @@ class Planner:
         self.settings = settings or PlannerSettings()
         s = self.settings
         if not (math.isfinite(s.dt) and s.dt > 0):
-            raise ScenarioError("must be a positive time step [s]", field="planner.dt", value=s.dt)
-        q0 = np.asarray(q0, dtype=float)
-        if q0.shape != (hand.nq,) or not np.all(np.isfinite(q0)):
-            raise ScenarioError(f"must be {hand.nq} finite joint angles [rad] (joints: {', '.join(hand.joint_names)})",
-                                field="grasp.q", value=q0.tolist())
-        self.q0 = q0
+            raise ParameterError(f"must be a positive time step [s], got {s.dt}", "settings.dt", "Planner", s.dt)
+        self.q0 = q0 = hand.joints(q0, "q0", "Planner")
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
         self.objectives = list(objectives)
         self.limits = list(limits)

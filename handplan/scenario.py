@@ -28,6 +28,7 @@ else:  # pragma: no cover
 
 from .exceptions import ContactError, MissingExtraError, ModelError, ScenarioError, SolverError, SurfaceError
 from .nesting import toml_nesting
+from .scenario_fields import scenario_fields
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 DEFAULT_SCENARIO = SCENARIO_DIR / "paper.toml"
@@ -666,11 +667,8 @@ def _grasp_guess(g: dict, hand, src) -> np.ndarray:
         lo = np.where(np.isfinite(hand.lower), hand.lower, -math.pi)
         hi = np.where(np.isfinite(hand.upper), hand.upper, math.pi)
         return 0.5 * (lo + hi)
-    q0 = np.asarray(g["q"], dtype=float)
-    if q0.shape != (hand.nq,):
-        raise ScenarioError(f"needs {hand.nq} joint angles [rad] (joints: {', '.join(hand.joint_names)}), "
-                            f"got {len(q0)}", field="grasp.q", value=g["q"], source=src)
-    return q0
+    with scenario_fields(src):  # the planner's check of its q0
+        return hand.joints(g["q"], "q0", "Planner")
 
 
 def _grasp_ik(g: dict, hand, obj, T0, q_guess, lower, upper, src) -> np.ndarray:
@@ -681,13 +679,11 @@ def _grasp_ik(g: dict, hand, obj, T0, q_guess, lower, upper, src) -> np.ndarray:
     if not isinstance(contacts, list):
         raise ScenarioError("must be a list of [u1, u2], one per fingertip", field="grasp.contacts", value=contacts,
                             source=src)
-    if not g["tolerance"] > 0:
-        raise ScenarioError(f"must be positive [m], got {g['tolerance']}", field="grasp.tolerance",
-                            value=g["tolerance"], source=src)
     try:
         guess = None if g["q"] is None else np.clip(q_guess, lower, upper)
-        return solve_grasp(hand, obj, T0.rotation, T0.translation, contacts, q_guess=guess, lower=lower, upper=upper,
-                           tolerance=g["tolerance"], source=src).q
+        with scenario_fields(src):  # solve_grasp checks the tolerance, the contacts and the guess
+            return solve_grasp(hand, obj, T0.rotation, T0.translation, contacts, q_guess=guess, lower=lower,
+                               upper=upper, tolerance=g["tolerance"]).q
     except ModelError as err:
         raise ScenarioError(str(err), field="grasp.contacts", source=src) from None
 
@@ -715,14 +711,15 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
     x, y, z, w = o["orientation"]
     T0 = pin.SE3(pin.Quaternion(w, x, y, z).normalized().matrix(), np.array(o["position"]))
     m = s["motion"]
-    if m["type"] == "trapezoid":
-        motion = TrapezoidRotation(m["axis"], m["peak"], m["ramp"], m["hold"], m["centre"], T0, m["repeat"])
-    elif m["type"] == "twist":
-        motion = ConstantTwist(m["linear"], m["angular"], T0)
-    else:
-        poses = [pin.SE3(pin.Quaternion(p[6], p[3], p[4], p[5]).normalized().matrix(), np.array(p[:3]))
-                 for p in m["poses"]]
-        motion = Waypoints(m["times"], poses)
+    with scenario_fields(src):
+        if m["type"] == "trapezoid":
+            motion = TrapezoidRotation(m["axis"], m["peak"], m["ramp"], m["hold"], m["centre"], T0, m["repeat"])
+        elif m["type"] == "twist":
+            motion = ConstantTwist(m["linear"], m["angular"], T0)
+        else:
+            poses = [pin.SE3(pin.Quaternion(p[6], p[3], p[4], p[5]).normalized().matrix(), np.array(p[:3]))
+                     for p in m["poses"]]
+            motion = Waypoints(m["times"], poses)
     q0 = _grasp_guess(s["grasp"], hand, src)
     lim = s["limits"]
     lower = hand.lower if lim["joint_lower"] is None else np.asarray(lim["joint_lower"])
@@ -742,12 +739,13 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
         j = int(outside[0])
         raise ScenarioError(f"joint {hand.joint_names[j]} = {q0[j]:.6g} rad is outside its limits "
                             f"[{lower[j]:.6g}, {upper[j]:.6g}]", field="grasp.q", value=q0[j], source=src)
-    limits = [JointPositionLimit(lower, upper), JointVelocityLimit(lim["velocity"]),
-              JointAccelerationLimit(lim["acceleration"]), NormalForceLimit(lim["force_min"], lim["force_max"])]
-    if lim["grip_margin"] > 0:
-        limits.append(GripMarginLimit(lim["grip_margin"], s["contact"]["facets"]))
     pl = s["planner"]
-    objectives = terms_from_weights(pl["weights"]) if pl["weights"] else preset(pl["objective"])
+    with scenario_fields(src):
+        limits = [JointPositionLimit(lower, upper), JointVelocityLimit(lim["velocity"]),
+                  JointAccelerationLimit(lim["acceleration"]), NormalForceLimit(lim["force_min"], lim["force_max"])]
+        if lim["grip_margin"] > 0:
+            limits.append(GripMarginLimit(lim["grip_margin"], s["contact"]["facets"]))
+        objectives = terms_from_weights(pl["weights"]) if pl["weights"] else preset(pl["objective"])
     steps = pl["steps"]
     if steps is None:
         duration = pl["duration"] if pl["duration"] is not None else motion.duration
@@ -766,7 +764,8 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
     public = {k: v for k, v in s.items() if not k.startswith("_")}
     solver = _make_solver(pl["solver"], src)
     try:
-        return Planner(hand, obj, motion, q0, objectives, limits, settings, solver, scenario=public)
+        with scenario_fields(src):  # the planner, its step QP and mode selector check their settings
+            return Planner(hand, obj, motion, q0, objectives, limits, settings, solver, scenario=public)
     except (ContactError, SurfaceError) as err:  # the fingertips do not touch the object at the start
         field = "grasp.contacts" if s["grasp"].get("contacts") is not None else "grasp.q"
         raise ScenarioError(f"the initial grasp: {err}", field=field, source=src) from None

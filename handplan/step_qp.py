@@ -36,7 +36,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from .exceptions import ScenarioError
+from .exceptions import ParameterError
 from .limits import (GripMarginLimit, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, Limit,
                      NormalForceLimit)
 from .objectives import (ContactForceCost, JointAccelerationCost, JointVelocityCost, Objective, SlipCost,
@@ -143,15 +143,19 @@ class StepQP:
         elastic_tol: Largest equilibrium slack (unit-norm rows) of a feasible assignment.
         elastic_recheck: A slack between ``elastic_tol`` and this is re-decided with the equilibrium
             rows hard (the slack may be the solver's inaccuracy); a larger one means infeasible.
+
+    Raises:
+        ParameterError: For ``facets`` not an integer >= 3 or ``mu`` not a finite number >= 0 (named
+            ``StepQP(facets)``, ``StepQP(mu)``).
     """
 
     def __init__(self, objectives: Sequence[Objective], limits: Sequence[Limit], mu: float, facets: int = 8,
                  gap_gain: float = 1.0, solver: QPSolverBase | None = None, lambda_reg: float = 1e-9,
                  elastic_rho: float = 1e3, elastic_tol: float = 1e-8, elastic_recheck: float = 1e-4):
         if int(facets) != facets or facets < 3:
-            raise ScenarioError("must be an integer >= 3", field="contact.facets", value=facets)
+            raise ParameterError(f"must be an integer >= 3, got {facets}", "facets", "StepQP", facets)
         if not (math.isfinite(mu) and mu >= 0):
-            raise ScenarioError("must be a finite number >= 0", field="contact.mu", value=mu)
+            raise ParameterError(f"must be a finite number >= 0, got {mu}", "mu", "StepQP", mu)
         self.objectives = list(objectives)
         self.limits = list(limits)
         self.mu = float(mu)

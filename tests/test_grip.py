@@ -17,7 +17,7 @@ import pytest
 
 import handplan
 from handplan.cli import main
-from handplan.exceptions import ScenarioError
+from handplan.exceptions import ParameterError, ScenarioError
 from handplan.limits import GripMarginLimit
 from handplan.results import ResultFormatError, read_result
 from handplan.scenario import load_scenario
@@ -89,13 +89,13 @@ def test_the_rows_are_the_pyramid_facets_moved_in_by_the_margin(facets):
 
 def test_zero_margin_adds_no_rows_and_no_friction_is_an_error():
     assert GripMarginLimit(0.0).constraint(_state()) is None
-    with pytest.raises(ScenarioError) as e:
+    with pytest.raises(ParameterError) as e:
         GripMarginLimit(0.1).constraint(_state(mu=0.0))
-    assert e.value.field == "limits.grip_margin"
+    assert (e.value.owner, e.value.parameter) == ("GripMarginLimit", "margin")
     for bad in (-0.1, math.nan, math.inf):
-        with pytest.raises(ScenarioError) as e:
+        with pytest.raises(ParameterError) as e:
             GripMarginLimit(bad)
-        assert e.value.field == "limits.grip_margin"
+        assert (e.value.owner, e.value.parameter) == ("GripMarginLimit", "margin")
 
 
 # ----------------------------------------------------------------------------------------------------

@@ -327,7 +327,7 @@ def test_object_inertia_defaults_and_unknown_solids():
     # an explicit, rotated inertia is accepted
     Rz = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     ObjectModel(Torus(0.05, 0.01), m, inertia=Rz @ np.diag([1e-5, 2e-5, 2.5e-5]) @ Rz.T)
-    with pytest.raises(ModelError, match="torus surface is not known: give object.inertia"):
+    with pytest.raises(ModelError, match="torus surface is not known: give the object's inertia"):
         ObjectModel(Torus(0.05, 0.01), m)
 
 

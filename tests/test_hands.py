@@ -20,7 +20,7 @@ import pinocchio as pin
 import pytest
 
 from handplan.contact import find_contacts
-from handplan.exceptions import GraspError, ModelError, ScenarioError
+from handplan.exceptions import GraspError, ModelError, ParameterError, ScenarioError
 from handplan.grasp import _chain_joints, contact_targets, solve_grasp
 from handplan.hands import (HANDS, allegro_hand, allegro_urdf, example_robot_data_dir, load_hand,
                             resolve_package_uri, urdf_collision_sphere, urdf_fingertip, urdf_hand)
@@ -395,7 +395,7 @@ def test_unreachable_grasp_names_the_finger_and_the_distance(allegro):
     with pytest.raises(GraspError) as info:
         solve_grasp(hand, obj, R, far, sc["grasp"]["contacts"])
     err = info.value
-    assert isinstance(err, ScenarioError) and err.field == "grasp.contacts"
+    assert isinstance(err, ParameterError) and (err.owner, err.parameter, err.field) == ("solve_grasp", "contacts", None)
     assert err.finger in ("index", "middle", "ring", "thumb") and err.distance > 0.01
     assert f"({err.finger}) cannot reach its contact" in str(err) and f"{err.distance:.3g} m left" in str(err)
     # through a scenario file too
@@ -407,9 +407,9 @@ def test_unreachable_grasp_names_the_finger_and_the_distance(allegro):
 def test_grasp_input_errors(allegro, ring_urdf, tmp_path):
     hand = allegro["right"]
     obj = make_object("cylinder", 0.05, radius=0.03, length=0.14)
-    with pytest.raises(ScenarioError, match="one \\[u1, u2\\] per fingertip \\(4"):
+    with pytest.raises(ParameterError, match="solve_grasp\\(contacts\\): needs one \\[u1, u2\\] per fingertip \\(4"):
         solve_grasp(hand, obj, np.eye(3), np.zeros(3), [[0.0, 0.0]])
-    with pytest.raises(ScenarioError, match=r"contacts\[2\]'.*xi = 0.1 is above"):
+    with pytest.raises(ParameterError, match=r"contact_targets\(contacts\[2\]\): .*xi = 0.1 is above"):
         solve_grasp(hand, obj, np.eye(3), np.zeros(3), [[0, 0], [0, 0], [0, 0.1], [0, 0]])
     sc = scenario_for_ring(ring_urdf)
     sc["grasp"]["contacts"] = None

@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from handplan.exceptions import ScenarioError
+from handplan.exceptions import ParameterError
 from handplan.motion import ConstantTwist, TrapezoidRotation, Waypoints
 
 
@@ -69,9 +69,9 @@ def test_waypoints_pass_through_poses_and_stop_there():
 
 
 def test_bad_motions_are_clear_errors():
-    with pytest.raises(ScenarioError, match="motion.ramp"):
+    with pytest.raises(ParameterError, match=r"TrapezoidRotation\(ramp\)"):
         TrapezoidRotation(ramp=0.0)
-    with pytest.raises(ScenarioError, match="motion.axis"):
+    with pytest.raises(ParameterError, match=r"TrapezoidRotation\(axis\)"):
         TrapezoidRotation(axis=(0, 0, 0))
-    with pytest.raises(ScenarioError, match="increasing"):
+    with pytest.raises(ParameterError, match=r"Waypoints\(times\).*increasing"):
         Waypoints([0.0, 0.5, 0.5], [pin.SE3.Identity()] * 3)

@@ -315,19 +315,6 @@ class ModeSelector:
                                                  for q in projected):
                         projected.append(p)
                 starts = projected
-        if self._split_now and not manifold:
-            fast = self.split.directions(modes, L, starts, self.scan, self.newton_iterations)
-            if fast is not None:
-                # the same search compiled (SplitStep.directions); None: a part needed a fallback
-                best, best_th, lowest, evaluations = fast
-                self._count += evaluations
-                if math.isfinite(lowest):
-                    key = saved_modes(modes)
-                    self._cands[key] = min(lowest, self._cands.get(key, math.inf))
-                if best is None:
-                    return None
-                self._last_dirs[modes] = best_th.copy()
-                return best
         best, best_th = None, None
         for th in starts:
             cand = self._exact(modes, dirs(th))

@@ -9,6 +9,7 @@ that no traceback reaches the user.
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -135,6 +136,13 @@ CASES = [
     ("weights-value", "set", ['planner.weights={contact-force = "a"}'], [], ["planner.weights.contact-force", "'a'"],
      2),
     ("fingertips-miss", "set", ['object.shape="sphere"'], [], ["grasp.q", "initial grasp", "does not touch"], 2),
+    # --- the core's checks, named by the scenario's field (handplan.scenario_fields) -----------------
+    ("grasp-contacts-count", "set", ["grasp.contacts=[[0.0, 0.0]]"], [],
+     ["field 'grasp.contacts'", "needs one [u1, u2] per fingertip (3"], 2),
+    ("grasp-contact-not-numbers", "set", ['grasp.contacts=[[0.0, 0.0], [0.0, 0.0], [0.0, "a"]]'], [],
+     ["field 'grasp.contacts[2]'", "must be 2 numbers (object surface coordinates)"], 2),
+    ("grasp-tolerance", "set", ["grasp.contacts=[[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]", "grasp.tolerance=0.0"], [],
+     ["field 'grasp.tolerance'", "must be positive [m], got 0.0"], 2),
     # --- names: unknown keys with the nearest valid name ---------------------------------------------
     ("unknown-key", "file", paper_with("mu = 0.5", "muu = 0.5"), [], ["{file}", "contact.muu", "did you mean 'mu'"], 2),
     ("unknown-section", "file", paper_with("[planner]", "[planer]"), [], ["{file}", "planer", "did you mean 'planner'"],
@@ -320,3 +328,187 @@ def test_subprocess_bad_urdf_tree_is_one_line(tmp_path):
     assert proc.returncode == 2
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, proc.stderr
+
+
+# --- two layers: the core names its parameters, the scenario its fields (handplan.scenario_fields) ----
+
+def _paper_parts():
+    """The paper's planner, built from its scenario: a hand, an object and a motion to give the core."""
+    from handplan.scenario import build_planner, load_scenario
+
+    return build_planner(load_scenario()[0])
+
+
+def _bad_planner(**change):
+    from handplan.planner import Planner, PlannerSettings
+
+    p = _paper_parts()
+    q0 = change.pop("q0", p.q0)
+    return Planner(p.hand, p.obj, p.motion, q0, p.objectives, p.limits, PlannerSettings(**change))
+
+
+def _bad_grasp(**change):
+    from handplan.grasp import solve_grasp
+
+    p = _paper_parts()
+    args = {"contacts": [[0.0, 0.0]] * 3, "q_guess": None, "tolerance": 1e-9}
+    args.update(change)
+    return solve_grasp(p.hand, p.obj, np.eye(3), np.zeros(3), args["contacts"], q_guess=args["q_guess"],
+                       tolerance=args["tolerance"])
+
+
+def _step_qp(**kw):
+    from handplan.step_qp import StepQP
+
+    return StepQP([], [], **{"mu": 0.5, **kw})
+
+
+def _mode_selector(**kw):
+    from handplan.modes import ModeSelector
+
+    return ModeSelector(_step_qp(), **kw)
+
+
+def _grip(*args, **kw):
+    from handplan.limits import GripMarginLimit
+
+    return GripMarginLimit(*args, **kw)
+
+
+def _trapezoid(**kw):
+    from handplan.motion import TrapezoidRotation
+
+    return TrapezoidRotation(**kw)
+
+
+def _twist(**kw):
+    from handplan.motion import ConstantTwist
+
+    return ConstantTwist(**kw)
+
+
+def _waypoints(times, n_poses):
+    import pinocchio as pin
+
+    from handplan.motion import Waypoints
+
+    return Waypoints(times, [pin.SE3.Identity()] * n_poses)
+
+
+def _contact_targets(contacts):
+    from handplan.grasp import contact_targets
+    from handplan.objects import make_object
+
+    return contact_targets(make_object("cylinder", 0.1, radius=0.03, length=0.1), np.eye(3), np.zeros(3), contacts)
+
+
+def _preset(name):
+    from handplan.objectives import preset
+
+    return preset(name)
+
+
+def _terms(weights):
+    from handplan.objectives import terms_from_weights
+
+    return terms_from_weights(weights)
+
+
+#: ``owner(parameter)``, a call that gives it a bad value, the element named (or None), a word of the message.
+CORE_CASES = [
+    ("StepQP(mu)", lambda: _step_qp(mu=-1.0), None, ">= 0"),
+    ("StepQP(facets)", lambda: _step_qp(facets=2), None, ">= 3"),
+    ("GripMarginLimit(facets)", lambda: _grip(0.1, facets=2), None, ">= 3"),
+    ("GripMarginLimit(margin)", lambda: _grip(-1.0), None, ">= 0 [N]"),
+    ("ModeSelector(modes)", lambda: _mode_selector(modes="rollin"), None, "unknown mode set 'rollin'"),
+    ("ModeSelector(enumerate_max)", lambda: _mode_selector(enumerate_max=-1), None, ">= 0"),
+    ("Planner(settings.dt)", lambda: _bad_planner(dt=0.0), None, "positive time step"),
+    ("Planner(q0)", lambda: _bad_planner(q0=[0.0, 0.5]), None, "needs 12 joint angles [rad] (joints: finger1_joint1"),
+    ("solve_grasp(q_guess)", lambda: _bad_grasp(q_guess=[0.0]), None, "needs 12 joint angles"),
+    ("solve_grasp(tolerance)", lambda: _bad_grasp(tolerance=0.0), None, "must be positive [m], got 0.0"),
+    ("solve_grasp(contacts)", lambda: _bad_grasp(contacts=[[0.0, 0.0]]), None, "needs one [u1, u2] per fingertip (3"),
+    ("contact_targets(contacts)", lambda: _contact_targets([[0.0, 0.0], [0.0, "a"]]), 1, "must be 2 numbers"),
+    ("TrapezoidRotation(axis)", lambda: _trapezoid(axis=(0.0, 0.0, 0.0)), None, "non-zero"),
+    ("TrapezoidRotation(peak)", lambda: _trapezoid(peak=math.inf), None, "finite"),
+    ("TrapezoidRotation(ramp)", lambda: _trapezoid(ramp=0.0), None, "positive duration"),
+    ("TrapezoidRotation(hold)", lambda: _trapezoid(hold=-1.0), None, "non-negative duration"),
+    ("ConstantTwist(linear)", lambda: _twist(linear=(math.nan, 0.0, 0.0)), None, "3 finite numbers"),
+    ("ConstantTwist(angular)", lambda: _twist(angular=(0.0, 0.0)), None, "3 finite numbers"),
+    ("Waypoints(times)", lambda: _waypoints([0.0, 0.5, 0.5], 3), None, "strictly increasing"),
+    ("Waypoints(poses)", lambda: _waypoints([0.0, 1.0], 1), None, "one pose per time"),
+    ("preset(name)", lambda: _preset("min-forse"), None, "unknown objective preset 'min-forse'"),
+    ("terms_from_weights(weights)", lambda: _terms({"slip": -1.0}), "slip", ">= 0"),
+]
+
+
+def test_every_entry_of_the_field_table_is_reached_by_a_core_check():
+    from handplan.scenario_fields import SCENARIO_FIELDS
+
+    assert [c[0] for c in CORE_CASES] == list(SCENARIO_FIELDS)
+
+
+@pytest.mark.parametrize("where, build, key, words", CORE_CASES, ids=[c[0] for c in CORE_CASES])
+def test_a_core_object_with_a_bad_parameter_names_the_parameter(where, build, key, words):
+    from handplan.exceptions import ParameterError, ScenarioError
+    from handplan.scenario_fields import SCENARIO_FIELDS
+
+    with pytest.raises(ParameterError) as info:
+        build()
+    err = info.value
+    assert f"{err.owner}({err.parameter})" == where and err.key == key
+    assert isinstance(err, ValueError) and not isinstance(err, ScenarioError)
+    assert str(err).startswith(err.where + ": ") and words in err.message
+    assert SCENARIO_FIELDS[where] not in str(err)  # the core does not speak TOML
+
+
+@pytest.mark.parametrize("where, build, key, words", CORE_CASES, ids=[c[0] for c in CORE_CASES])
+def test_the_same_while_a_scenario_is_built_names_the_field(where, build, key, words):
+    from handplan.exceptions import ScenarioError
+    from handplan.scenario_fields import SCENARIO_FIELDS, scenario_fields
+
+    field = SCENARIO_FIELDS[where] + ("" if key is None else f"[{key}]" if isinstance(key, int) else f".{key}")
+    with pytest.raises(ScenarioError) as info:
+        with scenario_fields("s.toml"):
+            build()
+    err = info.value
+    assert (err.field, err.source) == (field, "s.toml")
+    assert str(err).startswith(f"s.toml: field '{field}': ") and words in str(err) and where not in str(err)
+
+
+def test_a_bad_parameter_from_python_and_from_a_scenario():
+    """``StepQP(mu=-1)`` names ``mu``; the same friction through a scenario names ``contact.mu``."""
+    from handplan.exceptions import ParameterError, ScenarioError
+    from handplan.scenario import load_scenario
+
+    with pytest.raises(ParameterError, match=r"^StepQP\(mu\): must be a finite number >= 0, got -1"):
+        _step_qp(mu=-1)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(overrides={"contact.mu": -1.0})
+    assert info.value.field == "contact.mu" and "StepQP" not in str(info.value)
+
+
+def test_the_core_speaks_no_toml():
+    """No core module raises a ScenarioError or writes a scenario field into a message."""
+    import re
+
+    from handplan.scenario import SCHEMA
+
+    fields = {f"{section}.{key}" for section, keys in SCHEMA.items() for key in keys}
+    core = ["step_qp", "modes", "planner", "grasp", "objectives", "limits", "motion", "hand", "hands", "objects"]
+    for name in core:
+        text = (ROOT / "handplan" / f"{name}.py").read_text()
+        assert "ScenarioError(" not in text, name
+        for message in re.findall(r'raise \w+Error\((f?"[^"]*")', text):
+            assert not any(f in message for f in fields), (name, message)
+
+
+def test_a_grasp_error_names_the_parameter_in_the_core_and_the_field_in_the_scenario():
+    from handplan.exceptions import GraspError, ScenarioError
+    from handplan.scenario_fields import to_scenario_error
+
+    core = GraspError("fingertip 1 (ring) cannot reach its contact", contact=1, finger="ring", distance=0.01)
+    assert str(core) == "solve_grasp(contacts): fingertip 1 (ring) cannot reach its contact" and core.field is None
+    scen = to_scenario_error(core, "s.toml")
+    assert isinstance(scen, GraspError) and isinstance(scen, ScenarioError)
+    assert str(scen) == "s.toml: field 'grasp.contacts': fingertip 1 (ring) cannot reach its contact"
+    assert (scen.contact, scen.finger, scen.distance) == (1, "ring", 0.01)

@@ -49,10 +49,20 @@ class ObjectMotion(ABC):
         return {"type": type(self).__name__}
 
 
-def _unit(axis, parameter: str, owner: str) -> np.ndarray:
-    a = np.asarray(axis, dtype=float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:
-        raise ParameterError(f"must be a non-zero 3-vector, got {np.asarray(axis).tolist()}", parameter, owner, axis)
+def unit_axis(axis, parameter: str = "axis", owner: str = "TrapezoidRotation") -> np.ndarray:
+    """``axis`` normalised: the one check of a rotation axis (the scenario layer calls it when a file is read).
+
+    Raises:
+        ParameterError: For anything but 3 finite numbers, or a vector of norm below 1e-12.
+    """
+    try:
+        a = np.asarray(axis, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"must be 3 finite numbers, got {axis!r}", parameter, owner, axis) from None
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ParameterError(f"must be 3 finite numbers, got {a.tolist()}", parameter, owner, axis)
+    if np.linalg.norm(a) < 1e-12:
+        raise ParameterError(f"must be a non-zero vector, got {a.tolist()}", parameter, owner, axis)
     return a / np.linalg.norm(a)
 
 
@@ -75,7 +85,7 @@ class TrapezoidRotation(ObjectMotion):
 
     def __init__(self, axis=(1.0, 0.0, 0.0), peak: float = 1.0, ramp: float = 0.25, hold: float = 0.5,
                  centre=(0.0, 0.0, 0.0), initial: pin.SE3 | None = None, repeat: bool = False):
-        self.axis = _unit(axis, "axis", "TrapezoidRotation")
+        self.axis = unit_axis(axis, "axis", "TrapezoidRotation")
         self.peak, self.ramp, self.hold = float(peak), float(ramp), float(hold)
         if not (math.isfinite(self.peak)):
             raise ParameterError(f"must be a finite number [rad/s], got {peak}", "peak", "TrapezoidRotation", peak)

@@ -4,7 +4,11 @@ Every field, its unit and default is listed in :data:`SCHEMA` (and in ``docs/sce
 scenario is validated field by field: a wrong type, value or an unknown key raises
 :class:`handplan.exceptions.ScenarioError` naming the file, the dotted field and the value (unknown
 keys get the nearest valid name). :func:`resolve` fills in every default; the resolved scenario is
-saved in each plan's ``meta.scenario`` so a run can be repeated from it.
+saved in each plan's ``meta.scenario`` so a run can be repeated from it. :func:`build_planner` leaves the
+checks of the core's own parameters to the core: it builds the core's objects inside
+:func:`handplan.scenario_fields.scenario_fields`, which turns their
+:class:`~handplan.exceptions.ParameterError` into a :class:`ScenarioError` naming the field
+(``docs/bad-input.md``, "Two layers of bad values").
 
 The paper's task ships as ``handplan/scenarios/paper.toml`` and is the default scenario.
 """
@@ -450,8 +454,11 @@ def _consistency(s: dict, source) -> None:
     types = ("trapezoid", "twist", "waypoints")
     if m["type"] not in types:
         raise _err(f"unknown motion type '{m['type']}'{_suggest(m['type'], types)}", "motion.type", None, source)
-    if m["type"] == "trapezoid" and math.sqrt(sum(x * x for x in m["axis"])) < 1e-12:
-        raise _err("must be a non-zero vector", "motion.axis", m["axis"], source)
+    if m["type"] == "trapezoid":  # the motion's own check of its axis, named motion.axis
+        from .motion import unit_axis
+
+        with scenario_fields(source):
+            unit_axis(m["axis"], "axis", "TrapezoidRotation")
     if m["type"] == "waypoints" or m["poses"] is not None:
         times, poses = m["times"], m["poses"]
         if times is None or len(times) < 2:
@@ -472,9 +479,11 @@ def _consistency(s: dict, source) -> None:
         m["poses"] = [[float(x) for x in p] for p in poses]
     if s["hand"]["name"] is None and s["hand"]["urdf"] is None:
         raise _err("give a named hand (name = \"paper\") or a urdf with fingertips", "hand.name", None, source)
-    modes = ("general", "rolling", "pure-rolling")
-    if pl["modes"] not in modes:
-        raise _err(f"unknown mode set '{pl['modes']}'{_suggest(pl['modes'], modes)}", "planner.modes", None, source)
+    from .modes import MODE_SETS  # the mode selector's names, checked here to name the nearest one
+
+    if pl["modes"] not in MODE_SETS:
+        raise _err(f"unknown mode set '{pl['modes']}'{_suggest(pl['modes'], MODE_SETS)}", "planner.modes", None,
+                   source)
 
 
 def parse_value(text: str):
@@ -692,7 +701,9 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
     """A :class:`handplan.planner.Planner` from a resolved scenario.
 
     Raises:
-        ScenarioError, ModelError: When the scenario does not fit the hand (joint count, links...).
+        ScenarioError, ModelError: When the scenario does not fit the hand (joint count, links...); the
+            core's checks of the objects built here come out as a :class:`ScenarioError` naming the field
+            (:data:`handplan.scenario_fields.SCENARIO_FIELDS`).
     """
     import pinocchio as pin
 

@@ -54,6 +54,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from handplan.qp import proxsuite_dense
+
 from .metrics import BIG, SHIFT, cost, primal_residual, qp_metrics, shgeom
 from .record import key_contacts, key_kind
 
@@ -187,22 +189,11 @@ def solve_qpsolvers(p, solver: str, kw: dict):
 
 
 def _proxsuite_new(p, settings: str):
-    from proxsuite import proxqp
-
-    n, me, mi = p.H.shape[0], p.A.shape[0], p.C.shape[0]
-    qp = proxqp.dense.QP(n, me, mi, True)
-    s = qp.settings
-    s.verbose = False
-    s.max_iter = PROXSUITE_MAX_ITER
-    s.initial_guess = proxqp.InitialGuess.NO_INITIAL_GUESS
+    accuracy = {}
     if settings == "high_accuracy":
-        s.eps_abs = 1e-9
-        s.eps_rel = 0.0
-        s.check_duality_gap = True
-        s.eps_duality_gap_abs = 1e-9
-        s.eps_duality_gap_rel = 0.0
-    qp.init(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
-    return qp
+        accuracy = {"eps_abs": 1e-9, "eps_rel": 0.0, "check_duality_gap": True, "eps_duality_gap_abs": 1e-9,
+                    "eps_duality_gap_rel": 0.0}
+    return proxsuite_dense(p, max_iter=PROXSUITE_MAX_ITER, initial_guess="NO_INITIAL_GUESS", **accuracy)
 
 
 def split_proxsuite_z(z, p):

@@ -223,6 +223,29 @@ def phase1_problem(p: QPProblem, eps: float = 1e-10) -> tuple[QPProblem, dict]:
     return QPProblem(H, g, A, np.array(p.b, dtype=float), C, l, u, lb, ub), sl
 
 
+def proxsuite_dense(p: QPProblem, **settings):
+    """A ProxSuite dense QP object for ``p`` (variable bounds as ProxSuite's box), initialised, not solved.
+
+    The object is created, ``verbose`` turned off, each of ``settings`` set on ``qp.settings``
+    (``initial_guess`` may be given by its ``proxqp.InitialGuess`` name, e.g. ``"NO_INITIAL_GUESS"``),
+    then ``qp.init`` called with ``p``'s arrays as they are (``p.C``, ``p.l``, ``p.u`` may be ``None``
+    for no inequality rows). The one setup of every ProxSuite QP of handplan and its benchmarks.
+    """
+    from proxsuite import proxqp
+
+    n, me = p.H.shape[0], p.A.shape[0]
+    mi = 0 if p.C is None else p.C.shape[0]
+    qp = proxqp.dense.QP(n, me, mi, True)
+    s = qp.settings
+    s.verbose = False
+    for name, value in settings.items():
+        if name == "initial_guess" and isinstance(value, str):
+            value = getattr(proxqp.InitialGuess, value)
+        setattr(s, name, value)
+    qp.init(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
+    return qp
+
+
 class QPSolverBase:
     """Interface of the step's QP solvers."""
 
@@ -271,19 +294,8 @@ class ProxSuiteSolver(QPSolverBase):
         self._cache.clear()
 
     def _new(self, p: QPProblem, eps_inf: float):
-        from proxsuite import proxqp
-
-        n, me, mi = p.H.shape[0], p.A.shape[0], p.C.shape[0]
-        qp = proxqp.dense.QP(n, me, mi, True)
-        s = qp.settings
-        s.eps_abs = self.eps_abs
-        s.eps_rel = 0.0
-        s.eps_primal_inf = eps_inf
-        s.max_iter = self.max_iter
-        s.verbose = False
-        s.initial_guess = proxqp.InitialGuess.NO_INITIAL_GUESS
-        qp.init(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
-        return qp
+        return proxsuite_dense(p, eps_abs=self.eps_abs, eps_rel=0.0, eps_primal_inf=eps_inf, max_iter=self.max_iter,
+                               initial_guess="NO_INITIAL_GUESS")
 
     def _accept(self, qp, p: QPProblem):
         from proxsuite import proxqp
@@ -348,12 +360,7 @@ class ProxSuiteSolver(QPSolverBase):
         # An active-set solver decides feasibility exactly; ProxSuite's own verdict is what is in doubt.
         z = _solve_qpsolvers(pp, "daqp")
         if z is None:
-            qp = proxqp.dense.QP(pp.H.shape[0], pp.A.shape[0], pp.C.shape[0], True)
-            qp.settings.eps_abs = 1e-11
-            qp.settings.eps_rel = 0.0
-            qp.settings.max_iter = self.max_iter
-            qp.settings.verbose = False
-            qp.init(pp.H, pp.g, pp.A, pp.b, pp.C, pp.l, pp.u, pp.lb, pp.ub)
+            qp = proxsuite_dense(pp, eps_abs=1e-11, eps_rel=0.0, max_iter=self.max_iter)
             qp.solve()
             attempts.append("phase1-proxsuite")
             iters += qp.results.info.iter
@@ -371,13 +378,7 @@ class ProxSuiteSolver(QPSolverBase):
         from proxsuite import proxqp
 
         ep, sl = elastic_problem(p, self.rho)
-        qp = proxqp.dense.QP(ep.H.shape[0], ep.A.shape[0], ep.C.shape[0], True)
-        qp.settings.eps_abs = 1e-9
-        qp.settings.eps_rel = 0.0
-        qp.settings.max_iter = self.elastic_max_iter
-        qp.settings.eps_primal_inf = 1e-14
-        qp.settings.verbose = False
-        qp.init(ep.H, ep.g, ep.A, ep.b, ep.C, ep.l, ep.u, ep.lb, ep.ub)
+        qp = proxsuite_dense(ep, eps_abs=1e-9, eps_rel=0.0, max_iter=self.elastic_max_iter, eps_primal_inf=1e-14)
         qp.solve()
         attempts.append("elastic")
         self.stats["elastic"] += 1

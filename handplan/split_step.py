@@ -757,20 +757,16 @@ class SplitStep:
     def _proxsuite(self, key, H, g, A, b, C, l, u, lb, ub):
         from proxsuite import proxqp
 
+        from .qp import proxsuite_dense
+
         n, me, mi = H.shape[0], A.shape[0], C.shape[0]
         pk = (key, n, me, mi)
         qp = self._prox.get(pk)
         try:
             if qp is None:
-                qp = proxqp.dense.QP(n, me, mi, True)
-                s = qp.settings
-                s.eps_abs = 1e-10
-                s.eps_rel = 0.0
-                s.eps_primal_inf = 1e-6
-                s.max_iter = 300
-                s.verbose = False
-                s.initial_guess = proxqp.InitialGuess.NO_INITIAL_GUESS
-                qp.init(H, g, A, b, C if mi else None, l if mi else None, u if mi else None, lb, ub)
+                rows = (C, l, u) if mi else (None, None, None)
+                qp = proxsuite_dense(QPProblem(H, g, A, b, *rows, lb, ub), eps_abs=1e-10, eps_rel=0.0,
+                                     eps_primal_inf=1e-6, max_iter=300, initial_guess="NO_INITIAL_GUESS")
             else:
                 qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
                 qp.settings.max_iter = 100

@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from handplan.paper import paper_planner
-from handplan.qp import INF, ProxSuiteSolver, QPProblem, QpsolversSolver, _solve_qpsolvers, primal_residual
+from handplan.qp import (INF, ProxSuiteSolver, QPProblem, QpsolversSolver, _solve_qpsolvers, primal_residual,
+                         proxsuite_dense)
 from handplan.step_qp import RELAXED, ROLL, SLIDE, UNLOADED, StepQP
 
 DATA = Path(__file__).parent / "data"
@@ -282,3 +283,23 @@ def test_the_highs_backend_prints_no_banner():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "done", r.stdout
+
+
+def test_proxsuite_dense_sets_up_the_qp_as_asked():
+    """The one ProxSuite setup: the settings given (an initial guess by name), verbose off, the problem's data
+    (no inequality rows as ``None``) in; it solves the QP the other backends solve."""
+    from proxsuite import proxqp
+
+    H, g = np.diag([2.0, 1.0]), np.array([-2.0, -1.0])
+    A, b = np.array([[1.0, 1.0]]), np.array([1.0])
+    lb, ub = np.array([0.0, -INF]), np.array([INF, INF])
+    qp = proxsuite_dense(QPProblem(H, g, A, b, None, None, None, lb, ub), eps_abs=1e-11, eps_rel=0.0, max_iter=50,
+                         initial_guess="NO_INITIAL_GUESS")
+    s = qp.settings
+    assert (s.eps_abs, s.eps_rel, s.max_iter, s.verbose) == (1e-11, 0.0, 50, False)
+    assert s.initial_guess == proxqp.InitialGuess.NO_INITIAL_GUESS
+    qp.solve()
+    p = QPProblem(H, g, A, b, np.zeros((0, 2)), np.zeros(0), np.zeros(0), lb, ub)
+    np.testing.assert_allclose(np.array(qp.results.x), _solve_qpsolvers(p, "daqp"), atol=1e-8)
+    with pytest.raises(AttributeError):
+        proxsuite_dense(p, no_such_setting=1)

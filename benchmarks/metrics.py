@@ -7,7 +7,9 @@ r"""Metrics of the benchmark, as qpbenchmark defines them, for QPs in ProxSuite'
 positive when the upper bound is active, negative at the lower one) and ``z_box`` (the variable bounds,
 same signs), so that stationarity reads :math:`Hx + g + A^Ty + C^Tz + z_{box} = 0`:
 
-- primal residual :math:`\max(|Ax - b|_\infty, [Cx - u]^+, [l - Cx]^+, [x - u_b]^+, [l_b - x]^+)`;
+- primal residual :math:`\max(|Ax - b|_\infty, [Cx - u]^+, [l - Cx]^+, [x - u_b]^+, [l_b - x]^+)`, handplan's own
+  (:func:`handplan.qp.primal_residual`, the one the step core accepts solutions by; an absent bound,
+  ``+-1e20``, is never violated by a finite ``x`` below it);
 - dual residual :math:`|Hx + g + A^Ty + C^Tz + z_{box}|_\infty`;
 - duality gap :math:`|x^THx + g^Tx + b^Ty + u^Tz^+ + l^Tz^- + u_b^Tz_{box}^+ + l_b^Tz_{box}^-|` over the
   finite bounds (``v^+ = max(v, 0)``, ``v^- = min(v, 0)``) -- qpsolvers' ``Solution.duality_gap`` with
@@ -22,6 +24,8 @@ same signs), so that stationarity reads :math:`Hx + g + A^Ty + C^Tz + z_{box} = 
 from __future__ import annotations
 
 import numpy as np
+
+from handplan.qp import objective_value as cost, primal_residual  # noqa: F401  (the benchmark's metrics)
 
 BIG = 1e19  # |bound| >= BIG: no bound (ProxSuite's convention is 1e20)
 SHIFT = 10.0  # qpbenchmark's shift
@@ -45,23 +49,6 @@ def shgeom(values, shift: float = SHIFT) -> float:
 
 def _finite(v):
     return np.abs(v) < BIG
-
-
-def cost(p, x) -> float:
-    return float(0.5 * x @ p.H @ x + p.g @ x)
-
-
-def primal_residual(p, x) -> float:
-    r = 0.0
-    if len(p.b):
-        r = max(r, float(np.max(np.abs(p.A @ x - p.b))))
-    if len(p.l):
-        Cx = p.C @ x
-        r = max(r, float(np.max(np.where(_finite(p.u), Cx - p.u, 0.0), initial=0.0)),
-                float(np.max(np.where(_finite(p.l), p.l - Cx, 0.0), initial=0.0)))
-    r = max(r, float(np.max(np.where(_finite(p.ub), x - p.ub, 0.0), initial=0.0)),
-            float(np.max(np.where(_finite(p.lb), p.lb - x, 0.0), initial=0.0)))
-    return r
 
 
 def dual_residual(p, x, y, z, z_box) -> float:

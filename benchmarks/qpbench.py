@@ -54,7 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handplan.qp import proxsuite_dense
+from handplan.qp import proxsuite_dense, to_qpsolvers
 
 from .metrics import BIG, SHIFT, cost, primal_residual, qp_metrics, shgeom
 from .record import key_contacts, key_kind
@@ -129,22 +129,6 @@ def qpsolvers_backends(requested=None) -> tuple[list[str], dict]:
     return out, skipped
 
 
-def to_qpsolvers(p):
-    """``(qpsolvers.Problem, fin_u, fin_l)`` of a ProxSuite-form QP."""
-    import qpsolvers
-
-    fin_l = np.abs(p.l) < BIG
-    fin_u = np.abs(p.u) < BIG
-    G = np.vstack((p.C[fin_u], -p.C[fin_l]))
-    h = np.concatenate((p.u[fin_u], -p.l[fin_l]))
-    lb = np.where(np.abs(p.lb) < BIG, p.lb, -np.inf)
-    ub = np.where(np.abs(p.ub) < BIG, p.ub, np.inf)
-    prob = qpsolvers.Problem(p.H, p.g, G if len(h) else None, h if len(h) else None,
-                             p.A if len(p.b) else None, p.b if len(p.b) else None,
-                             lb if np.any(np.isfinite(lb)) else None, ub if np.any(np.isfinite(ub)) else None)
-    return prob, fin_u, fin_l
-
-
 def _duals_from_qpsolvers(sol, p, fin_u, fin_l):
     n, mi = p.H.shape[0], p.C.shape[0]
     y = None if sol.y is None else np.asarray(sol.y, dtype=float)
@@ -172,7 +156,7 @@ def solve_qpsolvers(p, solver: str, kw: dict):
     """``(x, y, z, z_box, seconds, found)``."""
     import qpsolvers
 
-    prob, fin_u, fin_l = to_qpsolvers(p)
+    prob, fin_u, fin_l = to_qpsolvers(p, drop_free_bounds=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         t0 = time.perf_counter()
@@ -336,7 +320,7 @@ def reference(p):
                 ("clarabel", {}), ("piqp", {}))
     import qpsolvers
 
-    prob, _, _ = to_qpsolvers(p)
+    prob, _, _ = to_qpsolvers(p, drop_free_bounds=True)
     infeasible = False
     for solver, kw in attempts:
         if solver not in qpsolvers.available_solvers:

@@ -416,7 +416,12 @@ _ACCURACY = {
 }
 
 
-def _solve_qpsolvers(p: QPProblem, solver: str):
+def to_qpsolvers(p: QPProblem, drop_free_bounds: bool = False):
+    """``(qpsolvers.Problem, fin_u, fin_l)`` of ``p``: ``G = [C[fin_u]; -C[fin_l]]``, ``h = [u[fin_u];
+    -l[fin_l]]`` over the rows with a finite upper (``fin_u``) or lower (``fin_l``) bound; absent variable
+    bounds (``+-1e20``) as ``+-inf``. ``drop_free_bounds``: no ``lb`` (``ub``) vector at all when none of its
+    entries is finite (what the benchmark gives each backend, so that none meets bounds it would make rows of).
+    The one conversion of handplan's QPs to qpsolvers, also the benchmark's."""
     import qpsolvers
 
     fin_l = p.l > -INF / 2
@@ -425,8 +430,18 @@ def _solve_qpsolvers(p: QPProblem, solver: str):
     h = np.concatenate((p.u[fin_u], -p.l[fin_l]))
     lb = np.where(p.lb > -INF / 2, p.lb, -np.inf)
     ub = np.where(p.ub < INF / 2, p.ub, np.inf)
+    if drop_free_bounds:
+        lb = lb if np.any(np.isfinite(lb)) else None
+        ub = ub if np.any(np.isfinite(ub)) else None
     prob = qpsolvers.Problem(p.H, p.g, G if len(h) else None, h if len(h) else None,
                              p.A if len(p.b) else None, p.b if len(p.b) else None, lb, ub)
+    return prob, fin_u, fin_l
+
+
+def _solve_qpsolvers(p: QPProblem, solver: str):
+    import qpsolvers
+
+    prob, _, _ = to_qpsolvers(p)
     try:
         sol = qpsolvers.solve_problem(prob, solver=solver, **_ACCURACY.get(solver, {}))
     except Exception:

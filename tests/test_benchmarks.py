@@ -65,6 +65,22 @@ def _two_variable_qp(kind):
     return QPProblem(H, g, A, b, np.zeros((0, 2)), np.zeros(0), np.zeros(0), -free, np.array([0.25, INF]))
 
 
+def test_the_benchmark_measures_with_handplans_residual_and_conversion():
+    """No copies: the primal residual and cost are handplan's, and the benchmark gives the backends handplan's
+    conversion, without the bound vectors that have no finite entry (rows of infinite bounds otherwise)."""
+    from handplan import qp
+
+    assert metrics.primal_residual is qp.primal_residual and metrics.cost is qp.objective_value
+    assert qpbench.to_qpsolvers is qp.to_qpsolvers
+    p = _two_variable_qp("row-upper")
+    prob, fin_u, fin_l = qp.to_qpsolvers(p, drop_free_bounds=True)
+    assert prob.lb is None and prob.ub is None and fin_u.tolist() == [True] and fin_l.tolist() == [False]
+    prob = qp.to_qpsolvers(p)[0]
+    assert np.all(np.isinf(prob.lb)) and np.all(np.isinf(prob.ub))
+    np.testing.assert_array_equal(prob.G, [[1.0, 0.0]])
+    np.testing.assert_array_equal(prob.h, [0.25])
+
+
 X_STAR = np.array([0.25, 0.75])
 COST_STAR = 0.5 * (0.25 ** 2 + 0.75 ** 2) - 1.0
 

@@ -49,6 +49,7 @@ from matplotlib.figure import Figure
 from .exceptions import HandplanError
 from .palette import MODE_COLOURS  # the mode timelines' colours, shared with the viewer
 from .results import Result, normal_force, read_result, sliding_share, sliding_share_per_contact
+from .surfaces import coordinates
 
 #: One colour per finger (contact ``i`` uses ``FINGER_COLOURS[i % len]``): Okabe-Ito, colour-blind safe.
 FINGER_COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9")
@@ -76,15 +77,6 @@ DRIFT_FLOOR = 1e-15
 #: Formats :func:`plot_result` can write.
 SUPPORTED_FORMATS = ("png", "svg", "pdf")
 
-#: Labels and units of surface coordinates, by the surface's ``shape`` in the plan's meta.
-_COORDINATES = {
-    "cylinder": (("eta", "rad"), ("xi", "m")),
-    "sphere": (("alpha", "rad"), ("beta", "rad")),
-    "hemisphere": (("alpha", "rad"), ("beta", "rad")),
-    "ellipsoid": (("alpha", "rad"), ("beta", "rad")),
-    "torus": (("phi", "rad"), ("theta", "rad")),
-    "plane": (("x", "m"), ("y", "m")),
-}
 _GREEK = {"eta": "\u03b7", "xi": "\u03be", "alpha": "\u03b1", "beta": "\u03b2", "phi": "\u03c6",
           "theta": "\u03b8"}
 
@@ -345,7 +337,7 @@ def fig_joint_velocities(r: Result, finger: int, label: str | None = None) -> Fi
 
 
 def _coord_labels(shape: str | None):
-    (a, ua), (b, ub) = _COORDINATES.get(shape or "", (("u1", "-"), ("u2", "-")))
+    (a, ua), (b, ub) = coordinates(shape)  # by the surface's ``shape`` in the plan's meta
     return f"{_GREEK.get(a, a)} [{ua}]", f"{_GREEK.get(b, b)} [{ub}]"
 
 

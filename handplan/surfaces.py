@@ -169,6 +169,8 @@ class Surface(ABC):
     open_bounds: tuple = ((False, False), (False, False))
     #: Names of the two coordinates, for messages.
     coordinate_names: tuple = ("u1", "u2")
+    #: Units of the two coordinates (``"-"``: unknown), for figures.
+    coordinate_units: tuple = ("-", "-")
 
     @abstractmethod
     def derivatives(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -271,6 +273,7 @@ class Ellipsoid(Surface):
 
     name = "ellipsoid"
     coordinate_names = ("alpha", "beta")
+    coordinate_units = ("rad", "rad")
 
     def __init__(self, axes: Sequence[float], centre: Sequence[float] = (0.0, 0.0, 0.0),
                  beta_range: tuple[float, float] | None = None):
@@ -365,6 +368,7 @@ class Cylinder(Surface):
 
     name = "cylinder"
     coordinate_names = ("eta", "xi")
+    coordinate_units = ("rad", "m")
 
     def __init__(self, radius: float, length: float):
         radius, length = float(radius), float(length)
@@ -404,6 +408,7 @@ class Torus(Surface):
 
     name = "torus"
     coordinate_names = ("phi", "theta")
+    coordinate_units = ("rad", "rad")
 
     def __init__(self, major_radius: float, minor_radius: float):
         R, r = float(major_radius), float(minor_radius)
@@ -445,6 +450,7 @@ class Plane(Surface):
 
     name = "plane"
     coordinate_names = ("x", "y")
+    coordinate_units = ("m", "m")
 
     def __init__(self, size: Sequence[float] | None = None):
         self.size = None if size is None else (float(size[0]), float(size[1]))
@@ -610,3 +616,53 @@ class GenericSurface(Surface):
                 if d < best_d:
                     best, best_d = np.array([a, b]), d
         return best
+
+
+# ----------------------------------------------------------------------------------------------------
+# shapes by name: the one table from a saved shape name (``Surface.params()["shape"]``) to its class
+#: The built-in surface of each shape name (a hemisphere is a :class:`Sphere` with ``beta`` in [0, pi]).
+SURFACE_CLASSES: dict = {"ellipsoid": Ellipsoid, "sphere": Sphere, "hemisphere": Sphere, "cylinder": Cylinder,
+                         "torus": Torus, "plane": Plane}
+
+
+def surface_class(shape: str | None) -> type:
+    """The class of a built-in shape name; :class:`Surface` (coordinates ``u1``, ``u2``, units unknown)
+    for any other name (a generic chart)."""
+    return SURFACE_CLASSES.get(shape or "", Surface)
+
+
+def coordinates(shape: str | None) -> tuple:
+    """``((name1, unit1), (name2, unit2))`` of a shape's surface coordinates (:func:`surface_class`)."""
+    cls = surface_class(shape)
+    return tuple(zip(cls.coordinate_names, cls.coordinate_units))
+
+
+def surface_from_params(params: dict) -> Surface:
+    """The built-in surface that :meth:`Surface.params` describes (the inverse of ``params``: the
+    ``object`` and ``fingertips[i].surface`` of a saved plan's meta).
+
+    Raises:
+        SurfaceError: For a shape that is not built in (a generic chart is a function, which a plan
+            does not save), or parameters the shape's constructor refuses.
+    """
+    shape = params.get("shape")
+    centre = params.get("centre") or (0.0, 0.0, 0.0)
+    beta = params.get("beta_range")
+    beta = None if beta is None else (float(beta[0]), float(beta[1]))
+    try:
+        if shape in ("sphere", "hemisphere"):
+            out = Sphere(params["radius"], centre, beta)
+            out.name = shape
+            return out
+        if shape == "ellipsoid":
+            return Ellipsoid(params["axes"], centre, beta)
+        if shape == "cylinder":
+            return Cylinder(params["radius"], params["length"])
+        if shape == "torus":
+            return Torus(params["major_radius"], params["minor_radius"])
+        if shape == "plane":
+            return Plane(params.get("size"))
+    except (KeyError, TypeError) as err:
+        raise SurfaceError(f"{shape}: the saved parameters {params!r} lack or garble {err}") from None
+    raise SurfaceError(f"a {shape!r} surface cannot be rebuilt from its parameters; built-in shapes: "
+                       f"{', '.join(SURFACE_CLASSES)}")

@@ -144,6 +144,35 @@ def test_result_arrays_are_explicit_attributes(saved):
         r.not_an_array  # noqa: B018
 
 
+def test_saved_shapes_rebuild_the_plans_surfaces(saved):
+    """The meta's object and fingertip surfaces rebuild (handplan.surfaces.surface_from_params, the one table of
+    shape names) into the surfaces that wrote them; every built-in shape round-trips, a generic chart does not."""
+    import math
+
+    from handplan.exceptions import SurfaceError
+    from handplan.surfaces import (Cylinder, Ellipsoid, Plane, Sphere, Torus, coordinates, surface_class,
+                                   surface_from_params)
+
+    r = read_result(saved)
+    obj = surface_from_params(r.meta["object"])
+    assert isinstance(obj, Cylinder) and obj.params() == {k: r.meta["object"][k] for k in obj.params()}
+    for tip in r.meta["fingertips"]:
+        assert surface_from_params(tip["surface"]).params() == tip["surface"]
+    for s in (Sphere(0.02, (0.0, 0.01, 0.0)), Sphere.hemisphere(0.01), Cylinder(0.03, 0.1), Torus(0.1, 0.02),
+              Ellipsoid([0.01, 0.02, 0.03], beta_range=(0.0, math.pi)), Plane((0.2, 0.3)), Plane()):
+        back = surface_from_params(json.loads(json.dumps(s.params())))
+        assert type(back) is type(s) and back.params() == s.params() and back.bounds == s.bounds
+        u = np.array([0.3, 0.7])
+        for a, b in zip(s.derivatives(u), back.derivatives(u)):
+            np.testing.assert_array_equal(a, b)
+        assert surface_class(s.params()["shape"]) is type(s)
+    with pytest.raises(SurfaceError):
+        surface_from_params({"shape": "generic"})
+    assert coordinates("cylinder") == (("eta", "rad"), ("xi", "m"))
+    assert coordinates("hemisphere") == (("alpha", "rad"), ("beta", "rad"))
+    assert coordinates("generic") == coordinates(None) == (("u1", "-"), ("u2", "-"))
+
+
 def test_result_repr_is_short_and_summary_tells_the_plan(saved):
     r = read_result(saved)
     text = repr(r)

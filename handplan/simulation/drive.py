@@ -20,7 +20,8 @@ import math
 import numpy as np
 
 from ..hand import Fingertip, HandModel
-from ..surfaces import Ellipsoid, Sphere
+from ..exceptions import SurfaceError
+from ..surfaces import Sphere, surface_from_params
 from .settings import SimulationError
 
 
@@ -31,12 +32,12 @@ def plan_hand(meta: dict, urdf) -> HandModel:
     tips = []
     for i, tip in enumerate(meta["fingertips"]):
         surface = tip.get("surface") or {}
-        if tip.get("radius") is not None:
-            s = Sphere.hemisphere(float(tip["radius"]))
-        elif "axes" in surface:
-            s = Ellipsoid(surface["axes"], beta_range=(0.0, math.pi))
-        else:
-            raise SimulationError(f"fingertip {i}: a {surface.get('shape')!r} tip has no simulated shape")
+        if not surface and tip.get("radius") is not None:  # a file without the tip's surface
+            surface = Sphere.hemisphere(float(tip["radius"])).params()
+        try:
+            s = surface_from_params(surface)
+        except SurfaceError:
+            raise SimulationError(f"fingertip {i}: a {surface.get('shape')!r} tip has no simulated shape") from None
         rot = np.asarray(tip.get("rotation", np.eye(3).reshape(-1)), dtype=float).reshape(3, 3)
         tips.append(Fingertip(tip["link"], s, tip.get("centre", (0.0, 0.0, 0.0)), rot, tip.get("name", "")))
     return HandModel(urdf, tips, default_package_dirs(urdf))

@@ -350,6 +350,9 @@ class Reference:
 
     # -- d >= m: isolated points (or none) ---------------------------------------------------------------
     def _gauss_newton(self, modes, L, th, iterations: int = 30):
+        # Deliberately not SplitStep.project, which it resembles: the reference checks the core's slip-direction
+        # search, so it runs its own Newton (more iterations, a 1e-12 acceptance, never the compiled kernel)
+        # on the core's equilibrium residual, and a point the core's projection misses can still be found.
         idx = list(L)
         th = th.copy()
         scale = max(1.0, float(np.linalg.norm(self.prep.state.wrench)))

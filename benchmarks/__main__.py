@@ -163,7 +163,7 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
     # the step core's settings, as the planner builds it
     probe = paper_planner("min-joint-velocity", steps=1)
     sel = probe.selector
-    from handplan.split_step import RELAXED_FACETS
+    from handplan.step.split import RELAXED_FACETS
 
     env["core"] = {"enumerate_max": sel.enumerate_max, "tie_tol": sel.tie_tol, "scan": sel.scan,
                    "newton_iterations": sel.newton_iterations, "facets": probe.step_qp.facets,

@@ -142,7 +142,7 @@ def measure(out_dir, steps: int = 100_000, every: int = 1000, peak: float = 0.00
     data = n * row  # the arrays' bytes in the file
     save = max(peak_rss, rss_after_save) - rss_s[-1]  # making the plan from the recorded rows, and saving it
     summary = {
-        "scenario": "the paper's task (handplan/scenarios/paper.toml)", "overrides": overrides,
+        "scenario": "the paper's task (handplan/scenario/data/paper.toml)", "overrides": overrides,
         "steps_requested": steps, "steps": n, "stopped": stopped, "wall_time_s": wall,
         "saved_bytes_per_step": row, "file_bytes": file_bytes,
         "rss_growth_bytes_per_step": slope, "ratio": slope / row,

@@ -8,7 +8,7 @@ positive when the upper bound is active, negative at the lower one) and ``z_box`
 same signs), so that stationarity reads :math:`Hx + g + A^Ty + C^Tz + z_{box} = 0`:
 
 - primal residual :math:`\max(|Ax - b|_\infty, [Cx - u]^+, [l - Cx]^+, [x - u_b]^+, [l_b - x]^+)`, handplan's own
-  (:func:`handplan.qp.primal_residual`, the one the step core accepts solutions by; an absent bound,
+  (:func:`handplan.step.backends.primal_residual`, the one the step core accepts solutions by; an absent bound,
   ``+-1e20``, is never violated by a finite ``x`` below it);
 - dual residual :math:`|Hx + g + A^Ty + C^Tz + z_{box}|_\infty`;
 - duality gap :math:`|x^THx + g^Tx + b^Ty + u^Tz^+ + l^Tz^- + u_b^Tz_{box}^+ + l_b^Tz_{box}^-|` over the
@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from handplan.qp import objective_value as cost, primal_residual  # noqa: F401  (the benchmark's metrics)
+from handplan.step.backends import objective_value as cost, primal_residual  # noqa: F401  (the benchmark's metrics)
 
 BIG = 1e19  # |bound| >= BIG: no bound (ProxSuite's convention is 1e20)
 SHIFT = 10.0  # qpbenchmark's shift

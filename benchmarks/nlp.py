@@ -3,8 +3,8 @@ r"""The paper's Problem I as a nonlinear program (section 5.6, eqs. 24-33), one 
 Variables ``z = (qdot, F_1, ..., F_k)``: joint velocities [rad/s] and contact forces
 ``F_i = (Fx, Fy, Fn)`` in the object's contact frame [N] (``Fn >= 0`` pushes along ``-z_o``). The slip
 ``v_t,i = a_t,i - B_t,i qdot`` (velocity of the object relative to the fingertip, ``docs/conventions.md``)
-and the spin follow from ``qdot``. Everything is built from the same :class:`handplan.state.StepState`
-and the same objective terms and limits as handplan's step QP (:meth:`handplan.step_qp.StepQP.prepare`),
+and the spin follow from ``qdot``. Everything is built from the same :class:`handplan.step.state.StepState`
+and the same objective terms and limits as handplan's step QP (:meth:`handplan.step.joint_qp.StepQP.prepare`),
 so the two solve the same step:
 
 - objective (24): handplan's objective, :math:`\tfrac12 y^T H_y y + g_y^T y` with ``y = M z + y0``;
@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handplan.qp import INF
+from handplan.step.backends import INF
 
 VELOCITY_SCALE = 100.0
 

@@ -17,12 +17,12 @@ Solvers:
 - ``handplan (in run)``: the step core's own solves as the planner ran them, timed in the run: for a
   part QP of the split step the path that solved it (the verified active-set shortcut from the part's
   last working set, else ProxSuite warm-started per part and assignment, DAQP, a certificate), for a
-  joint step QP handplan's :class:`~handplan.qp.ProxSuiteSolver`. Part QPs carry no multipliers (and a
+  joint step QP handplan's :class:`~handplan.step.backends.ProxSuiteSolver`. Part QPs carry no multipliers (and a
   joint QP's exist only when a warm or cold ProxSuite solve was accepted), so its success is judged on
   the primal residual and the cost error only;
 - ``handplan shortcut, cold (replay)`` and ``handplan shortcut, warm (replay)``: the core's verified
   active-set shortcut alone, replayed on the part QPs of the test set --
-  :func:`handplan.active_set.solve_active_set` for a kinematic QP, :func:`handplan.force_qp.solve_force_qp`
+  :func:`handplan.step.active_set.solve_active_set` for a kinematic QP, :func:`handplan.step.force_qp.solve_force_qp`
   (on the pyramids' faces, rebuilt from the problem's meta) for a force QP -- *cold* from an empty
   working set (the largest faces for a force QP), *warm* from the working set it verified last for the
   same run and key, in the recorded order (as the core keeps them, except that the core's chain also
@@ -54,7 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handplan.qp import proxsuite_dense, to_qpsolvers
+from handplan.step.backends import proxsuite_dense, to_qpsolvers
 
 from .metrics import BIG, SHIFT, cost, primal_residual, qp_metrics, shgeom
 from .record import key_contacts, key_kind
@@ -243,9 +243,9 @@ class WarmReplay:
 
 
 def _force_inputs(pr):
-    """The arguments of :func:`handplan.force_qp.solve_force_qp` for a recorded force QP (from its meta)."""
-    from handplan.force_qp import facet_normals
-    from handplan.step_qp import pyramid_edges
+    """The arguments of :func:`handplan.step.force_qp.solve_force_qp` for a recorded force QP (from its meta)."""
+    from handplan.step.force_qp import facet_normals
+    from handplan.step.joint_qp import pyramid_edges
 
     m, p = pr.meta, pr.qp
     roles, dirs, mu = m["roles"], np.asarray(m["dirs"], dtype=float), m["mu"]
@@ -279,8 +279,8 @@ class ShortcutReplay:
         self.ws = {}
 
     def solve(self, pr):
-        from handplan.active_set import solve_active_set
-        from handplan.force_qp import solve_force_qp
+        from handplan.step.active_set import solve_active_set
+        from handplan.step.force_qp import solve_force_qp
 
         kind = key_kind(pr.meta.get("key", ""))
         key = (pr.meta.get("run"), pr.meta.get("key"))

@@ -4,7 +4,7 @@
 every step), ``selector.select`` (the step it chose, and the Problem I time: prepare + mode selection)
 and, on the recorded steps, the QPs the step core solved:
 
-- the **part QPs** of the split step (:class:`handplan.split_step.SplitStep`, the core whenever no user
+- the **part QPs** of the split step (:class:`handplan.step.split.SplitStep`, the core whenever no user
   term couples the joint velocities with the forces), through its ``on_part`` hook: every kinematic QP
   (variables ``q'`` and the slip speeds) and every force QP (variables the contact forces ``F``, in the
   facet form of :meth:`SplitStep.force_problem`) that the core solved (parts it took from its per-step
@@ -29,7 +29,7 @@ for no bound) and the matrices ``H (n, n), A (n_eq, n), C (n_in, n)`` stored spa
 non-zero values in row-major order and ``{i}_H_nz`` where they are (``np.packbits`` of the non-zero
 mask; same for ``A`` and ``C``). Problems are in the order the planner solved them (the warm-start
 replays of :mod:`benchmarks.qpbench` rely on it). :func:`load_testset` rebuilds the
-:class:`handplan.qp.QPProblem`.
+:class:`handplan.step.backends.QPProblem`.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from handplan.qp import QPProblem
+from handplan.step.backends import QPProblem
 
 MODE_CODES = {0: "R", 1: "S", 2: "P", 3: "X", 4: "U"}  # roll, slide, pure-roll, relaxed, unloaded
 FIELDS = ("H", "g", "A", "b", "C", "l", "u", "lb", "ub")
@@ -60,7 +60,7 @@ def key_name(key) -> str:
     return str(key)
 
 
-#: Letters of the split step's per-contact roles (``handplan.split_step``): kinematic roll, pure roll, slide
+#: Letters of the split step's per-contact roles (``handplan.step.split``): kinematic roll, pure roll, slide
 #: along ``d``, free slip; force in the inscribed pyramid, on the sliding ray, in the circumscribed pyramid
 #: (the relaxation), zero (unloaded).
 KIN_CODES = {0: "R", 1: "P", 2: "S", 3: "F"}

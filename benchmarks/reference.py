@@ -1,7 +1,7 @@
 r"""The slow exact reference of a step: every assignment, every variant, a dense scan of the slip directions.
 
-For one recorded :class:`handplan.state.StepState`, :func:`reference_step` evaluates, with a **fresh**
-:class:`handplan.split_step.SplitStep` (so the answer does not depend on the run's history: no working
+For one recorded :class:`handplan.step.state.StepState`, :func:`reference_step` evaluates, with a **fresh**
+:class:`handplan.step.split.SplitStep` (so the answer does not depend on the run's history: no working
 set, warm start or cached certificate from earlier steps), every roll/slide assignment of the contacts
 and, for each sliding set :math:`S`, every split of :math:`S` into unloaded contacts (no force, free
 slip) and loaded ones (force on the cone's edge against a slip direction :math:`d_i =
@@ -52,8 +52,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from handplan.split_step import SplitStep
-from handplan.step_qp import ROLL, SLIDE, UNLOADED
+from handplan.step.split import SplitStep
+from handplan.step.joint_qp import ROLL, SLIDE, UNLOADED
 
 from .metrics import relative_excess
 from .record import key_name
@@ -116,7 +116,7 @@ class _Eval:
         return math.inf
 
     def _rescue(self, modes, dirs) -> float:
-        from handplan.split_step import _FORCE_ROLE, _KIN_ROLE
+        from handplan.step.split import _FORCE_ROLE, _KIN_ROLE
 
         from .metrics import cost
         from .qpbench import reference

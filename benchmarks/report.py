@@ -362,9 +362,9 @@ def _paths_section(results) -> list[str]:
     if not pc:
         return L
     L.append("## The step core's paths\n")
-    L.append("Which path solved each part QP of the split step (`handplan/split_step.py`): `shortcut` = the "
-             "verified active-set solve (`handplan/active_set.py`, the force QP on the pyramids' faces in "
-             "`handplan/force_qp.py`) from the part's last working set; `proxsuite` = ProxSuite warm-started per "
+    L.append("Which path solved each part QP of the split step (`handplan/step/split.py`): `shortcut` = the "
+             "verified active-set solve (`handplan/step/active_set.py`, the force QP on the pyramids' faces in "
+             "`handplan/step/force_qp.py`) from the part's last working set; `proxsuite` = ProxSuite warm-started per "
              "part and assignment (kinematic parts only), its working set then verified; `daqp` = DAQP, "
              "verified the same way; `certificate` = infeasible by a Farkas vector (non-negative least squares "
              "on the equilibrium, cached per assignment and re-checked first; for a force part that the shortcut "

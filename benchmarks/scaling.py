@@ -16,9 +16,9 @@ import time
 
 import numpy as np
 
-from handplan.modes import ModeSelector
-from handplan.qp import make_solver
-from handplan.step_qp import StepQP
+from handplan.step.selection import ModeSelector
+from handplan.step.backends import make_solver
+from handplan.step.joint_qp import StepQP
 
 from .hands import contact_planner
 from .metrics import relative_excess

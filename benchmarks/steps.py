@@ -166,8 +166,8 @@ def diagnose_worse(planner, rec, rows: list[dict], rel_tol: float = REL_TOL, sli
     does, the formulations agree and handplan's mode and direction search missed the better step; if
     not, the NLP's answer is one handplan's formulation does not allow (e.g. a rolling force between
     the inscribed pyramid and the true cone)."""
-    from handplan.split_step import SplitStep
-    from handplan.step_qp import ROLL, SLIDE
+    from handplan.step.split import SplitStep
+    from handplan.step.joint_qp import ROLL, SLIDE
 
     out = []
     by = {(r["run"], r["step"]): [] for r in rows if r["run"] == rec.label}

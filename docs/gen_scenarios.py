@@ -11,7 +11,7 @@ defaults are filled in and the resolved scenario is saved in each plan's `meta.s
 sections or keys are errors (the nearest valid name is suggested). Any field can be overridden on the
 command line: `handplan run SCENARIO --set section.field=VALUE` (VALUE in TOML syntax).
 
-The paper's task, `handplan/scenarios/paper.toml`, is the default scenario.
+The paper's task, `handplan/scenario/data/paper.toml`, is the default scenario.
 
 This page is generated from `handplan.scenario.SCHEMA` (`python docs/gen_scenarios.py`); a test checks
 that it is up to date.

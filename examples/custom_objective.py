@@ -3,7 +3,7 @@
     python examples/custom_objective.py [STEPS]      # default 50 steps
 
 An objective term returns (H, g) over the physical vector y = (qdot, F, v_t, w_z) of
-handplan.state.StepState: its value is 1/2 y'Hy + g'y. A user term is a Python function, so it goes to
+handplan.step.state.StepState: its value is 1/2 y'Hy + g'y. A user term is a Python function, so it goes to
 the planner directly (a scenario file names built-in terms only, planner.weights).
 """
 
@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 
-from handplan.objectives import UserCost, preset
+from handplan.step.objectives import UserCost, preset
 from handplan.paper import paper_planner
 
 steps = int(sys.argv[1]) if len(sys.argv) > 1 else 50

@@ -16,7 +16,7 @@ a user can cause is a :class:`HandplanError`.
 
 __version__ = "0.1.0"
 
-from .exceptions import (ContactError, ContactLostError, GraspError, HandplanError,  # noqa: E402
+from handplan.exceptions import (ContactError, ContactLostError, GraspError, HandplanError,  # noqa: E402
                          InfeasibleStepError, MissingExtraError, ModelError, ParameterError, PlanningError,
                          ScenarioError, SingularContactError, SolverError, SurfaceDomainError, SurfaceError)
 
@@ -24,12 +24,13 @@ from .exceptions import (ContactError, ContactLostError, GraspError, HandplanErr
 # without NumPy and Pinocchio, so a Ctrl-C at start-up meets the command's own handler, not an import.
 _LAZY = {
     "Result": "results", "ResultFormatError": "results", "read_result": "results",
-    "Scenario": "scenario_model", "plan": "api",
-    "Contact": "contact", "find_contacts": "contact", "solve_contact": "contact",
-    "Fingertip": "hand", "HandModel": "hand", "sphere_fingertip": "hand",
-    "load_hand": "hands", "paper_hand": "hands", "ObjectModel": "objects",
-    "Cylinder": "surfaces", "Ellipsoid": "surfaces", "GenericSurface": "surfaces", "Plane": "surfaces",
-    "Sphere": "surfaces", "Surface": "surfaces", "Torus": "surfaces",
+    "Scenario": "scenario.model", "plan": "api",
+    "Contact": "geometry.contact", "find_contacts": "geometry.contact", "solve_contact": "geometry.contact",
+    "Fingertip": "model.hand", "HandModel": "model.hand", "sphere_fingertip": "model.hand",
+    "load_hand": "model.catalogue", "paper_hand": "model.catalogue", "ObjectModel": "model.objects",
+    "Cylinder": "geometry.surfaces", "Ellipsoid": "geometry.surfaces", "GenericSurface": "geometry.surfaces",
+    "Plane": "geometry.surfaces", "Sphere": "geometry.surfaces", "Surface": "geometry.surfaces",
+    "Torus": "geometry.surfaces",
     "simulate": "simulation",
 }
 

@@ -1,4 +1,4 @@
-from .cli import main
+from handplan.cli import main
 import sys
 
 sys.exit(main())

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .results import Result
-from .scenario_model import Scenario, as_scenario
+from handplan.results import Result
+from handplan.scenario.model import Scenario, as_scenario
 
 
 def plan(scenario=None, *, steps: int | None = None, out=None, progress=False, overrides: dict | None = None) -> Result:
@@ -39,7 +39,7 @@ def plan(scenario=None, *, steps: int | None = None, out=None, progress=False, o
         s = s.with_overrides(extra)
     planner = s.build_planner()
     if progress is True:
-        from .progress import Bar
+        from handplan.progress import Bar
 
         with Bar("planning", "step") as bar:
             return planner.run(out=None if out is None else Path(out), progress=bar)

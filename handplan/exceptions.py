@@ -11,7 +11,7 @@ Bad values have two layers and two vocabularies (``docs/bad-input.md``, "Two lay
   passed;
 - the scenario layer raises :class:`ScenarioError` naming the TOML field, ``contact.mu``, ``grasp.q``.
   Where it builds core objects it re-raises their :class:`ParameterError` as a :class:`ScenarioError`
-  through one table, :data:`handplan.scenario_fields.SCENARIO_FIELDS` (core parameter -> field), with
+  through one table, :data:`handplan.scenario.fields.SCENARIO_FIELDS` (core parameter -> field), with
   the core's wording: a value is checked once, by whichever layer owns the rule.
 """
 
@@ -27,7 +27,7 @@ class ParameterError(HandplanError, ValueError):
 
     The core's vocabulary: ``parameter`` is the argument's name and ``owner`` the class or function that
     takes it; they have no knowledge of scenario files. The scenario layer turns one into a
-    :class:`ScenarioError` naming the TOML field (:mod:`handplan.scenario_fields`). The message reads
+    :class:`ScenarioError` naming the TOML field (:mod:`handplan.scenario.fields`). The message reads
     ``StepQP(mu): must be a finite number >= 0, got -1.0``.
 
     Attributes:
@@ -59,7 +59,7 @@ class ScenarioError(HandplanError):
 
     What the scenario layer raises, naming the TOML field. A core :class:`ParameterError` met while a
     scenario is built comes out as one of these, its field found in
-    :data:`handplan.scenario_fields.SCENARIO_FIELDS` and its message the core's.
+    :data:`handplan.scenario.fields.SCENARIO_FIELDS` and its message the core's.
 
     Attributes:
         field: Dotted path of the offending field, e.g. ``"object.radius"``.
@@ -171,7 +171,7 @@ class GraspError(ParameterError, ScenarioError):
     contact lands outside the fingertip's surface.
 
     Raised by both layers, so ``except GraspError`` works at both: by the core
-    (:func:`handplan.grasp.solve_grasp`) as a :class:`ParameterError` of its ``contacts`` (``field`` is
+    (:func:`handplan.model.grasp.solve_grasp`) as a :class:`ParameterError` of its ``contacts`` (``field`` is
     ``None``, the message starts ``solve_grasp(contacts): ``), and re-raised by the scenario layer with
     ``field = "grasp.contacts"`` and the file (the message starts with them, as a
     :class:`ScenarioError`'s). It is a :class:`ScenarioError` at both, as it always was.

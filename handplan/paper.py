@@ -2,7 +2,7 @@
 
 The numbers the paper gives (Tables 1-4) and the choices it leaves open (``docs/paper-task.md``) in one
 place. :func:`paper_planner` builds a ready :class:`handplan.planner.Planner`; the shipped scenario
-``handplan/scenarios/paper.toml`` holds the same values.
+``handplan/scenario/data/paper.toml`` holds the same values.
 """
 
 from __future__ import annotations
@@ -11,13 +11,13 @@ import math
 
 import numpy as np
 
-from .hands import paper_hand
-from .limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
-from .motion import TrapezoidRotation
-from .objectives import preset
-from .objects import ObjectModel
-from .planner import Planner, PlannerSettings
-from .surfaces import Cylinder
+from handplan.model.catalogue import paper_hand
+from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
+from handplan.model.motion import TrapezoidRotation
+from handplan.step.objectives import preset
+from handplan.model.objects import ObjectModel
+from handplan.planner import Planner, PlannerSettings
+from handplan.geometry.surfaces import Cylinder
 
 #: Table 3, wrapped to (-pi, pi] [rad]: fingers I, II then III, joints 1-4.
 TABLE3 = (0.0, 0.5236, 4.9742, 5.4978) * 2 + (0.0, 5.7596, 1.3090, 0.7854)
@@ -48,13 +48,13 @@ def paper_planner(objective: str = "min-joint-velocity", modes: str = "general",
     settings = PlannerSettings(dt=dt, steps=steps, mu=mu, modes=modes)
     terms = preset(objective) if objectives is None else list(objectives)
     # the resolved scenario of the same task, saved in the plan's meta so that it can be repeated
-    from .scenario import load_scenario
+    from handplan.scenario import load_scenario
 
     overrides = {"planner.objective": objective, "planner.modes": modes, "limits.force_min": float(force_min),
                  "contact.mu": float(mu), "planner.steps": int(steps), "planner.dt": float(dt),
                  "motion.repeat": bool(repeat), "planner.solver": solver if isinstance(solver, str) else solver.name}
     if objectives is not None:  # the built-in terms; a user term (UserCost) is only in meta.objective
-        from .objectives import TERMS
+        from handplan.step.objectives import TERMS
 
         weights = {t.name: t.weight for t in terms if t.name in TERMS}
         if weights:

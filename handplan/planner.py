@@ -6,7 +6,7 @@ Each step, from the state at time ``t`` (joints ``q``, object pose ``T``, contac
    :math:`\xi = \log(T_{+}T^{-1})/\Delta t` (Pinocchio ``log6``), so that :math:`\exp(\xi\Delta t)\,T =
    T_{+}` exactly; the acceleration is ``motion.accel(t + dt/2)``.
 2. *Problem I*: the step QP for each mode assignment and the mode selection
-   (:mod:`handplan.step_qp`, :mod:`handplan.modes`), giving :math:`\dot q` and the contact forces.
+   (:mod:`handplan.step.joint_qp`, :mod:`handplan.step.selection`), giving :math:`\dot q` and the contact forces.
 3. *Problem II*: :math:`q_{+} = q + \dot q\,\Delta t` (``pin.integrate``); the contact coordinates are
    integrated with Montana's equations by Heun's method (second order): the rates at the current
    contact and at the predicted one, in the new configuration with the same velocities, averaged.
@@ -30,25 +30,25 @@ from typing import Callable, Sequence
 import numpy as np
 import pinocchio as pin
 
-from . import __version__
-from ._vec import cross
-from .contact import ContactGeometry, find_contacts, solve_contact_from
-from .contact_kinematics import montana_rates
-from .diagnose import diagnose_infeasible
-from .exceptions import (ContactLostError, HandplanError, InfeasibleStepError, ParameterError, PlanningError,
+from handplan import __version__
+from handplan.geometry._vec import cross
+from handplan.geometry.contact import ContactGeometry, find_contacts, solve_contact_from
+from handplan.geometry.contact_kinematics import montana_rates
+from handplan.step.diagnose import diagnose_infeasible
+from handplan.exceptions import (ContactLostError, HandplanError, InfeasibleStepError, ParameterError, PlanningError,
                          SurfaceDomainError)
-from .hand import HandModel
-from .limits import Limit
-from .modes import ModeSelector, saved_modes
-from .motion import ObjectMotion
-from .objectives import Objective
-from .objects import ObjectModel
-from .qp import QPSolverBase, make_solver
-from .results import Result, write_result
-from .signals import deferred, describe, signal_name
-from .stability import step_figures
-from .state import StepState
-from .step_qp import MODE_NAMES, RELAXED, StepQP
+from handplan.model.hand import HandModel
+from handplan.step.limits import Limit
+from handplan.step.selection import ModeSelector, saved_modes
+from handplan.model.motion import ObjectMotion
+from handplan.step.objectives import Objective
+from handplan.model.objects import ObjectModel
+from handplan.step.backends import QPSolverBase, make_solver
+from handplan.results import Result, write_result
+from handplan.signals import deferred, describe, signal_name
+from handplan.results.stability import step_figures
+from handplan.step.state import StepState
+from handplan.step.joint_qp import MODE_NAMES, RELAXED, StepQP
 
 
 #: ``meta.stopped.reason`` of the errors that carry no ``reason`` of their own.
@@ -204,8 +204,8 @@ class Planner:
         obj: The object.
         motion: The desired object motion (its pose at ``t = 0`` is the initial pose).
         q0: Initial joints [rad]; the contacts are found from them geometrically.
-        objectives: Objective terms (see :mod:`handplan.objectives`).
-        limits: Limits (see :mod:`handplan.limits`).
+        objectives: Objective terms (see :mod:`handplan.step.objectives`).
+        limits: Limits (see :mod:`handplan.step.limits`).
         settings: :class:`PlannerSettings`.
         solver: A QP solver or its name (default ProxSuite).
         scenario: The resolved scenario, saved in ``meta`` (optional).
@@ -213,7 +213,7 @@ class Planner:
     Raises:
         ContactLostError: If a fingertip does not touch the object at ``q0``.
         ParameterError: For a time step ``settings.dt`` that is not positive, a ``q0`` that is not the
-            hand's joint vector (:meth:`handplan.hand.HandModel.joints`), and from the step QP and the mode
+            hand's joint vector (:meth:`handplan.model.hand.HandModel.joints`), and from the step QP and the mode
             selector (``settings.mu``, ``facets``, ``modes``, ``enumerate_max``).
     """
 

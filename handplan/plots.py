@@ -20,7 +20,7 @@ Figures of one plan (:func:`plot_result`), file stems in brackets:
   friction cone's edge);
 - ``gap_drift``: signed gap [m] and the re-anchoring drift of the integrated contact coordinates [m];
 - ``grip`` (only when asked for, ``kinds=["grip"]``): each contact's normal force [N] and its distance
-  from the friction cone's edge [N] (:mod:`handplan.stability`).
+  from the friction cone's edge [N] (:mod:`handplan.results.stability`).
 
 Comparison figures of several plans (:func:`plot_results`, folder ``comparison``):
 joint velocities of the same finger across plans, contact-force magnitudes, the cumulative joint
@@ -46,10 +46,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 
-from .exceptions import HandplanError
-from .palette import MODE_COLOURS  # the mode timelines' colours, shared with the viewer
-from .results import Result, normal_force, read_result, sliding_share, sliding_share_per_contact
-from .surfaces import coordinates
+from handplan.exceptions import HandplanError
+from handplan.palette import MODE_COLOURS  # the mode timelines' colours, shared with the viewer
+from handplan.results import Result, normal_force, read_result, sliding_share, sliding_share_per_contact
+from handplan.geometry.surfaces import coordinates
 
 #: One colour per finger (contact ``i`` uses ``FINGER_COLOURS[i % len]``): Okabe-Ito, colour-blind safe.
 FINGER_COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9")
@@ -153,7 +153,7 @@ def _check(r: Result) -> None:
 
 def objective_name(meta: dict) -> str:
     """The objective of a plan: its preset's name (``"min-force"``...) or its weighted terms."""
-    from .objectives import PRESETS
+    from handplan.step.objectives import PRESETS
 
     terms = tuple((t.get("term"), float(t.get("weight", 1.0))) for t in meta.get("objective", []))
     for name, preset in PRESETS.items():
@@ -535,7 +535,7 @@ def fig_gap_drift(r: Result, label: str | None = None) -> Figure:
 
 
 def fig_grip(r: Result, label: str | None = None) -> Figure:
-    """The grip (:mod:`handplan.stability`): each contact's normal force [N] and its distance from the
+    """The grip (:mod:`handplan.results.stability`): each contact's normal force [N] and its distance from the
     friction cone's edge [N] (``cone_margin``) vs time [s], with the plan's ``limits.force_min`` and
     ``limits.grip_margin`` when set. Drawn only when asked for (kind ``grip``)."""
     _check(r)

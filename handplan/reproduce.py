@@ -42,11 +42,11 @@ from typing import Callable
 
 import numpy as np
 
-from . import __version__
-from . import paper
-from . import plots
-from .exceptions import HandplanError
-from .results import Result, normal_force, sliding, sliding_share, sliding_share_per_contact
+from handplan import __version__
+from handplan import paper
+from handplan import plots
+from handplan.exceptions import HandplanError
+from handplan.results import Result, normal_force, sliding, sliding_share, sliding_share_per_contact
 
 
 class ReproduceError(HandplanError):
@@ -59,7 +59,7 @@ class Case:
 
     Attributes:
         key: Name of its files (``plans/<key>.npz``, ``figures/<key>/``).
-        objective: Objective preset (:mod:`handplan.objectives`).
+        objective: Objective preset (:mod:`handplan.step.objectives`).
         modes: ``"general"``, ``"rolling"`` or ``"pure-rolling"``.
         force_min: Normal-force floor [N].
         mu: Friction coefficient.
@@ -447,7 +447,7 @@ def _run_case(case: Case, steps: int, path: Path, progress) -> Result:
     meta = dict(result.meta)
     meta["reproduce"] = {"case": case.key, "objective": case.objective, "modes": case.modes,
                          "force_min": case.force_min, "mu": case.mu}
-    from .results import read_result, write_result
+    from handplan.results import read_result, write_result
 
     write_result(path, result.arrays, meta)
     return read_result(path)
@@ -455,10 +455,10 @@ def _run_case(case: Case, steps: int, path: Path, progress) -> Result:
 
 def _open_choices(results: dict, steps: int) -> list[tuple[str, str, str, str]]:
     """Rows (choice, the paper, value used, why) of the choices the paper leaves open."""
-    from .hands import paper_hand
-    from .modes import ModeSelector
-    from .objectives import PRESETS, REG
-    from .planner import PlannerSettings
+    from handplan.model.catalogue import paper_hand
+    from handplan.step.selection import ModeSelector
+    from handplan.step.objectives import PRESETS, REG
+    from handplan.planner import PlannerSettings
 
     r0 = results["min-force"]
     hand = paper_hand()

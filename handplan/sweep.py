@@ -45,8 +45,8 @@ from typing import Callable
 
 import numpy as np
 
-from .exceptions import HandplanError, PlanningError, ScenarioError
-from .results import sliding_share
+from handplan.exceptions import HandplanError, PlanningError, ScenarioError
+from handplan.results import sliding_share
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -128,7 +128,7 @@ class Sweep:
 
 
 def _schema():
-    from .scenario import SCHEMA
+    from handplan.scenario import SCHEMA
 
     return SCHEMA
 
@@ -217,7 +217,7 @@ def load_sweep(path) -> Sweep:
             (:func:`handplan.scenario.read_toml`), an unknown key, a grid value that is not a non-empty
             list, a key given both by a case and by the grid, a bad ``worker_timeout``.
     """
-    from .scenario import DEFAULT_SCENARIO, read_toml
+    from handplan.scenario import DEFAULT_SCENARIO, read_toml
 
     path = Path(path)
     src = str(path)
@@ -285,7 +285,7 @@ def load_sweep(path) -> Sweep:
 
 def _run_case(resolved: dict, cid: str) -> dict:
     """The Dask task: build the planner of a resolved scenario and plan (runs on a worker)."""
-    from .scenario import build_planner
+    from handplan.scenario import build_planner
 
     t0 = time.perf_counter()
     try:
@@ -377,7 +377,7 @@ def _row_from_record(case: SweepCase, rec: dict, file: str) -> dict:
 
 def _done_row(case: SweepCase, cases_dir: Path, fingerprint: str) -> dict | None:
     """The row of a case already done by an earlier run with the same resolved scenario, else None."""
-    from .results import ResultFormatError, read_result
+    from handplan.results import ResultFormatError, read_result
 
     npz = cases_dir / f"{case.case_id}.npz"
     if npz.is_file():
@@ -400,7 +400,7 @@ def _done_row(case: SweepCase, cases_dir: Path, fingerprint: str) -> dict | None
 
 def _store(case: SweepCase, out: dict, cases_dir: Path, fingerprint: str) -> dict:
     """Write a finished case's file (result ``.npz`` or failure ``.json``) and return its row."""
-    from .results import read_result, write_result
+    from handplan.results import read_result, write_result
 
     npz = cases_dir / f"{case.case_id}.npz"
     rec_path = cases_dir / f"{case.case_id}.json"
@@ -612,7 +612,7 @@ def run_sweep(sweep_toml_path, outdir, scheduler=None, n_workers: int = 2,
         NoWorkerError: No live worker for ``worker_timeout`` seconds: the finished cases are kept in
             ``cases/`` and the table is written (the others ``not-run``); the plots are not drawn.
     """
-    from .scenario import load_scenario
+    from handplan.scenario import load_scenario
 
     sweep = load_sweep(sweep_toml_path)
     if scheduler is None and (not isinstance(n_workers, int) or n_workers < 1):
@@ -672,7 +672,7 @@ def _live_workers(client, wait: float) -> int:
 
 def _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_cluster=None,
               worker_timeout: float = DEFAULT_WORKER_TIMEOUT, on_workers=None) -> None:
-    from .exceptions import require
+    from handplan.exceptions import require
 
     distributed = require("distributed", "handplan sweep", "sweep", "dask[distributed]")
     Client, LocalCluster, as_completed = distributed.Client, distributed.LocalCluster, distributed.as_completed
@@ -811,8 +811,8 @@ def cmd_sweep(args) -> int:
     1 when some jobs crashed (``status = error``; a rerun retries them), 3 when no worker was alive for
     ``--worker-timeout`` seconds (:class:`NoWorkerError`, raised to the command's handler), 130 when
     interrupted."""
-    from .exceptions import require
-    from .progress import Bar
+    from handplan.exceptions import require
+    from handplan.progress import Bar
 
     require("distributed", "handplan sweep", "sweep", "dask[distributed]")  # before any output
     quiet = getattr(args, "quiet", False)

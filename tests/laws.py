@@ -16,10 +16,10 @@ handplan.
 - :func:`limit_excess`: joint position, velocity, acceleration and normal-force limits;
 - :func:`differing_arrays`: what two plans do not share bit for bit.
 
-Part 2, one step (:class:`handplan.state.StepState` and a step's solution, forces and slips in the object's
+Part 2, one step (:class:`handplan.step.state.StepState` and a step's solution, forces and slips in the object's
 contact frames): :func:`step_residuals` recomputes the same laws, per contact mode, from the state's affine
 velocity maps ``v = a - B qdot``, ``w = c - D qdot`` and wrench maps. Only the mode constants are taken
-from ``handplan.step_qp``.
+from ``handplan.step.joint_qp``.
 
 The functions return residuals (how far each law is from holding, in the law's own units), not verdicts:
 every test keeps its own tolerance.
@@ -332,7 +332,7 @@ def step_residuals(state, qdot, force, modes, directions, *, mu, facets, gap_gai
 
     Laws that no contact's mode asks for are 0.
     """
-    from handplan.step_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED
+    from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED
 
     F, q = np.asarray(force), np.asarray(qdot)
     wrench = sum(state.wrench_map[i] @ F[i] for i in range(state.k))

@@ -18,7 +18,7 @@ import pytest
 import handplan
 from handplan import MissingExtraError, Result, Scenario, ScenarioError, plan, read_result
 from handplan.scenario import DEFAULT_SCENARIO, REQUIRED, SCHEMA
-from handplan.scenario_model import dumps_toml
+from handplan.scenario.model import dumps_toml
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -145,12 +145,12 @@ def test_result_arrays_are_explicit_attributes(saved):
 
 
 def test_saved_shapes_rebuild_the_plans_surfaces(saved):
-    """The meta's object and fingertip surfaces rebuild (handplan.surfaces.surface_from_params, the one table of
+    """The meta's object and fingertip surfaces rebuild (handplan.geometry.surfaces.surface_from_params, the one table of
     shape names) into the surfaces that wrote them; every built-in shape round-trips, a generic chart does not."""
     import math
 
     from handplan.exceptions import SurfaceError
-    from handplan.surfaces import (Cylinder, Ellipsoid, Plane, Sphere, Torus, coordinates, surface_class,
+    from handplan.geometry.surfaces import (Cylinder, Ellipsoid, Plane, Sphere, Torus, coordinates, surface_class,
                                    surface_from_params)
 
     r = read_result(saved)

@@ -97,7 +97,7 @@ def test_waypoints_without_a_position_start_the_object_at_the_first_pose(tmp_pat
 
 def test_a_motion_that_gives_a_nan_is_stopped_naming_its_fields():
     from handplan.exceptions import ScenarioError
-    from handplan.motion import TrapezoidRotation
+    from handplan.model.motion import TrapezoidRotation
     from handplan.scenario import _check_motion
 
     with pytest.raises(ScenarioError, match=r"motion.peak, motion.ramp, motion.hold.*not finite at t = 0"):

@@ -11,7 +11,7 @@ import pytest
 
 from benchmarks import metrics, nlp, qpbench
 from benchmarks.record import RecordedQP, key_contacts, key_kind, load_testset, load_testsets, save_testset
-from handplan.qp import INF, QPProblem
+from handplan.step.backends import INF, QPProblem
 
 
 # --- shifted geometric mean ---------------------------------------------------------------------------
@@ -68,8 +68,7 @@ def _two_variable_qp(kind):
 def test_the_benchmark_measures_with_handplans_residual_and_conversion():
     """No copies: the primal residual and cost are handplan's, and the benchmark gives the backends handplan's
     conversion, without the bound vectors that have no finite entry (rows of infinite bounds otherwise)."""
-    from handplan import qp
-
+    from handplan.step import backends as qp
     assert metrics.primal_residual is qp.primal_residual and metrics.cost is qp.objective_value
     assert qpbench.to_qpsolvers is qp.to_qpsolvers
     p = _two_variable_qp("row-upper")
@@ -296,8 +295,8 @@ def test_reference_on_one_state():
     from benchmarks import reference as R
     from benchmarks.record import RunRecorder
     from handplan.paper import paper_planner
-    from handplan.split_step import SplitStep
-    from handplan.step_qp import SLIDE, UNLOADED
+    from handplan.step.split import SplitStep
+    from handplan.step.joint_qp import SLIDE, UNLOADED
 
     pl = paper_planner("min-joint-velocity", steps=21)
     rec = RunRecorder(pl, "t").run()

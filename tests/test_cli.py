@@ -99,8 +99,7 @@ def test_bash_completion_script():
 
 
 def test_bench_outside_a_checkout_says_what_works(monkeypatch, capsys, tmp_path):
-    from handplan import cli_options
-
+    from handplan.cli import options as cli_options
     monkeypatch.setattr(cli_options, "find_checkout", lambda start=None: None)
     assert main(["bench", "-o", str(tmp_path / "bench")]) == 2
     err = capsys.readouterr().err
@@ -108,7 +107,7 @@ def test_bench_outside_a_checkout_says_what_works(monkeypatch, capsys, tmp_path)
 
 
 def test_find_checkout_finds_a_source_tree(tmp_path):
-    from handplan.cli_options import find_checkout
+    from handplan.cli.options import find_checkout
 
     assert find_checkout(ROOT / "docs") == ROOT  # this checkout
     fake = tmp_path / "src"
@@ -142,8 +141,7 @@ def test_a_solver_of_the_extra_not_installed_gives_the_hint(monkeypatch, capsys,
 
 
 def test_allegro_without_example_robot_data_gives_the_hint(monkeypatch, capsys, tmp_path):
-    from handplan import hands
-
+    from handplan.model import catalogue as hands
     monkeypatch.setattr(hands, "_erd_candidates", lambda: iter(()))
     for fn in vars(hands).values():  # cached lookups
         if hasattr(fn, "cache_clear"):

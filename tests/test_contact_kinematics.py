@@ -23,11 +23,11 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from handplan.contact import solve_contact
-from handplan.contact_kinematics import (a_psi, contact_angle, finger_chart_pose, montana_rates, r_psi,
+from handplan.geometry.contact import solve_contact
+from handplan.geometry.contact_kinematics import (a_psi, contact_angle, finger_chart_pose, montana_rates, r_psi,
                                          relative_curvature, relative_velocity)
 from handplan.exceptions import SingularContactError
-from handplan.surfaces import Cylinder, Ellipsoid, GenericSurface, Plane, Sphere, Torus
+from handplan.geometry.surfaces import Cylinder, Ellipsoid, GenericSurface, Plane, Sphere, Torus
 
 PI = math.pi
 DT = 1e-5

@@ -136,7 +136,7 @@ CASES = [
     ("weights-value", "set", ['planner.weights={contact-force = "a"}'], [], ["planner.weights.contact-force", "'a'"],
      2),
     ("fingertips-miss", "set", ['object.shape="sphere"'], [], ["grasp.q", "initial grasp", "does not touch"], 2),
-    # --- the core's checks, named by the scenario's field (handplan.scenario_fields) -----------------
+    # --- the core's checks, named by the scenario's field (handplan.scenario.fields) -----------------
     ("grasp-contacts-count", "set", ["grasp.contacts=[[0.0, 0.0]]"], [],
      ["field 'grasp.contacts'", "needs one [u1, u2] per fingertip (3"], 2),
     ("grasp-contact-not-numbers", "set", ['grasp.contacts=[[0.0, 0.0], [0.0, 0.0], [0.0, "a"]]'], [],
@@ -321,7 +321,7 @@ def test_subprocess_no_traceback(setup, fragment, code, tmp_path):
 
 
 @pytest.mark.xfail(strict=False, reason="urdfdom (C++) writes its own 'Error: Failed to build tree ...' lines to file "
-                   "descriptor 2 before Pinocchio raises; hand loading (handplan/hand.py, hands.py) would have to "
+                   "descriptor 2 before Pinocchio raises; hand loading (handplan/model/hand.py, catalogue.py) would have to "
                    "capture them (and could put them in the message)")
 def test_subprocess_bad_urdf_tree_is_one_line(tmp_path):
     proc = _handplan(*_urdf_case(tmp_path, GHOST_JOINT_URDF, tips=("finger1_tip",)), cwd=tmp_path)
@@ -330,7 +330,7 @@ def test_subprocess_bad_urdf_tree_is_one_line(tmp_path):
     assert len(lines) == 1, proc.stderr
 
 
-# --- two layers: the core names its parameters, the scenario its fields (handplan.scenario_fields) ----
+# --- two layers: the core names its parameters, the scenario its fields (handplan.scenario.fields) ----
 
 def _paper_parts():
     """The paper's planner, built from its scenario: a hand, an object and a motion to give the core."""
@@ -348,7 +348,7 @@ def _bad_planner(**change):
 
 
 def _bad_grasp(**change):
-    from handplan.grasp import solve_grasp
+    from handplan.model.grasp import solve_grasp
 
     p = _paper_parts()
     args = {"contacts": [[0.0, 0.0]] * 3, "q_guess": None, "tolerance": 1e-9}
@@ -358,31 +358,31 @@ def _bad_grasp(**change):
 
 
 def _step_qp(**kw):
-    from handplan.step_qp import StepQP
+    from handplan.step.joint_qp import StepQP
 
     return StepQP([], [], **{"mu": 0.5, **kw})
 
 
 def _mode_selector(**kw):
-    from handplan.modes import ModeSelector
+    from handplan.step.selection import ModeSelector
 
     return ModeSelector(_step_qp(), **kw)
 
 
 def _grip(*args, **kw):
-    from handplan.limits import GripMarginLimit
+    from handplan.step.limits import GripMarginLimit
 
     return GripMarginLimit(*args, **kw)
 
 
 def _trapezoid(**kw):
-    from handplan.motion import TrapezoidRotation
+    from handplan.model.motion import TrapezoidRotation
 
     return TrapezoidRotation(**kw)
 
 
 def _twist(**kw):
-    from handplan.motion import ConstantTwist
+    from handplan.model.motion import ConstantTwist
 
     return ConstantTwist(**kw)
 
@@ -390,26 +390,26 @@ def _twist(**kw):
 def _waypoints(times, n_poses):
     import pinocchio as pin
 
-    from handplan.motion import Waypoints
+    from handplan.model.motion import Waypoints
 
     return Waypoints(times, [pin.SE3.Identity()] * n_poses)
 
 
 def _contact_targets(contacts):
-    from handplan.grasp import contact_targets
-    from handplan.objects import make_object
+    from handplan.model.grasp import contact_targets
+    from handplan.model.objects import make_object
 
     return contact_targets(make_object("cylinder", 0.1, radius=0.03, length=0.1), np.eye(3), np.zeros(3), contacts)
 
 
 def _preset(name):
-    from handplan.objectives import preset
+    from handplan.step.objectives import preset
 
     return preset(name)
 
 
 def _terms(weights):
-    from handplan.objectives import terms_from_weights
+    from handplan.step.objectives import terms_from_weights
 
     return terms_from_weights(weights)
 
@@ -442,7 +442,7 @@ CORE_CASES = [
 
 
 def test_every_entry_of_the_field_table_is_reached_by_a_core_check():
-    from handplan.scenario_fields import SCENARIO_FIELDS
+    from handplan.scenario.fields import SCENARIO_FIELDS
 
     assert [c[0] for c in CORE_CASES] == list(SCENARIO_FIELDS)
 
@@ -450,7 +450,7 @@ def test_every_entry_of_the_field_table_is_reached_by_a_core_check():
 @pytest.mark.parametrize("where, build, key, words", CORE_CASES, ids=[c[0] for c in CORE_CASES])
 def test_a_core_object_with_a_bad_parameter_names_the_parameter(where, build, key, words):
     from handplan.exceptions import ParameterError, ScenarioError
-    from handplan.scenario_fields import SCENARIO_FIELDS
+    from handplan.scenario.fields import SCENARIO_FIELDS
 
     with pytest.raises(ParameterError) as info:
         build()
@@ -464,7 +464,7 @@ def test_a_core_object_with_a_bad_parameter_names_the_parameter(where, build, ke
 @pytest.mark.parametrize("where, build, key, words", CORE_CASES, ids=[c[0] for c in CORE_CASES])
 def test_the_same_while_a_scenario_is_built_names_the_field(where, build, key, words):
     from handplan.exceptions import ScenarioError
-    from handplan.scenario_fields import SCENARIO_FIELDS, scenario_fields
+    from handplan.scenario.fields import SCENARIO_FIELDS, scenario_fields
 
     field = SCENARIO_FIELDS[where] + ("" if key is None else f"[{key}]" if isinstance(key, int) else f".{key}")
     with pytest.raises(ScenarioError) as info:
@@ -494,9 +494,13 @@ def test_the_core_speaks_no_toml():
     from handplan.scenario import SCHEMA
 
     fields = {f"{section}.{key}" for section, keys in SCHEMA.items() for key in keys}
-    core = ["step_qp", "modes", "planner", "grasp", "objectives", "limits", "motion", "hand", "hands", "objects"]
-    for name in core:
-        text = (ROOT / "handplan" / f"{name}.py").read_text()
+    # the core: the geometry, model and step layers and the planner loop
+    core = [p for layer in ("geometry", "model", "step") for p in sorted((ROOT / "handplan" / layer).glob("*.py"))]
+    core.append(ROOT / "handplan" / "planner.py")
+    assert len(core) > 20
+    for path in core:
+        name = path.name
+        text = path.read_text()
         assert "ScenarioError(" not in text, name
         for message in re.findall(r'raise \w+Error\((f?"[^"]*")', text):
             assert not any(f in message for f in fields), (name, message)
@@ -504,7 +508,7 @@ def test_the_core_speaks_no_toml():
 
 def test_a_grasp_error_names_the_parameter_in_the_core_and_the_field_in_the_scenario():
     from handplan.exceptions import GraspError, ScenarioError
-    from handplan.scenario_fields import to_scenario_error
+    from handplan.scenario.fields import to_scenario_error
 
     core = GraspError("fingertip 1 (ring) cannot reach its contact", contact=1, finger="ring", distance=0.01)
     assert str(core) == "solve_grasp(contacts): fingertip 1 (ring) cannot reach its contact" and core.field is None

@@ -113,10 +113,10 @@ def _flat_fingertip_planner(build_planner=None):
     with the cylinder, whose relative curvature is singular along the cylinder's axis. The step QP is solved
     by PIQP: ProxSuite's pipeline rejects this degenerate QP in some runs (then the step stops as infeasible,
     diagnosed "solver", before the contact update that finds the singularity)."""
-    from handplan.hand import Fingertip, HandModel
+    from handplan.model.hand import Fingertip, HandModel
     from handplan.planner import Planner
     from handplan.scenario import load_scenario
-    from handplan.surfaces import Plane
+    from handplan.geometry.surfaces import Plane
 
     if build_planner is None:
         from handplan.scenario import build_planner
@@ -220,8 +220,7 @@ def test_a_feasible_step_the_solver_rejects_is_not_blamed_on_the_scenario(tmp_pa
     """When the mode selection declares a step infeasible that is not (here: a selector that refuses step 3;
     in practice the elastic-equilibrium penalty or ProxSuite failing), the diagnosis re-solves it, finds it
     feasible and says so (group "solver") instead of naming constraints that are not in the way."""
-    from handplan import modes
-
+    from handplan.step import selection as modes
     real = modes.ModeSelector.select
 
     def refuse_step_3(self, prep):

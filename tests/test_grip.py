@@ -1,5 +1,5 @@
-"""The grip margin (``limits.grip_margin``, :class:`handplan.limits.GripMarginLimit`) and the grip figures
-saved with each step (``cone_margin``, ``min_normal_force``, ``min_cone_margin``; :mod:`handplan.stability`).
+"""The grip margin (``limits.grip_margin``, :class:`handplan.step.limits.GripMarginLimit`) and the grip figures
+saved with each step (``cone_margin``, ``min_normal_force``, ``min_cone_margin``; :mod:`handplan.results.stability`).
 
 Plans are checked from the saved file with NumPy alone (``tests/laws.py``): each force is rotated into its contact frame
 (the object's Gauss frame: ``x = c_u1/|c_u1|`` of the cylinder's chart, which is ``a x n`` with ``a`` the
@@ -18,10 +18,10 @@ import pytest
 import handplan
 from handplan.cli import main
 from handplan.exceptions import ParameterError, ScenarioError
-from handplan.limits import GripMarginLimit
+from handplan.step.limits import GripMarginLimit
 from handplan.results import ResultFormatError, read_result
 from handplan.scenario import load_scenario
-from handplan.state import StepState
+from handplan.step.state import StepState
 from laws import Plan, cone_margin, normal_force, pyramid_normals, quat_matrix
 
 MARGIN = 0.1

@@ -19,17 +19,17 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from handplan.contact import find_contacts
+from handplan.geometry.contact import find_contacts
 from handplan.exceptions import GraspError, ModelError, ParameterError, ScenarioError
-from handplan.grasp import _chain_joints, contact_targets, solve_grasp
-from handplan.hands import (HANDS, allegro_hand, allegro_urdf, example_robot_data_dir, load_hand,
+from handplan.model.grasp import _chain_joints, contact_targets, solve_grasp
+from handplan.model.catalogue import (HANDS, allegro_hand, allegro_urdf, example_robot_data_dir, load_hand,
                             resolve_package_uri, urdf_collision_sphere, urdf_fingertip, urdf_hand)
-from handplan.modes import ModeSelector
-from handplan.split_step import SplitStep
-from handplan.objects import ObjectModel, make_object, solid_inertia
+from handplan.step.selection import ModeSelector
+from handplan.step.split import SplitStep
+from handplan.model.objects import ObjectModel, make_object, solid_inertia
 from handplan.scenario import build_planner, resolve
-from handplan.step_qp import ROLL, SLIDE
-from handplan.surfaces import Cylinder, Ellipsoid, GenericSurface, Sphere
+from handplan.step.joint_qp import ROLL, SLIDE
+from handplan.geometry.surfaces import Cylinder, Ellipsoid, GenericSurface, Sphere
 
 PI = math.pi
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

@@ -1,4 +1,4 @@
-"""The compiled kernels (handplan/_kernels.py) on random QPs, against solvers handplan did not write.
+"""The compiled kernels (handplan/step/_kernels.py) on random QPs, against solvers handplan did not write.
 
 The step core's tests check the kernels on the paper's task; here they meet QPs of every shape the core
 can hand them, degenerate ones included (duplicated and dependent equality rows, a singular objective,
@@ -13,11 +13,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from handplan import _kernels
-from handplan.active_set import INF, solve_active_set
-from handplan.force_qp import facet_normals, solve_force_qp
-from handplan.qp import QPProblem, _solve_qpsolvers
-from handplan.step_qp import pyramid_edges
+from handplan.step import _kernels
+from handplan.step.active_set import INF, solve_active_set
+from handplan.step.force_qp import facet_normals, solve_force_qp
+from handplan.step.backends import QPProblem, _solve_qpsolvers
+from handplan.step.joint_qp import pyramid_edges
 
 
 @pytest.fixture(autouse=True, scope="module")

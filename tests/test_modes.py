@@ -18,11 +18,11 @@ import math
 import numpy as np
 import pytest
 
-from handplan.limits import NormalForceLimit
-from handplan.modes import ModeSelector, _better
+from handplan.step.limits import NormalForceLimit
+from handplan.step.selection import ModeSelector, _better
 from handplan.paper import paper_planner
-from handplan.qp import ProxSuiteSolver
-from handplan.step_qp import RELAXED, ROLL, SLIDE, UNLOADED, StepQP
+from handplan.step.backends import ProxSuiteSolver
+from handplan.step.joint_qp import RELAXED, ROLL, SLIDE, UNLOADED, StepQP
 
 STEPS = (10, 20, 100, 170)
 REL = 1e-6
@@ -159,7 +159,7 @@ def test_same_input_same_choice(run, step):
 def test_tie_rule():
     """Objectives within tie_tol: fewer sliding contacts win, then the lexicographically smaller
     assignment; whatever the order of comparison."""
-    from handplan.step_qp import StepSolution
+    from handplan.step.joint_qp import StepSolution
 
     def sol(modes, obj):
         return StepSolution(tuple(modes), np.zeros((3, 2)), "solved", obj, None, None, None, None, None, None)

@@ -5,7 +5,7 @@ import pinocchio as pin
 import pytest
 
 from handplan.exceptions import ParameterError
-from handplan.motion import ConstantTwist, TrapezoidRotation, Waypoints
+from handplan.model.motion import ConstantTwist, TrapezoidRotation, Waypoints
 
 
 def _fd_twist(motion, t, h=1e-6):

@@ -2,7 +2,7 @@
 
 Every law is checked on the ``handplan-result/1`` file written by ``Planner.run(out=...)`` and read back
 with ``read_result``: the laws are recomputed by ``tests/laws.py`` from the file's arrays and ``meta`` only,
-plus the hand's URDF (``handplan.hands.paper_hand()``, whose sha256 must match ``meta.urdf``) for Pinocchio
+plus the hand's URDF (``handplan.model.catalogue.paper_hand()``, whose sha256 must match ``meta.urdf``) for Pinocchio
 forward kinematics where a law needs the fingertips' motion. Nothing is taken from the planner's internals.
 
 Laws (tolerances in brackets):
@@ -32,15 +32,15 @@ import pinocchio as pin
 import pytest
 
 from handplan import paper as P
-from handplan.hands import paper_hand
-from handplan.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
-from handplan.motion import ObjectMotion, TrapezoidRotation
-from handplan.objectives import preset
-from handplan.objects import ObjectModel
+from handplan.model.catalogue import paper_hand
+from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
+from handplan.model.motion import ObjectMotion, TrapezoidRotation
+from handplan.step.objectives import preset
+from handplan.model.objects import ObjectModel
 from handplan.paper import paper_planner
 from handplan.planner import Planner, PlannerSettings
 from handplan.results import read_result
-from handplan.surfaces import Cylinder
+from handplan.geometry.surfaces import Cylinder
 from laws import (balance_residual, cone_excess, differing_arrays, force_parts, limit_excess, measured_slip,
                   quat_matrix, recomputed_gap, rolling_slip, rotation_vector, sliding_friction)
 

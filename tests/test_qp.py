@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from handplan.paper import paper_planner
-from handplan.qp import (INF, ProxSuiteSolver, QPProblem, QpsolversSolver, _solve_qpsolvers, primal_residual,
+from handplan.step.backends import (INF, ProxSuiteSolver, QPProblem, QpsolversSolver, _solve_qpsolvers, primal_residual,
                          proxsuite_dense)
-from handplan.step_qp import RELAXED, ROLL, SLIDE, UNLOADED, StepQP
+from handplan.step.joint_qp import RELAXED, ROLL, SLIDE, UNLOADED, StepQP
 
 DATA = Path(__file__).parent / "data"
 FILES = ["paper-step0-floor0", "paper-step14-floor0"]
@@ -219,12 +219,12 @@ def _cases(pl, states):
 @pytest.mark.parametrize("solver", QPSOLVERS)
 def test_every_solver_solves_the_planners_step_qps(real_states, solver):
     """The QPs the planner's step core solves (the kinematic QP and the force QP of each assignment,
-    ``handplan.split_step``; the force QP written with facet rows) are solved by every solver to the core's
+    ``handplan.step.split``; the force QP written with facet rows) are solved by every solver to the core's
     objective, and the infeasible ones are infeasible for all.
 
     (The joint QP with elastic equilibrium, which the planner now uses only for coupled user terms, is
     tested against the default solver above.)"""
-    from handplan.split_step import SplitStep
+    from handplan.step.split import SplitStep
 
     pl, states = real_states
     parts = []
@@ -276,7 +276,7 @@ def test_the_highs_backend_prints_no_banner():
     import subprocess
     import sys
 
-    code = ("from handplan.qp import QpsolversSolver\n"
+    code = ("from handplan.step.backends import QpsolversSolver\n"
             "QpsolversSolver('highs')\n"
             "import highspy; highspy.Highs()\n"
             "print('done')\n")

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from handplan import partfiles
+from handplan.results import partfiles
 from handplan.results import read_result, write_result
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")

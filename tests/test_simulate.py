@@ -66,7 +66,7 @@ def test_fingertips_match_pinocchio_fk_over_random_q(plans):
 
 
 def test_allegro_fingertips_match_pinocchio_fk():
-    from handplan.hands import allegro_hand
+    from handplan.model.catalogue import allegro_hand
 
     hand = allegro_hand("right")
     meta = {"urdf": hand.meta(), "fingertips": [t.meta() for t in hand.fingertips], "joint_names": hand.joint_names,
@@ -88,7 +88,7 @@ def test_allegro_fingertips_match_pinocchio_fk():
 
 def test_a_urdf_with_collision_meshes_builds(plans, tmp_path):
     """A URDF's collision meshes (``package://`` files MuJoCo cannot resolve) are left out of the model."""
-    from handplan.hands import urdf_dir
+    from handplan.model.catalogue import urdf_dir
 
     r = plans["floor"]
     text = (urdf_dir() / "paper_hand.urdf").read_text()

@@ -1,10 +1,10 @@
 """The fast step core against what it did not compute itself.
 
-- The split (kinematic QP + force QP, :mod:`handplan.split_step`) equals the joint step QP of
-  :mod:`handplan.step_qp` solved by an independent interior-point solver (Clarabel, no elastic slacks),
+- The split (kinematic QP + force QP, :mod:`handplan.step.split`) equals the joint step QP of
+  :mod:`handplan.step.joint_qp` solved by an independent interior-point solver (Clarabel, no elastic slacks),
   on real states of every preset and random mode assignments and slip directions: never worse than it by
   1e-9, within its tolerance of it, and meeting the step's laws recomputed here.
-- The force QP solved on the pyramids' faces (:mod:`handplan.force_qp`) equals Clarabel on the same QP
+- The force QP solved on the pyramids' faces (:mod:`handplan.step.force_qp`) equals Clarabel on the same QP
   written with facet rows.
 - The derivative of an assignment's value with respect to a slip-direction angle, from the QPs'
   multipliers, equals a central finite difference of the value.
@@ -23,12 +23,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from handplan.active_set import INF, _kkt, solve_active_set
-from handplan.modes import ModeSelector
+from handplan.step.active_set import INF, _kkt, solve_active_set
+from handplan.step.selection import ModeSelector
 from handplan.paper import paper_planner
-from handplan.qp import QPProblem, QpsolversSolver, _solve_qpsolvers, polish
-from handplan.split_step import F_IN, F_OUT, F_SLIDE, F_ZERO, SplitStep
-from handplan.step_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
+from handplan.step.backends import QPProblem, QpsolversSolver, _solve_qpsolvers, polish
+from handplan.step.split import F_IN, F_OUT, F_SLIDE, F_ZERO, SplitStep
+from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
 from laws import step_residuals
 
 PRESETS = ("min-force", "min-slip", "min-joint-velocity", "min-joint-acceleration")
@@ -114,11 +114,10 @@ def test_split_equals_the_joint_qp(preset_states):
 
 
 def test_compiled_kernels_equal_the_python_solvers(preset_states):
-    """The Numba kernels (handplan._kernels) and the pure-Python solvers they shadow give the same status,
+    """The Numba kernels (handplan.step._kernels) and the pure-Python solvers they shadow give the same status,
     objective (1e-9 relative), forces and joint velocities on random assignments of recorded states, and
     the compiled run really used the kernels (no silent fallback to Python)."""
-    from handplan import _kernels
-
+    from handplan.step import _kernels
     preset, pl, states = preset_states
     names = ("force_part", "force_faces", "active_set", "kin_shortcut", "eq_residual", "project")
     compiled = {n: _kernels.get(n) for n in names}
@@ -299,7 +298,7 @@ gravity = [-9.81, 0.0, 0.0]
 def test_allegro_pure_rolling_step0_is_feasible(tmp_path):
     """Nearly dependent equality rows (condition ~1e6): the step-0 QP is feasible (Clarabel says so, on the
     joint QP) and the default core plans at least 5 steps."""
-    from handplan.hands import example_robot_data_dir
+    from handplan.model.catalogue import example_robot_data_dir
     from handplan.scenario import build_planner, load_scenario
 
     example_robot_data_dir()  # the [hands] extra is part of [test]: a missing one is a failure, not a skip

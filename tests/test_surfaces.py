@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from handplan.exceptions import SurfaceDomainError, SurfaceError
-from handplan.surfaces import Cylinder, Ellipsoid, GenericSurface, Plane, Sphere, Torus, geometry_from_derivatives
+from handplan.geometry.surfaces import Cylinder, Ellipsoid, GenericSurface, Plane, Sphere, Torus, geometry_from_derivatives
 
 INF = math.inf
 PI = math.pi

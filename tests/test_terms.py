@@ -1,7 +1,7 @@
 """Every objective term, every limit and every contact mode, on step states of the paper's task.
 
-The classes are found by introspection (every ``Objective`` subclass of ``handplan/objectives.py``, every
-``Limit`` subclass of ``handplan/limits.py``, every mode constant of ``handplan/step_qp.py``), so a new one
+The classes are found by introspection (every ``Objective`` subclass of ``handplan/step/objectives.py``, every
+``Limit`` subclass of ``handplan/step/limits.py``, every mode constant of ``handplan/step/joint_qp.py``), so a new one
 is tested as soon as it exists, and fails here until the tables below say how to build it and what to
 expect of it:
 
@@ -32,15 +32,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from handplan import step_qp as step_qp_module
-from handplan.hands import paper_hand
-from handplan.limits import (GripMarginLimit, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, Limit,
+from handplan.step import joint_qp as step_qp_module
+from handplan.model.catalogue import paper_hand
+from handplan.step.limits import (GripMarginLimit, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, Limit,
                              NormalForceLimit)
-from handplan.objectives import (ContactForceCost, JointAccelerationCost, JointVelocityCost, Objective, SlipCost,
+from handplan.step.objectives import (ContactForceCost, JointAccelerationCost, JointVelocityCost, Objective, SlipCost,
                                  SpinCost, UserCost)
 from handplan.paper import paper_planner
-from handplan.split_step import SplitStep
-from handplan.step_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
+from handplan.step.split import SplitStep
+from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
 from laws import relative_velocity, step_residuals
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

@@ -143,7 +143,7 @@ def test_nothing_is_included(tmp_path, capsys, text, fragment):
     path = tmp_path / "r.urdf"
     path.write_text(text)
     from handplan.exceptions import ModelError
-    from handplan.urdf_safety import check_urdf
+    from handplan.model.urdf_safety import check_urdf
 
     with pytest.raises(ModelError, match=fragment.replace("(", r"\(").replace(")", r"\)")):
         check_urdf(path)
@@ -161,7 +161,7 @@ def _chain(n: int) -> str:
 
 def test_a_large_urdf_is_refused_before_it_is_read(tmp_path, monkeypatch):
     from handplan.exceptions import ModelError
-    from handplan.urdf_safety import check_urdf
+    from handplan.model.urdf_safety import check_urdf
 
     path = tmp_path / "big.urdf"
     path.write_text(_chain(3) + "<!--" + "x" * (5 * 2**20) + "-->")
@@ -174,7 +174,7 @@ def test_a_large_urdf_is_refused_before_it_is_read(tmp_path, monkeypatch):
 def test_a_urdf_with_too_many_links_is_refused(tmp_path):
     """A 4,000-link chain crashes Pinocchio's recursive parser (a segmentation fault): it is refused first."""
     from handplan.exceptions import ModelError
-    from handplan.hand import HandModel, sphere_fingertip
+    from handplan.model.hand import HandModel, sphere_fingertip
 
     path = tmp_path / "chain.urdf"
     path.write_text(_chain(4000))
@@ -183,7 +183,7 @@ def test_a_urdf_with_too_many_links_is_refused(tmp_path):
 
 
 def test_the_allegro_hand_is_drawn_from_its_package():
-    from handplan.hands import allegro_hand
+    from handplan.model.catalogue import allegro_hand
     from handplan.exceptions import ModelError
 
     try:

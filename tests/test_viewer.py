@@ -366,17 +366,17 @@ def test_live_view_update_with_the_plain_api(result):
 @pytest.fixture
 def nothing_solved(monkeypatch):
     """Every contact solve, grasp solve, hand model and planner fails: the viewer may use none of them."""
-    import handplan.contact
-    import handplan.grasp
-    import handplan.hand
+    import handplan.geometry.contact
+    import handplan.model.grasp
+    import handplan.model.hand
     import handplan.planner
 
     def forbidden(*args, **kwargs):
         raise AssertionError("the viewer solved or planned something: it must draw the saved records only")
 
-    for owner, name in [(handplan.contact, "solve_contact"), (handplan.contact, "solve_contact_from"),
-                        (handplan.contact, "find_contacts"), (handplan.grasp, "solve_grasp"),
-                        (handplan.hand.HandModel, "__init__"), (handplan.planner.Planner, "__init__")]:
+    for owner, name in [(handplan.geometry.contact, "solve_contact"), (handplan.geometry.contact, "solve_contact_from"),
+                        (handplan.geometry.contact, "find_contacts"), (handplan.model.grasp, "solve_grasp"),
+                        (handplan.model.hand.HandModel, "__init__"), (handplan.planner.Planner, "__init__")]:
         monkeypatch.setattr(owner, name, forbidden)
 
 
@@ -534,7 +534,7 @@ def test_a_missing_mesh_is_a_clear_error(mesh_hand):
     (mesh_hand.parents[1] / "meshes" / "segment.stl").unlink()
     from handplan.exceptions import HandplanError
 
-    # the URDF's files are checked before anything is read (handplan.urdf_safety): a clear error naming it
+    # the URDF's files are checked before anything is read (handplan.model.urdf_safety): a clear error naming it
     with pytest.raises(HandplanError, match="package://meshhand/meshes/segment.stl' not found"):
         HandScene(recording_visualizer(), mesh_hand, [], {"shape": "sphere", "radius": 0.01})
 
@@ -542,7 +542,7 @@ def test_a_missing_mesh_is_a_clear_error(mesh_hand):
 # ----------------------------------------------------------------------------------------------------
 # every shipped scenario: first modes' colours, the object's marks, the framing
 # ----------------------------------------------------------------------------------------------------
-SHIPPED = [REPO / "handplan" / "scenarios" / "paper.toml"] + sorted((REPO / "examples").glob("*.toml"))
+SHIPPED = [REPO / "handplan" / "scenario" / "data" / "paper.toml"] + sorted((REPO / "examples").glob("*.toml"))
 SCENARIOS = [p for p in SHIPPED if "[grid]" not in p.read_text() and "[[cases]]" not in p.read_text()]  # not sweeps
 
 

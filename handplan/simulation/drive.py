@@ -7,7 +7,7 @@ joint velocities :math:`\dot q(t)` as velocity reference, and the planned contac
 
 where :math:`F_{c,i}` is the force fingertip :math:`c` applies on the object in step :math:`i` and
 :math:`J_c` the Jacobian of the fingertip's material point at the planned contact (Pinocchio's, through
-:meth:`handplan.hand.HandModel.point_jacobian`, at the planned configuration: a feedforward, not a
+:meth:`handplan.model.hand.HandModel.point_jacobian`, at the planned configuration: a feedforward, not a
 feedback). :math:`q_{ref}` is the plan's states joined linearly (its slope is the plan's
 :math:`\dot q`); the forces are constant over a step, as the plan's are. Before the motion the hand
 holds :math:`q_0` with the first step's forces; after it, the last state with the last step's.
@@ -19,15 +19,15 @@ import math
 
 import numpy as np
 
-from ..hand import Fingertip, HandModel
-from ..exceptions import SurfaceError
-from ..surfaces import Sphere, surface_from_params
+from handplan.model.hand import Fingertip, HandModel
+from handplan.exceptions import SurfaceError
+from handplan.geometry.surfaces import Sphere, surface_from_params
 from .settings import SimulationError
 
 
 def plan_hand(meta: dict, urdf) -> HandModel:
     """The plan's hand in Pinocchio: its URDF and the fingertips of ``meta.fingertips``."""
-    from ..hands import default_package_dirs
+    from handplan.model.catalogue import default_package_dirs
 
     tips = []
     for i, tip in enumerate(meta["fingertips"]):

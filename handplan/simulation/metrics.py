@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..results import normal_force, sliding
+from handplan.results import normal_force, sliding
 
 
 def rotation_angle_deg(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..exceptions import require
+from handplan.exceptions import require
 from .settings import SimSettings, SimulationError
 
 #: The object's body and geom name in the MuJoCo model.
@@ -98,7 +98,7 @@ def plan_urdf(meta: dict, plan_path: Path | None) -> Path:
     if not path.is_file():
         name = ((meta.get("scenario") or {}).get("hand") or {}).get("name")
         if name:
-            from ..hands import load_hand
+            from handplan.model.catalogue import load_hand
 
             path = load_hand(name).urdf_path
     if not path.is_file():

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..plots import FINGER_COLOURS
+from handplan.plots import FINGER_COLOURS
 
 
 def _shade_hold(ax, sim) -> None:

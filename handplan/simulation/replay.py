@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..results import Result, normal_force, read_result
+from handplan.results import Result, normal_force, read_result
 from .drive import Reference, feedforward_torques, plan_hand
 from .metrics import Simulation
 from .model import SimModel, build_model, mujoco

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from ..exceptions import HandplanError
+from handplan.exceptions import HandplanError
 
 #: How the hand is driven: servos plus the planned forces as joint torques, or servos alone.
 MODES = ("feedforward", "position")

@@ -1,0 +1,1321 @@
+r"""Compiled kernels of the step core's hot loops (Numba).
+
+The step core solves some forty small force QPs and a dozen kinematic QPs a step (:mod:`handplan.step.split`).
+Each is a few KKT solves of at most ~30 unknowns, so in Python the interpreter, not the arithmetic, sets
+the cost (about 0.4 ms a force QP). The kernels here run the *common path* of those solvers compiled:
+
+- ``force_faces``: the face iteration of :func:`handplan.step.force_qp.solve_force_qp` (same face
+  updates, same acceptance tests), and ``force_part`` around it: the cached Farkas vector re-checked
+  first, and a new one sought by non-negative least squares (Lawson-Hanson) when the faces do not verify;
+- ``active_set``: the working-set iteration of :func:`handplan.step.active_set.solve_active_set` (the
+  kinematic QP), and ``kin_shortcut``, the whole kinematic part of an assignment around it (its slip
+  columns, value and slip-angle gradient);
+- ``eq_residual`` and ``project``: the equilibrium's residual over the slip angles and the Gauss-Newton
+  projection onto its manifold (:meth:`handplan.step.split.SplitStep.equilibrium_residual`,
+  :meth:`handplan.step.selection.ModeSelector._project`);
+- the KKT solves under them: LU with partial pivoting and iterative refinement, which never raises (a
+  zero pivot is reported, not thrown), and the rank-revealing row elimination of
+  :func:`handplan.step.active_set.independent_rows`.
+
+A kernel returns :data:`BAIL` whenever the Python solver would take one of its rare branches (a KKT
+system that LU does not solve to the backward-error test, nearly dependent rows to eliminate, a face
+that over-constrains the equilibrium): the Python solver then runs from the same guess, so the compiled
+path changes the speed, never the answer. A verified answer is verified by the same KKT conditions
+either way.
+
+Numba is imported lazily and optional: without it (``HANDPLAN_NO_NUMBA=1``, or not installed) the pure
+Python solvers run. Kernels are compiled on first use and cached on disk (``cache=True``); the first
+compilation is announced through :data:`handplan.progress.on_compile`.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+#: Outcomes of a kernel.
+VERIFIED, UNVERIFIED, BAIL, INFEASIBLE = 1, 0, 2, 3
+
+# face kinds, as in handplan.step.force_qp
+_INTERIOR, _FACET, _EDGE, _APEX, _ON, _OFF = 0, 1, 2, 3, 4, 5
+_BIG = 0.5e20
+
+
+def _mv(A, x):
+    """``A @ x`` (small dense; loops compile faster than Numba's BLAS bindings)."""
+    m, n = A.shape
+    out = np.zeros(m)
+    for i in range(m):
+        acc = 0.0
+        for j in range(n):
+            acc += A[i, j] * x[j]
+        out[i] = acc
+    return out
+
+
+def _mtv(A, x):
+    """``A.T @ x``."""
+    m, n = A.shape
+    out = np.zeros(n)
+    for i in range(m):
+        xi = x[i]
+        if xi != 0.0:
+            for j in range(n):
+                out[j] += A[i, j] * xi
+    return out
+
+
+def _mm(A, B):
+    """``A @ B``."""
+    m, n = A.shape
+    p = B.shape[1]
+    out = np.zeros((m, p))
+    for i in range(m):
+        for k in range(n):
+            a = A[i, k]
+            if a != 0.0:
+                for j in range(p):
+                    out[i, j] += a * B[k, j]
+    return out
+
+
+def _mtm(A, B):
+    """``A.T @ B``."""
+    m, n = A.shape
+    p = B.shape[1]
+    out = np.zeros((n, p))
+    for k in range(m):
+        for i in range(n):
+            a = A[k, i]
+            if a != 0.0:
+                for j in range(p):
+                    out[i, j] += a * B[k, j]
+    return out
+
+
+def _norm(x):
+    acc = 0.0
+    for i in range(x.shape[0]):
+        acc += x[i] * x[i]
+    return np.sqrt(acc)
+
+
+def _sub(a, b):
+    """``a - b`` (1-D)."""
+    out = np.empty(a.shape[0])
+    for i in range(a.shape[0]):
+        out[i] = a[i] - b[i]
+    return out
+
+
+def _axpy(y, t, x):
+    """``y += t x`` in place (1-D)."""
+    for i in range(y.shape[0]):
+        y[i] += t * x[i]
+
+
+def _lu_factor(K):
+    """LU with partial pivoting of ``K``: ``(LU, perm, ok)``; ``ok`` false on a zero pivot."""
+    n = K.shape[0]
+    A = K.copy()
+    perm = np.arange(n)
+    for c in range(n):
+        p = c
+        best = abs(A[c, c])
+        for r in range(c + 1, n):
+            v = abs(A[r, c])
+            if v > best:
+                best = v
+                p = r
+        if best == 0.0:
+            return A, perm, False
+        if p != c:
+            for j in range(n):
+                t = A[c, j]
+                A[c, j] = A[p, j]
+                A[p, j] = t
+            t2 = perm[c]
+            perm[c] = perm[p]
+            perm[p] = t2
+        piv = A[c, c]
+        for r in range(c + 1, n):
+            f = A[r, c] / piv
+            A[r, c] = f
+            if f != 0.0:
+                for j in range(c + 1, n):
+                    A[r, j] -= f * A[c, j]
+    return A, perm, True
+
+
+def _lu_apply(A, perm, rhs):
+    """Solve with the factors of :func:`_lu_factor`."""
+    n = A.shape[0]
+    x = np.empty(n)
+    for i in range(n):
+        acc = rhs[perm[i]]
+        for j in range(i):
+            acc -= A[i, j] * x[j]
+        x[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = x[i]
+        for j in range(i + 1, n):
+            acc -= A[i, j] * x[j]
+        x[i] = acc / A[i, i]
+    return x
+
+
+def _kkt(K, rhs, nf, tol):
+    """``K s = rhs`` by LU with up to three steps of iterative refinement, accepted by the backward-error
+    test of :func:`handplan.step.active_set._kkt`: ``(s, ok)``. (The regularised solve that the Python code
+    tries next is left to it: not ok means bail.)"""
+    A, perm, good = _lu_factor(K)
+    if not good:
+        return rhs, False
+    s = _lu_apply(A, perm, rhs)
+    for r in range(s.shape[0]):
+        if not np.isfinite(s[r]):
+            return s, False
+    if _kkt_ok(K, s, rhs, nf, tol):
+        return s, True
+    for _ in range(3):
+        _axpy(s, 1.0, _lu_apply(A, perm, _sub(rhs, _mv(K, s))))
+        if _kkt_ok(K, s, rhs, nf, tol):
+            return s, True
+    return s, False
+
+
+def _independent_rows(E, tol):
+    """A maximal set of independent rows of ``E`` (sorted), as :func:`handplan.step.active_set.independent_rows`
+    (Gram-Schmidt with pivoting on the rows: the pivots are QR's diagonal with column pivoting of E^T)."""
+    m, n = E.shape
+    Q = E.copy()
+    norms = np.empty(m)
+    for i in range(m):
+        norms[i] = _norm(Q[i])
+    used = np.zeros(m, dtype=np.bool_)
+    nc = 0
+    d0 = 0.0
+    for step in range(min(m, n)):
+        p = -1
+        best = -1.0
+        for i in range(m):
+            if not used[i] and norms[i] > best:
+                best = norms[i]
+                p = i
+        if p < 0:
+            break
+        if step == 0:
+            d0 = best
+            if d0 == 0.0:
+                break
+        if best <= tol * d0:
+            break
+        used[p] = True
+        nc += 1
+        for i in range(m):
+            if not used[i]:
+                c = 0.0
+                for j in range(n):
+                    c += Q[p, j] * Q[i, j]
+                c /= best * best
+                for j in range(n):
+                    Q[i, j] -= c * Q[p, j]
+                norms[i] = _norm(Q[i])
+    out = np.empty(nc, dtype=np.int64)
+    a = 0
+    for i in range(m):
+        if used[i]:
+            out[a] = i
+            a += 1
+    return out
+
+
+def _kkt_rows(H, g, E, e, rows):
+    n = H.shape[0]
+    mr = rows.shape[0]
+    K = np.zeros((n + mr, n + mr))
+    rhs = np.empty(n + mr)
+    for i in range(n):
+        for j in range(n):
+            K[i, j] = H[i, j]
+        rhs[i] = -g[i]
+    for a in range(mr):
+        r = rows[a]
+        for j in range(n):
+            K[n + a, j] = E[r, j]
+            K[j, n + a] = E[r, j]
+        rhs[n + a] = e[r]
+    return _kkt(K, rhs, n, 1e-10)
+
+
+def _kkt_eliminating(H, g, E, e, always):
+    """:func:`handplan.step.active_set._kkt_eliminating` (``tol`` 1e-10): ``(x and multipliers, ok, rows kept)``."""
+    n = H.shape[0]
+    m = E.shape[0]
+    full = np.zeros(n + m)
+    if always and m > 1:
+        keep = _independent_rows(E, 1e-9)
+        s, good = _kkt_rows(H, g, E, e, keep)
+        if not good:
+            return full, False, keep.shape[0]
+        for i in range(n):
+            full[i] = s[i]
+        for a in range(keep.shape[0]):
+            full[n + keep[a]] = s[n + a]
+        return full, True, keep.shape[0]
+    every = np.arange(m)
+    s, good = _kkt_rows(H, g, E, e, every)
+    gmax = 0.0
+    for i in range(n):
+        if abs(g[i]) > gmax:
+            gmax = abs(g[i])
+    emax = 0.0
+    for i in range(m):
+        if abs(e[i]) > emax:
+            emax = abs(e[i])
+    big = 1e8 * (1.0 + gmax + emax)
+    if good:
+        lmax = 0.0
+        for i in range(n, n + m):
+            if abs(s[i]) > lmax:
+                lmax = abs(s[i])
+        if m == 0 or lmax <= big:
+            return s, True, m
+    keep = _independent_rows(E, 1e-9) if m > 1 else every
+    if keep.shape[0] == m and good:
+        return s, True, m
+    s2, good2 = _kkt_rows(H, g, E, e, keep)
+    if not good2:
+        return full, False, keep.shape[0]
+    for i in range(n):
+        full[i] = s2[i]
+    for a in range(keep.shape[0]):
+        full[n + keep[a]] = s2[n + a]
+    return full, True, keep.shape[0]
+
+
+def _dual_shift(E, W, C, act, fk, pk, Gin, Gout, rays, r, zr, wc, dtol):
+    """:func:`handplan.step.force_qp._dual_shift` for a one-dimensional null space (an interval):
+    ``(status, dy, dz, dr)`` with status 1 shifted, 0 no shift meets the conditions, 2 bail (a larger
+    null space: the Python code's LP)."""
+    mi = zr.shape[0]
+    k = pk.shape[0]
+    dy = np.zeros(6)
+    dz = np.zeros(mi)
+    dr = np.zeros(3 * k)
+    U, sv, _ = np.linalg.svd(E)
+    top = sv[0] if sv.shape[0] else 0.0
+    rank = 0
+    for i in range(sv.shape[0]):
+        if sv[i] > 1e-9 * max(top, 1e-300):
+            rank += 1
+    d = E.shape[0] - rank
+    if d == 0:
+        return 0, dy, dz, dr
+    if d > 1:
+        return 2, dy, dz, dr
+    nl = U[:, rank].copy()
+    M = _mtv(W, nl[:6])
+    nact = act.shape[0]
+    for a in range(nact):
+        _axpy(M, nl[6 + a], C[act[a]])
+    # rows a t >= c
+    nrows = 0
+    for i in range(k):
+        if pk[i] != 0:
+            nrows += (Gin if pk[i] == 1 else Gout).shape[1]
+        elif fk[i] == _OFF:
+            nrows += 1
+    nrows += nact
+    if nrows == 0:
+        return 0, dy, dz, dr
+    av = np.empty(nrows)
+    cv = np.empty(nrows)
+    q = 0
+    for i in range(k):
+        if pk[i] != 0:
+            G = Gin if pk[i] == 1 else Gout
+            for f in range(G.shape[1]):
+                av[q] = G[0, f] * M[3 * i] + G[1, f] * M[3 * i + 1] + G[2, f] * M[3 * i + 2]
+                cv[q] = -(G[0, f] * r[3 * i] + G[1, f] * r[3 * i + 1] + G[2, f] * r[3 * i + 2]) - dtol
+                q += 1
+        elif fk[i] == _OFF:
+            av[q] = rays[i, 0] * M[3 * i] + rays[i, 1] * M[3 * i + 1] + rays[i, 2] * M[3 * i + 2]
+            cv[q] = -(rays[i, 0] * r[3 * i] + rays[i, 1] * r[3 * i + 1] + rays[i, 2] * r[3 * i + 2]) - dtol
+            q += 1
+    for a in range(nact):
+        sg = float(wc[act[a]])
+        av[q] = sg * nl[6 + a]
+        cv[q] = -sg * zr[act[a]] - dtol
+        q += 1
+    scale = 1e-300
+    for i in range(nrows):
+        if abs(av[i]) > scale:
+            scale = abs(av[i])
+    lo = -np.inf
+    hi = np.inf
+    for i in range(nrows):
+        if av[i] > 1e-12 * scale:
+            lo = max(lo, cv[i] / av[i])
+        elif av[i] < -1e-12 * scale:
+            hi = min(hi, cv[i] / av[i])
+        elif cv[i] > 0:
+            return 0, dy, dz, dr
+    if lo > hi:
+        return 0, dy, dz, dr
+    if lo <= 0.0 <= hi:
+        t = 0.0
+    elif np.isfinite(lo):
+        t = lo
+    else:
+        t = hi
+    for a in range(6):
+        dy[a] = nl[a] * t
+    for a in range(nact):
+        dz[act[a]] = nl[6 + a] * t
+    for a in range(3 * k):
+        dr[a] = M[a] * t
+    return 1, dy, dz, dr
+
+
+def _kkt_ok(K, s, rhs, nf, tol):
+    """The backward-error acceptance of :func:`handplan.step.active_set._kkt` (the same test)."""
+    n = K.shape[0]
+    kmax = 0.0
+    for i in range(n):
+        for j in range(n):
+            v = abs(K[i, j])
+            if v > kmax:
+                kmax = v
+    rmax = 1.0
+    smax = 0.0
+    sfmax = 0.0
+    for i in range(n):
+        if abs(rhs[i]) > rmax:
+            rmax = abs(rhs[i])
+        if abs(s[i]) > smax:
+            smax = abs(s[i])
+        if i < nf and abs(s[i]) > sfmax:
+            sfmax = abs(s[i])
+    top = rmax + kmax * smax
+    bottom = rmax + kmax * sfmax
+    r = _sub(_mv(K, s), rhs)
+    for i in range(n):
+        if i < nf:
+            if abs(r[i]) > tol * top:
+                return False
+        elif abs(r[i]) > tol * bottom:
+            return False
+    return True
+
+
+def _face_size(kind):
+    if kind == _INTERIOR:
+        return 3
+    if kind == _FACET:
+        return 2
+    if kind == _EDGE or kind == _ON:
+        return 1
+    return 0
+
+
+def _sector(F0, F1, F2, N):
+    if F2 <= 0:
+        return _APEX, 0
+    phi = np.arctan2(F1, F0)
+    if phi < 0:
+        phi += 2 * np.pi
+    j = int(phi // (2 * np.pi / N)) % N
+    return _FACET, j
+
+
+def _onto(kind, f, j, N):
+    if kind == _INTERIOR:
+        return _FACET, j
+    if kind == _FACET:
+        if j == (f + 1) % N:
+            return _EDGE, (f + 1) % N
+        if j == (f - 1 + N) % N:
+            return _EDGE, f
+        if (j - f + N) % N <= N // 2:
+            return _EDGE, (f + 1) % N
+        return _EDGE, f
+    return _APEX, 0
+
+
+def _release(kind, f, j, N):
+    if kind == _APEX:
+        return _EDGE, j
+    if kind == _EDGE:
+        if (j - f + N) % N <= N // 2:
+            return _FACET, f
+        return _FACET, (f - 1 + N) % N
+    return _INTERIOR, 0
+
+
+def _default_face(pk, isray):
+    if pk != 0:
+        return _INTERIOR
+    if isray:
+        return _ON
+    return _APEX
+
+
+def _force_faces(Hf, gf, W, w, pk, Gin, Nin, Gout, Nout, rays, isray, C, l, u, fk, fj, wc, restarted,
+                 max_changes, primal_tol, dual_tol):
+    """The face iteration of :func:`handplan.step.force_qp.solve_force_qp` (``Hf`` already at unit curvature).
+
+    Args:
+        pk: Per contact 1 (inscribed pyramid ``Gin``/``Nin``), 2 (circumscribed ``Gout``/``Nout``), 0 none.
+        rays, isray: A sliding contact's unit-normal-force direction (k, 3) and whether it has one.
+        fk, fj, wc: The faces' kinds and indices and the rows' working set, updated in place.
+        restarted: Whether the guess is already the largest faces (no guess given).
+
+    Returns:
+        ``(status, F, y, iterations)`` with status :data:`VERIFIED`, :data:`UNVERIFIED` (the iteration cap,
+        or a case where the Python solver gives up too), :data:`INFEASIBLE` (the equilibrium inconsistent
+        on the largest faces) or :data:`BAIL` (``iterations`` then a negative reason code).
+    """
+    k = pk.shape[0]
+    n3 = 3 * k
+    mi = C.shape[0]
+    gscale = 1.0
+    for i in range(n3):
+        if abs(gf[i]) > gscale:
+            gscale = abs(gf[i])
+    for i in range(6):
+        if abs(w[i]) > gscale:
+            gscale = abs(w[i])
+    F = np.zeros(n3)
+    y = np.zeros(6)
+    its = 0
+    alt_i, alt_k, alt_j = -1, 0, 0  # the neighbouring face to try when a smaller one over-constrains
+    for _ in range(max_changes + 1):
+        its += 1
+        nz = 0
+        for i in range(k):
+            nz += _face_size(fk[i])
+        V = np.zeros((n3, nz))
+        c0 = 0
+        for i in range(k):
+            kind = fk[i]
+            j = fj[i]
+            if kind == _INTERIOR:
+                for a in range(3):
+                    V[3 * i + a, c0 + a] = 1.0
+                c0 += 3
+            elif kind == _FACET or kind == _EDGE:
+                G = Gin if pk[i] == 1 else Gout
+                N = G.shape[1]
+                for a in range(3):
+                    V[3 * i + a, c0] = G[a, j]
+                if kind == _FACET:
+                    for a in range(3):
+                        V[3 * i + a, c0 + 1] = G[a, (j + 1) % N]
+                    c0 += 2
+                else:
+                    c0 += 1
+            elif kind == _ON:
+                for a in range(3):
+                    V[3 * i + a, c0] = rays[i, a]
+                c0 += 1
+        Cz = _mm(C, V)
+        nact = 0
+        for r in range(mi):
+            if wc[r] != 0:
+                live = False
+                for c in range(nz):
+                    if Cz[r, c] != 0.0:
+                        live = True
+                        break
+                if live:
+                    nact += 1
+                else:
+                    wc[r] = 0
+        act = np.empty(nact, dtype=np.int64)
+        a = 0
+        for r in range(mi):
+            if wc[r] != 0:
+                act[a] = r
+                a += 1
+        m = 6 + nact
+        E = np.empty((m, nz))
+        WV = _mm(W, V)
+        for a in range(6):
+            for c in range(nz):
+                E[a, c] = WV[a, c]
+        e = np.empty(m)
+        for a in range(6):
+            e[a] = w[a]
+        for a in range(nact):
+            r = act[a]
+            for c in range(nz):
+                E[6 + a, c] = Cz[r, c]
+            e[6 + a] = l[r] if wc[r] < 0 else u[r]
+        Hz = _mtm(V, _mm(Hf, V))
+        gz = _mtv(V, gf)
+        s, good, nkeep = _kkt_eliminating(Hz, gz, E, e, m > nz)
+        if not good:
+            return BAIL, F, y, -1  # the Python code's regularised solve may still succeed
+        res = _mv(E, s[:nz])
+        for i in range(m):
+            res[i] -= e[i]
+        consistent = True
+        for i in range(m):
+            if abs(res[i]) > 1e-10 * gscale:
+                consistent = False
+                break
+        if not consistent:
+            # the equilibrium is not met to the audit's accuracy on this face
+            if alt_i >= 0:
+                # the smaller face over-constrains the equilibrium: take the neighbouring face instead
+                fk[alt_i] = alt_k
+                fj[alt_i] = alt_j
+                alt_i = -1
+                continue
+            if restarted:
+                at_default = True
+                for i in range(k):
+                    if fk[i] != _default_face(pk[i], isray[i]) or fj[i] != 0:
+                        at_default = False
+                for r in range(mi):
+                    if wc[r] != 0:
+                        at_default = False
+                if at_default:
+                    # even the largest faces cannot balance the object: infeasible
+                    return INFEASIBLE, F, y, its
+                return UNVERIFIED, F, y, its
+            # the guess over-constrains the equilibrium: start again from the largest faces
+            for i in range(k):
+                fk[i] = _default_face(pk[i], isray[i])
+                fj[i] = 0
+            for r in range(mi):
+                wc[r] = 0
+            restarted = True
+            continue
+        alt_i = -1
+        F = _mv(V, s[:nz])
+        for i in range(6):
+            y[i] = s[nz + i]
+        zr = np.zeros(mi)
+        for a in range(nact):
+            zr[act[a]] = s[nz + 6 + a]
+        rvec = _mv(Hf, F)
+        _axpy(rvec, 1.0, gf)
+        _axpy(rvec, 1.0, _mtv(W, y))
+        if mi:
+            _axpy(rvec, 1.0, _mtv(C, zr))
+        fscale = 1.0
+        for i in range(n3):
+            if abs(F[i]) > fscale:
+                fscale = abs(F[i])
+        # primal: each force in its set, the inactive bounds met
+        worst = primal_tol * fscale
+        tag = 0  # 1 facet, 2 off, 3 row
+        wi = -1
+        wj = 0
+        for i in range(k):
+            kind = fk[i]
+            if pk[i] != 0 and kind != _APEX:
+                Nn = Nin if pk[i] == 1 else Nout
+                best = -np.inf
+                jj = 0
+                for f in range(Nn.shape[0]):
+                    v = -(Nn[f, 0] * F[3 * i] + Nn[f, 1] * F[3 * i + 1] + Nn[f, 2] * F[3 * i + 2])
+                    if v > best:
+                        best = v
+                        jj = f
+                if best > worst:
+                    worst = best
+                    tag, wi, wj = 1, i, jj
+            elif kind == _ON:
+                fn = F[3 * i + 2]
+                if -fn > worst:
+                    worst = -fn
+                    tag, wi, wj = 2, i, 0
+        if mi:
+            CF = _mv(C, F)
+            vl_best = -np.inf
+            jl = 0
+            vu_best = -np.inf
+            ju = 0
+            for r in range(mi):
+                if wc[r] == 0:
+                    if l[r] > -_BIG and l[r] - CF[r] > vl_best:
+                        vl_best = l[r] - CF[r]
+                        jl = r
+                    if u[r] < _BIG and CF[r] - u[r] > vu_best:
+                        vu_best = CF[r] - u[r]
+                        ju = r
+            if vu_best > vl_best:
+                v, j, side = vu_best, ju, 1
+            else:
+                v, j, side = vl_best, jl, -1
+            if v > worst:
+                worst = v
+                tag, wi, wj = 3, j, side
+        if tag != 0:
+            if tag == 3:
+                live = False
+                for c in range(nz):
+                    if Cz[wi, c] != 0.0:
+                        live = True
+                        break
+                if not live:
+                    return UNVERIFIED, F, y, its
+                wc[wi] = wj
+            elif tag == 2:
+                fk[wi] = _OFF
+                fj[wi] = 0
+            elif fk[wi] == _INTERIOR:
+                N = Nin.shape[0] if pk[wi] == 1 else Nout.shape[0]
+                kk, jj = _sector(F[3 * wi], F[3 * wi + 1], F[3 * wi + 2], N)
+                fk[wi] = kk
+                fj[wi] = jj
+                if kk == _APEX:
+                    alt_i, alt_k, alt_j = wi, _FACET, wj
+            else:
+                N = Nin.shape[0] if pk[wi] == 1 else Nout.shape[0]
+                if fk[wi] == _FACET and (wj == (fj[wi] + 1) % N or wj == (fj[wi] - 1 + N) % N):
+                    alt_i, alt_k, alt_j = wi, _FACET, wj
+                kk, jj = _onto(fk[wi], fj[wi], wj, N)
+                fk[wi] = kk
+                fj[wi] = jj
+            continue
+        # dual: the gradient in the dual cone of each face, the active bounds' multipliers of the right sign
+        hmax = 0.0
+        HF = _mv(Hf, F)
+        for i in range(n3):
+            if abs(rvec[i]) > hmax:
+                hmax = abs(rvec[i])
+            if abs(HF[i]) > hmax:
+                hmax = abs(HF[i])
+        dtol = dual_tol * max(gscale, hmax)
+        if nkeep < m:
+            # dependent rows: the multipliers are not unique (see handplan.step.force_qp._dual_shift)
+            shifted, dy, dz, dr = _dual_shift(E, W, C, act, fk, pk, Gin, Gout, rays, rvec, zr, wc, dtol)
+            if shifted == 2:
+                return BAIL, F, y, -3
+            if shifted == 1:
+                _axpy(y, 1.0, dy)
+                _axpy(zr, 1.0, dz)
+                _axpy(rvec, 1.0, dr)
+        worst = dtol
+        tag = 0  # 1 release, 2 on, 3 drop
+        for i in range(k):
+            if pk[i] != 0:
+                G = Gin if pk[i] == 1 else Gout
+                best = -np.inf
+                jj = 0
+                for f in range(G.shape[1]):
+                    v = -(G[0, f] * rvec[3 * i] + G[1, f] * rvec[3 * i + 1] + G[2, f] * rvec[3 * i + 2])
+                    if v > best:
+                        best = v
+                        jj = f
+                if best > worst:
+                    worst = best
+                    tag, wi, wj = 1, i, jj
+            elif fk[i] == _OFF:
+                v = -(rays[i, 0] * rvec[3 * i] + rays[i, 1] * rvec[3 * i + 1] + rays[i, 2] * rvec[3 * i + 2])
+                if v > worst:
+                    worst = v
+                    tag, wi, wj = 2, i, 0
+        if mi:
+            bestw = -np.inf
+            jw = 0
+            for r in range(mi):
+                v = -zr[r] * wc[r]
+                if v > bestw:
+                    bestw = v
+                    jw = r
+            if bestw > worst:
+                worst = bestw
+                tag, wi, wj = 3, jw, 0
+        if tag != 0:
+            if tag == 3:
+                wc[wi] = 0
+            elif tag == 2:
+                fk[wi] = _ON
+                fj[wi] = 0
+            else:
+                N = Gin.shape[1] if pk[wi] == 1 else Gout.shape[1]
+                kk, jj = _release(fk[wi], fj[wi], wj, N)
+                fk[wi] = kk
+                fj[wi] = jj
+            continue
+        return VERIFIED, F, y, its
+    return UNVERIFIED, F, y, its
+
+
+def _most_violated(value, lower, upper, mask):
+    """:func:`handplan.step.active_set.most_violated`: ``(violation, index, side)``."""
+    vl_best = -np.inf
+    jl = 0
+    vu_best = -np.inf
+    ju = 0
+    for r in range(value.shape[0]):
+        if mask[r]:
+            if lower[r] > -_BIG and lower[r] - value[r] > vl_best:
+                vl_best = lower[r] - value[r]
+                jl = r
+            if upper[r] < _BIG and value[r] - upper[r] > vu_best:
+                vu_best = value[r] - upper[r]
+                ju = r
+    if vu_best > vl_best:
+        return vu_best, ju, 1
+    return vl_best, jl, -1
+
+
+def _active_set(H, g, A, b, C, l, u, lb, ub, wc, wb, restarted, max_changes, primal_tol, dual_tol):
+    """The iteration of :func:`handplan.step.active_set.solve_active_set` (``H`` already at unit curvature;
+    ``wc``, ``wb`` updated in place): ``(status, x, y, z, zb, iterations)``."""
+    n = H.shape[0]
+    me = A.shape[0]
+    mi = C.shape[0]
+    gscale = 1.0
+    for i in range(n):
+        if abs(g[i]) > gscale:
+            gscale = abs(g[i])
+    x = np.zeros(n)
+    y = np.zeros(me)
+    z = np.zeros(mi)
+    zb = np.zeros(n)
+    its = 0
+    for _ in range(max_changes + 1):
+        its += 1
+        free = np.zeros(n, dtype=np.bool_)
+        for i in range(n):
+            free[i] = wb[i] == 0
+        nf = 0
+        for i in range(n):
+            if free[i]:
+                nf += 1
+        anyfixed = nf < n
+        x = np.zeros(n)
+        for i in range(n):
+            if wb[i] < 0:
+                x[i] = lb[i]
+            elif wb[i] > 0:
+                x[i] = ub[i]
+        if mi and anyfixed:
+            # a row none of whose variables is free is implied by (or contradicts) the fixed bounds
+            for r in range(mi):
+                if wc[r] != 0:
+                    live = False
+                    for c in range(n):
+                        if free[c] and C[r, c] != 0.0:
+                            live = True
+                            break
+                    if not live:
+                        wc[r] = 0
+        nact = 0
+        for r in range(mi):
+            if wc[r] != 0:
+                nact += 1
+        act = np.empty(nact, dtype=np.int64)
+        a = 0
+        for r in range(mi):
+            if wc[r] != 0:
+                act[a] = r
+                a += 1
+        m = me + nact
+        E = np.empty((m, n))
+        e = np.empty(m)
+        for a in range(me):
+            for c in range(n):
+                E[a, c] = A[a, c]
+            e[a] = b[a]
+        for a in range(nact):
+            for c in range(n):
+                E[me + a, c] = C[act[a], c]
+            e[me + a] = l[act[a]] if wc[act[a]] < 0 else u[act[a]]
+        fidx = np.empty(nf, dtype=np.int64)
+        a = 0
+        for i in range(n):
+            if free[i]:
+                fidx[a] = i
+                a += 1
+        if anyfixed:
+            e = _sub(e, _mv(E, x))  # x is zero on the free variables
+            Hx0 = _mv(H, x)
+            gf = np.empty(nf)
+            for a in range(nf):
+                gf[a] = g[fidx[a]] + Hx0[fidx[a]]
+        else:
+            gf = g.copy()
+        Ef = np.empty((m, nf))
+        for a in range(nf):
+            for r in range(m):
+                Ef[r, a] = E[r, fidx[a]]
+        Hff = np.empty((nf, nf))
+        for a in range(nf):
+            for c in range(nf):
+                Hff[a, c] = H[fidx[a], fidx[c]]
+        s, good, nkeep = _kkt_eliminating(Hff, gf, Ef, e, True)
+        if not good:
+            return BAIL, x, y, z, zb, -1
+        if m:
+            res = _mv(Ef, s[:nf])
+            for i in range(m):
+                res[i] -= e[i]
+            emax = 1.0
+            for i in range(m):
+                if abs(e[i]) > emax:
+                    emax = abs(e[i])
+            for i in range(m):
+                if abs(res[i]) > primal_tol * emax:
+                    good = False
+                    break
+        if not good:
+            if restarted:
+                return UNVERIFIED, x, y, z, zb, its
+            # the guess over-constrains the QP: start again from an empty working set
+            for r in range(mi):
+                wc[r] = 0
+            for i in range(n):
+                wb[i] = 0
+            restarted = True
+            continue
+        for a in range(nf):
+            x[fidx[a]] = s[a]
+        worst = primal_tol
+        kind = 0
+        idx = -1
+        side = 0
+        if mi:
+            inactive = np.zeros(mi, dtype=np.bool_)
+            for r in range(mi):
+                inactive[r] = wc[r] == 0
+            v, j, sd = _most_violated(_mv(C, x), l, u, inactive)
+            if v > worst:
+                worst, kind, idx, side = v, 1, j, sd
+        if n:
+            v, j, sd = _most_violated(x, lb, ub, free)
+            if v > worst:
+                worst, kind, idx, side = v, 2, j, sd
+        y = s[nf:nf + me].copy()
+        z = np.zeros(mi)
+        for a in range(nact):
+            z[act[a]] = s[nf + me + a]
+        grad = _mv(H, x)
+        _axpy(grad, 1.0, g)
+        _axpy(grad, 1.0, _mtv(A, y))
+        if mi:
+            _axpy(grad, 1.0, _mtv(C, z))
+        zb = np.zeros(n)
+        for i in range(n):
+            if not free[i]:
+                zb[i] = -grad[i]
+        if kind:
+            if kind == 1:
+                live = False
+                for c in range(n):
+                    if free[c] and C[idx, c] != 0.0:
+                        live = True
+                        break
+                if not live:
+                    return UNVERIFIED, x, y, z, zb, its
+                wc[idx] = side
+            else:
+                wb[idx] = side
+            continue
+        gm = 0.0
+        for i in range(n):
+            v = abs(grad[i] - zb[i])
+            if v > gm:
+                gm = v
+        dtol = dual_tol * max(gscale, gm)
+        wcv = -np.inf
+        jc = -1
+        for r in range(mi):
+            v = -z[r] * wc[r]
+            if v > wcv:
+                wcv = v
+                jc = r
+        wbv = -np.inf
+        jb = -1
+        for i in range(n):
+            v = -zb[i] * wb[i]
+            if v > wbv:
+                wbv = v
+                jb = i
+        if max(wcv, wbv) > dtol:
+            if wcv >= wbv:
+                wc[jc] = 0
+            else:
+                wb[jb] = 0
+            continue
+        Hx = _mv(H, x)
+        hscale = gscale
+        for i in range(n):
+            if abs(Hx[i]) > hscale:
+                hscale = abs(Hx[i])
+        for i in range(n):
+            if free[i] and abs(grad[i]) > 1e-7 * hscale:
+                return UNVERIFIED, x, y, z, zb, its
+        return VERIFIED, x, y, z, zb, its
+    return UNVERIFIED, x, y, z, zb, its
+
+
+def _eq_residual(P, wp, Wst, mu, sl, th, jac, want):
+    """:meth:`handplan.step.split.SplitStep.equilibrium_residual` past its cached projector: ``(r, rank of
+    B, J)`` for the sliding contacts ``sl``, the angles ``th`` (k,) and the Jacobian's contacts ``jac``."""
+    ns = sl.shape[0]
+    B = np.empty((6, ns))
+    c = np.empty(ns)
+    s_ = np.empty(ns)
+    for j in range(ns):
+        i = sl[j]
+        c[j] = np.cos(th[i])
+        s_[j] = np.sin(th[i])
+        for a in range(6):
+            B[a, j] = -mu * c[j] * Wst[a, 3 * i] - mu * s_[j] * Wst[a, 3 * i + 1] + Wst[a, 3 * i + 2]
+    B = _mm(P, B)
+    U, sv, Vt = np.linalg.svd(B, full_matrices=False)
+    top = sv[0] if sv.shape[0] else 0.0
+    rB = 0
+    for a in range(sv.shape[0]):
+        if sv[a] > 1e-12 * max(1.0, top):
+            rB += 1
+    Bp = np.zeros((ns, 6))
+    for a in range(rB):
+        for j in range(ns):
+            for b in range(6):
+                Bp[j, b] += Vt[a, j] / sv[a] * U[b, a]
+    coef = _mv(Bp, wp)
+    r = _sub(wp, _mv(B, coef))
+    J = np.zeros((6, jac.shape[0]))
+    if want:
+        PB = _mm(B, Bp)
+        for col in range(jac.shape[0]):
+            i = jac[col]
+            j = -1
+            for q in range(ns):
+                if sl[q] == i:
+                    j = q
+            if j < 0:
+                continue
+            db0 = np.empty(6)
+            for a in range(6):
+                db0[a] = mu * s_[j] * Wst[a, 3 * i] - mu * c[j] * Wst[a, 3 * i + 1]
+            db = _mv(P, db0)
+            proj = _sub(db, _mv(PB, db))
+            dr = 0.0
+            for a in range(6):
+                dr += db[a] * r[a]
+            for a in range(6):
+                J[a, col] = -proj[a] * coef[j] - Bp[j, a] * dr
+    return r, rB, J
+
+
+def _project(P, wp, Wst, mu, sl, th, idx, scale, iterations):
+    """:meth:`handplan.step.selection.ModeSelector._project` (Gauss-Newton onto the equilibrium's manifold):
+    ``(converged, th)``."""
+    th = th.copy()
+    for _ in range(iterations):
+        r, _, J = _eq_residual(P, wp, Wst, mu, sl, th, idx, True)
+        if _norm(r) <= 1e-14 * scale:
+            return True, th
+        # least squares, minimum norm, singular values below 1e-10 of the largest cut (lstsq's rcond)
+        U, sv, Vt = np.linalg.svd(J, full_matrices=False)
+        step = np.zeros(J.shape[1])
+        for a in range(sv.shape[0]):
+            if sv[a] > 1e-10 * sv[0]:
+                ua = 0.0
+                for b in range(6):
+                    ua -= U[b, a] * r[b]
+                for c in range(J.shape[1]):
+                    step[c] += Vt[a, c] * ua / sv[a]
+        n = 0.0
+        for a in range(step.shape[0]):
+            if abs(step[a]) > n:
+                n = abs(step[a])
+        if n > 0.5:
+            for a in range(step.shape[0]):
+                step[a] *= 0.5 / n
+        for a in range(idx.shape[0]):
+            th[idx[a]] += step[a]
+    r, _, _ = _eq_residual(P, wp, Wst, mu, sl, th, idx, False)
+    return _norm(r) <= 1e-13 * scale, th
+
+
+def _kin_shortcut(A0, b0, sl, srow, dirs, n, Hs, gs, hs, Hq, gq, cq, reg, C, l, u, lb, ub, wc, wb, restarted):
+    """The kinematic part of an assignment in one call: the slip columns of the sliding contacts ``sl``
+    (row pair ``srow[j]``: ``[-B_t, -d_i] (q', s) = -a_t``, unit-scaled), the working-set iteration of
+    :func:`_active_set`, the part's value and its slip-angle gradient (as
+    :meth:`handplan.step.split.SplitStep.kinematic`): ``(status, x, y, value, grad, iterations)``."""
+    ns = sl.shape[0]
+    A = A0.copy()
+    b = b0.copy()
+    m = A.shape[0]
+    na = np.ones(m)
+    for j in range(ns):
+        i = sl[j]
+        for t in range(2):
+            r = srow[j] + t
+            A[r, n + j] = -dirs[i, t]
+            nr = _norm(A[r])
+            nr = nr if nr >= 1e-12 else 1.0
+            na[r] = nr
+            for c in range(A.shape[1]):
+                A[r, c] /= nr
+            b[r] /= nr
+    status, x, y, z, zb, its = _active_set(Hs, gs, A, b, C, l, u, lb, ub, wc, wb, restarted, 8, 1e-9, 1e-9)
+    k = dirs.shape[0]
+    grad = np.zeros(k)
+    value = 0.0
+    if status == VERIFIED:
+        for a in range(y.shape[0]):
+            y[a] *= hs
+        Hx = _mv(Hq, x[:n])
+        for a in range(n):
+            value += 0.5 * x[a] * Hx[a] + gq[a] * x[a]
+        value += cq
+        for j in range(ns):
+            value += reg * x[n + j] * x[n + j]
+        for j in range(ns):
+            i = sl[j]
+            r = srow[j]
+            s_ = x[n + j]
+            grad[i] = y[r] / na[r] * (s_ * dirs[i, 1]) + y[r + 1] / na[r + 1] * (-s_ * dirs[i, 0])
+    return status, x, y, value, grad, its
+
+
+def _nnls(A, b, maxiter):
+    """Non-negative least squares ``min |Ax - b|, x >= 0`` by Lawson and Hanson's active-set method (as
+    SciPy's ``nnls``; the passive set's least squares by its normal equations, refined once):
+    ``(x, converged)``."""
+    m, n = A.shape
+    x = np.zeros(n)
+    passive = np.zeros(n, dtype=np.bool_)
+    anorm = 0.0
+    for j in range(n):
+        col = 0.0
+        for i in range(m):
+            col += abs(A[i, j])
+        anorm = max(anorm, col)
+    tol = 10.0 * 2.220446049250313e-16 * anorm * max(m, n)
+    it = 0
+    while True:
+        r = _sub(b, _mv(A, x))
+        wv = _mtv(A, r)
+        j = -1
+        best = tol
+        for c in range(n):
+            if not passive[c] and wv[c] > best:
+                best = wv[c]
+                j = c
+        if j < 0:
+            return x, True
+        passive[j] = True
+        while True:
+            it += 1
+            if it > maxiter:
+                return x, False
+            npass = 0
+            for c in range(n):
+                if passive[c]:
+                    npass += 1
+            idx = np.empty(npass, dtype=np.int64)
+            q = 0
+            for c in range(n):
+                if passive[c]:
+                    idx[q] = c
+                    q += 1
+            AP = np.empty((m, npass))
+            for q in range(npass):
+                for i in range(m):
+                    AP[i, q] = A[i, idx[q]]
+            N = _mtm(AP, AP)
+            rhs = _mtv(AP, b)
+            LU, perm, good = _lu_factor(N)
+            if not good:
+                return x, False
+            zP = _lu_apply(LU, perm, rhs)
+            _axpy(zP, 1.0, _lu_apply(LU, perm, _sub(rhs, _mv(N, zP))))
+            z = np.zeros(n)
+            for q in range(npass):
+                z[idx[q]] = zP[q]
+            allpos = True
+            for q in range(npass):
+                if zP[q] <= tol:
+                    allpos = False
+                    break
+            if allpos:
+                x = z
+                break
+            alpha = np.inf
+            for q in range(npass):
+                c = idx[q]
+                if z[c] <= tol:
+                    d = x[c] - z[c]
+                    if d > 0:
+                        alpha = min(alpha, x[c] / d)
+            if not np.isfinite(alpha):
+                alpha = 0.0
+            for c in range(n):
+                x[c] += alpha * (z[c] - x[c])
+            for c in range(n):
+                if passive[c] and abs(x[c]) <= tol:
+                    passive[c] = False
+                    x[c] = 0.0
+
+
+def _edge_farkas(W, w, pk, Gin, Gout, rays, isray):
+    """A Farkas certificate of the equilibrium in edge form (``F_i`` a non-negative combination of its
+    set's generators), as :func:`handplan.step.split._farkas_vector` on the unit-scaled rows: the NNLS
+    residual ``r`` with ``A^T r >= 0`` and ``b^T r < 0``. Returns ``(found, y)`` with ``y`` in wrench
+    space (the residual over the rows' norms)."""
+    k = pk.shape[0]
+    nx = 0
+    for i in range(k):
+        if pk[i] != 0:
+            nx += (Gin if pk[i] == 1 else Gout).shape[1]
+        elif isray[i]:
+            nx += 1
+    A = np.zeros((6, nx))
+    c0 = 0
+    for i in range(k):
+        if pk[i] != 0:
+            G = Gin if pk[i] == 1 else Gout
+            for f in range(G.shape[1]):
+                for a in range(6):
+                    A[a, c0] = W[a, 3 * i] * G[0, f] + W[a, 3 * i + 1] * G[1, f] + W[a, 3 * i + 2] * G[2, f]
+                c0 += 1
+        elif isray[i]:
+            for a in range(6):
+                A[a, c0] = W[a, 3 * i] * rays[i, 0] + W[a, 3 * i + 1] * rays[i, 1] + W[a, 3 * i + 2] * rays[i, 2]
+            c0 += 1
+    norms = np.ones(6)
+    b = np.empty(6)
+    for a in range(6):
+        nr = _norm(A[a])
+        norms[a] = nr if nr >= 1e-12 else 1.0
+        for c in range(nx):
+            A[a, c] /= norms[a]
+        b[a] = w[a] / norms[a]
+    if nx == 0:
+        r = -b
+    else:
+        x, ok = _nnls(A, b, 50 * nx)
+        if not ok:
+            return False, np.zeros(6)
+        r = _sub(_mv(A, x), b)
+        if _norm(r) <= 1e-6:
+            return False, np.zeros(6)
+    scale = _norm(r)
+    if scale == 0.0:
+        return False, np.zeros(6)
+    Ar = _mtv(A, r)
+    for c in range(nx):
+        if Ar[c] < -1e-12 * scale:
+            return False, np.zeros(6)
+    br = 0.0
+    for a in range(6):
+        br += b[a] * r[a]
+    if not br < -1e-7 * scale:
+        return False, np.zeros(6)
+    y = np.empty(6)
+    for a in range(6):
+        y[a] = r[a] / norms[a]
+    return True, y
+
+
+def _wrench_cert(y, W, w, pk, Gin, Gout, rays, isray):
+    """:func:`handplan.step.split._wrench_certificate`: does ``y`` prove the equilibrium infeasible?"""
+    scale = _norm(y) * max(1.0, _norm(w))
+    yw = 0.0
+    for a in range(6):
+        yw += y[a] * w[a]
+    if scale == 0.0 or not yw < -1e-7 * scale:
+        return False
+    M = _mtv(W, y)
+    for i in range(pk.shape[0]):
+        if pk[i] != 0:
+            G = Gin if pk[i] == 1 else Gout
+            for f in range(G.shape[1]):
+                if M[3 * i] * G[0, f] + M[3 * i + 1] * G[1, f] + M[3 * i + 2] * G[2, f] < -1e-12 * scale:
+                    return False
+        elif isray[i]:
+            if M[3 * i] * rays[i, 0] + M[3 * i + 1] * rays[i, 1] + M[3 * i + 2] * rays[i, 2] < -1e-12 * scale:
+                return False
+    return True
+
+
+#: A force part proved infeasible by a new Farkas vector (returned in ``y``), or by the cached one.
+FARKAS, CACHED = 4, 5
+
+
+def _force_part(Hf, gf, W, w, pk, Gin, Nin, Gout, Nout, rays, isray, C, l, u, fk, fj, wc, restarted,
+                max_changes, primal_tol, dual_tol, cert, has_cert):
+    """The force part's shortcut in one call: the cached Farkas vector ``cert`` re-checked first
+    (:data:`CACHED`), then :func:`_force_faces`; a guess it cannot verify is tested for a new Farkas
+    vector by NNLS on the edge form (:data:`FARKAS`, the vector in ``y``) before the Python fallbacks."""
+    if has_cert and _wrench_cert(cert, W, w, pk, Gin, Gout, rays, isray):
+        return CACHED, np.zeros(W.shape[1]), np.zeros(6), 0
+    status, F, y, its = _force_faces(Hf, gf, W, w, pk, Gin, Nin, Gout, Nout, rays, isray, C, l, u, fk, fj, wc,
+                                     restarted, max_changes, primal_tol, dual_tol)
+    if status == UNVERIFIED:
+        found, yf = _edge_farkas(W, w, pk, Gin, Gout, rays, isray)
+        if found:
+            return FARKAS, F, yf, its
+    return status, F, y, its
+
+
+_compiled: dict = {}
+
+_announced = False
+
+
+def _announce(name: str, fn) -> None:
+    global _announced
+    if _announced:
+        return
+    try:  # Numba's cache layout (private): the kernel's index file
+        cached = os.path.exists(fn._cache._cache_file._index_path)
+    except AttributeError:
+        return
+    if cached:
+        return
+    _announced = True
+    from handplan.progress import on_compile
+
+    if on_compile is not None:
+        on_compile(name)
+    else:
+        import logging
+
+        logging.getLogger("handplan").info("compiling the step core's kernels (once; cached on disk afterwards)")
+
+
+def _numba_wanted() -> bool:
+    return os.environ.get("HANDPLAN_NO_NUMBA", "") in ("", "0")
+
+
+def get(name: str):
+    """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"active_set"``,
+    ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``), or ``None`` without Numba."""
+    if name in _compiled:
+        return _compiled[name]
+    fn = None
+    if _numba_wanted():
+        try:
+            import numba
+        except ImportError:
+            numba = None
+        if numba is not None:
+            jit = numba.njit(cache=True, nogil=True)
+            g = globals()
+            # helpers first: the kernels call them by their global names
+            for helper in ("_mv", "_mtv", "_mm", "_mtm", "_norm", "_sub", "_axpy", "_lu_factor", "_lu_apply", "_kkt_ok", "_kkt", "_independent_rows", "_kkt_rows",
+                           "_kkt_eliminating", "_dual_shift", "_default_face", "_face_size", "_most_violated",
+                           "_active_set", "_eq_residual", "_nnls", "_edge_farkas", "_wrench_cert",
+                           "_force_faces", "_sector", "_onto", "_release"):
+                if not hasattr(g[helper], "py_func"):
+                    g[helper] = jit(g[helper])
+            f = g["_" + name]
+            fn = f if hasattr(f, "py_func") else jit(f)
+            _announce(name, fn)
+    _compiled[name] = fn
+    return fn

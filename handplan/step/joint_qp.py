@@ -1,0 +1,447 @@
+r"""The step QP (Problem I, paper eqs. 24-31) for one assignment of contact modes.
+
+Decision variables ``x``: the joint velocities :math:`\dot q`, then per contact
+
+- ``roll`` / ``pure-roll``: the weights :math:`\lambda \ge 0` of the friction pyramid's edges,
+  :math:`F = E\lambda`, edges :math:`g_j = (\mu\cos\theta_j, \mu\sin\theta_j, 1)`,
+  :math:`\theta_j = 2\pi j/N` on the true cone (so the pyramid is inside it, eq. 26);
+- ``slide`` (slip direction ``d`` fixed): the normal force :math:`F_n \ge 0` and slip speed
+  :math:`s \ge 0`, with :math:`F_t = -\mu F_n d` (friction opposes the slip, on the cone's edge) and
+  :math:`v_t = s\,d`;
+- ``unloaded`` (internal, a sliding contact that carries no load): :math:`F = 0` and the slip free;
+  complementarity holds for any slip (friction :math:`\mu F_n = 0` is on the cone's edge), and the slip
+  direction is the one the objective prefers;
+- ``relaxed`` (internal, for bounds): edge weights of the *circumscribed* pyramid (edges at
+  :math:`\mu/\cos(\pi/N)`) and no slip constraint: a relaxation of both ``roll`` and ``slide``.
+
+Constraints:
+
+- dynamic equilibrium (eqs. 15-17 with inertia): :math:`\sum_i W_i F_i = w` (see
+  :class:`handplan.step.state.StepState`);
+- contact maintenance (eq. 20) with gap feedback: :math:`v_{z,i} = \kappa\, \mathrm{gap}_i/\Delta t`;
+- modes: ``roll`` :math:`v_{x,i} = v_{y,i} = 0`; ``pure-roll`` also :math:`\omega_{z,i} = 0`; ``slide``
+  :math:`v_{t,i} = s_i d_i`;
+- limits (eqs. 28-31) from :mod:`handplan.step.limits`.
+
+The objective is the stack of :mod:`handplan.step.objectives` terms, mapped through the affine map
+:math:`y = Yx + y_0` from decision variables to physical quantities. Rows of the equality and
+inequality constraints are scaled to unit norm (``docs/solver-notes.md``: mixed row scales break
+ProxSuite's infeasibility detection).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from handplan.exceptions import ParameterError
+from handplan.step.limits import (GripMarginLimit, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, Limit,
+                     NormalForceLimit)
+from handplan.step.objectives import (ContactForceCost, JointAccelerationCost, JointVelocityCost, Objective, SlipCost,
+                         SpinCost)
+from handplan.step.backends import INF, QPProblem, QPSolution, QPSolverBase, make_solver
+from handplan.step.state import StepState
+
+ROLL, SLIDE, PURE_ROLL, RELAXED, UNLOADED = 0, 1, 2, 3, 4
+#: Built-in objective terms whose Hessian depends only on the weight, the sizes and ``dt`` (exact types:
+#: a subclass may override ``cost``).
+_CONSTANT_HESSIAN = frozenset({JointVelocityCost, ContactForceCost, SlipCost, SpinCost, JointAccelerationCost})
+#: Built-in limits whose rows ``(C, l, u)`` depend only on these parameters, the sizes and ``mu`` (exact types);
+#: limits with no rows map to ``()``.
+_CONSTANT_ROWS = {
+    JointPositionLimit: lambda lim: (), JointVelocityLimit: lambda lim: (), JointAccelerationLimit: lambda lim: (),
+    NormalForceLimit: lambda lim: (lim.minimum, lim.maximum),
+    GripMarginLimit: lambda lim: (lim.margin, lim.facets),
+}
+#: Names of the modes saved in a plan (``mode`` indexes this list).
+MODE_NAMES = ["roll", "slide", "pure-roll"]
+
+
+class Prepared(NamedTuple):
+    """Per-step data shared by every mode assignment."""
+
+    state: StepState
+    Hy: np.ndarray
+    gy: np.ndarray
+    offset: float
+    Yq: np.ndarray
+    y0: np.ndarray
+    qdot_lower: np.ndarray
+    qdot_upper: np.ndarray
+    qdot_groups: list
+    Cy: np.ndarray
+    ly: np.ndarray
+    uy: np.ndarray
+    row_groups: list
+
+
+class StepSolution(NamedTuple):
+    """The outcome of the step QP for one mode assignment.
+
+    Attributes:
+        modes: Mode of each contact.
+        directions: Slip direction ``d`` of each sliding contact in its contact frame (k, 2) (zeros
+            for other contacts).
+        status: ``"solved"``, ``"infeasible"`` or ``"failed"``.
+        objective: Value of the objective (regularisations included) [-], ``inf`` if not solved.
+        qdot: Joint velocities [rad/s] (n,).
+        force: Contact forces ``(Fx, Fy, Fn)`` in the object's contact frames [N] (k, 3).
+        slip: Slip ``(vx, vy)`` [m/s] (k, 2).
+        spin: Spin ``wz`` [rad/s] (k,).
+        qp: The joint QP solved (``None`` when the split core solved the assignment).
+        solution: The solver's output (joint QP), or the ``(kinematic, force)`` pair of
+            :class:`handplan.step.split.PartSolution` (split core).
+    """
+
+    modes: tuple
+    directions: np.ndarray
+    status: str
+    objective: float
+    qdot: np.ndarray | None
+    force: np.ndarray | None
+    slip: np.ndarray | None
+    spin: np.ndarray | None
+    qp: QPProblem | None
+    solution: QPSolution | None
+
+    @property
+    def n_sliding(self) -> int:
+        return sum(1 for m in self.modes if m in (SLIDE, UNLOADED))
+
+
+def _as_n(v, n: int) -> np.ndarray:
+    """``v`` as ``n`` floats (a scalar broadcast; a view when it already is)."""
+    a = np.asarray(v, dtype=float)
+    return a if a.shape == (n,) else np.broadcast_to(a, (n,))
+
+
+def pyramid_edges(mu: float, facets: int, outer: bool = False) -> np.ndarray:
+    r"""Edges of the friction pyramid, columns ``(mu' cos th_j, mu' sin th_j, 1)``, (3, facets).
+
+    ``mu' = mu`` (inscribed: edges on the true cone) or ``mu / cos(pi/facets)`` (circumscribed).
+    """
+    th = 2 * np.pi * np.arange(facets) / facets
+    m = mu / math.cos(math.pi / facets) if outer else mu
+    return np.vstack((m * np.cos(th), m * np.sin(th), np.ones(facets)))
+
+
+class StepQP:
+    """Builds and solves the step QP for a mode assignment.
+
+    Args:
+        objectives: Objective terms.
+        limits: Limits.
+        mu: Friction coefficient.
+        facets: Number of facets of the friction pyramid (>= 3; default 8).
+        gap_gain: :math:`\\kappa`, the share of the measured gap closed per step (0 to 1).
+        solver: A :class:`handplan.step.backends.QPSolverBase` (default ProxSuite).
+        lambda_reg: Weight of the :math:`|\\lambda|^2` regularisation.
+        elastic_rho: Exact (L1) penalty on the equilibrium slacks, relative to the largest entry of the
+            QP's ``H`` and ``g`` (0 disables the elastic form).
+        elastic_tol: Largest equilibrium slack (unit-norm rows) of a feasible assignment.
+        elastic_recheck: A slack between ``elastic_tol`` and this is re-decided with the equilibrium
+            rows hard (the slack may be the solver's inaccuracy); a larger one means infeasible.
+
+    Raises:
+        ParameterError: For ``facets`` not an integer >= 3 or ``mu`` not a finite number >= 0 (named
+            ``StepQP(facets)``, ``StepQP(mu)``).
+    """
+
+    def __init__(self, objectives: Sequence[Objective], limits: Sequence[Limit], mu: float, facets: int = 8,
+                 gap_gain: float = 1.0, solver: QPSolverBase | None = None, lambda_reg: float = 1e-9,
+                 elastic_rho: float = 1e3, elastic_tol: float = 1e-8, elastic_recheck: float = 1e-4):
+        if int(facets) != facets or facets < 3:
+            raise ParameterError(f"must be an integer >= 3, got {facets}", "facets", "StepQP", facets)
+        if not (math.isfinite(mu) and mu >= 0):
+            raise ParameterError(f"must be a finite number >= 0, got {mu}", "mu", "StepQP", mu)
+        self.objectives = list(objectives)
+        self.limits = list(limits)
+        self.mu = float(mu)
+        self.facets = int(facets)
+        self.gap_gain = float(gap_gain)
+        self.solver = solver if solver is not None else make_solver("proxsuite")
+        self.lambda_reg = float(lambda_reg)
+        self.elastic_rho = float(elastic_rho)
+        self.elastic_tol = float(elastic_tol)
+        self.elastic_recheck = float(elastic_recheck)
+        self.E_in = pyramid_edges(self.mu, self.facets)
+        self.E_out = pyramid_edges(self.mu, self.facets, outer=True)
+        self._objective_cache: dict = {}
+        self._rows_cache: dict = {}
+        self._yq: np.ndarray | None = None
+
+    # ------------------------------------------------------------------------------------------------
+    def prepare(self, state: StepState) -> Prepared:
+        """Everything that does not depend on the mode assignment.
+
+        What cannot change from step to step is made once and kept, read-only, while its inputs stay
+        the same: the objective's ``Hy`` when every term is one of the built-in terms (exact types), whose
+        Hessians depend only on their weights, the sizes and ``dt``; the limit rows ``(Cy, ly, uy)`` when
+        every limit is one of the built-in limits, whose rows depend only on their parameters, the sizes
+        and ``mu``. With a user term or limit, every term or limit is asked every step. The values are
+        those of asking every term and limit every step.
+        """
+        n, k, ny = state.n, state.k, state.ny
+        Hy, gy, offset = self._objective(state)
+        Yq = self._yq_template(n, ny).copy()  # zeros, with the identity on the joint rows
+        y0 = np.zeros(ny)
+        s0, w0 = state.slip_slice.start, state.spin_slice.start
+        # rows s0 + 2i, s0 + 2i + 1: -B[i, :2]; row w0 + i: -D[i, 2]
+        Yq[s0:s0 + 2 * k] = -state.B[:, :2].reshape(2 * k, n)
+        y0[s0:s0 + 2 * k] = state.a[:, :2].reshape(2 * k)
+        Yq[w0:w0 + k] = -state.D[:, 2]
+        y0[w0:w0 + k] = state.c[:, 2]
+        lo = np.full(n, -INF)
+        hi = np.full(n, INF)
+        groups = [[] for _ in range(n)]
+        for lim in self.limits:
+            b = lim.qdot_bounds(state)
+            if b is not None:
+                bl, bu = _as_n(b[0], n), _as_n(b[1], n)
+                for j, tighter in enumerate(((bl > lo) | (bu < hi)).tolist()):
+                    if tighter:
+                        groups[j].append(lim.group)
+                lo = np.maximum(lo, bl)
+                hi = np.minimum(hi, bu)
+        Cy, ly, uy, rgroups = self._rows(state)
+        return Prepared(state, Hy, gy, offset, Yq, y0, lo, hi, groups, Cy, ly, uy, list(rgroups))
+
+    def _yq_template(self, n: int, ny: int) -> np.ndarray:
+        """``(ny, n)`` zeros with the identity on the first ``n`` rows (kept per size, read-only)."""
+        t = self._yq
+        if t is None or t.shape != (ny, n):
+            t = np.zeros((ny, n))
+            t[:n] = np.eye(n)
+            t.setflags(write=False)
+            self._yq = t
+        return t
+
+    def _objective(self, state: StepState):
+        """``(Hy, gy, offset)``: the sum of the terms' ``cost`` and ``offset`` (see :meth:`prepare`)."""
+        ny = state.ny
+        key = None
+        if all(type(t) in _CONSTANT_HESSIAN for t in self.objectives):
+            key = (tuple((type(t), t.weight) for t in self.objectives), state.n, state.k, state.dt)
+            cached = self._objective_cache.get(key)
+            if cached is not None:
+                gy = np.zeros(ny)
+                offset = 0.0
+                qs = state.qdot_slice
+                for term in self.objectives:
+                    if type(term) is JointAccelerationCost:  # g = -2 w qdot_prev / dt^2 on qdot
+                        gy[qs] += -(2.0 * term.weight / state.dt**2) * state.qdot_prev
+                    offset += term.offset(state)
+                return cached, gy, offset
+        Hy = np.zeros((ny, ny))
+        gy = np.zeros(ny)
+        offset = 0.0
+        for term in self.objectives:
+            H, g = term.cost(state)
+            Hy += H
+            gy += g
+            offset += term.offset(state)
+        if key is not None:
+            Hy.setflags(write=False)
+            self._objective_cache = {key: Hy}
+        return Hy, gy, offset
+
+    def _rows(self, state: StepState):
+        """``(Cy, ly, uy, groups)``: the limits' rows stacked (see :meth:`prepare`)."""
+        key = None
+        if all(type(lim) in _CONSTANT_ROWS for lim in self.limits):
+            key = (tuple((type(lim), lim.group, _CONSTANT_ROWS[type(lim)](lim)) for lim in self.limits), state.n,
+                   state.k, state.mu)
+            cached = self._rows_cache.get(key)
+            if cached is not None:
+                return cached
+        rows, ls, us, rgroups = [], [], [], []
+        for lim in self.limits:
+            c = lim.constraint(state)
+            if c is not None:
+                C, l, u = c
+                rows.append(np.atleast_2d(C))
+                ls.append(np.atleast_1d(l))
+                us.append(np.atleast_1d(u))
+                rgroups += [lim.group] * np.atleast_2d(C).shape[0]
+        Cy = np.vstack(rows) if rows else np.zeros((0, state.ny))
+        ly = np.concatenate(ls) if ls else np.zeros(0)
+        uy = np.concatenate(us) if us else np.zeros(0)
+        out = (Cy, ly, uy, tuple(rgroups))
+        if key is not None:
+            for a in out[:3]:
+                a.setflags(write=False)
+            self._rows_cache = {key: out}
+        return out
+
+    def _block_size(self, mode: int) -> int:
+        return 2 if mode == SLIDE else 0 if mode == UNLOADED else self.facets
+
+    def build(self, prep: Prepared, modes: Sequence[int], directions=None):
+        """The QP of a mode assignment.
+
+        Args:
+            prep: From :meth:`prepare`.
+            modes: One of ``ROLL, SLIDE, PURE_ROLL, RELAXED`` per contact.
+            directions: Slip direction per contact (k, 2), used for ``SLIDE`` contacts (normalised here).
+
+        Returns:
+            ``(qp, Y, columns, eq_groups)``: the :class:`QPProblem` (rows scaled to unit norm), the map
+            ``Y`` with ``y = Y x + y0``, the first column of each contact's block, and the group of
+            each equality row (for diagnosis).
+        """
+        st = prep.state
+        n, k = st.n, st.k
+        cols = []
+        nx = n
+        for m in modes:
+            cols.append(nx)
+            nx += self._block_size(m)
+        Y = np.zeros((st.ny, nx))
+        Y[:, :n] = prep.Yq
+        f0 = st.force_slice.start
+        A_rows, b_vals, groups = [], [], []
+        eqW = np.zeros((6, nx))
+        dirs = np.zeros((k, 2))
+        for i, m in enumerate(modes):
+            c0 = cols[i]
+            if m == SLIDE:
+                d = np.asarray(directions[i], dtype=float)
+                d = d / np.linalg.norm(d)
+                dirs[i] = d
+                Y[f0 + 3 * i:f0 + 3 * i + 3, c0] = (-self.mu * d[0], -self.mu * d[1], 1.0)
+            elif m == UNLOADED:
+                pass
+            else:
+                E = self.E_out if m == RELAXED else self.E_in
+                Y[f0 + 3 * i:f0 + 3 * i + 3, c0:c0 + self.facets] = E
+            eqW += st.wrench_map[i] @ Y[f0 + 3 * i:f0 + 3 * i + 3]
+        A_rows.append(eqW)
+        b_vals.append(st.wrench)
+        groups += ["equilibrium"] * 6
+        for i, m in enumerate(modes):
+            row = np.zeros((1, nx))
+            row[0, :n] = -st.B[i, 2]
+            A_rows.append(row)
+            b_vals.append([self.gap_gain * st.gap[i] / st.dt - st.a[i, 2]])
+            groups.append("contact maintenance")
+            if m in (ROLL, PURE_ROLL, SLIDE):
+                rows = np.zeros((2, nx))
+                rows[:, :n] = -st.B[i, :2]
+                if m == SLIDE:
+                    rows[:, cols[i] + 1] = -dirs[i]
+                A_rows.append(rows)
+                b_vals.append(-st.a[i, :2])
+                groups += ["rolling" if m != SLIDE else "sliding"] * 2
+            if m == PURE_ROLL:
+                row = np.zeros((1, nx))
+                row[0, :n] = -st.D[i, 2]
+                A_rows.append(row)
+                b_vals.append([-st.c[i, 2]])
+                groups.append("no spin")
+        A = np.vstack(A_rows)
+        b = np.concatenate([np.atleast_1d(v) for v in b_vals]).astype(float)
+        C = prep.Cy @ Y
+        Cy0 = prep.Cy @ prep.y0
+        l = prep.ly - Cy0
+        u = prep.uy - Cy0
+        # unit-norm rows
+        na = np.linalg.norm(A, axis=1)
+        na[na < 1e-12] = 1.0
+        A /= na[:, None]
+        b /= na
+        if C.shape[0]:
+            nc = np.linalg.norm(C, axis=1)
+            nc[nc < 1e-12] = 1.0
+            C /= nc[:, None]
+            l = np.where(l > -INF / 2, l / nc, -INF)
+            u = np.where(u < INF / 2, u / nc, INF)
+        H = Y.T @ prep.Hy @ Y
+        g = Y.T @ (prep.Hy @ prep.y0 + prep.gy)
+        for i, m in enumerate(modes):
+            if m == SLIDE:
+                # normal force and slip speed: regularised like the edge weights, so that H is
+                # positive definite for solvers that need it (quadprog)
+                idx = np.arange(cols[i], cols[i] + 2)
+            elif m == UNLOADED:
+                continue
+            else:
+                idx = np.arange(cols[i], cols[i] + self.facets)
+            H[idx, idx] += 2 * self.lambda_reg
+        # Objective scaled to unit curvature: the solution is unchanged, the solvers' tolerances and the
+        # elastic penalty below become independent of the objective's units (|qddot|^2 carries 1/dt^2).
+        scale = max(1.0, float(np.max(np.abs(H))))
+        H /= scale
+        g /= scale
+        lb = np.zeros(nx)
+        ub = np.full(nx, INF)
+        lb[:n] = prep.qdot_lower
+        ub[:n] = prep.qdot_upper
+        if self.elastic_rho > 0:
+            # Elastic equilibrium: A_eq x + e+ - e- = w, e+-  >= 0, cost rho 1'(e+ + e-). Mode
+            # assignments whose forces cannot balance the object are then feasible QPs with e != 0,
+            # instead of infeasible QPs that ProxSuite misjudges or takes max_iter to reject.
+            ne = 12
+            Z = np.zeros((A.shape[0], ne))
+            Z[:6, :6] = np.eye(6)
+            Z[:6, 6:] = -np.eye(6)
+            A = np.hstack((A, Z))
+            C = np.hstack((C, np.zeros((C.shape[0], ne))))
+            H2 = np.zeros((nx + ne, nx + ne))
+            H2[:nx, :nx] = H
+            H2[nx:, nx:] = 1e-4 * np.eye(ne)  # strictly convex for active-set solvers; e = 0 when feasible
+            H = H2
+            # The L1 penalty is exact when it exceeds the equilibrium multipliers, which scale with the
+            # objective's curvature and gradient (|qddot|^2 carries 1/dt^2): scale it with them.
+            g = np.concatenate((g, np.full(ne, self.elastic_rho)))
+            lb = np.concatenate((lb, np.zeros(ne)))
+            ub = np.concatenate((ub, np.full(ne, INF)))
+            Y = np.hstack((Y, np.zeros((Y.shape[0], ne))))
+        return QPProblem(H, g, A, b, C, l, u, lb, ub), Y, cols, groups
+
+    def solve(self, prep: Prepared, modes: Sequence[int], directions=None, key=None) -> StepSolution:
+        """Solve the QP of a mode assignment (see :meth:`build`)."""
+        st = prep.state
+        modes = tuple(int(m) for m in modes)
+        dirs = np.zeros((st.k, 2))
+        if directions is not None:
+            for i, m in enumerate(modes):
+                if m == SLIDE:
+                    d = np.asarray(directions[i], dtype=float)
+                    dirs[i] = d / np.linalg.norm(d)
+        if np.any(prep.qdot_lower > prep.qdot_upper + 1e-12):
+            return StepSolution(modes, dirs, "infeasible", math.inf, None, None, None, None, None, None)
+        qp, Y, cols, _ = self.build(prep, modes, dirs)
+        if qp.C.shape[0]:
+            # a row that no variable enters (e.g. a force floor on an unloaded contact) decides alone
+            empty = ~np.any(qp.C != 0, axis=1)
+            if np.any(empty & ((qp.l > 1e-12) | (qp.u < -1e-12))):
+                return StepSolution(modes, dirs, "infeasible", math.inf, None, None, None, None, qp, None)
+        sol = self.solver.solve(qp, key=modes if key is None else key)
+        if sol.status == "solved" and self.elastic_rho > 0 and np.max(sol.x[-12:]) > self.elastic_tol:
+            if np.max(sol.x[-12:]) < self.elastic_recheck:
+                # a small slack may be the solver's inaccuracy or an inexact penalty: decide with the
+                # equilibrium rows hard (slacks fixed at zero)
+                ub = qp.ub.copy()
+                ub[-12:] = 0.0
+                qp = qp._replace(ub=ub)
+                sol = self.solver.solve(qp, key=(modes if key is None else key, "hard"))
+            else:
+                sol = sol._replace(status="infeasible")  # the forces cannot balance the object
+        if sol.status != "solved":
+            return StepSolution(modes, dirs, sol.status, math.inf, None, None, None, None, qp, sol)
+        y = Y @ sol.x + prep.y0
+        obj = float(0.5 * y @ prep.Hy @ y + prep.gy @ y + prep.offset)
+        for i, m in enumerate(modes):
+            if m != UNLOADED:
+                lam = sol.x[cols[i]:cols[i] + self._block_size(m)]
+                obj += float(self.lambda_reg * lam @ lam)
+        n, k = st.n, st.k
+        slip = y[st.slip_slice].reshape(k, 2)
+        for i, m in enumerate(modes):
+            if m == UNLOADED:
+                nv = np.linalg.norm(slip[i])
+                dirs[i] = slip[i] / nv if nv > 1e-15 else (1.0, 0.0)
+        return StepSolution(modes, dirs, "solved", obj, y[:n].copy(), y[st.force_slice].reshape(k, 3),
+                            y[st.slip_slice].reshape(k, 2), y[st.spin_slice].copy(), qp, sol)

@@ -1,0 +1,464 @@
+r"""Mode selection: choose roll or slide at every contact so that the complementarity (paper eq. 32)
+holds exactly, with the lowest objective.
+
+For a fixed assignment the step is a QP (:mod:`handplan.step.joint_qp`, solved split into a kinematic and a
+force QP by :mod:`handplan.step.split` when no objective term or limit couples them) in which
+complementarity holds by construction: a rolling contact has zero slip and its force inside the cone; a
+sliding contact has its force on the cone's edge, opposite to its slip. The selector searches the
+assignments:
+
+- ``modes = "rolling"`` / ``"pure-rolling"``: one assignment (every contact ``roll`` / ``pure-roll``);
+- ``modes = "general"``, ``k <= enumerate_max`` contacts: every one of the :math:`2^k` roll/slide
+  assignments, by best-first branch and bound. All-rolling is solved first. For each sliding set
+  :math:`S` the *relaxed* QP (contacts of :math:`S` with free slip and force in the circumscribed
+  pyramid) is a lower bound of every slip direction; sets are visited in increasing bound, and a set is
+  skipped only when its bound proves it cannot win (it cannot beat the best found by more than the tie
+  tolerance, and the tie-break would not prefer it), so the result is the one of full enumeration;
+- ``general`` beyond ``enumerate_max`` contacts: a local search that does not grow as :math:`2^k`:
+  from all-rolling, flip the contact whose flip lowers the objective most, until no flip does.
+
+**A sliding set** :math:`S` is solved in its variants: each contact of :math:`S` either *unloaded*
+(:math:`F_i = 0`, slip free: complementarity holds for any slip, and the slip direction is the one the
+objective prefers) or *loaded* (force on the cone's edge against a slip direction :math:`d_i`). The
+all-unloaded variant is one convex QP; a variant with loaded contacts needs their directions. Variants
+are tried from the most unloaded; the search of :math:`S` stops as soon as one reaches the relaxed bound
+(it is then optimal for :math:`S`).
+
+**Slip directions** of the loaded contacts (angles :math:`\theta_i`):
+
+1. starts: the relaxed QP's slip direction, the opposite of its tangential force, and the previous
+   step's optimum of the same variant;
+2. a coarse scan: each angle over ``scan`` equally spaced values around the circle, the others fixed
+   at the best point so far;
+3. Newton refinement from the best point, with the exact gradient from the QPs' multipliers
+   (:meth:`handplan.step.split.SplitStep.gradient`) and a secant estimate of the curvature, safeguarded
+   by backtracking; stopped when a step no longer lowers the objective by more than ``1e-12``
+   relative.
+
+With the joint QP (coupled user terms) no multiplier gradient is available and a golden-section search
+of each angle over :math:`\pm` ``refine_width`` replaces step 3.
+
+**Ties**: objectives ``a`` and ``b`` are equal when :math:`|a - b| \le` ``tie_tol`` :math:`\max(|a|, |b|)`
+(relative, so independent of the objective's units); ties go to fewer sliding contacts, then to the
+lexicographically smallest saved assignment (contact 0 first), so results are deterministic.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from handplan.exceptions import ParameterError
+from handplan.step.split import SplitStep
+from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, Prepared, StepQP, StepSolution
+
+MODE_SETS = ("general", "rolling", "pure-rolling")
+
+
+class Selection(NamedTuple):
+    """The chosen step and what the search did.
+
+    Attributes:
+        best: The winning :class:`StepSolution` (``status != "solved"`` when none is feasible).
+        evaluated: Number of assignments evaluated (each one QP, or one kinematic and one force QP).
+        candidates: ``{assignment: objective}`` of the exact assignments solved (for inspection).
+        infeasible: The all-rolling (or only) assignment's solution when nothing was feasible.
+    """
+
+    best: StepSolution
+    evaluated: int
+    candidates: dict
+    infeasible: StepSolution | None = None
+
+
+def saved_modes(modes) -> tuple:
+    """The saved mode codes of an assignment (``unloaded`` is saved as ``slide``)."""
+    return tuple(SLIDE if m == UNLOADED else int(m) for m in modes)
+
+
+def _tie(a: float, b: float, tol: float) -> float:
+    return tol * max(abs(a), abs(b))
+
+
+def _better(a: StepSolution, b: StepSolution | None, tol: float) -> bool:
+    """Is ``a`` strictly preferred to ``b`` (objective, then fewer slides, then lexicographic)?"""
+    if a.status != "solved":
+        return False
+    if b is None or b.status != "solved":
+        return True
+    scale = _tie(a.objective, b.objective, tol)
+    if a.objective < b.objective - scale:
+        return True
+    if a.objective > b.objective + scale:
+        return False
+    if a.n_sliding != b.n_sliding:
+        return a.n_sliding < b.n_sliding
+    return saved_modes(a.modes) < saved_modes(b.modes)
+
+
+def _may_win(bound: float, S: tuple, k: int, best: StepSolution | None, tol: float) -> bool:
+    """Can a sliding set whose objective is at least ``bound`` still beat ``best`` (objective or tie-break)?"""
+    if best is None or best.status != "solved":
+        return True
+    scale = _tie(bound, best.objective, tol)
+    if bound < best.objective - scale:
+        return True
+    if bound > best.objective + scale:
+        return False
+    saved = tuple(SLIDE if i in S else ROLL for i in range(k))
+    return len(S) < best.n_sliding or (len(S) == best.n_sliding and saved < saved_modes(best.modes))
+
+
+class ModeSelector:
+    """Chooses the contact modes of each step.
+
+    Args:
+        step_qp: The :class:`StepQP`.
+        modes: ``"general"`` (roll or slide, spin free), ``"rolling"`` (no slip, spin free) or
+            ``"pure-rolling"`` (no slip, no spin).
+        enumerate_max: Largest number of contacts for exhaustive (branch-and-bound) enumeration.
+        tie_tol: Relative tolerance under which objectives are equal.
+        bound_tol: Relative gap under which a sliding set's variant is taken to reach its relaxed bound.
+        scan: Angles per loaded contact in the coarse scan of slip directions.
+        newton_iterations: Largest number of Newton steps of the direction refinement.
+        refine_width: Half-width of the golden-section interval of a direction angle [rad] (joint QP).
+        refine_iterations: Golden-section iterations per angle (joint QP).
+        split: Use the split kinematic/force QPs when the objective and limits allow it.
+
+    Raises:
+        ParameterError: For a mode set not in :data:`MODE_SETS` or ``enumerate_max`` not an integer >= 0.
+    """
+
+    def __init__(self, step_qp: StepQP, modes: str = "general", enumerate_max: int = 4, tie_tol: float = 1e-6,
+                 bound_tol: float = 1e-9, scan: int = 8, newton_iterations: int = 12,
+                 refine_width: float = math.pi / 4, refine_iterations: int = 6, split: bool = True):
+        if modes not in MODE_SETS:
+            raise ParameterError(f"unknown mode set '{modes}'; choose one of {', '.join(MODE_SETS)}", "modes",
+                                 "ModeSelector", modes)
+        if int(enumerate_max) != enumerate_max or enumerate_max < 0:
+            raise ParameterError(f"must be an integer >= 0, got {enumerate_max}", "enumerate_max", "ModeSelector",
+                                 enumerate_max)
+        self.qp = step_qp
+        self.modes = modes
+        self.enumerate_max = int(enumerate_max)
+        self.tie_tol = float(tie_tol)
+        self.bound_tol = float(bound_tol)
+        self.scan = int(scan)
+        self.newton_iterations = int(newton_iterations)
+        self.refine_width = refine_width
+        self.refine_iterations = int(refine_iterations)
+        self.use_split = split
+        self.split = SplitStep(step_qp, use_proxsuite=getattr(step_qp.solver, "name", "") == "proxsuite")
+        self._last_dirs: dict = {}
+        self._split_now = False
+        self._sep_last = None
+
+    def reset(self) -> None:
+        self._last_dirs.clear()
+        self.split.reset()
+
+    # ------------------------------------------------------------------------------------------------
+    def _solve(self, modes, directions=None) -> StepSolution:
+        self._count += 1
+        if self._split_now:
+            return self.split.solve(modes, directions)
+        return self.qp.solve(self._prep, modes, directions)
+
+    def select(self, prep: Prepared) -> Selection:
+        """Choose the modes (and slip directions) of the step described by ``prep``."""
+        k = prep.state.k
+        self._prep = prep
+        self._count = 0
+        self._cands: dict = {}
+        proxsuite = getattr(self.qp.solver, "name", "") == "proxsuite"
+        self._split_now = self.use_split and proxsuite and self.qp.elastic_rho >= 0 and self._separable(prep)
+        if self._split_now:
+            self.split.begin(prep)
+        if self.modes != "general":
+            m = ROLL if self.modes == "rolling" else PURE_ROLL
+            sol = self._exact((m,) * k, None)
+            return Selection(sol, self._count, self._cands, None if sol.status == "solved" else sol)
+        roll = self._exact((ROLL,) * k, None)
+        best = roll if roll.status == "solved" else None
+        if k <= self.enumerate_max:
+            best = self._enumerate(best)
+        else:
+            best = self._local_search(best)
+        if best is None:
+            return Selection(roll, self._count, self._cands, roll)
+        return Selection(best, self._count, self._cands)
+
+    def _separable(self, prep: Prepared) -> bool:
+        """:meth:`SplitStep.separable`, remembered while the step QP hands out the same read-only objective
+        and rows (``StepQP.prepare`` keeps them while no term or limit can change them)."""
+        Hy, Cy = prep.Hy, prep.Cy
+        last = self._sep_last
+        if last is not None and last[0] is Hy and last[1] is Cy and not Hy.flags.writeable \
+                and not Cy.flags.writeable:
+            return last[2]
+        answer = SplitStep.separable(prep)
+        self._sep_last = (Hy, Cy, answer)
+        return answer
+
+    def _exact(self, modes, directions) -> StepSolution:
+        sol = self._solve(modes, directions)
+        if sol.status == "solved":
+            key = saved_modes(modes)
+            self._cands[key] = min(sol.objective, self._cands.get(key, math.inf))
+        return sol
+
+    def _relaxed(self, sliding: tuple) -> StepSolution:
+        k = self._prep.state.k
+        return self._solve(tuple(RELAXED if i in sliding else ROLL for i in range(k)))
+
+    def _enumerate(self, best):
+        k = self._prep.state.k
+        bounds = []
+        for r in range(1, k + 1):
+            for S in itertools.combinations(range(k), r):
+                rel = self._relaxed(S)
+                if rel.status == "solved":
+                    bounds.append((rel.objective, S, rel))
+        bounds.sort(key=lambda b: (b[0], len(b[1]), b[1]))
+        for lb, S, rel in bounds:
+            if not _may_win(lb, S, k, best, self.tie_tol):
+                continue
+            cand = self._sliding_set(S, rel, best)
+            if cand is not None and _better(cand, best, self.tie_tol):
+                best = cand
+        return best
+
+    def _local_search(self, best):
+        k = self._prep.state.k
+        current: frozenset = frozenset()
+        while True:
+            improved = None
+            for i in range(k):
+                S = tuple(sorted(current ^ {i}))
+                ref = improved if improved is not None else best
+                if not S:
+                    cand = self._exact((ROLL,) * k, None)
+                else:
+                    rel = self._relaxed(S)
+                    if rel.status != "solved" or not _may_win(rel.objective, S, k, ref, self.tie_tol):
+                        continue
+                    cand = self._sliding_set(S, rel, ref)
+                if cand is not None and _better(cand, ref, self.tie_tol):
+                    improved = cand
+            if improved is None:
+                return best
+            best = improved
+            current = frozenset(i for i, m in enumerate(best.modes) if m in (SLIDE, UNLOADED))
+
+    # ------------------------------------------------------------------------------------------------
+    def _sliding_set(self, S: tuple, rel: StepSolution, incumbent: StepSolution | None) -> StepSolution | None:
+        """Best exact assignment with sliding set ``S`` (see the module docstring)."""
+        k = self._prep.state.k
+        lb = rel.objective
+
+        def reached(sol):
+            return sol is not None and sol.status == "solved" and sol.objective <= lb + self.bound_tol * max(abs(lb), 1e-300)
+
+        top = None
+        for nl in range(len(S) + 1):
+            for L in itertools.combinations(S, nl):
+                modes = tuple(SLIDE if i in L else UNLOADED if i in S else ROLL for i in range(k))
+                if L and self._split_now and nl < len(S):
+                    # the variant's own bound: free slip, no force on the unloaded contacts, the loaded
+                    # ones in the circumscribed pyramid
+                    vb = self.split.variant_bound(modes)
+                    ref = top if top is not None and _better(top, incumbent, self.tie_tol) else incumbent
+                    if not _may_win(vb, S, k, ref, self.tie_tol):
+                        continue
+                if not L:
+                    cand = self._exact(modes, None)
+                else:
+                    cand = self._directions(modes, L, rel)
+                if cand is not None and cand.status == "solved" and (top is None or _better(cand, top, self.tie_tol)):
+                    top = cand
+                if reached(top):
+                    return top
+        return top
+
+    def _directions(self, modes: tuple, L: tuple, rel: StepSolution) -> StepSolution | None:
+        """Best slip directions of the loaded contacts ``L`` of ``modes`` (see the module docstring)."""
+        k = self._prep.state.k
+        th_slip, th_force = np.zeros(k), np.zeros(k)
+        for i in L:
+            vt, ft = rel.slip[i], rel.force[i, :2]
+            th_slip[i] = math.atan2(vt[1], vt[0]) if np.linalg.norm(vt) > 1e-12 else math.atan2(-ft[1], -ft[0])
+            th_force[i] = math.atan2(-ft[1], -ft[0]) if np.linalg.norm(ft) > 1e-12 else th_slip[i]
+        starts = [th_slip, th_force]
+        if modes in self._last_dirs:
+            starts.append(self._last_dirs[modes])
+
+        def dirs(th):
+            return np.column_stack((np.cos(th), np.sin(th)))
+
+        manifold = False
+        if self._split_now:
+            _, deficit = self.split.equilibrium_residual(modes, th_slip)
+            if deficit > len(L):
+                return None  # fewer angles than missing force directions: the object cannot be balanced
+            manifold = deficit > 0
+            if manifold:
+                # the equilibrium holds only on a manifold of the angles: start from the starts' projections
+                # (the previous step's optimum first: when it projects, the others are distinct starts only
+                # if they project elsewhere, which Newton along the manifold then decides)
+                projected = []
+                for th in reversed(starts):
+                    p = self._project(modes, L, th)
+                    if p is not None and not any(np.max(np.abs(np.angle(np.exp(1j * (p - q))))) < 1e-6
+                                                 for q in projected):
+                        projected.append(p)
+                starts = projected
+        best, best_th = None, None
+        for th in starts:
+            cand = self._exact(modes, dirs(th))
+            if cand.status == "solved" and (best is None or cand.objective < best.objective):
+                best, best_th = cand, th.copy()
+        # coarse scan of each angle, the others at the best point so far
+        if self.scan > 0 and (len(L) == 1 or best is None) and not manifold:
+            for i in L:
+                base = best_th.copy() if best_th is not None else th_slip.copy()
+                for j in range(1, self.scan):
+                    th = base.copy()
+                    th[i] = base[i] + 2 * math.pi * j / self.scan
+                    cand = self._exact(modes, dirs(th))
+                    if cand.status == "solved" and (best is None or cand.objective < best.objective):
+                        best, best_th = cand, th.copy()
+        if best is None:
+            return None
+        if self._split_now:
+            best, best_th = self._newton(modes, L, best, best_th, dirs, manifold)
+        else:
+            for i in L:
+                best, best_th = self._golden(modes, best, best_th, i, dirs)
+        self._last_dirs[modes] = best_th.copy()
+        return best
+
+    def _project(self, modes, L, th, iterations: int = 12):
+        """Gauss-Newton projection of the angles ``L`` onto the manifold where the equilibrium holds
+        (:meth:`SplitStep.project`), or ``None`` when it does not converge."""
+        return self.split.project(modes, L, th, iterations)
+
+    def _tangent(self, modes, L, th) -> np.ndarray:
+        """An orthonormal basis (|L|, d) of the manifold's tangent space at ``th``."""
+        _, _, J = self.split.equilibrium_residual(modes, th, list(L))
+        _, sv, Vt = np.linalg.svd(J)
+        rank = int(np.sum(sv > 1e-6 * max(float(sv[0]) if len(sv) else 0.0, 1e-300)))
+        return Vt[rank:].T
+
+    def _newton(self, modes, L, best, th, dirs, manifold: bool = False):
+        """Newton refinement of the angles ``L`` with the multiplier gradient and secant curvature (on the
+        equilibrium's manifold when there is one: tangent steps, then projection)."""
+        idx = list(L)
+        if manifold:
+            return self._newton_manifold(modes, L, best, th, dirs)
+        g = self.split.gradient(best)[idx]
+        h = np.full(len(idx), np.nan)
+        step_max = 2 * math.pi / max(self.scan, 4)
+        for _ in range(self.newton_iterations):
+            if not np.all(np.isfinite(g)) or np.max(np.abs(g)) <= 1e-14 * max(abs(best.objective), 1e-300):
+                break
+            curv = np.where(np.isfinite(h) & (h > 0), h, np.nan)
+            step = np.where(np.isfinite(curv), -g / np.where(np.isfinite(curv), curv, 1.0),
+                            -np.sign(g) * step_max / 8)
+            step = np.clip(step, -step_max, step_max)
+            if abs(float(g @ step)) <= 1e-10 * max(abs(best.objective), 1e-300):
+                break  # the predicted decrease is below what the tie tolerance can see
+            improved = False
+            for _bt in range(3):
+                th2 = th.copy()
+                th2[idx] = th[idx] + step
+                cand = self._exact(modes, dirs(th2))
+                if cand.status == "solved" and cand.objective < best.objective - 1e-12 * abs(best.objective):
+                    g2 = self.split.gradient(cand)[idx]
+                    dg, ds = g2 - g, step
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        h = np.where(np.abs(ds) > 1e-14, dg / ds, np.nan)
+                    best, th, g = cand, th2, g2
+                    improved = True
+                    break
+                step = step / 2
+                h = np.full(len(idx), np.nan) if _bt == 0 else h
+            if not improved:
+                break
+        return best, th
+
+    def _newton_manifold(self, modes, L, best, th, dirs):
+        """Newton along the equilibrium's manifold: the gradient projected on its tangent space, a secant
+        curvature, each trial point projected back onto the manifold."""
+        idx = list(L)
+        T = self._tangent(modes, L, th)
+        if T.shape[1] == 0:
+            return best, th  # isolated points: nothing to refine
+        gt = T.T @ self.split.gradient(best)[idx]
+        curv = None
+        step_max = math.pi / 8
+        for _ in range(self.newton_iterations):
+            if np.max(np.abs(gt)) <= 1e-14 * max(abs(best.objective), 1e-300):
+                break
+            step = -gt / curv if curv is not None and curv > 0 else -np.sign(gt) * step_max / 8
+            step = np.clip(step, -step_max, step_max)
+            if abs(float(gt @ step)) <= 1e-10 * max(abs(best.objective), 1e-300):
+                break
+            improved = False
+            for _bt in range(3):
+                th2 = th.copy()
+                th2[idx] = th[idx] + T @ step
+                th2 = self._project(modes, L, th2)
+                if th2 is not None:
+                    cand = self._exact(modes, dirs(th2))
+                    if cand.status == "solved" and cand.objective < best.objective - 1e-12 * abs(best.objective):
+                        T2 = self._tangent(modes, L, th2)
+                        if T2.shape[1] != T.shape[1]:
+                            best, th = cand, th2
+                            return best, th
+                        T2 = T2 * np.sign(np.sum(T2 * T, axis=0))  # keep the orientation
+                        gt2 = T2.T @ self.split.gradient(cand)[idx]
+                        ds = float(np.linalg.norm(T.T @ (th2[idx] - th[idx])))
+                        curv = float(np.linalg.norm(gt2 - gt)) / ds if ds > 1e-14 else None
+                        if curv is not None and float((gt2 - gt) @ (T.T @ (th2[idx] - th[idx]))) < 0:
+                            curv = None
+                        best, th, T, gt = cand, th2, T2, gt2
+                        improved = True
+                        break
+                step = step / 2
+            if not improved:
+                break
+        return best, th
+
+    def _golden(self, modes, best, theta, i, dirs):
+        """Golden-section search of contact ``i``'s angle in ``theta[i] +- refine_width`` (joint QP)."""
+        def f(a):
+            th = theta.copy()
+            th[i] = a
+            return self._exact(modes, dirs(th))
+
+        def val(sol):
+            return sol.objective if sol.status == "solved" else math.inf
+
+        lo, hi = theta[i] - self.refine_width, theta[i] + self.refine_width
+        gr = (math.sqrt(5) - 1) / 2
+        x1, x2 = hi - gr * (hi - lo), lo + gr * (hi - lo)
+        s1, s2 = f(x1), f(x2)
+        for _ in range(self.refine_iterations):
+            if s1.status != "solved" and s2.status != "solved":
+                break
+            if val(s1) <= val(s2):
+                hi, x2, s2 = x2, x1, s1
+                x1 = hi - gr * (hi - lo)
+                s1 = f(x1)
+            else:
+                lo, x1, s1 = x1, x2, s2
+                x2 = lo + gr * (hi - lo)
+                s2 = f(x2)
+        theta = theta.copy()
+        for sol, a in ((s1, x1), (s2, x2)):
+            if sol.status == "solved" and sol.objective < best.objective:
+                best, theta[i] = sol, a
+        return best, theta

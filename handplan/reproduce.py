@@ -45,6 +45,7 @@ import numpy as np
 from handplan import __version__
 from handplan import paper
 from handplan import plots
+from handplan.plots.common import _finger_joints, _formats
 from handplan.exceptions import HandplanError
 from handplan.results import Result, normal_force, sliding, sliding_share, sliding_share_per_contact
 
@@ -545,7 +546,7 @@ def _notes(results: dict, sweep: list[dict]) -> list[str]:
     jv = results["min-joint-velocity"]
     if jv.n_steps and "slide" in jv.mode_names:
         slide = sliding(jv)
-        groups = plots._finger_joints(jv)
+        groups = _finger_joints(jv)
         still = []
         for i, name in enumerate(jv.finger_names):
             if slide[:, i].any():
@@ -653,7 +654,7 @@ def reproduce(outdir, steps: int | None = None, progress: Callable[[str, int, in
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise ReproduceError(f"steps must be a whole number of steps >= 1, got {steps!r}")
     steps = int(steps)
-    formats = plots._formats(formats)
+    formats = _formats(formats)
     root = Path(outdir)
     if root.exists() and not root.is_dir():
         raise ReproduceError(f"{root}: exists and is not a folder")

@@ -1,0 +1,375 @@
+"""The force QP of the split step (:mod:`handplan.step.split`, the module docstring): on the pyramids' faces,
+its sign and Farkas certificates of infeasibility, the edge form and the fallbacks (DAQP, the phase-1
+verdict)."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from handplan.step import _kernels
+from handplan.step.active_set import INF
+from handplan.step.backends import QPProblem
+from handplan.step.force_qp import APEX, INTERIOR, OFF, ON, ForceResult, classify, solve_force_qp
+from handplan.step.split_parts import _BIG, F_IN, F_OUT, F_SLIDE, F_ZERO, PartSolution, _unit_rows
+
+
+#: What :meth:`ForcePart._force_shortcut` returns when a certificate proves the part infeasible.
+_INFEASIBLE = object()
+
+
+class ForcePart:
+    """The force part of :class:`handplan.step.split.SplitStep` (a mixin: the state is the split step's)."""
+
+    def force(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
+        """The force QP of per-contact force roles (``F_*``) and slip directions ``dirs`` (k, 2), on the
+        pyramids' faces (:mod:`handplan.step.force_qp`)."""
+        key = roles if F_SLIDE not in roles else None
+        if key is not None and key in self.cache_force:
+            return self.cache_force[key]
+        t0 = time.perf_counter() if self.on_part is not None else 0.0
+        out = self._force(roles, dirs)
+        if self.on_part is not None:
+            self.on_part({"kind": "force", "roles": roles, "seconds": time.perf_counter() - t0,
+                          "status": out.status, "path": out.path, "x": out.x,
+                          "qp": self.force_problem(roles, dirs)})
+        if key is not None:
+            self.cache_force[key] = out
+        return out
+
+    def _force(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
+        st = self.prep.state
+        k = st.k
+        step = self._fstep.get(roles)
+        if step is None:
+            static = self._force_static.get(roles)
+            if static is None:
+                static = self._force_static[roles] = self._static_of(roles)
+            step = self._fstep[roles] = (*static, self._floorless_of(roles))
+        pk, isray, slide, floorless = step
+        if floorless:
+            # a force floor on a contact that carries no force: infeasible, whatever the rest
+            return PartSolution("infeasible", math.inf, None, None, "certificate")
+        rays = self._rays(isray, slide, dirs) if isray.any() else self._no_rays
+        if self.Cf.shape[0] and self._sign_certificate(pk, isray, rays):
+            self.stats["certificate"] += 1
+            return PartSolution("infeasible", math.inf, None, None, "certificate")
+        wkey = ("force", roles)
+        ws = self._ws.get(wkey)
+        res = self._force_shortcut(roles, pk, isray, rays, ws)
+        if res is _INFEASIBLE:
+            self.stats["certificate"] += 1
+            return PartSolution("infeasible", math.inf, None, None, "certificate")
+        pyr = ray_list = None
+        if res is None or not res.verified:
+            pyr = [self.pyr_in if pk[i] == 1 else self.pyr_out if pk[i] == 2 else None for i in range(k)]
+            ray_list = [rays[i] if isray[i] else None for i in range(k)]
+        if res is None:  # no Numba, or the kernel met a case for the Python solver
+            faces = None if ws is None else [(int(a), int(b)) for a, b in zip(ws[0][0], ws[0][1])]
+            res = solve_force_qp(self.Hf, self.gf, self.Wstack, st.wrench, pyr, ray_list, self.Cf, self.lf,
+                                 self.uf, faces, ws[1] if ws else None)
+            if res.iterations < 0:
+                self.stats["certificate"] += 1
+                return PartSolution("infeasible", math.inf, None, None, "certificate")
+        path = "shortcut"
+        if not res.verified:
+            A_e, b_e, Y_e = self._edge_form(roles, dirs)
+            res, path = self._force_fallback(roles, dirs, pyr, ray_list, A_e, b_e, Y_e)
+            if res is None:  # path: "certificate" or "phase1" (infeasible), or "failed"
+                return PartSolution("failed" if path == "failed" else "infeasible", math.inf, None, None, path)
+        self.stats[path] += 1
+        return self._force_solution(roles, dirs, res, path, wkey)
+
+    def _rays(self, isray: np.ndarray, slide: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """Each ray contact's force direction (k, 3): on the cone's edge against the slip, or the normal."""
+        mu = self.sq.mu
+        rays = np.zeros((len(isray), 3))
+        for i in range(len(isray)):
+            if isray[i]:
+                if slide[i]:
+                    rays[i] = (-mu * dirs[i, 0], -mu * dirs[i, 1], 1.0)
+                else:  # no friction: the pyramid is its axis, a force along the normal only
+                    rays[i, 2] = 1.0
+        return rays
+
+    def _force_shortcut(self, roles: tuple, pk: np.ndarray, isray: np.ndarray, rays: np.ndarray, ws):
+        """The compiled shortcut (the cached certificate, the faces and a new certificate by NNLS in one
+        call): its :class:`ForceResult`, ``None`` for the Python solver, or ``_INFEASIBLE`` (a certificate);
+        without Numba only the cached certificate is tried."""
+        st = self.prep.state
+        k = st.k
+        fk = self._farkas.get(roles)
+        kern = _kernels.get("force_part")
+        if kern is None:
+            if fk is not None and _wrench_certificate(fk, self.Wstack, st.wrench, pk, self._G, rays, isray):
+                return _INFEASIBLE
+            return None
+        if ws is None:
+            ffk = np.where(pk > 0, INTERIOR, np.where(isray, ON, APEX)).astype(np.int64)
+            ffj = np.zeros(k, dtype=np.int64)
+            wc = np.zeros(self.Cf.shape[0], dtype=np.int64)
+        else:
+            ffk, ffj, wc = ws[0][0].copy(), ws[0][1].copy(), ws[1].copy()
+        status, F, y, its = kern(self._Hf_unit, self._gf_unit, self.Wstack, st.wrench, pk, self._G[1],
+                                 self._Nn[1], self._G[2], self._Nn[2], rays, isray, self.Cf, self.lf, self.uf,
+                                 ffk, ffj, wc, ws is None, 12, 1e-9, 1e-9,
+                                 self._no_cert if fk is None else fk, fk is not None)
+        if status == _kernels.FARKAS:
+            self._farkas[roles] = y
+        if status in (_kernels.INFEASIBLE, _kernels.FARKAS, _kernels.CACHED):
+            return _INFEASIBLE
+        if status == _kernels.VERIFIED:
+            return ForceResult(F, True, (ffk, ffj), wc, y * self._hf_scale, its)
+        if status == _kernels.UNVERIFIED:
+            return ForceResult(None, False, (ffk, ffj), wc, None, its)
+        return None
+
+    def _force_solution(self, roles: tuple, dirs: np.ndarray, res: ForceResult, path: str, wkey) -> PartSolution:
+        """A solved force part: its working set kept, its value and its slip-direction derivatives."""
+        k, mu = self.prep.state.k, self.sq.mu
+        faces = res.faces
+        if not isinstance(faces, tuple):
+            faces = (np.array([f[0] for f in faces], dtype=np.int64), np.array([f[1] for f in faces], dtype=np.int64))
+        self._ws[wkey] = (faces, np.asarray(res.rows, dtype=np.int64))
+        F = res.F
+        HF = self.Hf @ F
+        val = float(0.5 * F @ HF + self.gf @ F + self.cf)
+        grad = np.zeros(k)
+        if F_SLIDE in roles:
+            gradF = HF + self.gf + self.Wstack.T @ res.y
+            for i in range(k):
+                if roles[i] == F_SLIDE:
+                    fn = F[3 * i + 2]
+                    grad[i] = float(fn * mu * (gradF[3 * i] * dirs[i, 1] - gradF[3 * i + 1] * dirs[i, 0]))
+        return PartSolution("solved", val, F, grad, path)
+
+    def _static_of(self, roles: tuple):
+        """Per force-role assignment: each contact's pyramid (1 inscribed, 2 circumscribed, 0 none), whether
+        its force is a ray, and whether it slides (the same every step: they depend on the roles and ``mu``
+        only)."""
+        k, mu = len(roles), self.sq.mu
+        pk = np.zeros(k, dtype=np.int64)
+        isray = np.zeros(k, dtype=np.bool_)
+        for i, ro in enumerate(roles):
+            if mu == 0 and ro in (F_IN, F_OUT) or ro == F_SLIDE:
+                isray[i] = True
+            elif ro == F_IN:
+                pk[i] = 1
+            elif ro == F_OUT:
+                pk[i] = 2
+        return pk, isray, np.array([ro == F_SLIDE for ro in roles])
+
+    def _sign_certificate(self, pk: np.ndarray, isray: np.ndarray, rays: np.ndarray) -> bool:
+        r"""Is a force-bound row unreachable by sign alone? Every force is a non-negative combination of its
+        set's generators (the pyramid's edges, the sliding ray, nothing when unloaded), so a row
+        :math:`l \le c^T F` whose coefficients :math:`c^T g` over every generator are :math:`\le 0` cannot
+        reach a bound :math:`l > 0` (and :math:`c^T g \ge 0` everywhere cannot reach :math:`u < 0`): e.g. a
+        grip margin on a sliding contact, whose force lies on the cone's edge. Only the rows with such a
+        bound are looked at; the pyramids' coefficients are made once a step."""
+        sign = self._sign_data
+        if sign is None:
+            C, l, u = self.Cf, self.lf, self.uf
+            rows = np.flatnonzero((l > 1e-12) | (u < -1e-12))
+            Cr = C[rows]
+            k = C.shape[1] // 3
+            ext = {}
+            for i in range(k):
+                Ci = Cr[:, 3 * i:3 * i + 3]
+                for kind in (1, 2):
+                    cg = Ci @ self._G[kind]
+                    ext[i, kind] = (cg.max(axis=1), cg.min(axis=1))
+            scale = 1e-12 * max(1.0, float(np.max(np.abs(C), initial=0.0)))
+            sign = self._sign_data = (rows, Cr, ext, l[rows] > 1e-12, u[rows] < -1e-12, scale)
+        rows, Cr, ext, need_pos, need_neg, scale = sign
+        if not len(rows):
+            return False
+        hi = np.zeros(len(rows))
+        lo = np.zeros(len(rows))
+        for i in range(len(pk)):
+            if pk[i]:
+                mx, mn = ext[i, int(pk[i])]
+            elif isray[i]:
+                mx = mn = Cr[:, 3 * i:3 * i + 3] @ rays[i]
+            else:
+                continue
+            np.maximum(hi, mx, out=hi)
+            np.minimum(lo, mn, out=lo)
+        return bool(np.any((hi <= scale) & need_pos) or np.any((lo >= -scale) & need_neg))
+
+    def _floorless_of(self, roles: tuple) -> bool:
+        """Whether a force bound of this step that excludes zero falls on contacts that all carry no force."""
+        C, l, u = self.Cf, self.lf, self.uf
+        if not C.shape[0]:
+            return False
+        rows = np.flatnonzero((l > 1e-12) | (u < -1e-12))
+        if not len(rows):
+            return False
+        k = len(roles)
+        zero = np.array([ro == F_ZERO for ro in roles])
+        carries = np.any(C[rows].reshape(len(rows), k, 3)[:, ~zero, :] != 0, axis=(1, 2))
+        return bool(not np.all(carries))
+
+    def force_problem(self, roles: tuple, dirs: np.ndarray) -> QPProblem:
+        r"""The force QP in the solver-neutral form of :class:`handplan.step.backends.QPProblem` (for benchmarks and
+        tests): variables ``F`` (3k); :math:`WF = w`; a sliding contact's force on its ray
+        (:math:`F_i \times`-free rows :math:`t_1^TF_i = t_2^TF_i = 0` with :math:`t_{1,2} \perp (-\mu d_i, 1)`,
+        and :math:`F_{n,i} \ge 0`), an unloaded contact's force zero; facet rows :math:`n_j^TF_i \ge 0`
+        of each pyramid; the force-bound rows."""
+        st = self.prep.state
+        k, mu = st.k, self.sq.mu
+        A_rows, b_rows, C_rows, l_rows, u_rows = [self.Wstack], [st.wrench], [], [], []
+        for i in range(k):
+            ro = roles[i]
+            sel = np.zeros((3, 3 * k))
+            sel[:, 3 * i:3 * i + 3] = np.eye(3)
+            if ro == F_ZERO:
+                A_rows.append(sel)
+                b_rows.append(np.zeros(3))
+            elif ro == F_SLIDE or mu == 0:
+                ray = np.array([-mu * dirs[i, 0], -mu * dirs[i, 1], 1.0]) if ro == F_SLIDE else np.array([0, 0, 1.0])
+                U = np.linalg.svd(ray[None, :])[2][1:]  # two unit vectors orthogonal to the ray
+                A_rows.append(U @ sel)
+                b_rows.append(np.zeros(2))
+                C_rows.append(sel[2:3])
+                l_rows.append([0.0])
+                u_rows.append([INF])
+            else:
+                Nn = (self.pyr_in if ro == F_IN else self.pyr_out)[1]
+                C_rows.append(Nn @ sel)
+                l_rows.append(np.zeros(Nn.shape[0]))
+                u_rows.append(np.full(Nn.shape[0], INF))
+        if self.Cf.shape[0]:
+            C_rows.append(self.Cf)
+            l_rows.append(self.lf)
+            u_rows.append(self.uf)
+        n = 3 * k
+        C = np.vstack(C_rows) if C_rows else np.zeros((0, n))
+        l = np.concatenate(l_rows) if l_rows else np.zeros(0)
+        u = np.concatenate(u_rows) if u_rows else np.zeros(0)
+        return QPProblem(self.Hf.copy(), self.gf.copy(), np.vstack(A_rows), np.concatenate(b_rows), C,
+                         np.asarray(l, dtype=float), np.asarray(u, dtype=float), np.full(n, -INF), np.full(n, INF))
+
+    def _edge_form(self, roles, dirs):
+        """The equilibrium in edge form ``A x = b``, ``x >= 0`` (edge weights, normal forces) and ``F = Y x``."""
+        st = self.prep.state
+        k, sq = st.k, self.sq
+        blocks = []
+        for i in range(k):
+            ro = roles[i]
+            if ro == F_IN:
+                blocks.append(sq.E_in)
+            elif ro == F_OUT:
+                blocks.append(self.pyr_out[0])
+            elif ro == F_SLIDE:
+                blocks.append(np.array([[-sq.mu * dirs[i, 0]], [-sq.mu * dirs[i, 1]], [1.0]]))
+            else:
+                blocks.append(np.zeros((3, 0)))
+        nx = sum(b.shape[1] for b in blocks)
+        Y = np.zeros((3 * k, nx))
+        c0 = 0
+        for i, b in enumerate(blocks):
+            Y[3 * i:3 * i + 3, c0:c0 + b.shape[1]] = b
+            c0 += b.shape[1]
+        A = self.Wstack @ Y
+        b = st.wrench.copy()
+        A, b, self._edge_norms = _unit_rows(A, b)
+        return A, b, Y
+
+    def _force_fallback(self, roles, dirs, pyr, rays, A, b, Y):
+        """A Farkas certificate (non-negative least squares, cheap) first; else DAQP on the facet form (then
+        the edge form), its faces verified; else the phase-1 QP's verdict."""
+        from handplan.step.backends import QPProblem, _solve_qpsolvers
+
+        fk = _farkas_vector(A, b)
+        if fk is not None:
+            self._farkas[roles] = fk / self._edge_norms  # in wrench space: y = r / row norms
+            self.stats["certificate"] += 1
+            return None, "certificate"
+        st = self.prep.state
+        k = st.k
+        reg = self.sq.lambda_reg
+        nx = Y.shape[1]
+        H = Y.T @ self.Hf @ Y + 2 * reg * np.eye(nx)
+        g = Y.T @ self.gf
+        C = self.Cf @ Y if self.Cf.shape[0] else np.zeros((0, nx))
+        l, u = self.lf, self.uf
+        if C.shape[0]:
+            # rows of non-negative weights with a lower bound <= 0 are implied by x >= 0 (and degenerate)
+            l = np.where(np.all(C >= 0, axis=1) & (l <= 0), -INF, l)
+            C, l, u, _ = _unit_rows(C, l, u)
+        p = QPProblem(H, g, A, b, C, l, u, np.zeros(nx), np.full(nx, INF))
+        # DAQP on the facet form over the forces (well conditioned), then on the edge form
+        F = _solve_qpsolvers(self.force_problem(roles, dirs), "daqp")
+        if F is None:
+            x = _solve_qpsolvers(p, "daqp")
+            F = Y @ x if x is not None else None
+        if F is not None:
+            faces = []
+            for i in range(k):
+                Fi = F[3 * i:3 * i + 3]
+                if pyr[i] is not None:
+                    faces.append(classify(Fi, pyr[i][0], pyr[i][1]))
+                elif rays[i] is not None:
+                    faces.append((ON, 0) if Fi[2] > 1e-9 else (OFF, 0))
+                else:
+                    faces.append((APEX, 0))
+            rows = np.zeros(self.Cf.shape[0], dtype=np.int8)
+            if self.Cf.shape[0]:
+                CF = self.Cf @ F
+                rows[(self.lf > -_BIG) & (CF - self.lf <= 1e-7)] = -1
+                rows[(self.uf < _BIG) & (self.uf - CF <= 1e-7)] = 1
+            res = solve_force_qp(self.Hf, self.gf, self.Wstack, st.wrench, pyr, rays, self.Cf, self.lf, self.uf,
+                                 faces, rows, max_changes=24)
+            if res.verified:
+                return res, "daqp"
+        verdict = self._phase1(p)
+        return None, verdict
+
+
+def _wrench_certificate(y: np.ndarray, W: np.ndarray, w: np.ndarray, pk: np.ndarray, G: tuple, rays: np.ndarray,
+                        isray: np.ndarray) -> bool:
+    r"""Does the wrench-space vector ``y`` prove the equilibrium infeasible: :math:`y^T W_i g \ge 0` for
+    every edge ``g`` of every contact's friction set (pyramid ``G[pk_i]``, or the ray ``rays_i``) and
+    :math:`y^T w < 0`?"""
+    scale = float(np.linalg.norm(y)) * max(1.0, float(np.linalg.norm(w)))
+    if scale == 0 or not y @ w < -1e-7 * scale:
+        return False
+    M = (W.T @ y).reshape(-1, 3)
+    for i in range(len(pk)):
+        if pk[i]:
+            if np.min(M[i] @ G[pk[i]]) < -1e-12 * scale:
+                return False
+        elif isray[i] and M[i] @ rays[i] < -1e-12 * scale:
+            return False
+    return True
+
+
+def _farkas_holds(r: np.ndarray, A: np.ndarray, b: np.ndarray) -> bool:
+    """Does ``r`` prove ``{x >= 0 : Ax = b}`` empty (``A^T r >= 0`` and ``b^T r < 0``)?"""
+    scale = float(np.linalg.norm(r))
+    if scale == 0:
+        return False
+    return bool(np.min(A.T @ r, initial=0.0) >= -1e-12 * scale and b @ r < -1e-7 * scale)
+
+
+def _farkas_vector(A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """A Farkas vector of ``{x >= 0 : Ax = b}`` by non-negative least squares, or ``None``.
+
+    At the NNLS optimum :math:`x^*` the residual :math:`r = Ax^* - b` satisfies :math:`A^Tr \\ge 0` and
+    :math:`b^Tr = -|r|^2`; a residual that is not zero is therefore a certificate of infeasibility (of the
+    equilibrium with non-negative edge weights and normal forces, a relaxation of the force QP)."""
+    from scipy.optimize import nnls
+
+    if A.shape[1] == 0:  # no force at all: feasible only when nothing needs balancing
+        r = -b
+        return r if _farkas_holds(r, A, b) else None
+    try:
+        x, rnorm = nnls(A, b, maxiter=50 * A.shape[1])
+    except Exception:
+        return None
+    if rnorm <= 1e-6:
+        return None
+    r = A @ x - b
+    return r if _farkas_holds(r, A, b) else None

@@ -1,0 +1,280 @@
+"""The kinematic QP of the split step (:mod:`handplan.step.split`, the module docstring): its rows for a role
+assignment, the compiled shortcut, and the fallbacks (ProxSuite, DAQP, the phase-1 verdict, the nearest
+consistent problem)."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from handplan.step import _kernels
+from handplan.step.active_set import INF, ActiveSetResult, solve_active_set, working_set_of
+from handplan.step.backends import QPProblem
+from handplan.step.split_parts import K_FREE, K_PURE, K_SLIDE, PartSolution, _unit_rows
+
+
+class KinematicPart:
+    """The kinematic part of :class:`handplan.step.split.SplitStep` (a mixin: the state is the split step's)."""
+
+    def kinematic(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
+        """The kinematic QP of per-contact kinematic roles (``K_*``) and slip directions ``dirs`` (k, 2)."""
+        key = roles if K_SLIDE not in roles else None
+        if key is not None and key in self.cache_kin:
+            return self.cache_kin[key]
+        if self.bad_bounds:
+            return PartSolution("infeasible", math.inf, None, None, "certificate")
+        data = self._kin_data.get(roles)
+        if data is None:
+            data = self._kin_data[roles] = self._kin_rows(roles)
+        A0, b0, sl, slip_rows, H, g, C, l, u, lb, ub, scaled = data
+        kern = _kernels.get("kin_shortcut") if self.on_part is None else None
+        if kern is not None:
+            out = self._kin_compiled(kern, roles, dirs, data)
+            if out is not None:
+                if key is not None:
+                    self.cache_kin[key] = out
+                return out
+        A, b, na = self._slip_columns(A0, b0, sl, slip_rows, dirs) if len(sl) else (A0, b0, None)
+        t0 = time.perf_counter() if self.on_part is not None else 0.0
+        sol = self._solve(("kin", roles), H, g, A, b, C, l, u, lb, ub, scaled)
+        if self.on_part is not None:
+            self.on_part({"kind": "kinematic", "roles": roles, "seconds": time.perf_counter() - t0,
+                          "status": sol[0], "path": sol[4], "x": sol[1],
+                          "qp": QPProblem(H, g, A, b, C, l, u, lb, ub)})
+        if sol[0] != "solved":
+            out = PartSolution(sol[0], math.inf, None, None, sol[4])
+        else:
+            out = self._kin_solution(sol, sl, slip_rows, na, dirs)
+        if key is not None:
+            self.cache_kin[key] = out
+        return out
+
+    def _kin_compiled(self, kern, roles: tuple, dirs: np.ndarray, data) -> PartSolution | None:
+        """The compiled shortcut of the whole part, or ``None``: a guess it cannot verify goes the full way."""
+        A0, b0, sl, slip_rows, H, g, C, l, u, lb, ub, scaled = data
+        n = self.prep.state.n
+        wkey = ("kin", roles)
+        ws = self._ws.get(wkey)
+        wc = np.zeros(C.shape[0], dtype=np.int64) if ws is None else ws[0].astype(np.int64)
+        wb = np.zeros(H.shape[0], dtype=np.int64) if ws is None else ws[1].astype(np.int64)
+        Hs, gs, hs = scaled
+        status, x, _, val, grad, _ = kern(A0, b0, self._sl_arr(sl), self._sl_arr([slip_rows[i] for i in sl]),
+                                          np.ascontiguousarray(dirs, dtype=float), n, Hs, gs, hs, self.Hq,
+                                          self.gq, self.cq, self.sq.lambda_reg, C, l, u, lb, ub, wc, wb,
+                                          ws is None)
+        if status != _kernels.VERIFIED:
+            return None
+        self._ws[wkey] = (wc.astype(np.int8), wb.astype(np.int8))
+        self.stats["shortcut"] += 1
+        return PartSolution("solved", float(val), x, grad, "shortcut")
+
+    def _slip_columns(self, A0: np.ndarray, b0: np.ndarray, sl: list, slip_rows: dict, dirs: np.ndarray):
+        """The rows with the slip columns: row pair r of contact i is [-B_t, -d_i s_i] = -a_t, unit-scaled;
+        ``(A, b, row norms)``."""
+        n = self.prep.state.n
+        A = A0.copy()
+        b = b0.copy()
+        na = np.ones(A.shape[0])
+        for j, i in enumerate(sl):
+            r = slip_rows[i]
+            for t in (0, 1):
+                A[r + t, n + j] = -dirs[i, t]
+                nr = math.sqrt(float(A[r + t] @ A[r + t]))
+                na[r + t] = nr if nr >= 1e-12 else 1.0
+        A /= na[:, None]
+        b /= na
+        return A, b, na
+
+    def _kin_solution(self, sol: tuple, sl: list, slip_rows: dict, na, dirs: np.ndarray) -> PartSolution:
+        """A solved kinematic part: its value and its slip-direction derivatives from the multipliers."""
+        st = self.prep.state
+        n = st.n
+        x, y = sol[1], sol[2]
+        reg = self.sq.lambda_reg
+        xq = x[:n]
+        val = float(0.5 * xq @ self.Hq @ xq + self.gq @ xq + self.cq + reg * x[n:] @ x[n:])
+        grad = np.zeros(st.k)
+        for j, i in enumerate(sl):
+            # row pair (unit-scaled) r: [-B_t, -d] x = -a_t ; d/dtheta of the unscaled rows: -s d'
+            r = slip_rows[i]
+            s_ = x[n + j]
+            grad[i] = float(y[r] / na[r] * (s_ * dirs[i, 1]) + y[r + 1] / na[r + 1] * (-s_ * dirs[i, 0]))
+        return PartSolution("solved", val, x, grad, sol[4])
+
+    @staticmethod
+    def _sl_arr(values) -> np.ndarray:
+        return np.asarray(values, dtype=np.int64).reshape(-1)
+
+    def _kin_rows(self, roles: tuple):
+        """The kinematic QP's data of a role assignment, but for the slip columns (which hold ``d_i``):
+        rows unit-scaled where they do not depend on ``d``; the slip rows unscaled, with zero slip columns."""
+        st = self.prep.state
+        n, k = st.n, st.k
+        sl = [i for i in range(k) if roles[i] == K_SLIDE]
+        ns = len(sl)
+        nx = n + ns
+        rows = [np.hstack((self.maint, np.zeros((k, ns))))]
+        rhs = [self.maint_rhs]
+        slip_rows = {}
+        r0 = k
+        for i in range(k):
+            ro = roles[i]
+            if ro == K_FREE:
+                continue
+            R = np.zeros((2, nx))
+            R[:, :n] = -st.B[i, :2]
+            if ro == K_SLIDE:
+                slip_rows[i] = r0
+            rows.append(R)
+            rhs.append(-st.a[i, :2])
+            r0 += 2
+            if ro == K_PURE:
+                R = np.zeros((1, nx))
+                R[0, :n] = -st.D[i, 2]
+                rows.append(R)
+                rhs.append([-st.c[i, 2]])
+                r0 += 1
+        A = np.vstack(rows)
+        b = np.concatenate([np.atleast_1d(v) for v in rhs])
+        if ns:
+            # unit-scale the rows that hold no slip column now; the slip rows are scaled per direction
+            fixed = np.ones(A.shape[0], dtype=bool)
+            for i in sl:
+                fixed[slip_rows[i]:slip_rows[i] + 2] = False
+            Af, bf, _ = _unit_rows(A[fixed], b[fixed])
+            A[fixed], b[fixed] = Af, bf
+        else:
+            A, b, _ = _unit_rows(A, b)
+        H = np.zeros((nx, nx))
+        H[:n, :n] = self.Hq
+        H[n:, n:] = 2 * self.sq.lambda_reg * np.eye(ns)
+        g = np.zeros(nx)
+        g[:n] = self.gq
+        if self.Ck.shape[0]:
+            C = np.hstack((self.Ck, np.zeros((self.Ck.shape[0], ns))))
+            C, l, u, _ = _unit_rows(C, self.lk, self.uk)
+        else:
+            C, l, u = np.zeros((0, nx)), np.zeros(0), np.zeros(0)
+        lb = np.concatenate((self.qlo, np.zeros(ns)))
+        ub = np.concatenate((self.qhi, np.full(ns, INF)))
+        hs = float(np.max(np.abs(H), initial=0.0))
+        hs = hs if hs > 0 else 1.0
+        c = np.ascontiguousarray
+        scaled = (c(H / hs), c(g / hs), hs)  # unit curvature, as solve_active_set scales it
+        return c(A), c(b), sl, slip_rows, H, g, c(C), c(l), c(u), c(lb), c(ub), scaled
+
+
+    def _solve(self, key, H, g, A, b, C, l, u, lb, ub, scaled=None):
+        """``(status, x, y, z, path)`` of the kinematic QP: shortcut, ProxSuite, DAQP, phase 1."""
+        ws = self._ws.get(key)
+        rows, bounds = (ws if ws is not None and len(ws[0]) == C.shape[0] and len(ws[1]) == H.shape[0]
+                        else (None, None))
+        res = None
+        kern = _kernels.get("active_set") if scaled is not None else None
+        if kern is not None:
+            # the compiled shortcut straight from the cached unit-curvature objective (what
+            # solve_active_set does, without its conversions)
+            Hs, gs, hs = scaled
+            wc = np.zeros(C.shape[0], dtype=np.int64) if rows is None else rows.astype(np.int64)
+            wb = np.zeros(H.shape[0], dtype=np.int64) if bounds is None else bounds.astype(np.int64)
+            status, x, y, z, zb, its = kern(Hs, gs, A, b, C, l, u, lb, ub, wc, wb, rows is None, 8, 1e-9, 1e-9)
+            if status == _kernels.VERIFIED:
+                res = ActiveSetResult(x, True, wc, wb, y * hs, z * hs, zb * hs, its)
+            elif status == _kernels.UNVERIFIED:
+                res = ActiveSetResult(None, False, wc, wb, None, None, None, its)
+        if res is None:
+            res = solve_active_set(H, g, A, b, C, l, u, lb, ub, rows, bounds)
+        if res.verified:
+            self._ws[key] = (res.rows, res.bounds)
+            self.stats["shortcut"] += 1
+            return "solved", res.x, res.y, res.z, "shortcut"
+        x = None
+        path = None
+        if self.use_proxsuite:
+            x = self._proxsuite(key, H, g, A, b, C, l, u, lb, ub)
+            path = "proxsuite"
+        if x is not None:
+            wc, wb = working_set_of(x, C, l, u, lb, ub)
+            res = solve_active_set(H, g, A, b, C, l, u, lb, ub, wc, wb, max_changes=16)
+            if res.verified:
+                self._ws[key] = (res.rows, res.bounds)
+                self.stats[path] += 1
+                return "solved", res.x, res.y, res.z, path
+        from handplan.step.backends import QPProblem, _solve_qpsolvers
+
+        p = QPProblem(H, g, A, b, C, l, u, lb, ub)
+        x = _solve_qpsolvers(p, "daqp")
+        if x is not None:
+            wc, wb = working_set_of(x, C, l, u, lb, ub)
+            res = solve_active_set(H, g, A, b, C, l, u, lb, ub, wc, wb, max_changes=16)
+            if res.verified:
+                self._ws[key] = (res.rows, res.bounds)
+                self.stats["daqp"] += 1
+                return "solved", res.x, res.y, res.z, "daqp"
+        verdict, z, sl = self._phase1(p, count=False)
+        if verdict == "failed" and z is not None:
+            # feasible only to within the primal tolerance (nearly dependent rows whose right-hand sides
+            # disagree by ~1e-9, e.g. pure rolling with a gap feedback): solve the nearest consistent
+            # problem, the equalities shifted by the phase-1 slacks (at most 1e-9 each)
+            e = z[sl["e"]]
+            if float(np.max(np.abs(z[sl["tin"]]), initial=0.0)) == 0.0 and \
+                    float(np.max(np.abs(z[sl["tbox"]]), initial=0.0)) == 0.0:
+                res = solve_active_set(H, g, A, b - e, C, l, u, lb, ub, max_changes=16)
+                if res.verified:
+                    self._ws[key] = (res.rows, res.bounds)
+                    self.stats["nearest"] += 1
+                    return "solved", res.x, res.y, res.z, "nearest"
+        self.stats[verdict] += 1
+        return "infeasible" if verdict == "phase1" else "failed", None, None, None, verdict
+
+    def _phase1(self, p, count: bool = True):
+        """``"phase1"`` when the least-squares feasibility QP (DAQP) proves ``p`` infeasible beyond the
+        shortcut's primal tolerance (the same verdict either way), else ``"failed"`` (counted unless
+        ``count`` is false; then ``(verdict, phase-1 point or None, its slices)`` is returned)."""
+        from handplan.step.backends import _solve_qpsolvers, phase1_problem
+
+        pp, sl = phase1_problem(p)
+        z = _solve_qpsolvers(pp, "daqp")
+        verdict = "failed"
+        if z is not None:
+            # slacks of at most 1e-16 are rounding of the phase-1 solve itself
+            for key in ("e", "tin", "tbox"):
+                z[sl[key]] = np.where(np.abs(z[sl[key]]) <= 1e-16, 0.0, z[sl[key]])
+            worst = max(float(np.max(np.abs(z[sl[key]]), initial=0.0)) for key in ("e", "tin", "tbox"))
+            if worst > 1e-9:
+                verdict = "phase1"
+        if not count:
+            return verdict, z, sl
+        self.stats[verdict] += 1
+        return verdict
+
+    def _proxsuite(self, key, H, g, A, b, C, l, u, lb, ub):
+        from proxsuite import proxqp
+
+        from handplan.step.backends import proxsuite_dense
+
+        n, me, mi = H.shape[0], A.shape[0], C.shape[0]
+        pk = (key, n, me, mi)
+        qp = self._prox.get(pk)
+        try:
+            if qp is None:
+                rows = (C, l, u) if mi else (None, None, None)
+                qp = proxsuite_dense(QPProblem(H, g, A, b, *rows, lb, ub), eps_abs=1e-10, eps_rel=0.0,
+                                     eps_primal_inf=1e-6, max_iter=300, initial_guess="NO_INITIAL_GUESS")
+            else:
+                qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                qp.settings.max_iter = 100
+                qp.update(H, g, A, b, C if mi else None, l if mi else None, u if mi else None, lb, ub,
+                          update_preconditioner=True)
+            qp.solve()
+        except Exception:  # ProxSuite refused the data: the next fallback takes it
+            self._prox.pop(pk, None)
+            return None
+        if qp.results.info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
+            self._prox.pop(pk, None)  # never warm-start from a failed solve
+            return None
+        self._prox[pk] = qp
+        x = np.array(qp.results.x)
+        return x if np.all(np.isfinite(x)) else None

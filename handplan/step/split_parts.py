@@ -1,0 +1,50 @@
+"""The pieces the split step's parts share (:mod:`handplan.step.split`): each mode's kinematic and force
+role, a part's solution, the unit scaling of rows."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from handplan.step.active_set import INF
+from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED
+
+#: Facets of the circumscribed pyramid of the relaxation (the bound of a sliding contact).
+RELAXED_FACETS = 64
+
+_BIG = INF / 2
+
+#: Kinematic role of each mode: rolling, pure rolling, sliding along ``d``, free slip.
+K_ROLL, K_PURE, K_SLIDE, K_FREE = 0, 1, 2, 3
+#: Force role of each mode: inscribed pyramid, sliding on the cone's edge, circumscribed pyramid, none.
+F_IN, F_SLIDE, F_OUT, F_ZERO = 0, 1, 2, 3
+
+_KIN_ROLE = {ROLL: K_ROLL, PURE_ROLL: K_PURE, SLIDE: K_SLIDE, RELAXED: K_FREE, UNLOADED: K_FREE}
+_FORCE_ROLE = {ROLL: F_IN, PURE_ROLL: F_IN, SLIDE: F_SLIDE, RELAXED: F_OUT, UNLOADED: F_ZERO}
+
+
+class PartSolution(NamedTuple):
+    """One part (kinematic or force QP) of an assignment.
+
+    Attributes:
+        status: ``"solved"``, ``"infeasible"`` or ``"failed"``.
+        value: Its optimal value (``inf`` unless solved).
+        x: Its solution.
+        grad: ``d value / d theta_i`` for each contact (zero where the part has no direction).
+        path: Which path solved it (``"shortcut"``, ``"proxsuite"``, ``"daqp"``, ``"certificate"``,
+            ``"phase1"``, ``"failed"``).
+    """
+
+    status: str
+    value: float
+    x: np.ndarray | None
+    grad: np.ndarray | None
+    path: str
+
+
+def _unit_rows(M: np.ndarray, *vecs: np.ndarray):
+    """Rows of ``M`` scaled to unit norm (``vecs`` scaled with them); returns the norms too."""
+    nr = np.sqrt(np.einsum("ij,ij->i", M, M))
+    nr[nr < 1e-12] = 1.0
+    return (M / nr[:, None], *[np.where(np.abs(v) < _BIG, v / nr, v) for v in vecs], nr)

@@ -209,8 +209,6 @@ def solve_grasp(hand, obj, rotation, position, contacts, q_guess=None, lower=Non
         GraspError: A fingertip that cannot reach its contact within the joint limits (the finger and
             the distance left are named), or whose contact falls outside the fingertip's chart.
     """
-    from scipy.optimize import least_squares
-
     k, n = len(hand.fingertips), hand.nq
     if not tolerance > 0:
         raise ParameterError(f"must be positive [m], got {tolerance}", "tolerance", "solve_grasp", tolerance)
@@ -228,17 +226,80 @@ def solve_grasp(hand, obj, rotation, position, contacts, q_guess=None, lower=Non
     q_guess = mid.copy() if q_guess is None else hand.joints(q_guess, "q_guess", "solve_grasp").copy()
     fingers = [_Finger(hand, i, t) for i, t in enumerate(targets)]
     q = np.clip(q_guess, lower, upper)
-    rng = np.random.default_rng(12345)
+    search = _GroupSearch(hand, fingers, targets, q_guess, mid, lo, hi, lower, upper, given, tolerance,
+                          orientation_weight, regularisation, starts)
     total = 0
-
     for tips, idx in _groups(hand, k):
+        q, tried = search.solve(tips, idx, q)
+        total += tried
+
+    hand.update(q)
+    dist, tilt, uf = np.empty(k), np.empty(k), np.empty((k, 2))
+    for i, f in enumerate(fingers):
+        e, _, d, _ = f.reach(with_jac=False)
+        dist[i] = np.linalg.norm(e)
+        tilt[i] = math.acos(max(-1.0, min(1.0, float(d @ f.m))))
+        uf[i] = _tip_u(hand, f)
+    return GraspSolution(q, dist, tilt, uf, total)
+
+
+def _memo(cache: dict, f, *args):
+    """``(fun, jac)`` of ``f(x, *args) = (residual, Jacobian)``, each evaluated once per ``x`` (``cache``
+    holds the last)."""
+    def fun(x):
+        key = (f, x.tobytes())
+        if key not in cache:
+            cache.clear()
+            cache[key] = f(x, *args)
+        return cache[key][0]
+
+    def jac(x):
+        key = (f, x.tobytes())
+        if key not in cache:
+            cache.clear()
+            cache[key] = f(x, *args)
+        return cache[key][1]
+    return fun, jac
+
+
+class _GroupSearch:
+    """The joints of one group of fingertips that share joints (:func:`solve_grasp`'s arguments): stage 1
+    reaches with an orientation preference and a pull to the start, stage 2 reaches only, then a polish;
+    from the guess, the middle of the limits and random starts (one generator across the groups)."""
+
+    def __init__(self, hand, fingers, targets, q_guess, mid, lo, hi, lower, upper, given, tolerance,
+                 orientation_weight, regularisation, starts):
+        self.hand, self.fingers, self.targets = hand, fingers, targets
+        self.q_guess, self.mid, self.lo, self.hi, self.lower, self.upper = q_guess, mid, lo, hi, lower, upper
+        self.given, self.tolerance, self.starts = given, tolerance, starts
+        self.orientation_weight, self.regularisation = orientation_weight, regularisation
+        self.rng = np.random.default_rng(12345)
+
+    def solve(self, tips, idx, q):
+        """The joints ``q`` with this group's set, and the number of starting joints tried."""
+        lower, upper = self.lower, self.upper
         fixed = idx[~(upper[idx] > lower[idx])]  # a joint whose limits coincide stays there
         q[fixed] = lower[fixed]
         idx = idx[upper[idx] > lower[idx]]
         lo_g, hi_g = lower[idx], upper[idx]
         span = hi_g - lo_g
         eps = np.minimum(1e-9 * np.maximum(span, 1.0), 0.25 * span)
-        inner_lo, inner_hi = lo_g + eps, hi_g - eps
+        inner = (lo_g + eps, hi_g - eps)
+        full, stage1, stage2 = self._stages(tips, idx, q)
+        seeds = self._seeds(idx, inner)  # drawn also when no search follows (the generator goes on)
+        best = self._kept(tips, idx, q, full, stage2, lo_g, hi_g)
+        tried = 0
+        if best is None:
+            best, tried = self._search(tips, seeds, full, stage1, stage2, lo_g, hi_g, inner)
+        (_, x, dist, bad) = best
+        q = full(x)
+        self._check(tips, q, dist, bad, tried)
+        return q, tried
+
+    def _stages(self, tips, idx, q):
+        """``full(x)`` (the joints with the group's set to ``x``) and the two stages' residuals."""
+        hand, fingers = self.hand, self.fingers
+        orientation_weight, regularisation = self.orientation_weight, self.regularisation
 
         def full(x, base=q):
             qq = base.copy()
@@ -264,50 +325,53 @@ def solve_grasp(hand, obj, rotation, position, contacts, q_guess=None, lower=Non
                 res.append(e)
                 jac.append(Je[:, idx])
             return np.concatenate(res), np.vstack(jac)
+        return full, stage1, stage2
 
-        cache = {}
-
-        def memo(f, *args):
-            def fun(x):
-                key = (f, x.tobytes())
-                if key not in cache:
-                    cache.clear()
-                    cache[key] = f(x, *args)
-                return cache[key][0]
-
-            def jac(x):
-                key = (f, x.tobytes())
-                if key not in cache:
-                    cache.clear()
-                    cache[key] = f(x, *args)
-                return cache[key][1]
-            return fun, jac
-
-        seeds = [np.clip(q_guess[idx], inner_lo, inner_hi), np.clip(mid[idx], inner_lo, inner_hi)]
-        slo, shi = np.maximum(inner_lo, lo[idx]), np.minimum(inner_hi, hi[idx])  # finite, for sampling
-        while len(seeds) < max(starts, 2):
-            seeds.append(slo + rng.uniform(0.1, 0.9, len(idx)) * (shi - slo))
-        best, tried = None, 0
+    def _kept(self, tips, idx, q, full, stage2, lo_g, hi_g):
+        """The answer without a search: a group that no joint moves, or a guess that already grasps (to
+        1 um), polished; else ``None``."""
+        hand, fingers, tolerance = self.hand, self.fingers, self.tolerance
+        best = None
         if len(idx) == 0:  # nothing moves these fingertips: they are where they are
             hand.update(q)
             dist = [float(np.linalg.norm(fingers[i].reach(with_jac=False)[0])) for i in tips]
             bad = next((i for i in tips if _tip_domain(hand, fingers[i]) is not None), None)
             best = ((bad is not None, max(dist)), idx.astype(float), dist, bad)
-        elif given:  # a guess that already grasps (to 1 um) is kept, polished
-            x = np.clip(q_guess[idx], lo_g, hi_g)
+        elif self.given:  # a guess that already grasps (to 1 um) is kept, polished
+            x = np.clip(self.q_guess[idx], lo_g, hi_g)
             if max(np.linalg.norm(r) for r in np.split(stage2(x)[0], len(tips))) <= max(tolerance, 1e-6):
                 x = _polish(stage2, x, lo_g, hi_g)
                 hand.update(full(x))
                 dist = [float(np.linalg.norm(fingers[i].reach(with_jac=False)[0])) for i in tips]
                 if max(dist) <= tolerance and all(_tip_domain(hand, fingers[i]) is None for i in tips):
                     best = ((False, max(dist)), x, dist, None)
-        for x0 in seeds[:max(starts, 1)] if best is None else ():
+        return best
+
+    def _seeds(self, idx, inner):
+        """The starting joints: the guess, the middle of the limits, random ones."""
+        inner_lo, inner_hi = inner
+        seeds = [np.clip(self.q_guess[idx], inner_lo, inner_hi), np.clip(self.mid[idx], inner_lo, inner_hi)]
+        slo, shi = np.maximum(inner_lo, self.lo[idx]), np.minimum(inner_hi, self.hi[idx])  # finite, for sampling
+        while len(seeds) < max(self.starts, 2):
+            seeds.append(slo + self.rng.uniform(0.1, 0.9, len(idx)) * (shi - slo))
+        return seeds
+
+    def _search(self, tips, seeds, full, stage1, stage2, lo_g, hi_g, inner):
+        """The best of the starts (stage 1, stage 2, polish): ``(score, x, distances, bad tip)`` and the
+        number tried."""
+        from scipy.optimize import least_squares
+
+        hand, fingers, starts = self.hand, self.fingers, self.starts
+        inner_lo, inner_hi = inner
+        cache = {}
+        best, tried = None, 0
+        for x0 in seeds[:max(starts, 1)]:
             tried += 1
-            f1, j1 = memo(stage1, x0)
+            f1, j1 = _memo(cache, stage1, x0)
             r1 = least_squares(f1, x0, jac=j1, bounds=(lo_g, hi_g), method="trf", xtol=1e-12, ftol=1e-12,
                                gtol=1e-12, max_nfev=200)
             x1 = np.clip(r1.x, inner_lo, inner_hi)
-            f2, j2 = memo(lambda x: stage2(x))
+            f2, j2 = _memo(cache, lambda x: stage2(x))
             r2 = least_squares(f2, x1, jac=j2, bounds=(lo_g, hi_g), method="trf", xtol=1e-15, ftol=1e-15,
                                gtol=1e-15, max_nfev=100)
             x = _polish(stage2, r2.x, lo_g, hi_g)
@@ -321,11 +385,13 @@ def solve_grasp(hand, obj, rotation, position, contacts, q_guess=None, lower=Non
             score = (bad is not None, max(dist), )
             if best is None or score < best[0]:
                 best = (score, x, dist, bad)
-            if bad is None and max(dist) <= tolerance:
+            if bad is None and max(dist) <= self.tolerance:
                 break
-        (_, x, dist, bad) = best
-        total += tried
-        q = full(x)
+        return best, tried
+
+    def _check(self, tips, q, dist, bad, tried):
+        """:class:`GraspError` for a fingertip left too far, or touching outside its tip surface."""
+        hand, targets, tolerance = self.hand, self.targets, self.tolerance
         worst = int(np.argmax(dist))
         if dist[worst] > tolerance:
             i = tips[worst]
@@ -339,18 +405,9 @@ def solve_grasp(hand, obj, rotation, position, contacts, q_guess=None, lower=Non
             hand.update(q)
             name = hand.fingertips[bad].name
             raise GraspError(f"fingertip {bad} ({name}) reaches its contact {targets[bad].u.tolist()} only with "
-                             f"{_tip_domain(hand, fingers[bad])}: the object would touch the finger outside its tip "
-                             "surface; move the contact", contact=bad, finger=name, distance=0.0,
+                             f"{_tip_domain(hand, self.fingers[bad])}: the object would touch the finger outside "
+                             "its tip surface; move the contact", contact=bad, finger=name, distance=0.0,
                              value=list(map(float, targets[bad].u)))
-
-    hand.update(q)
-    dist, tilt, uf = np.empty(k), np.empty(k), np.empty((k, 2))
-    for i, f in enumerate(fingers):
-        e, _, d, _ = f.reach(with_jac=False)
-        dist[i] = np.linalg.norm(e)
-        tilt[i] = math.acos(max(-1.0, min(1.0, float(d @ f.m))))
-        uf[i] = _tip_u(hand, f)
-    return GraspSolution(q, dist, tilt, uf, total)
 
 
 def _polish(fun, x, lo, hi, iterations: int = 8):

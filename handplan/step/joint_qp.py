@@ -292,6 +292,38 @@ class StepQP:
             each equality row (for diagnosis).
         """
         st = prep.state
+        n = st.n
+        Y, cols, dirs, eqW = self._force_map(prep, modes, directions)
+        nx = Y.shape[1]
+        A, b, groups = self._equality_rows(st, modes, cols, dirs, eqW)
+        C = prep.Cy @ Y
+        Cy0 = prep.Cy @ prep.y0
+        l = prep.ly - Cy0
+        u = prep.uy - Cy0
+        # unit-norm rows
+        na = np.linalg.norm(A, axis=1)
+        na[na < 1e-12] = 1.0
+        A /= na[:, None]
+        b /= na
+        if C.shape[0]:
+            nc = np.linalg.norm(C, axis=1)
+            nc[nc < 1e-12] = 1.0
+            C /= nc[:, None]
+            l = np.where(l > -INF / 2, l / nc, -INF)
+            u = np.where(u < INF / 2, u / nc, INF)
+        H, g = self._assignment_objective(prep, Y, modes, cols)
+        lb = np.zeros(nx)
+        ub = np.full(nx, INF)
+        lb[:n] = prep.qdot_lower
+        ub[:n] = prep.qdot_upper
+        if self.elastic_rho > 0:
+            H, g, A, C, lb, ub, Y = self._elastic_equilibrium(H, g, A, C, lb, ub, Y)
+        return QPProblem(H, g, A, b, C, l, u, lb, ub), Y, cols, groups
+
+    def _force_map(self, prep: Prepared, modes: Sequence[int], directions):
+        """The map ``Y`` of the variables onto ``y`` (the joint velocities, each contact's force block), the
+        first column of each block, the unit slip directions and the equilibrium row block ``W Y``."""
+        st = prep.state
         n, k = st.n, st.k
         cols = []
         nx = n
@@ -301,7 +333,6 @@ class StepQP:
         Y = np.zeros((st.ny, nx))
         Y[:, :n] = prep.Yq
         f0 = st.force_slice.start
-        A_rows, b_vals, groups = [], [], []
         eqW = np.zeros((6, nx))
         dirs = np.zeros((k, 2))
         for i, m in enumerate(modes):
@@ -317,6 +348,13 @@ class StepQP:
                 E = self.E_out if m == RELAXED else self.E_in
                 Y[f0 + 3 * i:f0 + 3 * i + 3, c0:c0 + self.facets] = E
             eqW += st.wrench_map[i] @ Y[f0 + 3 * i:f0 + 3 * i + 3]
+        return Y, cols, dirs, eqW
+
+    def _equality_rows(self, st, modes: Sequence[int], cols: list, dirs: np.ndarray, eqW: np.ndarray):
+        """The equality rows (equilibrium, contact maintenance, rolling or sliding, no spin), unscaled, with
+        each row's group."""
+        n, nx = st.n, eqW.shape[1]
+        A_rows, b_vals, groups = [], [], []
         A_rows.append(eqW)
         b_vals.append(st.wrench)
         groups += ["equilibrium"] * 6
@@ -342,21 +380,10 @@ class StepQP:
                 groups.append("no spin")
         A = np.vstack(A_rows)
         b = np.concatenate([np.atleast_1d(v) for v in b_vals]).astype(float)
-        C = prep.Cy @ Y
-        Cy0 = prep.Cy @ prep.y0
-        l = prep.ly - Cy0
-        u = prep.uy - Cy0
-        # unit-norm rows
-        na = np.linalg.norm(A, axis=1)
-        na[na < 1e-12] = 1.0
-        A /= na[:, None]
-        b /= na
-        if C.shape[0]:
-            nc = np.linalg.norm(C, axis=1)
-            nc[nc < 1e-12] = 1.0
-            C /= nc[:, None]
-            l = np.where(l > -INF / 2, l / nc, -INF)
-            u = np.where(u < INF / 2, u / nc, INF)
+        return A, b, groups
+
+    def _assignment_objective(self, prep: Prepared, Y: np.ndarray, modes: Sequence[int], cols: list):
+        """``H, g`` over the variables, the force blocks regularised, scaled to unit curvature."""
         H = Y.T @ prep.Hy @ Y
         g = Y.T @ (prep.Hy @ prep.y0 + prep.gy)
         for i, m in enumerate(modes):
@@ -374,31 +401,31 @@ class StepQP:
         scale = max(1.0, float(np.max(np.abs(H))))
         H /= scale
         g /= scale
-        lb = np.zeros(nx)
-        ub = np.full(nx, INF)
-        lb[:n] = prep.qdot_lower
-        ub[:n] = prep.qdot_upper
-        if self.elastic_rho > 0:
-            # Elastic equilibrium: A_eq x + e+ - e- = w, e+-  >= 0, cost rho 1'(e+ + e-). Mode
-            # assignments whose forces cannot balance the object are then feasible QPs with e != 0,
-            # instead of infeasible QPs that ProxSuite misjudges or takes max_iter to reject.
-            ne = 12
-            Z = np.zeros((A.shape[0], ne))
-            Z[:6, :6] = np.eye(6)
-            Z[:6, 6:] = -np.eye(6)
-            A = np.hstack((A, Z))
-            C = np.hstack((C, np.zeros((C.shape[0], ne))))
-            H2 = np.zeros((nx + ne, nx + ne))
-            H2[:nx, :nx] = H
-            H2[nx:, nx:] = 1e-4 * np.eye(ne)  # strictly convex for active-set solvers; e = 0 when feasible
-            H = H2
-            # The L1 penalty is exact when it exceeds the equilibrium multipliers, which scale with the
-            # objective's curvature and gradient (|qddot|^2 carries 1/dt^2): scale it with them.
-            g = np.concatenate((g, np.full(ne, self.elastic_rho)))
-            lb = np.concatenate((lb, np.zeros(ne)))
-            ub = np.concatenate((ub, np.full(ne, INF)))
-            Y = np.hstack((Y, np.zeros((Y.shape[0], ne))))
-        return QPProblem(H, g, A, b, C, l, u, lb, ub), Y, cols, groups
+        return H, g
+
+    def _elastic_equilibrium(self, H, g, A, C, lb, ub, Y):
+        """The QP with an elastic equilibrium (``elastic_rho > 0``)."""
+        nx = H.shape[0]
+        # Elastic equilibrium: A_eq x + e+ - e- = w, e+-  >= 0, cost rho 1'(e+ + e-). Mode
+        # assignments whose forces cannot balance the object are then feasible QPs with e != 0,
+        # instead of infeasible QPs that ProxSuite misjudges or takes max_iter to reject.
+        ne = 12
+        Z = np.zeros((A.shape[0], ne))
+        Z[:6, :6] = np.eye(6)
+        Z[:6, 6:] = -np.eye(6)
+        A = np.hstack((A, Z))
+        C = np.hstack((C, np.zeros((C.shape[0], ne))))
+        H2 = np.zeros((nx + ne, nx + ne))
+        H2[:nx, :nx] = H
+        H2[nx:, nx:] = 1e-4 * np.eye(ne)  # strictly convex for active-set solvers; e = 0 when feasible
+        H = H2
+        # The L1 penalty is exact when it exceeds the equilibrium multipliers, which scale with the
+        # objective's curvature and gradient (|qddot|^2 carries 1/dt^2): scale it with them.
+        g = np.concatenate((g, np.full(ne, self.elastic_rho)))
+        lb = np.concatenate((lb, np.zeros(ne)))
+        ub = np.concatenate((ub, np.full(ne, INF)))
+        Y = np.hstack((Y, np.zeros((Y.shape[0], ne))))
+        return H, g, A, C, lb, ub, Y
 
     def solve(self, prep: Prepared, modes: Sequence[int], directions=None, key=None) -> StepSolution:
         """Solve the QP of a mode assignment (see :meth:`build`)."""

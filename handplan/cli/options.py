@@ -25,6 +25,10 @@ EXIT_CODES = (
 EPILOG = "exit codes:\n" + "\n".join(f"  {code:<4} {text}" for code, text in EXIT_CODES) + (
     "\n\nglobal options (-v, -q, --json) go before or after the subcommand. docs/cli.md has more.")
 
+#: The exit codes the subcommands return (:data:`EXIT_CODES`).
+EXIT_OK, EXIT_INPUT, EXIT_PLANNING, EXIT_INTERRUPTED = 0, 2, 3, 130
+EXIT_INTERNAL = 1
+
 #: ``--modes`` choices (:data:`handplan.step.selection.MODE_SETS`).
 MODE_CHOICES = ("general", "rolling", "pure-rolling")
 #: ``--objective`` choices (:data:`handplan.step.objectives.PRESETS`).
@@ -57,6 +61,18 @@ def global_options(suppress: bool) -> argparse.ArgumentParser:
     g.add_argument("--json", action="store_true", help="print a machine-readable summary (JSON) on stdout", **d)
     return p
 
+
+
+class OutputError(HandplanError):
+    """The result file cannot be written where ``-o`` says."""
+
+
+def add_host_port(p: argparse.ArgumentParser) -> None:
+    """``--host`` and ``--port`` of the meshcat view's web server (handplan.viewer.server)."""
+    p.add_argument("--host", default="127.0.0.1", help="address the view's web server listens on (default "
+                   "127.0.0.1: this machine only; another address, e.g. 0.0.0.0, shows the plan to others: a "
+                   "warning is printed)")
+    p.add_argument("--port", type=int, help="port of the view's web server (default: the first free one from 7000)")
 
 def print_json(obj) -> None:
     """One JSON document on stdout (``--json``)."""
@@ -98,6 +114,14 @@ def find_checkout(start: Path | None = None) -> Path | None:
                 and 'name = "handplan"' in (root / "pyproject.toml").read_text(encoding="utf-8", errors="replace"):
             return root
     return None
+
+
+def add_bench_parser(sub) -> None:
+    """Add ``handplan bench -o DIR [--quick]`` to the subparsers."""
+    b = sub.add_parser("bench", help="benchmark suite (QP solvers, the paper's NLP, handplan's step)")
+    b.add_argument("-o", "--output", required=True, help="folder for the CSV and the report")
+    b.add_argument("--quick", action="store_true", help="a small test set")
+    b.set_defaults(func=cmd_bench)
 
 
 def cmd_bench(args) -> int:

@@ -87,16 +87,7 @@ def solve_contact_from(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=Non
     """
     R_o, p_o, R_c, p_c = (np.asarray(a, dtype=float) for a in (R_o, p_o, R_c, p_c))
     if guess is None:
-        uo = obj.project(R_o.T @ (p_c - p_o))
-        po0 = p_o + R_o @ obj.point(uo)
-        uf = tip.project(R_c.T @ (po0 - p_c))
-        no0 = R_o @ _geo(obj, uo).frame[:, 2]
-        if (R_c @ _geo(tip, uf).frame[:, 2]) @ no0 > 0:
-            # The chart origin is inside the object (deep penetration): the tip point nearest to the
-            # object's surface faces the same way as the object. Start instead from the tip's point
-            # farthest along -n_o, which faces the object.
-            far = 1e3 * max(np.linalg.norm(po0 - p_c), 1e-3)
-            uf = tip.project(R_c.T @ (-far * no0))
+        uo, uf = _default_guess(obj, R_o, p_o, tip, R_c, p_c)
     else:
         uo, uf = (np.array(g, dtype=float) for g in guess)
     converged = False
@@ -106,33 +97,9 @@ def solve_contact_from(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=Non
         # the iterations need the normals and their derivatives, not the frames' other axes nor the forms
         so, sf = normal_state(obj, uo), normal_state(tip, uf)
         last = (uo.tobytes(), so, uf.tobytes(), sf)
-        po, co_u, no, no_u = np.asarray(so[0], dtype=float), so[1], so[3][4], so[3][5]
-        pf, cf_u, nf, nf_u = np.asarray(sf[0], dtype=float), sf[1], sf[3][4], sf[3][5]
+        po, pf, r, J = _newton_system(R_o, p_o, R_c, p_c, so, sf)
         if start is None:
             start = (po, pf)
-        no = R_o @ no
-        nf = R_c @ nf
-        d = (p_c + R_c @ pf) - (p_o + R_o @ po)
-        co_u, no_u = R_o @ co_u, R_o @ no_u
-        cf_u, nf_u = R_c @ cf_u, R_c @ nf_u
-        # residual and Jacobian on floats (each entry the same products and sums as with 3-vectors)
-        n0, n1, n2 = no.tolist()
-        d0, d1, d2 = d.tolist()
-        f0, f1, f2 = nf.tolist()
-        r = np.array((d1 * n2 - d2 * n1, d2 * n0 - d0 * n2, d0 * n1 - d1 * n0, f0 + n0, f1 + n1, f2 + n2))
-        (a0, a1), (a2, a3), (a4, a5) = co_u.tolist()  # rows: components; columns: u_1, u_2
-        (w0, w1), (w2, w3), (w4, w5) = no_u.tolist()
-        (c0, c1), (c2, c3), (c4, c5) = cf_u.tolist()
-        (m0, m1), (m2, m3), (m4, m5) = nf_u.tolist()
-        # column j: -(c_o,uj x n_o) + d x n_o,uj ; c_f,uj x n_o ; n_o,uj ; n_f,uj
-        J = np.array((
-            (-(a2 * n2 - a4 * n1) + (d1 * w4 - d2 * w2), -(a3 * n2 - a5 * n1) + (d1 * w5 - d2 * w3),
-             c2 * n2 - c4 * n1, c3 * n2 - c5 * n1),
-            (-(a4 * n0 - a0 * n2) + (d2 * w0 - d0 * w4), -(a5 * n0 - a1 * n2) + (d2 * w1 - d0 * w5),
-             c4 * n0 - c0 * n2, c5 * n0 - c1 * n2),
-            (-(a0 * n1 - a2 * n0) + (d0 * w2 - d1 * w0), -(a1 * n1 - a3 * n0) + (d0 * w3 - d1 * w1),
-             c0 * n1 - c2 * n0, c1 * n1 - c3 * n0),
-            (w0, w1, m0, m1), (w2, w3, m2, m3), (w4, w5, m4, m5)))
         step = np.linalg.lstsq(J, -r, rcond=None)[0]
         uo = uo + step[:2]
         uf = uf + step[2:]
@@ -151,6 +118,57 @@ def solve_contact_from(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=Non
                                contact=contact, finger=finger)
     obj.check(uo, contact, tol=1e-9)
     tip.check(uf, contact, tol=1e-9)
+    return _contact_at(obj, R_o, p_o, tip, R_c, p_c, uo, uf, last), start
+
+
+def _default_guess(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c):
+    """The starting ``(u_object, u_finger)`` from the surfaces' ``project``."""
+    uo = obj.project(R_o.T @ (p_c - p_o))
+    po0 = p_o + R_o @ obj.point(uo)
+    uf = tip.project(R_c.T @ (po0 - p_c))
+    no0 = R_o @ _geo(obj, uo).frame[:, 2]
+    if (R_c @ _geo(tip, uf).frame[:, 2]) @ no0 > 0:
+        # The chart origin is inside the object (deep penetration): the tip point nearest to the
+        # object's surface faces the same way as the object. Start instead from the tip's point
+        # farthest along -n_o, which faces the object.
+        far = 1e3 * max(np.linalg.norm(po0 - p_c), 1e-3)
+        uf = tip.project(R_c.T @ (-far * no0))
+    return uo, uf
+
+
+def _newton_system(R_o, p_o, R_c, p_c, so, sf):
+    """The surface points (body and chart frames), the residual ``(d x n_o, n_f + n_o)`` and its Jacobian
+    in ``(u_o, u_f)`` of the contact solve, from the normal states of both surfaces."""
+    po, co_u, no, no_u = np.asarray(so[0], dtype=float), so[1], so[3][4], so[3][5]
+    pf, cf_u, nf, nf_u = np.asarray(sf[0], dtype=float), sf[1], sf[3][4], sf[3][5]
+    no = R_o @ no
+    nf = R_c @ nf
+    d = (p_c + R_c @ pf) - (p_o + R_o @ po)
+    co_u, no_u = R_o @ co_u, R_o @ no_u
+    cf_u, nf_u = R_c @ cf_u, R_c @ nf_u
+    # residual and Jacobian on floats (each entry the same products and sums as with 3-vectors)
+    n0, n1, n2 = no.tolist()
+    d0, d1, d2 = d.tolist()
+    f0, f1, f2 = nf.tolist()
+    r = np.array((d1 * n2 - d2 * n1, d2 * n0 - d0 * n2, d0 * n1 - d1 * n0, f0 + n0, f1 + n1, f2 + n2))
+    (a0, a1), (a2, a3), (a4, a5) = co_u.tolist()  # rows: components; columns: u_1, u_2
+    (w0, w1), (w2, w3), (w4, w5) = no_u.tolist()
+    (c0, c1), (c2, c3), (c4, c5) = cf_u.tolist()
+    (m0, m1), (m2, m3), (m4, m5) = nf_u.tolist()
+    # column j: -(c_o,uj x n_o) + d x n_o,uj ; c_f,uj x n_o ; n_o,uj ; n_f,uj
+    J = np.array((
+        (-(a2 * n2 - a4 * n1) + (d1 * w4 - d2 * w2), -(a3 * n2 - a5 * n1) + (d1 * w5 - d2 * w3),
+         c2 * n2 - c4 * n1, c3 * n2 - c5 * n1),
+        (-(a4 * n0 - a0 * n2) + (d2 * w0 - d0 * w4), -(a5 * n0 - a1 * n2) + (d2 * w1 - d0 * w5),
+         c4 * n0 - c0 * n2, c5 * n0 - c1 * n2),
+        (-(a0 * n1 - a2 * n0) + (d0 * w2 - d1 * w0), -(a1 * n1 - a3 * n0) + (d0 * w3 - d1 * w1),
+         c0 * n1 - c2 * n0, c1 * n1 - c3 * n0),
+        (w0, w1, m0, m1), (w2, w3, m2, m3), (w4, w5, m4, m5)))
+    return po, pf, r, J
+
+
+def _contact_at(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, uo, uf, last) -> ContactGeometry:
+    """The contact geometry at the solved coordinates."""
     # A converged step is often below half an ulp of u: u is then bit for bit the last iterate, whose
     # derivatives and normals are reused (the same values as computing them again).
     if last is not None and last[0] == uo.tobytes():
@@ -166,7 +184,7 @@ def solve_contact_from(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=Non
     po = p_o + R_o @ go.point
     d = (p_c + R_c @ gf.point) - po
     c = Contact(uo, uf, contact_angle(Lo, Lf), float(Lo[:, 2] @ d))
-    return ContactGeometry(c, go, gf, Lo, po), start
+    return ContactGeometry(c, go, gf, Lo, po)
 
 
 def find_contacts(hand, q, obj, R_o, p_o, tolerance: float = 1e-4, guesses=None) -> list[ContactGeometry]:

@@ -152,75 +152,95 @@ class _Diagnoser:
 
     # -- details -------------------------------------------------------------------------------------
     def detail(self, group: str, sol) -> str:
-        st, b = self.state, self.base
+        """The hint of a group of constraints that alone makes the step infeasible (``sol``: the step
+        without that group)."""
         if group == "friction":
-            found = self.threshold(lambda m: self.solve(mu=m, quick=True), b.mu, RELAXED_MU)
-            if found is None:
-                return HINTS[group]
-            mu_needed, s = found
-            F = s.force
-            ft = np.hypot(F[:, 0], F[:, 1])
-            over = [self.contact_names[i] for i in range(st.k) if ft[i] > b.mu * F[i, 2] + 1e-9]
-            where = f" at {', '.join(over)}" if over else ""
-            return (f"friction{where}: mu >= {_fmt(mu_needed)} would do (contact.mu = {_fmt(b.mu)}): raise "
-                    "contact.mu or lower the object's speed")
+            return self._friction_detail()
         if group == "joint limits":
-            blocked = []
-            for lim in b.limits:
-                if isinstance(lim, JointPositionLimit) and sol is not None:
-                    q1 = st.q + sol.qdot * st.dt
-                    for j in range(st.n):
-                        if q1[j] < lim.lower[j] - 1e-12:
-                            blocked.append(f"{self.joint_names[j]} (at its lower limit {_fmt(lim.lower[j])} rad)")
-                        elif q1[j] > lim.upper[j] + 1e-12:
-                            blocked.append(f"{self.joint_names[j]} (at its upper limit {_fmt(lim.upper[j])} rad)")
-            where = f" {', '.join(blocked)} block{'s' if len(blocked) == 1 else ''} the motion" if blocked else ""
-            return f"joint limits:{where or ' they block the motion'}: {HINTS[group]}"
+            return self._joint_limits_detail(sol)
         if group in ("velocity limits", "acceleration limits"):
-            cls, key = ((JointVelocityLimit, "limits.velocity") if group == "velocity limits"
-                        else (JointAccelerationLimit, "limits.acceleration"))
-            mine = [lim for lim in b.limits if isinstance(lim, cls)]
-            if len(mine) == 1 and np.ndim(mine[0].limit) == 0:
-                lim0 = mine[0]
-                cur = float(lim0.limit)
-
-                def at(x):
-                    lim = copy.copy(lim0)
-                    lim.limit = np.asarray(x, dtype=float)
-                    return self.solve(limits=[lim if m is lim0 else m for m in b.limits], quick=True)
-
-                found = self.threshold(at, cur, cur * 1e6)
-                if found is not None:
-                    need, s = found
-                    rate = s.qdot if cls is JointVelocityLimit else (s.qdot - st.qdot_prev) / st.dt
-                    over = [self.joint_names[j] for j in range(st.n) if abs(rate[j]) > cur * (1 + 1e-9)]
-                    unit = "rad/s" if cls is JointVelocityLimit else "rad/s^2"
-                    where = f" ({', '.join(over)})" if over else ""
-                    return (f"{group}: this step needs {key} >= {_fmt(need)} {unit}{where}, it is {_fmt(cur)}: "
-                            f"{HINTS[group]}")
-            return f"{group}: {HINTS[group]}"
+            return self._rate_limit_detail(group)
         if group == "force bounds":
-            mine = [lim for lim in b.limits if isinstance(lim, NormalForceLimit)]
-            if len(mine) == 1:
-                lim0 = mine[0]
-
-                def at(x):
-                    lim = copy.copy(lim0)
-                    lim.maximum = float(x)
-                    return self.solve(limits=[lim if m is lim0 else m for m in b.limits], quick=True)
-
-                found = self.threshold(at, lim0.maximum, lim0.maximum * 1e6)
-                if found is not None:
-                    need, s = found
-                    over = [self.contact_names[i] for i in range(st.k) if s.force[i, 2] > lim0.maximum * (1 + 1e-9)]
-                    where = f" at {', '.join(over)}" if over else ""
-                    return (f"force bounds: the grip needs normal forces up to {_fmt(need)} N{where}, "
-                            f"limits.force_max is {_fmt(lim0.maximum)} N: raise limits.force_max")
-                if lim0.minimum > 0:
-                    return (f"force bounds: the minimum grip limits.force_min = {_fmt(lim0.minimum)} N cannot be "
-                            "met: lower limits.force_min")
-            return f"force bounds: {HINTS[group]}"
+            return self._force_bounds_detail()
         return HINTS.get(group, "")
+
+    def _friction_detail(self) -> str:
+        st, b = self.state, self.base
+        group = "friction"
+        found = self.threshold(lambda m: self.solve(mu=m, quick=True), b.mu, RELAXED_MU)
+        if found is None:
+            return HINTS[group]
+        mu_needed, s = found
+        F = s.force
+        ft = np.hypot(F[:, 0], F[:, 1])
+        over = [self.contact_names[i] for i in range(st.k) if ft[i] > b.mu * F[i, 2] + 1e-9]
+        where = f" at {', '.join(over)}" if over else ""
+        return (f"friction{where}: mu >= {_fmt(mu_needed)} would do (contact.mu = {_fmt(b.mu)}): raise "
+                "contact.mu or lower the object's speed")
+
+    def _joint_limits_detail(self, sol) -> str:
+        st, b = self.state, self.base
+        group = "joint limits"
+        blocked = []
+        for lim in b.limits:
+            if isinstance(lim, JointPositionLimit) and sol is not None:
+                q1 = st.q + sol.qdot * st.dt
+                for j in range(st.n):
+                    if q1[j] < lim.lower[j] - 1e-12:
+                        blocked.append(f"{self.joint_names[j]} (at its lower limit {_fmt(lim.lower[j])} rad)")
+                    elif q1[j] > lim.upper[j] + 1e-12:
+                        blocked.append(f"{self.joint_names[j]} (at its upper limit {_fmt(lim.upper[j])} rad)")
+        where = f" {', '.join(blocked)} block{'s' if len(blocked) == 1 else ''} the motion" if blocked else ""
+        return f"joint limits:{where or ' they block the motion'}: {HINTS[group]}"
+
+    def _rate_limit_detail(self, group: str) -> str:
+        st, b = self.state, self.base
+        cls, key = ((JointVelocityLimit, "limits.velocity") if group == "velocity limits"
+                    else (JointAccelerationLimit, "limits.acceleration"))
+        mine = [lim for lim in b.limits if isinstance(lim, cls)]
+        if len(mine) == 1 and np.ndim(mine[0].limit) == 0:
+            lim0 = mine[0]
+            cur = float(lim0.limit)
+
+            def at(x):
+                lim = copy.copy(lim0)
+                lim.limit = np.asarray(x, dtype=float)
+                return self.solve(limits=[lim if m is lim0 else m for m in b.limits], quick=True)
+
+            found = self.threshold(at, cur, cur * 1e6)
+            if found is not None:
+                need, s = found
+                rate = s.qdot if cls is JointVelocityLimit else (s.qdot - st.qdot_prev) / st.dt
+                over = [self.joint_names[j] for j in range(st.n) if abs(rate[j]) > cur * (1 + 1e-9)]
+                unit = "rad/s" if cls is JointVelocityLimit else "rad/s^2"
+                where = f" ({', '.join(over)})" if over else ""
+                return (f"{group}: this step needs {key} >= {_fmt(need)} {unit}{where}, it is {_fmt(cur)}: "
+                        f"{HINTS[group]}")
+        return f"{group}: {HINTS[group]}"
+
+    def _force_bounds_detail(self) -> str:
+        st, b = self.state, self.base
+        group = "force bounds"
+        mine = [lim for lim in b.limits if isinstance(lim, NormalForceLimit)]
+        if len(mine) == 1:
+            lim0 = mine[0]
+
+            def at(x):
+                lim = copy.copy(lim0)
+                lim.maximum = float(x)
+                return self.solve(limits=[lim if m is lim0 else m for m in b.limits], quick=True)
+
+            found = self.threshold(at, lim0.maximum, lim0.maximum * 1e6)
+            if found is not None:
+                need, s = found
+                over = [self.contact_names[i] for i in range(st.k) if s.force[i, 2] > lim0.maximum * (1 + 1e-9)]
+                where = f" at {', '.join(over)}" if over else ""
+                return (f"force bounds: the grip needs normal forces up to {_fmt(need)} N{where}, "
+                        f"limits.force_max is {_fmt(lim0.maximum)} N: raise limits.force_max")
+            if lim0.minimum > 0:
+                return (f"force bounds: the minimum grip limits.force_min = {_fmt(lim0.minimum)} N cannot be "
+                        "met: lower limits.force_min")
+        return f"force bounds: {HINTS[group]}"
 
     # -- the diagnosis -------------------------------------------------------------------------------
     def run(self) -> tuple[list, str]:

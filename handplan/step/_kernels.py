@@ -1,3 +1,9 @@
+# Size, a deliberate exception (issue 13: no function over 60 lines of code, no module over 500 lines): this
+# module (about 1,300 lines) and its long kernels (_force_faces, _active_set, _dual_shift, _nnls) stay whole.
+# The compiled loops mirror handplan.step.force_qp.solve_force_qp and handplan.step.active_set.solve_active_set
+# line for line, so that the Python solvers stay their reference and their fallback (a kernel that bails hands
+# the same guess to them) and a change to one is checked against the other by reading them side by side;
+# Numba also compiles one long function faster than many small ones (each a compilation unit of its own).
 r"""Compiled kernels of the step core's hot loops (Numba).
 
 The step core solves some forty small force QPs and a dozen kinematic QPs a step (:mod:`handplan.step.split`).

@@ -1,3 +1,7 @@
+# Size, a deliberate exception (issue 13: no function over 60 lines of code): solve_active_set stays one
+# function. The compiled kernel handplan.step._kernels._active_set mirrors it line for line (the same
+# updates, tests and tolerances in the same order); split, the two would no longer read side by side,
+# and this solver is the kernel's reference and its fallback.
 r"""A verified active-set solve of small dense QPs: the step core's exact shortcut.
 
 The QPs of the step are small (at most a few dozen variables) and change little from one step to the

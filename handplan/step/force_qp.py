@@ -1,3 +1,7 @@
+# Size, a deliberate exception (issue 13: no function over 60 lines of code): solve_force_qp stays one
+# function. The compiled kernel handplan.step._kernels._force_faces mirrors it line for line (the same
+# updates, tests and tolerances in the same order); split, the two would no longer read side by side,
+# and this solver is the kernel's reference and its fallback.
 r"""The force QP of the split step, solved on the faces of the friction pyramids.
 
 Variables: the contact forces :math:`F_i = (F_x, F_y, F_n)` in the object's contact frames [N].

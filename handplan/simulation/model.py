@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from handplan.exceptions import require
-from .settings import SimSettings, SimulationError
+from handplan.simulation.settings import SimSettings, SimulationError
 
 #: The object's body and geom name in the MuJoCo model.
 OBJECT = "object"
@@ -193,6 +193,34 @@ def build_model(meta: dict, settings: SimSettings, plan_path: Path | None = None
         spec = mj.MjSpec.from_file(str(urdf))
     except Exception as err:  # MuJoCo's parser raises ValueError with its message
         raise SimulationError(f"MuJoCo cannot import the URDF {urdf}: {err}") from None
+    _set_options(spec, meta, settings, mj)
+    _drop_meshes(spec, mj)
+    _hand_bodies(spec, settings)
+    bodies = {b.name: b for b in spec.bodies}
+    mu = float(meta["mu"])
+    tip_names = _add_tips(spec, bodies, meta["fingertips"], mu, settings, mj, urdf)
+    _add_object(spec, meta["object"], mu, settings, mj)
+    try:
+        model = spec.compile()
+    except Exception as err:
+        raise SimulationError(f"MuJoCo cannot compile the model of the plan: {err}") from None
+    qpos_adr, dof_adr = [], []
+    for name in meta["joint_names"]:
+        jid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, name)
+        if jid < 0:
+            raise SimulationError(f"MuJoCo's import of {urdf.name} has no joint '{name}' (a joint of the plan)")
+        qpos_adr.append(int(model.jnt_qposadr[jid]))
+        dof_adr.append(int(model.jnt_dofadr[jid]))
+    tips = [mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, n) for n in tip_names]
+    ob = mj.mj_name2id(model, mj.mjtObj.mjOBJ_BODY, OBJECT)
+    fj = int(model.body_jntadr[ob])
+    return SimModel(model, spec, urdf, np.array(qpos_adr), np.array(dof_adr), tips,
+                    mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, OBJECT), ob, int(model.jnt_qposadr[fj]),
+                    int(model.jnt_dofadr[fj]))
+
+
+def _set_options(spec, meta: dict, settings: SimSettings, mj) -> None:
+    """The compiler's and the simulation's options: the timestep, gravity, the integrator, the friction cone."""
     spec.compiler.fusestatic = False  # keep fixed-joint links (the fingertip links) as bodies
     spec.compiler.discardvisual = True
     spec.compiler.balanceinertia = True  # the Allegro URDF's links break A + B >= C; the object's is exact
@@ -203,12 +231,15 @@ def build_model(meta: dict, settings: SimSettings, plan_path: Path | None = None
     opt.integrator = mj.mjtIntegrator.mjINT_IMPLICITFAST
     opt.cone = mj.mjtCone.mjCONE_ELLIPTIC if settings.cone == "elliptic" else mj.mjtCone.mjCONE_PYRAMIDAL
     opt.impratio = float(settings.impratio)
-    _drop_meshes(spec, mj)
+
+
+def _hand_bodies(spec, settings: SimSettings) -> None:
+    """The URDF's geoms drawn only, its bodies' gravity compensation, its joints' armature, damping (the
+    servo's) and no dry friction."""
     for g in spec.geoms:  # the URDF's own geoms: drawn, never touching
         g.contype = 0
         g.conaffinity = 0
         g.group = 1
-    bodies = {b.name: b for b in spec.bodies}
     for b in spec.bodies:
         if b.name != "world":
             b.gravcomp = 1.0 if settings.hand_gravity_compensation else 0.0
@@ -218,9 +249,12 @@ def build_model(meta: dict, settings: SimSettings, plan_path: Path | None = None
         # polynomial's coefficients (linear first) from 4 on
         j.damping = [float(settings.kd), 0.0, 0.0] if np.ndim(j.damping) else float(settings.kd)
         j.frictionloss = 0.0  # the plan's joints are ideal (the Allegro URDF's dry friction is 5-12 N m)
-    mu = float(meta["mu"])
+
+
+def _add_tips(spec, bodies: dict, fingertips: list, mu: float, settings: SimSettings, mj, urdf: Path) -> list:
+    """A contact geom on each fingertip's link (a sphere or an ellipsoid); their names."""
     tip_names = []
-    for i, tip in enumerate(meta["fingertips"]):
+    for i, tip in enumerate(fingertips):
         link = tip["link"]
         if link not in bodies:
             raise SimulationError(f"fingertip {i} ({tip.get('name', link)}): MuJoCo's import of {urdf.name} has no "
@@ -243,7 +277,11 @@ def build_model(meta: dict, settings: SimSettings, plan_path: Path | None = None
         g.rgba = [0.95, 0.55, 0.1, 1.0]
         _contact_params(g, mu, settings, TIP_BITS)
         tip_names.append(g.name)
-    obj = meta["object"]
+    return tip_names
+
+
+def _add_object(spec, obj: dict, mu: float, settings: SimSettings, mj) -> None:
+    """The object: a free body with the plan's mass, com and inertia, and its contact geom."""
     body = spec.worldbody.add_body()
     body.name = OBJECT
     body.add_freejoint()
@@ -254,20 +292,3 @@ def build_model(meta: dict, settings: SimSettings, plan_path: Path | None = None
     body.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
     g = _object_geom(body, obj, settings, mj)
     _contact_params(g, mu, settings, OBJECT_BITS)
-    try:
-        model = spec.compile()
-    except Exception as err:
-        raise SimulationError(f"MuJoCo cannot compile the model of the plan: {err}") from None
-    qpos_adr, dof_adr = [], []
-    for name in meta["joint_names"]:
-        jid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, name)
-        if jid < 0:
-            raise SimulationError(f"MuJoCo's import of {urdf.name} has no joint '{name}' (a joint of the plan)")
-        qpos_adr.append(int(model.jnt_qposadr[jid]))
-        dof_adr.append(int(model.jnt_dofadr[jid]))
-    tips = [mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, n) for n in tip_names]
-    ob = mj.mj_name2id(model, mj.mjtObj.mjOBJ_BODY, OBJECT)
-    fj = int(model.body_jntadr[ob])
-    return SimModel(model, spec, urdf, np.array(qpos_adr), np.array(dof_adr), tips,
-                    mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, OBJECT), ob, int(model.jnt_qposadr[fj]),
-                    int(model.jnt_dofadr[fj]))

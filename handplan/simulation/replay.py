@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from handplan.results import Result, normal_force, read_result
-from .drive import Reference, feedforward_torques, plan_hand
-from .metrics import Simulation
-from .model import SimModel, build_model, mujoco
-from .settings import SimSettings, SimulationError
+from handplan.simulation.drive import Reference, feedforward_torques, plan_hand
+from handplan.simulation.metrics import Simulation
+from handplan.simulation.model import SimModel, build_model, mujoco
+from handplan.simulation.settings import SimSettings, SimulationError
 
 
 def _load(result) -> Result:
@@ -121,25 +121,13 @@ def simulate(result, settings: SimSettings | None = None, **overrides) -> Simula
         ResultFormatError: The file is not a readable plan.
         MissingExtraError: Without MuJoCo (``pip install "handplan[sim]"``).
     """
-    import dataclasses
-
-    names = {f.name for f in dataclasses.fields(SimSettings)}
-    unknown = sorted(set(overrides) - names)
-    if unknown:
-        raise SimulationError(f"unknown simulation setting {unknown[0]!r}; settings: {', '.join(sorted(names))}")
-    settings = dataclasses.replace(settings or SimSettings(), **overrides) if overrides else (settings or SimSettings())
-    settings.validate()
+    settings = _settings(settings, overrides)
     mj = mujoco()
     result = _load(result)
     check_plan(result)
     dt = result.dt
-    per_step = max(1, math.ceil(dt / settings.timestep - 1e-9))  # MuJoCo steps per plan step
-    ts = dt / per_step
-    if abs(ts - settings.timestep) > 1e-12:
-        settings = dataclasses.replace(settings, timestep=ts)  # a whole number of MuJoCo steps per plan step
-    hold_samples = int(round(settings.hold / dt))
-    if abs(hold_samples * dt - settings.hold) > 1e-12:
-        settings = dataclasses.replace(settings, hold=hold_samples * dt)  # a whole number of plan steps
+    settings, per_step, hold_samples = _aligned(settings, dt)
+    ts = dt / per_step  # the MuJoCo step (settings.timestep within 1e-12)
     sm = build_model(result.meta, settings, result.path)
     hand = plan_hand(result.meta, sm.urdf)
     tau = feedforward_torques(result, hand) if settings.mode == "feedforward" else None
@@ -155,13 +143,9 @@ def simulate(result, settings: SimSettings | None = None, **overrides) -> Simula
     q_sim = np.full((K, result.n_joints), np.nan)
     overlap = np.full(K, np.nan)
     depth = np.full((K, k), np.nan)
-    kp = settings.kp
-    kd = settings.kd
-    dofs = sm.dof_adr
     qadr = sm.qpos_adr
     oq = sm.object_qpos
     plan_pose = _plan_poses(result, hold_samples)
-    stopped = None
     t0 = time.perf_counter()
 
     def record(s):
@@ -172,27 +156,64 @@ def simulate(result, settings: SimSettings | None = None, **overrides) -> Simula
         overlap[s] = fingertip_overlap(sm, data)
 
     record(0)
-    for s in range(1, K):
+    stopped = _replay(mj, sm, data, ref, settings, times, per_step, ts, record, pose, plan_pose)
+    wall = time.perf_counter() - t0
+    return Simulation(result=result, settings=settings, t=times, object_pose=pose, plan_pose=plan_pose,
+                      normal_force=normal, slip_speed=slip, penetration=depth, q=q_sim, fingertip_overlap=overlap,
+                      stopped=stopped, wall_time=wall, model=sm)
+
+
+def _settings(settings: SimSettings | None, overrides: dict) -> SimSettings:
+    """``settings`` (default :class:`SimSettings`) with ``overrides``, checked."""
+    import dataclasses
+
+    names = {f.name for f in dataclasses.fields(SimSettings)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise SimulationError(f"unknown simulation setting {unknown[0]!r}; settings: {', '.join(sorted(names))}")
+    settings = dataclasses.replace(settings or SimSettings(), **overrides) if overrides else (settings or SimSettings())
+    settings.validate()
+    return settings
+
+
+def _aligned(settings: SimSettings, dt: float) -> tuple[SimSettings, int, int]:
+    """``(settings, per_step, hold_samples)``: the timestep made a whole fraction of the plan's ``dt``
+    (``per_step`` MuJoCo steps a plan step) and the hold a whole number of plan steps."""
+    import dataclasses
+
+    per_step = max(1, math.ceil(dt / settings.timestep - 1e-9))  # MuJoCo steps per plan step
+    ts = dt / per_step
+    if abs(ts - settings.timestep) > 1e-12:
+        settings = dataclasses.replace(settings, timestep=ts)  # a whole number of MuJoCo steps per plan step
+    hold_samples = int(round(settings.hold / dt))
+    if abs(hold_samples * dt - settings.hold) > 1e-12:
+        settings = dataclasses.replace(settings, hold=hold_samples * dt)  # a whole number of plan steps
+    return settings, per_step, hold_samples
+
+
+def _replay(mj, sm: SimModel, data, ref, settings: SimSettings, times, per_step: int, ts: float, record, pose,
+            plan_pose) -> dict | None:
+    """Step MuJoCo through the plan's instants ``times[1:]`` (``per_step`` steps each, the servos on the
+    reference, MuJoCo steps of ``ts``), ``record`` each one; the stop record when MuJoCo diverges or the
+    object leaves the plan."""
+    kp, kd = settings.kp, settings.kd
+    dofs, qadr = sm.dof_adr, sm.qpos_adr
+    for s in range(1, len(times)):
         for j in range(per_step):
             t = times[s - 1] + j * ts
             q_ref, qd_ref, ff = ref(t)
             data.qfrc_applied[dofs] = kp * (q_ref - data.qpos[qadr]) + kd * qd_ref + ff
             mj.mj_step(sm.model, data)
         if not np.all(np.isfinite(data.qpos)):
-            stopped = {"time": float(times[s]), "reason": "diverged",
-                       "message": "MuJoCo's state diverged (try a smaller timestep or a softer servo)"}
-            break
+            return {"time": float(times[s]), "reason": "diverged",
+                    "message": "MuJoCo's state diverged (try a smaller timestep or a softer servo)"}
         record(s)
         off = float(np.linalg.norm(pose[s, :3] - plan_pose[s, :3]))
         if off > settings.stop_error:
-            stopped = {"time": float(times[s]), "reason": "left",
-                       "message": f"the object was {1e3 * off:.3g} mm off the plan (more than "
-                                  f"{1e3 * settings.stop_error:g} mm): replay stopped"}
-            break
-    wall = time.perf_counter() - t0
-    return Simulation(result=result, settings=settings, t=times, object_pose=pose, plan_pose=plan_pose,
-                      normal_force=normal, slip_speed=slip, penetration=depth, q=q_sim, fingertip_overlap=overlap,
-                      stopped=stopped, wall_time=wall, model=sm)
+            return {"time": float(times[s]), "reason": "left",
+                    "message": f"the object was {1e3 * off:.3g} mm off the plan (more than "
+                               f"{1e3 * settings.stop_error:g} mm): replay stopped"}
+    return None
 
 
 def _plan_poses(result: Result, hold_samples: int) -> np.ndarray:

@@ -203,18 +203,7 @@ def load_checked(path, extra: bool | Iterable[str] = ()) -> tuple[dict, dict]:
         plan = []
         for name in (*wanted, *chosen):
             shape, fortran, dtype = _header(zf, members[name], path)
-            if name in wanted:
-                rows, tail = wanted[name]
-                want = (rows, *(dims.get(d, d) for d in tail))
-                if tuple(shape) != want:
-                    raise _fail(path, f"array '{name}' has shape {tuple(shape)}, expected {want} (N = {N} steps, "
-                                      f"n = {dims['n']} joints, k = {dims['k']} contacts)")
-                kind = "iu" if name in _INTEGER else "f"
-                if dtype.kind not in kind or dtype.hasobject:
-                    want_t = "integers" if name in _INTEGER else "real floating-point numbers"
-                    raise _fail(path, f"array '{name}' holds {dtype} values, expected {want_t}")
-            elif dtype.hasobject:
-                raise _fail(path, f"array '{name}' holds Python objects (pickled): not read")
+            _check_header(name, shape, dtype, wanted.get(name), dims, N, path)
             size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
             budget -= size
             if budget < 0:
@@ -222,6 +211,30 @@ def load_checked(path, extra: bool | Iterable[str] = ()) -> tuple[dict, dict]:
                                   f"hold (at most {MAX_EXPANSION}x its size): a damaged or hostile file")
             plan.append((name, shape, fortran, dtype))
         arrays = {name: _read(zf, members[name], shape, fortran, dtype, path) for name, shape, fortran, dtype in plan}
+    _check_values(arrays, wanted, meta, path)
+    return arrays, meta
+
+
+def _check_header(name: str, shape, dtype, wanted, dims: dict, N: int, path: Path) -> None:
+    """An array's declared shape and type: ``wanted`` its ``(rows, tail)`` for an array of the format
+    (``None`` for another one, which only must not hold pickled objects)."""
+    if wanted is not None:
+        rows, tail = wanted
+        want = (rows, *(dims.get(d, d) for d in tail))
+        if tuple(shape) != want:
+            raise _fail(path, f"array '{name}' has shape {tuple(shape)}, expected {want} (N = {N} steps, "
+                              f"n = {dims['n']} joints, k = {dims['k']} contacts)")
+        kind = "iu" if name in _INTEGER else "f"
+        if dtype.kind not in kind or dtype.hasobject:
+            want_t = "integers" if name in _INTEGER else "real floating-point numbers"
+            raise _fail(path, f"array '{name}' holds {dtype} values, expected {want_t}")
+    elif dtype.hasobject:
+        raise _fail(path, f"array '{name}' holds Python objects (pickled): not read")
+
+
+def _check_values(arrays: dict, wanted, meta: dict, path: Path) -> None:
+    """The format's arrays as float64 (all finite) or int64, in place; the modes indices of
+    ``meta.mode_names``."""
     for name in wanted:
         a = arrays[name]
         if a.dtype.kind == "f":
@@ -237,7 +250,6 @@ def load_checked(path, extra: bool | Iterable[str] = ()) -> tuple[dict, dict]:
     if mode.size and (mode.min() < 0 or mode.max() >= n_modes):
         bad = mode[(mode < 0) | (mode >= n_modes)][0]
         raise _fail(path, f"array 'mode' holds {int(bad)}, not an index of meta.mode_names (0 to {n_modes - 1})")
-    return arrays, meta
 
 
 def _read_meta(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> dict:

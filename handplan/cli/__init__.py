@@ -6,6 +6,11 @@ steps planned so far are saved, ``meta.stopped.signal`` names the signal), 1 an 
 handplan: please report it with the output of ``--verbose``).
 Errors are one line on stderr, never a traceback; ``--verbose`` adds the details (the traceback, the
 ``meta.stopped`` record, and Python's warnings, which are silenced otherwise).
+
+Each subcommand is a module with its ``cmd_<name>`` and ``add_<name>_parser``: :mod:`~handplan.cli.run`,
+:mod:`~handplan.cli.plot`, :mod:`~handplan.cli.reproduce`, :mod:`~handplan.cli.view`,
+:mod:`~handplan.cli.simulate`, :mod:`handplan.sweep.command`; :mod:`~handplan.cli.options` holds what they share
+(global options, exit codes, ``--json``, completion, ``bench``).
 """
 
 from __future__ import annotations

@@ -11,6 +11,11 @@ checks of the core's own parameters to the core: it builds the core's objects in
 (``docs/bad-input.md``, "Two layers of bad values").
 
 The paper's task ships as ``handplan/scenario/data/paper.toml`` and is the default scenario.
+
+The modules: :mod:`~handplan.scenario.schema` (the fields, their kinds, defaults and ranges),
+:mod:`~handplan.scenario.resolve` (a whole scenario checked), :mod:`~handplan.scenario.load` (files and
+``--set`` overrides), :mod:`~handplan.scenario.build` (the planner), :mod:`~handplan.scenario.fields` (the core's
+parameters named by their fields), :mod:`~handplan.scenario.model` (the :class:`~handplan.Scenario` object).
 """
 
 from __future__ import annotations

@@ -62,9 +62,8 @@ def _stop_record(step: int, t: float, err: HandplanError) -> dict:
     msg = str(err)
     if not msg.startswith(f"step {step} "):
         msg = f"step {step} (t = {t:.4g} s): {msg}"
-    stopped = {"step": step, "time": t, "reason": getattr(err, "reason", None) or _REASONS.get(type(err).__name__,
-                                                                                               type(err).__name__),
-               "error": type(err).__name__, "message": msg}
+    reason = getattr(err, "reason", None) or _REASONS.get(type(err).__name__, type(err).__name__)
+    stopped = {"step": step, "time": t, "reason": reason, "error": type(err).__name__, "message": msg}
     if isinstance(err, InfeasibleStepError):
         stopped["groups"] = err.groups
     for key in ("contact", "finger"):
@@ -325,20 +324,39 @@ class Planner:
         """
         s = self.settings
         steps = s.steps if steps is None else int(steps)
-        hand, obj, dt = self.hand, self.obj, s.dt
-        k, n = len(hand.fingertips), hand.nq
         self.solver.reset()
         self.selector.reset()
         rows = min(steps, _MAX_PREALLOCATED)
         rec = _Recorder(rows + 1)  # the states (the initial one and one a step)
         srec = _Recorder(rows)  # the steps
         q = self.q0.copy()
-        qdot_prev = np.zeros(n)
         T = self.motion.pose(0.0)
-        contacts = find_contacts(hand, q, obj, T.rotation, T.translation, s.contact_tolerance)
+        contacts = find_contacts(self.hand, q, self.obj, T.rotation, T.translation, s.contact_tolerance)
         self._record_state(rec, 0.0, q, T, contacts)
-        stopped = None
-        interrupted = None
+        stopped, stop_error, interrupted = self._steps(steps, rec, srec, q, T, contacts, progress, on_step)
+        # Saving: a stop signal arriving now waits until the file is written (handplan.signals), then stops
+        # the caller (the plan is complete and saved); on a run already stopping on a signal, it is dropped.
+        result = None
+        try:
+            with deferred(deliver=interrupted is None):
+                result = self._finish(rec, srec, steps, stopped, out)
+        except KeyboardInterrupt as late:
+            late.result = result
+            raise
+        if interrupted is not None:
+            interrupted.result = result
+            raise interrupted
+        if stopped is not None and on_stop == "raise":
+            stop_error.result = result
+            raise stop_error
+        return result
+
+    def _steps(self, steps: int, rec: "_Recorder", srec: "_Recorder", q, T, contacts, progress, on_step):
+        """The steps, recorded: ``(stopped, stop_error, interrupted)``, the stop record (``None``: all planned),
+        the planning error and the interruption (or internal error) to re-raise once the plan is saved."""
+        dt = self.settings.dt
+        qdot_prev = np.zeros(self.hand.nq)
+        stopped = stop_error = interrupted = None
         for step in range(steps):
             t = step * dt
             try:
@@ -371,22 +389,7 @@ class Planner:
                 stopped = _interrupt_record(done, done * dt, err)
                 interrupted = err
                 break
-        # Saving: a stop signal arriving now waits until the file is written (handplan.signals), then stops
-        # the caller (the plan is complete and saved); on a run already stopping on a signal, it is dropped.
-        result = None
-        try:
-            with deferred(deliver=interrupted is None):
-                result = self._finish(rec, srec, steps, stopped, out)
-        except KeyboardInterrupt as late:
-            late.result = result
-            raise
-        if interrupted is not None:
-            interrupted.result = result
-            raise interrupted
-        if stopped is not None and on_stop == "raise":
-            stop_error.result = result
-            raise stop_error
-        return result
+        return stopped, stop_error, interrupted
 
     def _finish(self, rec: "_Recorder", srec: "_Recorder", steps: int, stopped: dict | None, out) -> Result:
         """The plan from the recorders, written to ``out`` when given."""
@@ -410,7 +413,7 @@ class Planner:
         return Result(arrays, meta, path)
 
     def _one_step(self, step, t, q, qdot_prev, T, contacts):
-        s, hand, obj, dt = self.settings, self.hand, self.obj, self.settings.dt
+        s, hand, dt = self.settings, self.hand, self.settings.dt
         T1 = self.motion.pose(t + dt)
         xi = pin.log6(T1 * T.inverse()).vector / dt
         v_s, w = xi[:3], xi[3:]
@@ -421,63 +424,24 @@ class Planner:
         sel = self.selector.select(prep)
         best = sel.best
         if best.status != "solved":
-            groups, hint = diagnose_infeasible(self.step_qp, prep, sel.infeasible.modes, joint_names=hand.joint_names,
-                                               contact_names=[tip.name for tip in hand.fingertips])
-            raise InfeasibleStepError(
-                f"step {step} (t = {t:.4g} s): no contact-mode assignment is feasible"
-                + (f"; the constraints that cannot be met together: {', '.join(groups)}"
-                   if groups and groups != ["solver"] else "")
-                + (f"; {hint}" if hint else ""), step=step, time=t, groups=groups)
+            raise self._infeasible_error(step, t, prep, sel)
         solve_time = time.perf_counter() - t0
         qdot = best.qdot
         k = len(contacts)
-        forces, slips = np.empty((k, 3)), np.empty((k, 3))
-        rates1, vs, ws = [], [], []
+        forces, slips, rates1, ws = np.empty((k, 3)), np.empty((k, 3)), [], []
         for i, g in enumerate(contacts):
             L = g.frame
             forces[i] = L @ (best.force[i] * _FLIP)
             r, v, om = self._rates(i, g.g_object, g.g_finger, g.contact.psi, L, g.point, jac[i], qdot, v_s, w)
             rates1.append(r)
             slips[i] = L @ v
-            vs.append(v)
             ws.append(om)
         # Problem II
         q1 = pin.integrate(hand.model, q, qdot * dt)
         hand.update(q1)
-        R1, p1 = T1.rotation, T1.translation
         new_contacts, drift = [], np.zeros((k, 2))
         for i, g in enumerate(contacts):
-            tip = hand.fingertips[i]
-            r1 = rates1[i]
-            uo_p = g.contact.u_object + dt * r1.du_object
-            uf_p = g.contact.u_finger + dt * r1.du_finger
-            psi_p = g.contact.psi + dt * r1.dpsi
-            try:
-                go_p = obj.surface.at(uo_p, contact=i)
-                gf_p = tip.surface.at(uf_p, contact=i)
-            except HandplanError as err:
-                raise _contact_step_error(step, t, i, tip, obj.surface, err) from None
-            L_p = R1 @ go_p.frame
-            pt_p = p1 + R1 @ go_p.point
-            J_p = hand.point_jacobian(i, gf_p.point)
-            r2, _, _ = self._rates(i, go_p, gf_p, psi_p, L_p, pt_p, J_p, qdot, v_s, w)
-            uo = g.contact.u_object + 0.5 * dt * (r1.du_object + r2.du_object)
-            uf = g.contact.u_finger + 0.5 * dt * (r1.du_finger + r2.du_finger)
-            R_c, p_c = hand.chart_pose(i)
-            try:
-                ng, start = solve_contact_from(obj.surface, R1, p1, tip.surface, R_c, p_c, guess=(uo, uf),
-                                               contact=i, finger=tip.name)
-            except HandplanError as err:
-                raise _contact_step_error(step, t, i, tip, obj.surface, err) from None
-            gap = ng.contact.gap
-            if not math.isfinite(gap) or abs(gap) > s.contact_tolerance:
-                raise ContactLostError(f"step {step} (t = {t:.4g} s): fingertip {i} ({tip.name}) lost the contact: "
-                                       f"gap {gap:.3g} m (tolerance {s.contact_tolerance:g} m)",
-                                       contact=i, finger=tip.name, gap=gap)
-            # the surface points of the integrated coordinates: the contact solve's starting points
-            do, df = start[0] - ng.g_object.point, start[1] - ng.g_finger.point
-            drift[i, 0] = math.sqrt(do.dot(do))  # numpy.linalg.norm's own formula, without its checks
-            drift[i, 1] = math.sqrt(df.dot(df))
+            ng, drift[i] = self._advance_contact(step, t, i, g, rates1[i], T1, qdot, v_s, w)
             new_contacts.append(ng)
         v_origin = v_s + cross(w, T.translation)
         rec = {"qdot": qdot, "object_twist": np.concatenate((v_origin, w)),
@@ -486,6 +450,50 @@ class Planner:
                "objective": best.objective, "solve_time": solve_time, "contact_drift": drift,
                "qp_count": sel.evaluated, **step_figures(best.force, s.mu)}
         return rec, q1, T1, new_contacts
+
+    def _infeasible_error(self, step, t, prep, sel) -> InfeasibleStepError:
+        """The error of a step with no feasible mode assignment, naming the constraints that conflict."""
+        groups, hint = diagnose_infeasible(self.step_qp, prep, sel.infeasible.modes, joint_names=self.hand.joint_names,
+                                           contact_names=[tip.name for tip in self.hand.fingertips])
+        return InfeasibleStepError(
+            f"step {step} (t = {t:.4g} s): no contact-mode assignment is feasible"
+            + (f"; the constraints that cannot be met together: {', '.join(groups)}"
+               if groups and groups != ["solver"] else "")
+            + (f"; {hint}" if hint else ""), step=step, time=t, groups=groups)
+
+    def _advance_contact(self, step, t, i, g, r1, T1, qdot, v_s, w):
+        """Problem II for contact ``i``: Heun's step of its coordinates, re-anchored; the contact, its drift."""
+        s, hand, obj, dt = self.settings, self.hand, self.obj, self.settings.dt
+        R1, p1 = T1.rotation, T1.translation
+        tip = hand.fingertips[i]
+        uo_p = g.contact.u_object + dt * r1.du_object
+        uf_p = g.contact.u_finger + dt * r1.du_finger
+        psi_p = g.contact.psi + dt * r1.dpsi
+        try:
+            go_p = obj.surface.at(uo_p, contact=i)
+            gf_p = tip.surface.at(uf_p, contact=i)
+        except HandplanError as err:
+            raise _contact_step_error(step, t, i, tip, obj.surface, err) from None
+        L_p = R1 @ go_p.frame
+        pt_p = p1 + R1 @ go_p.point
+        J_p = hand.point_jacobian(i, gf_p.point)
+        r2, _, _ = self._rates(i, go_p, gf_p, psi_p, L_p, pt_p, J_p, qdot, v_s, w)
+        uo = g.contact.u_object + 0.5 * dt * (r1.du_object + r2.du_object)
+        uf = g.contact.u_finger + 0.5 * dt * (r1.du_finger + r2.du_finger)
+        R_c, p_c = hand.chart_pose(i)
+        try:
+            ng, start = solve_contact_from(obj.surface, R1, p1, tip.surface, R_c, p_c, guess=(uo, uf),
+                                           contact=i, finger=tip.name)
+        except HandplanError as err:
+            raise _contact_step_error(step, t, i, tip, obj.surface, err) from None
+        gap = ng.contact.gap
+        if not math.isfinite(gap) or abs(gap) > s.contact_tolerance:
+            raise ContactLostError(f"step {step} (t = {t:.4g} s): fingertip {i} ({tip.name}) lost the contact: "
+                                   f"gap {gap:.3g} m (tolerance {s.contact_tolerance:g} m)",
+                                   contact=i, finger=tip.name, gap=gap)
+        # the surface points of the integrated coordinates: the contact solve's starting points
+        do, df = start[0] - ng.g_object.point, start[1] - ng.g_finger.point
+        return ng, (math.sqrt(do.dot(do)), math.sqrt(df.dot(df)))  # numpy.linalg.norm's formula, no checks
 
 
 __all__ = ["Planner", "PlannerSettings", "RELAXED"]

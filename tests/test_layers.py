@@ -63,6 +63,11 @@ def test_no_core_layer_imports_an_application():
             assert not (_imports(path) & APPLICATIONS), path
 
 
+def test_no_relative_imports_anywhere():
+    for path in sorted(ROOT.rglob("*.py")):
+        _imports(path)  # raises on a relative import
+
+
 def test_every_module_belongs_to_a_layer_or_is_an_application_or_a_utility():
     utilities = {"__init__", "__main__", "exceptions", "progress", "signals", "nesting", "palette"}
     top = {p.stem for p in ROOT.glob("*.py")} | {p.name for p in ROOT.iterdir() if (p / "__init__.py").is_file()}

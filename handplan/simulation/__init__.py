@@ -17,8 +17,8 @@ MuJoCo is the optional extra ``sim`` (``pip install "handplan[sim]"``); without 
 raises :class:`handplan.MissingExtraError` with that command.
 """
 
-from .metrics import Simulation
-from .replay import simulate
-from .settings import MODES, SimSettings, SimulationError
+from handplan.simulation.metrics import Simulation
+from handplan.simulation.replay import simulate
+from handplan.simulation.settings import MODES, SimSettings, SimulationError
 
 __all__ = ["simulate", "Simulation", "SimSettings", "SimulationError", "MODES"]

@@ -22,7 +22,7 @@ import numpy as np
 from handplan.model.hand import Fingertip, HandModel
 from handplan.exceptions import SurfaceError
 from handplan.geometry.surfaces import Sphere, surface_from_params
-from .settings import SimulationError
+from handplan.simulation.settings import SimulationError
 
 
 def plan_hand(meta: dict, urdf) -> HandModel:

@@ -268,6 +268,6 @@ class Simulation:
 
     def plot(self, folder) -> list[Path]:
         """Figures of the replay in ``folder`` (:mod:`handplan.simulation.plots`)."""
-        from .plots import plot_simulation
+        from handplan.simulation.plots import plot_simulation
 
         return plot_simulation(self, folder)

@@ -16,9 +16,22 @@ a user can cause is a :class:`HandplanError`.
 
 __version__ = "0.1.0"
 
-from handplan.exceptions import (ContactError, ContactLostError, GraspError, HandplanError,  # noqa: E402
-                         InfeasibleStepError, MissingExtraError, ModelError, ParameterError, PlanningError,
-                         ScenarioError, SingularContactError, SolverError, SurfaceDomainError, SurfaceError)
+from handplan.exceptions import (  # noqa: E402
+    ContactError,
+    ContactLostError,
+    GraspError,
+    HandplanError,
+    InfeasibleStepError,
+    MissingExtraError,
+    ModelError,
+    ParameterError,
+    PlanningError,
+    ScenarioError,
+    SingularContactError,
+    SolverError,
+    SurfaceDomainError,
+    SurfaceError,
+)
 
 # The rest is imported on first use (PEP 562): ``import handplan`` (and so the ``handplan`` command) starts
 # without NumPy and Pinocchio, so a Ctrl-C at start-up meets the command's own handler, not an import.
@@ -52,7 +65,8 @@ def __dir__():
 
 __all__ = [
     "__version__", "plan", "simulate", "Scenario", "Result", "read_result",
-    "HandplanError", "ParameterError", "ScenarioError", "GraspError", "ModelError", "SurfaceError", "SurfaceDomainError",
+    "HandplanError", "ParameterError", "ScenarioError", "GraspError", "ModelError", "SurfaceError",
+    "SurfaceDomainError",
     "ContactError", "SingularContactError", "ContactLostError", "PlanningError", "InfeasibleStepError",
     "SolverError", "MissingExtraError", "ResultFormatError",
     "Contact", "find_contacts", "solve_contact", "Fingertip", "HandModel", "sphere_fingertip", "load_hand",

@@ -1,4 +1,5 @@
-from handplan.cli import main
 import sys
+
+from handplan.cli import main
 
 sys.exit(main())

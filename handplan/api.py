@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from handplan.results import Result
-from handplan.scenario.model import Scenario, as_scenario
+from handplan.scenario.model import as_scenario
 
 
 def plan(scenario=None, *, steps: int | None = None, out=None, progress=False, overrides: dict | None = None) -> Result:

@@ -11,13 +11,13 @@ import math
 
 import numpy as np
 
+from handplan.geometry.surfaces import Cylinder
 from handplan.model.catalogue import paper_hand
-from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
 from handplan.model.motion import TrapezoidRotation
-from handplan.step.objectives import preset
 from handplan.model.objects import ObjectModel
 from handplan.planner import Planner, PlannerSettings
-from handplan.geometry.surfaces import Cylinder
+from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
+from handplan.step.objectives import preset
 
 #: Table 3, wrapped to (-pi, pi] [rad]: fingers I, II then III, joints 1-4.
 TABLE3 = (0.0, 0.5236, 4.9742, 5.4978) * 2 + (0.0, 5.7596, 1.3090, 0.7854)

@@ -23,33 +23,38 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
 
 from handplan import __version__
+from handplan.exceptions import (
+    ContactLostError,
+    HandplanError,
+    InfeasibleStepError,
+    ParameterError,
+    PlanningError,
+    SurfaceDomainError,
+)
 from handplan.geometry._vec import cross
 from handplan.geometry.contact import ContactGeometry, find_contacts, solve_contact_from
 from handplan.geometry.contact_kinematics import montana_rates
-from handplan.step.diagnose import diagnose_infeasible
-from handplan.exceptions import (ContactLostError, HandplanError, InfeasibleStepError, ParameterError, PlanningError,
-                         SurfaceDomainError)
 from handplan.model.hand import HandModel
-from handplan.step.limits import Limit
-from handplan.step.selection import ModeSelector, saved_modes
 from handplan.model.motion import ObjectMotion
-from handplan.step.objectives import Objective
 from handplan.model.objects import ObjectModel
-from handplan.step.backends import QPSolverBase, make_solver
 from handplan.results import Result, write_result
-from handplan.signals import deferred, describe, signal_name
 from handplan.results.stability import step_figures
-from handplan.step.state import StepState
+from handplan.signals import deferred, describe, signal_name
+from handplan.step.backends import QPSolverBase, make_solver
+from handplan.step.diagnose import diagnose_infeasible
 from handplan.step.joint_qp import MODE_NAMES, RELAXED, StepQP
-
+from handplan.step.limits import Limit
+from handplan.step.objectives import Objective
+from handplan.step.selection import ModeSelector, saved_modes
+from handplan.step.state import StepState
 
 #: ``meta.stopped.reason`` of the errors that carry no ``reason`` of their own.
 _REASONS = {"SingularContactError": "singular-contact", "ContactLostError": "contact-lost",
@@ -79,7 +84,7 @@ def _interrupt_record(step: int, t: float, err: BaseException) -> dict:
             "message": f"step {step} (t = {t:.4g} s): {describe(name)}"}
 
 
-def _keep_finished(rec: "_Recorder", srec: "_Recorder") -> int:
+def _keep_finished(rec: _Recorder, srec: _Recorder) -> int:
     """Drop a partly recorded step (interrupted while recording): ``N`` step rows and ``N + 1`` states."""
     n = min(srec.counts.values(), default=0)
     n = min([n] + [c - 1 for c in rec.counts.values()])
@@ -351,7 +356,7 @@ class Planner:
             raise stop_error
         return result
 
-    def _steps(self, steps: int, rec: "_Recorder", srec: "_Recorder", q, T, contacts, progress, on_step):
+    def _steps(self, steps: int, rec: _Recorder, srec: _Recorder, q, T, contacts, progress, on_step):
         """The steps, recorded: ``(stopped, stop_error, interrupted)``, the stop record (``None``: all planned),
         the planning error and the interruption (or internal error) to re-raise once the plan is saved."""
         dt = self.settings.dt
@@ -391,7 +396,7 @@ class Planner:
                 break
         return stopped, stop_error, interrupted
 
-    def _finish(self, rec: "_Recorder", srec: "_Recorder", steps: int, stopped: dict | None, out) -> Result:
+    def _finish(self, rec: _Recorder, srec: _Recorder, steps: int, stopped: dict | None, out) -> Result:
         """The plan from the recorders, written to ``out`` when given."""
         k, n = len(self.hand.fingertips), self.hand.nq
         arrays = rec.arrays()

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import sys
 
-
 #: Called once per process, with a kernel's name, when the step core's compiled kernels are not in Numba's
 #: on-disk cache and are about to be compiled (the first plan after an install: about 25 s of CPU;
 #: :mod:`handplan.step._kernels`). ``None``: logged at INFO on the ``handplan`` logger. The ``handplan`` command

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import signal
 import threading
+from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Iterator
 
 #: The signals that stop a command, and the exit code of each (128 + the signal's number).
 STOP_SIGNALS: tuple[signal.Signals, ...] = tuple(

@@ -22,9 +22,22 @@ import traceback
 import warnings
 
 from handplan import __version__
-from handplan.cli.options import (EPILOG, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_PLANNING,
-                                  ArgumentParser, OutputError, UsageError, add_bench_parser, add_completion_parser,
-                                  cmd_bench, global_options, print_json)
+from handplan.cli.options import (
+    EPILOG,
+    EXIT_INPUT,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_PLANNING,
+    ArgumentParser,
+    OutputError,
+    UsageError,
+    add_bench_parser,
+    add_completion_parser,
+    cmd_bench,
+    global_options,
+    print_json,
+)
 from handplan.cli.plot import add_plot_parser, cmd_plot
 from handplan.cli.reproduce import add_reproduce_parser, cmd_reproduce
 from handplan.cli.run import add_run_parser, cmd_run

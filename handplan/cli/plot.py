@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-
-from handplan.cli.options import (EXIT_OK, print_json)
+from handplan.cli.options import EXIT_OK, print_json
 
 
 def cmd_plot(args) -> int:

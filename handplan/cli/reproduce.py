@@ -5,13 +5,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from handplan.cli.options import (EXIT_OK, print_json)
+from handplan.cli.options import EXIT_OK, print_json
 
 
 def cmd_reproduce(args) -> int:
-    from handplan.reproduce import reproduce
-
     from handplan.progress import Bar
+    from handplan.reproduce import reproduce
 
     show = not (args.quiet or args.json) and sys.stderr.isatty()
     bars = {"run": Bar(enabled=False)}

@@ -8,8 +8,16 @@ import sys
 import time
 from pathlib import Path
 
-from handplan.cli.options import (EXIT_OK, EXIT_PLANNING, MODE_CHOICES, OBJECTIVE_CHOICES, SOLVER_CHOICES, OutputError,
-                                  add_host_port, print_json)
+from handplan.cli.options import (
+    EXIT_OK,
+    EXIT_PLANNING,
+    MODE_CHOICES,
+    OBJECTIVE_CHOICES,
+    SOLVER_CHOICES,
+    OutputError,
+    add_host_port,
+    print_json,
+)
 from handplan.signals import describe, exit_code, signal_name
 
 

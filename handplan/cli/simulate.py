@@ -5,8 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from handplan.cli.options import (EXIT_OK, OutputError,
-                                  print_json)
+from handplan.cli.options import EXIT_OK, OutputError, print_json
 
 
 def cmd_simulate(args) -> int:

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-
-from handplan.cli.options import (EXIT_OK, add_host_port, print_json)
+from handplan.cli.options import EXIT_OK, add_host_port, print_json
 
 
 def cmd_view(args) -> int:

@@ -16,9 +16,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from handplan.geometry.contact_kinematics import contact_angle
 from handplan.exceptions import ContactError, ContactLostError, SurfaceDomainError
-from handplan.geometry.surfaces import Surface, SurfacePoint, geometry_from_derivatives, geometry_from_state, normal_state
+from handplan.geometry.contact_kinematics import contact_angle
+from handplan.geometry.surfaces import (
+    Surface,
+    SurfacePoint,
+    geometry_from_derivatives,
+    geometry_from_state,
+    normal_state,
+)
 
 
 class Contact(NamedTuple):

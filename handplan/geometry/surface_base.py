@@ -133,7 +133,7 @@ def _normal_part(u, c_u, c_uu):
     return c1, c2, l1, lN, n, n_u
 
 
-def normal_state(surface: "Surface", u) -> tuple:
+def normal_state(surface: Surface, u) -> tuple:
     """``(c, c_u, c_uu, part)``: the chart's derivatives at ``u`` and the first half of
     :func:`geometry_from_derivatives` (``part[4]`` the unit normal ``n`` (3,), ``part[5]`` its derivatives
     ``n_u`` (3, 2)), without the frame's other axes and the forms: what the contact solve's iterations
@@ -231,7 +231,7 @@ class Surface(ABC):
         try:
             return geometry_from_derivatives(u, c, c_u, c_uu)
         except SurfaceDomainError as err:
-            raise SurfaceDomainError(f"{'contact %d: ' % contact if contact is not None else ''}{self.name}: {err}",
+            raise SurfaceDomainError(f"{f'contact {contact}: ' if contact is not None else ''}{self.name}: {err}",
                                      surface=self.name, u=u, contact=contact) from None
 
     def point(self, u) -> np.ndarray:

@@ -10,13 +10,18 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from handplan.exceptions import SurfaceError
 from handplan.geometry.surface_base import (  # noqa: F401  (importable from here, as before)
-    Surface, SurfacePoint, geometry_from_derivatives, geometry_from_state, normal_state)
+    Surface,
+    SurfacePoint,
+    geometry_from_derivatives,
+    geometry_from_state,
+    normal_state,
+)
 
 
 def _c_uu_of(c11, c12, c22) -> np.ndarray:
@@ -117,7 +122,7 @@ class Sphere(Ellipsoid):
         self.radius = radius
 
     @classmethod
-    def hemisphere(cls, radius: float, centre: Sequence[float] = (0.0, 0.0, 0.0)) -> "Sphere":
+    def hemisphere(cls, radius: float, centre: Sequence[float] = (0.0, 0.0, 0.0)) -> Sphere:
         """The fingertip hemisphere ``beta in [0, pi]`` (centred on the chart frame's ``-y`` axis)."""
         s = cls(radius, centre, beta_range=(0.0, math.pi))
         s.name = "hemisphere"

@@ -25,15 +25,15 @@ import importlib.metadata
 import math
 import os
 import sys
+from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
 from handplan.exceptions import MissingExtraError, ModelError
-from handplan.model.hand import Fingertip, HandModel, distal_chart_rotation, sphere_fingertip
 from handplan.geometry.surfaces import Ellipsoid
+from handplan.model.hand import Fingertip, HandModel, distal_chart_rotation, sphere_fingertip
 
 PAPER_TIP_RADIUS = 0.01
 

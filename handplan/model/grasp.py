@@ -24,7 +24,8 @@ Solved in two stages, with scipy's bounded ``least_squares`` (the joints stay in
 
 Fingertips whose kinematic chains share no joint are solved separately, each from several starting
 joints (the given guess, the middle of the limits, then a few fixed pseudo-random ones) until one
-reaches its contacts; a guess that already reaches them (after polishing) is kept as it is. An unreachable grasp raises :class:`handplan.exceptions.GraspError` naming the
+reaches its contacts; a guess that already reaches them (after polishing) is kept as it is. An unreachable
+grasp raises :class:`handplan.exceptions.GraspError` naming the
 finger and the distance left; so does a contact that lands outside the fingertip's chart (its back).
 """
 
@@ -209,7 +210,7 @@ def solve_grasp(hand, obj, rotation, position, contacts, q_guess=None, lower=Non
         GraspError: A fingertip that cannot reach its contact within the joint limits (the finger and
             the distance left are named), or whose contact falls outside the fingertip's chart.
     """
-    k, n = len(hand.fingertips), hand.nq
+    k = len(hand.fingertips)
     if not tolerance > 0:
         raise ParameterError(f"must be positive [m], got {tolerance}", "tolerance", "solve_grasp", tolerance)
     if len(contacts) != k:

@@ -12,9 +12,9 @@ from __future__ import annotations
 import difflib
 import hashlib
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -22,7 +22,6 @@ import pinocchio as pin
 from handplan.exceptions import ModelError, ParameterError
 from handplan.geometry.surfaces import Sphere, Surface
 from handplan.model.urdf_safety import check_references
-
 
 _EYE3 = np.eye(3)
 _EYE3.setflags(write=False)

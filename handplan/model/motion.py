@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from handplan.geometry._vec import cross
 from handplan.exceptions import ParameterError
+from handplan.geometry._vec import cross
 
 
 class ObjectMotion(ABC):

@@ -21,9 +21,9 @@ path, for Pinocchio to build the visual geometry from (it then resolves nothing 
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 from handplan.exceptions import ModelError
 
@@ -90,7 +90,8 @@ def check_urdf(urdf) -> CheckedURDF:
     size = path.stat().st_size
     limit = max_urdf_bytes()
     if size > limit:
-        raise ModelError(f"URDF {path} is {size / 2**20:.1f} MiB, more than the {limit / 2**20:.1f} MiB allowed (a hand's "
+        raise ModelError(f"URDF {path} is {size / 2**20:.1f} MiB, more than the {limit / 2**20:.1f} MiB allowed "
+                         "(a hand's "
                          "URDF is 10-200 kB); set HANDPLAN_MAX_URDF_BYTES (e.g. 16M) to read a larger one")
     data = path.read_bytes()
     try:

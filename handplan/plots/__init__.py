@@ -39,20 +39,58 @@ comparison figures); every public name is importable from :mod:`handplan.plots`.
 from __future__ import annotations
 
 from handplan.palette import MODE_COLOURS
-from handplan.plots.common import (CASE_COLOURS, CASE_MARKERS, CASE_STYLES, COMPONENT_STYLES, DPI, DRIFT_FLOOR,
-                                   FIGSIZE, FIGURE_PIXELS, FINGER_COLOUR_NAMES, FINGER_COLOURS, JOINT_STYLES,
-                                   SUPPORTED_FORMATS, PlotError, case_label, finger_colour, finger_slug, load,
-                                   objective_name, save_figure)
-from handplan.plots.compare import (case_colour, fig_compare_force_norm, fig_compare_joint_velocities,
-                                    fig_compare_joint_velocity_cost, fig_compare_sliding, joint_velocity_cost,
-                                    plot_comparison, plot_results)
-from handplan.plots.plan import (FIGURE_KINDS, OPTIONAL_KINDS, fig_contact_forces, fig_contact_modes,
-                                 fig_contact_paths, fig_friction_ratio, fig_gap_drift, fig_grip, fig_joint_velocities,
-                                 fig_object_velocity, fig_slip, figures, friction_ratio, plot_result,
-                                 tangential_slip)
+from handplan.plots.common import (
+                                   CASE_COLOURS,
+                                   CASE_MARKERS,
+                                   CASE_STYLES,
+                                   COMPONENT_STYLES,
+                                   DPI,
+                                   DRIFT_FLOOR,
+                                   FIGSIZE,
+                                   FIGURE_PIXELS,
+                                   FINGER_COLOUR_NAMES,
+                                   FINGER_COLOURS,
+                                   JOINT_STYLES,
+                                   SUPPORTED_FORMATS,
+                                   PlotError,
+                                   case_label,
+                                   finger_colour,
+                                   finger_slug,
+                                   load,
+                                   objective_name,
+                                   save_figure,
+)
+from handplan.plots.compare import (
+                                   case_colour,
+                                   fig_compare_force_norm,
+                                   fig_compare_joint_velocities,
+                                   fig_compare_joint_velocity_cost,
+                                   fig_compare_sliding,
+                                   joint_velocity_cost,
+                                   plot_comparison,
+                                   plot_results,
+)
+from handplan.plots.plan import (
+                                   FIGURE_KINDS,
+                                   OPTIONAL_KINDS,
+                                   fig_contact_forces,
+                                   fig_contact_modes,
+                                   fig_contact_paths,
+                                   fig_friction_ratio,
+                                   fig_gap_drift,
+                                   fig_grip,
+                                   fig_joint_velocities,
+                                   fig_object_velocity,
+                                   fig_slip,
+                                   figures,
+                                   friction_ratio,
+                                   plot_result,
+                                   tangential_slip,
+)
 
 __all__ = [
-    "FINGER_COLOURS", "FINGER_COLOUR_NAMES", "MODE_COLOURS", "FIGSIZE", "DPI", "FIGURE_PIXELS", "SUPPORTED_FORMATS", "PlotError",
+    "FINGER_COLOURS", "FINGER_COLOUR_NAMES", "MODE_COLOURS", "FIGSIZE", "DPI", "FIGURE_PIXELS", "SUPPORTED_FORMATS",
+    "PlotError",
     "plot_result", "plot_results", "plot_comparison", "figures", "FIGURE_KINDS", "save_figure", "load", "case_label",
     "objective_name",
     "finger_colour", "case_colour", "CASE_COLOURS", "tangential_slip", "friction_ratio", "joint_velocity_cost",

@@ -16,7 +16,6 @@ from matplotlib.figure import Figure
 from handplan.exceptions import HandplanError
 from handplan.results import Result, read_result
 
-
 #: One colour per finger (contact ``i`` uses ``FINGER_COLOURS[i % len]``): Okabe-Ito, colour-blind safe.
 FINGER_COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9")
 #: Their names, for captions.

@@ -3,17 +3,36 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from handplan.plots.common import (CASE_COLOURS, CASE_MARKERS, CASE_STYLES, PlotError, _check, _figure,
-                                   _finger_joints, _finish, _formats, _joint_label, _min_span, _outdir, _slug,
-                                   _steps, case_label, finger_colour, finger_slug, load, save_figure)
+from handplan.plots.common import (
+    CASE_COLOURS,
+    CASE_MARKERS,
+    CASE_STYLES,
+    PlotError,
+    _check,
+    _figure,
+    _finger_joints,
+    _finish,
+    _formats,
+    _joint_label,
+    _min_span,
+    _outdir,
+    _slug,
+    _steps,
+    case_label,
+    finger_colour,
+    finger_slug,
+    load,
+    save_figure,
+)
 from handplan.plots.plan import plot_result
 from handplan.results import Result, sliding_share_per_contact
+
 
 # ----------------------------------------------------------------------------------------------------
 # comparison figures
@@ -94,7 +113,6 @@ def fig_compare_joint_velocity_cost(results: Sequence[Result], labels: Sequence[
         _check(r)
     fig, ax = _figure()
     ax = ax[0, 0]
-    n = len(results)
     for j, (r, lab) in enumerate(zip(results, labels)):
         ax.plot(r.t, joint_velocity_cost(r), color=case_colour(j), lw=1.5, label=lab, **_case_marks(j, r))
     ax.set_xlabel("time [s]")

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import matplotlib
 import matplotlib.lines
@@ -12,11 +12,33 @@ from matplotlib.figure import Figure
 
 from handplan.geometry.surfaces import coordinates
 from handplan.palette import MODE_COLOURS  # the mode timelines' colours, shared with the viewer
-from handplan.plots.common import (CASE_STYLES, COMPONENT_STYLES, DRIFT_FLOOR, JOINT_STYLES, PlotError, _GREEK, _check,
-                                   _contact_frames, _figure, _finger_joints, _finish, _formats, _joint_label,
-                                   _label, _mark_stop, _min_span, _outdir, _shade, _steps, finger_colour,
-                                   finger_slug, load, save_figure)
+from handplan.plots.common import (
+    _GREEK,
+    CASE_STYLES,
+    COMPONENT_STYLES,
+    DRIFT_FLOOR,
+    JOINT_STYLES,
+    PlotError,
+    _check,
+    _contact_frames,
+    _figure,
+    _finger_joints,
+    _finish,
+    _formats,
+    _joint_label,
+    _label,
+    _mark_stop,
+    _min_span,
+    _outdir,
+    _shade,
+    _steps,
+    finger_colour,
+    finger_slug,
+    load,
+    save_figure,
+)
 from handplan.results import Result, normal_force, sliding_share
+
 
 # ----------------------------------------------------------------------------------------------------
 # figures of one plan
@@ -275,7 +297,7 @@ def fig_gap_drift(r: Result, label: str | None = None) -> Figure:
     ax[0, 0].ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     if "contact_drift" in r.arrays:
         drift = r.contact_drift
-        for i, name in enumerate(r.finger_names):
+        for i in range(len(r.finger_names)):
             for side, ls in ((0, "-"), (1, "--")):
                 t, d = _steps(r, drift[:, i, side])
                 ax[1, 0].plot(t, np.maximum(d, DRIFT_FLOOR), drawstyle="steps-post", color=finger_colour(i), ls=ls,

@@ -35,8 +35,8 @@ Modules: :mod:`~handplan.reproduce.cases` (the cases and their runs), :mod:`~han
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -44,11 +44,30 @@ from handplan import paper
 from handplan.exceptions import HandplanError
 from handplan.plots.common import _formats
 from handplan.reproduce.cases import CASES, REFERENCE_CASES, SWEEP_MU, Case, run_cases, run_sweep
-from handplan.reproduce.claims import (CONTRADICTED, DIFFER_TOL, JUMP_FACTOR, LOWER_RATIO, NOT_MEASURED, SIMILAR_RTOL,
-                                       SUPPORTED, UNIQUE_TOL, claim_inertia, claim_objectives_differ, claim_similar,
-                                       claim_sliding_lowers, claim_unique, claim_weight, first_slide_time, floor_of,
-                                       force_cost, inertial_jumps, joint_velocity_cost, paper_claims,
-                                       qdot_difference, sliding_normal_force)
+from handplan.reproduce.claims import (
+    CONTRADICTED,
+    DIFFER_TOL,
+    JUMP_FACTOR,
+    LOWER_RATIO,
+    NOT_MEASURED,
+    SIMILAR_RTOL,
+    SUPPORTED,
+    UNIQUE_TOL,
+    claim_inertia,
+    claim_objectives_differ,
+    claim_similar,
+    claim_sliding_lowers,
+    claim_unique,
+    claim_weight,
+    first_slide_time,
+    floor_of,
+    force_cost,
+    inertial_jumps,
+    joint_velocity_cost,
+    paper_claims,
+    qdot_difference,
+    sliding_normal_force,
+)
 from handplan.reproduce.figures import draw_figures
 from handplan.reproduce.report import write_report, write_summary
 from handplan.reproduce.text import QDOT_NOISE, SLIP_NOISE

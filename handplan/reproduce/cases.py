@@ -4,9 +4,9 @@ each plan saved as ``plans/<case>.npz`` (the sweep's in ``plans/sweep/``) and re
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 from handplan import paper
 from handplan.reproduce.claims import joint_velocity_cost, qdot_difference

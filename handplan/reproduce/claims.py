@@ -282,7 +282,8 @@ def claim_similar(slip: Result, pure: Result) -> dict:
 
 
 def paper_claims(results: dict, complete: bool = True) -> list[tuple[str, dict]]:
-    """``(the paper's claim, its measure)`` for each claim of the report, from the plans of :data:`handplan.reproduce.CASES`
+    """``(the paper's claim, its measure)`` for each claim of the report, from the plans of
+    :data:`handplan.reproduce.CASES`
     (``results``: ``{case key: Result}``); ``complete``: the horizon is the paper's whole motion."""
     pure = results["pure-rolling"]
     return [

@@ -3,13 +3,12 @@ across cases (``figures/comparison/``) and the friction sweep (``figures/frictio
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from handplan import paper
-from handplan import plots
+from handplan import paper, plots
 from handplan.reproduce.cases import CASES, REFERENCE_CASES, compared
 from handplan.reproduce.claims import joint_velocity_cost
 

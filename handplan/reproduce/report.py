@@ -11,13 +11,20 @@ from pathlib import Path
 
 import numpy as np
 
-from handplan import __version__
-from handplan import paper
-from handplan import plots
+from handplan import __version__, paper, plots
 from handplan.plots.common import _finger_joints
 from handplan.reproduce.cases import CASES, REFERENCE_CASES, compared
-from handplan.reproduce.claims import (DIFFER_TOL, JUMP_FACTOR, LOWER_RATIO, SIMILAR_RTOL, UNIQUE_TOL, floor_of,
-                                       force_cost, joint_velocity_cost, qdot_difference)
+from handplan.reproduce.claims import (
+    DIFFER_TOL,
+    JUMP_FACTOR,
+    LOWER_RATIO,
+    SIMILAR_RTOL,
+    UNIQUE_TOL,
+    floor_of,
+    force_cost,
+    joint_velocity_cost,
+    qdot_difference,
+)
 from handplan.reproduce.text import QDOT_NOISE, SLIP_NOISE, _fmt, _fmt_tol, _pct, _row, _tol
 from handplan.results import normal_force, sliding, sliding_share
 
@@ -62,9 +69,9 @@ def _limit(lower, upper, j: int) -> str:
 def _open_choices(results: dict, steps: int) -> list[tuple[str, str, str, str]]:
     """Rows (choice, the paper, value used, why) of the choices the paper leaves open."""
     from handplan.model.catalogue import paper_hand
-    from handplan.step.selection import ModeSelector
-    from handplan.step.objectives import PRESETS, REG
     from handplan.planner import PlannerSettings
+    from handplan.step.objectives import PRESETS, REG
+    from handplan.step.selection import ModeSelector
 
     r0 = results["min-force"]
     hand = paper_hand()
@@ -95,7 +102,8 @@ def _open_choices(results: dict, steps: int) -> list[tuple[str, str, str, str]]:
          f"docs/paper-task.md; closest approach to a limit in any case: {_fmt(used['margin'])} rad"),
         ("Joint velocity / acceleration limits (eqs. 29-30)", "not given",
          f"{_fmt(paper.VELOCITY_LIMIT)} rad/s, {_fmt(paper.ACCELERATION_LIMIT)} rad/s\u00b2",
-         f"docs/paper-task.md; largest reached in any case: {_fmt(used['qdot'])} rad/s, {_fmt(used['qddot'])} rad/s\u00b2"),
+         f"docs/paper-task.md; largest reached in any case: {_fmt(used['qdot'])} rad/s, "
+         f"{_fmt(used['qddot'])} rad/s\u00b2"),
         ("Normal-force limits (eq. 31)", "not given",
          f"[{_fmt(paper.FORCE_MIN)}, {_fmt(paper.FORCE_MAX)}] N; also a 0.01 N floor for min-joint-velocity",
          "docs/solver-notes.md: a zero floor lets fingers slide unloaded, a positive floor models a minimum grip; both "
@@ -255,7 +263,8 @@ def _figures_section(root: Path, figdir: Path, results: dict, formats) -> list[s
     colours = ", ".join(f"{n} {plots.FINGER_COLOUR_NAMES[i % len(plots.FINGER_COLOUR_NAMES)]}"
                         for i, n in enumerate(names))
     L += ["## Figures in the paper's layout", "",
-          f"Colours: one per finger in every figure of a plan ({colours}); components and joints by line style and shade; "
+          f"Colours: one per finger in every figure of a plan ({colours}); "
+          "components and joints by line style and shade; "
           "in comparison figures one per plan, with a line style and marker per plan."
           + (" Each PNG has an SVG (vector) next to it." if "svg" in formats else ""), ""]
     if results["min-force"].n_steps:

@@ -13,14 +13,15 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
 from handplan.exceptions import HandplanError
-from handplan.results.partfiles import SUFFIX as PART_SUFFIX, part_prefix, remove_stale_parts
+from handplan.results.partfiles import SUFFIX as PART_SUFFIX
+from handplan.results.partfiles import part_prefix, remove_stale_parts
 
 FORMAT = "handplan-result/1"
 
@@ -103,7 +104,8 @@ class Result:
         return self.arrays.get("qp_count")
 
     def grip(self) -> dict:
-        """The grip figures of each step (:mod:`handplan.results.stability`): ``normal_force`` (N, k) [N], ``cone_margin``
+        """The grip figures of each step (:mod:`handplan.results.stability`): ``normal_force`` (N, k) [N],
+        ``cone_margin``
         (N, k) [N] (distance of each force from the friction cone's edge), ``min_normal_force`` and
         ``min_cone_margin`` (N,) [N]. The saved arrays when the file has them, else recomputed from
         ``contact_force``, ``object_normal`` and ``meta.mu`` (files written before they were saved)."""
@@ -172,7 +174,7 @@ class Result:
         return list(self.meta.get("joint_names", []))
 
     @classmethod
-    def load(cls, path) -> "Result":
+    def load(cls, path) -> Result:
         """Read a result file (:func:`read_result`)."""
         return read_result(path)
 
@@ -202,7 +204,8 @@ class Result:
         share = {}
         if N and k:
             counts = np.bincount(self.mode.reshape(-1).astype(np.int64), minlength=len(names))
-            share = {(names[i] if i < len(names) else f"mode {i}"): float(c / (N * k)) for i, c in enumerate(counts) if c}
+            share = {(names[i] if i < len(names) else f"mode {i}"): float(c / (N * k))
+                     for i, c in enumerate(counts) if c}
         normal = normal_force(self)
         grip = self.grip() if N else None
         weakest = int(np.argmin(normal.min(axis=0))) if normal.size else None
@@ -234,13 +237,15 @@ class Result:
         if d["steps"]:
             used = ", ".join(f"{name} {100 * s:.1f}%" for name, s in d["mode_share"].items())
             lines.append(f"contact modes: {used} of contact-steps")
-            lines.append(f"max |gap|: {d['max_abs_gap']:.3g} m; median step time: {1e3 * d['median_step_time']:.3g} ms; "
+            lines.append(f"max |gap|: {d['max_abs_gap']:.3g} m; "
+                         f"median step time: {1e3 * d['median_step_time']:.3g} ms; "
                          f"sum |qdot|^2 dt: {d['joint_velocity_cost']:.4g} rad^2/s")
             lines.append(f"grip: smallest normal force {d['min_normal_force']:.4g} N ({d['min_normal_force_finger']}), "
                          f"smallest distance from the friction cone's edge {d['min_cone_margin']:.4g} N")
         if self.stopped:
             s = self.stopped
-            lines.append(f"STOPPED at step {s.get('step')} (t = {float(s.get('time') or 0.0):.4g} s): {s.get('message')}")
+            lines.append(f"STOPPED at step {s.get('step')} (t = {float(s.get('time') or 0.0):.4g} s): "
+                         f"{s.get('message')}")
         if self.path is not None:
             lines.append(f"result: {self.path}")
         return "\n".join(lines)

@@ -24,9 +24,21 @@ from handplan.scenario.build import EXTRA_SOLVERS, FINGERTIP_KEYS, build_planner
 from handplan.scenario.build import _check_motion as _check_motion
 from handplan.scenario.load import apply_overrides, load_scenario, parse_value, read_toml
 from handplan.scenario.resolve import resolve
-from handplan.scenario.schema import (DEFAULT_SCENARIO, MAX_SCENARIO_BYTES, MAX_STEPS, MAX_TOML_DEPTH, MIN_DURATION,
-                                      QUATERNION_TOL, RANGES, REQUIRED, SCENARIO_DIR, SCHEMA, START_TOL, UNITS,
-                                      VECTOR_BOUNDS)
+from handplan.scenario.schema import (
+                                      DEFAULT_SCENARIO,
+                                      MAX_SCENARIO_BYTES,
+                                      MAX_STEPS,
+                                      MAX_TOML_DEPTH,
+                                      MIN_DURATION,
+                                      QUATERNION_TOL,
+                                      RANGES,
+                                      REQUIRED,
+                                      SCENARIO_DIR,
+                                      SCHEMA,
+                                      START_TOL,
+                                      UNITS,
+                                      VECTOR_BOUNDS,
+)
 
 __all__ = ["DEFAULT_SCENARIO", "EXTRA_SOLVERS", "FINGERTIP_KEYS", "MAX_SCENARIO_BYTES", "MAX_STEPS", "MAX_TOML_DEPTH",
            "MIN_DURATION", "QUATERNION_TOL", "RANGES", "REQUIRED", "SCENARIO_DIR", "SCHEMA", "START_TOL", "UNITS",

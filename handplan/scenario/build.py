@@ -15,7 +15,6 @@ from handplan.exceptions import ContactError, MissingExtraError, ModelError, Sce
 from handplan.scenario.fields import scenario_fields
 from handplan.scenario.schema import MAX_STEPS, _check, _suggest
 
-
 FINGERTIP_KEYS = ("link", "radius", "centre", "axes", "distal", "pole", "name")
 
 
@@ -150,10 +149,15 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
     """
     import pinocchio as pin
 
-    from handplan.step.limits import (GripMarginLimit, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit,
-                         NormalForceLimit)
-    from handplan.step.objectives import preset, terms_from_weights
     from handplan.planner import Planner, PlannerSettings
+    from handplan.step.limits import (
+        GripMarginLimit,
+        JointAccelerationLimit,
+        JointPositionLimit,
+        JointVelocityLimit,
+        NormalForceLimit,
+    )
+    from handplan.step.objectives import preset, terms_from_weights
 
     s = resolved
     src = s.get("_source")

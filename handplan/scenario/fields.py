@@ -1,7 +1,8 @@
 """The core's parameters and the scenario fields they come from: one table, used where a scenario is built.
 
-The core (:mod:`handplan.step.joint_qp`, :mod:`handplan.step.selection`, :mod:`handplan.planner`, :mod:`handplan.model.grasp`,
-:mod:`handplan.model.motion`, :mod:`handplan.step.objectives`, :mod:`handplan.step.limits`, :mod:`handplan.model.hand`) checks
+The core (:mod:`handplan.step.joint_qp`, :mod:`handplan.step.selection`, :mod:`handplan.planner`,
+:mod:`handplan.model.grasp`, :mod:`handplan.model.motion`, :mod:`handplan.step.objectives`,
+:mod:`handplan.step.limits`, :mod:`handplan.model.hand`) checks
 the values it is given and raises :class:`handplan.exceptions.ParameterError` naming its own parameter,
 ``StepQP(mu)``. It knows nothing of TOML. :func:`handplan.scenario.build_planner` builds the core's objects
 inside :func:`scenario_fields`, which re-raises such an error as the

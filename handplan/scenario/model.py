@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from handplan.exceptions import ScenarioError
-from handplan.scenario import DEFAULT_SCENARIO, SCHEMA, apply_overrides, load_scenario, resolve
+from handplan.scenario import DEFAULT_SCENARIO, apply_overrides, load_scenario, resolve
 
 
 class _Section:

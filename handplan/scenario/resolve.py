@@ -10,8 +10,23 @@ from typing import Any
 import numpy as np
 
 from handplan.scenario.fields import scenario_fields
-from handplan.scenario.schema import (MAX_STEPS, MIN_DURATION, QUATERNION_TOL, RANGES, REQUIRED, SCHEMA, START_TOL,
-                                      UNITS, VECTOR_BOUNDS, _check, _err, _finite, _fmt, _short, _suggest)
+from handplan.scenario.schema import (
+    MAX_STEPS,
+    MIN_DURATION,
+    QUATERNION_TOL,
+    RANGES,
+    REQUIRED,
+    SCHEMA,
+    START_TOL,
+    UNITS,
+    VECTOR_BOUNDS,
+    _check,
+    _err,
+    _finite,
+    _fmt,
+    _short,
+    _suggest,
+)
 
 
 def resolve(data: dict, source: str | None = None) -> dict:

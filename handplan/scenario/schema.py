@@ -94,7 +94,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "weights": ("any", None, "objective terms and weights instead of a preset, e.g. "
                     "{contact-force = 1.0, joint-velocity = 0.1}"),
         "modes": ("str", "general", "general (roll or slide) | rolling (no slip) | pure-rolling (no slip, no spin)"),
-        "solver": ("str", "proxsuite", "proxsuite, or a qpsolvers solver (daqp, quadprog, osqp, clarabel, piqp, highs)"),
+        "solver": ("str", "proxsuite",
+                   "proxsuite, or a qpsolvers solver (daqp, quadprog, osqp, clarabel, piqp, highs)"),
         "gap_gain": ("float", 1.0, "share of the measured gap closed per step (0 to 1)"),
         "enumerate_max": ("int", 4, "largest number of contacts for exhaustive mode enumeration"),
         "gravity": ("vec3", [0.0, 0.0, -9.81], "gravity [m/s^2] (palm frame)"),

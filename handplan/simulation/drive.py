@@ -19,9 +19,9 @@ import math
 
 import numpy as np
 
-from handplan.model.hand import Fingertip, HandModel
 from handplan.exceptions import SurfaceError
 from handplan.geometry.surfaces import Sphere, surface_from_params
+from handplan.model.hand import Fingertip, HandModel
 from handplan.simulation.settings import SimulationError
 
 

@@ -76,7 +76,7 @@ class SimSettings:
     slip_threshold: float = 1e-3
     hand_gravity_compensation: bool = True
 
-    def validate(self) -> "SimSettings":
+    def validate(self) -> SimSettings:
         """Check every value; returns ``self``.
 
         Raises:

@@ -1314,7 +1314,8 @@ def get(name: str):
             jit = numba.njit(cache=True, nogil=True)
             g = globals()
             # helpers first: the kernels call them by their global names
-            for helper in ("_mv", "_mtv", "_mm", "_mtm", "_norm", "_sub", "_axpy", "_lu_factor", "_lu_apply", "_kkt_ok", "_kkt", "_independent_rows", "_kkt_rows",
+            for helper in ("_mv", "_mtv", "_mm", "_mtm", "_norm", "_sub", "_axpy", "_lu_factor", "_lu_apply",
+                           "_kkt_ok", "_kkt", "_independent_rows", "_kkt_rows",
                            "_kkt_eliminating", "_dual_shift", "_default_face", "_face_size", "_most_violated",
                            "_active_set", "_eq_residual", "_nnls", "_edge_farkas", "_wrench_cert",
                            "_force_faces", "_sector", "_onto", "_release"):

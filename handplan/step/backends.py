@@ -36,7 +36,15 @@ import numpy as np
 
 from handplan.exceptions import SolverError
 from handplan.step.qp_problem import (  # noqa: F401  (importable from here, as before)
-    INF, QPProblem, QPSolution, elastic_problem, objective_value, phase1_problem, polish, primal_residual)
+    INF,
+    QPProblem,
+    QPSolution,
+    elastic_problem,
+    objective_value,
+    phase1_problem,
+    polish,
+    primal_residual,
+)
 
 
 def proxsuite_dense(p: QPProblem, **settings):
@@ -271,7 +279,8 @@ def _solve_qpsolvers(p: QPProblem, solver: str):
 class QpsolversSolver(QPSolverBase):
     """Any solver of ``qpsolvers`` (``daqp``, ``quadprog``, ``osqp``, ``clarabel``, ``piqp``, ``highs``,
     ``proxqp``...), cold each time. A solution is polished on its active set (:func:`polish`) and
-    accepted when its primal residual is below ``feasibility_tol``; when the solver finds none, the elastic QP (solved by the same solver) decides
+    accepted when its primal residual is below ``feasibility_tol``; when the solver finds none, the elastic QP
+    (solved by the same solver) decides
     between infeasible and failed.
     """
 

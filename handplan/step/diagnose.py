@@ -26,13 +26,13 @@ from __future__ import annotations
 
 import copy
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
 from handplan.step.backends import make_solver
 from handplan.step.joint_qp import StepQP
+from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
 
 #: Friction coefficient of the "friction relaxed" variant.
 RELAXED_MU = 1e3

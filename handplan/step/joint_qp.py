@@ -32,16 +32,29 @@ ProxSuite's infeasibility detection).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
 from handplan.exceptions import ParameterError
-from handplan.step.limits import (GripMarginLimit, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, Limit,
-                     NormalForceLimit)
-from handplan.step.objectives import (ContactForceCost, JointAccelerationCost, JointVelocityCost, Objective, SlipCost,
-                         SpinCost)
 from handplan.step.backends import INF, QPProblem, QPSolution, QPSolverBase, make_solver
+from handplan.step.limits import (
+    GripMarginLimit,
+    JointAccelerationLimit,
+    JointPositionLimit,
+    JointVelocityLimit,
+    Limit,
+    NormalForceLimit,
+)
+from handplan.step.objectives import (
+    ContactForceCost,
+    JointAccelerationCost,
+    JointVelocityCost,
+    Objective,
+    SlipCost,
+    SpinCost,
+)
 from handplan.step.state import StepState
 
 ROLL, SLIDE, PURE_ROLL, RELAXED, UNLOADED = 0, 1, 2, 3, 4

@@ -15,7 +15,7 @@ from handplan.step.backends import INF
 from handplan.step.state import StepState
 
 
-class Limit(ABC):
+class Limit(ABC):  # noqa: B024 - a base with two optional hooks, neither abstract on its own
     """A limit: override :meth:`qdot_bounds` or :meth:`constraint` (or both)."""
 
     #: Constraint group, for diagnosis ("joint limits", "velocity limits", ...).

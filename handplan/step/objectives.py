@@ -25,7 +25,7 @@ sliding contact's normal force and slip speed.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -66,7 +66,8 @@ def primal_residual(p: QPProblem, x: np.ndarray) -> float:
     if len(p.l):
         Cx = p.C @ x
         r = max(r, float(np.max(np.maximum(p.l - Cx, 0.0))), float(np.max(np.maximum(Cx - p.u, 0.0))))
-    r = max(r, float(np.max(np.maximum(p.lb - x, 0.0), initial=0.0)), float(np.max(np.maximum(x - p.ub, 0.0), initial=0.0)))
+    r = max(r, float(np.max(np.maximum(p.lb - x, 0.0), initial=0.0)),
+            float(np.max(np.maximum(x - p.ub, 0.0), initial=0.0)))
     return r
 
 

@@ -52,8 +52,8 @@ from typing import NamedTuple
 import numpy as np
 
 from handplan.exceptions import ParameterError
-from handplan.step.split import SplitStep
 from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, Prepared, StepQP, StepSolution
+from handplan.step.split import SplitStep
 
 MODE_SETS = ("general", "rolling", "pure-rolling")
 
@@ -260,7 +260,8 @@ class ModeSelector:
         lb = rel.objective
 
         def reached(sol):
-            return sol is not None and sol.status == "solved" and sol.objective <= lb + self.bound_tol * max(abs(lb), 1e-300)
+            return (sol is not None and sol.status == "solved"
+                    and sol.objective <= lb + self.bound_tol * max(abs(lb), 1e-300))
 
         top = None
         for nl in range(len(S) + 1):

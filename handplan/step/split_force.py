@@ -15,7 +15,6 @@ from handplan.step.backends import QPProblem
 from handplan.step.force_qp import APEX, INTERIOR, OFF, ON, ForceResult, classify, solve_force_qp
 from handplan.step.split_parts import _BIG, F_IN, F_OUT, F_SLIDE, F_ZERO, PartSolution, _unit_rows
 
-
 #: What :meth:`ForcePart._force_shortcut` returns when a certificate proves the part infeasible.
 _INFEASIBLE = object()
 

@@ -37,8 +37,18 @@ from handplan.sweep.case import _done_row as _done_row
 from handplan.sweep.case import _run_case as _run_case
 from handplan.sweep.command import add_sweep_parser, cmd_sweep
 from handplan.sweep.run import run_sweep
-from handplan.sweep.spec import (DEFAULT_WORKER_TIMEOUT, MAX_WORKER_TIMEOUT, SWEEP_KEYS, NoWorkerError, Sweep, SweepCase,
-                                 SweepError, case_id, check_worker_timeout, load_sweep)
+from handplan.sweep.spec import (
+                                 DEFAULT_WORKER_TIMEOUT,
+                                 MAX_WORKER_TIMEOUT,
+                                 SWEEP_KEYS,
+                                 NoWorkerError,
+                                 Sweep,
+                                 SweepCase,
+                                 SweepError,
+                                 case_id,
+                                 check_worker_timeout,
+                                 load_sweep,
+)
 from handplan.sweep.table import MIN_RELATIVE_SPAN, PLOTTED, plot_sweep, sweep_figure
 
 __all__ = ["DEFAULT_WORKER_TIMEOUT", "LEAD_COLUMNS", "MAX_WORKER_TIMEOUT", "METRIC_COLUMNS", "MIN_RELATIVE_SPAN",

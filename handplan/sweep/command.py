@@ -6,11 +6,9 @@ import csv
 import sys
 from pathlib import Path
 
-
 from handplan.sweep.case import STATUSES
 from handplan.sweep.run import run_sweep
-from handplan.sweep.spec import (DEFAULT_WORKER_TIMEOUT, MAX_WORKER_TIMEOUT, SweepError,
-                                 check_worker_timeout)
+from handplan.sweep.spec import DEFAULT_WORKER_TIMEOUT, MAX_WORKER_TIMEOUT, SweepError, check_worker_timeout
 
 # ------------------------------------------------------------------------------------------- command line
 

@@ -7,15 +7,12 @@ import hashlib
 import sys
 import time
 import uuid
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
-
 
 from handplan.exceptions import ScenarioError
-from handplan.sweep.case import (LEAD_COLUMNS, METRIC_COLUMNS, _done_row, _public, _row, _run_case, _sha,
-                                 _store)
-from handplan.sweep.spec import (DEFAULT_WORKER_TIMEOUT, NoWorkerError, SweepError, check_worker_timeout,
-                                 load_sweep)
+from handplan.sweep.case import LEAD_COLUMNS, METRIC_COLUMNS, _done_row, _public, _row, _run_case, _sha, _store
+from handplan.sweep.spec import DEFAULT_WORKER_TIMEOUT, NoWorkerError, SweepError, check_worker_timeout, load_sweep
 from handplan.sweep.table import _write_csv, _write_parquet, plot_sweep
 
 # ------------------------------------------------------------------------------------------- the sweep
@@ -119,7 +116,8 @@ def _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_c
 
     distributed = require("distributed", "handplan sweep", "sweep", "dask[distributed]")
     client, cluster = _connect(distributed, scheduler, n_workers)
-    where = "a local cluster on this machine" if cluster is not None else f"the Dask scheduler {client.scheduler.address}"
+    where = ("a local cluster on this machine" if cluster is not None
+             else f"the Dask scheduler {client.scheduler.address}")
     if on_cluster is not None:
         try:
             workers = len(client.scheduler_info().get("workers", {}))

@@ -13,7 +13,6 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-
 from handplan.exceptions import HandplanError, PlanningError, ScenarioError
 
 if sys.version_info >= (3, 11):
@@ -108,7 +107,8 @@ def _flatten(table, where: str, src: str) -> dict:
         elif key in schema and isinstance(value, dict):
             items = [(f"{key}.{sub}", v) for sub, v in value.items()]
         else:
-            raise SweepError(f"{src}: {where}: '{key}' is not a dotted scenario key (section.field){_suggest(key, valid)}")
+            raise SweepError(f"{src}: {where}: '{key}' is not a dotted scenario key "
+                             f"(section.field){_suggest(key, valid)}")
         for k, v in items:
             section, _, name = k.partition(".")
             if section not in schema or name not in schema[section]:

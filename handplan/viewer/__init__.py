@@ -52,17 +52,39 @@ from pathlib import Path
 
 import meshcat
 
-from handplan.viewer.server import start_visualizer
 from handplan.results import read_result
-from handplan.viewer.base import (BACKGROUND, BODY_PATH_COLOUR, CAMERA_ASPECT, CAMERA_FOV, CONTACT_RENDER_ORDER,
-                          FORCE_COLOUR, MARKER_COLOUR, MODE_COLOURS, OBJECT_COLOUR, OTHER_MODE_COLOUR, PATH_COLOUR,
-                          ROOT, SLIP_COLOUR, ViewerError, ViewOptions, pose_matrix)
-from handplan.viewer.html import (NAMESPACE_URLS, SceneRecorder, external_urls, meshcat_js, recording_visualizer, scene_html,
-                          write_page)
+from handplan.viewer.base import (
+    BACKGROUND,
+    BODY_PATH_COLOUR,
+    CAMERA_ASPECT,
+    CAMERA_FOV,
+    CONTACT_RENDER_ORDER,
+    FORCE_COLOUR,
+    MARKER_COLOUR,
+    MODE_COLOURS,
+    OBJECT_COLOUR,
+    OTHER_MODE_COLOUR,
+    PATH_COLOUR,
+    ROOT,
+    SLIP_COLOUR,
+    ViewerError,
+    ViewOptions,
+    pose_matrix,
+)
+from handplan.viewer.html import (
+    NAMESPACE_URLS,
+    SceneRecorder,
+    external_urls,
+    meshcat_js,
+    recording_visualizer,
+    scene_html,
+    write_page,
+)
 from handplan.viewer.live import LiveView
 from handplan.viewer.object import object_box, object_geometry, object_markers, object_normal
 from handplan.viewer.replay import export_replay_html
 from handplan.viewer.scene import HandScene, NodeState, build_animation, result_state
+from handplan.viewer.server import start_visualizer
 from handplan.viewer.urdf import meta_package_dirs, package_dirs_for, resolve_urdf, trusted_package_dirs
 
 

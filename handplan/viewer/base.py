@@ -5,8 +5,8 @@ The contact modes' colours come from :mod:`handplan.palette`, the palette the fi
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import meshcat.geometry as mg
 import numpy as np

@@ -6,8 +6,8 @@ from __future__ import annotations
 import base64
 import html as html_lib
 import re
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import meshcat
 import umsgpack

@@ -9,15 +9,15 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Sequence
+from collections.abc import Sequence
 
 import meshcat
 import numpy as np
 import pinocchio as pin
 
-from handplan.viewer.server import start_visualizer
 from handplan.viewer.base import ViewerError, ViewOptions
 from handplan.viewer.scene import HandScene, build_animation, result_state
+from handplan.viewer.server import start_visualizer
 
 #: The keys of a step record :meth:`LiveView.on_step` draws from (the planner's record has them all).
 RECORD_STATE = ("q", "object_pose", "contact_point")
@@ -87,7 +87,7 @@ class LiveView:
 
     # -- the planner's callback -------------------------------------------------------------------------
     @classmethod
-    def for_planner(cls, planner, **kw) -> "LiveView":
+    def for_planner(cls, planner, **kw) -> LiveView:
         """A live view of ``planner`` (a :class:`handplan.planner.Planner`), showing its initial state;
         pass :meth:`on_step` as ``planner.run(on_step=...)``."""
         hand = planner.hand

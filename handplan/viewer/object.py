@@ -11,6 +11,7 @@ import numpy as np
 
 from handplan.viewer.base import homogeneous
 
+
 def _torus_mesh(R: float, r: float, n_major: int = 64, n_minor: int = 24) -> mg.TriangularMeshGeometry:
     phi = np.linspace(0, 2 * np.pi, n_major, endpoint=False)
     th = np.linspace(0, 2 * np.pi, n_minor, endpoint=False)

@@ -10,9 +10,9 @@ for contacts: the scene draws the states it is handed.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import meshcat
 import meshcat.geometry as mg
@@ -21,10 +21,27 @@ import pinocchio as pin
 from meshcat.animation import Animation
 
 from handplan.model.urdf_safety import confined_urdf_xml
-from handplan.viewer.base import (BODY_PATH_COLOUR, CAMERA_ASPECT, CAMERA_FOV, CONTACT_RENDER_ORDER, FORCE_COLOUR,
-                          MARKER_COLOUR, MODE_COLOURS, OBJECT_COLOUR, OTHER_MODE_COLOUR, PATH_COLOUR, ROOT,
-                          SLIP_COLOUR, ViewerError, ViewOptions, homogeneous, material, pose_matrix, rgb_int,
-                          rot_y_to)
+from handplan.viewer.base import (
+    BODY_PATH_COLOUR,
+    CAMERA_ASPECT,
+    CAMERA_FOV,
+    CONTACT_RENDER_ORDER,
+    FORCE_COLOUR,
+    MARKER_COLOUR,
+    MODE_COLOURS,
+    OBJECT_COLOUR,
+    OTHER_MODE_COLOUR,
+    PATH_COLOUR,
+    ROOT,
+    SLIP_COLOUR,
+    ViewerError,
+    ViewOptions,
+    homogeneous,
+    material,
+    pose_matrix,
+    rgb_int,
+    rot_y_to,
+)
 from handplan.viewer.object import box_corners, object_box, object_geometry, object_markers, object_normal
 from handplan.viewer.urdf import package_dirs_for
 

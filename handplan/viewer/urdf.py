@@ -10,8 +10,8 @@ from __future__ import annotations
 import hashlib
 import os
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from handplan.exceptions import HandplanError
 from handplan.viewer.base import ViewerError

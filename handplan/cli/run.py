@@ -43,18 +43,15 @@ def _check_output(out: Path) -> Path:
 
 
 def _summary(result, wall: float) -> str:
-    import numpy as np  # here, not at start-up: the command installs its signal handlers first
-
-    names = result.mode_names
-    N, k = result.n_steps, result.n_contacts
+    d = result.summary_dict()  # the plan's key numbers, computed once (handplan.results)
+    N = d["steps"]
     lines = [f"planned {N} steps ({N * result.meta['dt']:.3g} s of motion) in {wall:.2f} s"]
     if N:
-        counts = np.bincount(result.mode.reshape(-1), minlength=len(names))
-        used = ", ".join(f"{names[i]} {100 * c / (N * k):.1f}%" for i, c in enumerate(counts) if c)
+        used = ", ".join(f"{name} {100 * share:.1f}%" for name, share in d["mode_share"].items())
         lines.append(f"contact modes: {used} of contact-steps")
-        lines.append(f"max |gap|: {np.abs(result.gap).max():.3g} m; median step time: "
-                     f"{1e3 * np.median(result.solve_time):.3g} ms; sum |qdot|^2 dt: "
-                     f"{float(np.sum(result.qdot ** 2) * result.meta['dt']):.4g} rad^2/s")
+        lines.append(f"max |gap|: {d['max_abs_gap']:.3g} m; median step time: "
+                     f"{1e3 * d['median_step_time']:.3g} ms; sum |qdot|^2 dt: "
+                     f"{d['joint_velocity_cost']:.4g} rad^2/s")
     if result.stopped:  # the reason only: the message itself is the one line on stderr
         s = result.stopped
         lines.append(f"stopped at step {s['step']} of {result.meta.get('steps_requested', '?')} "

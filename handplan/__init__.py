@@ -16,6 +16,8 @@ a user can cause is a :class:`HandplanError`.
 
 __version__ = "0.1.0"
 
+from typing import Any  # noqa: E402
+
 from handplan.exceptions import (  # noqa: E402
     ContactError,
     ContactLostError,
@@ -48,7 +50,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'handplan' has no attribute '{name}'")
@@ -59,7 +61,7 @@ def __getattr__(name: str):
     return value
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return sorted(list(globals()) + list(_LAZY))
 
 

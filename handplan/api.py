@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from handplan.results import Result
-from handplan.scenario.model import as_scenario
+from handplan.scenario.model import Scenario, as_scenario
 
 
-def plan(scenario=None, *, steps: int | None = None, out=None, progress=False, overrides: dict | None = None) -> Result:
+def plan(scenario: str | Path | Scenario | dict[str, Any] | None = None, *, steps: int | None = None,
+         out: str | Path | None = None, progress: bool | Callable[[int, int], None] = False,
+         overrides: dict | None = None) -> Result:
     """Plan a scenario and return the plan.
 
     Args:

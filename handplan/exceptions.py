@@ -17,6 +17,9 @@ Bad values have two layers and two vocabularies (``docs/bad-input.md``, "Two lay
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from types import ModuleType
+
 
 class HandplanError(Exception):
     """Root of every handplan error."""
@@ -39,7 +42,8 @@ class ParameterError(HandplanError, ValueError):
         message: The message without its ``owner(parameter)`` prefix (what the scenario layer shows).
     """
 
-    def __init__(self, message: str, parameter: str, owner: str, value=None, key: int | str | None = None):
+    def __init__(self, message: str, parameter: str, owner: str, value: object = None,
+                 key: int | str | None = None) -> None:
         self.parameter = parameter
         self.owner = owner
         self.value = value
@@ -67,7 +71,8 @@ class ScenarioError(HandplanError):
         source: The file the scenario came from, when known.
     """
 
-    def __init__(self, message: str, field: str | None = None, value=None, source: str | None = None):
+    def __init__(self, message: str, field: str | None = None, value: object = None,
+                 source: str | None = None) -> None:
         self.field = field
         self.value = value
         self.source = source
@@ -97,7 +102,8 @@ class SurfaceDomainError(SurfaceError):
         contact: Index of the contact involved, when known.
     """
 
-    def __init__(self, message: str, surface: str = "", u=None, contact: int | None = None):
+    def __init__(self, message: str, surface: str = "", u: object = None,
+                 contact: int | None = None) -> None:
         self.surface = surface
         self.u = u
         self.contact = contact
@@ -112,7 +118,7 @@ class ContactError(HandplanError):
         finger: Name of the finger/fingertip link, when known.
     """
 
-    def __init__(self, message: str, contact: int | None = None, finger: str | None = None):
+    def __init__(self, message: str, contact: int | None = None, finger: str | None = None) -> None:
         self.contact = contact
         self.finger = finger
         super().__init__(message)
@@ -129,7 +135,8 @@ class ContactLostError(ContactError):
         gap: Signed gap [m].
     """
 
-    def __init__(self, message: str, contact: int | None = None, finger: str | None = None, gap: float = float("nan")):
+    def __init__(self, message: str, contact: int | None = None, finger: str | None = None,
+                 gap: float = float("nan")) -> None:
         self.gap = gap
         super().__init__(message, contact=contact, finger=finger)
 
@@ -143,7 +150,7 @@ class PlanningError(HandplanError):
         reason: Short machine-readable reason (``"infeasible"``, ``"surface-domain"``, ...).
     """
 
-    def __init__(self, message: str, step: int | None = None, time: float | None = None, reason: str = "error"):
+    def __init__(self, message: str, step: int | None = None, time: float | None = None, reason: str = "error") -> None:
         self.step = step
         self.time = time
         self.reason = reason
@@ -157,7 +164,8 @@ class InfeasibleStepError(PlanningError):
         groups: Constraint groups that cannot be met together (e.g. ``["friction"]``), when diagnosed.
     """
 
-    def __init__(self, message: str, step: int | None = None, time: float | None = None, groups=None):
+    def __init__(self, message: str, step: int | None = None, time: float | None = None,
+                 groups: Iterable[str] | None = None) -> None:
         self.groups = list(groups or [])
         super().__init__(message, step=step, time=time, reason="infeasible")
 
@@ -184,8 +192,8 @@ class GraspError(ParameterError, ScenarioError):
     """
 
     def __init__(self, message: str, contact: int | None = None, finger: str | None = None,
-                 distance: float = float("nan"), field: str | None = None, value=None,
-                 source: str | None = None, parameter: str = "contacts", owner: str = "solve_grasp"):
+                 distance: float = float("nan"), field: str | None = None, value: object = None,
+                 source: str | None = None, parameter: str = "contacts", owner: str = "solve_grasp") -> None:
         self.contact = contact
         self.finger = finger
         self.distance = distance
@@ -210,7 +218,7 @@ class MissingExtraError(HandplanError, ImportError):
         extra: The extra that brings it (``"sweep"``...), or ``None`` for a plain package.
     """
 
-    def __init__(self, feature: str, package: str, extra: str | None = None):
+    def __init__(self, feature: str, package: str, extra: str | None = None) -> None:
         self.feature = feature
         self.package = package
         self.extra = extra
@@ -218,7 +226,7 @@ class MissingExtraError(HandplanError, ImportError):
         super().__init__(f"{feature} needs {package} (not installed): {command}")
 
 
-def require(module: str, feature: str, extra: str | None = None, package: str | None = None):
+def require(module: str, feature: str, extra: str | None = None, package: str | None = None) -> ModuleType:
     """Import ``module`` or raise :class:`MissingExtraError` naming the extra that installs it."""
     import importlib
 

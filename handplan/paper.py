@@ -8,6 +8,8 @@ place. :func:`paper_planner` builds a ready :class:`handplan.planner.Planner`; t
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -16,8 +18,9 @@ from handplan.model.catalogue import paper_hand
 from handplan.model.motion import TrapezoidRotation
 from handplan.model.objects import ObjectModel
 from handplan.planner import Planner, PlannerSettings
+from handplan.step.backends import QPSolverBase
 from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
-from handplan.step.objectives import preset
+from handplan.step.objectives import Objective, preset
 
 #: Table 3, wrapped to (-pi, pi] [rad]: fingers I, II then III, joints 1-4.
 TABLE3 = (0.0, 0.5236, 4.9742, 5.4978) * 2 + (0.0, 5.7596, 1.3090, 0.7854)
@@ -26,7 +29,7 @@ CYLINDER = {"radius": 0.0273, "length": 0.15, "mass": 0.1}
 MU = 0.5
 DT = 0.005
 STEPS = 200
-PROFILE = {"axis": (1.0, 0.0, 0.0), "peak": 1.0, "ramp": 0.25, "hold": 0.5}
+PROFILE: dict[str, Any] = {"axis": (1.0, 0.0, 0.0), "peak": 1.0, "ramp": 0.25, "hold": 0.5}
 VELOCITY_LIMIT = 5.0
 ACCELERATION_LIMIT = 200.0
 FORCE_MIN = 0.0
@@ -34,8 +37,8 @@ FORCE_MAX = 20.0
 
 
 def paper_planner(objective: str = "min-joint-velocity", modes: str = "general", force_min: float = FORCE_MIN,
-                  mu: float = MU, solver="proxsuite", steps: int = STEPS, repeat: bool = False,
-                  objectives=None, dt: float = DT) -> Planner:
+                  mu: float = MU, solver: QPSolverBase | str = "proxsuite", steps: int = STEPS,
+                  repeat: bool = False, objectives: Sequence[Objective] | None = None, dt: float = DT) -> Planner:
     """A planner for the paper's task with its defaults (see the module docstring).
 
     Args:

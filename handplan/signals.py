@@ -17,6 +17,7 @@ import signal
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from types import FrameType
 
 #: The signals that stop a command, and the exit code of each (128 + the signal's number).
 STOP_SIGNALS: tuple[signal.Signals, ...] = tuple(
@@ -35,7 +36,7 @@ class Interrupted(KeyboardInterrupt):
             caller, when there is one (set by the planner).
     """
 
-    def __init__(self, signum: int):
+    def __init__(self, signum: int) -> None:
         self.signum = int(signum)
         self.name = signal.Signals(self.signum).name
         self.exit_code = 128 + self.signum
@@ -65,7 +66,7 @@ def exit_code(err: BaseException) -> int:
 class _State:
     """What the handler has done: the signal it raised, and the ones it noted since."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.raised: int | None = None
         self.noted: list[int] = []
         self.holding = 0
@@ -77,7 +78,7 @@ class _State:
 _STATE = _State()
 
 
-def _handler(signum: int, frame) -> None:  # noqa: ARG001 - the signal module's signature
+def _handler(signum: int, frame: FrameType | None) -> None:  # noqa: ARG001 - the signal module's signature
     if _STATE.raised is not None or _STATE.holding:
         _STATE.noted.append(signum)
         return
@@ -85,7 +86,7 @@ def _handler(signum: int, frame) -> None:  # noqa: ARG001 - the signal module's 
     raise Interrupted(signum)
 
 
-def _noting_handler(signum: int, frame) -> None:  # noqa: ARG001
+def _noting_handler(signum: int, frame: FrameType | None) -> None:  # noqa: ARG001
     _STATE.noted.append(signum)
 
 

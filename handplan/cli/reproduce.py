@@ -15,7 +15,7 @@ def cmd_reproduce(args) -> int:
     show = not (args.quiet or args.json) and sys.stderr.isatty()
     bars = {"run": Bar(enabled=False)}
 
-    def stages(stage, k, n, label):
+    def stages(stage, k, n, label) -> None:
         bars["run"].close()
         if stage == "case":
             bars["run"] = Bar(f"case {k}/{n} {label}", "step", enabled=show, leave=False)

@@ -57,7 +57,7 @@ class Ellipsoid(Surface):
     coordinate_units = ("rad", "rad")
 
     def __init__(self, axes: Sequence[float], centre: Sequence[float] = (0.0, 0.0, 0.0),
-                 beta_range: tuple[float, float] | None = None):
+                 beta_range: tuple[float, float] | None = None) -> None:
         axes = np.asarray(axes, dtype=float)
         if axes.shape != (3,) or not np.all(np.isfinite(axes)) or np.any(axes <= 0):
             raise SurfaceError(f"{self.name}: semi-axes must be 3 positive numbers [m], got {axes.tolist()}")
@@ -114,7 +114,7 @@ class Sphere(Ellipsoid):
     name = "sphere"
 
     def __init__(self, radius: float, centre: Sequence[float] = (0.0, 0.0, 0.0),
-                 beta_range: tuple[float, float] | None = None):
+                 beta_range: tuple[float, float] | None = None) -> None:
         radius = float(radius)
         if not (math.isfinite(radius) and radius > 0):
             raise SurfaceError(f"sphere: the radius must be a positive number [m], got {radius}")
@@ -151,7 +151,7 @@ class Cylinder(Surface):
     coordinate_names = ("eta", "xi")
     coordinate_units = ("rad", "m")
 
-    def __init__(self, radius: float, length: float):
+    def __init__(self, radius: float, length: float) -> None:
         radius, length = float(radius), float(length)
         if not (math.isfinite(radius) and radius > 0):
             raise SurfaceError(f"cylinder: the radius must be a positive number [m], got {radius}")
@@ -191,7 +191,7 @@ class Torus(Surface):
     coordinate_names = ("phi", "theta")
     coordinate_units = ("rad", "rad")
 
-    def __init__(self, major_radius: float, minor_radius: float):
+    def __init__(self, major_radius: float, minor_radius: float) -> None:
         R, r = float(major_radius), float(minor_radius)
         if not (math.isfinite(R) and math.isfinite(r) and r > 0 and R > r):
             raise SurfaceError(f"torus: need major radius > minor radius > 0 [m], got R = {R}, r = {r}")
@@ -233,7 +233,7 @@ class Plane(Surface):
     coordinate_names = ("x", "y")
     coordinate_units = ("m", "m")
 
-    def __init__(self, size: Sequence[float] | None = None):
+    def __init__(self, size: Sequence[float] | None = None) -> None:
         self.size = None if size is None else (float(size[0]), float(size[1]))
         if self.size is not None:
             if not all(math.isfinite(s) and s > 0 for s in self.size):
@@ -293,7 +293,7 @@ class GenericSurface(Surface):
 
     def __init__(self, func: Callable, bounds, open_bounds=((False, False), (False, False)),
                  scale: Sequence[float] = (1.0, 1.0), interior_point: Sequence[float] | None = (0.0, 0.0, 0.0),
-                 name: str = "generic", project: Callable | None = None):
+                 name: str = "generic", project: Callable | None = None) -> None:
         self.func = func
         self.bounds = tuple((float(lo), float(hi)) for lo, hi in bounds)
         self.open_bounds = tuple((bool(a), bool(b)) for a, b in open_bounds)

@@ -111,7 +111,7 @@ def example_robot_data_dir() -> Path:
 class MissingHandsError(MissingExtraError, ModelError):
     """example-robot-data (the Allegro hands' URDFs and meshes) is not installed: the ``hands`` extra."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         super().__init__("an Allegro hand", "example-robot-data", "hands")
 
 

@@ -133,7 +133,7 @@ def _support(axes, centre, m):
 class _Finger:
     """Residuals of one fingertip."""
 
-    def __init__(self, hand, i, target: ContactTarget):
+    def __init__(self, hand, i, target: ContactTarget) -> None:
         self.hand, self.i, self.t = hand, i, target
         self.tip = hand.fingertips[i]
         self.axes, self.centre = _tip_axes(self.tip)
@@ -269,7 +269,7 @@ class _GroupSearch:
     from the guess, the middle of the limits and random starts (one generator across the groups)."""
 
     def __init__(self, hand, fingers, targets, q_guess, mid, lo, hi, lower, upper, given, tolerance,
-                 orientation_weight, regularisation, starts):
+                 orientation_weight, regularisation, starts) -> None:
         self.hand, self.fingers, self.targets = hand, fingers, targets
         self.q_guess, self.mid, self.lo, self.hi, self.lower, self.upper = q_guess, mid, lo, hi, lower, upper
         self.given, self.tolerance, self.starts = given, tolerance, starts

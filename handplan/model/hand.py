@@ -113,7 +113,7 @@ class HandModel:
             without actuated joints.
     """
 
-    def __init__(self, urdf: str | Path, fingertips: Sequence[Fingertip], package_dirs: Sequence[str] = ()):
+    def __init__(self, urdf: str | Path, fingertips: Sequence[Fingertip], package_dirs: Sequence[str] = ()) -> None:
         path = Path(urdf)
         if not path.is_file():
             raise ModelError(f"URDF file not found: {path}")

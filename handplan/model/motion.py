@@ -84,7 +84,7 @@ class TrapezoidRotation(ObjectMotion):
     """
 
     def __init__(self, axis=(1.0, 0.0, 0.0), peak: float = 1.0, ramp: float = 0.25, hold: float = 0.5,
-                 centre=(0.0, 0.0, 0.0), initial: pin.SE3 | None = None, repeat: bool = False):
+                 centre=(0.0, 0.0, 0.0), initial: pin.SE3 | None = None, repeat: bool = False) -> None:
         self.axis = unit_axis(axis, "axis", "TrapezoidRotation")
         self.peak, self.ramp, self.hold = float(peak), float(ramp), float(hold)
         if not (math.isfinite(self.peak)):
@@ -152,7 +152,7 @@ class ConstantTwist(ObjectMotion):
         initial: Initial pose.
     """
 
-    def __init__(self, linear=(0.0, 0.0, 0.0), angular=(0.0, 0.0, 0.0), initial: pin.SE3 | None = None):
+    def __init__(self, linear=(0.0, 0.0, 0.0), angular=(0.0, 0.0, 0.0), initial: pin.SE3 | None = None) -> None:
         self.initial = pin.SE3.Identity() if initial is None else initial
         self.w = np.asarray(angular, dtype=float)
         v0 = np.asarray(linear, dtype=float)
@@ -201,7 +201,7 @@ class Waypoints(ObjectMotion):
         poses: One ``pin.SE3`` per time.
     """
 
-    def __init__(self, times: Sequence[float], poses: Sequence[pin.SE3]):
+    def __init__(self, times: Sequence[float], poses: Sequence[pin.SE3]) -> None:
         times = np.asarray(times, dtype=float)
         if times.ndim != 1 or len(times) < 2:
             raise ParameterError(f"needs at least 2 waypoint times, got {times.tolist()}", "times", "Waypoints",

@@ -42,7 +42,7 @@ class URDFAccessError(ModelError):
         reference: The filename as the URDF writes it.
     """
 
-    def __init__(self, message: str, urdf: str = "", reference: str = ""):
+    def __init__(self, message: str, urdf: str = "", reference: str = "") -> None:
         self.urdf = urdf
         self.reference = reference
         super().__init__(message)

@@ -218,7 +218,7 @@ def fig_contact_modes(r: Result, label: str | None = None) -> Figure:
 
 
 def tangential_slip(r: Result) -> np.ndarray:
-    """Tangential slip speed |v_t| [m/s] per step and contact, (N, k): the slip velocity without its
+    """Tangential slip speed :math:`|v_t|` [m/s] per step and contact, (N, k): the slip velocity without its
     component along the object's normal at the start of the step."""
     v = r.slip_velocity
     n = _contact_frames(r)

@@ -264,7 +264,7 @@ def claim_objectives_differ(runs: dict, complete: bool = True) -> dict:
 
 
 def claim_similar(slip: Result, pure: Result) -> dict:
-    """Paper: min |v_t| gives results similar to pure rolling (Figs. 13-15 vs 10-12).
+    """Paper: min :math:`|v_t|` gives results similar to pure rolling (Figs. 13-15 vs 10-12).
 
     Supported when the RMS joint-velocity difference is below :data:`SIMILAR_RTOL` of pure rolling's.
     """

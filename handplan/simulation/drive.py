@@ -89,7 +89,7 @@ class Reference:
         tau_ff: Feedforward torques of each step (:func:`feedforward_torques`), or ``None`` for none.
     """
 
-    def __init__(self, result, tau_ff: np.ndarray | None):
+    def __init__(self, result, tau_ff: np.ndarray | None) -> None:
         self.q = np.asarray(result.q, dtype=float)
         self.qdot = np.asarray(result.qdot, dtype=float)
         self.dt = result.dt

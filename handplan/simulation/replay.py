@@ -148,7 +148,7 @@ def simulate(result, settings: SimSettings | None = None, **overrides) -> Simula
     plan_pose = _plan_poses(result, hold_samples)
     t0 = time.perf_counter()
 
-    def record(s):
+    def record(s) -> None:
         p = data.qpos[oq:oq + 7]
         pose[s] = [p[0], p[1], p[2], p[4], p[5], p[6], p[3]]
         normal[s], slip[s], depth[s] = contact_readings(sm, data)

@@ -59,7 +59,7 @@ def cmd_sweep(args) -> int:
     say = (lambda text: None) if quiet else (bar.write if bar.enabled else
                                              (lambda text: (sys.stderr.write(text + "\n"), sys.stderr.flush())))
 
-    def progress(done, total, row):
+    def progress(done, total, row) -> None:
         if row is None:
             say(f"sweep: {total} cases, {done} done by an earlier run, {total - done} to run")
             bar.start(total, done)
@@ -69,10 +69,10 @@ def cmd_sweep(args) -> int:
             say(f"[{done}/{total}] {row['case_id']}: {row['status']}{extra}")
         bar(done, total, postfix=f"{row['case_id']}: {row['status']}")
 
-    def on_cluster(where, workers):
+    def on_cluster(where, workers) -> None:
         say(f"sweep: running on {where}" + (f" with {workers} workers" if workers is not None else ""))
 
-    def on_workers(workers, timeout):
+    def on_workers(workers, timeout) -> None:
         say(f"sweep: no live worker; stopping in {timeout:g} s unless one joins" if workers == 0 else
             f"sweep: {workers} live worker{'s' if workers > 1 else ''} again")
 

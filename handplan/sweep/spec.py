@@ -45,7 +45,7 @@ class NoWorkerError(PlanningError):
         not_run: Cases left to do.
     """
 
-    def __init__(self, message: str, timeout: float, where: str, finished: int, not_run: int):
+    def __init__(self, message: str, timeout: float, where: str, finished: int, not_run: int) -> None:
         self.timeout, self.where, self.finished, self.not_run = timeout, where, finished, not_run
         super().__init__(message, reason="no-worker")
 

@@ -34,7 +34,7 @@ def _cell(v):
 
 
 def _write_csv(path: Path, columns: list, rows: list) -> None:
-    def write(f):
+    def write(f) -> None:
         w = csv.writer(f)
         w.writerow(columns)
         for r in rows:

@@ -104,7 +104,7 @@ def scene_for_result(vis: meshcat.Visualizer, result, options: ViewOptions | Non
 def _legend(result, scene: HandScene, title: str) -> str:
     o = scene.options
     rows = [f"<b>{html_lib.escape(title)}</b>"]
-    def swatch(m):
+    def swatch(m) -> str:
         rgb = ",".join(str(int(255 * c)) for c in MODE_COLOURS.get(m, OTHER_MODE_COLOUR))
         return f'<span class="sw" style="background:rgb({rgb})"></span>{html_lib.escape(m)}'
 
@@ -164,7 +164,7 @@ class ViewSession:
     scene: HandScene
     url: str
 
-    def close(self):
+    def close(self) -> None:
         """Stop the meshcat server this session started."""
         proc = getattr(self.vis.window, "server_proc", None)
         if proc is not None and proc.poll() is None:

@@ -27,7 +27,7 @@ class SceneRecorder:
     ``vis.static_html()`` returns the self-contained page, as with a server.
     """
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.tree = SceneTree()
         self.web_url = None
         self.server_proc = None
@@ -81,10 +81,10 @@ class SceneRecorder:
     def open(self):
         raise ViewerError("a recorded scene has no server to open: use export_html")
 
-    def wait(self):
+    def wait(self) -> str:
         return "ok"
 
-    def close(self):
+    def close(self) -> None:
         pass
 
 

@@ -50,7 +50,7 @@ class LiveView:
                  mode_names: Sequence[str] | None = None, joint_names: Sequence[str] | None = None,
                  vis: meshcat.Visualizer | None = None, zmq_url: str | None = None, open_browser: bool = False,
                  options: ViewOptions | None = None, trail: int = 2000, package_dirs: Sequence[str] = (),
-                 every: int = 1, host: str = "127.0.0.1", port: int | None = None):
+                 every: int = 1, host: str = "127.0.0.1", port: int | None = None) -> None:
         self._own = vis is None
         self.every = max(1, int(every))
         self.vis = start_visualizer(zmq_url, host, port) if vis is None else vis
@@ -67,7 +67,7 @@ class LiveView:
         if open_browser and self.url:
             self.vis.open()
 
-    def update(self, q, object_pose, contact_points=None, forces=None, modes=None, normals=None, slips=None):
+    def update(self, q, object_pose, contact_points=None, forces=None, modes=None, normals=None, slips=None) -> None:
         """Show one state (see :meth:`HandScene.state` for the arguments)."""
         object_pose = np.asarray(object_pose, dtype=float)
         if not self._framed:
@@ -81,7 +81,7 @@ class LiveView:
             if len(self._points) >= 2:
                 self.scene.set_paths(np.array(self._points), np.array(self._poses))
 
-    def reset(self):
+    def reset(self) -> None:
         """Forget the drawn paths."""
         self._points, self._poses = [], []
 
@@ -96,12 +96,12 @@ class LiveView:
         live.attach(planner)
         return live
 
-    def attach(self, planner):
+    def attach(self, planner) -> None:
         """Follow ``planner``: its start is drawn now, and again at step 0 of each run."""
         self._planner = planner
         self._start()
 
-    def _start(self):
+    def _start(self) -> None:
         # the start as the planner holds it, the state it saves as row 0: its q0, the contacts it found
         # when it was built (contacts0) and its motion's pose at t = 0; nothing is solved here
         p = self._planner
@@ -136,7 +136,7 @@ class LiveView:
         self.update(record["q"], record["object_pose"], record["contact_point"], forces=record.get("contact_force"),
                     modes=record.get("mode"), normals=record.get("object_normal"), slips=record.get("slip_velocity"))
 
-    def play(self, result, speed: float = 1.0, loop: bool = True):
+    def play(self, result, speed: float = 1.0, loop: bool = True) -> None:
         """Replace the live drawing by a finished plan (a :class:`handplan.results.Result`): its whole
         contact paths and its animation (:func:`build_animation`)."""
         self.scene.set_paths(result.contact_point, result.object_pose)
@@ -144,7 +144,7 @@ class LiveView:
         self.vis.set_animation(build_animation(self.scene, result, speed), play=True,
                                repetitions=math.inf if loop else 1)
 
-    def hold(self):
+    def hold(self) -> None:
         """Keep the meshcat server up until Ctrl-C, then stop it."""
         if self.url:  # the URL was printed when the view started
             print("handplan: the view stays up: press Ctrl-C to stop it", flush=True)
@@ -156,7 +156,7 @@ class LiveView:
         finally:
             self.close()
 
-    def close(self):
+    def close(self) -> None:
         """Stop the meshcat server this view started."""
         proc = getattr(self.vis.window, "server_proc", None)
         if self._own and proc is not None and proc.poll() is None:

@@ -64,7 +64,7 @@ def export_replay_html(sim, html_path, options: ViewOptions | None = None, loop:
     return write_page(vis.window.get_scene(title=title, overlay=_legend(sim, title)), html_path)
 
 
-def _side_by_side(vis, plan: HandScene, result):
+def _side_by_side(vis, plan: HandScene, result) -> None:
     """The camera framed on the plan's first state, then the plan moved left and the replay right along
     the view's horizontal (each by 0.6 of the plan's width seen from the camera), the camera twice as far."""
     plan.frame_camera(result.q[0], result.object_pose[0])

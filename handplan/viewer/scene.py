@@ -67,7 +67,7 @@ class _Arrow:
     head_length: float = field(init=False)
     head_radius: float = field(init=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.head_length = 6.0 * self.radius
         self.head_radius = 2.5 * self.radius
 
@@ -93,7 +93,7 @@ class HandScene:
 
     def __init__(self, vis: meshcat.Visualizer, urdf, fingertips: Sequence[dict], obj: dict, mu: float | None = None,
                  mode_names: Sequence[str] | None = None, joint_names: Sequence[str] | None = None,
-                 package_dirs: Sequence[str] = (), options: ViewOptions | None = None, root: str = ROOT):
+                 package_dirs: Sequence[str] = (), options: ViewOptions | None = None, root: str = ROOT) -> None:
         from pinocchio.visualize import MeshcatVisualizer
 
         self.vis = vis
@@ -150,7 +150,7 @@ class HandScene:
     def _node(self, path: str) -> meshcat.Visualizer:
         return self.vis[f"{self.root}/{path}"]
 
-    def _build_environment(self):
+    def _build_environment(self) -> None:
         o = self.options
         if o.hide_grid:
             self.vis["/Grid"].set_property("visible", False)
@@ -159,7 +159,7 @@ class HandScene:
             self.vis["/Background"].set_property("top_color", [float(c) for c in o.background[0]])
             self.vis["/Background"].set_property("bottom_color", [float(c) for c in o.background[1]])
 
-    def _build_object(self):
+    def _build_object(self) -> None:
         o = self.options
         geom, T, self.object_radius, self.object_centre = object_geometry(self.obj)
         if geom is not None:
@@ -171,7 +171,7 @@ class HandScene:
             node.set_object(mark, material(MARKER_COLOUR))
             node.set_transform(T)
 
-    def _build_contacts(self):
+    def _build_contacts(self) -> None:
         o = self.options
         self._arrows = {}
         for i in range(self.k):
@@ -202,7 +202,7 @@ class HandScene:
                                         material(a.colour))
                 self._arrows[a.path] = a
 
-    def set_paths(self, points: np.ndarray, object_poses: np.ndarray | None = None):
+    def set_paths(self, points: np.ndarray, object_poses: np.ndarray | None = None) -> None:
         """Draw the paths the contacts trace: ``points`` (T, k, 3) in the palm frame, and, given the
         object's poses (T, 7), the same paths fixed on the object's surface."""
         if not self.options.show_paths:
@@ -244,7 +244,7 @@ class HandScene:
         pin.updateGeometryPlacements(self.model, self.data, self.visual_model, self.visual_data)
         return [self.visual_data.oMg[i].homogeneous.copy() for i in range(len(self.link_paths))]
 
-    def _arrow_states(self, a: _Arrow, tail, vec, scale: float, out: dict):
+    def _arrow_states(self, a: _Arrow, tail, vec, scale: float, out: dict) -> None:
         length = float(np.linalg.norm(vec)) * scale if vec is not None else 0.0
         if vec is None or not np.isfinite(length) or length < 1e-5:
             out[a.path] = NodeState(np.asarray(tail, dtype=float) if tail is not None else np.zeros(3), np.eye(3),
@@ -310,7 +310,7 @@ class HandScene:
                 self._arrow_states(self._arrows[f"slips/c{i}"], p, s, self.options.slip_scale, out)
         return out
 
-    def show(self, state: dict[str, NodeState]):
+    def show(self, state: dict[str, NodeState]) -> None:
         """Send a state to the visualizer (visibility only when it changed)."""
         for path, st in state.items():
             node = self.vis[path] if path.startswith(self.viz.viewerRootNodeName) else self._node(path)
@@ -320,7 +320,7 @@ class HandScene:
                 node.set_property("visible", bool(st.visible))
                 self._visible_cache[path] = bool(st.visible)
 
-    def add_frame(self, animation: Animation, frame: float, state: dict[str, NodeState]):
+    def add_frame(self, animation: Animation, frame: float, state: dict[str, NodeState]) -> None:
         """Record a state as animation frame ``frame`` (time ``frame / fps``)."""
         with animation.at_frame(self.vis, frame) as f:
             for path, st in state.items():
@@ -358,7 +358,7 @@ class HandScene:
         centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
         return centre, max(float(np.max(np.linalg.norm(pts - centre, axis=1))), 1e-3)
 
-    def frame_camera(self, q, object_pose, aspect: float = CAMERA_ASPECT):
+    def frame_camera(self, q, object_pose, aspect: float = CAMERA_ASPECT) -> None:
         """Point meshcat's default camera at the hand and the object so that both fill the view.
 
         The camera looks from ``camera_direction`` (z up); its target is the centre of the scene's

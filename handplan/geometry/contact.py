@@ -12,12 +12,15 @@ The signed gap is :math:`n_o \cdot d` (negative: penetration) and :math:`\psi` i
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Sequence
+from typing import NamedTuple, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import ContactError, ContactLostError, SurfaceDomainError
 from handplan.geometry.contact_kinematics import contact_angle
+from handplan.geometry.surface_base import NormalState
 from handplan.geometry.surfaces import (
     Surface,
     SurfacePoint,
@@ -25,6 +28,37 @@ from handplan.geometry.surfaces import (
     geometry_from_state,
     normal_state,
 )
+
+#: An initial ``(u_object, u_finger)`` of the contact solve (2,) each.
+Guess = tuple[ArrayLike, ArrayLike] | Sequence[ArrayLike]
+#: The last iterate of the contact solve: ``(u_o bytes, normal state of u_o, u_f bytes, normal state of u_f)``.
+_Last = tuple[bytes, NormalState, bytes, NormalState]
+
+
+class _Tip(Protocol):
+    """What :func:`find_contacts` reads of a fingertip (:class:`handplan.model.hand.Fingertip` is one)."""
+
+    @property
+    def surface(self) -> Surface: ...
+    @property
+    def name(self) -> str: ...
+
+
+class HandLike(Protocol):
+    """What :func:`find_contacts` needs of a hand (:class:`handplan.model.hand.HandModel` is one; the
+    geometry layer does not import the model layer)."""
+
+    @property
+    def fingertips(self) -> Sequence[_Tip]: ...
+    def update(self, q: ArrayLike) -> None: ...
+    def chart_pose(self, i: int) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+class BodyLike(Protocol):
+    """What :func:`find_contacts` needs of an object (:class:`handplan.model.objects.ObjectModel` is one)."""
+
+    @property
+    def surface(self) -> Surface: ...
 
 
 class Contact(NamedTuple):
@@ -61,13 +95,14 @@ class ContactGeometry(NamedTuple):
     point: np.ndarray
 
 
-def _geo(surface: Surface, u) -> SurfacePoint:
+def _geo(surface: Surface, u: np.ndarray) -> SurfacePoint:
     c, c_u, c_uu = surface.derivatives(u)
     return geometry_from_derivatives(u, c, c_u, c_uu)
 
 
-def solve_contact(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=None, contact: int | None = None,
-                  finger: str | None = None, max_iter: int = 40) -> ContactGeometry:
+def solve_contact(obj: Surface, R_o: ArrayLike, p_o: ArrayLike, tip: Surface, R_c: ArrayLike, p_c: ArrayLike,
+                  guess: Guess | None = None, contact: int | None = None, finger: str | None = None,
+                  max_iter: int = 40) -> ContactGeometry:
     """Geometric contact between the object surface ``obj`` at pose ``(R_o, p_o)`` and the fingertip
     surface ``tip`` whose chart frame is at ``(R_c, p_c)`` (palm frame).
 
@@ -82,8 +117,10 @@ def solve_contact(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=None, co
     return solve_contact_from(obj, R_o, p_o, tip, R_c, p_c, guess, contact, finger, max_iter)[0]
 
 
-def solve_contact_from(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=None, contact: int | None = None,
-                       finger: str | None = None, max_iter: int = 40):
+def solve_contact_from(obj: Surface, R_o: ArrayLike, p_o: ArrayLike, tip: Surface, R_c: ArrayLike,
+                       p_c: ArrayLike, guess: Guess | None = None, contact: int | None = None,
+                       finger: str | None = None, max_iter: int = 40,
+                       ) -> tuple[ContactGeometry, tuple[np.ndarray, np.ndarray] | None]:
     """:func:`solve_contact`, and the surface points ``(c_o(u_o), c_f(u_f))`` of the starting coordinates
     (body and chart frames [m]; ``None`` when ``max_iter`` is 0): ``(ContactGeometry, points)``.
 
@@ -97,8 +134,8 @@ def solve_contact_from(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=Non
     else:
         uo, uf = (np.array(g, dtype=float) for g in guess)
     converged = False
-    start = None
-    last = None
+    start: tuple[np.ndarray, np.ndarray] | None = None
+    last: _Last | None = None
     for _ in range(max_iter):
         # the iterations need the normals and their derivatives, not the frames' other axes nor the forms
         so, sf = normal_state(obj, uo), normal_state(tip, uf)
@@ -127,7 +164,8 @@ def solve_contact_from(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, guess=Non
     return _contact_at(obj, R_o, p_o, tip, R_c, p_c, uo, uf, last), start
 
 
-def _default_guess(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c):
+def _default_guess(obj: Surface, R_o: np.ndarray, p_o: np.ndarray, tip: Surface, R_c: np.ndarray,
+                   p_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The starting ``(u_object, u_finger)`` from the surfaces' ``project``."""
     uo = obj.project(R_o.T @ (p_c - p_o))
     po0 = p_o + R_o @ obj.point(uo)
@@ -137,12 +175,13 @@ def _default_guess(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c):
         # The chart origin is inside the object (deep penetration): the tip point nearest to the
         # object's surface faces the same way as the object. Start instead from the tip's point
         # farthest along -n_o, which faces the object.
-        far = 1e3 * max(np.linalg.norm(po0 - p_c), 1e-3)
+        far = 1e3 * max(float(np.linalg.norm(po0 - p_c)), 1e-3)
         uf = tip.project(R_c.T @ (-far * no0))
     return uo, uf
 
 
-def _newton_system(R_o, p_o, R_c, p_c, so, sf):
+def _newton_system(R_o: np.ndarray, p_o: np.ndarray, R_c: np.ndarray, p_c: np.ndarray, so: NormalState,
+                   sf: NormalState) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The surface points (body and chart frames), the residual ``(d x n_o, n_f + n_o)`` and its Jacobian
     in ``(u_o, u_f)`` of the contact solve, from the normal states of both surfaces."""
     po, co_u, no, no_u = np.asarray(so[0], dtype=float), so[1], so[3][4], so[3][5]
@@ -173,7 +212,8 @@ def _newton_system(R_o, p_o, R_c, p_c, so, sf):
     return po, pf, r, J
 
 
-def _contact_at(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, uo, uf, last) -> ContactGeometry:
+def _contact_at(obj: Surface, R_o: np.ndarray, p_o: np.ndarray, tip: Surface, R_c: np.ndarray, p_c: np.ndarray,
+                uo: np.ndarray, uf: np.ndarray, last: _Last | None) -> ContactGeometry:
     """The contact geometry at the solved coordinates."""
     # A converged step is often below half an ulp of u: u is then bit for bit the last iterate, whose
     # derivatives and normals are reused (the same values as computing them again).
@@ -193,7 +233,8 @@ def _contact_at(obj: Surface, R_o, p_o, tip: Surface, R_c, p_c, uo, uf, last) ->
     return ContactGeometry(c, go, gf, Lo, po)
 
 
-def find_contacts(hand, q, obj, R_o, p_o, tolerance: float = 1e-4, guesses=None) -> list[ContactGeometry]:
+def find_contacts(hand: HandLike, q: ArrayLike, obj: BodyLike, R_o: ArrayLike, p_o: ArrayLike,
+                  tolerance: float = 1e-4, guesses: Sequence[Guess] | None = None) -> list[ContactGeometry]:
     """The contacts of every fingertip of ``hand`` at joints ``q`` with ``obj`` at pose ``(R_o, p_o)``.
 
     Args:

@@ -13,9 +13,11 @@ Conventions (``docs/method.md``, checked numerically):
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import SingularContactError
 from handplan.geometry.surfaces import SurfacePoint
@@ -43,7 +45,8 @@ def contact_angle(object_frame: np.ndarray, finger_frame: np.ndarray) -> float:
     return math.atan2(-(object_frame[:, 1] @ xf), object_frame[:, 0] @ xf)
 
 
-def finger_chart_pose(object_rotation, object_position, g_o: SurfacePoint, g_f: SurfacePoint, psi: float):
+def finger_chart_pose(object_rotation: np.ndarray, object_position: np.ndarray, g_o: SurfacePoint,
+                      g_f: SurfacePoint, psi: float) -> tuple[np.ndarray, np.ndarray]:
     r"""Pose of the fingertip's chart frame that puts it in contact with the object at ``(g_o, g_f, psi)``.
 
     The fingertip's Gauss frame in the reference frame is :math:`R_o L_o A_\psi`; the chart frame's
@@ -60,7 +63,8 @@ def finger_chart_pose(object_rotation, object_position, g_o: SurfacePoint, g_f: 
     return R, p_contact - R @ g_f.point
 
 
-def relative_velocity(object_frame_world, v_object_point, v_finger_point, omega_object, omega_finger):
+def relative_velocity(object_frame_world: np.ndarray, v_object_point: ArrayLike, v_finger_point: np.ndarray,
+                      omega_object: ArrayLike, omega_finger: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     r"""Relative velocity of the object w.r.t. the fingertip at the contact (paper eq. 10).
 
     Args:
@@ -104,7 +108,8 @@ def relative_curvature(g_o: SurfacePoint, g_f: SurfacePoint, psi: float, contact
     return _checked(g_o.K + R @ g_f.K @ R, g_o, g_f, contact, finger)
 
 
-def _checked(Krel: np.ndarray, g_o: SurfacePoint, g_f: SurfacePoint, contact, finger) -> np.ndarray:
+def _checked(Krel: np.ndarray, g_o: SurfacePoint, g_f: SurfacePoint, contact: int | None,
+             finger: str | None) -> np.ndarray:
     """``Krel``, after checking that its smallest singular value exceeds ``1e-9`` times the largest
     curvature entry of either surface (else :class:`SingularContactError`)."""
     (k00, k01), (k10, k11) = Krel.tolist()
@@ -132,9 +137,12 @@ def _checked(Krel: np.ndarray, g_o: SurfacePoint, g_f: SurfacePoint, contact, fi
     return Krel
 
 
+_solve1: Any  # a private gufunc of NumPy's (typed Any), or None
 try:  # the gufunc behind numpy.linalg.solve for a vector right-hand side: the same LAPACK solve
-    from numpy.linalg._umath_linalg import solve1 as _solve1
-except ImportError:  # pragma: no cover - a NumPy without it
+    from numpy.linalg import _umath_linalg
+
+    _solve1 = _umath_linalg.solve1
+except (ImportError, AttributeError):  # pragma: no cover - a NumPy without it
     _solve1 = None
 
 
@@ -143,7 +151,8 @@ def _solve_fast(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return _solve1(A, b, signature="dd->d")
 
 
-def montana_rates(g_o: SurfacePoint, g_f: SurfacePoint, psi: float, v, w, contact: int | None = None,
+def montana_rates(g_o: SurfacePoint, g_f: SurfacePoint, psi: float, v: np.ndarray, w: np.ndarray,
+                  contact: int | None = None,
                   finger: str | None = None) -> ContactRates:
     r"""Montana's contact equations (paper eqs. 11-13, in the convention of ``docs/method.md``).
 
@@ -165,7 +174,7 @@ def montana_rates(g_o: SurfacePoint, g_f: SurfacePoint, psi: float, v, w, contac
     Krel = _checked(g_o.K + Kf, g_o, g_f, contact, finger)  # relative_curvature, Kf made once
     rot = np.array([-w[1], w[0]])
     vt = np.array([v[0], v[1]])
-    solve = np.linalg.solve if _solve1 is None else _solve_fast
+    solve: Callable[[np.ndarray, np.ndarray], np.ndarray] = np.linalg.solve if _solve1 is None else _solve_fast
     for _ in range(2):
         du_o = solve(g_o.M, solve(Krel, rot - Kf @ vt))
         du_f = solve(g_f.M, R @ solve(Krel, rot + g_o.K @ vt))

@@ -23,8 +23,14 @@ from abc import ABC, abstractmethod
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import SurfaceDomainError
+
+#: ``(c_u1, c_u2, |c_u1|, |N|, n, n_u)``: the first half of :func:`geometry_from_derivatives`.
+NormalPart = tuple[np.ndarray, np.ndarray, float, float, np.ndarray, np.ndarray]
+#: ``(c, c_u, c_uu, part)`` of :func:`normal_state`.
+NormalState = tuple[np.ndarray, np.ndarray, np.ndarray, NormalPart]
 
 
 class SurfacePoint(NamedTuple):
@@ -51,7 +57,7 @@ class SurfacePoint(NamedTuple):
     T: np.ndarray
 
 
-def geometry_from_derivatives(u, c, c_u, c_uu) -> SurfacePoint:
+def geometry_from_derivatives(u: ArrayLike, c: ArrayLike, c_u: np.ndarray, c_uu: np.ndarray) -> SurfacePoint:
     r"""Gauss frame, metric, curvature and torsion forms from a chart's derivatives.
 
     Args:
@@ -72,7 +78,7 @@ def geometry_from_derivatives(u, c, c_u, c_uu) -> SurfacePoint:
     return _geometry(u, c, c_u, c_uu, _normal_part(u, c_u, c_uu))
 
 
-def _geometry(u, c, c_u, c_uu, normal_part) -> SurfacePoint:
+def _geometry(u: ArrayLike, c: ArrayLike, c_u: np.ndarray, c_uu: np.ndarray, normal_part: NormalPart) -> SurfacePoint:
     """:func:`geometry_from_derivatives` given its first half, ``_normal_part(u, c_u, c_uu)``."""
     c1, _, l1, _, n, n_u = normal_part
     # Element-wise steps on floats (the same IEEE operations as on arrays); the dot and matrix products
@@ -101,7 +107,7 @@ def _geometry(u, c, c_u, c_uu, normal_part) -> SurfacePoint:
     return SurfacePoint(np.asarray(u, dtype=float), np.asarray(c, dtype=float), frame, c_u, n_u, M, K, T)
 
 
-def _normal_part(u, c_u, c_uu):
+def _normal_part(u: ArrayLike, c_u: np.ndarray, c_uu: np.ndarray) -> NormalPart:
     """``(c_u1, c_u2, |c_u1|, |N|, n, n_u)`` of :func:`geometry_from_derivatives` (its first half).
 
     Raises:
@@ -133,7 +139,7 @@ def _normal_part(u, c_u, c_uu):
     return c1, c2, l1, lN, n, n_u
 
 
-def normal_state(surface: Surface, u) -> tuple:
+def normal_state(surface: Surface, u: np.ndarray) -> NormalState:
     """``(c, c_u, c_uu, part)``: the chart's derivatives at ``u`` and the first half of
     :func:`geometry_from_derivatives` (``part[4]`` the unit normal ``n`` (3,), ``part[5]`` its derivatives
     ``n_u`` (3, 2)), without the frame's other axes and the forms: what the contact solve's iterations
@@ -147,7 +153,7 @@ def normal_state(surface: Surface, u) -> tuple:
     return c, c_u, c_uu, _normal_part(u, c_u, c_uu)
 
 
-def geometry_from_state(u, state) -> SurfacePoint:
+def geometry_from_state(u: ArrayLike, state: NormalState) -> SurfacePoint:
     """:func:`geometry_from_derivatives` at ``u`` from :func:`normal_state`'s ``state`` at the same ``u``."""
     c, c_u, c_uu, part = state
     return _geometry(u, c, c_u, c_uu, part)
@@ -187,7 +193,7 @@ class Surface(ABC):
         """Parameters of the surface, for the saved plan's ``meta``."""
         return {"shape": self.name}
 
-    def domain_violation(self, u, tol: float = 0.0) -> str | None:
+    def domain_violation(self, u: ArrayLike, tol: float = 0.0) -> str | None:
         """Describe how ``u`` violates the domain, or return ``None`` when it lies inside.
 
         Args:
@@ -211,7 +217,7 @@ class Surface(ABC):
                 return f"{name} = {ui:.6g} is above the chart's domain ({name} {'<' if ohi else '<='} {hi:.6g})"
         return None
 
-    def check(self, u, contact: int | None = None, tol: float = 1e-12) -> None:
+    def check(self, u: ArrayLike, contact: int | None = None, tol: float = 1e-12) -> None:
         """Raise :class:`SurfaceDomainError` if ``u`` is outside the domain."""
         why = self.domain_violation(u, tol)
         if why is not None:
@@ -219,7 +225,7 @@ class Surface(ABC):
             raise SurfaceDomainError(f"{where}{self.name}: {why}; the contact has left the surface's chart",
                                      surface=self.name, u=np.asarray(u), contact=contact)
 
-    def at(self, u, contact: int | None = None) -> SurfacePoint:
+    def at(self, u: ArrayLike, contact: int | None = None) -> SurfacePoint:
         """Geometry at ``u`` (checked against the domain).
 
         Raises:
@@ -234,7 +240,7 @@ class Surface(ABC):
             raise SurfaceDomainError(f"{f'contact {contact}: ' if contact is not None else ''}{self.name}: {err}",
                                      surface=self.name, u=u, contact=contact) from None
 
-    def point(self, u) -> np.ndarray:
+    def point(self, u: ArrayLike) -> np.ndarray:
         """Position ``c(u)`` [m] in the body frame (no domain check)."""
         return self.derivatives(np.asarray(u, dtype=float))[0]
 

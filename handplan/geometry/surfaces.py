@@ -11,8 +11,10 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable, Sequence
+from typing import cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import SurfaceError
 from handplan.geometry.surface_base import (  # noqa: F401  (importable from here, as before)
@@ -23,15 +25,17 @@ from handplan.geometry.surface_base import (  # noqa: F401  (importable from her
     normal_state,
 )
 
+_Vec3 = tuple[float, float, float]
 
-def _c_uu_of(c11, c12, c22) -> np.ndarray:
+
+def _c_uu_of(c11: _Vec3, c12: _Vec3, c22: _Vec3) -> np.ndarray:
     """:func:`_c_uu` from three 3-tuples of floats, in one array construction."""
     return np.array((((c11[0], c12[0]), (c12[0], c22[0])),
                      ((c11[1], c12[1]), (c12[1], c22[1])),
                      ((c11[2], c12[2]), (c12[2], c22[2]))))
 
 
-def _c_uu(c11, c12, c22) -> np.ndarray:
+def _c_uu(c11: np.ndarray, c12: np.ndarray, c22: np.ndarray) -> np.ndarray:
     out = np.empty((3, 2, 2))
     out[:, 0, 0] = c11
     out[:, 0, 1] = out[:, 1, 0] = c12
@@ -58,10 +62,10 @@ class Ellipsoid(Surface):
 
     def __init__(self, axes: Sequence[float], centre: Sequence[float] = (0.0, 0.0, 0.0),
                  beta_range: tuple[float, float] | None = None) -> None:
-        axes = np.asarray(axes, dtype=float)
-        if axes.shape != (3,) or not np.all(np.isfinite(axes)) or np.any(axes <= 0):
-            raise SurfaceError(f"{self.name}: semi-axes must be 3 positive numbers [m], got {axes.tolist()}")
-        self.axes = axes
+        semi = np.asarray(axes, dtype=float)
+        if semi.shape != (3,) or not np.all(np.isfinite(semi)) or np.any(semi <= 0):
+            raise SurfaceError(f"{self.name}: semi-axes must be 3 positive numbers [m], got {semi.tolist()}")
+        self.axes = semi
         self.centre = np.asarray(centre, dtype=float)
         self.beta_range = beta_range
         b = (-math.inf, math.inf) if beta_range is None else (float(beta_range[0]), float(beta_range[1]))
@@ -69,12 +73,12 @@ class Ellipsoid(Surface):
         self.open_bounds = ((True, True), (False, False))
 
     def params(self) -> dict:
-        out = {"shape": self.name, "axes": self.axes.tolist(), "centre": self.centre.tolist()}
+        out: dict = {"shape": self.name, "axes": self.axes.tolist(), "centre": self.centre.tolist()}
         if self.beta_range is not None:
             out["beta_range"] = list(self.beta_range)
         return out
 
-    def derivatives(self, u):
+    def derivatives(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         a, b = u.tolist() if isinstance(u, np.ndarray) else u
         A, B, C = self.axes.tolist()
         ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
@@ -87,9 +91,9 @@ class Ellipsoid(Surface):
         c22 = (-A * ca * cb, B * ca * sb, 0.0)
         return c, c_u, _c_uu_of(c11, c12, c22)
 
-    def project(self, p):
+    def project(self, p: ArrayLike) -> np.ndarray:
         d = (np.asarray(p, dtype=float) - self.centre) / self.axes
-        r = np.linalg.norm(d)
+        r = float(np.linalg.norm(d))
         if r < 1e-300:
             d, r = np.array([1.0, 0.0, 0.0]), 1.0
         alpha = math.asin(max(-1.0, min(1.0, d[2] / r)))
@@ -164,7 +168,7 @@ class Cylinder(Surface):
     def params(self) -> dict:
         return {"shape": self.name, "radius": self.radius, "length": self.length}
 
-    def derivatives(self, u):
+    def derivatives(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         eta, xi = u.tolist() if isinstance(u, np.ndarray) else u
         R = self.radius
         ce, se = math.cos(eta), math.sin(eta)
@@ -173,7 +177,7 @@ class Cylinder(Surface):
         z = (0.0, 0.0, 0.0)
         return c, c_u, _c_uu_of((0.0, R * se, -R * ce), z, z)
 
-    def project(self, p):
+    def project(self, p: ArrayLike) -> np.ndarray:
         p = np.asarray(p, dtype=float)
         h = self.length / 2
         return np.array([math.atan2(-p[1], p[2]), max(-h, min(h, p[0]))])
@@ -200,7 +204,7 @@ class Torus(Surface):
     def params(self) -> dict:
         return {"shape": self.name, "major_radius": self.R, "minor_radius": self.r}
 
-    def derivatives(self, u):
+    def derivatives(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         phi, th = u
         R, r = self.R, self.r
         cp, sp, ct, st = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th)
@@ -214,7 +218,7 @@ class Torus(Surface):
         c22 = np.array([-r * ct * cp, -r * ct * sp, -r * st])
         return c, c_u, _c_uu(c11, c12, c22)
 
-    def project(self, p):
+    def project(self, p: ArrayLike) -> np.ndarray:
         p = np.asarray(p, dtype=float)
         phi = math.atan2(p[1], p[0])
         rho = math.hypot(p[0], p[1])
@@ -237,18 +241,18 @@ class Plane(Surface):
         self.size = None if size is None else (float(size[0]), float(size[1]))
         if self.size is not None:
             if not all(math.isfinite(s) and s > 0 for s in self.size):
-                raise SurfaceError(f"plane: size must be 2 positive numbers [m], got {list(size)}")
+                raise SurfaceError(f"plane: size must be 2 positive numbers [m], got {list(cast(Sequence, size))}")
             self.bounds = ((-self.size[0] / 2, self.size[0] / 2), (-self.size[1] / 2, self.size[1] / 2))
 
     def params(self) -> dict:
         return {"shape": self.name, "size": None if self.size is None else list(self.size)}
 
-    def derivatives(self, u):
+    def derivatives(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         c = np.array([u[0], u[1], 0.0])
         c_u = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
         return c, c_u, np.zeros((3, 2, 2))
 
-    def project(self, p):
+    def project(self, p: ArrayLike) -> np.ndarray:
         p = np.asarray(p, dtype=float)
         u = p[:2].copy()
         for i in range(2):
@@ -291,7 +295,8 @@ class GenericSurface(Surface):
 
     name = "generic"
 
-    def __init__(self, func: Callable, bounds, open_bounds=((False, False), (False, False)),
+    def __init__(self, func: Callable, bounds: Sequence[tuple[float, float]],
+                 open_bounds: Sequence[tuple[bool, bool]] = ((False, False), (False, False)),
                  scale: Sequence[float] = (1.0, 1.0), interior_point: Sequence[float] | None = (0.0, 0.0, 0.0),
                  name: str = "generic", project: Callable | None = None) -> None:
         self.func = func
@@ -308,7 +313,7 @@ class GenericSurface(Surface):
             with warnings.catch_warnings():  # a function that casts complex to real warns: it is not complex-safe
                 warnings.simplefilter("ignore")
                 z = np.asarray(func(u0 + 1e-30j * np.array([1.0, 0.0])))
-            self._complex = np.iscomplexobj(z) and z.shape == (3,) and np.any(z.imag != 0)
+            self._complex: bool | np.bool_ = np.iscomplexobj(z) and z.shape == (3,) and np.any(z.imag != 0)
         except (TypeError, ValueError):
             self._complex = False
         if self._complex:
@@ -332,7 +337,7 @@ class GenericSurface(Surface):
                         f"{name}: the chart's normal c_u1 x c_u2 points into the body at u = {u.tolist()} "
                         "(towards the interior point); swap u1 and u2 (or negate one) so that it points out")
 
-    def _sample_points(self):
+    def _sample_points(self) -> list[np.ndarray]:
         pts = []
         for f1 in (0.5, 0.3, 0.7):
             for f2 in (0.5, 0.3, 0.7):
@@ -352,7 +357,7 @@ class GenericSurface(Surface):
     def params(self) -> dict:
         return {"shape": self.name, "bounds": [list(b) for b in self.bounds]}
 
-    def _first(self, u):
+    def _first(self, u: np.ndarray) -> np.ndarray:
         if self._complex:
             h = 1e-30
             cols = [np.asarray(self.func(u + 1j * h * e)).imag / h for e in np.eye(2)]
@@ -366,7 +371,7 @@ class GenericSurface(Surface):
             cols.append(d / (60.0 * hi))
         return np.column_stack(cols)
 
-    def derivatives(self, u):
+    def derivatives(self, u: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         u = np.asarray(u, dtype=float)
         c = np.asarray(self.func(u), dtype=float)
         c_u = self._first(u)
@@ -379,7 +384,7 @@ class GenericSurface(Surface):
         c_uu = 0.5 * (c_uu + c_uu.transpose(0, 2, 1))
         return c, c_u, c_uu
 
-    def project(self, p):
+    def project(self, p: ArrayLike) -> np.ndarray:
         if self._project is not None:
             return np.asarray(self._project(p), dtype=float)
         p = np.asarray(p, dtype=float)
@@ -396,17 +401,18 @@ class GenericSurface(Surface):
                 d = np.sum((np.asarray(self.func(np.array([a, b])), dtype=float) - p) ** 2)
                 if d < best_d:
                     best, best_d = np.array([a, b]), d
-        return best
+        return cast(np.ndarray, best)  # None only when func is NaN on the whole grid
 
 
 # ----------------------------------------------------------------------------------------------------
 # shapes by name: the one table from a saved shape name (``Surface.params()["shape"]``) to its class
 #: The built-in surface of each shape name (a hemisphere is a :class:`Sphere` with ``beta`` in [0, pi]).
-SURFACE_CLASSES: dict = {"ellipsoid": Ellipsoid, "sphere": Sphere, "hemisphere": Sphere, "cylinder": Cylinder,
-                         "torus": Torus, "plane": Plane}
+SURFACE_CLASSES: dict[str, type[Surface]] = {
+    "ellipsoid": Ellipsoid, "sphere": Sphere, "hemisphere": Sphere, "cylinder": Cylinder, "torus": Torus,
+    "plane": Plane}
 
 
-def surface_class(shape: str | None) -> type:
+def surface_class(shape: str | None) -> type[Surface]:
     """The class of a built-in shape name; :class:`Surface` (coordinates ``u1``, ``u2``, units unknown)
     for any other name (a generic chart)."""
     return SURFACE_CLASSES.get(shape or "", Surface)

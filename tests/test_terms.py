@@ -1,7 +1,7 @@
 """Every objective term, every limit and every contact mode, on step states of the paper's task.
 
 The classes are found by introspection (every ``Objective`` subclass of ``handplan/step/objectives.py``, every
-``Limit`` subclass of ``handplan/step/limits.py``, every mode constant of ``handplan/step/joint_qp.py``), so a new one
+``Limit`` subclass of ``handplan/step/limits.py``, every ``ContactMode`` subclass of ``handplan/step/contact_modes/``), so a new one
 is tested as soon as it exists, and fails here until the tables below say how to build it and what to
 expect of it:
 
@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from handplan.step import joint_qp as step_qp_module
+from handplan.step.contact_modes import MODE_NAMES, ContactMode, SavedMode, saved_modes
+from handplan.step.contact_modes import MODES as MODE_OBJECTS
 from handplan.model.catalogue import paper_hand
 from handplan.step.limits import (GripMarginLimit, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, Limit,
                              NormalForceLimit)
@@ -41,6 +42,7 @@ from handplan.step.objectives import (ContactForceCost, JointAccelerationCost, J
 from handplan.paper import paper_planner
 from handplan.step.split import SplitStep
 from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
+from handplan.step.contact_modes import F_OUT, F_SLIDE
 from laws import relative_velocity, step_residuals
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -69,7 +71,8 @@ def _public(classes) -> list:
 
 
 def _mode_constants() -> dict:
-    return {name: v for name, v in vars(step_qp_module).items() if name.isupper() and type(v) is int}
+    """Every contact mode class handplan defines, by name: its code (its index in ``contact_modes.MODES``)."""
+    return {c.name: c.code for c in _public(_subclasses(ContactMode))}
 
 
 TERMS = _public(_subclasses(Objective))
@@ -461,6 +464,54 @@ def test_every_mode_solves_with_its_complementarity(recorded, mode_solutions, na
         # and its value is the objective's formulas at it (the joint QP adds 1e-9 |lambda|^2, docs/method.md)
         value = sum(FORMULAS[type(t)](t, st, sol.qdot, sol.force) for t in pl.objectives)
         assert abs(sol.objective - value) <= tol * max(1.0, abs(value)), (where, sol.objective, value)
+
+
+def test_every_mode_class_is_registered_and_saved_apart():
+    """Each mode class sits in ``contact_modes.MODES`` at its code (a new mode file that is not registered fails
+    here); saved codes are separate from search codes: the internal search states (relaxed, unloaded) are saved
+    as the mode they stand for, never under a code of their own, and every saved code names a ``mode_names``
+    entry; ``free`` (a released contact) is a saved code with no mode of the step QP."""
+    classes = _public(_subclasses(ContactMode))
+    assert {c.name for c in classes} == {m.name for m in MODE_OBJECTS}
+    for c in classes:
+        assert type(MODE_OBJECTS[c.code]) is c, c
+    assert MODE_NAMES == ["roll", "slide", "pure-roll", "free"] and list(SavedMode) == [0, 1, 2, 3]
+    for m in MODE_OBJECTS:
+        assert 0 <= m.saved < len(MODE_NAMES)
+        if m.internal:
+            assert MODE_NAMES[m.saved] != m.name and m.saved == SavedMode.SLIDE, m
+        else:
+            assert MODE_NAMES[m.saved] == m.name, m
+    assert saved_modes((ROLL, RELAXED, UNLOADED, SLIDE, PURE_ROLL)) == (0, 1, 1, 1, 2)
+    assert SavedMode.FREE not in {m.saved for m in MODE_OBJECTS}
+
+
+@pytest.mark.parametrize("name", sorted(MODES), ids=str)
+def test_mode_force_block_is_its_cone(name):
+    """A mode's force columns map non-negative variables into its force set, checked against the cone
+    directly: roll / pure-roll inside the true cone (the inscribed pyramid), relaxed inside the cone of
+    mu / cos(pi/N), slide on the cone's edge against the slip direction, unloaded nothing."""
+    from handplan.step.joint_qp import pyramid_edges
+    mode = MODE_OBJECTS[MODES[name]]
+    mu, facets = 0.5, 8
+    E_in, E_out = pyramid_edges(mu, facets), pyramid_edges(mu, facets, outer=True)
+    d = np.array([math.cos(0.7), math.sin(0.7)])
+    cols = mode.force_columns(E_in, E_out, mu, d)
+    size = mode.block_size(facets)
+    if cols is None:
+        assert size == 0
+        return
+    assert cols.shape == (3, size)
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        F = cols @ rng.uniform(0.0, 1.0, size)
+        ft, fn = np.hypot(F[0], F[1]), F[2]
+        assert fn >= 0
+        if mode.force == F_SLIDE:
+            assert abs(ft - mu * fn) <= 1e-12 * max(1.0, fn) and F[:2] @ d <= 1e-15
+        else:
+            bound = mu / math.cos(math.pi / facets) if mode.force == F_OUT else mu
+            assert ft <= bound * fn * (1 + 1e-12)
 
 
 def test_sliding_is_tested_loaded_and_slipping(mode_solutions):

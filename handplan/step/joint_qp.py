@@ -39,6 +39,7 @@ import numpy as np
 
 from handplan.exceptions import ParameterError
 from handplan.step.backends import INF, QPProblem, QPSolution, QPSolverBase, make_solver
+from handplan.step.contact_modes import MODE_NAMES, MODES, PURE_ROLL, RELAXED, ROLL, SLIDE, SLIDING, UNLOADED
 from handplan.step.limits import (
     GripMarginLimit,
     JointAccelerationLimit,
@@ -57,7 +58,6 @@ from handplan.step.objectives import (
 )
 from handplan.step.state import StepState
 
-ROLL, SLIDE, PURE_ROLL, RELAXED, UNLOADED = 0, 1, 2, 3, 4
 #: Built-in objective terms whose Hessian depends only on the weight, the sizes and ``dt`` (exact types:
 #: a subclass may override ``cost``).
 _CONSTANT_HESSIAN = frozenset({JointVelocityCost, ContactForceCost, SlipCost, SpinCost, JointAccelerationCost})
@@ -68,8 +68,6 @@ _CONSTANT_ROWS = {
     NormalForceLimit: lambda lim: (lim.minimum, lim.maximum),
     GripMarginLimit: lambda lim: (lim.margin, lim.facets),
 }
-#: Names of the modes saved in a plan (``mode`` indexes this list).
-MODE_NAMES = ["roll", "slide", "pure-roll"]
 
 
 class Prepared(NamedTuple):
@@ -121,7 +119,7 @@ class StepSolution(NamedTuple):
 
     @property
     def n_sliding(self) -> int:
-        return sum(1 for m in self.modes if m in (SLIDE, UNLOADED))
+        return sum(1 for m in self.modes if m in SLIDING)
 
 
 def _as_n(v, n: int) -> np.ndarray:
@@ -289,7 +287,7 @@ class StepQP:
         return out
 
     def _block_size(self, mode: int) -> int:
-        return 2 if mode == SLIDE else 0 if mode == UNLOADED else self.facets
+        return MODES[mode].block_size(self.facets)
 
     def build(self, prep: Prepared, modes: Sequence[int], directions=None):
         """The QP of a mode assignment.
@@ -350,16 +348,14 @@ class StepQP:
         dirs = np.zeros((k, 2))
         for i, m in enumerate(modes):
             c0 = cols[i]
-            if m == SLIDE:
+            mode = MODES[m]
+            if mode.directed:
                 d = np.asarray(directions[i], dtype=float)
                 d = d / np.linalg.norm(d)
                 dirs[i] = d
-                Y[f0 + 3 * i:f0 + 3 * i + 3, c0] = (-self.mu * d[0], -self.mu * d[1], 1.0)
-            elif m == UNLOADED:
-                pass
-            else:
-                E = self.E_out if m == RELAXED else self.E_in
-                Y[f0 + 3 * i:f0 + 3 * i + 3, c0:c0 + self.facets] = E
+            block = mode.force_columns(self.E_in, self.E_out, self.mu, dirs[i])
+            if block is not None:
+                Y[f0 + 3 * i:f0 + 3 * i + 3, c0:c0 + block.shape[1]] = block
             eqW += st.wrench_map[i] @ Y[f0 + 3 * i:f0 + 3 * i + 3]
         return Y, cols, dirs, eqW
 
@@ -377,20 +373,10 @@ class StepQP:
             A_rows.append(row)
             b_vals.append([self.gap_gain * st.gap[i] / st.dt - st.a[i, 2]])
             groups.append("contact maintenance")
-            if m in (ROLL, PURE_ROLL, SLIDE):
-                rows = np.zeros((2, nx))
-                rows[:, :n] = -st.B[i, :2]
-                if m == SLIDE:
-                    rows[:, cols[i] + 1] = -dirs[i]
+            for rows, rhs, gr in MODES[m].tangential_rows(st.B[i], st.a[i], st.D[i], st.c[i], n, nx, cols[i], dirs[i]):
                 A_rows.append(rows)
-                b_vals.append(-st.a[i, :2])
-                groups += ["rolling" if m != SLIDE else "sliding"] * 2
-            if m == PURE_ROLL:
-                row = np.zeros((1, nx))
-                row[0, :n] = -st.D[i, 2]
-                A_rows.append(row)
-                b_vals.append([-st.c[i, 2]])
-                groups.append("no spin")
+                b_vals.append(rhs)
+                groups += gr
         A = np.vstack(A_rows)
         b = np.concatenate([np.atleast_1d(v) for v in b_vals]).astype(float)
         return A, b, groups
@@ -400,15 +386,12 @@ class StepQP:
         H = Y.T @ prep.Hy @ Y
         g = Y.T @ (prep.Hy @ prep.y0 + prep.gy)
         for i, m in enumerate(modes):
-            if m == SLIDE:
-                # normal force and slip speed: regularised like the edge weights, so that H is
-                # positive definite for solvers that need it (quadprog)
-                idx = np.arange(cols[i], cols[i] + 2)
-            elif m == UNLOADED:
-                continue
-            else:
-                idx = np.arange(cols[i], cols[i] + self.facets)
-            H[idx, idx] += 2 * self.lambda_reg
+            # every force variable (edge weights; a sliding contact's normal force and slip speed) is
+            # regularised, so that H is positive definite for solvers that need it (quadprog)
+            size = self._block_size(m)
+            if size:
+                idx = np.arange(cols[i], cols[i] + size)
+                H[idx, idx] += 2 * self.lambda_reg
         # Objective scaled to unit curvature: the solution is unchanged, the solvers' tolerances and the
         # elastic penalty below become independent of the objective's units (|qddot|^2 carries 1/dt^2).
         scale = max(1.0, float(np.max(np.abs(H))))
@@ -447,7 +430,7 @@ class StepQP:
         dirs = np.zeros((st.k, 2))
         if directions is not None:
             for i, m in enumerate(modes):
-                if m == SLIDE:
+                if MODES[m].directed:
                     d = np.asarray(directions[i], dtype=float)
                     dirs[i] = d / np.linalg.norm(d)
         if np.any(prep.qdot_lower > prep.qdot_upper + 1e-12):
@@ -474,14 +457,21 @@ class StepQP:
         y = Y @ sol.x + prep.y0
         obj = float(0.5 * y @ prep.Hy @ y + prep.gy @ y + prep.offset)
         for i, m in enumerate(modes):
-            if m != UNLOADED:
-                lam = sol.x[cols[i]:cols[i] + self._block_size(m)]
+            size = self._block_size(m)
+            if size:
+                lam = sol.x[cols[i]:cols[i] + size]
                 obj += float(self.lambda_reg * lam @ lam)
         n, k = st.n, st.k
         slip = y[st.slip_slice].reshape(k, 2)
         for i, m in enumerate(modes):
-            if m == UNLOADED:
+            if m == UNLOADED:  # the slip the objective chose is its direction
                 nv = np.linalg.norm(slip[i])
                 dirs[i] = slip[i] / nv if nv > 1e-15 else (1.0, 0.0)
         return StepSolution(modes, dirs, "solved", obj, y[:n].copy(), y[st.force_slice].reshape(k, 3),
                             y[st.slip_slice].reshape(k, 2), y[st.spin_slice].copy(), qp, sol)
+
+
+# The mode codes and saved names are defined by handplan.step.contact_modes; re-exported here for the
+# modules that build assignments next to the step QP.
+__all__ = ["MODE_NAMES", "PURE_ROLL", "RELAXED", "ROLL", "SLIDE", "UNLOADED", "Prepared", "StepQP", "StepSolution",
+           "pyramid_edges"]

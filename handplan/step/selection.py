@@ -52,7 +52,8 @@ from typing import NamedTuple
 import numpy as np
 
 from handplan.exceptions import ParameterError
-from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, Prepared, StepQP, StepSolution
+from handplan.step.contact_modes import PURE_ROLL, RELAXED, ROLL, SLIDE, SLIDING, UNLOADED, saved_modes
+from handplan.step.joint_qp import Prepared, StepQP, StepSolution
 from handplan.step.split import SplitStep
 
 MODE_SETS = ("general", "rolling", "pure-rolling")
@@ -72,11 +73,6 @@ class Selection(NamedTuple):
     evaluated: int
     candidates: dict
     infeasible: StepSolution | None = None
-
-
-def saved_modes(modes) -> tuple:
-    """The saved mode codes of an assignment (``unloaded`` is saved as ``slide``)."""
-    return tuple(SLIDE if m == UNLOADED else int(m) for m in modes)
 
 
 def _tie(a: float, b: float, tol: float) -> float:
@@ -251,7 +247,7 @@ class ModeSelector:
             if improved is None:
                 return best
             best = improved
-            current = frozenset(i for i, m in enumerate(best.modes) if m in (SLIDE, UNLOADED))
+            current = frozenset(i for i, m in enumerate(best.modes) if m in SLIDING)
 
     # ------------------------------------------------------------------------------------------------
     def _sliding_set(self, S: tuple, rel: StepSolution, incumbent: StepSolution | None) -> StepSolution | None:

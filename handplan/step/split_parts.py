@@ -8,20 +8,26 @@ from typing import NamedTuple
 import numpy as np
 
 from handplan.step.active_set import INF
-from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED
+from handplan.step.contact_modes import (  # noqa: F401  (the roles, re-exported for the split's parts)
+    F_IN,
+    F_OUT,
+    F_SLIDE,
+    F_ZERO,
+    K_FREE,
+    K_PURE,
+    K_ROLL,
+    K_SLIDE,
+    MODES,
+)
 
 #: Facets of the circumscribed pyramid of the relaxation (the bound of a sliding contact).
 RELAXED_FACETS = 64
 
 _BIG = INF / 2
 
-#: Kinematic role of each mode: rolling, pure rolling, sliding along ``d``, free slip.
-K_ROLL, K_PURE, K_SLIDE, K_FREE = 0, 1, 2, 3
-#: Force role of each mode: inscribed pyramid, sliding on the cone's edge, circumscribed pyramid, none.
-F_IN, F_SLIDE, F_OUT, F_ZERO = 0, 1, 2, 3
-
-_KIN_ROLE = {ROLL: K_ROLL, PURE_ROLL: K_PURE, SLIDE: K_SLIDE, RELAXED: K_FREE, UNLOADED: K_FREE}
-_FORCE_ROLE = {ROLL: F_IN, PURE_ROLL: F_IN, SLIDE: F_SLIDE, RELAXED: F_OUT, UNLOADED: F_ZERO}
+#: Kinematic and force role of each mode code (:class:`handplan.step.contact_modes.ContactMode`).
+_KIN_ROLE = {m.code: m.kinematic for m in MODES}
+_FORCE_ROLE = {m.code: m.force for m in MODES}
 
 
 class PartSolution(NamedTuple):

@@ -133,7 +133,7 @@ class PlannerSettings:
         modes: ``"general"``, ``"rolling"`` or ``"pure-rolling"``.
         enumerate_max: Largest number of contacts for exhaustive mode enumeration.
         gap_gain: Share of the measured gap closed per step.
-        contact_tolerance: Largest |gap| before a contact is lost [m].
+        contact_tolerance: Largest ``|gap|`` before a contact is lost [m].
         gravity: Gravity [m/s^2] (palm frame).
     """
 

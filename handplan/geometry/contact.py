@@ -241,11 +241,11 @@ def find_contacts(hand: HandLike, q: ArrayLike, obj: BodyLike, R_o: ArrayLike, p
         hand: :class:`handplan.model.hand.HandModel`.
         q: Joint positions [rad].
         obj: :class:`handplan.model.objects.ObjectModel`.
-        tolerance: Largest allowed |gap| [m].
+        tolerance: Largest allowed ``|gap|`` [m].
         guesses: Optional list of ``(u_object, u_finger)`` initial guesses.
 
     Raises:
-        ContactLostError: If a fingertip's |gap| exceeds ``tolerance`` (names the finger and the gap).
+        ContactLostError: If a fingertip's ``|gap|`` exceeds ``tolerance`` (names the finger and the gap).
     """
     hand.update(q)
     out = []

@@ -194,7 +194,7 @@ class Result:
 
         Keys: ``steps``, ``steps_requested``, ``duration`` [s], ``contacts``, ``joints``, ``fingers``,
         ``solver``, ``mode_share`` (share of contact-steps per mode name), ``max_abs_gap`` [m],
-        ``median_step_time`` [s], ``joint_velocity_cost`` (sum |qdot|^2 dt [rad^2/s]), ``max_normal_force``
+        ``median_step_time`` [s], ``joint_velocity_cost`` (:math:`\\sum |\\dot q|^2 dt` [rad^2/s]), ``max_normal_force``
         [N], ``min_normal_force`` (the plan's smallest normal force [N]), ``min_normal_force_finger`` (whose),
         ``min_cone_margin`` (the smallest distance of a force from the friction cone's edge [N]),
         ``stopped`` (``meta.stopped`` or ``None``), ``path``.

@@ -130,7 +130,7 @@ class Simulation:
     def drop(self) -> dict | None:
         """Why the object counts as dropped, or ``None``: ``{"time", "reason", "message"}``; for a lost
         contact also ``contact``, ``finger``, ``duration`` [s], and the plan's force on that contact then:
-        ``plan_normal_force_N`` and ``plan_friction_ratio`` (|F_t| / (mu F_n); 1 is the cone's edge), the
+        ``plan_normal_force_N`` and ``plan_friction_ratio`` (:math:`|F_t| / (\\mu F_n)`; 1 is the cone's edge), the
         usual reason (a grip near zero, or a force on the cone's edge)."""
         drop_time = self.settings.drop_time
         losses = [x for x in self.lost_contacts() if x["duration"] > drop_time + 1e-12]

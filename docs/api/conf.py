@@ -1,0 +1,67 @@
+"""Sphinx configuration of handplan's API documentation (built from the docstrings).
+
+Build from the repository's root (the docs extra: ``pip install ".[docs]"``)::
+
+    python -m sphinx -W --keep-going -b html docs/api docs/_build/api
+
+Every object is documented at the module that defines it: re-exports (``handplan.Result``,
+``handplan.scenario.resolve``, ...) are not documented a second time (``ignore-module-all`` below makes
+autodoc list a module's own definitions only, whatever its ``__all__`` re-exports).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))  # the checkout's handplan, installed or not
+
+import handplan  # noqa: E402
+
+project = "handplan"
+author = "the handplan authors"
+copyright = "the handplan authors, Apache-2.0"  # noqa: A001
+version = release = handplan.__version__
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.napoleon",
+    "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",
+]
+
+# Google-style docstrings (Args:, Returns:, Raises:, Attributes:). Args and Attributes are rendered by
+# napoleon as one list each ("name (type) -- text"), not as :param:/:ivar: fields: the docstrings name
+# several arguments on one line ("a, B: ..."), which those fields would split into a type and a name;
+# and a dataclass's fields listed under Attributes are not described a second time as attributes.
+napoleon_google_docstring = True
+napoleon_numpy_docstring = False
+napoleon_use_param = False
+napoleon_use_ivar = False
+napoleon_custom_sections = [("Attributes", "params_style")]
+napoleon_use_rtype = False
+
+autodoc_default_options = {
+    "members": True,
+    "show-inheritance": True,
+    "member-order": "bysource",
+    "ignore-module-all": True,
+}
+autodoc_typehints = "signature"
+autodoc_preserve_defaults = True
+autodoc_class_signature = "mixed"
+# Every extra is installed by the docs extra (it includes the test extra's packages), so nothing is mocked
+# except what only a user's machine has: example-robot-data (the hands extra) is imported lazily anyway.
+autodoc_mock_imports: list[str] = []
+
+# A docstring's ``code`` is code; single backticks too (the docstrings' habit from Markdown).
+default_role = "code"
+
+# MathJax: served from its CDN when the pages are read in a browser; the build fetches nothing.
+html_theme = "alabaster"
+html_theme_options = {"description": "quasistatic motion/force planning for multifingered hands", "fixed_sidebar": True}
+html_static_path: list[str] = []
+templates_path: list[str] = []
+exclude_patterns = ["_build", "README.md"]
+root_doc = "index"

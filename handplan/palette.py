@@ -6,10 +6,20 @@ Colours are hex strings (matplotlib's form); :func:`rgb` gives the viewer's RGB 
 
 from __future__ import annotations
 
-#: Colour of each contact mode (``meta.mode_names``), by mode name.
-MODE_COLOURS = {"roll": "#B0B0B0", "slide": "#F0E442", "pure-roll": "#505050"}
+#: Colour of each contact mode (``meta.mode_names``), by mode name: roll green (clear against the viewer's
+#: teal object and light background, and in hue far from the slide yellow, the fingertips' orange, the links'
+#: blue and the slip arrows' magenta), slide yellow, pure-roll dark grey, free (a released contact, finger
+#: gaiting) a light grey that the figures hatch and the viewer never draws (a released finger has no marker).
+MODE_COLOURS = {"roll": "#33A02C", "slide": "#F0E442", "pure-roll": "#505050", "free": "#D9D9D9"}
 #: Colour of a mode without an entry in :data:`MODE_COLOURS`.
 OTHER_MODE_COLOUR = "#FF00FF"
+#: Colour of the hatch of the free mode's bars in the figures' mode timelines.
+FREE_HATCH_COLOUR = "#8C8C8C"
+
+
+def mode_colour(name: str) -> str:
+    """The colour of mode ``name`` as ``#RRGGBB`` (:data:`OTHER_MODE_COLOUR` for an unknown mode)."""
+    return MODE_COLOURS.get(name, OTHER_MODE_COLOUR)
 
 
 def rgb(colour: str) -> tuple[float, float, float]:
@@ -22,7 +32,7 @@ def rgb(colour: str) -> tuple[float, float, float]:
 
 def mode_rgb(name: str) -> tuple[float, float, float]:
     """The colour of mode ``name`` as RGB in [0, 1] (:data:`OTHER_MODE_COLOUR` for an unknown mode)."""
-    return rgb(MODE_COLOURS.get(name, OTHER_MODE_COLOUR))
+    return rgb(mode_colour(name))
 
 
-__all__ = ["MODE_COLOURS", "OTHER_MODE_COLOUR", "mode_rgb", "rgb"]
+__all__ = ["FREE_HATCH_COLOUR", "MODE_COLOURS", "OTHER_MODE_COLOUR", "mode_colour", "mode_rgb", "rgb"]

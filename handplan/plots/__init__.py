@@ -26,6 +26,13 @@ Comparison figures of several plans (:func:`plot_results`, folder ``comparison``
 joint velocities of the same finger across plans, contact-force magnitudes, the cumulative joint
 velocity cost :math:`\int|\dot q|^2 dt` and the share of sliding contact-steps.
 
+Released contacts (finger gaiting: the plan's ``active`` flags, read by :func:`contact_active`): their
+samples are masked, gaps in the lines rather than zeros drawn as data (forces, slip, friction ratio, gap
+and drift, grip, contact paths); the modes timeline shows them as ``free`` (hatched); a finger's force and
+joint-velocity figures shade its released spans, the figures of every contact mark each release (dotted)
+and touchdown (dash-dot) in the contact's colour, the contact paths with triangles (up: release, down:
+touchdown); sliding shares are of the held contact-steps.
+
 Colours: one per finger (:data:`FINGER_COLOURS`, contact ``i`` is finger ``i``), the same in every
 figure of one plan; within a finger's figure, components and joints differ by line style and shade. In
 comparison figures, one per plan (:data:`CASE_COLOURS`, a qualitative palette), with a line style and
@@ -50,15 +57,22 @@ from handplan.plots.common import (
                                    FIGURE_PIXELS,
                                    FINGER_COLOUR_NAMES,
                                    FINGER_COLOURS,
+                                   FREE_MODE,
                                    JOINT_STYLES,
                                    SUPPORTED_FORMATS,
                                    PlotError,
+                                   active_sliding_share,
                                    case_label,
+                                   contact_active,
                                    finger_colour,
                                    finger_slug,
+                                   gait_count,
+                                   gait_events,
                                    load,
                                    objective_name,
+                                   released_spans,
                                    save_figure,
+                                   state_active,
 )
 from handplan.plots.compare import (
                                    case_colour,
@@ -100,4 +114,7 @@ __all__ = [
     # also public: the styles and the other kinds of figure
     "CASE_MARKERS", "CASE_STYLES", "COMPONENT_STYLES", "DRIFT_FLOOR", "JOINT_STYLES", "finger_slug", "OPTIONAL_KINDS",
     "fig_grip",
+    # released contacts (finger gaiting)
+    "FREE_MODE", "contact_active", "state_active", "gait_events", "gait_count", "released_spans",
+    "active_sliding_share",
 ]

@@ -219,6 +219,122 @@ def _contact_frames(r: Result):
     return r.object_normal[:-1]
 
 
+# ----------------------------------------------------------------------------------------------------
+# inactive contacts (finger gaiting, issue 17): what every reader of a plan (the figures, the viewer, the
+# sweep table, the MuJoCo replay's measures) takes a released contact to be
+#: Name of the mode of a released contact (``meta.mode_names``).
+FREE_MODE = "free"
+
+
+def contact_active(r: Result) -> np.ndarray:
+    """Whether each contact is held in each step, booleans (N, k) (``docs/result-format.md``: the
+    ``active`` array; all true for a plan without it, every contact held throughout). The one place the
+    readers of a plan take it from."""
+    active = getattr(r, "active", None)
+    if active is None:
+        active = r.arrays.get("active")
+    N, k = r.n_steps, r.n_contacts
+    if active is None:
+        return np.ones((N, k), dtype=bool)
+    return np.asarray(active, dtype=bool).reshape(N, k)
+
+
+def state_active(r: Result) -> np.ndarray:
+    """Whether each contact touches the object at each state, booleans (N+1, k): false at a state both
+    of whose steps (the one ending there and the one starting there) release the contact, where the
+    state rows hold the closest points of a fingertip off the object, not a contact; true at the release
+    and touchdown instants themselves."""
+    a = contact_active(r)
+    if a.shape[0] == 0:
+        return np.ones((1, r.n_contacts), dtype=bool)
+    before = np.concatenate((a[:1], a), axis=0)  # the step ending at state s (state 0: step 0)
+    after = np.concatenate((a, a[-1:]), axis=0)  # the step starting at state s (state N: step N-1)
+    return before | after
+
+
+def masked(values, active) -> np.ndarray:
+    """``values`` as floats with NaN where ``active`` is false (a line drawn with gaps there)."""
+    out = np.array(values, dtype=float)
+    out[~np.asarray(active, dtype=bool)] = np.nan
+    return out
+
+
+def gait_events(r: Result) -> list[tuple[int, str, int]]:
+    """The releases and touchdowns of a plan, ``[(contact, "release" | "touchdown", step)]`` in time order:
+    a release at the first step a contact is not held, a touchdown at the first step it is held again
+    (both at time ``t[step]``), from the ``active`` flags (:func:`contact_active`)."""
+    a = contact_active(r)
+    out = []
+    for s in range(1, a.shape[0]):
+        for i in range(a.shape[1]):
+            if a[s - 1, i] != a[s, i]:
+                out.append((i, "touchdown" if a[s, i] else "release", s))
+    return out
+
+
+def gait_count(r: Result) -> int:
+    """Number of gaits of a plan: the entries of ``meta["gait"]`` when it has them, else the releases
+    seen in its ``active`` flags (:func:`gait_events`)."""
+    gaits = r.meta.get("gait")
+    if isinstance(gaits, list):
+        return len(gaits)
+    return sum(1 for _, kind, _ in gait_events(r) if kind == "release")
+
+
+def active_sliding_share(r: Result, per_contact: bool = False):
+    """Share of the held contact-steps in which the contact slides, in [0, 1] (0 without any): a
+    released contact neither slides nor rolls. ``per_contact``: each contact's share of its own held
+    steps, shape (k,). Equal to :func:`handplan.results.sliding_share` (per contact:
+    ``sliding_share_per_contact``) for a plan without released contacts."""
+    from handplan.results import sliding
+
+    a = contact_active(r)
+    s = sliding(r) & a
+    if per_contact:
+        n = a.sum(axis=0)
+        return np.where(n > 0, s.sum(axis=0) / np.maximum(n, 1), 0.0)
+    n = int(a.sum())
+    return float(s.sum() / n) if n else 0.0
+
+
+def released_spans(r: Result, contact: int) -> list[tuple[float, float]]:
+    """The time spans [s] over which ``contact`` is released, ``[(t_release, t_touchdown)]`` (the end of
+    the plan when it never touches down again)."""
+    a = contact_active(r)[:, contact]
+    out, start = [], None
+    for s, held in enumerate(a):
+        if not held and start is None:
+            start = s
+        elif held and start is not None:
+            out.append((float(r.t[start]), float(r.t[s])))
+            start = None
+    if start is not None:
+        out.append((float(r.t[start]), float(r.t[len(a)])))
+    return out
+
+
+#: Look of a released span in a finger's own figure (shaded) and of a release / touchdown line in the
+#: figures of every finger (in the finger's colour).
+RELEASED_SHADE = {"color": "0.88", "zorder": 0}
+EVENT_STYLES = {"release": (0, (1, 2)), "touchdown": (0, (5, 2, 1, 2))}
+
+
+def _mark_gaits(r: Result, axes, contact: int | None = None) -> None:
+    """Mark the gaits on time axes: ``contact`` given, its released spans shaded ("released"); else a
+    vertical line at each release (dotted) and touchdown (dash-dot) of every contact, in its colour.
+    Nothing for a plan without released contacts."""
+    for ax in np.ravel(axes):
+        if contact is not None:
+            for j, (t0, t1) in enumerate(released_spans(r, contact)):
+                ax.axvspan(t0, t1, label="released (not touching)" if j == 0 else None, **RELEASED_SHADE)
+            continue
+        seen = set()
+        for i, kind, s in gait_events(r):
+            ax.axvline(float(r.t[s]), color=finger_colour(i), lw=0.9, ls=EVENT_STYLES[kind],
+                       label=None if kind in seen else kind)
+            seen.add(kind)
+
+
 
 # ----------------------------------------------------------------------------------------------------
 # saving

@@ -24,14 +24,17 @@ from handplan.plots.common import (
     _outdir,
     _slug,
     _steps,
+    active_sliding_share,
     case_label,
+    contact_active,
     finger_colour,
     finger_slug,
     load,
+    masked,
     save_figure,
 )
 from handplan.plots.plan import plot_result
-from handplan.results import Result, sliding_share_per_contact
+from handplan.results import Result
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -81,7 +84,8 @@ def fig_compare_joint_velocities(results: Sequence[Result], labels: Sequence[str
 
 
 def fig_compare_force_norm(results: Sequence[Result], labels: Sequence[str]) -> Figure:
-    """Magnitude of each finger's contact force [N] vs time [s] across plans (one panel per finger)."""
+    """Magnitude of each finger's contact force [N] vs time [s] across plans (one panel per finger); gaps
+    where a plan releases the contact."""
     for r in results:
         _check(r)
     k = results[0].n_contacts
@@ -90,7 +94,7 @@ def fig_compare_force_norm(results: Sequence[Result], labels: Sequence[str]) -> 
     for i in range(k):
         a = ax[0, i]
         for j, (r, lab) in enumerate(zip(results, labels)):
-            t, f = _steps(r, np.linalg.norm(r.contact_force[:, i], axis=1))
+            t, f = _steps(r, masked(np.linalg.norm(r.contact_force[:, i], axis=1), contact_active(r)[:, i]))
             a.plot(t, f, drawstyle="steps-post", color=case_colour(j), lw=1.3, label=lab, **_case_marks(j, r))
         a.set_title(results[0].finger_names[i], fontsize=10)
         a.set_xlabel("time [s]")
@@ -123,7 +127,8 @@ def fig_compare_joint_velocity_cost(results: Sequence[Result], labels: Sequence[
 
 
 def fig_compare_sliding(results: Sequence[Result], labels: Sequence[str]) -> Figure:
-    """Share of steps [%] in which each finger slides, per plan (bars in the fingers' colours)."""
+    """Share of steps [%] in which each finger slides, per plan (bars in the fingers' colours): of the
+    steps its contact is held (all of them but a released contact's)."""
     for r in results:
         _check(r)
     fig, ax = _figure()
@@ -132,11 +137,11 @@ def fig_compare_sliding(results: Sequence[Result], labels: Sequence[str]) -> Fig
     x = np.arange(len(results))
     width = 0.8 / k
     for i in range(k):
-        vals = [100 * sliding_share_per_contact(r)[i] if i < r.n_contacts else 0 for r in results]
+        vals = [100 * active_sliding_share(r, per_contact=True)[i] if i < r.n_contacts else 0 for r in results]
         ax.bar(x - 0.4 + width * (i + 0.5), vals, width, color=finger_colour(i), label=results[0].finger_names[i])
     ax.set_xticks(x)
     ax.set_xticklabels(labels, rotation=20, ha="right", fontsize=7)
-    ax.set_ylabel("sliding steps [% of the plan's steps]")
+    ax.set_ylabel("sliding steps [% of the held steps]")
     ax.set_ylim(0, 105)
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(loc="best", fontsize=8)

@@ -11,12 +11,13 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from handplan.geometry.surfaces import coordinates
-from handplan.palette import MODE_COLOURS  # the mode timelines' colours, shared with the viewer
+from handplan.palette import FREE_HATCH_COLOUR, mode_colour  # the mode timelines' colours, shared with the viewer
 from handplan.plots.common import (
     _GREEK,
     CASE_STYLES,
     COMPONENT_STYLES,
     DRIFT_FLOOR,
+    FREE_MODE,
     JOINT_STYLES,
     PlotError,
     _check,
@@ -27,17 +28,23 @@ from handplan.plots.common import (
     _formats,
     _joint_label,
     _label,
+    _mark_gaits,
     _mark_stop,
     _min_span,
     _outdir,
     _shade,
     _steps,
+    active_sliding_share,
+    contact_active,
     finger_colour,
     finger_slug,
+    gait_events,
     load,
+    masked,
     save_figure,
+    state_active,
 )
-from handplan.results import Result, normal_force, sliding_share
+from handplan.results import Result, normal_force
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -69,7 +76,8 @@ def fig_object_velocity(r: Result, label: str | None = None) -> Figure:
 
 def fig_contact_forces(r: Result, finger: int, label: str | None = None) -> Figure:
     """Components x, y, z (palm frame) of the force finger ``finger`` applies on the object [N] vs time
-    [s] (the paper's Figs. 7-9); the object's weight m g is drawn for reference."""
+    [s] (the paper's Figs. 7-9); the object's weight m g is drawn for reference. Where the contact is
+    released (finger gaiting) the lines have gaps and the span is shaded."""
     _check(r)
     k = r.n_contacts
     if not 0 <= finger < k:
@@ -78,8 +86,9 @@ def fig_contact_forces(r: Result, finger: int, label: str | None = None) -> Figu
     colour = finger_colour(finger)
     fig, ax = _figure()
     ax = ax[0, 0]
+    held = contact_active(r)[:, finger]
     for c, comp in enumerate("xyz"):
-        t, f = _steps(r, r.contact_force[:, finger, c])
+        t, f = _steps(r, masked(r.contact_force[:, finger, c], held))
         ax.plot(t, f, drawstyle="steps-post", color=_shade(colour, c, 3), ls=COMPONENT_STYLES[c], lw=1.6,
                 label=f"F{comp}")
     mass = r.meta.get("object", {}).get("mass")
@@ -91,13 +100,15 @@ def fig_contact_forces(r: Result, finger: int, label: str | None = None) -> Figu
     ax.set_xlabel("time [s]")
     ax.set_ylabel("contact force on the object [N]")
     ax.grid(True, alpha=0.3)
+    _mark_gaits(r, [ax], finger)
     suffix = _mark_stop(r, [ax])
     ax.legend(loc="best", fontsize=8)
     return _finish(fig, f"Contact force of {name} (palm frame)\n{_label(r, label)}{suffix}")
 
 
 def fig_joint_velocities(r: Result, finger: int, label: str | None = None) -> Figure:
-    """Joint velocities [rad/s] of finger ``finger`` vs time [s] (the paper's Figs. 10-18)."""
+    """Joint velocities [rad/s] of finger ``finger`` vs time [s] (the paper's Figs. 10-18); the spans
+    over which its contact is released (finger gaiting) are shaded."""
     _check(r)
     k = r.n_contacts
     if not 0 <= finger < k:
@@ -117,6 +128,7 @@ def fig_joint_velocities(r: Result, finger: int, label: str | None = None) -> Fi
     ax.set_xlabel("time [s]")
     ax.set_ylabel("joint velocity [rad/s]")
     ax.grid(True, alpha=0.3)
+    _mark_gaits(r, [ax], finger)
     suffix = _mark_stop(r, [ax])
     ax.legend(loc="best", fontsize=8)
     return _finish(fig, f"Joint velocities of {name}\n{_label(r, label)}{suffix}")
@@ -132,29 +144,38 @@ def fig_contact_paths(r: Result, label: str | None = None) -> Figure:
     (``u_object``, e.g. cylinder :math:`\\eta` [rad] vs :math:`\\xi` [m]; top row) and on its fingertip
     (``u_finger``, sphere :math:`\\beta` vs :math:`\\alpha` [rad]; bottom row); a circle marks the
     start, a cross the end. Fingers whose paths share coordinates (three fingertips all at
-    :math:`\\alpha = 0`) each have their own panels, so none hides another."""
+    :math:`\\alpha = 0`) each have their own panels, so none hides another. A released contact (finger
+    gaiting) leaves a gap in its path, from its release (a triangle up) to its touchdown (a triangle
+    down): the states in between hold the closest points of a fingertip off the object."""
     _check(r)
     k = r.n_contacts
     fig, ax = _figure(2, max(k, 1))
     obj_shape = r.meta.get("object", {}).get("shape")
     l0, l1 = _coord_labels(obj_shape)
+    touching = state_active(r)
+    events = gait_events(r)
     for i, name in enumerate(r.finger_names):
         c = finger_colour(i)
         top, bottom = ax[0, i], ax[1, i]
-        u = r.u_object[:, i]
+        u = masked(r.u_object[:, i], np.repeat(touching[:, i, None], 2, axis=1))
         top.plot(u[:, 1], u[:, 0], color=c, lw=1.6, label=name)
         top.plot(u[0, 1], u[0, 0], "o", color=c, mfc="none", ms=7)
         top.plot(u[-1, 1], u[-1, 0], "x", color=c, ms=7)
+        mine = [(kind, s) for j, kind, s in events if j == i]
+        for kind, s in mine:
+            top.plot(u[s, 1], u[s, 0], "^" if kind == "release" else "v", color=c, ms=6)
         _min_span(top, 0.05, "y")
         _min_span(top, 0.005, "x")
         top.set_xlabel(l1, fontsize=8)
         top.set_title(f"{name}", fontsize=10, color=c, fontweight="bold")
         shape = r.meta["fingertips"][i].get("surface", {}).get("shape")
         f0, f1 = _coord_labels(shape)
-        u = r.u_finger[:, i]
+        u = masked(r.u_finger[:, i], np.repeat(touching[:, i, None], 2, axis=1))
         bottom.plot(u[:, 0], u[:, 1], color=c, lw=1.6, label=name)
         bottom.plot(u[0, 0], u[0, 1], "o", color=c, mfc="none", ms=7)
         bottom.plot(u[-1, 0], u[-1, 1], "x", color=c, ms=7)
+        for kind, s in mine:
+            bottom.plot(u[s, 0], u[s, 1], "^" if kind == "release" else "v", color=c, ms=6)
         _min_span(bottom, 0.05, "x")
         _min_span(bottom, 0.05, "y")
         bottom.set_xlabel(f0, fontsize=8)
@@ -172,6 +193,9 @@ def fig_contact_paths(r: Result, label: str | None = None) -> Figure:
                for i, name in enumerate(r.finger_names)]
     handles += [matplotlib.lines.Line2D([], [], color="k", marker="o", mfc="none", ls="none", label="start"),
                 matplotlib.lines.Line2D([], [], color="k", marker="x", ls="none", label="end")]
+    kinds = {kind for _, kind, _ in events}
+    handles += [matplotlib.lines.Line2D([], [], color="k", marker=m, ls="none", label=kind)
+                for kind, m in (("release", "^"), ("touchdown", "v")) if kind in kinds]
     fig.legend(handles=handles, loc="outside lower center", fontsize=8, ncols=len(handles))
     stop = r.stopped
     suffix = f"\n(stopped at step {stop.get('step')}: {stop.get('reason')})" if stop else ""
@@ -179,22 +203,26 @@ def fig_contact_paths(r: Result, label: str | None = None) -> Figure:
 
 
 def fig_contact_modes(r: Result, label: str | None = None) -> Figure:
-    """Timeline of each contact's mode (``meta.mode_names``: roll, slide, pure roll) vs time [s]."""
+    """Timeline of each contact's mode (``meta.mode_names``: roll, slide, pure roll, and free for a
+    released contact, hatched) vs time [s]; the legend lists the modes the plan uses, the title the
+    sliding share of the held contact-steps."""
     _check(r)
     fig, ax = _figure()
     ax = ax[0, 0]
     names = r.mode_names
     k = r.n_contacts
     t = r.t
+    held = contact_active(r)
     used = set()
     for i in range(k):
-        m = r.mode[:, i]
+        m = [FREE_MODE if not held[s, i] else names[c] if 0 <= c < len(names) else f"mode {c}"
+             for s, c in enumerate(r.mode[:, i])]
         start = 0
         for s in range(1, len(m) + 1):
             if s == len(m) or m[s] != m[start]:
-                mode = names[m[start]] if 0 <= m[start] < len(names) else f"mode {m[start]}"
+                mode = m[start]
                 ax.broken_barh([(t[start], t[s] - t[start])], (k - 1 - i - 0.35, 0.7),
-                               facecolors=MODE_COLOURS.get(mode, "#FF00FF"), edgecolor="none")
+                               facecolors=mode_colour(mode), **_bar_style(mode))
                 used.add(mode)
                 start = s
     ax.set_yticks(range(k))
@@ -209,12 +237,21 @@ def fig_contact_modes(r: Result, label: str | None = None) -> Figure:
     from matplotlib.patches import Patch
 
     order = [n for n in names if n in used] + sorted(used - set(names))
-    handles = [Patch(facecolor=MODE_COLOURS.get(n, "#FF00FF"), label=n) for n in order]
+    handles = [Patch(facecolor=mode_colour(n), label=n, **_bar_style(n)) for n in order]
     suffix = _mark_stop(r, [ax])
     ax.legend(handles=handles, loc="upper right", fontsize=8, ncols=len(handles))
     ax.grid(True, axis="x", alpha=0.3)
-    share = sliding_share(r)
-    return _finish(fig, f"Contact modes (sliding: {100 * share:.1f} % of contact-steps)\n{_label(r, label)}{suffix}")
+    share = active_sliding_share(r)
+    held_note = " held" if not held.all() else ""
+    return _finish(fig, f"Contact modes (sliding: {100 * share:.1f} % of{held_note} contact-steps)\n"
+                        f"{_label(r, label)}{suffix}")
+
+
+def _bar_style(mode: str) -> dict:
+    """A mode bar's edge: none, but the free mode's hatch (a released contact reads as no contact)."""
+    if mode == FREE_MODE:
+        return {"edgecolor": FREE_HATCH_COLOUR, "hatch": "////", "linewidth": 0.0}
+    return {"edgecolor": "none"}
 
 
 def tangential_slip(r: Result) -> np.ndarray:
@@ -228,7 +265,8 @@ def tangential_slip(r: Result) -> np.ndarray:
 
 def friction_ratio(r: Result, min_normal: float = 1e-6) -> np.ndarray:
     """:math:`|F_t| / (\\mu F_n)` per step and contact, (N, k), with :math:`F_n = -F\\cdot n_o` [N];
-    ``nan`` where :math:`F_n <` ``min_normal`` [N] (an unloaded contact has no ratio)."""
+    ``nan`` where :math:`F_n <` ``min_normal`` [N] (an unloaded contact has no ratio) and where the contact is
+    released (finger gaiting)."""
     F = r.contact_force
     n = _contact_frames(r)
     Fn = normal_force(r)
@@ -236,21 +274,24 @@ def friction_ratio(r: Result, min_normal: float = 1e-6) -> np.ndarray:
     mu = float(r.meta.get("mu", np.nan))
     with np.errstate(divide="ignore", invalid="ignore"):
         out = Ft / (mu * Fn)
-    out[~(Fn >= min_normal)] = np.nan
+    out[~(Fn >= min_normal) | ~contact_active(r)] = np.nan
     return out
 
 
 def fig_slip(r: Result, label: str | None = None) -> Figure:
     """Tangential slip speed [m/s] and spin (relative angular velocity about the normal) [rad/s] of
-    each contact vs time [s]."""
+    each contact vs time [s]; a released contact's lines have gaps (its releases and touchdowns are
+    marked by vertical lines in its colour)."""
     _check(r)
     fig, ax = _figure(2, 1, sharex=True)
-    vt = tangential_slip(r)
+    held = contact_active(r)
+    vt = masked(tangential_slip(r), held)
+    spin = masked(r.spin, held)
     for i, name in enumerate(r.finger_names):
         t, v = _steps(r, vt[:, i])
         ax[0, 0].plot(t, v, drawstyle="steps-post", color=finger_colour(i), lw=1.6, ls=CASE_STYLES[i % 8],
                       label=name)
-        t, s = _steps(r, r.spin[:, i])
+        t, s = _steps(r, spin[:, i])
         ax[1, 0].plot(t, s, drawstyle="steps-post", color=finger_colour(i), lw=1.6, ls=CASE_STYLES[i % 8],
                       label=name)
     _min_span(ax[0, 0], 1e-4)
@@ -258,6 +299,7 @@ def fig_slip(r: Result, label: str | None = None) -> Figure:
     ax[0, 0].set_ylabel("slip speed |v\u209c| [m/s]")
     ax[1, 0].set_ylabel("spin \u03c9_z [rad/s]")
     ax[1, 0].set_xlabel("time [s]")
+    _mark_gaits(r, ax)
     suffix = _mark_stop(r, ax)
     for a in ax.ravel():
         a.grid(True, alpha=0.3)
@@ -267,7 +309,8 @@ def fig_slip(r: Result, label: str | None = None) -> Figure:
 
 def fig_friction_ratio(r: Result, label: str | None = None) -> Figure:
     """Friction use :math:`|F_t|/(\\mu F_n)` [-] of each contact vs time [s]; 1 is the cone's edge
-    (sliding), gaps are unloaded steps (:math:`F_n < 10^{-6}` N)."""
+    (sliding), gaps are unloaded steps (:math:`F_n < 10^{-6}` N) and released ones (their releases and
+    touchdowns marked by vertical lines in the contact's colour)."""
     _check(r)
     fig, ax = _figure()
     ax = ax[0, 0]
@@ -280,6 +323,7 @@ def fig_friction_ratio(r: Result, label: str | None = None) -> Figure:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("friction ratio |F\u209c| / (\u03bc F\u2099) [-]")
     ax.grid(True, alpha=0.3)
+    _mark_gaits(r, [ax])
     suffix = _mark_stop(r, [ax])
     ax.legend(loc="best", fontsize=8)
     return _finish(fig, f"Friction use |F\u209c| / (\u03bc F\u2099) at each contact\n{_label(r, label)}{suffix}")
@@ -288,18 +332,22 @@ def fig_friction_ratio(r: Result, label: str | None = None) -> Figure:
 def fig_gap_drift(r: Result, label: str | None = None) -> Figure:
     """Signed gap between fingertip and object [m] (negative: penetration) and the drift between the
     contact coordinates integrated by Montana's equations and the re-anchored geometric contact [m]
-    (``contact_drift``: object side solid, fingertip side dashed; log scale) vs time [s]."""
+    (``contact_drift``: object side solid, fingertip side dashed; log scale) vs time [s]. A released
+    contact's lines have gaps (its gap is then a clearance, not a contact's: ``gap`` in the file)."""
     _check(r)
     fig, ax = _figure(2, 1, sharex=True)
+    touching = state_active(r)
+    held = contact_active(r)
     for i, name in enumerate(r.finger_names):
-        ax[0, 0].plot(r.t, r.gap[:, i], color=finger_colour(i), lw=1.6, ls=CASE_STYLES[i % 8], label=name)
+        ax[0, 0].plot(r.t, masked(r.gap[:, i], touching[:, i]), color=finger_colour(i), lw=1.6,
+                      ls=CASE_STYLES[i % 8], label=name)
     ax[0, 0].set_ylabel("gap [m]")
     ax[0, 0].ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     if "contact_drift" in r.arrays:
         drift = r.contact_drift
         for i in range(len(r.finger_names)):
             for side, ls in ((0, "-"), (1, "--")):
-                t, d = _steps(r, drift[:, i, side])
+                t, d = _steps(r, masked(drift[:, i, side], held[:, i]))
                 ax[1, 0].plot(t, np.maximum(d, DRIFT_FLOOR), drawstyle="steps-post", color=finger_colour(i), ls=ls,
                               lw=1.3)
         ax[1, 0].set_yscale("log")
@@ -313,6 +361,7 @@ def fig_gap_drift(r: Result, label: str | None = None) -> Figure:
                       transform=ax[1, 0].transAxes)
     ax[1, 0].set_ylabel("contact drift [m]")
     ax[1, 0].set_xlabel("time [s]")
+    _mark_gaits(r, ax)
     suffix = _mark_stop(r, ax)
     ax[0, 0].legend(loc="best", fontsize=8)
     for a in ax.ravel():
@@ -323,13 +372,15 @@ def fig_gap_drift(r: Result, label: str | None = None) -> Figure:
 def fig_grip(r: Result, label: str | None = None) -> Figure:
     """The grip (:mod:`handplan.results.stability`): each contact's normal force [N] and its distance from the
     friction cone's edge [N] (``cone_margin``) vs time [s], with the plan's ``limits.force_min`` and
-    ``limits.grip_margin`` when set. Drawn only when asked for (kind ``grip``)."""
+    ``limits.grip_margin`` when set; a released contact's lines have gaps. Drawn only when asked for (kind
+    ``grip``)."""
     _check(r)
     fig, ax = _figure(2, 1, sharex=True)
     grip = r.grip()
+    held = contact_active(r)
     for i, name in enumerate(r.finger_names):
         for row, key in ((0, "normal_force"), (1, "cone_margin")):
-            t, v = _steps(r, grip[key][:, i])
+            t, v = _steps(r, masked(grip[key][:, i], held[:, i]))
             ax[row, 0].plot(t, v, drawstyle="steps-post", color=finger_colour(i), lw=1.6, ls=CASE_STYLES[i % 8],
                             label=name)
     lim = (r.meta.get("scenario") or {}).get("limits") or {}
@@ -343,6 +394,7 @@ def fig_grip(r: Result, label: str | None = None) -> Figure:
     ax[0, 0].set_ylabel("normal force F\u2099 [N]")
     ax[1, 0].set_ylabel("cone margin [N]")
     ax[1, 0].set_xlabel("time [s]")
+    _mark_gaits(r, ax)
     suffix = _mark_stop(r, ax)
     for a in ax.ravel():
         a.grid(True, alpha=0.3)

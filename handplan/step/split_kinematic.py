@@ -109,44 +109,77 @@ class KinematicPart:
 
     def _kin_rows(self, roles: tuple):
         """The kinematic QP's data of a role assignment, but for the slip columns (which hold ``d_i``):
-        rows unit-scaled where they do not depend on ``d``; the slip rows unscaled, with zero slip columns."""
-        st = self.prep.state
-        n, k = st.n, st.k
-        sl = [i for i in range(k) if roles[i] == K_SLIDE]
+        rows unit-scaled where they do not depend on ``d``; the slip rows unscaled, with zero slip columns.
+
+        The rows are gathered from the step's candidate rows (:meth:`_kin_common`, made once a step for each
+        number of sliding contacts with the objective, limit rows and bounds) by a per-role template kept
+        across steps."""
+        tmpl = self._kin_tmpl.get(roles) if hasattr(self, "_kin_tmpl") else None
+        if tmpl is None:
+            if not hasattr(self, "_kin_tmpl"):
+                self._kin_tmpl = {}
+            tmpl = self._kin_tmpl[roles] = self._kin_template(roles)
+        idx, sl, slip_rows, loose = tmpl
         ns = len(sl)
-        nx = n + ns
-        rows = [np.hstack((self.maint, np.zeros((k, ns))))]
-        rhs = [self.maint_rhs]
+        common = self._kin_step()
+        rows = common.get(ns)
+        if rows is None:
+            rows = common[ns] = self._kin_common(ns)
+        Su, bu, Sp, rhs, rest = rows
+        A = Su[idx]
+        b = bu[idx]
+        if ns:
+            # the slip rows unscaled (they are scaled per direction)
+            A[loose] = Sp[idx[loose]]
+            b[loose] = rhs[idx[loose]]
+        return (A, b, sl, slip_rows, *rest)
+
+    @staticmethod
+    def _kin_template(roles: tuple):
+        """Which candidate rows of :meth:`_kin_step` make a role assignment's rows, in order: maintenance
+        (every contact), the tangential pair of each contact that is not free, the spin row of a purely
+        rolling one; the sliding contacts, their first rows, and the rows that hold a slip column."""
+        k = len(roles)
+        idx = list(range(k))
+        sl = [i for i in range(k) if roles[i] == K_SLIDE]
         slip_rows = {}
-        r0 = k
         for i in range(k):
             ro = roles[i]
             if ro == K_FREE:
                 continue
-            R = np.zeros((2, nx))
-            R[:, :n] = -st.B[i, :2]
             if ro == K_SLIDE:
-                slip_rows[i] = r0
-            rows.append(R)
-            rhs.append(-st.a[i, :2])
-            r0 += 2
+                slip_rows[i] = len(idx)
+            idx += [k + 2 * i, k + 2 * i + 1]
             if ro == K_PURE:
-                R = np.zeros((1, nx))
-                R[0, :n] = -st.D[i, 2]
-                rows.append(R)
-                rhs.append([-st.c[i, 2]])
-                r0 += 1
-        A = np.vstack(rows)
-        b = np.concatenate([np.atleast_1d(v) for v in rhs])
-        if ns:
-            # unit-scale the rows that hold no slip column now; the slip rows are scaled per direction
-            fixed = np.ones(A.shape[0], dtype=bool)
-            for i in sl:
-                fixed[slip_rows[i]:slip_rows[i] + 2] = False
-            Af, bf, _ = _unit_rows(A[fixed], b[fixed])
-            A[fixed], b[fixed] = Af, bf
-        else:
-            A, b, _ = _unit_rows(A, b)
+                idx.append(3 * k + i)
+        loose = np.array([slip_rows[i] + t for i in sl for t in (0, 1)], dtype=np.int64)
+        return np.array(idx, dtype=np.int64), sl, slip_rows, loose
+
+    def _kin_step(self) -> dict:
+        """``{ns: what depends on the number of sliding contacts only}`` of this step (:meth:`_kin_common`)."""
+        prep = self.prep
+        last = getattr(self, "_kin_last", None)
+        if last is not None and last[0] is prep:
+            return last[1]
+        out = {}
+        self._kin_last = (prep, out)
+        return out
+
+    def _kin_common(self, ns: int) -> tuple:
+        """What the kinematic QPs with ``ns`` slip columns share this step: every candidate row (maintenance
+        ``-B_z``, the tangential pairs ``-B_t`` of every contact, the spin rows ``-D_z``; (4k, n + ns), the
+        slip columns zero) unit-scaled and unscaled, their right-hand sides, and ``(H, g, C, l, u, lb, ub,
+        scaled)``. A row's unit scaling is the same in every assignment (its norm over the same columns),
+        so gathering the scaled rows equals scaling the gathered ones."""
+        st = self.prep.state
+        k, n = st.k, st.n
+        nx = n + ns
+        Sp = np.zeros((4 * k, nx))
+        Sp[:k, :n] = self.maint
+        Sp[k:3 * k, :n] = -st.B[:, :2, :].reshape(2 * k, n)
+        Sp[3 * k:, :n] = -st.D[:, 2, :]
+        rhs = np.concatenate((self.maint_rhs, -st.a[:, :2].reshape(2 * k), -st.c[:, 2]))
+        Su, bu, _ = _unit_rows(Sp, rhs)
         H = np.zeros((nx, nx))
         H[:n, :n] = self.Hq
         H[n:, n:] = 2 * self.sq.lambda_reg * np.eye(ns)
@@ -163,8 +196,7 @@ class KinematicPart:
         hs = hs if hs > 0 else 1.0
         c = np.ascontiguousarray
         scaled = (c(H / hs), c(g / hs), hs)  # unit curvature, as solve_active_set scales it
-        return c(A), c(b), sl, slip_rows, H, g, c(C), c(l), c(u), c(lb), c(ub), scaled
-
+        return Su, bu, Sp, rhs, (H, g, c(C), c(l), c(u), c(lb), c(ub), scaled)
 
     def _solve(self, key, H, g, A, b, C, l, u, lb, ub, scaled=None):
         """``(status, x, y, z, path)`` of the kinematic QP: shortcut, ProxSuite, DAQP, phase 1."""

@@ -30,6 +30,7 @@ infeasible solve running to ``max_iter``). :class:`ProxSuiteSolver` handles it d
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -240,11 +241,14 @@ _ACCURACY = {
 }
 
 
-def to_qpsolvers(p: QPProblem, drop_free_bounds: bool = False):
+def to_qpsolvers(p: QPProblem, drop_free_bounds: bool = False, solver: str | None = None):
     """``(qpsolvers.Problem, fin_u, fin_l)`` of ``p``: ``G = [C[fin_u]; -C[fin_l]]``, ``h = [u[fin_u];
     -l[fin_l]]`` over the rows with a finite upper (``fin_u``) or lower (``fin_l``) bound; absent variable
     bounds (``+-1e20``) as ``+-inf``. ``drop_free_bounds``: no ``lb`` (``ub``) vector at all when none of its
     entries is finite (what the benchmark gives each backend, so that none meets bounds it would make rows of).
+    ``solver``: a backend that takes only sparse matrices (``qpsolvers.sparse_solvers`` and not
+    ``dense_solvers``: Clarabel, OSQP, SCS...) gets them as CSC, the conversion qpsolvers would otherwise do
+    itself with a warning on every QP.
     The one conversion of handplan's QPs to qpsolvers, also the benchmark's."""
     import qpsolvers
 
@@ -257,17 +261,26 @@ def to_qpsolvers(p: QPProblem, drop_free_bounds: bool = False):
     if drop_free_bounds:
         lb = lb if np.any(np.isfinite(lb)) else None
         ub = ub if np.any(np.isfinite(ub)) else None
-    prob = qpsolvers.Problem(p.H, p.g, G if len(h) else None, h if len(h) else None,
-                             p.A if len(p.b) else None, p.b if len(p.b) else None, lb, ub)
+    H, A = p.H, p.A
+    if solver in qpsolvers.sparse_solvers and solver not in qpsolvers.dense_solvers:
+        from scipy import sparse
+
+        H, G, A = sparse.csc_matrix(H), sparse.csc_matrix(G), sparse.csc_matrix(A)
+    prob = qpsolvers.Problem(H, p.g, G if len(h) else None, h if len(h) else None,
+                             A if len(p.b) else None, p.b if len(p.b) else None, lb, ub)
     return prob, fin_u, fin_l
 
 
 def _solve_qpsolvers(p: QPProblem, solver: str):
     import qpsolvers
 
-    prob, _, _ = to_qpsolvers(p)
+    prob, _, _ = to_qpsolvers(p, solver=solver)
     try:
-        sol = qpsolvers.solve_problem(prob, solver=solver, **_ACCURACY.get(solver, {}))
+        with warnings.catch_warnings():
+            # a backend's status warnings ("terminated with status PrimalInfeasible"...) on every QP: the
+            # status is handled here (no solution, the caller's fallback), so they say nothing to the user
+            warnings.simplefilter("ignore")
+            sol = qpsolvers.solve_problem(prob, solver=solver, **_ACCURACY.get(solver, {}))
     except Exception:
         return None
     if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):

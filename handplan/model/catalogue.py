@@ -25,11 +25,13 @@ import importlib.metadata
 import math
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from functools import lru_cache
 from pathlib import Path
+from typing import cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import MissingExtraError, ModelError
 from handplan.geometry.surfaces import Ellipsoid
@@ -52,14 +54,14 @@ def urdf_dir() -> Path:
 
 # --- example-robot-data -----------------------------------------------------------------------------
 
-def _erd_candidates():
+def _erd_candidates() -> Iterator[Path]:
     """Candidate ``.../share/example-robot-data`` folders, most specific first."""
     env = os.environ.get("EXAMPLE_ROBOT_DATA_DIR")
     if env:  # an explicit override: the share/example-robot-data folder (or its robots/ folder)
         p = Path(env)
         yield p.parent if p.name == "robots" else p
     try:  # releases before 5 shipped a Python module with its own path helper
-        import example_robot_data  # type: ignore
+        import example_robot_data
 
         get = getattr(example_robot_data, "getModelPath", None)
         if get is not None:
@@ -70,12 +72,12 @@ def _erd_candidates():
         pass
     try:  # the PyPI wheel (cmeel): files under <site-packages>/cmeel.prefix/share/example-robot-data
         dist = importlib.metadata.distribution("example-robot-data")
-        yield Path(dist.locate_file(Path("cmeel.prefix") / ERD_SHARE))
+        yield Path(cast(os.PathLike, dist.locate_file(Path("cmeel.prefix") / ERD_SHARE)))
         for f in dist.files or ():
             parts = Path(f).parts
             if "example-robot-data" in parts and "robots" in parts:
                 i = parts.index("robots")
-                yield Path(dist.locate_file(Path(*parts[:i])))
+                yield Path(cast(os.PathLike, dist.locate_file(Path(*parts[:i]))))
                 break
     except importlib.metadata.PackageNotFoundError:
         pass
@@ -228,7 +230,8 @@ def urdf_collision_sphere(urdf: str | Path, link: str) -> tuple[np.ndarray, floa
     return None
 
 
-def ellipsoid_fingertip(link: str, axes, centre=(0.0, 0.0, 0.0), rotation=None, name: str = "") -> Fingertip:
+def ellipsoid_fingertip(link: str, axes: Sequence[float], centre: ArrayLike = (0.0, 0.0, 0.0),
+                        rotation: ArrayLike | None = None, name: str = "") -> Fingertip:
     """A half-ellipsoid fingertip, its distal half ``beta in [0, pi]`` (the chart of :class:`Ellipsoid`).
 
     Args:
@@ -243,11 +246,12 @@ def ellipsoid_fingertip(link: str, axes, centre=(0.0, 0.0, 0.0), rotation=None, 
         rotation = distal_chart_rotation([1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
     surface = Ellipsoid(axes, beta_range=(0.0, math.pi))
     surface.name = "half-ellipsoid"
-    return Fingertip(link, surface, centre, rotation, name)
+    return Fingertip(link, surface, np.asarray(centre), np.asarray(rotation), name)
 
 
-def urdf_fingertip(urdf: str | Path, link: str, radius: float | None = None, centre=None, axes=None,
-                   distal=(1.0, 0.0, 0.0), pole=(0.0, 0.0, 1.0), name: str = "") -> Fingertip:
+def urdf_fingertip(urdf: str | Path, link: str, radius: float | None = None, centre: ArrayLike | None = None,
+                   axes: Sequence[float] | None = None, distal: ArrayLike = (1.0, 0.0, 0.0),
+                   pole: ArrayLike = (0.0, 0.0, 1.0), name: str = "") -> Fingertip:
     """A fingertip on ``link`` of ``urdf``: a hemisphere (``radius``) or a half-ellipsoid (``axes``).
 
     ``radius`` and ``centre`` default to the link's collision sphere (:func:`urdf_collision_sphere`);

@@ -32,12 +32,23 @@ finger and the distance left; so does a contact that lands outside the fingertip
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple, cast, overload
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import GraspError, HandplanError, ModelError, ParameterError
-from handplan.geometry.surfaces import Ellipsoid
+from handplan.geometry.surfaces import Ellipsoid, Surface
+
+if TYPE_CHECKING:
+    from handplan.model.hand import Fingertip, HandModel
+    from handplan.model.objects import ObjectModel
+
+#: A residual and its Jacobian.
+_Residual = tuple[np.ndarray, np.ndarray]
+#: A search's best answer: ``((a tip off its chart, largest distance), x, distances [m], that tip or None)``.
+_Best = tuple[tuple[bool, float], np.ndarray, list[float], "int | None"]
 
 
 class ContactTarget(NamedTuple):
@@ -73,7 +84,8 @@ class GraspSolution(NamedTuple):
     starts: int
 
 
-def contact_targets(obj, rotation, position, contacts) -> list[ContactTarget]:
+def contact_targets(obj: ObjectModel | Surface, rotation: ArrayLike, position: ArrayLike,
+                    contacts: Sequence[ArrayLike]) -> list[ContactTarget]:
     """The palm-frame contact points and normals of object surface coordinates ``contacts``.
 
     Args:
@@ -85,15 +97,15 @@ def contact_targets(obj, rotation, position, contacts) -> list[ContactTarget]:
         ParameterError: For coordinates that are not pairs of numbers or lie outside the object's chart
             (``contact_targets(contacts[i])``).
     """
-    surface = getattr(obj, "surface", obj)
+    surface = cast(Surface, getattr(obj, "surface", obj))
     R, p = np.asarray(rotation, dtype=float), np.asarray(position, dtype=float)
     out = []
-    for i, u in enumerate(contacts):
+    for i, given in enumerate(contacts):
         try:
-            u = np.asarray(u, dtype=float)
+            u = np.asarray(given, dtype=float)
         except (TypeError, ValueError):
-            raise ParameterError(f"must be 2 numbers (object surface coordinates), got {u!r}", "contacts",
-                                 "contact_targets", u, key=i) from None
+            raise ParameterError(f"must be 2 numbers (object surface coordinates), got {given!r}", "contacts",
+                                 "contact_targets", given, key=i) from None
         if u.shape != (2,) or not np.all(np.isfinite(u)):
             raise ParameterError(f"must be 2 finite numbers (object surface coordinates), got {u.tolist()}",
                                  "contacts", "contact_targets", u.tolist(), key=i)
@@ -108,11 +120,11 @@ def contact_targets(obj, rotation, position, contacts) -> list[ContactTarget]:
     return out
 
 
-def _skew(v):
+def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def _tip_axes(tip) -> tuple[np.ndarray, np.ndarray]:
+def _tip_axes(tip: Fingertip) -> tuple[np.ndarray, np.ndarray]:
     s = tip.surface
     if not isinstance(s, Ellipsoid):
         raise ModelError(f"fingertip '{tip.name}': inverse kinematics needs a sphere or ellipsoid tip, "
@@ -120,7 +132,7 @@ def _tip_axes(tip) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(s.axes, dtype=float), np.asarray(s.centre, dtype=float)
 
 
-def _support(axes, centre, m):
+def _support(axes: np.ndarray, centre: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Point of the ellipsoid (chart frame) with outward normal ``m`` and its derivative d x / d m."""
     A2 = axes**2
     Am = axes * m
@@ -133,13 +145,18 @@ def _support(axes, centre, m):
 class _Finger:
     """Residuals of one fingertip."""
 
-    def __init__(self, hand, i, target: ContactTarget) -> None:
+    def __init__(self, hand: HandModel, i: int, target: ContactTarget) -> None:
         self.hand, self.i, self.t = hand, i, target
         self.tip = hand.fingertips[i]
         self.axes, self.centre = _tip_axes(self.tip)
         self.m = -target.normal
 
-    def reach(self, with_jac=True):
+    @overload
+    def reach(self, with_jac: Literal[True] = ...) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: ...
+    @overload
+    def reach(self, with_jac: Literal[False]) -> tuple[np.ndarray, None, np.ndarray, None]: ...
+
+    def reach(self, with_jac: bool = True) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray | None]:
         """``e_i``, its Jacobian (3, n), the distal direction and its Jacobian (3, n)."""
         R, pc = self.hand.chart_pose(self.i)
         mc = R.T @ self.m
@@ -155,7 +172,7 @@ class _Finger:
         return e, Je, d, Jd
 
 
-def _chain_joints(hand, i) -> np.ndarray:
+def _chain_joints(hand: HandModel, i: int) -> np.ndarray:
     """Joint-space indices that move fingertip ``i`` (its kinematic chain)."""
     model = hand.model
     jid = hand._joint_ids[i]
@@ -168,10 +185,10 @@ def _chain_joints(hand, i) -> np.ndarray:
     return np.array(sorted(set(idx)), dtype=int)
 
 
-def _groups(hand, k):
+def _groups(hand: HandModel, k: int) -> list[tuple[list[int], np.ndarray]]:
     """Fingertips grouped by shared joints, with the union of their joints."""
     chains = [set(_chain_joints(hand, i).tolist()) for i in range(k)]
-    groups = []
+    groups: list[tuple[list[int], set[int]]] = []
     for i in range(k):
         merged = [g for g in groups if g[1] & chains[i]]
         tips, joints = [i], set(chains[i])
@@ -183,7 +200,9 @@ def _groups(hand, k):
     return [(tips, np.array(sorted(joints), dtype=int)) for tips, joints in groups]
 
 
-def solve_grasp(hand, obj, rotation, position, contacts, q_guess=None, lower=None, upper=None,
+def solve_grasp(hand: HandModel, obj: ObjectModel | Surface, rotation: ArrayLike, position: ArrayLike,
+                contacts: Sequence[ArrayLike], q_guess: ArrayLike | None = None, lower: ArrayLike | None = None,
+                upper: ArrayLike | None = None,
                 tolerance: float = 1e-9, orientation_weight: float = 0.02, regularisation: float = 1e-3,
                 starts: int = 8) -> GraspSolution:
     """Joints that put every fingertip on its requested object contact.
@@ -218,16 +237,16 @@ def solve_grasp(hand, obj, rotation, position, contacts, q_guess=None, lower=Non
                              f"{', '.join(t.name for t in hand.fingertips)}), got {len(contacts)}", "contacts",
                              "solve_grasp", list(contacts))
     targets = contact_targets(obj, rotation, position, contacts)
-    lower = np.asarray(hand.lower if lower is None else lower, dtype=float)
-    upper = np.asarray(hand.upper if upper is None else upper, dtype=float)
-    lo = np.where(np.isfinite(lower), lower, -math.pi)
-    hi = np.where(np.isfinite(upper), upper, math.pi)
+    low = np.asarray(hand.lower if lower is None else lower, dtype=float)
+    up = np.asarray(hand.upper if upper is None else upper, dtype=float)
+    lo = np.where(np.isfinite(low), low, -math.pi)
+    hi = np.where(np.isfinite(up), up, math.pi)
     mid = 0.5 * (lo + hi)
     given = q_guess is not None
-    q_guess = mid.copy() if q_guess is None else hand.joints(q_guess, "q_guess", "solve_grasp").copy()
+    guess = mid.copy() if q_guess is None else hand.joints(q_guess, "q_guess", "solve_grasp").copy()
     fingers = [_Finger(hand, i, t) for i, t in enumerate(targets)]
-    q = np.clip(q_guess, lower, upper)
-    search = _GroupSearch(hand, fingers, targets, q_guess, mid, lo, hi, lower, upper, given, tolerance,
+    q = np.clip(guess, low, up)
+    search = _GroupSearch(hand, fingers, targets, guess, mid, lo, hi, low, up, given, tolerance,
                           orientation_weight, regularisation, starts)
     total = 0
     for tips, idx in _groups(hand, k):
@@ -244,17 +263,18 @@ def solve_grasp(hand, obj, rotation, position, contacts, q_guess=None, lower=Non
     return GraspSolution(q, dist, tilt, uf, total)
 
 
-def _memo(cache: dict, f, *args):
+def _memo(cache: dict, f: Callable[..., _Residual], *args: Any
+          ) -> tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]]:
     """``(fun, jac)`` of ``f(x, *args) = (residual, Jacobian)``, each evaluated once per ``x`` (``cache``
     holds the last)."""
-    def fun(x):
+    def fun(x: np.ndarray) -> np.ndarray:
         key = (f, x.tobytes())
         if key not in cache:
             cache.clear()
             cache[key] = f(x, *args)
         return cache[key][0]
 
-    def jac(x):
+    def jac(x: np.ndarray) -> np.ndarray:
         key = (f, x.tobytes())
         if key not in cache:
             cache.clear()
@@ -268,15 +288,16 @@ class _GroupSearch:
     reaches with an orientation preference and a pull to the start, stage 2 reaches only, then a polish;
     from the guess, the middle of the limits and random starts (one generator across the groups)."""
 
-    def __init__(self, hand, fingers, targets, q_guess, mid, lo, hi, lower, upper, given, tolerance,
-                 orientation_weight, regularisation, starts) -> None:
+    def __init__(self, hand: HandModel, fingers: list[_Finger], targets: list[ContactTarget], q_guess: np.ndarray,
+                 mid: np.ndarray, lo: np.ndarray, hi: np.ndarray, lower: np.ndarray, upper: np.ndarray, given: bool,
+                 tolerance: float, orientation_weight: float, regularisation: float, starts: int) -> None:
         self.hand, self.fingers, self.targets = hand, fingers, targets
         self.q_guess, self.mid, self.lo, self.hi, self.lower, self.upper = q_guess, mid, lo, hi, lower, upper
         self.given, self.tolerance, self.starts = given, tolerance, starts
         self.orientation_weight, self.regularisation = orientation_weight, regularisation
         self.rng = np.random.default_rng(12345)
 
-    def solve(self, tips, idx, q):
+    def solve(self, tips: list[int], idx: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, int]:
         """The joints ``q`` with this group's set, and the number of starting joints tried."""
         lower, upper = self.lower, self.upper
         fixed = idx[~(upper[idx] > lower[idx])]  # a joint whose limits coincide stays there
@@ -297,17 +318,19 @@ class _GroupSearch:
         self._check(tips, q, dist, bad, tried)
         return q, tried
 
-    def _stages(self, tips, idx, q):
+    def _stages(self, tips: list[int], idx: np.ndarray, q: np.ndarray
+                ) -> tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray, np.ndarray], _Residual],
+                           Callable[[np.ndarray], _Residual]]:
         """``full(x)`` (the joints with the group's set to ``x``) and the two stages' residuals."""
         hand, fingers = self.hand, self.fingers
         orientation_weight, regularisation = self.orientation_weight, self.regularisation
 
-        def full(x, base=q):
+        def full(x: np.ndarray, base: np.ndarray = q) -> np.ndarray:
             qq = base.copy()
             qq[idx] = x
             return qq
 
-        def stage1(x, x0):
+        def stage1(x: np.ndarray, x0: np.ndarray) -> _Residual:
             hand.update(full(x))
             res, jac = [], []
             for i in tips:
@@ -318,7 +341,7 @@ class _GroupSearch:
             jac.append(regularisation * np.eye(len(idx)))
             return np.concatenate(res), np.vstack(jac)
 
-        def stage2(x):
+        def stage2(x: np.ndarray) -> _Residual:
             hand.update(full(x))
             res, jac = [], []
             for i in tips:
@@ -328,11 +351,12 @@ class _GroupSearch:
             return np.concatenate(res), np.vstack(jac)
         return full, stage1, stage2
 
-    def _kept(self, tips, idx, q, full, stage2, lo_g, hi_g):
+    def _kept(self, tips: list[int], idx: np.ndarray, q: np.ndarray, full: Callable[[np.ndarray], np.ndarray],
+              stage2: Callable[[np.ndarray], _Residual], lo_g: np.ndarray, hi_g: np.ndarray) -> _Best | None:
         """The answer without a search: a group that no joint moves, or a guess that already grasps (to
         1 um), polished; else ``None``."""
         hand, fingers, tolerance = self.hand, self.fingers, self.tolerance
-        best = None
+        best: _Best | None = None
         if len(idx) == 0:  # nothing moves these fingertips: they are where they are
             hand.update(q)
             dist = [float(np.linalg.norm(fingers[i].reach(with_jac=False)[0])) for i in tips]
@@ -348,7 +372,7 @@ class _GroupSearch:
                     best = ((False, max(dist)), x, dist, None)
         return best
 
-    def _seeds(self, idx, inner):
+    def _seeds(self, idx: np.ndarray, inner: tuple[np.ndarray, np.ndarray]) -> list[np.ndarray]:
         """The starting joints: the guess, the middle of the limits, random ones."""
         inner_lo, inner_hi = inner
         seeds = [np.clip(self.q_guess[idx], inner_lo, inner_hi), np.clip(self.mid[idx], inner_lo, inner_hi)]
@@ -357,15 +381,18 @@ class _GroupSearch:
             seeds.append(slo + self.rng.uniform(0.1, 0.9, len(idx)) * (shi - slo))
         return seeds
 
-    def _search(self, tips, seeds, full, stage1, stage2, lo_g, hi_g, inner):
+    def _search(self, tips: list[int], seeds: list[np.ndarray], full: Callable[[np.ndarray], np.ndarray],
+                stage1: Callable[[np.ndarray, np.ndarray], _Residual], stage2: Callable[[np.ndarray], _Residual],
+                lo_g: np.ndarray, hi_g: np.ndarray, inner: tuple[np.ndarray, np.ndarray]) -> tuple[_Best, int]:
         """The best of the starts (stage 1, stage 2, polish): ``(score, x, distances, bad tip)`` and the
         number tried."""
         from scipy.optimize import least_squares
 
         hand, fingers, starts = self.hand, self.fingers, self.starts
         inner_lo, inner_hi = inner
-        cache = {}
-        best, tried = None, 0
+        cache: dict = {}
+        best: _Best | None = None
+        tried = 0
         for x0 in seeds[:max(starts, 1)]:
             tried += 1
             f1, j1 = _memo(cache, stage1, x0)
@@ -388,9 +415,10 @@ class _GroupSearch:
                 best = (score, x, dist, bad)
             if bad is None and max(dist) <= self.tolerance:
                 break
+        assert best is not None  # seeds holds at least two starts (an invariant, for the type)
         return best, tried
 
-    def _check(self, tips, q, dist, bad, tried):
+    def _check(self, tips: list[int], q: np.ndarray, dist: list[float], bad: int | None, tried: int) -> None:
         """:class:`GraspError` for a fingertip left too far, or touching outside its tip surface."""
         hand, targets, tolerance = self.hand, self.targets, self.tolerance
         worst = int(np.argmax(dist))
@@ -411,7 +439,8 @@ class _GroupSearch:
                              value=list(map(float, targets[bad].u)))
 
 
-def _polish(fun, x, lo, hi, iterations: int = 8):
+def _polish(fun: Callable[[np.ndarray], _Residual], x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+            iterations: int = 8) -> np.ndarray:
     """Gauss-Newton on the reaching residual, minimum-norm steps on the joints off their limits."""
     x = np.clip(np.asarray(x, dtype=float), lo, hi)
     r, J = fun(x)
@@ -436,13 +465,13 @@ def _polish(fun, x, lo, hi, iterations: int = 8):
     return x
 
 
-def _tip_u(hand, f: _Finger) -> np.ndarray:
+def _tip_u(hand: HandModel, f: _Finger) -> np.ndarray:
     R, _ = hand.chart_pose(f.i)
     x, _ = _support(f.axes, f.centre, R.T @ f.m)
     return f.tip.surface.project(x)
 
 
-def _tip_domain(hand, f: _Finger, margin: float = 1e-3) -> str | None:
+def _tip_domain(hand: HandModel, f: _Finger, margin: float = 1e-3) -> str | None:
     """Why the contact lies outside the fingertip's chart (``None`` when inside, ``margin`` away from
     its bounds)."""
     s = f.tip.surface

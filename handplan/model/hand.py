@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import ModelError, ParameterError
 from handplan.geometry.surfaces import Sphere, Surface
@@ -45,7 +46,7 @@ class Fingertip:
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
     name: str = ""
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "centre", np.asarray(self.centre, dtype=float).reshape(3))
         R = np.asarray(self.rotation, dtype=float).reshape(3, 3)
         if not (np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.linalg.det(R) > 0):
@@ -66,7 +67,8 @@ class Fingertip:
                 "rotation": self.rotation.reshape(-1).tolist(), "surface": self.surface.params()}
 
 
-def sphere_fingertip(link: str, radius: float, centre=(0.0, 0.0, 0.0), rotation=None, name: str = "") -> Fingertip:
+def sphere_fingertip(link: str, radius: float, centre: ArrayLike = (0.0, 0.0, 0.0), rotation: ArrayLike | None = None,
+                     name: str = "") -> Fingertip:
     """A hemispherical fingertip whose distal point is the chart's ``(alpha, beta) = (0, pi/2)``.
 
     Args:
@@ -78,10 +80,10 @@ def sphere_fingertip(link: str, radius: float, centre=(0.0, 0.0, 0.0), rotation=
     """
     if rotation is None:
         rotation = distal_chart_rotation([1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
-    return Fingertip(link, Sphere.hemisphere(radius), centre, rotation, name)
+    return Fingertip(link, Sphere.hemisphere(radius), np.asarray(centre), np.asarray(rotation), name)
 
 
-def distal_chart_rotation(distal, pole) -> np.ndarray:
+def distal_chart_rotation(distal: ArrayLike, pole: ArrayLike) -> np.ndarray:
     """Chart frame with ``y = -distal`` and ``z`` along ``pole`` (made orthogonal to ``distal``).
 
     The hemisphere chart's distal point ``(0, pi/2)`` then lies along ``distal`` and its poles along
@@ -159,7 +161,7 @@ class HandModel:
         """Number of joints."""
         return self.model.nq
 
-    def joints(self, q, parameter: str = "q", owner: str = "HandModel") -> np.ndarray:
+    def joints(self, q: ArrayLike, parameter: str = "q", owner: str = "HandModel") -> np.ndarray:
         """``q`` as a joint vector of this hand: ``nq`` finite numbers [rad], in :attr:`joint_names` order.
 
         The one check of a joint vector given from outside (the planner's ``q0``, the grasp's guess).
@@ -186,7 +188,7 @@ class HandModel:
         """sha256 of the URDF file."""
         return hashlib.sha256(self.urdf_path.read_bytes()).hexdigest()
 
-    def update(self, q) -> None:
+    def update(self, q: ArrayLike) -> None:
         """Compute forward kinematics and joint Jacobians at ``q`` [rad]."""
         q = np.asarray(q, dtype=float)
         pin.computeJointJacobians(self.model, self.data, q)
@@ -198,7 +200,7 @@ class HandModel:
         M = self.data.oMi[self._joint_ids[i]] * self._chart_in_joint[i]
         return M.rotation.copy(), M.translation.copy()
 
-    def point_jacobian(self, i: int, p_chart) -> np.ndarray:
+    def point_jacobian(self, i: int, p_chart: ArrayLike) -> np.ndarray:
         r"""Jacobian of fingertip ``i``'s material point ``p_chart`` (chart frame) [m] (after :meth:`update`).
 
         Returns:

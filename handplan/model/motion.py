@@ -18,6 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import ParameterError
 from handplan.geometry._vec import cross
@@ -49,7 +50,7 @@ class ObjectMotion(ABC):
         return {"type": type(self).__name__}
 
 
-def unit_axis(axis, parameter: str = "axis", owner: str = "TrapezoidRotation") -> np.ndarray:
+def unit_axis(axis: ArrayLike, parameter: str = "axis", owner: str = "TrapezoidRotation") -> np.ndarray:
     """``axis`` normalised: the one check of a rotation axis (the scenario layer calls it when a file is read).
 
     Raises:
@@ -83,8 +84,8 @@ class TrapezoidRotation(ObjectMotion):
         repeat: Loop the profile.
     """
 
-    def __init__(self, axis=(1.0, 0.0, 0.0), peak: float = 1.0, ramp: float = 0.25, hold: float = 0.5,
-                 centre=(0.0, 0.0, 0.0), initial: pin.SE3 | None = None, repeat: bool = False) -> None:
+    def __init__(self, axis: ArrayLike = (1.0, 0.0, 0.0), peak: float = 1.0, ramp: float = 0.25, hold: float = 0.5,
+                 centre: ArrayLike = (0.0, 0.0, 0.0), initial: pin.SE3 | None = None, repeat: bool = False) -> None:
         self.axis = unit_axis(axis, "axis", "TrapezoidRotation")
         self.peak, self.ramp, self.hold = float(peak), float(ramp), float(hold)
         if not (math.isfinite(self.peak)):
@@ -124,19 +125,19 @@ class TrapezoidRotation(ObjectMotion):
             ddth = 0.0
         return th + n * self.cycle_angle, dth, ddth
 
-    def pose(self, t):
+    def pose(self, t: float) -> pin.SE3:
         th = self._profile(t)[0]
         R = pin.exp3(self.axis * th)
         p0 = self.initial.translation
         return pin.SE3(R @ self.initial.rotation, self.centre + R @ (p0 - self.centre))
 
-    def twist(self, t):
+    def twist(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         _, dth, _ = self._profile(t)
         w = self.axis * dth
         p = self.pose(t).translation
         return cross(w, p - self.centre), w
 
-    def accel(self, t):
+    def accel(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         _, dth, ddth = self._profile(t)
         w, al = self.axis * dth, self.axis * ddth
         r = self.pose(t).translation - self.centre
@@ -152,7 +153,8 @@ class ConstantTwist(ObjectMotion):
         initial: Initial pose.
     """
 
-    def __init__(self, linear=(0.0, 0.0, 0.0), angular=(0.0, 0.0, 0.0), initial: pin.SE3 | None = None) -> None:
+    def __init__(self, linear: ArrayLike = (0.0, 0.0, 0.0), angular: ArrayLike = (0.0, 0.0, 0.0),
+                 initial: pin.SE3 | None = None) -> None:
         self.initial = pin.SE3.Identity() if initial is None else initial
         self.w = np.asarray(angular, dtype=float)
         v0 = np.asarray(linear, dtype=float)
@@ -167,14 +169,14 @@ class ConstantTwist(ObjectMotion):
     def params(self) -> dict:
         return {"type": "twist", "linear": self.v0.tolist(), "angular": self.w.tolist()}
 
-    def pose(self, t):
+    def pose(self, t: float) -> pin.SE3:
         return pin.exp6(pin.Motion(self.vs * t, self.w * t)) * self.initial
 
-    def twist(self, t):
+    def twist(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         p = self.pose(t).translation
         return self.vs + cross(self.w, p), self.w.copy()
 
-    def accel(self, t):
+    def accel(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         v, w = self.twist(t)
         return cross(w, v), np.zeros(3)
 
@@ -202,43 +204,43 @@ class Waypoints(ObjectMotion):
     """
 
     def __init__(self, times: Sequence[float], poses: Sequence[pin.SE3]) -> None:
-        times = np.asarray(times, dtype=float)
-        if times.ndim != 1 or len(times) < 2:
-            raise ParameterError(f"needs at least 2 waypoint times, got {times.tolist()}", "times", "Waypoints",
-                                 times.tolist())
-        if len(poses) != len(times):
-            raise ParameterError(f"needs one pose per time ({len(times)}), got {len(poses)}", "poses", "Waypoints")
-        if not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0):
-            raise ParameterError(f"waypoint times must be finite and strictly increasing, got {times.tolist()}",
-                                 "times", "Waypoints", times.tolist())
-        self.times = times
+        ts = np.asarray(times, dtype=float)
+        if ts.ndim != 1 or len(ts) < 2:
+            raise ParameterError(f"needs at least 2 waypoint times, got {ts.tolist()}", "times", "Waypoints",
+                                 ts.tolist())
+        if len(poses) != len(ts):
+            raise ParameterError(f"needs one pose per time ({len(ts)}), got {len(poses)}", "poses", "Waypoints")
+        if not np.all(np.isfinite(ts)) or np.any(np.diff(ts) <= 0):
+            raise ParameterError(f"waypoint times must be finite and strictly increasing, got {ts.tolist()}",
+                                 "times", "Waypoints", ts.tolist())
+        self.times = ts
         self.poses = list(poses)
         self.initial = self.poses[0]
-        self.duration = float(times[-1])
-        self.xi = [pin.log6(self.poses[k].inverse() * self.poses[k + 1]).vector for k in range(len(times) - 1)]
+        self.duration = float(ts[-1])
+        self.xi = [pin.log6(self.poses[k].inverse() * self.poses[k + 1]).vector for k in range(len(ts) - 1)]
 
     def params(self) -> dict:
         return {"type": "waypoints", "times": self.times.tolist(),
                 "poses": [np.concatenate((p.translation, pin.Quaternion(p.rotation).coeffs())).tolist()
                           for p in self.poses]}
 
-    def _segment(self, t):
+    def _segment(self, t: float) -> tuple[int, float, float, float]:
         k = int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2))
         T = self.times[k + 1] - self.times[k]
         s, ds, dds = _quintic((t - self.times[k]) / T)
         return k, s, ds / T, dds / T**2
 
-    def pose(self, t):
+    def pose(self, t: float) -> pin.SE3:
         k, s, _, _ = self._segment(t)
         return self.poses[k] * pin.exp6(s * self.xi[k])
 
-    def twist(self, t):
+    def twist(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         k, s, ds, _ = self._segment(t)
         R = self.pose(t).rotation
         # The body twist of T_k exp(s xi) is ds * xi (xi commutes with its own exponential).
         return R @ (ds * self.xi[k][:3]), R @ (ds * self.xi[k][3:])
 
-    def accel(self, t):
+    def accel(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         k, s, ds, dds = self._segment(t)
         R = self.pose(t).rotation
         vb, wb = self.xi[k][:3], self.xi[k][3:]

@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import importlib
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import HandplanError, ModelError
 from handplan.geometry.surfaces import Cylinder, Ellipsoid, GenericSurface, Sphere, Surface
@@ -43,7 +45,7 @@ def solid_inertia(surface: Surface, mass: float) -> np.ndarray:
                      "object's inertia (3x3 about the centre of mass, body frame) [kg m^2]")
 
 
-def _as_float_array(value, what: str) -> np.ndarray:
+def _as_float_array(value: Any, what: str) -> np.ndarray:
     try:
         return np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -67,9 +69,9 @@ class ObjectModel:
     com: np.ndarray | None = None
     inertia: np.ndarray | None = None
 
-    def __post_init__(self):
-        m = _as_float_array(self.mass, "object mass")
-        m = float(m) if m.shape == () else math.nan
+    def __post_init__(self) -> None:
+        m_array = _as_float_array(self.mass, "object mass")
+        m = float(m_array) if m_array.shape == () else math.nan
         if not (math.isfinite(m) and m > 0):
             raise ModelError(f"object mass must be a positive number [kg], got {self.mass}")
         object.__setattr__(self, "mass", m)
@@ -94,11 +96,12 @@ class ObjectModel:
 
     def meta(self) -> dict:
         """Description for the saved plan."""
-        return {**self.surface.params(), "mass": self.mass, "com": self.com.tolist(),
-                "inertia": self.inertia.reshape(-1).tolist()}
+        com, inertia = cast(np.ndarray, self.com), cast(np.ndarray, self.inertia)  # set by __post_init__
+        return {**self.surface.params(), "mass": self.mass, "com": com.tolist(),
+                "inertia": inertia.reshape(-1).tolist()}
 
 
-def _chart_function(chart) -> Callable | Surface:
+def _chart_function(chart: str | Callable | Surface) -> Callable | Surface:
     """A chart given as a callable, a :class:`Surface`, or ``"module:attribute"`` naming either."""
     if isinstance(chart, str):
         mod, sep, attr = chart.partition(":")
@@ -113,8 +116,10 @@ def _chart_function(chart) -> Callable | Surface:
 
 
 def make_object(shape: str, mass: float, *, radius: float | None = None, length: float | None = None,
-                axes=None, centre=None, surface: Surface | None = None, chart=None, bounds=None,
-                com=None, inertia=None) -> ObjectModel:
+                axes: Sequence[float] | None = None, centre: Sequence[float] | None = None,
+                surface: Surface | None = None, chart: str | Callable | Surface | None = None,
+                bounds: ArrayLike | None = None, com: ArrayLike | None = None,
+                inertia: ArrayLike | None = None) -> ObjectModel:
     """An :class:`ObjectModel` of a named shape.
 
     Args:
@@ -141,15 +146,19 @@ def make_object(shape: str, mass: float, *, radius: float | None = None, length:
         if shape == "generic" and inertia is None:
             raise ModelError("a generic object needs its inertia (3x3 about the centre of mass, body axes) "
                              "[kg m^2]: handplan cannot compute the solid a chart bounds")
-        return ObjectModel(surface, mass, com, None if inertia is None else _as_float_array(inertia, "object inertia"))
+        # com: any array-like, ObjectModel.__post_init__ checks and converts it
+        return ObjectModel(surface, mass, cast(Any, com),
+                           None if inertia is None else _as_float_array(inertia, "object inertia"))
     except ModelError:
         raise
     except HandplanError as err:  # SurfaceError from a bad size or chart
         raise ModelError(str(err)) from None
 
 
-def _shape_surface(shape, radius, length, axes, centre, chart, bounds) -> Surface:
-    def positive(name, v):
+def _shape_surface(shape: str, radius: float | None, length: float | None, axes: Sequence[float] | None,
+                   centre: Sequence[float] | None, chart: str | Callable | Surface | None,
+                   bounds: ArrayLike | None) -> Surface:
+    def positive(name: str, v: float | None) -> float:
         if v is None:
             raise ModelError(f"a {shape} needs its {name} [m]")
         v = float(v)

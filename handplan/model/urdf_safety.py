@@ -75,7 +75,7 @@ class CheckedURDF:
     links: int
 
 
-def check_urdf(urdf) -> CheckedURDF:
+def check_urdf(urdf: str | os.PathLike) -> CheckedURDF:
     """The URDF's size and structure checked (see the module docstring).
 
     Raises:
@@ -124,7 +124,7 @@ def _inside(p: Path, roots: Sequence[Path]) -> bool:
     return any(p == r or r in p.parents for r in roots)
 
 
-def package_roots(urdf, package_dirs: Sequence[str | os.PathLike] = ()) -> list[Path]:
+def package_roots(urdf: str | os.PathLike, package_dirs: Sequence[str | os.PathLike] = ()) -> list[Path]:
     """The folders a URDF's files may be in: its own folder and each declared package folder (real paths).
 
     A declared folder that holds the URDF (an ancestor, as default package folders often are) is not a
@@ -141,8 +141,8 @@ def package_roots(urdf, package_dirs: Sequence[str | os.PathLike] = ()) -> list[
     return list(dict.fromkeys(roots))
 
 
-def resolve_mesh(reference: str, urdf, package_dirs: Sequence[str | os.PathLike] = (), must_exist: bool = True
-                 ) -> Path | None:
+def resolve_mesh(reference: str, urdf: str | os.PathLike, package_dirs: Sequence[str | os.PathLike] = (),
+                 must_exist: bool = True) -> Path | None:
     """The real path of a mesh a URDF names, inside the URDF's folder or a declared package folder.
 
     ``package://PKG/rest`` is ``<dir>/PKG/rest`` for the first declared folder ``<dir>`` holding it, or
@@ -193,7 +193,7 @@ def resolve_mesh(reference: str, urdf, package_dirs: Sequence[str | os.PathLike]
                           urdf=str(urdf), reference=reference)
 
 
-def check_references(urdf, package_dirs: Sequence[str | os.PathLike] = ()) -> CheckedURDF:
+def check_references(urdf: str | os.PathLike, package_dirs: Sequence[str | os.PathLike] = ()) -> CheckedURDF:
     """:func:`check_urdf`, and no mesh filename outside the URDF's folder and package folders (missing
     meshes are allowed: planning reads none).
 
@@ -206,7 +206,7 @@ def check_references(urdf, package_dirs: Sequence[str | os.PathLike] = ()) -> Ch
     return checked
 
 
-def confined_urdf_xml(urdf, package_dirs: Sequence[str | os.PathLike] = ()) -> str:
+def confined_urdf_xml(urdf: str | os.PathLike, package_dirs: Sequence[str | os.PathLike] = ()) -> str:
     """The URDF's text with each ``<mesh filename>`` replaced by its checked real path (:func:`resolve_mesh`)."""
     import xml.etree.ElementTree as ET
 

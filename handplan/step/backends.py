@@ -132,6 +132,14 @@ class ProxSuiteSolver(QPSolverBase):
             return None
         return polish(p, x, feasibility_tol=self.feasibility_tol) if self.polish else x
 
+    def _attempt(self, qp, p: QPProblem, label: str, attempts: list) -> tuple[int, np.ndarray | None]:
+        """Solve the ProxSuite QP ``qp`` of ``p`` (a ``"warm"`` or ``"cold"`` attempt): its iterations and
+        the accepted solution (or ``None``)."""
+        qp.solve()
+        attempts.append(label)
+        self.stats[label] += 1
+        return qp.results.info.iter, self._accept(qp, p)
+
     def solve(self, p: QPProblem, key=None) -> QPSolution:
         from proxsuite import proxqp
 
@@ -143,25 +151,18 @@ class ProxSuiteSolver(QPSolverBase):
             qp = entry[1]
             qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             qp.update(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub, update_preconditioner=False)
-            qp.solve()
-            attempts.append("warm")
-            self.stats["warm"] += 1
-            iters += qp.results.info.iter
-            x = self._accept(qp, p)
+            it, x = self._attempt(qp, p, "warm", attempts)
+            iters += it
             if x is not None:
                 return QPSolution(x, "solved", objective_value(p, x), iters, tuple(attempts))
         # cold start (first solve of this key, or the warm start failed)
-        for eps_inf in (self.eps_primal_inf,):
-            qp = self._new(p, eps_inf)
-            qp.solve()
-            attempts.append("cold")
-            self.stats["cold"] += 1
-            iters += qp.results.info.iter
-            x = self._accept(qp, p)
-            if x is not None:
-                if key is not None:
-                    self._cache[key] = (dims, qp, True)
-                return QPSolution(x, "solved", objective_value(p, x), iters, tuple(attempts))
+        qp = self._new(p, self.eps_primal_inf)
+        it, x = self._attempt(qp, p, "cold", attempts)
+        iters += it
+        if x is not None:
+            if key is not None:
+                self._cache[key] = (dims, qp, True)
+            return QPSolution(x, "solved", objective_value(p, x), iters, tuple(attempts))
         if key is not None:
             self._cache[key] = (dims, qp, False)  # never warm-start from a failed solve
         feasible, viol, iters = self._phase1(p, attempts, iters)

@@ -72,14 +72,14 @@ class Objective(ABC):
 
 
 class _BlockNorm(Objective):
-    """``weight * |y[block]|^2``."""
+    """``weight * |y[block]|^2``, the block named by ``block`` (a slice attribute of the state)."""
 
-    def _block(self, state: StepState) -> slice:  # pragma: no cover - overridden
-        raise NotImplementedError
+    #: The :class:`StepState` slice of ``y`` the term weighs (``"qdot_slice"``, ``"force_slice"``...).
+    block: str
 
     def cost(self, state):
         H = np.zeros((state.ny, state.ny))
-        s = self._block(state)
+        s = getattr(state, self.block)
         idx = np.arange(s.start, s.stop)
         H[idx, idx] = 2.0 * self.weight
         return H, np.zeros(state.ny)
@@ -89,36 +89,28 @@ class JointVelocityCost(_BlockNorm):
     r""":math:`w|\dot q|^2` [rad^2/s^2]."""
 
     name = "joint-velocity"
-
-    def _block(self, state):
-        return state.qdot_slice
+    block = "qdot_slice"
 
 
 class ContactForceCost(_BlockNorm):
     r""":math:`w\sum_i |F_i|^2` [N^2]."""
 
     name = "contact-force"
-
-    def _block(self, state):
-        return state.force_slice
+    block = "force_slice"
 
 
 class SlipCost(_BlockNorm):
     r""":math:`w\sum_i |v_{t,i}|^2` [m^2/s^2]."""
 
     name = "slip"
-
-    def _block(self, state):
-        return state.slip_slice
+    block = "slip_slice"
 
 
 class SpinCost(_BlockNorm):
     r""":math:`w\sum_i \omega_{z,i}^2` [rad^2/s^2]."""
 
     name = "spin"
-
-    def _block(self, state):
-        return state.spin_slice
+    block = "spin_slice"
 
 
 class JointAccelerationCost(Objective):

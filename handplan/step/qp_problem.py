@@ -142,25 +142,24 @@ def elastic_problem(p: QPProblem, rho: float = 1e6, eps: float = 1e-10) -> tuple
     A[:, n + me:n + 2 * me] = -np.eye(me)
     rows, lo, hi = [], [], []
     o = n + 2 * me
-    for i in range(mi):
-        r1 = np.zeros(N)
-        r1[:n] = p.C[i]
-        r1[o + i] = 1.0
-        r2 = r1.copy()
-        r2[o + i] = -1.0
-        rows += [r1, r2]
-        lo += [p.l[i], -INF]
-        hi += [INF, p.u[i]]
     o2 = o + mi
-    for j, v in enumerate(box_idx):
+
+    def elastic_pair(coef, slack: int, low: float, up: float) -> None:
+        # coef x + t >= low and coef x - t <= up, t >= 0 (the row's slack)
         r1 = np.zeros(N)
-        r1[v] = 1.0
-        r1[o2 + j] = 1.0
+        r1[:n] = coef
+        r1[slack] = 1.0
         r2 = r1.copy()
-        r2[o2 + j] = -1.0
-        rows += [r1, r2]
-        lo += [p.lb[v], -INF]
-        hi += [INF, p.ub[v]]
+        r2[slack] = -1.0
+        rows.extend((r1, r2))
+        lo.extend((low, -INF))
+        hi.extend((INF, up))
+
+    for i in range(mi):
+        elastic_pair(p.C[i], o + i, p.l[i], p.u[i])
+    unit = np.eye(n)
+    for j, v in enumerate(box_idx):
+        elastic_pair(unit[v], o2 + j, p.lb[v], p.ub[v])
     C = np.array(rows).reshape(-1, N)
     lb = np.full(N, -INF)
     lb[n:] = 0.0

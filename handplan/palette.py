@@ -27,7 +27,8 @@ def rgb(colour: str) -> tuple[float, float, float]:
     h = colour.lstrip("#")
     if len(h) != 6:
         raise ValueError(f"not a #RRGGBB colour: {colour!r}")
-    return tuple(int(h[i:i + 2], 16) / 255.0 for i in (0, 2, 4))
+    r, g, b = (int(h[i:i + 2], 16) / 255.0 for i in (0, 2, 4))
+    return r, g, b
 
 
 def mode_rgb(name: str) -> tuple[float, float, float]:

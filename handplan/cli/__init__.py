@@ -20,6 +20,8 @@ import logging
 import sys
 import traceback
 import warnings
+from collections.abc import Sequence
+from typing import Any
 
 from handplan import __version__
 from handplan.cli.options import (
@@ -60,13 +62,13 @@ def build_parser() -> argparse.ArgumentParser:
     shared = global_options(suppress=True)
     add_parser = sub.add_parser
 
-    def add_with_conventions(name, **kw):  # every subcommand: the global options, the exit codes
+    def add_with_conventions(name: str, **kw: Any) -> argparse.ArgumentParser:  # global options, exit codes
         kw.setdefault("parents", [shared])
         kw.setdefault("epilog", EPILOG)
         kw.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
         return add_parser(name, **kw)
 
-    sub.add_parser = add_with_conventions
+    sub.add_parser = add_with_conventions  # type: ignore[method-assign, assignment]  # conventions for all
     for add in (add_run_parser, add_plot_parser, add_reproduce_parser, add_view_parser, add_simulate_parser,
                 add_bench_parser):
         add(sub)
@@ -77,11 +79,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _one_line(text) -> str:
+def _one_line(text: object) -> str:
     return " ".join(str(text).split())
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     """Run the command; returns the exit code (see the module docstring).
 
     SIGINT, SIGTERM and SIGHUP stop any subcommand the same way (:mod:`handplan.signals`): one line on
@@ -95,7 +97,7 @@ def main(argv=None) -> int:
             return exit_code(err)
 
 
-def _main(argv=None) -> int:
+def _main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv:  # a bare "handplan": the help, not an error
@@ -127,8 +129,8 @@ def _main(argv=None) -> int:
             logging.getLogger().removeHandler(quiet)
 
 
-def _dispatch(args) -> int:
-    def fail(message, code):
+def _dispatch(args: argparse.Namespace) -> int:
+    def fail(message: object, code: int) -> int:
         sys.stderr.write(f"handplan: {_one_line(message)}\n")
         if getattr(args, "json", False):
             print_json({"error": _one_line(message), "exit_code": code})

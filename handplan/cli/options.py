@@ -7,6 +7,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 from handplan.exceptions import HandplanError
 
@@ -45,7 +46,7 @@ class UsageError(HandplanError):
 class ArgumentParser(argparse.ArgumentParser):
     """argparse, with its errors as one line (``handplan: ...``, exit 2) instead of the usage block."""
 
-    def error(self, message):
+    def error(self, message: str) -> NoReturn:
         raise UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
 
 
@@ -74,14 +75,14 @@ def add_host_port(p: argparse.ArgumentParser) -> None:
                    "warning is printed)")
     p.add_argument("--port", type=int, help="port of the view's web server (default: the first free one from 7000)")
 
-def print_json(obj) -> None:
+def print_json(obj: object) -> None:
     """One JSON document on stdout (``--json``)."""
     sys.stdout.write(json.dumps(obj, sort_keys=True, default=str) + "\n")
     sys.stdout.flush()
 
 
 # --- shell completion -------------------------------------------------------------------------------
-def add_completion_parser(sub, parents) -> None:
+def add_completion_parser(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
     c = sub.add_parser("completion", parents=parents, help="print a shell completion script (bash, zsh, tcsh)",
                        description="Print a completion script for your shell, e.g. for bash: "
                        "handplan completion bash > ~/.local/share/bash-completion/completions/handplan",
@@ -90,7 +91,7 @@ def add_completion_parser(sub, parents) -> None:
     c.set_defaults(func=cmd_completion)
 
 
-def cmd_completion(args) -> int:
+def cmd_completion(args: argparse.Namespace) -> int:
     import shtab
 
     from handplan.cli import build_parser
@@ -116,7 +117,7 @@ def find_checkout(start: Path | None = None) -> Path | None:
     return None
 
 
-def add_bench_parser(sub) -> None:
+def add_bench_parser(sub: argparse._SubParsersAction) -> None:
     """Add ``handplan bench -o DIR [--quick]`` to the subparsers."""
     b = sub.add_parser("bench", help="benchmark suite (QP solvers, the paper's NLP, handplan's step)")
     b.add_argument("-o", "--output", required=True, help="folder for the CSV and the report")
@@ -124,7 +125,7 @@ def add_bench_parser(sub) -> None:
     b.set_defaults(func=cmd_bench)
 
 
-def cmd_bench(args) -> int:
+def cmd_bench(args: argparse.Namespace) -> int:
     root = find_checkout()
     if root is None:
         raise NoCheckoutError("handplan bench runs the benchmark suite of a source checkout (benchmarks/ is not "

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
+
 from handplan.cli.options import EXIT_OK, print_json
 
 
-def cmd_plot(args) -> int:
+def cmd_plot(args: argparse.Namespace) -> int:
     from handplan.plots import plot_results
 
     files = plot_results(args.results, args.output)
@@ -16,7 +18,7 @@ def cmd_plot(args) -> int:
     return EXIT_OK
 
 
-def add_plot_parser(sub) -> None:
+def add_plot_parser(sub: argparse._SubParsersAction) -> None:
     """Add ``handplan plot RESULT... -o DIR`` to the subparsers."""
     pl = sub.add_parser("plot", help="figures of one or more plans")
     pl.add_argument("results", nargs="+", help="result files (.npz)")

@@ -2,20 +2,21 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
 from handplan.cli.options import EXIT_OK, print_json
 
 
-def cmd_reproduce(args) -> int:
+def cmd_reproduce(args: argparse.Namespace) -> int:
     from handplan.progress import Bar
     from handplan.reproduce import reproduce
 
     show = not (args.quiet or args.json) and sys.stderr.isatty()
     bars = {"run": Bar(enabled=False)}
 
-    def stages(stage, k, n, label) -> None:
+    def stages(stage: str, k: int, n: int, label: str) -> None:
         bars["run"].close()
         if stage == "case":
             bars["run"] = Bar(f"case {k}/{n} {label}", "step", enabled=show, leave=False)
@@ -35,7 +36,7 @@ def cmd_reproduce(args) -> int:
     return EXIT_OK
 
 
-def add_reproduce_parser(sub) -> None:
+def add_reproduce_parser(sub: argparse._SubParsersAction) -> None:
     """Add ``handplan reproduce -o DIR [--steps N]`` to the subparsers."""
     rp = sub.add_parser("reproduce", help="run every case of the paper's section 6 and write a report")
     rp.add_argument("-o", "--output", required=True, help="folder for plans, figures and report.md")

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from handplan.cli.options import (
     EXIT_OK,
@@ -42,7 +44,11 @@ def _check_output(out: Path) -> Path:
     return path
 
 
-def _summary(result, wall: float) -> str:
+if TYPE_CHECKING:
+    from handplan.results import Result
+
+
+def _summary(result: Result, wall: float) -> str:
     d = result.summary_dict()  # the plan's key numbers, computed once (handplan.results)
     N = d["steps"]
     lines = [f"planned {N} steps ({N * result.meta['dt']:.3g} s of motion) in {wall:.2f} s"]
@@ -61,7 +67,7 @@ def _summary(result, wall: float) -> str:
     return "\n".join(lines)
 
 
-def _overrides(args) -> dict:
+def _overrides(args: argparse.Namespace) -> dict:
     from handplan.scenario import parse_value
 
     out = {}
@@ -83,7 +89,7 @@ def _overrides(args) -> dict:
     return out
 
 
-def cmd_run(args) -> int:
+def cmd_run(args: argparse.Namespace) -> int:
     from handplan.scenario import build_planner, load_scenario
 
     resolved, path = load_scenario(args.scenario, _overrides(args))
@@ -139,7 +145,7 @@ def cmd_run(args) -> int:
     return EXIT_OK
 
 
-def add_run_parser(sub) -> None:
+def add_run_parser(sub: argparse._SubParsersAction) -> None:
     """Add ``handplan run [SCENARIO] [-o FILE] [--set KEY=VALUE] [--view] ...`` to the subparsers."""
     r = sub.add_parser("run", help="plan a scenario (default: the paper's task)")
     r.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's task)")

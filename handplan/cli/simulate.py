@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
 from handplan.cli.options import EXIT_OK, OutputError, print_json
 
 
-def cmd_simulate(args) -> int:
+def cmd_simulate(args: argparse.Namespace) -> int:
     """``handplan simulate``: replay a plan in MuJoCo (:mod:`handplan.simulation`), print the measures."""
     from handplan.simulation import simulate
 
@@ -48,7 +49,7 @@ def cmd_simulate(args) -> int:
     return EXIT_OK
 
 
-def add_simulate_parser(sub) -> None:
+def add_simulate_parser(sub: argparse._SubParsersAction) -> None:
     """Add ``handplan simulate RESULT [-o DIR] [--html FILE] ...`` to the subparsers."""
     sm = sub.add_parser("simulate", help="replay a plan in MuJoCo and measure it against the plan (the sim extra)")
     sm.add_argument("result", help="result file (.npz)")

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
+
 from handplan.cli.options import EXIT_OK, add_host_port, print_json
 
 
-def cmd_view(args) -> int:
+def cmd_view(args: argparse.Namespace) -> int:
     from handplan import viewer
     if args.html:
         path = viewer.export_html(args.result, args.html, frame=args.frame, speed=args.speed, loop=not args.no_loop)
@@ -19,7 +21,7 @@ def cmd_view(args) -> int:
     return EXIT_OK
 
 
-def add_view_parser(sub) -> None:
+def add_view_parser(sub: argparse._SubParsersAction) -> None:
     """Add ``handplan view RESULT [--html FILE] ...`` to the subparsers."""
     v = sub.add_parser("view", help="3D view of a plan (meshcat)")
     v.add_argument("result", help="result file (.npz)")

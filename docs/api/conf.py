@@ -18,6 +18,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))  # the checkout's handplan, installed or not
 
 import handplan  # noqa: E402
+from sphinx.ext.napoleon.docstring import GoogleDocstring  # noqa: E402
 
 project = "handplan"
 author = "the handplan authors"
@@ -49,6 +50,8 @@ autodoc_default_options = {
     "ignore-module-all": True,
 }
 autodoc_typehints = "signature"
+# Signatures say ArrayLike, not the union numpy.typing spells it out to.
+autodoc_type_aliases = {"ArrayLike": "numpy.typing.ArrayLike"}
 autodoc_preserve_defaults = True
 autodoc_class_signature = "mixed"
 # Every extra is installed by the docs extra (it includes the test extra's packages), so nothing is mocked
@@ -65,3 +68,25 @@ html_static_path: list[str] = []
 templates_path: list[str] = []
 exclude_patterns = ["_build", "README.md"]
 root_doc = "index"
+
+
+def _skip_namedtuple_fields(app, what, name, obj, skip, options):
+    """A NamedTuple's fields are listed under the class's Attributes: not again as "Alias for field number i"."""
+    doc = getattr(obj, "__doc__", None) or ""
+    if what == "class" and isinstance(doc, str) and doc.startswith("Alias for field number"):
+        return True
+    return None
+
+
+def _text_only(self):
+    """Napoleon reads a data, attribute or property docstring's first line as ``type: text``, but here that
+    line is prose ("Ranges of the scalar fields, in their units: ``field: ...``"), so the whole docstring is
+    read as text (the type, when annotated, comes from the annotation)."""
+    return "", self.__class__(self._dedent(self._consume_to_end()), self._config).lines()
+
+
+GoogleDocstring._consume_inline_attribute = _text_only
+
+
+def setup(app):
+    app.connect("autodoc-skip-member", _skip_namedtuple_fields)

@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import Any, Literal, overload
 
 import matplotlib
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
@@ -57,7 +60,7 @@ def finger_colour(i: int) -> str:
     return FINGER_COLOURS[i % len(FINGER_COLOURS)]
 
 
-def _shade(colour, j: int, n: int):
+def _shade(colour: str, j: int, n: int) -> tuple[float, ...]:
     """Shade ``j`` of ``n`` of a colour: from darker (j = 0) to lighter, all recognisably the colour."""
     rgb = np.array(to_rgb(colour))
     if n <= 1:
@@ -67,7 +70,7 @@ def _shade(colour, j: int, n: int):
     return tuple(np.clip(out, 0, 1))
 
 
-def load(result_or_path) -> Result:
+def load(result_or_path: Result | str | os.PathLike) -> Result:
     """A :class:`handplan.results.Result`, given one or the path of a ``handplan-result/1`` file.
 
     Raises:
@@ -82,7 +85,7 @@ def load(result_or_path) -> Result:
                     f"got {type(result_or_path).__name__}")
 
 
-def _formats(formats) -> tuple:
+def _formats(formats: str | Iterable[str]) -> tuple:
     if isinstance(formats, str):
         formats = (formats,)
     try:
@@ -97,7 +100,7 @@ def _formats(formats) -> tuple:
     return tuple(dict.fromkeys(out))
 
 
-def _outdir(outdir) -> Path:
+def _outdir(outdir: str | os.PathLike) -> Path:
     outdir = Path(outdir)
     if outdir.exists() and not outdir.is_dir():
         raise PlotError(f"{outdir}: exists and is not a folder; give a folder for the figures")
@@ -169,13 +172,13 @@ def _joint_label(name: str, finger_link: str) -> str:
     return name[len(prefix):] if prefix and name.startswith(prefix) else name
 
 
-def _steps(r: Result, y):
+def _steps(r: Result, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Step data (N rows) as a staircase over the state times (N+1): value i holds on [t_i, t_i+1)."""
     y = np.asarray(y)
     return r.t, np.concatenate((y, y[-1:]), axis=0)
 
 
-def _min_span(ax, span: float, axis: str = "y") -> None:
+def _min_span(ax: Axes, span: float, axis: str = "y") -> None:
     """Widen an axis to at least ``span`` (in data units), so rounding noise (1e-12 rad/s...) is not
     blown up to fill the panel; a range near zero is centred on zero."""
     get, set_ = (ax.get_ylim, ax.set_ylim) if axis == "y" else (ax.get_xlim, ax.set_xlim)
@@ -187,14 +190,14 @@ def _min_span(ax, span: float, axis: str = "y") -> None:
         set_(c - 0.5 * span, c + 0.5 * span)
 
 
-def _figure(nrows: int = 1, ncols: int = 1, **kw):
+def _figure(nrows: int = 1, ncols: int = 1, **kw: Any) -> tuple[Figure, np.ndarray]:
     fig = Figure(figsize=FIGSIZE, dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
     return fig, axes
 
 
-def _mark_stop(r: Result, axes) -> str:
+def _mark_stop(r: Result, axes: Any) -> str:  # axes: an array or a list of Axes
     """Mark where a stopped run stopped; returns a title suffix."""
     stop = r.stopped
     if not stop:
@@ -205,7 +208,7 @@ def _mark_stop(r: Result, axes) -> str:
     return f"\n(stopped at step {stop.get('step')}, t = {t:g} s: {stop.get('reason')})"
 
 
-def _finish(fig, title: str) -> Figure:
+def _finish(fig: Figure, title: str) -> Figure:
     fig.suptitle(title, fontsize=11)
     return fig
 
@@ -214,7 +217,7 @@ def _label(r: Result, label: str | None) -> str:
     return label if label else case_label(r)
 
 
-def _contact_frames(r: Result):
+def _contact_frames(r: Result) -> np.ndarray:
     """Normal (N, k, 3) at the start of each step."""
     return r.object_normal[:-1]
 
@@ -252,7 +255,7 @@ def state_active(r: Result) -> np.ndarray:
     return before | after
 
 
-def masked(values, active) -> np.ndarray:
+def masked(values: np.ndarray, active: np.ndarray) -> np.ndarray:
     """``values`` as floats with NaN where ``active`` is false (a line drawn with gaps there)."""
     out = np.array(values, dtype=float)
     out[~np.asarray(active, dtype=bool)] = np.nan
@@ -281,7 +284,13 @@ def gait_count(r: Result) -> int:
     return sum(1 for _, kind, _ in gait_events(r) if kind == "release")
 
 
-def active_sliding_share(r: Result, per_contact: bool = False):
+@overload
+def active_sliding_share(r: Result, per_contact: Literal[False] = ...) -> float: ...
+@overload
+def active_sliding_share(r: Result, per_contact: Literal[True]) -> np.ndarray: ...
+
+
+def active_sliding_share(r: Result, per_contact: bool = False) -> float | np.ndarray:
     """Share of the held contact-steps in which the contact slides, in [0, 1] (0 without any): a
     released contact neither slides nor rolls. ``per_contact``: each contact's share of its own held
     steps, shape (k,). Equal to :func:`handplan.results.sliding_share` (per contact:
@@ -319,7 +328,7 @@ RELEASED_SHADE = {"color": "0.88", "zorder": 0}
 EVENT_STYLES = {"release": (0, (1, 2)), "touchdown": (0, (5, 2, 1, 2))}
 
 
-def _mark_gaits(r: Result, axes, contact: int | None = None) -> None:
+def _mark_gaits(r: Result, axes: Any, contact: int | None = None) -> None:  # as _mark_stop
     """Mark the gaits on time axes: ``contact`` given, its released spans shaded ("released"); else a
     vertical line at each release (dotted) and touchdown (dash-dot) of every contact, in its colour.
     Nothing for a plan without released contacts."""
@@ -338,7 +347,8 @@ def _mark_gaits(r: Result, axes, contact: int | None = None) -> None:
 
 # ----------------------------------------------------------------------------------------------------
 # saving
-def save_figure(fig: Figure, outdir, stem: str, formats=("png", "svg")) -> list[Path]:
+def save_figure(fig: Figure, outdir: str | os.PathLike, stem: str,
+                formats: str | Sequence[str] = ("png", "svg")) -> list[Path]:
     """Save ``fig`` as ``outdir/stem.<format>`` for each format; returns the paths written.
 
     SVG files are written without a date and with fixed element ids, so the same plan gives the same

@@ -150,8 +150,8 @@ def fig_compare_sliding(results: Sequence[Result], labels: Sequence[str]) -> Fig
 
 
 
-def plot_results(paths: Sequence, outdir, formats: Iterable[str] = ("png", "svg"),
-                 labels: Sequence[str] | None = None) -> list[Path]:
+def plot_results(paths: Sequence[Result | str | os.PathLike], outdir: str | os.PathLike,
+                 formats: Iterable[str] = ("png", "svg"), labels: Sequence[str] | None = None) -> list[Path]:
     """Figures of several plans: each plan's figures in its own subfolder (named after its file, or
     ``plan_<i>`` for an in-memory result; names made unique), and comparison figures in
     ``outdir/comparison`` when there are two plans or more.
@@ -205,8 +205,8 @@ def plot_results(paths: Sequence, outdir, formats: Iterable[str] = ("png", "svg"
     return written
 
 
-def plot_comparison(results: Sequence, outdir, formats: Iterable[str] = ("png", "svg"),
-                    labels: Sequence[str] | None = None) -> list[Path]:
+def plot_comparison(results: Sequence[Result | str | os.PathLike], outdir: str | os.PathLike,
+                    formats: Iterable[str] = ("png", "svg"), labels: Sequence[str] | None = None) -> list[Path]:
     r"""Comparison figures of several plans in ``outdir``: ``joint_velocity_finger_<k>`` (one per
     finger, every plan), ``contact_force_norm``, ``joint_velocity_cost`` (:math:`\int|\dot q|^2 dt`)
     and ``sliding_share``.
@@ -224,23 +224,23 @@ def plot_comparison(results: Sequence, outdir, formats: Iterable[str] = ("png", 
         PlotError: No plans, labels of the wrong length, plans with different numbers of contacts,
             a plan with no steps, bad format, unwritable folder.
     """
-    results = [load(r) for r in results]
-    if not results:
+    plans = [load(r) for r in results]
+    if not plans:
         raise PlotError("no plans given to compare")
-    if labels is not None and len(labels) != len(results):
-        raise PlotError(f"{len(labels)} labels given for {len(results)} plans")
-    for r in results:
+    if labels is not None and len(labels) != len(plans):
+        raise PlotError(f"{len(labels)} labels given for {len(plans)} plans")
+    for r in plans:
         _check(r)
-    k = {r.n_contacts for r in results}
+    k = {r.n_contacts for r in plans}
     if len(k) != 1:
         raise PlotError(f"cannot compare plans with different numbers of contacts ({sorted(k)})")
-    labels = list(labels) if labels is not None else [case_label(r) for r in results]
+    labels = list(labels) if labels is not None else [case_label(r) for r in plans]
     formats = _formats(formats)
     written = []
-    for i, name in enumerate(results[0].finger_names):
-        written += save_figure(fig_compare_joint_velocities(results, labels, i), outdir,
+    for i, name in enumerate(plans[0].finger_names):
+        written += save_figure(fig_compare_joint_velocities(plans, labels, i), outdir,
                                f"joint_velocity_finger_{finger_slug(name, i)}", formats)
-    written += save_figure(fig_compare_force_norm(results, labels), outdir, "contact_force_norm", formats)
-    written += save_figure(fig_compare_joint_velocity_cost(results, labels), outdir, "joint_velocity_cost", formats)
-    written += save_figure(fig_compare_sliding(results, labels), outdir, "sliding_share", formats)
+    written += save_figure(fig_compare_force_norm(plans, labels), outdir, "contact_force_norm", formats)
+    written += save_figure(fig_compare_joint_velocity_cost(plans, labels), outdir, "joint_velocity_cost", formats)
+    written += save_figure(fig_compare_sliding(plans, labels), outdir, "sliding_share", formats)
     return written

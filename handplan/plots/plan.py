@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -134,7 +135,7 @@ def fig_joint_velocities(r: Result, finger: int, label: str | None = None) -> Fi
     return _finish(fig, f"Joint velocities of {name}\n{_label(r, label)}{suffix}")
 
 
-def _coord_labels(shape: str | None):
+def _coord_labels(shape: str | None) -> tuple[str, str]:
     (a, ua), (b, ub) = coordinates(shape)  # by the surface's ``shape`` in the plan's meta
     return f"{_GREEK.get(a, a)} [{ua}]", f"{_GREEK.get(b, b)} [{ub}]"
 
@@ -344,7 +345,7 @@ def fig_gap_drift(r: Result, label: str | None = None) -> Figure:
     ax[0, 0].set_ylabel("gap [m]")
     ax[0, 0].ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     if "contact_drift" in r.arrays:
-        drift = r.contact_drift
+        drift = r.arrays["contact_drift"]
         for i in range(len(r.finger_names)):
             for side, ls in ((0, "-"), (1, "--")):
                 t, d = _steps(r, masked(drift[:, i, side], held[:, i]))
@@ -385,9 +386,9 @@ def fig_grip(r: Result, label: str | None = None) -> Figure:
                             label=name)
     lim = (r.meta.get("scenario") or {}).get("limits") or {}
     for row, key, text in ((0, "force_min", "limits.force_min"), (1, "grip_margin", "limits.grip_margin")):
-        v = lim.get(key)
-        if isinstance(v, (int, float)) and v > 0:
-            ax[row, 0].axhline(float(v), color="k", lw=0.8, ls="--", label=f"{text} = {float(v):g} N")
+        bound = lim.get(key)
+        if isinstance(bound, (int, float)) and bound > 0:
+            ax[row, 0].axhline(float(bound), color="k", lw=0.8, ls="--", label=f"{text} = {float(bound):g} N")
     ax[0, 0].set_ylim(bottom=0.0)
     _min_span(ax[0, 0], 0.05)
     _min_span(ax[1, 0], 0.05)
@@ -445,8 +446,9 @@ def figures(r: Result, label: str | None = None, kinds: Iterable[str] | None = N
     return out
 
 
-def plot_result(result_or_path, outdir, formats: Iterable[str] = ("png", "svg"), label: str | None = None,
-                prefix: str = "", kinds: Iterable[str] | None = None) -> list[Path]:
+def plot_result(result_or_path: Result | str | os.PathLike, outdir: str | os.PathLike,
+                formats: Iterable[str] = ("png", "svg"), label: str | None = None, prefix: str = "",
+                kinds: Iterable[str] | None = None) -> list[Path]:
     """Draw and save every figure of one plan.
 
     Args:

@@ -34,8 +34,9 @@ Modules: :mod:`~handplan.reproduce.cases` (the cases and their runs), :mod:`~han
 
 from __future__ import annotations
 
+import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -78,8 +79,9 @@ class ReproduceError(HandplanError):
     """The reproduction cannot run (bad argument, unwritable folder)."""
 
 
-def reproduce(outdir, steps: int | None = None, progress: Callable[[str, int, int], None] | None = None,
-              formats=("png", "svg"), verbose: bool = True,
+def reproduce(outdir: str | os.PathLike, steps: int | None = None,
+              progress: Callable[[str, int, int], None] | None = None,
+              formats: str | Sequence[str] = ("png", "svg"), verbose: bool = True,
               stages: Callable[[str, int, int, str], None] | None = None) -> Path:
     """Reproduce the paper's section 6 in ``outdir`` and write ``outdir/report.md``.
 
@@ -123,7 +125,7 @@ def reproduce(outdir, steps: int | None = None, progress: Callable[[str, int, in
     return report
 
 
-def _check_steps(steps) -> int:
+def _check_steps(steps: object) -> int:
     """``steps`` as an int (default the paper's); :class:`ReproduceError` unless a whole number >= 1."""
     if steps is None:
         steps = paper.STEPS
@@ -132,7 +134,7 @@ def _check_steps(steps) -> int:
     return int(steps)
 
 
-def _output_folder(outdir) -> Path:
+def _output_folder(outdir: str | os.PathLike) -> Path:
     """``outdir`` with ``plans/sweep/`` and ``figures/`` in it (created); :class:`ReproduceError` if it cannot be."""
     root = Path(outdir)
     if root.exists() and not root.is_dir():

@@ -13,6 +13,9 @@ from handplan.reproduce.claims import joint_velocity_cost, qdot_difference
 from handplan.reproduce.text import _fmt, _pct
 from handplan.results import Result, sliding_share, sliding_share_per_contact
 
+#: ``progress(case, done, total)`` after each planned step (:func:`handplan.reproduce.reproduce`).
+Progress = Callable[[str, int, int], None]
+
 
 @dataclass(frozen=True)
 class Case:
@@ -72,7 +75,7 @@ def compared(results: dict) -> list[str]:
     return [k for k in COMPARED if results[k].n_steps]
 
 
-def _run_case(case: Case, steps: int, path: Path, progress) -> Result:
+def _run_case(case: Case, steps: int, path: Path, progress: Progress | None) -> Result:
     planner = paper.paper_planner(case.objective, case.modes, force_min=case.force_min, mu=case.mu, steps=steps)
     cb = (lambda done, total: progress(case.key, done, total)) if progress is not None else None
     result = planner.run(steps=steps, out=None, on_stop="return", progress=cb)
@@ -90,7 +93,7 @@ def n_runs() -> int:
     return len(CASES) + sum(1 for mu in SWEEP_MU if mu != paper.MU)
 
 
-def run_cases(root: Path, steps: int, progress, stage: Callable, say: Callable) -> dict[str, Result]:
+def run_cases(root: Path, steps: int, progress: Progress | None, stage: Callable, say: Callable) -> dict[str, Result]:
     """Plan every case of :data:`CASES` into ``root/plans/``: ``{case key: Result}``."""
     results: dict[str, Result] = {}
     for k, case in enumerate(CASES, 1):
@@ -103,7 +106,8 @@ def run_cases(root: Path, steps: int, progress, stage: Callable, say: Callable) 
     return results
 
 
-def run_sweep(root: Path, steps: int, results: dict, progress, stage: Callable, say: Callable) -> list[dict]:
+def run_sweep(root: Path, steps: int, results: dict, progress: Progress | None, stage: Callable,
+              say: Callable) -> list[dict]:
     """The friction sweep (:data:`SWEEP_MU`; the paper's coefficient reuses the ``min-joint-velocity``
     case): one dict of numbers per coefficient, its plan in ``root/plans/sweep/``."""
     sweep, sweep_results = [], []

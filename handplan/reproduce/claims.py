@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import numpy as np
 
@@ -187,7 +188,7 @@ def claim_sliding_lowers(general: Result, pure: Result, floor: Result | None = N
     the ratio is below :data:`LOWER_RATIO` and some contact slides; when no contact slides on a
     shortened horizon (``complete`` false), not measured.
     """
-    def one(r):
+    def one(r: Result) -> dict:
         n = min(r.n_steps, pure.n_steps)
         c, cp = joint_velocity_cost(r, n), joint_velocity_cost(pure, n)
         return {"steps": n, "cost": c, "cost_pure": cp, "ratio": c / cp if cp > 0 else math.nan,
@@ -238,7 +239,7 @@ def claim_objectives_differ(runs: dict, complete: bool = True) -> dict:
         return {"pairs": pairs, "verdict": NOT_MEASURED, "measure": "fewer than two plans with steps"}
     group = {n: n for n in names}  # union-find of "same motion"
 
-    def root(n):
+    def root(n: str) -> str:
         while group[n] != n:
             n = group[n]
         return n
@@ -246,12 +247,12 @@ def claim_objectives_differ(runs: dict, complete: bool = True) -> dict:
     for p in pairs:
         if p["max_abs"] <= DIFFER_TOL:
             group[root(p["b"])] = root(p["a"])
-    motions = {}
+    motions: dict[str, list[str]] = {}
     for n in names:
         motions.setdefault(root(n), []).append(n)
     shares = {name: sliding_share(r) for name, r in runs.items()}
-    out = {"pairs": pairs, "distinct": len(motions), "motions": list(motions.values()), "sliding_share": shares,
-           "verdict": SUPPORTED if len(motions) >= 2 else CONTRADICTED}
+    out: dict[str, Any] = {"pairs": pairs, "distinct": len(motions), "motions": list(motions.values()),
+                           "sliding_share": shares, "verdict": SUPPORTED if len(motions) >= 2 else CONTRADICTED}
     same = [m for m in motions.values() if len(m) > 1]
     out["measure"] = (f"{len(names)} objectives give {len(motions)} distinct motion{'s' if len(motions) != 1 else ''}"
                       + (" (" + "; ".join(" = ".join(m) for m in same) + ")" if same else "") + ": "

@@ -13,7 +13,8 @@ from handplan.reproduce.cases import CASES, REFERENCE_CASES, compared
 from handplan.reproduce.claims import joint_velocity_cost
 
 
-def _sweep_figure(sweep: list[dict], pure_cost: Callable[[int], float], outdir: Path, formats) -> list[Path]:
+def _sweep_figure(sweep: list[dict], pure_cost: Callable[[int], float], outdir: Path,
+                  formats: tuple[str, ...]) -> list[Path]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -53,7 +54,8 @@ def _sweep_figure(sweep: list[dict], pure_cost: Callable[[int], float], outdir: 
     return plots.save_figure(fig, outdir, "friction_sweep", formats)
 
 
-def draw_figures(results: dict, sweep: list[dict], figdir: Path, formats, stage: Callable) -> list[Path]:
+def draw_figures(results: dict, sweep: list[dict], figdir: Path, formats: tuple[str, ...],
+                 stage: Callable) -> list[Path]:
     """Every figure of the reproduction in ``figdir``; returns the files written."""
     written = []
     n_groups = len(CASES) + 2

@@ -44,7 +44,7 @@ def _finger_row(root: Path, folder: Path, kind: str, fingers: list[str], caption
     return ["| " + " | ".join(fingers) + " |", "|" + "---|" * len(fingers), "| " + " | ".join(cells) + " |", ""]
 
 
-def _extremes(results: dict, lower, upper) -> dict:
+def _extremes(results: dict, lower: np.ndarray, upper: np.ndarray) -> dict:
     """The largest joint velocity, acceleration and normal force, and the closest approach to a joint
     limit, over every plan."""
     used = {"qdot": 0.0, "qddot": 0.0, "fn": 0.0, "margin": math.inf}
@@ -59,7 +59,7 @@ def _extremes(results: dict, lower, upper) -> dict:
     return used
 
 
-def _limit(lower, upper, j: int) -> str:
+def _limit(lower: np.ndarray, upper: np.ndarray, j: int) -> str:
     """Joint ``j``'s position limits."""
     if np.isclose(-lower[j], upper[j]):
         return f"\u00b1{_fmt(float(upper[j]))} rad"
@@ -254,7 +254,7 @@ def _floor_section(results: dict, claims: list) -> list[str]:
     return L
 
 
-def _figures_section(root: Path, figdir: Path, results: dict, formats) -> list[str]:
+def _figures_section(root: Path, figdir: Path, results: dict, formats: tuple[str, ...]) -> list[str]:
     """The figures in the paper's layout."""
     L = []
     names = results["min-force"].finger_names
@@ -343,7 +343,8 @@ def _choices_section(results: dict, steps: int) -> list[str]:
     return L
 
 
-def write_report(root: Path, steps: int, results: dict, sweep: list[dict], claims: list, formats) -> Path:
+def write_report(root: Path, steps: int, results: dict, sweep: list[dict], claims: list,
+                 formats: tuple[str, ...]) -> Path:
     """Write ``root/report.md`` from the plans, the sweep and the claims; returns its path."""
     figdir = root / "figures"
     L = _header(steps) + _cases_section(results) + _claims_section(claims) + _floor_section(results, claims)
@@ -374,7 +375,7 @@ def write_summary(root: Path, steps: int, results: dict, sweep: list[dict], clai
     return path
 
 
-def _clean(o):
+def _clean(o: object) -> object:
     """JSON-ready copy: numpy scalars and arrays to Python, non-finite floats to ``None``, paths to str."""
     if isinstance(o, dict):
         return {str(k): _clean(v) for k, v in o.items()}

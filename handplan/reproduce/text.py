@@ -10,7 +10,7 @@ import re
 import numpy as np
 
 
-def _fmt(x, sig: int = 3) -> str:
+def _fmt(x: float | None, sig: int = 3) -> str:
     """A number for the report: ``sig`` significant digits; ``nan`` as "n/a"."""
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "n/a"
@@ -40,14 +40,14 @@ def _tol(t: float) -> str:
     return f"{m.group(1)}e{'-' if m.group(2) == '-' else ''}{m.group(3)}" if m else f"{t:g}"
 
 
-def _fmt_tol(x, tol: float, sig: int = 3) -> str:
+def _fmt_tol(x: float | None, tol: float, sig: int = 3) -> str:
     """``_fmt(x)``, or ``"< tol"`` when ``|x| < tol`` (a value at the noise level)."""
     if x is not None and math.isfinite(x) and abs(x) < tol:
         return f"< {_tol(tol)}"
     return _fmt(x, sig)
 
 
-def _eq(x, tol: float, sig: int = 3) -> str:
+def _eq(x: float | None, tol: float, sig: int = 3) -> str:
     """``"= x"``, or ``"< tol"`` for a value at the noise level."""
     if x is not None and math.isfinite(x) and abs(x) < tol:
         return f"< {_tol(tol)}"
@@ -61,7 +61,7 @@ def _dq(d: dict) -> str:
     return f"max |\u0394q'| = {_fmt(d['max_abs'])} rad/s (relative RMS {_pct(d['rel_rms'])})"
 
 
-def _pct(x) -> str:
+def _pct(x: float | None) -> str:
     """A share in [0, 1] as a percentage (small non-zero shares in scientific notation)."""
     if x is None or not math.isfinite(x):
         return "n/a"
@@ -70,6 +70,6 @@ def _pct(x) -> str:
     return f"{100 * x:.1f} %"
 
 
-def _row(*cells) -> str:
+def _row(*cells: object) -> str:
     """A Markdown table row; ``|`` inside a cell is escaped."""
     return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"

@@ -180,7 +180,7 @@ class GraspError(ParameterError, ScenarioError):
 
     Raised by both layers, so ``except GraspError`` works at both: by the core
     (:func:`handplan.model.grasp.solve_grasp`) as a :class:`ParameterError` of its ``contacts`` (``field`` is
-    ``None``, the message starts ``solve_grasp(contacts): ``), and re-raised by the scenario layer with
+    ``None``, the message starts ``solve_grasp(contacts):``), and re-raised by the scenario layer with
     ``field = "grasp.contacts"`` and the file (the message starts with them, as a
     :class:`ScenarioError`'s). It is a :class:`ScenarioError` at both, as it always was.
 

@@ -2,7 +2,7 @@ r"""The planner loop: Problem I then Problem II at every step (paper section 5.6
 
 Each step, from the state at time ``t`` (joints ``q``, object pose ``T``, contacts):
 
-1. *Object motion over the step*: :math:`T_{+} = ` ``motion.pose(t + dt)``; the step's spatial twist
+1. *Object motion over the step*: :math:`T_{+}` = ``motion.pose(t + dt)``; the step's spatial twist
    :math:`\xi = \log(T_{+}T^{-1})/\Delta t` (Pinocchio ``log6``), so that :math:`\exp(\xi\Delta t)\,T =
    T_{+}` exactly; the acceleration is ``motion.accel(t + dt/2)``.
 2. *Problem I*: the step QP for each mode assignment and the mode selection

@@ -223,7 +223,7 @@ class Scenario:
 
     # --- output ------------------------------------------------------------------------------------
     def to_dict(self) -> dict:
-        """The scenario as nested ``dict``s of TOML values (fields that are ``None`` left out)."""
+        """The scenario as nested dicts of TOML values (fields that are ``None`` left out)."""
         return {name: getattr(self, name).to_dict() for name in _SECTIONS}
 
     def to_toml(self) -> str:

@@ -170,6 +170,11 @@ class ForcePart:
         sign = self._sign_data
         if sign is None:
             C, l, u = self.Cf, self.lf, self.uf
+            keep = getattr(self, "_sign_keep", None)
+            if keep is not None and keep[0] is C and keep[1] is l and keep[2] is u and keep[3] is self._G:
+                # the same rows and pyramids as the last step (kept while read-only): the same data
+                sign = self._sign_data = keep[4]
+        if sign is None:
             rows = np.flatnonzero((l > 1e-12) | (u < -1e-12))
             Cr = C[rows]
             k = C.shape[1] // 3
@@ -181,6 +186,7 @@ class ForcePart:
                     ext[i, kind] = (cg.max(axis=1), cg.min(axis=1))
             scale = 1e-12 * max(1.0, float(np.max(np.abs(C), initial=0.0)))
             sign = self._sign_data = (rows, Cr, ext, l[rows] > 1e-12, u[rows] < -1e-12, scale)
+            self._sign_keep = (C, l, u, self._G, sign)
         rows, Cr, ext, need_pos, need_neg, scale = sign
         if not len(rows):
             return False
@@ -198,7 +204,18 @@ class ForcePart:
         return bool(np.any((hi <= scale) & need_pos) or np.any((lo >= -scale) & need_neg))
 
     def _floorless_of(self, roles: tuple) -> bool:
-        """Whether a force bound of this step that excludes zero falls on contacts that all carry no force."""
+        """Whether a force bound of this step that excludes zero falls on contacts that all carry no force
+        (remembered per roles while the step hands out the same read-only rows)."""
+        C, l, u = self.Cf, self.lf, self.uf
+        keep = getattr(self, "_floorless_keep", None)
+        if keep is None or keep[0] is not C or keep[1] is not l or keep[2] is not u:
+            keep = self._floorless_keep = (C, l, u, {})
+        out = keep[3].get(roles)
+        if out is None:
+            out = keep[3][roles] = self._floorless_now(roles)
+        return out
+
+    def _floorless_now(self, roles: tuple) -> bool:
         C, l, u = self.Cf, self.lf, self.uf
         if not C.shape[0]:
             return False

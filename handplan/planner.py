@@ -39,6 +39,8 @@ from handplan.exceptions import (
     PlanningError,
     SurfaceDomainError,
 )
+from handplan.gait.runner import GaitRunner
+from handplan.gait.schedule import GaitSettings
 from handplan.geometry._vec import cross
 from handplan.geometry.contact import ContactGeometry, find_contacts, solve_contact_from
 from handplan.geometry.contact_kinematics import montana_rates
@@ -152,8 +154,9 @@ class PlannerSettings:
 _FLIP = np.array([1.0, 1.0, -1.0])
 _FLIP.setflags(write=False)
 
-#: Recorded arrays kept as integers (the others are float64).
+#: Recorded arrays kept as integers, and as booleans (the others are float64).
 _INT_KEYS = frozenset({"mode", "qp_count"})
+_BOOL_KEYS = frozenset({"active"})
 #: Rows preallocated at most (the steps a scenario may ask for, ``handplan.scenario.MAX_STEPS``); a longer
 #: run of the Python API grows its buffers by doubling.
 _MAX_PREALLOCATED = 1_000_000
@@ -181,8 +184,8 @@ class _Recorder:
             buf = self._buffers.get(key)
             n = self.counts.get(key, 0)
             if buf is None:
-                buf = self._buffers[key] = np.empty((self.rows, *np.shape(v)),
-                                                    dtype=np.int64 if key in _INT_KEYS else np.float64)
+                buf = self._buffers[key] = np.empty((self.rows, *np.shape(v)), dtype=np.int64 if key in _INT_KEYS
+                                                    else np.bool_ if key in _BOOL_KEYS else np.float64)
             elif n == len(buf):
                 grown = np.empty((2 * n, *buf.shape[1:]), dtype=buf.dtype)
                 grown[:n] = buf
@@ -213,6 +216,8 @@ class Planner:
         settings: :class:`PlannerSettings`.
         solver: A QP solver or its name (default ProxSuite).
         scenario: The resolved scenario, saved in ``meta`` (optional).
+        gait: Finger gaiting (:class:`handplan.gait.schedule.GaitSettings`): releases given by hand and the
+            look-ahead (``None``: every contact is held for the whole plan).
 
     Raises:
         ContactLostError: If a fingertip does not touch the object at ``q0``.
@@ -223,7 +228,8 @@ class Planner:
 
     def __init__(self, hand: HandModel, obj: ObjectModel, motion: ObjectMotion, q0, objectives: Sequence[Objective],
                  limits: Sequence[Limit], settings: PlannerSettings | None = None,
-                 solver: QPSolverBase | str = "proxsuite", scenario: dict | None = None):
+                 solver: QPSolverBase | str = "proxsuite", scenario: dict | None = None,
+                 gait: GaitSettings | None = None):
         self.hand = hand
         self.obj = obj
         self.motion = motion
@@ -239,6 +245,8 @@ class Planner:
         self.selector = ModeSelector(self.step_qp, s.modes, s.enumerate_max)
         self.gravity = np.asarray(s.gravity, dtype=float)
         self.scenario = scenario or {}
+        self.gait = gait
+        self.gait_stats: dict | None = None
         T0 = motion.pose(0.0)
         self.contacts0 = find_contacts(hand, q0, obj, T0.rotation, T0.translation, s.contact_tolerance)
 
@@ -269,7 +277,9 @@ class Planner:
                 u_object=[g.contact.u_object for g in contacts], u_finger=[g.contact.u_finger for g in contacts],
                 psi=[g.contact.psi for g in contacts], gap=[g.contact.gap for g in contacts])
 
-    def _step_state(self, step, t, q, qdot_prev, T, contacts, v_s, w, accel) -> tuple[StepState, list]:
+    def _step_state(self, step, t, q, qdot_prev, T, contacts, v_s, w, accel, index=None) -> tuple[StepState, list]:
+        """The step's state over ``contacts``; ``index`` their fingertips (default: contact ``i`` on fingertip
+        ``i``; a gait step passes the held ones)."""
         hand, obj, dt = self.hand, self.obj, self.settings.dt
         k, n = len(contacts), hand.nq
         a = np.empty((k, 3))
@@ -283,7 +293,7 @@ class Planner:
         flip = _FLIP
         for i, g in enumerate(contacts):
             L = g.frame
-            J = hand.point_jacobian(i, g.g_finger.point)
+            J = hand.point_jacobian(i if index is None else index[i], g.g_finger.point)
             jacobians.append(J)
             a[i] = L.T @ (v_s + cross(w, g.point))
             B[i] = L.T @ J[:3]
@@ -359,6 +369,11 @@ class Planner:
     def _steps(self, steps: int, rec: _Recorder, srec: _Recorder, q, T, contacts, progress, on_step):
         """The steps, recorded: ``(stopped, stop_error, interrupted)``, the stop record (``None``: all planned),
         the planning error and the interruption (or internal error) to re-raise once the plan is saved."""
+        if self.gait is not None and self.gait.enabled:  # contacts may be released (handplan.gait.runner)
+            runner = GaitRunner(self, _stop_record, _interrupt_record, _keep_finished)
+            out = runner.steps(steps, rec, srec, q, T, contacts, progress, on_step)
+            self._gaits, self.gait_stats = runner.gaits, runner.stats
+            return out
         dt = self.settings.dt
         qdot_prev = np.zeros(self.hand.nq)
         stopped = stop_error = interrupted = None
@@ -408,10 +423,14 @@ class Planner:
                  "min_cone_margin": ()}
         for key, shape in empty.items():
             arrays[key] = sarr.pop(key, np.zeros((0, *shape))).reshape((N, *shape))
+        active = sarr.pop("active", None)
+        arrays["active"] = np.ones((N, k), dtype=bool) if active is None else active.reshape(N, k)
         arrays["mode"] = arrays["mode"].astype(np.int64, copy=False)
         arrays["qp_count"] = arrays["qp_count"].astype(np.int64, copy=False)
         meta = self.meta()
         meta["steps_requested"] = steps
+        if self.gait is not None and self.gait.enabled:
+            meta["gait"] = [dict(g) for g in getattr(self, "_gaits", [])]
         if stopped is not None:
             meta["stopped"] = stopped
         path = write_result(out, arrays, meta) if out is not None else None

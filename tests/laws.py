@@ -14,6 +14,9 @@ handplan.
   contacts, and the saved slip and spin against them;
 - :func:`recomputed_gap`: the signed distance of each tip sphere from the object's surface;
 - :func:`limit_excess`: joint position, velocity, acceleration and normal-force limits;
+- :func:`active_flags`, :func:`contact_states`, :func:`released_force`, :func:`clearance`: finger gaiting, the
+  contacts each step holds (``active``, all held in a file without it), the force on a released finger and
+  the distance of a moving fingertip from the object (Pinocchio's forward kinematics);
 - :func:`differing_arrays`: what two plans do not share bit for bit.
 
 Part 2, one step (:class:`handplan.step.state.StepState` and a step's solution, forces and slips in the object's
@@ -288,6 +291,41 @@ def limit_excess(r, lower, upper, velocity, acceleration, force_min=None, force_
     out["force"] = max(float(Fn.max() - force_max) if force_max is not None else -math.inf,
                        float(force_min - Fn.min()) if force_min is not None else -math.inf)
     return out
+
+
+# --------------------------------------------------------------------------------------------------
+# finger gaiting: released contacts
+
+def active_flags(r) -> np.ndarray:
+    """Whether each contact is held in each step (N, k), from the saved ``active`` (all true without it)."""
+    a = r.arrays.get("active")
+    return np.ones(r.mode.shape, dtype=bool) if a is None else np.asarray(a, dtype=bool)
+
+
+def contact_states(r) -> np.ndarray:
+    """Which state rows are contacts (N+1, k): row ``s`` when the contact is held in step ``s`` or ``s - 1``."""
+    a = active_flags(r)
+    out = np.zeros((a.shape[0] + 1, a.shape[1]), dtype=bool)
+    out[:-1] |= a
+    out[1:] |= a
+    return out
+
+
+def released_force(r) -> float:
+    """The largest force component on a released contact [N] (0 when none is released)."""
+    free = ~active_flags(r)
+    return float(np.abs(r.contact_force[free]).max()) if free.any() else 0.0
+
+
+def clearance(r, model) -> np.ndarray:
+    """The signed distance of each released fingertip from the object at every state row that is not a
+    contact, from forward kinematics (:func:`recomputed_gap`) [m] (empty when no contact is released)."""
+    free = ~contact_states(r)
+    rows = sorted(set(np.flatnonzero(free.any(axis=1)).tolist()))
+    if not rows:
+        return np.zeros(0)
+    gaps = recomputed_gap(r, model, rows)
+    return gaps[free]
 
 
 # --------------------------------------------------------------------------------------------------

@@ -1,6 +1,6 @@
 """The package's layers import one way (docs/method.md, "The package's layers").
 
-geometry -> model -> step -> planner -> applications, with results (the plan file) beside them: each
+geometry -> model -> step -> gait -> planner -> applications, with results (the plan file) beside them: each
 layer may import only the layers below it and the leaf utilities; no core layer imports an application.
 Read from the source's import statements (every import, also the ones inside functions).
 """
@@ -18,7 +18,8 @@ ALLOWED = {
     "model": {"exceptions", "geometry"},
     "step": {"exceptions", "progress", "geometry", "model"},
     "results": {"exceptions"},
-    "planner": {"exceptions", "signals", "__version__", "geometry", "model", "step", "results"},
+    "gait": {"exceptions", "geometry", "model", "step", "results"},
+    "planner": {"exceptions", "signals", "__version__", "geometry", "model", "step", "results", "gait"},
 }
 APPLICATIONS = {"scenario", "cli", "viewer", "plots", "reproduce", "sweep", "simulation", "api", "paper"}
 

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from handplan.cli.options import (
+    EXIT_INPUT,
     EXIT_OK,
     EXIT_PLANNING,
     MODE_CHOICES,
@@ -65,6 +66,14 @@ def _summary(result: Result, wall: float) -> str:
     if result.path is not None:
         lines.append(f"result: {result.path}")
     return "\n".join(lines)
+
+
+def _stop_code(result) -> int:
+    """The exit code of a plan: 0 when complete; 2 (a bad input) when a hand-given gait schedule would drop
+    the object (``meta.stopped.reason`` ``"gait-schedule"``: the scenario asked for it); else 3."""
+    if not result.stopped:
+        return EXIT_OK
+    return EXIT_INPUT if result.stopped.get("reason") == "gait-schedule" else EXIT_PLANNING
 
 
 def _overrides(args: argparse.Namespace) -> dict:
@@ -122,7 +131,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         return exit_code(err)
     if args.json:
         print_json({**result.summary_dict(), "wall_time": time.perf_counter() - t0,
-                    "exit_code": EXIT_PLANNING if result.stopped else EXIT_OK})
+                    "exit_code": _stop_code(result)})
     elif not args.quiet:
         print(_summary(result, time.perf_counter() - t0))
     if live is not None:
@@ -141,7 +150,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                          f"in {result.path}\n")
         if args.verbose:
             sys.stderr.write("meta.stopped = " + json.dumps(s, indent=2, sort_keys=True, default=str) + "\n")
-        return EXIT_PLANNING
+        return _stop_code(result)
     return EXIT_OK
 
 

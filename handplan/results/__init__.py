@@ -99,6 +99,36 @@ class Result:
         return self.arrays.get("contact_drift")
 
     @property
+    def active(self) -> np.ndarray:
+        """Whether each contact is held in each step (in that step's QP), booleans of shape (N, k); all true
+        for a plan written before finger gaiting (a file without ``active``)."""
+        a = self.arrays.get("active")
+        if a is None:
+            return np.ones((self.n_steps, self.n_contacts), dtype=bool)
+        return np.asarray(a, dtype=bool)
+
+    @property
+    def state_active(self) -> np.ndarray:
+        """Whether each saved state row is a contact (the fingertip on the object, ``gap`` within the contact
+        tolerance), shape (N+1, k): row ``s`` is one when the contact is held in step ``s`` or in step ``s - 1``
+        (the state a held step ends in). The other rows of a released finger hold the closest-point pair and
+        its clearance (``docs/result-format.md``)."""
+        a = self.active
+        out = np.zeros((a.shape[0] + 1, a.shape[1]), dtype=bool)
+        out[:-1] |= a
+        out[1:] |= a
+        if a.shape[0] == 0:
+            out[:] = True
+        return out
+
+    @property
+    def gaits(self) -> list:
+        """The executed gaits, ``meta["gait"]`` (``[]`` for a plan without): one dict a release with
+        ``contact``, ``finger``, ``release_step``, ``touchdown_step``, ``u_object``, ``u_finger``, ``reason``,
+        ``clearance`` (``docs/result-format.md``)."""
+        return list(self.meta.get("gait") or [])
+
+    @property
     def qp_count(self) -> np.ndarray | None:
         """Number of QPs solved at each step, shape (N,) (``None`` in a file without it)."""
         return self.arrays.get("qp_count")
@@ -196,7 +226,10 @@ class Result:
         ``solver``, ``mode_share`` (share of contact-steps per mode name), ``max_abs_gap`` [m],
         ``median_step_time`` [s], ``joint_velocity_cost`` (:math:`\\sum |\\dot q|^2 dt` [rad^2/s]), ``max_normal_force``
         [N], ``min_normal_force`` (the plan's smallest normal force [N]), ``min_normal_force_finger`` (whose),
-        ``min_cone_margin`` (the smallest distance of a force from the friction cone's edge [N]),
+        ``min_cone_margin`` (the smallest distance of a force from the friction cone's edge [N]), each over
+        the held contacts (``max_abs_gap``: the contact states, :attr:`state_active`), ``gaits`` (the number
+        of releases), ``min_clearance`` (the smallest saved gap of a released fingertip [m], ``None``
+        without one),
         ``stopped`` (``meta.stopped`` or ``None``), ``path``.
         """
         N, k = self.n_steps, self.n_contacts
@@ -207,8 +240,12 @@ class Result:
             share = {(names[i] if i < len(names) else f"mode {i}"): float(c / (N * k))
                      for i, c in enumerate(counts) if c}
         normal = normal_force(self)
+        active = self.active
+        held = np.where(active, normal, np.inf)  # a released contact carries no force: not the weakest grip
         grip = self.grip() if N else None
-        weakest = int(np.argmin(normal.min(axis=0))) if normal.size else None
+        weakest = int(np.argmin(held.min(axis=0))) if normal.size else None
+        gaps = np.abs(self.gap)[self.state_active] if self.gap.size else np.zeros(0)
+        margins = np.where(active, grip["cone_margin"], np.inf) if grip is not None else None
         return {
             "steps": N,
             "steps_requested": self.meta.get("steps_requested"),
@@ -218,13 +255,15 @@ class Result:
             "fingers": self.finger_names,
             "solver": self.meta.get("solver"),
             "mode_share": share,
-            "max_abs_gap": float(np.abs(self.gap).max()) if self.gap.size else 0.0,
+            "max_abs_gap": float(gaps.max()) if gaps.size else 0.0,
             "median_step_time": float(np.median(self.solve_time)) if N else None,
             "joint_velocity_cost": float(np.sum(self.qdot ** 2) * self.dt),
             "max_normal_force": float(normal.max()) if normal.size else None,
-            "min_normal_force": float(normal.min()) if normal.size else None,
+            "min_normal_force": float(held.min()) if normal.size else None,
             "min_normal_force_finger": self.finger_names[weakest] if weakest is not None else None,
-            "min_cone_margin": float(grip["min_cone_margin"].min()) if grip is not None else None,
+            "min_cone_margin": float(margins.min()) if grip is not None else None,
+            "gaits": len(self.gaits),
+            "min_clearance": _min_clearance(self),
             "stopped": self.stopped,
             "path": None if self.path is None else str(self.path),
         }
@@ -242,6 +281,13 @@ class Result:
                          f"sum |qdot|^2 dt: {d['joint_velocity_cost']:.4g} rad^2/s")
             lines.append(f"grip: smallest normal force {d['min_normal_force']:.4g} N ({d['min_normal_force_finger']}), "
                          f"smallest distance from the friction cone's edge {d['min_cone_margin']:.4g} N")
+        if d["gaits"]:
+            per = {}
+            for g in self.gaits:
+                per[g["finger"]] = per.get(g["finger"], 0) + 1
+            clear = "" if d["min_clearance"] is None else \
+                f"; smallest clearance of a moving fingertip {1e3 * d['min_clearance']:.3g} mm"
+            lines.append(f"gaits: {d['gaits']} ({', '.join(f'{f} {n}' for f, n in per.items())}){clear}")
         if self.stopped:
             s = self.stopped
             lines.append(f"STOPPED at step {s.get('step')} (t = {float(s.get('time') or 0.0):.4g} s): "
@@ -335,6 +381,13 @@ class Result:
 
 
 # --- analysis shared by the plots, the reproduction, sweeps, the simulation and the tests ----------
+def _min_clearance(r: Result) -> float | None:
+    """The smallest saved gap of a released fingertip (the state rows that are not contacts) [m], or
+    ``None`` when no contact was released."""
+    free = ~r.state_active
+    return float(r.gap[free].min()) if free.any() else None
+
+
 def normal_force(r: Result) -> np.ndarray:
     r"""Normal force of each contact in each step [N], shape (N, k): :math:`F_n = -F\cdot n_o`, the
     fingertip's force on the object against the object's outward normal at the start of the step

@@ -41,8 +41,10 @@ MAX_EXPANSION, MIN_BUDGET = 50, 64 * 2**20
 #: Extra arrays written by handplan 0.1, read and checked like the format's own when present (a file
 #: without them still reads: the grip figures, added later, are then recomputed from the forces).
 KNOWN_EXTRAS = {"contact_drift": ("k", 2), "qp_count": (), "cone_margin": ("k",), "min_normal_force": (),
-                "min_cone_margin": ()}
+                "min_cone_margin": (), "active": ("k",)}
 _INTEGER = {"mode", "qp_count"}
+#: Arrays of booleans (``active``: which contacts each step holds, finger gaiting).
+_BOOLEAN = {"active"}
 
 
 def _fail(path: Path, message: str) -> ResultFormatError:
@@ -224,9 +226,10 @@ def _check_header(name: str, shape, dtype, wanted, dims: dict, N: int, path: Pat
         if tuple(shape) != want:
             raise _fail(path, f"array '{name}' has shape {tuple(shape)}, expected {want} (N = {N} steps, "
                               f"n = {dims['n']} joints, k = {dims['k']} contacts)")
-        kind = "iu" if name in _INTEGER else "f"
+        kind = "iu" if name in _INTEGER else "b" if name in _BOOLEAN else "f"
         if dtype.kind not in kind or dtype.hasobject:
-            want_t = "integers" if name in _INTEGER else "real floating-point numbers"
+            want_t = "integers" if name in _INTEGER else "booleans" if name in _BOOLEAN else \
+                "real floating-point numbers"
             raise _fail(path, f"array '{name}' holds {dtype} values, expected {want_t}")
     elif dtype.hasobject:
         raise _fail(path, f"array '{name}' holds Python objects (pickled): not read")
@@ -243,6 +246,8 @@ def _check_values(arrays: dict, wanted, meta: dict, path: Path) -> None:
                 bad = np.argwhere(~np.isfinite(a))[0]
                 raise _fail(path, f"array '{name}' has a non-finite value ({a[tuple(bad)]}) at index "
                                   f"{tuple(int(i) for i in bad)}")
+        elif a.dtype.kind == "b":
+            arrays[name] = a.astype(np.bool_, copy=False)
         else:
             arrays[name] = a.astype(np.int64, copy=False)
     n_modes = len(meta["mode_names"])
@@ -250,6 +255,26 @@ def _check_values(arrays: dict, wanted, meta: dict, path: Path) -> None:
     if mode.size and (mode.min() < 0 or mode.max() >= n_modes):
         bad = mode[(mode < 0) | (mode >= n_modes)][0]
         raise _fail(path, f"array 'mode' holds {int(bad)}, not an index of meta.mode_names (0 to {n_modes - 1})")
+    if "active" in arrays:
+        _check_active(arrays, meta["mode_names"], path)
+
+
+def _check_active(arrays: dict, names: list, path: Path) -> None:
+    """A released contact (``active`` false) has the mode ``free`` and no force; a held one another mode."""
+    active = arrays["active"]
+    if active.all():
+        return
+    if "free" not in names:
+        raise _fail(path, "array 'active' releases a contact but meta.mode_names has no 'free' mode")
+    free = arrays["mode"] == names.index("free")
+    if np.any(free != ~active):
+        s, i = (int(x) for x in np.argwhere(free != ~active)[0])
+        raise _fail(path, f"step {s}, contact {i}: 'active' is {bool(active[s, i])} but its mode is "
+                          f"{names[int(arrays['mode'][s, i])]!r} (a released contact, and only one, is 'free')")
+    force = np.abs(arrays["contact_force"][~active])
+    if force.size and force.max() > 0:
+        raise _fail(path, f"a released contact carries a force ({force.max():.3g} N): a released finger does not "
+                          "touch the object")
 
 
 def _read_meta(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> dict:

@@ -193,12 +193,66 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
                                contact_tolerance=s["contact"]["tolerance"], gravity=pl["gravity"])
     public = {k: v for k, v in s.items() if not k.startswith("_")}
     solver = _make_solver(pl["solver"], src)
+    gait = _build_gait(s["gait"], hand, steps, pl["dt"], src)
     try:
         with scenario_fields(src):  # the planner, its step QP and mode selector check their settings
-            return Planner(hand, obj, motion, q0, objectives, limits, settings, solver, scenario=public)
+            return Planner(hand, obj, motion, q0, objectives, limits, settings, solver, scenario=public, gait=gait)
     except (ContactError, SurfaceError) as err:  # the fingertips do not touch the object at the start
         field = "grasp.contacts" if s["grasp"].get("contacts") is not None else "grasp.q"
         raise ScenarioError(f"the initial grasp: {err}", field=field, source=src) from None
+
+
+def _build_gait(g: dict, hand, steps: int, dt: float, src):
+    """The :class:`handplan.gait.schedule.GaitSettings` of ``[gait]``: each ``[[gait.schedule]]`` entry's finger
+    named on the hand, its release and touchdown within the plan, no finger released again before it is
+    back, and each released finger free to move (its joints move no other fingertip)."""
+    from handplan.exceptions import HandplanError
+    from handplan.gait.schedule import GaitRequest, GaitSettings, check_independent
+
+    names = [tip.name for tip in hand.fingertips]
+    if not 2 * dt <= g["duration"]:
+        raise ScenarioError(f"must be at least 2 steps of planner.dt ({2 * dt:g} s), got {g['duration']:g}",
+                            field="gait.duration", value=g["duration"], source=src)
+    requests = []
+    busy: dict[int, tuple[float, int]] = {}
+    end = steps * dt
+    for i, e in enumerate(g["schedule"] or []):
+        f = f"gait.schedule[{i}]"
+        finger = e["finger"]
+        if isinstance(finger, int):
+            if finger >= len(names):
+                raise ScenarioError(f"finger index {finger} is not a fingertip of this hand: 0 to {len(names) - 1} "
+                                    f"({', '.join(names)})", field=f"{f}.finger", value=finger, source=src)
+            contact = finger
+        elif finger in names:
+            contact = names.index(finger)
+        else:
+            raise ScenarioError(f"unknown finger '{finger}'{_suggest(finger, names)}", field=f"{f}.finger",
+                                value=finger, source=src)
+        duration = e.get("duration", g["duration"])
+        if duration < 2 * dt:
+            raise ScenarioError(f"must be at least 2 steps of planner.dt ({2 * dt:g} s), got {duration:g}",
+                                field=f"{f}.duration", value=duration, source=src)
+        req = GaitRequest(time=e["time"], contact=contact, u_object=None if "target" not in e else tuple(e["target"]),
+                          duration=duration, clearance=e.get("clearance", g["clearance"]), reason="schedule")
+        s0, s1 = req.steps(dt)
+        if s1 > steps:
+            raise ScenarioError(f"the release at t = {e['time']:g} s lasts until t = {s1 * dt:.6g} s, after the plan's "
+                                f"end (t = {end:.6g} s, {steps} steps): release earlier, shorten its duration or plan "
+                                "longer", field=f"{f}.time", value=e["time"], source=src)
+        if contact in busy and s0 < busy[contact][0]:
+            raise ScenarioError(f"releases {names[contact]} at t = {e['time']:g} s, before it is back from "
+                                f"gait.schedule[{busy[contact][1]}] (t = {busy[contact][0] * dt:.6g} s)",
+                                field=f"{f}.time", value=e["time"], source=src)
+        busy[contact] = (s1, i)
+        try:
+            check_independent(hand, contact)
+        except HandplanError as err:
+            raise ScenarioError(str(err), field=f"{f}.finger", value=finger, source=src) from None
+        requests.append(req)
+    requests.sort(key=lambda r: r.time)
+    return GaitSettings(mode=g["mode"], duration=g["duration"], clearance=g["clearance"], lead=g["lead"],
+                        tries=g["tries"], schedule=tuple(requests))
 
 
 def _build_motion(m: dict, T0, src):

@@ -130,8 +130,20 @@ class PlannerSection(_Section):
     gravity: list[float] = field(default_factory=lambda: [0.0, 0.0, -9.81])
 
 
+@dataclass
+class GaitSection(_Section):
+    """``[gait]``: finger gaiting; see docs/scenarios.md and docs/gaiting.md."""
+
+    mode: str = "off"
+    duration: float = 0.2
+    clearance: float = 0.002
+    lead: float = 0.05
+    tries: int = 6
+    schedule: list[dict] | None = None
+
+
 _SECTIONS = {"hand": HandSection, "object": ObjectSection, "grasp": GraspSection, "motion": MotionSection,
-             "contact": ContactSection, "limits": LimitsSection, "planner": PlannerSection}
+             "contact": ContactSection, "limits": LimitsSection, "planner": PlannerSection, "gait": GaitSection}
 
 
 @dataclass
@@ -149,6 +161,7 @@ class Scenario:
     contact: ContactSection = field(default_factory=ContactSection)
     limits: LimitsSection = field(default_factory=LimitsSection)
     planner: PlannerSection = field(default_factory=PlannerSection)
+    gait: GaitSection = field(default_factory=GaitSection)
     source: Path | None = None
 
     # --- construction ------------------------------------------------------------------------------

@@ -11,6 +11,7 @@ import numpy as np
 
 from handplan.scenario.fields import scenario_fields
 from handplan.scenario.schema import (
+    GAIT_SCHEDULE_KEYS,
     MAX_STEPS,
     MIN_DURATION,
     QUATERNION_TOL,
@@ -64,9 +65,58 @@ def resolve(data: dict, source: str | None = None) -> dict:
                 sec[key] = copy.deepcopy(default)
         out[section] = sec
     _consistency(out, source)
+    _gait_schedule(out["gait"], source)
     _timings(out, source)
     _waypoint_start(out, set(data.get("object", {})), source)
     return out
+
+
+def _gait_schedule(g: dict, source) -> None:
+    """``gait.mode`` and each ``[[gait.schedule]]`` entry on its own: its keys, a time >= 0 [s], a finger (a name
+    or an index >= 0), a target of 2 numbers, a duration and a clearance in :data:`RANGES`' ranges
+    (``g["schedule"]`` is replaced by the checked entries). The times against the plan's duration and the
+    fingers against the hand are checked when the planner is built (:mod:`handplan.scenario.build`)."""
+    from handplan.gait.schedule import GAIT_MODES
+
+    if g["mode"] not in GAIT_MODES:
+        raise _err(f"unknown gait mode '{g['mode']}'{_suggest(g['mode'], GAIT_MODES)}", "gait.mode", None, source)
+    entries = g["schedule"]
+    if entries is None:
+        return
+    out = []
+    for i, e in enumerate(entries):
+        f = f"gait.schedule[{i}]"
+        for key in e:
+            if key not in GAIT_SCHEDULE_KEYS:
+                raise _err(f"unknown key '{key}'{_suggest(key, GAIT_SCHEDULE_KEYS)}", f"{f}.{key}", None, source)
+        for key in ("time", "finger"):
+            if key not in e:
+                raise _err(f"needs '{key}' (a release: time [s], finger, and optionally target, duration, clearance)",
+                           f, None, source)
+        entry = {"time": _check("float", e["time"], f"{f}.time", source)}
+        if not 0 <= entry["time"] <= 1e5:
+            raise _err(f"must be a time in [0, 1e5] s, got {_fmt(entry['time'])}", f"{f}.time", entry["time"], source)
+        finger = e["finger"]
+        if isinstance(finger, bool) or not isinstance(finger, (str, int)) or (isinstance(finger, int) and finger < 0):
+            raise _err("must be a fingertip's name (e.g. \"index\") or its index (0, 1, ...)", f"{f}.finger", finger,
+                       source)
+        entry["finger"] = finger
+        if "target" in e:
+            target = _check("floats", e["target"], f"{f}.target", source)
+            if len(target) != 2:
+                raise _err(f"must be 2 object surface coordinates [u1, u2], got {len(target)} numbers",
+                           f"{f}.target", e["target"], source)
+            entry["target"] = target
+        for key in ("duration", "clearance"):
+            if key in e:
+                v = _check("float", e[key], f"{f}.{key}", source)
+                lo, hi, lo_open = RANGES[f"gait.{key}"]
+                if lo_open and not v > lo or not lo_open and not v >= lo or not v <= hi:
+                    want = f"positive, at most {_fmt(hi)}" if lo_open else f"in [{_fmt(lo)}, {_fmt(hi)}]"
+                    raise _err(f"must be {want} {UNITS[f'gait.{key}']}, got {_fmt(v)}", f"{f}.{key}", v, source)
+                entry[key] = v
+        out.append(entry)
+    g["schedule"] = out
 
 
 def _timings(s: dict, source) -> None:

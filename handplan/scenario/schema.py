@@ -100,7 +100,23 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "enumerate_max": ("int", 4, "largest number of contacts for exhaustive mode enumeration"),
         "gravity": ("vec3", [0.0, 0.0, -9.81], "gravity [m/s^2] (palm frame)"),
     },
+    "gait": {
+        "mode": ("str", "off", "finger gaiting (docs/gaiting.md): off (only the releases of gait.schedule) | auto (the "
+                 "planner also releases a contact, and places it again, before a joint limit, its fingertip's rim or a "
+                 "lost friction margin would stop the plan)"),
+        "duration": ("float", 0.2, "time a released finger is away [s], at least 2 steps, at most 10"),
+        "clearance": ("float", 0.002, "smallest distance [m] between a released fingertip and the object along its "
+                      "path, at most 0.1"),
+        "lead": ("float", 0.05, "auto: how long before a failing step a contact is released [s], at most 10"),
+        "tries": ("int", 6, "auto: the (release time, finger) choices tried for one failure, 1 to 100"),
+        "schedule": ("table", None, "releases given by hand, [[gait.schedule]] entries: time [s] (required), finger "
+                     "(required: its name or index), target [u1, u2] (the object surface coordinates to touch down at; "
+                     "default: the placement's choice), duration [s], clearance [m] (default: gait.duration, "
+                     "gait.clearance)"),
+    },
 }
+#: The keys of a ``[[gait.schedule]]`` entry.
+GAIT_SCHEDULE_KEYS = ("time", "finger", "target", "duration", "clearance")
 
 
 #: Ranges of the scalar fields, in their units: ``field: (low, high, low_open)`` (``high`` is inclusive).
@@ -115,6 +131,8 @@ RANGES = {
     "limits.grip_margin": (0.0, 1e5, False),
     "planner.dt": (1e-5, 1.0, False), "planner.duration": (0.0, 1e5, True), "planner.steps": (1, 10**6, False),
     "planner.gap_gain": (0.0, 1.0, True), "planner.enumerate_max": (0, 10, False),
+    "gait.duration": (0.0, 10.0, True), "gait.clearance": (0.0, 0.1, False), "gait.lead": (0.0, 10.0, False),
+    "gait.tries": (1, 100, False),
 }
 #: Largest magnitude of each component of the vector fields (their units).
 VECTOR_BOUNDS = {
@@ -137,7 +155,8 @@ UNITS = {"object.radius": "m", "object.length": "m", "object.mass": "kg", "motio
          "limits.force_min": "N", "limits.force_max": "N", "limits.grip_margin": "N", "planner.dt": "s",
          "planner.duration": "s", "object.axes": "m", "object.com": "m", "object.position": "m", "motion.centre": "m",
          "motion.linear": "m/s", "motion.angular": "rad/s", "motion.times": "s", "limits.joint_lower": "rad",
-         "limits.joint_upper": "rad", "planner.gravity": "m/s^2"}
+         "limits.joint_upper": "rad", "planner.gravity": "m/s^2", "gait.duration": "s", "gait.clearance": "m",
+         "gait.lead": "s"}
 
 
 def _short(value, limit: int = 120) -> str:

@@ -262,10 +262,10 @@ def _check_values(arrays: dict, wanted, meta: dict, path: Path) -> None:
 def _check_active(arrays: dict, names: list, path: Path) -> None:
     """A released contact (``active`` false) has the mode ``free`` and no force; a held one another mode."""
     active = arrays["active"]
-    if active.all():
-        return
     if "free" not in names:
-        raise _fail(path, "array 'active' releases a contact but meta.mode_names has no 'free' mode")
+        if not active.all():
+            raise _fail(path, "array 'active' releases a contact but meta.mode_names has no 'free' mode")
+        return
     free = arrays["mode"] == names.index("free")
     if np.any(free != ~active):
         s, i = (int(x) for x in np.argwhere(free != ~active)[0])

@@ -11,6 +11,7 @@ autodoc list a module's own definitions only, whatever its ``__all__`` re-export
 
 from __future__ import annotations
 
+import importlib
 import sys
 from pathlib import Path
 
@@ -88,5 +89,46 @@ def _text_only(self):
 GoogleDocstring._consume_inline_attribute = _text_only
 
 
+def _lookup(dotted: str):
+    """The object a dotted name names (a module, or attributes of one), or ``None``."""
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except Exception:  # not a module (or one that cannot be imported): try a shorter prefix
+            continue
+        try:
+            for attr in parts[i:]:
+                obj = getattr(obj, attr)
+        except AttributeError:
+            return None
+        return obj
+    return None
+
+
+def _reexported_reference(app, env, node, contnode):
+    """A reference to a re-exported name (``handplan.Result``, ``handplan.scenario.SCHEMA``, or a name a module
+    imports, ``Surface``) links to where that object is documented: its defining module."""
+    if node.get("refdomain") != "py" or not node.get("reftarget", "").replace(".", "").isidentifier():
+        return None
+    target, module, cls = node["reftarget"].lstrip("~."), node.get("py:module"), node.get("py:class")
+    candidates = [f"{module}.{cls}.{target}"] if module and cls else []
+    candidates += [f"{module}.{target}"] if module else []
+    candidates.append(target)
+    py = env.get_domain("py")
+    last = target.rsplit(".", 1)[-1]
+    for name in candidates:
+        if not name.startswith("handplan."):
+            continue
+        obj = _lookup(name)
+        if obj is None:
+            continue
+        for full in py.objects:
+            if full != name and full.rsplit(".", 1)[-1] == last and _lookup(full) is obj:
+                return py.resolve_xref(env, node["refdoc"], app.builder, "obj", full, node, contnode)
+    return None
+
+
 def setup(app):
     app.connect("autodoc-skip-member", _skip_namedtuple_fields)
+    app.connect("missing-reference", _reexported_reference)

@@ -47,17 +47,17 @@ class ForcePart:
             if static is None:
                 static = self._force_static[roles] = self._static_of(roles)
             step = self._fstep[roles] = (*static, self._floorless_of(roles))
-        pk, isray, slide, floorless = step
+        pk, isray, slide, aux, floorless = step
         if floorless:
             # a force floor on a contact that carries no force: infeasible, whatever the rest
             return PartSolution("infeasible", math.inf, None, None, "certificate")
-        rays = self._rays(isray, slide, dirs) if isray.any() else self._no_rays
+        rays = self._rays(aux, dirs) if aux[0] else self._no_rays
         if self.Cf.shape[0] and self._sign_certificate(pk, isray, rays):
             self.stats["certificate"] += 1
             return PartSolution("infeasible", math.inf, None, None, "certificate")
         wkey = ("force", roles)
         ws = self._ws.get(wkey)
-        res = self._force_shortcut(roles, pk, isray, rays, ws)
+        res = self._force_shortcut(roles, pk, isray, rays, ws, aux[1])
         if res is _INFEASIBLE:
             self.stats["certificate"] += 1
             return PartSolution("infeasible", math.inf, None, None, "certificate")
@@ -81,24 +81,25 @@ class ForcePart:
         self.stats[path] += 1
         return self._force_solution(roles, dirs, res, path, wkey)
 
-    def _rays(self, isray: np.ndarray, slide: np.ndarray, dirs: np.ndarray) -> np.ndarray:
-        """Each ray contact's force direction (k, 3): on the cone's edge against the slip, or the normal."""
+    def _rays(self, aux: tuple, dirs: np.ndarray) -> np.ndarray:
+        """Each ray contact's force direction (k, 3): on the cone's edge against the slip (sliding), or the
+        normal (no friction: the pyramid is its axis, a force along the normal only)."""
+        _, _, ray_idx, slide_idx = aux
         mu = self.sq.mu
-        rays = np.zeros((len(isray), 3))
-        for i in range(len(isray)):
-            if isray[i]:
-                if slide[i]:
-                    rays[i] = (-mu * dirs[i, 0], -mu * dirs[i, 1], 1.0)
-                else:  # no friction: the pyramid is its axis, a force along the normal only
-                    rays[i, 2] = 1.0
+        rays = np.zeros((dirs.shape[0], 3))
+        rays[ray_idx, 2] = 1.0
+        if len(slide_idx):
+            rays[slide_idx, 0] = -mu * dirs[slide_idx, 0]
+            rays[slide_idx, 1] = -mu * dirs[slide_idx, 1]
         return rays
 
-    def _force_shortcut(self, roles: tuple, pk: np.ndarray, isray: np.ndarray, rays: np.ndarray, ws):
+    def _force_shortcut(self, roles: tuple, pk: np.ndarray, isray: np.ndarray, rays: np.ndarray, ws,
+                        faces0: np.ndarray):
         """The compiled shortcut (the cached certificate, the faces and a new certificate by NNLS in one
         call): its :class:`ForceResult`, ``None`` for the Python solver, or ``_INFEASIBLE`` (a certificate);
-        without Numba only the cached certificate is tried."""
+        without Numba only the cached certificate is tried. ``faces0``: the largest faces (no guess)."""
         st = self.prep.state
-        k = st.k
+        k = len(roles)
         fk = self._farkas.get(roles)
         kern = _kernels.get("force_part")
         if kern is None:
@@ -106,7 +107,7 @@ class ForcePart:
                 return _INFEASIBLE
             return None
         if ws is None:
-            ffk = np.where(pk > 0, INTERIOR, np.where(isray, ON, APEX)).astype(np.int64)
+            ffk = faces0.copy()
             ffj = np.zeros(k, dtype=np.int64)
             wc = np.zeros(self.Cf.shape[0], dtype=np.int64)
         else:
@@ -127,7 +128,7 @@ class ForcePart:
 
     def _force_solution(self, roles: tuple, dirs: np.ndarray, res: ForceResult, path: str, wkey) -> PartSolution:
         """A solved force part: its working set kept, its value and its slip-direction derivatives."""
-        k, mu = self.prep.state.k, self.sq.mu
+        k, mu = len(roles), self.sq.mu
         faces = res.faces
         if not isinstance(faces, tuple):
             faces = (np.array([f[0] for f in faces], dtype=np.int64), np.array([f[1] for f in faces], dtype=np.int64))
@@ -137,17 +138,19 @@ class ForcePart:
         val = float(0.5 * F @ HF + self.gf @ F + self.cf)
         grad = np.zeros(k)
         if F_SLIDE in roles:
-            gradF = HF + self.gf + self.Wstack.T @ res.y
+            # in Python floats (the same double arithmetic as numpy's scalars, without their overhead)
+            gradF = (HF + self.gf + self.Wstack.T @ res.y).tolist()
+            Fl, dl = F.tolist(), dirs.tolist()
             for i in range(k):
                 if roles[i] == F_SLIDE:
-                    fn = F[3 * i + 2]
-                    grad[i] = float(fn * mu * (gradF[3 * i] * dirs[i, 1] - gradF[3 * i + 1] * dirs[i, 0]))
+                    fn = Fl[3 * i + 2]
+                    grad[i] = fn * mu * (gradF[3 * i] * dl[i][1] - gradF[3 * i + 1] * dl[i][0])
         return PartSolution("solved", val, F, grad, path)
 
     def _static_of(self, roles: tuple):
         """Per force-role assignment: each contact's pyramid (1 inscribed, 2 circumscribed, 0 none), whether
-        its force is a ray, and whether it slides (the same every step: they depend on the roles and ``mu``
-        only)."""
+        its force is a ray, whether it slides, and ``(any ray, the largest faces, the ray contacts, the
+        sliding contacts)`` (the same every step: they depend on the roles and ``mu`` only)."""
         k, mu = len(roles), self.sq.mu
         pk = np.zeros(k, dtype=np.int64)
         isray = np.zeros(k, dtype=np.bool_)
@@ -158,7 +161,10 @@ class ForcePart:
                 pk[i] = 1
             elif ro == F_OUT:
                 pk[i] = 2
-        return pk, isray, np.array([ro == F_SLIDE for ro in roles])
+        slide = np.array([ro == F_SLIDE for ro in roles])
+        faces0 = np.where(pk > 0, INTERIOR, np.where(isray, ON, APEX)).astype(np.int64)
+        aux = (bool(isray.any()), faces0, np.flatnonzero(isray), np.flatnonzero(slide))
+        return pk, isray, slide, aux
 
     def _sign_certificate(self, pk: np.ndarray, isray: np.ndarray, rays: np.ndarray) -> bool:
         r"""Is a force-bound row unreachable by sign alone? Every force is a non-negative combination of its

@@ -28,7 +28,7 @@ class KinematicPart:
         data = self._kin_data.get(roles)
         if data is None:
             data = self._kin_data[roles] = self._kin_rows(roles)
-        A0, b0, sl, slip_rows, H, g, C, l, u, lb, ub, scaled = data
+        A0, b0, sl, slip_rows, H, g, C, l, u, lb, ub, scaled = data[:12]
         kern = _kernels.get("kin_shortcut") if self.on_part is None else None
         if kern is not None:
             out = self._kin_compiled(kern, roles, dirs, data)
@@ -53,20 +53,19 @@ class KinematicPart:
 
     def _kin_compiled(self, kern, roles: tuple, dirs: np.ndarray, data) -> PartSolution | None:
         """The compiled shortcut of the whole part, or ``None``: a guess it cannot verify goes the full way."""
-        A0, b0, sl, slip_rows, H, g, C, l, u, lb, ub, scaled = data
+        A0, b0, sl, slip_rows, H, g, C, l, u, lb, ub, scaled, sl_a, srow_a = data
         n = self.prep.state.n
         wkey = ("kin", roles)
         ws = self._ws.get(wkey)
         wc = np.zeros(C.shape[0], dtype=np.int64) if ws is None else ws[0].astype(np.int64)
         wb = np.zeros(H.shape[0], dtype=np.int64) if ws is None else ws[1].astype(np.int64)
         Hs, gs, hs = scaled
-        status, x, _, val, grad, _ = kern(A0, b0, self._sl_arr(sl), self._sl_arr([slip_rows[i] for i in sl]),
-                                          np.ascontiguousarray(dirs, dtype=float), n, Hs, gs, hs, self.Hq,
-                                          self.gq, self.cq, self.sq.lambda_reg, C, l, u, lb, ub, wc, wb,
-                                          ws is None)
+        status, x, _, val, grad, _ = kern(A0, b0, sl_a, srow_a, np.ascontiguousarray(dirs, dtype=float), n, Hs,
+                                          gs, hs, self.Hq, self.gq, self.cq, self.sq.lambda_reg, C, l, u, lb, ub,
+                                          wc, wb, ws is None)
         if status != _kernels.VERIFIED:
             return None
-        self._ws[wkey] = (wc.astype(np.int8), wb.astype(np.int8))
+        self._ws[wkey] = (wc, wb)  # the kernel's copies (int64; the Python solvers read any integer type)
         self.stats["shortcut"] += 1
         return PartSolution("solved", float(val), x, grad, "shortcut")
 
@@ -119,7 +118,7 @@ class KinematicPart:
             if not hasattr(self, "_kin_tmpl"):
                 self._kin_tmpl = {}
             tmpl = self._kin_tmpl[roles] = self._kin_template(roles)
-        idx, sl, slip_rows, loose = tmpl
+        idx, sl, slip_rows, loose, sl_a, srow_a = tmpl
         ns = len(sl)
         common = self._kin_step()
         rows = common.get(ns)
@@ -132,7 +131,7 @@ class KinematicPart:
             # the slip rows unscaled (they are scaled per direction)
             A[loose] = Sp[idx[loose]]
             b[loose] = rhs[idx[loose]]
-        return (A, b, sl, slip_rows, *rest)
+        return (A, b, sl, slip_rows, *rest, sl_a, srow_a)
 
     @staticmethod
     def _kin_template(roles: tuple):
@@ -153,7 +152,9 @@ class KinematicPart:
             if ro == K_PURE:
                 idx.append(3 * k + i)
         loose = np.array([slip_rows[i] + t for i in sl for t in (0, 1)], dtype=np.int64)
-        return np.array(idx, dtype=np.int64), sl, slip_rows, loose
+        srow = [slip_rows[i] for i in sl]
+        return (np.array(idx, dtype=np.int64), sl, slip_rows, loose, KinematicPart._sl_arr(sl),
+                KinematicPart._sl_arr(srow))
 
     def _kin_step(self) -> dict:
         """``{ns: what depends on the number of sliding contacts only}`` of this step (:meth:`_kin_common`)."""

@@ -16,6 +16,9 @@ holds :math:`q_0` with the first step's forces; after it, the last state with th
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,8 +27,11 @@ from handplan.geometry.surfaces import Sphere, surface_from_params
 from handplan.model.hand import Fingertip, HandModel
 from handplan.simulation.settings import SimulationError
 
+if TYPE_CHECKING:
+    from handplan.results import Result
 
-def plan_hand(meta: dict, urdf) -> HandModel:
+
+def plan_hand(meta: dict, urdf: str | Path) -> HandModel:
     """The plan's hand in Pinocchio: its URDF and the fingertips of ``meta.fingertips``."""
     from handplan.model.catalogue import default_package_dirs
 
@@ -39,11 +45,12 @@ def plan_hand(meta: dict, urdf) -> HandModel:
         except SurfaceError:
             raise SimulationError(f"fingertip {i}: a {surface.get('shape')!r} tip has no simulated shape") from None
         rot = np.asarray(tip.get("rotation", np.eye(3).reshape(-1)), dtype=float).reshape(3, 3)
-        tips.append(Fingertip(tip["link"], s, tip.get("centre", (0.0, 0.0, 0.0)), rot, tip.get("name", "")))
+        centre = np.asarray(tip.get("centre", (0.0, 0.0, 0.0)))  # Fingertip makes it floats
+        tips.append(Fingertip(tip["link"], s, centre, rot, tip.get("name", "")))
     return HandModel(urdf, tips, default_package_dirs(urdf))
 
 
-def feedforward_torques(result, hand: HandModel) -> np.ndarray:
+def feedforward_torques(result: Result, hand: HandModel) -> np.ndarray:
     r"""Joint torques :math:`\sum_c J_c(q_i)^T F_{c,i}` of each step [N m], shape (N, n), plan joint order.
 
     Args:
@@ -68,7 +75,7 @@ def feedforward_torques(result, hand: HandModel) -> np.ndarray:
     return out
 
 
-def _plan_columns(hand: HandModel, names) -> np.ndarray | None:
+def _plan_columns(hand: HandModel, names: Sequence[str] | None) -> np.ndarray | None:
     """Pinocchio's velocity index of each plan joint (``None`` when the orders agree)."""
     if not names or list(names) == hand.joint_names:
         return None
@@ -89,7 +96,7 @@ class Reference:
         tau_ff: Feedforward torques of each step (:func:`feedforward_torques`), or ``None`` for none.
     """
 
-    def __init__(self, result, tau_ff: np.ndarray | None) -> None:
+    def __init__(self, result: Result, tau_ff: np.ndarray | None) -> None:
         self.q = np.asarray(result.q, dtype=float)
         self.qdot = np.asarray(result.qdot, dtype=float)
         self.dt = result.dt

@@ -36,6 +36,8 @@ import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +48,7 @@ from handplan.simulation.settings import SimSettings, SimulationError
 OBJECT = "object"
 
 
-def mujoco():
+def mujoco() -> ModuleType:
     """The ``mujoco`` module, or :class:`~handplan.MissingExtraError` naming the ``sim`` extra."""
     return require("mujoco", "handplan simulate", "sim")
 
@@ -68,8 +70,8 @@ class SimModel:
         object_dof: Index of the object's free joint in ``qvel``.
     """
 
-    model: object
-    spec: object
+    model: Any  # mujoco.MjModel (MuJoCo ships no type information)
+    spec: Any  # mujoco.MjSpec
     urdf: Path
     qpos_adr: np.ndarray
     dof_adr: np.ndarray
@@ -118,7 +120,7 @@ def _quat_wxyz(R: np.ndarray) -> np.ndarray:
     return q
 
 
-def _object_geom(body, obj: dict, settings: SimSettings, mj) -> object:
+def _object_geom(body: Any, obj: dict, settings: SimSettings, mj: ModuleType) -> Any:
     """The object's geom of the plan's shape (cylinder along body x, sphere, ellipsoid)."""
     shape = obj.get("shape")
     g = body.add_geom()
@@ -147,7 +149,7 @@ def _object_geom(body, obj: dict, settings: SimSettings, mj) -> object:
 TIP_BITS, OBJECT_BITS = (2, 1), (1, 2)
 
 
-def _contact_params(g, mu: float, settings: SimSettings, bits: tuple) -> None:
+def _contact_params(g: Any, mu: float, settings: SimSettings, bits: tuple) -> None:
     g.friction = [float(mu), 0.0, 0.0]
     g.condim = int(settings.condim)
     g.solref = [float(settings.solref[0]), float(settings.solref[1])]
@@ -155,7 +157,7 @@ def _contact_params(g, mu: float, settings: SimSettings, bits: tuple) -> None:
     g.contype, g.conaffinity = bits
 
 
-def _delete(spec, element) -> None:
+def _delete(spec: Any, element: Any) -> None:
     """Remove an element from a spec (``MjSpec.delete`` from MuJoCo 3.3, ``element.delete()`` before)."""
     if hasattr(spec, "delete"):
         spec.delete(element)
@@ -163,7 +165,7 @@ def _delete(spec, element) -> None:
         element.delete()
 
 
-def _drop_meshes(spec, mj) -> None:
+def _drop_meshes(spec: Any, mj: ModuleType) -> None:
     """Remove the URDF's mesh geoms and meshes: they would collide with nothing here (the plan models
     fingertip contacts only), and MuJoCo would have to find their files, which a URDF names through
     ``package://`` paths MuJoCo does not resolve."""
@@ -219,7 +221,7 @@ def build_model(meta: dict, settings: SimSettings, plan_path: Path | None = None
                     int(model.jnt_dofadr[fj]))
 
 
-def _set_options(spec, meta: dict, settings: SimSettings, mj) -> None:
+def _set_options(spec: Any, meta: dict, settings: SimSettings, mj: ModuleType) -> None:
     """The compiler's and the simulation's options: the timestep, gravity, the integrator, the friction cone."""
     spec.compiler.fusestatic = False  # keep fixed-joint links (the fingertip links) as bodies
     spec.compiler.discardvisual = True
@@ -233,7 +235,7 @@ def _set_options(spec, meta: dict, settings: SimSettings, mj) -> None:
     opt.impratio = float(settings.impratio)
 
 
-def _hand_bodies(spec, settings: SimSettings) -> None:
+def _hand_bodies(spec: Any, settings: SimSettings) -> None:
     """The URDF's geoms drawn only, its bodies' gravity compensation, its joints' armature, damping (the
     servo's) and no dry friction."""
     for g in spec.geoms:  # the URDF's own geoms: drawn, never touching
@@ -251,7 +253,8 @@ def _hand_bodies(spec, settings: SimSettings) -> None:
         j.frictionloss = 0.0  # the plan's joints are ideal (the Allegro URDF's dry friction is 5-12 N m)
 
 
-def _add_tips(spec, bodies: dict, fingertips: list, mu: float, settings: SimSettings, mj, urdf: Path) -> list:
+def _add_tips(spec: Any, bodies: dict, fingertips: list, mu: float, settings: SimSettings, mj: ModuleType,
+              urdf: Path) -> list:
     """A contact geom on each fingertip's link (a sphere or an ellipsoid); their names."""
     tip_names = []
     for i, tip in enumerate(fingertips):
@@ -280,7 +283,7 @@ def _add_tips(spec, bodies: dict, fingertips: list, mu: float, settings: SimSett
     return tip_names
 
 
-def _add_object(spec, obj: dict, mu: float, settings: SimSettings, mj) -> None:
+def _add_object(spec: Any, obj: dict, mu: float, settings: SimSettings, mj: ModuleType) -> None:
     """The object: a free body with the plan's mass, com and inertia, and its contact geom."""
     body = spec.worldbody.add_body()
     body.name = OBJECT

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -22,7 +25,7 @@ from handplan.simulation.model import SimModel, build_model, mujoco
 from handplan.simulation.settings import SimSettings, SimulationError
 
 
-def _load(result) -> Result:
+def _load(result: Result | str | Path) -> Result:
     if isinstance(result, Result):
         return result
     if isinstance(result, (str, Path)):
@@ -48,7 +51,7 @@ def check_plan(result: Result) -> None:
             raise SimulationError(f"{where}the plan's meta has no '{key}'")
 
 
-def initial_state(sm: SimModel, data, result: Result, k: int = 0) -> None:
+def initial_state(sm: SimModel, data: Any, result: Result, k: int = 0) -> None:
     """Put the hand at the plan's ``q[k]`` and the object at its ``object_pose[k]`` (zero velocities)."""
     mj = mujoco()
     data.qpos[sm.qpos_adr] = result.q[k]
@@ -59,7 +62,7 @@ def initial_state(sm: SimModel, data, result: Result, k: int = 0) -> None:
     mj.mj_forward(sm.model, data)
 
 
-def contact_readings(sm: SimModel, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def contact_readings(sm: SimModel, data: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Each fingertip's normal force on the object [N] (summed over its MuJoCo contacts; 0 when not
     touching), the speed of the object's material point relative to the fingertip's, tangential to the
     contact [m/s], and how deep the fingertip sinks into the object [m] (0 when not touching)."""
@@ -90,7 +93,7 @@ def contact_readings(sm: SimModel, data) -> tuple[np.ndarray, np.ndarray, np.nda
     return normal, slip, depth
 
 
-def fingertip_overlap(sm: SimModel, data) -> float:
+def fingertip_overlap(sm: SimModel, data: Any) -> float:
     """The deepest overlap of two fingertips [m] (0 when none overlap): the plan does not model
     finger-finger contact, so its fingertips may pass through each other (MuJoCo's geoms do not collide)."""
     mj = mujoco()
@@ -103,7 +106,7 @@ def fingertip_overlap(sm: SimModel, data) -> float:
     return deepest
 
 
-def simulate(result, settings: SimSettings | None = None, **overrides) -> Simulation:
+def simulate(result: Result | str | Path, settings: SimSettings | None = None, **overrides: Any) -> Simulation:
     """Replay a plan in MuJoCo and measure it against the plan.
 
     Args:
@@ -148,7 +151,7 @@ def simulate(result, settings: SimSettings | None = None, **overrides) -> Simula
     plan_pose = _plan_poses(result, hold_samples)
     t0 = time.perf_counter()
 
-    def record(s) -> None:
+    def record(s: int) -> None:
         p = data.qpos[oq:oq + 7]
         pose[s] = [p[0], p[1], p[2], p[4], p[5], p[6], p[3]]
         normal[s], slip[s], depth[s] = contact_readings(sm, data)
@@ -191,8 +194,9 @@ def _aligned(settings: SimSettings, dt: float) -> tuple[SimSettings, int, int]:
     return settings, per_step, hold_samples
 
 
-def _replay(mj, sm: SimModel, data, ref, settings: SimSettings, times, per_step: int, ts: float, record, pose,
-            plan_pose) -> dict | None:
+def _replay(mj: ModuleType, sm: SimModel, data: Any, ref: Reference, settings: SimSettings, times: np.ndarray,
+            per_step: int, ts: float, record: Callable[[int], None], pose: np.ndarray,
+            plan_pose: np.ndarray) -> dict | None:
     """Step MuJoCo through the plan's instants ``times[1:]`` (``per_step`` steps each, the servos on the
     reference, MuJoCo steps of ``ts``), ``record`` each one; the stop record when MuJoCo diverges or the
     object leaves the plan."""

@@ -3,16 +3,16 @@ r"""Contact modes as classes: one file a mode (:mod:`.base` explains what a mode
 An *assignment* is a tuple of mode codes, one per contact (ints, so that they hash and compare fast
 and the compiled kernels take them): ``MODES[code]`` is the mode's object.
 
-=============  ====  ================  ===============  ==========  ==========
-mode           code  saved as          force            kinematic   internal
-=============  ====  ================  ===============  ==========  ==========
-``roll``       0     ``roll`` (0)      inscribed        no slip     no
-``slide``      1     ``slide`` (1)     cone edge, ray   slip ``d``  no
-``pure-roll``  2     ``pure-roll`` (2) inscribed        no slip,    no
-                                                        no spin
-``relaxed``    3     ``slide`` (1)     circumscribed    free        yes
-``unloaded``   4     ``slide`` (1)     none             free        yes
-=============  ====  ================  ===============  ==========  ==========
+=============  ====  =================  ===============  ==========  ==========
+mode           code  saved as           force            kinematic   internal
+=============  ====  =================  ===============  ==========  ==========
+``roll``       0     ``roll`` (0)       inscribed        no slip     no
+``slide``      1     ``slide`` (1)      cone edge, ray   slip ``d``  no
+``pure-roll``  2     ``pure-roll`` (2)  inscribed        no slip,    no
+                                                         no spin
+``relaxed``    3     ``slide`` (1)      circumscribed    free        yes
+``unloaded``   4     ``slide`` (1)      none             free        yes
+=============  ====  =================  ===============  ==========  ==========
 
 Saved code 3, ``free``, is a released contact (finger gaiting): it is not in the step QP (no mode).
 """

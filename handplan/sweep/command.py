@@ -5,10 +5,14 @@ from __future__ import annotations
 import csv
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from handplan.sweep.case import STATUSES
 from handplan.sweep.run import run_sweep
 from handplan.sweep.spec import DEFAULT_WORKER_TIMEOUT, MAX_WORKER_TIMEOUT, SweepError, check_worker_timeout
+
+if TYPE_CHECKING:
+    import argparse
 
 # ------------------------------------------------------------------------------------------- command line
 
@@ -24,7 +28,7 @@ def _timeout_arg(text: str) -> float:
                                          f"got '{text}'") from None
 
 
-def add_sweep_parser(subparsers):
+def add_sweep_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add ``handplan sweep SWEEP.toml -o DIR [--scheduler ADDR] [--workers N] [--worker-timeout S]`` to the
     CLI's subparsers."""
     s = subparsers.add_parser("sweep", help="run a parameter sweep on Dask (docs/sweeps.md)",
@@ -44,7 +48,7 @@ def add_sweep_parser(subparsers):
     return s
 
 
-def cmd_sweep(args) -> int:
+def cmd_sweep(args: argparse.Namespace) -> int:
     """``handplan sweep``. Exit 0 when every case has an outcome (failed cases are rows of the table),
     1 when some jobs crashed (``status = error``; a rerun retries them), 3 when no worker was alive for
     ``--worker-timeout`` seconds (:class:`NoWorkerError`, raised to the command's handler), 130 when
@@ -59,7 +63,7 @@ def cmd_sweep(args) -> int:
     say = (lambda text: None) if quiet else (bar.write if bar.enabled else
                                              (lambda text: (sys.stderr.write(text + "\n"), sys.stderr.flush())))
 
-    def progress(done, total, row) -> None:
+    def progress(done: int, total: int, row: dict | None) -> None:
         if row is None:
             say(f"sweep: {total} cases, {done} done by an earlier run, {total - done} to run")
             bar.start(total, done)
@@ -69,10 +73,10 @@ def cmd_sweep(args) -> int:
             say(f"[{done}/{total}] {row['case_id']}: {row['status']}{extra}")
         bar(done, total, postfix=f"{row['case_id']}: {row['status']}")
 
-    def on_cluster(where, workers) -> None:
+    def on_cluster(where: str, workers: int | None) -> None:
         say(f"sweep: running on {where}" + (f" with {workers} workers" if workers is not None else ""))
 
-    def on_workers(workers, timeout) -> None:
+    def on_workers(workers: int, timeout: float) -> None:
         say(f"sweep: no live worker; stopping in {timeout:g} s unless one joins" if workers == 0 else
             f"sweep: {workers} live worker{'s' if workers > 1 else ''} again")
 

@@ -4,22 +4,37 @@ workers, and a stop when the cluster has no live worker for ``worker_timeout`` s
 from __future__ import annotations
 
 import hashlib
+import os
 import sys
 import time
 import uuid
 from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
 from handplan.exceptions import ScenarioError
 from handplan.sweep.case import LEAD_COLUMNS, METRIC_COLUMNS, _done_row, _public, _row, _run_case, _sha, _store
-from handplan.sweep.spec import DEFAULT_WORKER_TIMEOUT, NoWorkerError, SweepError, check_worker_timeout, load_sweep
+from handplan.sweep.spec import (
+    DEFAULT_WORKER_TIMEOUT,
+    NoWorkerError,
+    SweepCase,
+    SweepError,
+    check_worker_timeout,
+    load_sweep,
+)
 from handplan.sweep.table import _write_csv, _write_parquet, plot_sweep
+
+#: ``progress(done, total, row)`` (:func:`run_sweep`).
+Progress = Callable[[int, int, "dict | None"], None]
+#: One job: the case, its resolved scenario (set: a case whose scenario failed is no job) and its fingerprint.
+Job = tuple[SweepCase, "dict | None", str]
 
 # ------------------------------------------------------------------------------------------- the sweep
 
 
-def run_sweep(sweep_toml_path, outdir, scheduler=None, n_workers: int = 2,
-              progress: Callable[[int, int, dict | None], None] | None = None,
+def run_sweep(sweep_toml_path: str | os.PathLike, outdir: str | os.PathLike, scheduler: Any = None,
+              n_workers: int = 2, progress: Progress | None = None,
               on_cluster: Callable[[str, int | None], None] | None = None,
               worker_timeout: float | None = None,
               on_workers: Callable[[int, float], None] | None = None) -> Path:
@@ -66,7 +81,7 @@ def run_sweep(sweep_toml_path, outdir, scheduler=None, n_workers: int = 2,
     base_sha = hashlib.sha256(sweep.base.read_bytes()).hexdigest()
 
     rows: dict = {}
-    todo = []  # (case, resolved, fingerprint)
+    todo: list[Job] = []  # (case, resolved, fingerprint)
     for case in sweep.cases:
         try:
             resolved, _ = load_scenario(sweep.base, case.overrides)
@@ -99,7 +114,7 @@ def run_sweep(sweep_toml_path, outdir, scheduler=None, n_workers: int = 2,
     return table
 
 
-def _live_workers(client, wait: float) -> int:
+def _live_workers(client: Any, wait: float) -> int:
     """The scheduler's live workers now; 0 when it does not answer within ``wait`` seconds (or is gone)."""
     if client.status not in ("running", "connecting"):
         return 0
@@ -110,8 +125,10 @@ def _live_workers(client, wait: float) -> int:
         return 0
 
 
-def _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_cluster=None,
-              worker_timeout: float = DEFAULT_WORKER_TIMEOUT, on_workers=None) -> None:
+def _run_jobs(todo: list[Job], rows: dict, cases_dir: Path, scheduler: Any, n_workers: int, progress: Progress | None,
+              total: int, on_cluster: Callable[[str, int | None], None] | None = None,
+              worker_timeout: float = DEFAULT_WORKER_TIMEOUT,
+              on_workers: Callable[[int, float], None] | None = None) -> None:
     from handplan.exceptions import require
 
     distributed = require("distributed", "handplan sweep", "sweep", "dask[distributed]")
@@ -125,11 +142,11 @@ def _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_c
             workers = None
         on_cluster(where, workers)
     token = uuid.uuid4().hex[:8]
-    futures = {}
+    futures: dict[Any, tuple[SweepCase, str]] = {}
     # Finished jobs are collected every `poll` seconds; between them, the scheduler's live workers are
     # counted: after `worker_timeout` seconds with none (all lost, or none ever started), the sweep stops.
     poll = min(0.5, worker_timeout / 10)
-    alone_since = None  # when the live workers were last seen falling to 0
+    alone_since: float | None = None  # when the live workers were last seen falling to 0
     try:
         for case, resolved, fp in todo:
             fut = client.submit(_run_case, resolved, case.case_id, key=f"handplan-{case.case_id}-{token}",
@@ -158,7 +175,7 @@ def _run_jobs(todo, rows, cases_dir, scheduler, n_workers, progress, total, on_c
         _close(futures, client, scheduler, cluster, interrupted=sys.exc_info()[0] is not None)
 
 
-def _connect(distributed, scheduler, n_workers):
+def _connect(distributed: ModuleType, scheduler: Any, n_workers: int) -> tuple[Any, Any]:
     """``(client, cluster)``: a new local cluster (``scheduler`` None) and its client, or a client of the
     scheduler at an address (``cluster`` None), or the given client."""
     Client, LocalCluster = distributed.Client, distributed.LocalCluster
@@ -181,7 +198,8 @@ def _connect(distributed, scheduler, n_workers):
     return client, cluster
 
 
-def _collect(batch, futures, rows, cases_dir, progress, total) -> None:
+def _collect(batch: list, futures: dict[Any, tuple[SweepCase, str]], rows: dict, cases_dir: Path,
+             progress: Progress | None, total: int) -> None:
     """The finished jobs of ``batch``: each one's row in ``rows`` (its outcome stored in ``cases/``, or an
     ``error`` row for a crash), told to ``progress``."""
     for fut in batch:
@@ -210,7 +228,7 @@ def _no_worker(worker_timeout: float, where: str, done: int, total: int, cases_d
         timeout=worker_timeout, where=where, finished=done, not_run=left)
 
 
-def _close(futures, client, scheduler, cluster, interrupted: bool) -> None:
+def _close(futures: dict, client: Any, scheduler: Any, cluster: Any, interrupted: bool) -> None:
     """Cancel the jobs not done, close the client (unless it was given) and the local cluster; quietly
     when the sweep is being ``interrupted`` (an exception on its way out)."""
     # on an interruption, cancelling the pending jobs makes distributed log a CancelledError warning

@@ -8,10 +8,13 @@ import hashlib
 import itertools
 import json
 import math
+import os
 import re
 import sys
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from handplan.exceptions import HandplanError, PlanningError, ScenarioError
 
@@ -83,18 +86,18 @@ class Sweep:
 # ----------------------------------------------------------------------------------------------- parsing
 
 
-def _schema():
+def _schema() -> dict:
     from handplan.scenario import SCHEMA
 
     return SCHEMA
 
 
-def _suggest(key: str, valid) -> str:
+def _suggest(key: str, valid: Iterable[str]) -> str:
     close = difflib.get_close_matches(key, list(valid), n=1, cutoff=0.5)
     return f"; did you mean '{close[0]}'?" if close else ""
 
 
-def _flatten(table, where: str, src: str) -> dict:
+def _flatten(table: object, where: str, src: str) -> dict:
     """Dotted overrides from a TOML table: ``"contact.mu" = 1`` and ``contact.mu = 1`` (a nested table)."""
     if not isinstance(table, dict):
         raise SweepError(f"{src}: '{where}' must be a table of dotted keys, e.g. \"contact.mu\" = 0.3")
@@ -118,12 +121,12 @@ def _flatten(table, where: str, src: str) -> dict:
     return out
 
 
-def _normalise(key: str, value):
+def _normalise(key: str, value: Any) -> Any:
     """Ints given for float fields become floats, so ``mu = 1`` and ``mu = 1.0`` are the same case."""
     section, name = key.split(".")
     kind = _schema()[section][name][0]
 
-    def num(x):
+    def num(x: Any) -> Any:
         return float(x) if isinstance(x, int) and not isinstance(x, bool) else x
 
     if kind == "float":
@@ -133,11 +136,11 @@ def _normalise(key: str, value):
     return value
 
 
-def _canonical(obj) -> str:
+def _canonical(obj: object) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=True)
 
 
-def _sha(obj) -> str:
+def _sha(obj: object) -> str:
     return hashlib.sha256(_canonical(obj).encode()).hexdigest()
 
 
@@ -153,7 +156,7 @@ def case_id(overrides: dict, params: dict | None = None) -> str:
     return f"{slug}-{_sha(overrides)[:10]}"
 
 
-def check_worker_timeout(value, name: str = "worker_timeout") -> float:
+def check_worker_timeout(value: Any, name: str = "worker_timeout") -> float:
     """``value`` as a wait in seconds: a number in (0, :data:`MAX_WORKER_TIMEOUT`].
 
     Raises:
@@ -166,7 +169,7 @@ def check_worker_timeout(value, name: str = "worker_timeout") -> float:
     return float(value)
 
 
-def _base_path(base, path: Path) -> Path:
+def _base_path(base: object, path: Path) -> Path:
     """The sweep's base scenario: ``base`` relative to the sweep file at ``path``, default the paper's task."""
     from handplan.scenario import DEFAULT_SCENARIO
 
@@ -182,7 +185,7 @@ def _base_path(base, path: Path) -> Path:
     return base_path
 
 
-def load_sweep(path) -> Sweep:
+def load_sweep(path: str | os.PathLike) -> Sweep:
     """Read and check a sweep file (see the module docstring).
 
     Raises:

@@ -9,11 +9,16 @@ import os
 import re
 import uuid
 from pathlib import Path
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
 from handplan.sweep.case import _atomic_write
 from handplan.sweep.spec import Sweep, _canonical
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 #: The figures plotted against each swept key: (column, axis label).
 PLOTTED = (("objective_total", "sum of objective"), ("qdot_sq_dt", "sum |qdot|² dt [rad²/s]"),
@@ -23,7 +28,7 @@ PLOTTED = (("objective_total", "sum of objective"), ("qdot_sq_dt", "sum |qdot|²
 # ------------------------------------------------------------------------------------------- the table
 
 
-def _cell(v):
+def _cell(v: object) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return ""
     if isinstance(v, (list, dict)):
@@ -34,7 +39,7 @@ def _cell(v):
 
 
 def _write_csv(path: Path, columns: list, rows: list) -> None:
-    def write(f) -> None:
+    def write(f: IO[str]) -> None:
         w = csv.writer(f)
         w.writerow(columns)
         for r in rows:
@@ -50,7 +55,7 @@ def _write_parquet(path: Path, columns: list, rows: list) -> bool:
     except ImportError:
         return False
 
-    def column(values):
+    def column(values: list) -> Any:
         present = [v for v in values if v is not None]
         if present and all(isinstance(v, bool) for v in present):
             return pa.array(values, pa.bool_())
@@ -81,7 +86,7 @@ def _axes(sweep: Sweep) -> list:
 MIN_RELATIVE_SPAN = 0.05
 
 
-def _sensible_axis(ax, rel: float = MIN_RELATIVE_SPAN) -> None:
+def _sensible_axis(ax: Axes, rel: float = MIN_RELATIVE_SPAN) -> None:
     """Widen the panel's y-axis to at least ``rel`` times the largest |value| drawn (1 when all are
     0), centred on the data, with plain tick labels (no offset, no 17-digit ticks)."""
     from matplotlib.ticker import MaxNLocator, ScalarFormatter
@@ -103,7 +108,7 @@ def _sensible_axis(ax, rel: float = MIN_RELATIVE_SPAN) -> None:
     ax.yaxis.set_major_locator(MaxNLocator(nbins=6))
 
 
-def sweep_figure(sweep: Sweep, rows: list, key: str):
+def sweep_figure(sweep: Sweep, rows: list, key: str) -> Figure:
     """The figure of swept key ``key``: the main figures (:data:`PLOTTED`) against it, one line per
     combination of the other swept keys (matplotlib's colour cycle), failed cases as red x marks on the
     horizontal axis; vertical axes span at least :data:`MIN_RELATIVE_SPAN` of their values."""
@@ -159,7 +164,7 @@ def sweep_figure(sweep: Sweep, rows: list, key: str):
     return fig
 
 
-def plot_sweep(sweep: Sweep, rows: list, outdir) -> list:
+def plot_sweep(sweep: Sweep, rows: list, outdir: str | os.PathLike) -> list:
     """One PNG per swept key (``sweep_<key>.png``, :func:`sweep_figure`): the main figures against that key.
 
     Cases that differ in other swept keys are drawn as separate lines; failed cases (not ``success``) are

@@ -7,10 +7,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import meshcat.geometry as mg
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import HandplanError
 from handplan.palette import MODE_COLOURS as _MODE_HEX
@@ -81,19 +83,19 @@ class ViewOptions:
     hide_grid: bool = True
 
 
-def rgb_int(rgb) -> int:
+def rgb_int(rgb: Sequence[float] | np.ndarray) -> int:
     """An RGB colour in [0, 1] as three.js' integer ``0xRRGGBB``."""
     r, g, b = (max(0, min(255, int(round(255 * float(c))))) for c in rgb[:3])
     return (r << 16) + (g << 8) + b
 
 
-def material(rgb, opacity: float = 1.0, **kw) -> mg.MeshPhongMaterial:
+def material(rgb: Sequence[float] | np.ndarray, opacity: float = 1.0, **kw: Any) -> mg.MeshPhongMaterial:
     """A Phong material of colour ``rgb`` (transparent below opacity 1)."""
     kw.setdefault("transparent", opacity < 1.0)
     return mg.MeshPhongMaterial(color=rgb_int(rgb), opacity=float(opacity), **kw)
 
 
-def homogeneous(R=None, p=None, scale=None) -> np.ndarray:
+def homogeneous(R: ArrayLike | None = None, p: ArrayLike | None = None, scale: ArrayLike | None = None) -> np.ndarray:
     """The 4x4 transform of rotation ``R``, translation ``p`` and per-axis ``scale`` (each optional)."""
     T = np.eye(4)
     if R is not None:
@@ -105,7 +107,7 @@ def homogeneous(R=None, p=None, scale=None) -> np.ndarray:
     return T
 
 
-def rot_y_to(d) -> np.ndarray:
+def rot_y_to(d: ArrayLike) -> np.ndarray:
     """A rotation taking the +y axis to the unit vector ``d``."""
     d = np.asarray(d, dtype=float)
     n = np.linalg.norm(d)
@@ -114,7 +116,7 @@ def rot_y_to(d) -> np.ndarray:
     return pin.Quaternion.FromTwoVectors(np.array([0.0, 1.0, 0.0]), d / n).toRotationMatrix()
 
 
-def pose_matrix(pose) -> np.ndarray:
+def pose_matrix(pose: ArrayLike) -> np.ndarray:
     """4x4 transform of a ``handplan-result/1`` pose: position xyz then quaternion x, y, z, w."""
     pose = np.asarray(pose, dtype=float)
     q = pin.Quaternion(pose[6], pose[3], pose[4], pose[5])

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import base64
 import html as html_lib
+import os
 import re
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any, NoReturn
 
 import meshcat
 import umsgpack
@@ -33,7 +35,7 @@ class SceneRecorder:
         self.server_proc = None
         self.count = 0
 
-    def send(self, command) -> None:
+    def send(self, command: Any) -> None:  # a meshcat command object
         data = command.lower()
         cmd = data["type"]
         path = [p for p in str(data.get("path", "")).split("/") if p]
@@ -75,10 +77,10 @@ class SceneRecorder:
         """The page: meshcat's JavaScript and the scene commands in one HTML document."""
         return scene_html(self.commands(), title=title, overlay=overlay)
 
-    def get_image(self):
+    def get_image(self) -> NoReturn:
         raise ViewerError("a recorded scene has no browser to take an image from: use export_html and a browser")
 
-    def open(self):
+    def open(self) -> NoReturn:
         raise ViewerError("a recorded scene has no server to open: use export_html")
 
     def wait(self) -> str:
@@ -158,7 +160,7 @@ def external_urls(page: str) -> list[str]:
     return sorted(urls)
 
 
-def write_page(page: str, html_path) -> Path:
+def write_page(page: str, html_path: str | os.PathLike) -> Path:
     """Write ``page`` to ``html_path`` (folders made), after checking that it names no URL a browser
     could fetch (:func:`external_urls`).
 

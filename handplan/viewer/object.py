@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import math
 import warnings
+from typing import Any
 
 import meshcat.geometry as mg
 import numpy as np
+from numpy.typing import ArrayLike
 
 from handplan.viewer.base import homogeneous
 
@@ -27,7 +29,7 @@ def _torus_mesh(R: float, r: float, n_major: int = 64, n_minor: int = 24) -> mg.
     return mg.TriangularMeshGeometry(verts, np.array(faces))
 
 
-def object_geometry(obj: dict):
+def object_geometry(obj: dict) -> tuple[Any, np.ndarray | None, float, np.ndarray]:
     """The object's meshcat geometry, its placement in the body frame and its bounding radius [m].
 
     Returns:
@@ -65,7 +67,7 @@ def object_geometry(obj: dict):
     return None, None, radius, np.zeros(3)
 
 
-def box_corners(lo, hi) -> np.ndarray:
+def box_corners(lo: ArrayLike, hi: ArrayLike) -> np.ndarray:
     """The 8 corners (8, 3) of the box ``[lo, hi]``."""
     lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     return np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
@@ -125,7 +127,7 @@ def object_markers(obj: dict) -> list:
     return out
 
 
-def object_normal(obj: dict, p_body) -> np.ndarray | None:
+def object_normal(obj: dict, p_body: ArrayLike) -> np.ndarray | None:
     """Outward unit normal of the object's surface at (or nearest to) body point ``p_body``; ``None``
     for a shape whose normal is not known here."""
     p = np.asarray(p_body, dtype=float)

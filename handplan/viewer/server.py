@@ -24,7 +24,9 @@ import os
 import subprocess
 import sys
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import IO, Any
 
 LOCAL = "127.0.0.1"
 #: How often the server checks that its parent is still there [s].
@@ -69,7 +71,7 @@ class Server:
                 self.proc.wait()
 
 
-def _drain(stream) -> None:
+def _drain(stream: IO[bytes]) -> None:
     for _ in iter(stream.readline, b""):
         pass
 
@@ -86,7 +88,8 @@ def start_server(host: str = LOCAL, port: int | None = None) -> Server:
         args += ["--port", str(int(port))]
     proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             start_new_session=True)
-    urls = {}
+    assert proc.stdout is not None and proc.stderr is not None  # both PIPE
+    urls: dict[str, str] = {}
     while len(urls) < 2:
         line = proc.stdout.readline().decode("utf-8", "replace").strip()
         if not line:
@@ -104,7 +107,7 @@ def start_server(host: str = LOCAL, port: int | None = None) -> Server:
     return server
 
 
-def start_visualizer(zmq_url: str | None = None, host: str = LOCAL, port: int | None = None):
+def start_visualizer(zmq_url: str | None = None, host: str = LOCAL, port: int | None = None) -> Any:
     """A :class:`meshcat.Visualizer` on a new server (:func:`start_server`: web server on ``host:port``,
     a warning on stderr when that is beyond this machine; it ends with this process), or on the server
     already running at ``zmq_url``. The started server's process and URL are ``vis.window.server_proc``
@@ -145,7 +148,7 @@ def _serve(host: str, port: int | None, parent: int) -> None:
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
     class Bridge(ZMQWebSocketBridge):
-        def make_app(self):
+        def make_app(self) -> Any:
             app = super().make_app()
             listen = app.listen
             app.listen = lambda p, **kw: listen(p, address=host, **kw)  # the web server on host only
@@ -168,7 +171,7 @@ def _serve(host: str, port: int | None, parent: int) -> None:
         pass
 
 
-def main(argv=None) -> None:
+def main(argv: Sequence[str] | None = None) -> None:
     p = argparse.ArgumentParser(description="meshcat's server, bound to one address, ending with its parent")
     p.add_argument("--host", default=LOCAL)
     p.add_argument("--port", type=int)

@@ -17,7 +17,7 @@ from handplan.exceptions import HandplanError
 from handplan.viewer.base import ViewerError
 
 
-def package_dirs_for(urdf_path, extra: Sequence[str] = ()) -> list[str]:
+def package_dirs_for(urdf_path: str | os.PathLike, extra: Sequence[str] = ()) -> list[str]:
     """The declared package folders of a URDF's ``package://`` mesh paths: ``extra``, the
     example-robot-data share folder (when installed) and ``ROS_PACKAGE_PATH``. A folder above the URDF
     named like the package is its package folder too (``package://PKG/...`` with the URDF in
@@ -45,7 +45,7 @@ def meta_package_dirs(meta: dict) -> list[str]:
     return [str(d) for d in out if isinstance(d, (str, os.PathLike))]
 
 
-def resolve_urdf(meta: dict, result_path=None) -> Path:
+def resolve_urdf(meta: dict, result_path: str | os.PathLike | None = None) -> Path:
     """The URDF of a plan: ``meta["urdf"]["path"]`` (absolute, or relative to the result file), else a
     URDF of the same name shipped with handplan. Warns when its sha256 differs from the plan's.
 
@@ -80,7 +80,7 @@ def resolve_urdf(meta: dict, result_path=None) -> Path:
     raise ViewerError(f"the plan's URDF {raw} was not found (looked in: {', '.join(str(c) for c in candidates)})")
 
 
-def trusted_package_dirs(meta: dict, result_path, urdf) -> list[str]:
+def trusted_package_dirs(meta: dict, result_path: str | os.PathLike | None, urdf: str | os.PathLike) -> list[str]:
     """The package folders a plan's ``meta`` names (:func:`meta_package_dirs`) that lie inside the result
     file's folder or the URDF's: a plan is data from anywhere, and may not open the rest of the disk to
     its URDF's meshes (the others are ignored)."""

@@ -16,6 +16,7 @@ each one:
 .. math::
 
     S = w_q \min(m_q / r_q, 1) + w_r \min(m_r / r_r, 1) + w_f \max(\min(\delta / \delta_{max}, 1), -1)
+        - w_t \min(d_q / r_t, 1)
 
 - :math:`m_q` [rad]: the joint-limit margin, :math:`\min_j \min(q_j - q_j^{lo}, q_j^{hi} - q_j)` over the
   finger's chain (reference :math:`r_q` = 0.5 rad);
@@ -26,10 +27,13 @@ each one:
 - :math:`\delta` [N]: the friction margin of the new contact set (the held contacts and the new one),
   the largest uniform edge force of the inscribed friction pyramids that holds the object against
   gravity (:func:`friction_margin`, a linear programme), with :math:`\delta_{max} = f_{max}/N` (all of
-  every contact's force spread equally over its ``N`` edges at the force bound).
+  every contact's force spread equally over its ``N`` edges at the force bound);
+- :math:`d_q` [rad]: the travel, :math:`\max_j |q_j - q_j^{given}|` over the finger's chain: how far its
+  joints must move from the given ones (at release, the transfer's amplitude; reference :math:`r_t` = 1 rad).
 
-The weights are :data:`WEIGHTS` (1 each). The largest score wins; ties go to the earliest candidate, and
-nothing is random (the grasp IK's starts are seeded), so the choice is deterministic.
+The weights are :data:`WEIGHTS` (1 for the margins, 0.5 for the travel). The largest score wins; ties go
+to the earliest candidate, and nothing is random (the grasp IK's starts are seeded), so the choice is
+deterministic.
 """
 
 from __future__ import annotations
@@ -49,8 +53,8 @@ from handplan.model.hand import HandModel
 from handplan.model.objects import ObjectModel
 
 #: Score weights and references: term -> (weight, reference). ``joint_limit`` [rad], ``rim`` [rad],
-#: ``friction``: its reference is ``force_max / facets`` [N] (``None`` here).
-WEIGHTS = {"joint_limit": (1.0, 0.5), "rim": (1.0, math.pi / 4), "friction": (1.0, None)}
+#: ``friction``: its reference is ``force_max / facets`` [N] (``None`` here), ``travel`` [rad].
+WEIGHTS = {"joint_limit": (1.0, 0.5), "rim": (1.0, math.pi / 4), "friction": (1.0, None), "travel": (0.5, 1.0)}
 
 
 @dataclass(frozen=True)
@@ -64,7 +68,8 @@ class Placement:
         q: Joint vector at touchdown [rad] (n,): the finger's chain from the IK, the other joints as given.
         score: :math:`S` of the module docstring (larger is better).
         margins: ``{"joint_limit": [rad], "rim": [rad] (fingertip chart), "friction": [N],
-            "object_domain": [chart units] (distance of ``u_object`` to the object chart's edges),
+            "travel": [rad], "object_domain": [chart units] (distance of ``u_object`` to the object chart's
+            edges),
             "candidates": number tried by the IK, "reachable": number reached}``.
     """
 
@@ -175,6 +180,10 @@ def friction_margin(points, frames, com, mass: float, gravity, mu: float, facets
         return -math.inf
     return float(res.x[-1])
 
+
+#: The side filter: a candidate is skipped when the angle between the object's outward normal there and the
+#: direction to the finger's first joint has a cosine below this (the finger would reach round the object).
+SIDE_COS = -0.5
 
 # a hand of one fingertip per (hand, contact), for the grasp IK of that finger's chain only
 _SUBHANDS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -315,7 +324,7 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
                      held_u_object: dict[int, np.ndarray], mu: float, gravity: np.ndarray,
                      candidates: Sequence[np.ndarray] | None = None, *, lower=None, upper=None,
                      force_max: float = 10.0, facets: int = 8, tip_gap: float = 0.002, starts: int = 3,
-                     refine: int = 3, weights: dict | None = None) -> Placement:
+                     refine: int = 3, max_travel: float | None = None, weights: dict | None = None) -> Placement:
     """The best-scored reachable new contact for released contact ``contact`` (the module docstring).
 
     Args:
@@ -334,6 +343,8 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
         tip_gap: Smallest distance between the new fingertip's surface and another's [m].
         starts: Starting joints of the grasp IK per candidate.
         refine: How many of the best provisional candidates go through the grasp IK (pass 2).
+        max_travel: Largest joint change of the finger from the given ``q`` [rad] (``None``: any); e.g.
+            ``velocity_limit * duration / 1.875``, the largest a quintic transfer of that duration allows.
         weights: :data:`WEIGHTS` overridden, ``{term: (weight, reference)}``.
 
     Raises:
@@ -387,13 +398,16 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
         delta = friction_margin(held_pts + [point], held_frames + [frame], com, obj.mass, gravity, mu, facets,
                                 force_max)
         s_f = -1.0 if not math.isfinite(delta) else max(min(delta / f_ref, 1.0), -1.0)
+        travel = float(np.max(np.abs(qn[idx] - q[idx]))) if len(idx) else 0.0
         score = (w["joint_limit"][0] * min(m_q / w["joint_limit"][1], 1.0)
-                 + w["rim"][0] * min(m_r / w["rim"][1], 1.0) + w["friction"][0] * s_f)
-        return float(score), {"joint_limit": m_q, "rim": m_r, "friction": delta, "object_domain": dom}
+                 + w["rim"][0] * min(m_r / w["rim"][1], 1.0) + w["friction"][0] * s_f
+                 - w["travel"][0] * min(travel / w["travel"][1], 1.0))
+        return float(score), {"joint_limit": m_q, "rim": m_r, "friction": delta, "travel": travel,
+                              "object_domain": dom}
 
     # pass 1: filters, the tip centre reached by damped least squares (with the orientation preference), a
     # provisional score
-    rejected = {"domain": 0, "reach": 0, "side": 0, "ik": 0, "tip-spacing": 0}
+    rejected = {"domain": 0, "reach": 0, "side": 0, "ik": 0, "tip-spacing": 0, "travel": 0}
     scored = []
     for n_c, u in enumerate(candidates):
         dom = _domain_margin(surface, u)
@@ -411,7 +425,7 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
             rejected["reach"] += 1
             continue
         to_base = base - point
-        if normal @ to_base < -0.2 * np.linalg.norm(to_base):
+        if normal @ to_base < SIDE_COS * np.linalg.norm(to_base):
             rejected["side"] += 1
             continue
         for start in (q0, mid):
@@ -420,6 +434,9 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
                 break
         else:
             rejected["ik"] += 1
+            continue
+        if max_travel is not None and len(idx) and float(np.max(np.abs(qn[idx] - q[idx]))) > max_travel:
+            rejected["travel"] += 1
             continue
         kin.update(qn)
         c_new = kin.centre(contact)
@@ -443,6 +460,9 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
             continue
         qs = q.copy()
         qs[idx] = sol.q[idx]
+        if max_travel is not None and len(idx) and float(np.max(np.abs(qs[idx] - q[idx]))) > max_travel:
+            rejected["travel"] += 1
+            continue
         score, margins = margins_of(qs, np.asarray(sol.u_finger[0], dtype=float), point, frame, dom)
         if best is None or (score, -n_c) > (best[0], -best[1]):
             best = (score, n_c, u, np.asarray(sol.u_finger[0], dtype=float), qs, margins)

@@ -19,6 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))  # the checkout's handplan, installed or not
 
 from sphinx.ext.napoleon.docstring import GoogleDocstring  # noqa: E402
+from sphinx.util import inspect as sphinx_inspect  # noqa: E402
 
 import handplan  # noqa: E402
 
@@ -52,8 +53,8 @@ autodoc_default_options = {
     "ignore-module-all": True,
 }
 autodoc_typehints = "signature"
-# Signatures say ArrayLike, not the union numpy.typing spells it out to.
-autodoc_type_aliases = {"ArrayLike": "numpy.typing.ArrayLike"}
+# Signatures say ArrayLike (and the contact solve's Guess), not the unions they spell out to.
+autodoc_type_aliases = {"ArrayLike": "ArrayLike", "Guess": "Guess"}
 autodoc_preserve_defaults = True
 autodoc_class_signature = "mixed"
 # Every extra is installed by the docs extra (it includes the test extra's packages), so nothing is mocked
@@ -88,6 +89,11 @@ def _text_only(self):
 
 
 GoogleDocstring._consume_inline_attribute = _text_only
+
+# Sphinx 9.0 shows an alias of autodoc_type_aliases inside a union by its repr
+# ("TypeAliasForwardRef('ArrayLike') | None"); the signature should say its name.
+if hasattr(sphinx_inspect, "TypeAliasForwardRef"):
+    sphinx_inspect.TypeAliasForwardRef.__repr__ = lambda self: self.name
 
 
 def _lookup(dotted: str):

@@ -68,7 +68,7 @@ def _summary(result: Result, wall: float) -> str:
     return "\n".join(lines)
 
 
-def _stop_code(result) -> int:
+def _stop_code(result: Result) -> int:
     """The exit code of a plan: 0 when complete; 2 (a bad input) when a hand-given gait schedule would drop
     the object (``meta.stopped.reason`` ``"gait-schedule"``: the scenario asked for it); else 3."""
     if not result.stopped:

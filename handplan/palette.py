@@ -6,11 +6,11 @@ Colours are hex strings (matplotlib's form); :func:`rgb` gives the viewer's RGB 
 
 from __future__ import annotations
 
-#: Colour of each contact mode (``meta.mode_names``), by mode name: roll green (clear against the viewer's
-#: teal object and light background, and in hue far from the slide yellow, the fingertips' orange, the links'
-#: blue and the slip arrows' magenta), slide yellow, pure-roll dark grey, free (a released contact, finger
-#: gaiting) a light grey that the figures hatch and the viewer never draws (a released finger has no marker).
-MODE_COLOURS = {"roll": "#33A02C", "slide": "#F0E442", "pure-roll": "#505050", "free": "#D9D9D9"}
+#: Colour of each contact mode (``meta.mode_names``), by mode name: roll blue (darker than the viewer's teal
+#: object and its light background, opposite the slide yellow and the fingertips' orange: a roll marker's edge
+#: blended with an orange tip is grey, not yellow), slide yellow, pure-roll dark grey, free (a released
+#: contact, finger gaiting) a light grey that the figures hatch and the viewer never draws (no marker).
+MODE_COLOURS = {"roll": "#2166AC", "slide": "#F0E442", "pure-roll": "#505050", "free": "#D9D9D9"}
 #: Colour of a mode without an entry in :data:`MODE_COLOURS`.
 OTHER_MODE_COLOUR = "#FF00FF"
 #: Colour of the hatch of the free mode's bars in the figures' mode timelines.

@@ -10,13 +10,15 @@ cone's axis), ``contact_force``, ``mode`` and ``slip_velocity``. Nothing is solv
   Pinocchio's :class:`pinocchio.visualize.MeshcatVisualizer`, in the URDF's material colours;
 * the object (cylinder, sphere, ellipsoid, torus or plane from ``meta["object"]``,
   :mod:`handplan.viewer.object`), translucent;
-* per contact: a marker at the contact point and its friction cone (half-angle ``atan(mu)`` around the
-  inward normal, apex at the contact, drawn inside the object) in the colour of the contact's mode
-  (:data:`MODE_COLOURS`, the palette of :mod:`handplan.palette` that the figures use too); the contact
-  force (BY the fingertip ON the object) as a dark arrow, :attr:`ViewOptions.force_scale` metres per
-  newton; the slip velocity as a magenta arrow (:attr:`ViewOptions.slip_scale` metres per m/s); the
-  path the contact traces, as a line strip in the palm (world) frame and another one fixed on the
-  object's surface (it turns with the object).
+* per contact held (a released one, finger gaiting: not ``active`` in the plan, draws nothing, while its
+  fingertip moves with the saved joints): a marker at the contact point and its friction cone
+  (half-angle ``atan(mu)`` around the inward normal, apex at the contact, drawn inside the object) in
+  the colour of the contact's mode (:data:`MODE_COLOURS`, the palette of :mod:`handplan.palette` that
+  the figures use too); the contact force (BY the fingertip ON the object) as a dark arrow,
+  :attr:`ViewOptions.force_scale` metres per newton; the slip velocity as a magenta arrow
+  (:attr:`ViewOptions.slip_scale` metres per m/s); the path the contact traces, as a line strip in the
+  palm (world) frame and another one fixed on the object's surface (it turns with the object), with a
+  gap where the contact is released.
 
 State ``i`` (time ``t[i]``) shows the joints, object pose and contacts saved at ``t[i]`` with the step
 arrays (force, mode, slip) of the step that starts there, ``i``; the last state shows those of the last
@@ -52,6 +54,7 @@ from pathlib import Path
 
 import meshcat
 
+from handplan.plots.common import FREE_MODE, contact_active, state_active
 from handplan.results import read_result
 from handplan.viewer.base import (
     BACKGROUND,
@@ -95,7 +98,7 @@ def scene_for_result(vis: meshcat.Visualizer, result, options: ViewOptions | Non
     scene = HandScene(vis, urdf, meta.get("fingertips", []), meta.get("object", {}),
                       mu=meta.get("mu"), mode_names=meta.get("mode_names"), joint_names=meta.get("joint_names"),
                       package_dirs=trusted_package_dirs(meta, result.path, urdf), options=options)
-    scene.set_paths(result.contact_point, result.object_pose)
+    scene.set_paths(result.contact_point, result.object_pose, state_active(result))
     scene.frame_camera(result.q[0], result.object_pose[0])
     scene.show(result_state(scene, result, 0))
     return scene
@@ -108,8 +111,12 @@ def _legend(result, scene: HandScene, title: str) -> str:
         rgb = ",".join(str(int(255 * c)) for c in MODE_COLOURS.get(m, OTHER_MODE_COLOUR))
         return f'<span class="sw" style="background:rgb({rgb})"></span>{html_lib.escape(m)}'
 
-    modes = " ".join(swatch(m) for m in scene.mode_names)
+    # the modes' swatches, "free" (a released contact, drawn as nothing) only when the plan releases one
+    released = result.n_steps > 0 and not contact_active(result).all()
+    modes = " ".join(swatch(m) for m in scene.mode_names if m != FREE_MODE or released)
     rows.append(f"contact mode: {modes}")
+    if released:
+        rows.append("a released contact (free) draws no marker, cone or arrow")
     rows.append(f"force arrows {o.force_scale * 1000:g} mm/N, slip arrows {o.slip_scale * 1000:g} mm per m/s")
     if scene.mu is not None:
         rows.append(f"friction cones: &mu; = {scene.mu:g}")

@@ -15,6 +15,7 @@ import meshcat
 import numpy as np
 import pinocchio as pin
 
+from handplan.plots.common import state_active
 from handplan.viewer.base import ViewerError, ViewOptions
 from handplan.viewer.scene import HandScene, build_animation, result_state
 from handplan.viewer.server import start_visualizer
@@ -67,15 +68,21 @@ class LiveView:
         if open_browser and self.url:
             self.vis.open()
 
-    def update(self, q, object_pose, contact_points=None, forces=None, modes=None, normals=None, slips=None) -> None:
-        """Show one state (see :meth:`HandScene.state` for the arguments)."""
+    def update(self, q, object_pose, contact_points=None, forces=None, modes=None, normals=None, slips=None,
+               active=None) -> None:
+        """Show one state (see :meth:`HandScene.state` for the arguments); a released contact (``active``
+        false, or the mode ``free``) draws nothing and leaves a gap in its path."""
         object_pose = np.asarray(object_pose, dtype=float)
         if not self._framed:
             self.scene.frame_camera(q, object_pose)
             self._framed = True
-        self.scene.show(self.scene.state(q, object_pose, contact_points, normals, forces, modes, slips))
+        self.scene.show(self.scene.state(q, object_pose, contact_points, normals, forces, modes, slips, active))
         if contact_points is not None:
-            self._points.append(np.asarray(contact_points, dtype=float).reshape(self.scene.k, 3))
+            points = np.array(contact_points, dtype=float).reshape(self.scene.k, 3)
+            for i in range(self.scene.k):
+                if not self.scene.contact_held(i, modes, active):
+                    points[i] = np.nan  # a gap in the drawn path
+            self._points.append(points)
             self._poses.append(object_pose)
             self._points, self._poses = self._points[-self.trail:], self._poses[-self.trail:]
             if len(self._points) >= 2:
@@ -134,12 +141,13 @@ class LiveView:
             raise ViewerError(f"LiveView.on_step: step {step}'s record has no {', '.join(missing)}: the viewer "
                               "draws recorded states only")
         self.update(record["q"], record["object_pose"], record["contact_point"], forces=record.get("contact_force"),
-                    modes=record.get("mode"), normals=record.get("object_normal"), slips=record.get("slip_velocity"))
+                    modes=record.get("mode"), normals=record.get("object_normal"), slips=record.get("slip_velocity"),
+                    active=record.get("active"))
 
     def play(self, result, speed: float = 1.0, loop: bool = True) -> None:
         """Replace the live drawing by a finished plan (a :class:`handplan.results.Result`): its whole
         contact paths and its animation (:func:`build_animation`)."""
-        self.scene.set_paths(result.contact_point, result.object_pose)
+        self.scene.set_paths(result.contact_point, result.object_pose, state_active(result))
         self.scene.show(result_state(self.scene, result, len(result.t) - 1))
         self.vis.set_animation(build_animation(self.scene, result, speed), play=True,
                                repetitions=math.inf if loop else 1)

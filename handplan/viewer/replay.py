@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 from meshcat.animation import Animation
 
+from handplan.plots.common import contact_active, state_active
 from handplan.viewer.base import ROOT, ViewerError, ViewOptions, homogeneous
 from handplan.viewer.html import recording_visualizer, write_page
 from handplan.viewer.scene import HandScene
@@ -46,17 +47,19 @@ def export_replay_html(sim, html_path, options: ViewOptions | None = None, loop:
                      root=f"{ROOT}/plan", **common)
     replay = HandScene(vis, urdf, meta.get("fingertips", []), meta.get("object", {}), mu=None,
                        root=f"{ROOT}/replay", **common)
-    plan.set_paths(result.contact_point, result.object_pose)
+    plan.set_paths(result.contact_point, result.object_pose, state_active(result))
     _side_by_side(vis, plan, result)
     anim = Animation(default_framerate=speed / result.dt)
     steps = sim.plan_step
+    held = contact_active(result)  # a released contact: no marker, cone or arrow on the plan's side
     last = 0
     for s in range(len(sim.t)):
         i = min(max(s - sim.hold_samples, 0), result.n_steps)  # the plan's state (its first during the hold)
         last = s if sim.valid[s] else last
         plan.add_frame(anim, float(s), plan.state(result.q[i], result.object_pose[i], result.contact_point[i],
                                                   result.object_normal[i], result.contact_force[steps[s]],
-                                                  result.mode[steps[s]], result.slip_velocity[steps[s]]))
+                                                  result.mode[steps[s]], result.slip_velocity[steps[s]],
+                                                  held[steps[s]]))
         replay.add_frame(anim, float(s), replay.state(sim.q[last], sim.object_pose[last]))
     vis.set_animation(anim, play=True, repetitions=math.inf if loop else 1)
     name = Path(result.path).name if result.path is not None else "the plan"

@@ -3,8 +3,10 @@
 The hand is its URDF's visual geometry, placed by Pinocchio's forward kinematics at the joints it is
 given (a plan's saved ``q``); the object is placed at the pose it is given (``object_pose``); each
 contact's marker, cone and arrows at the contact point, normal, force, mode and slip it is given
-(``contact_point``, ``object_normal``, ``contact_force``, ``mode``, ``slip_velocity``). Nothing here solves
-for contacts: the scene draws the states it is handed.
+(``contact_point``, ``object_normal``, ``contact_force``, ``mode``, ``slip_velocity``). A released contact
+(finger gaiting: not ``active``, or in the mode ``free``) draws no marker, cone or arrow; its fingertip moves
+with the joints as every link does. Nothing here solves for contacts: the scene draws the states it is
+handed.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import pinocchio as pin
 from meshcat.animation import Animation
 
 from handplan.model.urdf_safety import confined_urdf_xml
+from handplan.plots.common import FREE_MODE, contact_active
 from handplan.viewer.base import (
     BODY_PATH_COLOUR,
     CAMERA_ASPECT,
@@ -44,6 +47,9 @@ from handplan.viewer.base import (
 )
 from handplan.viewer.object import box_corners, object_box, object_geometry, object_markers, object_normal
 from handplan.viewer.urdf import package_dirs_for
+
+#: The mode names of a scene not told them (the planner's ``MODE_NAMES``, saved codes 0-3).
+DEFAULT_MODE_NAMES = ("roll", "slide", "pure-roll", FREE_MODE)
 
 
 @dataclass
@@ -81,7 +87,8 @@ class HandScene:
         fingertips: ``meta["fingertips"]``: one entry per contact (only their number and names are used).
         obj: ``meta["object"]``: ``shape`` and its parameters.
         mu: Friction coefficient (the cones' half-angle is ``atan(mu)``); ``None``: no cones.
-        mode_names: ``meta["mode_names"]`` (default roll, slide, pure-roll).
+        mode_names: ``meta["mode_names"]`` (default roll, slide, pure-roll, free: the planner's).
+            The ``free`` mode (a released contact) has no marker or cone.
         joint_names: ``meta["joint_names"]``: the columns of ``q`` (default: the URDF model's order).
         package_dirs: Extra folders for ``package://`` paths (see :func:`package_dirs_for`).
         options: :class:`ViewOptions`.
@@ -118,7 +125,7 @@ class HandScene:
         self.k = len(self.fingertips)
         self.obj = dict(obj)
         self.mu = None if mu is None else float(mu)
-        self.mode_names = list(mode_names) if mode_names is not None else ["roll", "slide", "pure-roll"]
+        self.mode_names = list(mode_names) if mode_names is not None else list(DEFAULT_MODE_NAMES)
         self._visible_cache: dict[str, bool] = {}
 
         self.vis[self.root].delete()  # a server may still hold an earlier scene
@@ -171,12 +178,16 @@ class HandScene:
             node.set_object(mark, material(MARKER_COLOUR))
             node.set_transform(T)
 
+    def _drawn_modes(self) -> list[str]:
+        """The modes with a marker and a cone: all but ``free`` (a released contact draws nothing)."""
+        return [m for m in self.mode_names if m != FREE_MODE]
+
     def _build_contacts(self) -> None:
         o = self.options
         self._arrows = {}
         for i in range(self.k):
             base = f"contacts/c{i}"
-            for m in self.mode_names:
+            for m in self._drawn_modes():
                 colour = MODE_COLOURS.get(m, OTHER_MODE_COLOUR)
                 grp = self._node(f"{base}/{m}")
                 # the marker is drawn last and over everything (no depth test: three.js draws transparent
@@ -202,29 +213,30 @@ class HandScene:
                                         material(a.colour))
                 self._arrows[a.path] = a
 
-    def set_paths(self, points: np.ndarray, object_poses: np.ndarray | None = None) -> None:
+    def set_paths(self, points: np.ndarray, object_poses: np.ndarray | None = None,
+                  touching: np.ndarray | None = None) -> None:
         """Draw the paths the contacts trace: ``points`` (T, k, 3) in the palm frame, and, given the
-        object's poses (T, 7), the same paths fixed on the object's surface."""
+        object's poses (T, 7), the same paths fixed on the object's surface. ``touching`` (T, k): false
+        where a contact is released (finger gaiting); its path has a gap there, as at non-finite points."""
         if not self.options.show_paths:
             return
-        points = np.asarray(points, dtype=float)
+        points = np.array(points, dtype=float)
+        if touching is not None:
+            points[~np.asarray(touching, dtype=bool)] = np.nan
         for i in range(min(self.k, points.shape[1])):
             p = points[:, i, :]
-            p = p[np.all(np.isfinite(p), axis=1)]
-            if len(p) < 2:
+            line = _path_line(p, PATH_COLOUR)
+            if line is None:
                 continue
-            self._node(f"paths/c{i}").set_object(
-                mg.Line(mg.PointsGeometry(p.T.astype(np.float32)), mg.LineBasicMaterial(color=rgb_int(PATH_COLOUR))))
+            self._node(f"paths/c{i}").set_object(line)
             if object_poses is not None:
                 body = []
                 for pt, pose in zip(points[:, i, :], object_poses):
                     T = pose_matrix(pose)
                     body.append(T[:3, :3].T @ (pt - T[:3, 3]))
-                body = np.array(body)
-                body = body[np.all(np.isfinite(body), axis=1)]
-                self._node(f"object/paths/c{i}").set_object(
-                    mg.Line(mg.PointsGeometry(body.T.astype(np.float32)),
-                            mg.LineBasicMaterial(color=rgb_int(BODY_PATH_COLOUR))))
+                line = _path_line(np.array(body), BODY_PATH_COLOUR)
+                if line is not None:
+                    self._node(f"object/paths/c{i}").set_object(line)
 
     # -- states ---------------------------------------------------------------------------------------
     def full_q(self, q) -> np.ndarray:
@@ -261,7 +273,7 @@ class HandScene:
         out[a.path + "/head"] = NodeState(np.array([0.0, shaft + head / 2, 0.0]), np.eye(3), np.full(3, s))
 
     def state(self, q, object_pose, contact_points=None, normals=None, forces=None, modes=None,
-              slips=None) -> dict[str, NodeState]:
+              slips=None, active=None) -> dict[str, NodeState]:
         """Every animated node's state for one instant.
 
         Args:
@@ -272,6 +284,8 @@ class HandScene:
             forces: (k, 3) contact forces on the object [N]; ``None``: no arrows.
             modes: (k,) indices into ``mode_names``; ``None``: the first mode.
             slips: (k, 3) slip velocities [m/s]; ``None``: no arrows.
+            active: (k,) whether each contact is held; ``None``: all are. A released contact (not active,
+                or in the mode ``free``) draws no marker, cone or arrow.
 
         Returns:
             ``{node path (under the root): NodeState}``.
@@ -284,6 +298,8 @@ class HandScene:
         pts = None if contact_points is None else np.asarray(contact_points, dtype=float).reshape(-1, 3)
         for i in range(self.k):
             p = None if pts is None or i >= len(pts) or not np.all(np.isfinite(pts[i])) else pts[i]
+            if p is not None and not self.contact_held(i, modes, active):
+                p = None  # released: nothing drawn at its closest point
             n = None
             if p is not None:
                 if normals is not None and np.all(np.isfinite(normals[i])):
@@ -301,14 +317,26 @@ class HandScene:
                 m = 0
             out[base] = NodeState(p if p is not None else np.zeros(3), rot_y_to(-n) if n is not None else np.eye(3),
                                   visible=p is not None)
-            for j, name in enumerate(self.mode_names):
-                out[f"{base}/{name}"] = NodeState(visible=(j == m) or (j == 0 and not 0 <= m < len(self.mode_names)))
+            for j, name in enumerate(self.mode_names):  # the free mode's group: empty, always hidden
+                shown = (j == m) or (j == 0 and not 0 <= m < len(self.mode_names))
+                out[f"{base}/{name}"] = NodeState(visible=shown and name != FREE_MODE)
             f = None if forces is None or p is None else np.asarray(forces[i], dtype=float)
             self._arrow_states(self._arrows[f"forces/c{i}"], p, f, self.options.force_scale, out)
             if f"slips/c{i}" in self._arrows:
                 s = None if slips is None or p is None else np.asarray(slips[i], dtype=float)
                 self._arrow_states(self._arrows[f"slips/c{i}"], p, s, self.options.slip_scale, out)
         return out
+
+    def contact_held(self, i: int, modes, active) -> bool:
+        """Whether contact ``i`` is held: ``active[i]`` (true when not given) and not in the mode ``free``."""
+        if active is not None and not bool(np.asarray(active).reshape(-1)[i]):
+            return False
+        if modes is None or FREE_MODE not in self.mode_names:
+            return True
+        try:
+            return int(modes[i]) != self.mode_names.index(FREE_MODE)
+        except (TypeError, ValueError):
+            return True
 
     def show(self, state: dict[str, NodeState]) -> None:
         """Send a state to the visualizer (visibility only when it changed)."""
@@ -400,12 +428,14 @@ class HandScene:
 
 
 def result_state(scene: HandScene, result, i: int) -> dict[str, NodeState]:
-    """State ``i`` of a plan: its saved state with the step arrays of step ``min(i, N - 1)``."""
+    """State ``i`` of a plan: its saved state with the step arrays of step ``min(i, N - 1)``; a contact
+    released in that step (its ``active`` flag false) draws no marker, cone or arrow."""
     N = result.n_steps
     j = min(i, N - 1) if N > 0 else None
     return scene.state(result.q[i], result.object_pose[i], result.contact_point[i], result.object_normal[i],
                        None if j is None else result.contact_force[j], None if j is None else result.mode[j],
-                       None if j is None else result.slip_velocity[j])
+                       None if j is None else result.slip_velocity[j],
+                       None if j is None else contact_active(result)[j])
 
 
 def build_animation(scene: HandScene, result, speed: float = 1.0) -> Animation:
@@ -428,4 +458,18 @@ def build_animation(scene: HandScene, result, speed: float = 1.0) -> Animation:
     return anim
 
 
-__all__ = ["HandScene", "NodeState", "build_animation", "result_state"]
+def _path_line(p: np.ndarray, colour) -> mg.Object | None:
+    """A contact path (T, 3) as a meshcat line: one strip, or segments between consecutive finite points
+    when it has gaps (non-finite rows: a released contact); ``None`` for fewer than two joined points."""
+    ok = np.all(np.isfinite(p), axis=1)
+    material = mg.LineBasicMaterial(color=rgb_int(colour))
+    pairs = ok[:-1] & ok[1:]
+    if not pairs.any():
+        return None
+    if ok.all():
+        return mg.Line(mg.PointsGeometry(p.T.astype(np.float32)), material)
+    seg = np.stack((p[:-1][pairs], p[1:][pairs]), axis=1).reshape(-1, 3)
+    return mg.LineSegments(mg.PointsGeometry(seg.T.astype(np.float32)), material)
+
+
+__all__ = ["DEFAULT_MODE_NAMES", "HandScene", "NodeState", "build_animation", "result_state"]

@@ -97,6 +97,7 @@ class SplitStep(KinematicPart, ForcePart):
         self._farkas: dict = {}  # force key -> Farkas vector
         self._force_static: dict = {}  # force roles -> (pyramid kinds, ray flags, sliding flags)
         self._static_last = None  # (objective and rows, what begin() takes from them alone)
+        self._roles: dict = {}  # modes -> (kinematic roles, force roles, sliding, unloaded contacts)
         self.stats = {"shortcut": 0, "proxsuite": 0, "daqp": 0, "nearest": 0, "certificate": 0, "phase1": 0,
                       "failed": 0}
         self.prep: Prepared | None = None
@@ -230,14 +231,17 @@ class SplitStep(KinematicPart, ForcePart):
         st = self.prep.state
         k, n = st.k, st.n
         modes = tuple(int(m) for m in modes)
+        roles = self._roles.get(modes)
+        if roles is None:
+            roles = self._roles[modes] = (tuple(_KIN_ROLE[m] for m in modes), tuple(_FORCE_ROLE[m] for m in modes),
+                                          [i for i, m in enumerate(modes) if m == SLIDE],
+                                          [i for i, m in enumerate(modes) if m == UNLOADED])
+        kr, fr, sliding, unloaded = roles
         dirs = np.zeros((k, 2))
         if directions is not None:
-            for i, m in enumerate(modes):
-                if m == SLIDE:
-                    d = np.asarray(directions[i], dtype=float)
-                    dirs[i] = d / np.linalg.norm(d)
-        kr = tuple(_KIN_ROLE[m] for m in modes)
-        fr = tuple(_FORCE_ROLE[m] for m in modes)
+            for i in sliding:
+                d = np.asarray(directions[i], dtype=float)
+                dirs[i] = d / math.sqrt(d.dot(d))  # np.linalg.norm's formula, without its checks
         fs = self.force(fr, dirs)
         if fs.status != "solved":
             return StepSolution(modes, dirs, fs.status, math.inf, None, None, None, None, None, None)
@@ -249,10 +253,9 @@ class SplitStep(KinematicPart, ForcePart):
         spin = st.c[:, 2] - st.D[:, 2, :] @ qdot
         force = fs.x.reshape(k, 3)
         obj = ks.value + fs.value + self.prep.offset
-        for i, m in enumerate(modes):
-            if m == UNLOADED:
-                nv = np.linalg.norm(slip[i])
-                dirs[i] = slip[i] / nv if nv > 1e-15 else (1.0, 0.0)
+        for i in unloaded:
+            nv = math.sqrt(slip[i].dot(slip[i]))
+            dirs[i] = slip[i] / nv if nv > 1e-15 else (1.0, 0.0)
         sol = StepSolution(modes, dirs, "solved", obj, qdot.copy(), force, slip, spin, None, (ks, fs))
         return sol
 
@@ -291,30 +294,16 @@ class SplitStep(KinematicPart, ForcePart):
         Returns:
             ``(r, deficit)``, or ``(r, deficit, J)`` with ``J`` (6, len(jacobian)) when asked.
         """
-        st = self.prep.state
         mu = self.sq.mu
-        key = tuple(int(m) for m in modes)
-        proj = self._perp.get(key)
-        if proj is None:
-            cols = [self.Wstack[:, 3 * i:3 * i + 3] for i, m in enumerate(modes) if m in (ROLL, PURE_ROLL, RELAXED)]
-            if cols:
-                U, sv, _ = np.linalg.svd(np.hstack(cols), full_matrices=True)
-                rank = int(np.sum(sv > 1e-12 * max(float(sv[0]), 1e-300)))
-                P = U[:, rank:] @ U[:, rank:].T
-            else:
-                rank, P = 0, np.eye(6)
-            proj = (P, P @ st.wrench, rank)
-            self._perp[key] = proj
-        P, wp, rank = proj
-        sl = [i for i, m in enumerate(modes) if m == SLIDE]
+        P, wp, rank, sl, sl_a = self._projector(modes)
         if not sl:
             r = wp.copy()
             return (r, 6 - rank, np.zeros((6, 0))) if jacobian is not None else (r, 6 - rank)
         kern = _kernels.get("eq_residual")
         if kern is not None:
             jac = np.asarray(jacobian if jacobian is not None else (), dtype=np.int64)
-            r, rB, J = kern(P, wp, self.Wstack, float(mu), np.asarray(sl, dtype=np.int64),
-                            np.asarray(thetas, dtype=float), jac, jacobian is not None)
+            r, rB, J = kern(P, wp, self.Wstack, float(mu), sl_a, np.asarray(thetas, dtype=float), jac,
+                            jacobian is not None)
             return (r, 6 - rank - rB, J) if jacobian is not None else (r, 6 - rank - rB)
         c, s_ = np.cos(thetas[sl]), np.sin(thetas[sl])
         B = np.empty((6, len(sl)))
@@ -339,6 +328,24 @@ class SplitStep(KinematicPart, ForcePart):
             J[:, col] = -(db - PB @ db) * coef[j] - Bp[j] * float(db @ r)
         return r, deficit, J
 
+    def _projector(self, modes: Sequence[int]) -> tuple:
+        r"""``(P, P w, rank, sliding contacts, the same as an array)`` of an assignment, made once a step:
+        :math:`P_\perp` projects off the columns of its rolling (and relaxed) contacts, of that rank."""
+        key = tuple(int(m) for m in modes)
+        proj = self._perp.get(key)
+        if proj is None:
+            cols = [self.Wstack[:, 3 * i:3 * i + 3] for i, m in enumerate(key) if m in (ROLL, PURE_ROLL, RELAXED)]
+            if cols:
+                U, sv, _ = np.linalg.svd(np.hstack(cols), full_matrices=True)
+                rank = int(np.sum(sv > 1e-12 * max(float(sv[0]), 1e-300)))
+                P = U[:, rank:] @ U[:, rank:].T
+            else:
+                rank, P = 0, np.eye(6)
+            sl = [i for i, m in enumerate(key) if m == SLIDE]
+            proj = (P, P @ self.prep.state.wrench, rank, sl, np.asarray(sl, dtype=np.int64))
+            self._perp[key] = proj
+        return proj
+
     def project(self, modes: Sequence[int], L: Sequence[int], thetas: np.ndarray, iterations: int = 12):
         r"""Gauss-Newton projection of the angles of the contacts ``L`` onto the manifold where the
         equilibrium holds (:math:`r(\theta) = 0`, :meth:`equilibrium_residual` with its analytic
@@ -349,10 +356,11 @@ class SplitStep(KinematicPart, ForcePart):
         scale = max(1.0, float(np.linalg.norm(self.prep.state.wrench)))
         kern = _kernels.get("project")
         if kern is not None:
-            self.equilibrium_residual(modes, th)  # the projector, cached per modes
-            P, wp, _ = self._perp[tuple(int(m) for m in modes)]
-            sl = np.array([i for i, m in enumerate(modes) if m == SLIDE], dtype=np.int64)
-            ok, th = kern(P, wp, self.Wstack, float(self.sq.mu), sl, th, np.asarray(idx, dtype=np.int64), scale,
+            P, wp, _, sl, sl_a = self._projector(modes)
+            if not sl:  # nothing to project: the residual does not depend on the angles
+                r, _ = self.equilibrium_residual(modes, th)
+                return th if np.linalg.norm(r) <= 1e-13 * scale else None
+            ok, th = kern(P, wp, self.Wstack, float(self.sq.mu), sl_a, th, np.asarray(idx, dtype=np.int64), scale,
                           iterations)
             return th if ok else None
         for _ in range(iterations):

@@ -206,10 +206,12 @@ def sphere_gap(surface, T: pin.SE3, centre: np.ndarray, radius: float, u_guess) 
 class _Path:
     """The centre's target and the joints' reference of one transfer (the module docstring)."""
 
-    def __init__(self, surface, motion, t0, t1, c0_b, c1_b, u0, u1, q0, q1, height):
+    def __init__(self, surface, motion, t0, t1, c0_b, c1_b, u0, u1, q0, q1, height, v0=None, v1=None):
         self.surface, self.motion, self.t0, self.t1 = surface, motion, t0, t1
         self.u0, self.du = np.asarray(u0, dtype=float), _short_way(surface, u0, u1)
         self.q0, self.q1, self.H = q0, q1, height
+        self.v0 = np.zeros(len(q0)) if v0 is None else v0
+        self.v1 = np.zeros(len(q0)) if v1 is None else v1
         g0, g1 = surface.at(self.u0), surface.at(self.u0 + self.du)
         n0, n1 = g0.frame[:, 2], g1.frame[:, 2]
         self.rho0, self.rho1 = float(n0 @ (c0_b - g0.point)), float(n1 @ (c1_b - g1.point))
@@ -234,7 +236,18 @@ class _Path:
         return self.motion.pose(t).act(self.body_target(self.tau(t)))
 
     def reference(self, t: float) -> np.ndarray:
-        return self.q0 + _quintic(self.tau(t)) * (self.q1 - self.q0)
+        """``q_ref(t)``: the quintic Hermite from ``(q0, v0)`` to ``(q1, v1)``, zero accelerations at the ends;
+        before ``t0`` and after ``t1`` it goes on at ``v0``, ``v1`` (so the central differences at the ends
+        see one smooth reference)."""
+        if t < self.t0:
+            return self.q0 + (t - self.t0) * self.v0
+        if t > self.t1:
+            return self.q1 + (t - self.t1) * self.v1
+        x = self.tau(t)
+        x3, x4, x5 = x**3, x**4, x**5
+        D = self.t1 - self.t0
+        return ((1 - 10 * x3 + 15 * x4 - 6 * x5) * self.q0 + (10 * x3 - 15 * x4 + 6 * x5) * self.q1
+                + D * ((x - 6 * x3 + 8 * x4 - 3 * x5) * self.v0 + (-4 * x3 + 7 * x4 - 3 * x5) * self.v1))
 
 
 def _tip_radius(tip) -> float | None:
@@ -337,11 +350,15 @@ def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, conta
             raise fail(f"the fingertip does not touch the object {what}: gap {gap:.3g} m", "touch", tt)
     c0_b, c1_b = T0.actInv(c0), T1.actInv(c1)
 
+    n0 = T0.rotation @ surface.at(u0).frame[:, 2]
+    n1 = T1.rotation @ surface.at(placement.u_object).frame[:, 2]
+    v0 = _end_velocity(kin, contact, J, full, qa, motion, t0, n0, vmax[J])
+    v1 = _end_velocity(kin, contact, J, full, qb, motion, t1, n1, vmax[J])
     K = max(2, int(math.ceil((t1 - t0) / dt - 1e-9)))
     times = t0 + (t1 - t0) * np.arange(K + 1) / K
     H = 1.25 * clearance if height is None else float(height)
     for _attempt in range(retries + 1):
-        path = _Path(surface, motion, t0, t1, c0_b, c1_b, u0, placement.u_object, qa, qb, H)
+        path = _Path(surface, motion, t0, t1, c0_b, c1_b, u0, placement.u_object, qa, qb, H, v0, v1)
         qs, qds = _track(kin, contact, J, full, path, times, lower, upper, fail)
         tp = TransferPath(contact, J.copy(), t0, t1, math.nan, times, qs, qds)
         gaps, taus = _measure(tp, kin, contact, full, surface, motion, radius, path)
@@ -368,6 +385,40 @@ def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, conta
                    float(times[s]))
     return TransferPath(contact, J.copy(), t0, t1, min_clear, times, qs, qds, float(np.min(gaps)), H,
                         t0 + LIFT_END * (t1 - t0), t0 + DESCENT_START * (t1 - t0))
+
+
+def _skew(v):
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _end_velocity(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, qf, motion, t: float,
+                  normal: np.ndarray, vmax) -> np.ndarray:
+    r"""The null-space velocity of the joint reference at an end (joints ``qf`` at ``t``, the object's outward
+    normal ``normal`` at the contact, palm frame): the one that makes the contact point slip least while the
+    tip centre moves with the object.
+
+    With the centre's velocity the object's material point's, :math:`J\dot q = v^*`,
+    :math:`\dot q = J^+ v^* + N z`, the contact point :math:`c - r n` slips at
+    :math:`r\, n \times (\omega_f - \omega_o)`; ``z`` minimises
+    :math:`|[n]_\times (J_\omega (J^+ v^* + N z) - \omega_o)|` (least squares: a four-joint finger can cancel
+    one of the two tangential components), scaled down to at most half the velocity limits. Returns
+    :math:`N z` [rad/s].
+    """
+    full[J] = qf
+    kin.update(full, jacobians=True)
+    J6 = kin.centre_jacobian(i, angular=True)[:, J]
+    Jc, Jw = J6[:3], J6[3:]
+    T = motion.pose(t)
+    v_o, w_o = (np.asarray(a, dtype=float) for a in motion.twist(t))
+    v_star = v_o + np.cross(w_o, kin.centre(i) - T.translation)
+    Jp = np.linalg.pinv(Jc, rcond=1e-9)
+    N = np.eye(len(J)) - Jp @ Jc
+    S = _skew(np.asarray(normal, dtype=float))
+    z = np.linalg.lstsq(S @ Jw @ N, S @ (w_o - Jw @ Jp @ v_star), rcond=1e-6)[0]
+    v = N @ z
+    lim = np.where(np.isfinite(vmax) & (vmax > 0), 0.5 * vmax, np.inf)
+    worst = float(np.max(np.abs(v) / lim))
+    return v / worst if worst > 1.0 else v
 
 
 def _solve(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, target, ref, start, lower, upper,

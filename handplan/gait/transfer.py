@@ -119,9 +119,9 @@ class TransferPath:
     def _segment(self, t: float):
         t = min(max(float(t), self.t0), self.t1)
         K = len(self.times) - 1
-        h = (self.t1 - self.t0) / K
-        k = min(int((t - self.t0) / h), K - 1)
-        return k, h, (t - self.times[k]) / h
+        k = min(max(int(np.searchsorted(self.times, t, side="right")) - 1, 0), K - 1)
+        h = float(self.times[k + 1] - self.times[k])
+        return k, h, (t - float(self.times[k])) / h  # 0 and 1 exactly at the samples
 
     def q(self, t: float) -> np.ndarray:
         """The finger's joints at ``t`` [rad] (``len(joints)``,); ``t`` is clamped to ``[t0, t1]``."""
@@ -356,6 +356,7 @@ def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, conta
     v1 = _end_velocity(kin, contact, J, full, qb, motion, t1, n1, vmax[J])
     K = max(2, int(math.ceil((t1 - t0) / dt - 1e-9)))
     times = t0 + (t1 - t0) * np.arange(K + 1) / K
+    times[-1] = t1
     H = 1.25 * clearance if height is None else float(height)
     for _attempt in range(retries + 1):
         path = _Path(surface, motion, t0, t1, c0_b, c1_b, u0, placement.u_object, qa, qb, H, v0, v1)

@@ -231,15 +231,16 @@ FREE_MODE = "free"
 
 def contact_active(r: Result) -> np.ndarray:
     """Whether each contact is held in each step, booleans (N, k) (``docs/result-format.md``: the
-    ``active`` array; all true for a plan without it, every contact held throughout). The one place the
-    readers of a plan take it from."""
+    ``active`` array, :attr:`handplan.results.Result.active`; all true for a plan without it, every contact
+    held throughout). The one place the readers of a plan take it from. Rows past the plan's ``N`` steps
+    (a plan cut short in memory, its arrays sliced alike) are not read."""
     active = getattr(r, "active", None)
     if active is None:
         active = r.arrays.get("active")
     N, k = r.n_steps, r.n_contacts
     if active is None:
         return np.ones((N, k), dtype=bool)
-    return np.asarray(active, dtype=bool).reshape(N, k)
+    return np.asarray(active, dtype=bool).reshape(-1, k)[:N]
 
 
 def state_active(r: Result) -> np.ndarray:

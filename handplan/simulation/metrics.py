@@ -9,17 +9,29 @@ Recorded at each of the plan's instants (every ``dt``; times before 0 are the ho
   the fingertip's) against the planned mode: slip where the plan rolls, sticking where it slides;
 - ``dropped``: a contact lost (no MuJoCo contact, zero normal force) for longer than
   ``settings.drop_time``, or the object ``settings.stop_error`` off the plan (the replay stops there).
+
+A contact the plan releases (finger gaiting: its ``active`` flag false, :attr:`Simulation.planned_active`) is
+measured only while the plan holds it: a released finger off the object is not a lost contact, its zero
+planned force is not compared, and its slip is not held against a mode; ``touch_when_released_share`` tells
+how often MuJoCo's fingertip still touches the object then.
 """
 
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from handplan.results import normal_force, sliding
+from handplan.plots.common import contact_active
+from handplan.results import Result, normal_force, sliding
+
+if TYPE_CHECKING:
+    from handplan.simulation.model import SimModel
+    from handplan.simulation.settings import SimSettings
 
 
 def rotation_angle_deg(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
@@ -51,8 +63,8 @@ class Simulation:
         model: The :class:`handplan.simulation.model.SimModel` (``model.spec.to_xml()``: the MJCF).
     """
 
-    result: object
-    settings: object
+    result: Result
+    settings: SimSettings
     t: np.ndarray
     object_pose: np.ndarray
     plan_pose: np.ndarray
@@ -63,7 +75,7 @@ class Simulation:
     fingertip_overlap: np.ndarray
     stopped: dict | None = None
     wall_time: float = 0.0
-    model: object = field(default=None, repr=False)
+    model: SimModel | None = field(default=None, repr=False)
 
     # --- the plan at the recorded instants ---------------------------------------------------------
     @property
@@ -90,6 +102,12 @@ class Simulation:
         return out
 
     @property
+    def planned_active(self) -> np.ndarray:
+        """Whether the plan holds each contact at each instant (during the hold: as in its first step),
+        (K, k): false where finger gaiting releases it."""
+        return contact_active(self.result)[self.plan_step]
+
+    @property
     def valid(self) -> np.ndarray:
         """Instants recorded (before any stop), (K,)."""
         return np.isfinite(self.object_pose[:, 0])
@@ -106,13 +124,15 @@ class Simulation:
         return rotation_angle_deg(self.object_pose[:, 3:], self.plan_pose[:, 3:])
 
     def lost_contacts(self) -> list[dict]:
-        """Each contact's longest loss: ``{"contact", "finger", "start" [s], "duration" [s]}`` (losses only)."""
+        """Each contact's longest loss: ``{"contact", "finger", "start" [s], "duration" [s]}`` (losses only),
+        counted only while the plan holds the contact (a released finger off the object is no loss)."""
         dt = self.result.dt
         out = []
         ok = self.valid
         ok[0] = False  # the first instant: the fingertips just touch, no force has built up yet
+        held = self.planned_active
         for c, name in enumerate(self.result.finger_names):
-            lost = (self.normal_force[:, c] <= 0.0) & ok
+            lost = (self.normal_force[:, c] <= 0.0) & ok & held[:, c]
             best, start, run, run_start = 0, None, 0, None
             for s, v in enumerate(lost):
                 if v:
@@ -160,30 +180,42 @@ class Simulation:
         ``penetration_max_m`` of the fingertip into the object [m] (the hold included); ``contact_share``, the
         share of instants the tip touches; slip against the planned mode, where the tip touches:
         ``slip_when_rolling_share`` (slip above ``settings.slip_threshold`` where the plan rolls) and
-        ``stick_when_sliding_share`` (no slip where the plan slides); shares are of instants [0-1]."""
+        ``stick_when_sliding_share`` (no slip where the plan slides); shares are of instants [0-1]. All of
+        them over the instants the plan holds the contact (finger gaiting releases it at others):
+        ``held_share`` is the share of the motion's instants it is held, ``touch_when_released_share`` the
+        share of its released instants at which MuJoCo's fingertip still touches the object (``None``
+        when never released)."""
         ok = self.valid
         motion = ok & (self.t >= -1e-12)
         if motion.any():  # forces compared over the motion (the hold's first instants build them up)
             ok = motion
         plan_n = self.plan_normal_force
         slide = self.planned_sliding
+        held = self.planned_active
         thr = self.settings.slip_threshold
         out = []
         for c, name in enumerate(self.result.finger_names):
-            err = np.abs(self.normal_force[ok, c] - plan_n[ok, c])
-            touching = motion & (self.normal_force[:, c] > 0.0)  # slip is measured where the tip touches
+            on = ok & held[:, c]
+            err = np.abs(self.normal_force[on, c] - plan_n[on, c])
+            held_motion = motion & held[:, c]
+            touching = held_motion & (self.normal_force[:, c] > 0.0)  # slip is measured where the tip touches
             roll = touching & ~slide[:, c]
             sl = touching & slide[:, c]
             slip = self.slip_speed[:, c]
+            plan_held = plan_n[self.hold_samples:, c][held[self.hold_samples:, c]]
+            released = motion & ~held[:, c]
             out.append({
                 "finger": name,
-                "plan_normal_force_min_N": float(plan_n[self.hold_samples:, c].min()),
-                "plan_normal_force_mean_N": float(plan_n[ok, c].mean()) if ok.any() else None,
-                "sim_normal_force_mean_N": float(self.normal_force[ok, c].mean()) if ok.any() else None,
+                "plan_normal_force_min_N": float(plan_held.min()) if plan_held.size else None,
+                "plan_normal_force_mean_N": float(plan_n[on, c].mean()) if on.any() else None,
+                "sim_normal_force_mean_N": float(self.normal_force[on, c].mean()) if on.any() else None,
                 "normal_force_error_mean_N": float(err.mean()) if err.size else None,
                 "normal_force_error_max_N": float(err.max()) if err.size else None,
                 "penetration_max_m": float(np.nanmax(self.penetration[self.valid, c])),  # the hold too
-                "contact_share": float(touching.sum() / max(motion.sum(), 1)),
+                "contact_share": float(touching.sum() / max(held_motion.sum(), 1)),
+                "held_share": float(held_motion.sum() / max(motion.sum(), 1)),
+                "touch_when_released_share": (float((self.normal_force[released, c] > 0.0).mean())
+                                              if released.any() else None),
                 "planned_slide_share": float((motion & slide[:, c]).sum() / max(motion.sum(), 1)),
                 "slip_when_rolling_share": float((slip[roll] > thr).mean()) if roll.any() else None,
                 "slip_speed_max_when_rolling_m_s": float(slip[roll].max()) if roll.any() else None,
@@ -235,38 +267,47 @@ class Simulation:
         if d["fingertip_overlap_max_m"] > 0:
             lines.append(f"fingertips overlap by up to {1e3 * d['fingertip_overlap_max_m']:.3g} mm (the plan does not "
                          "model finger-finger contact; MuJoCo lets them pass)")
+        gaits = any(c["touch_when_released_share"] is not None for c in d["contacts"])
+        if gaits:
+            lines.append("the plan releases contacts (finger gaiting): each contact's numbers are of the instants "
+                         "it is held; 'touch if released' is how often MuJoCo's tip still touches while released")
         lines.append("")
-        head = ("finger", "plan N min", "plan N mean", "sim N mean", "|dN| mean", "|dN| max", "touching",
-                "slide planned", "slip if roll", "stick if slide")
+        head: tuple[str, ...] = ("finger", "plan N min", "plan N mean", "sim N mean", "|dN| mean", "|dN| max",
+                                 "touching", "slide planned", "slip if roll", "stick if slide")
+        if gaits:
+            head += ("held", "touch if released")
         rows = []
         for c in d["contacts"]:
-            def pct(v):
+            def pct(v: float | None) -> str:
                 return "-" if v is None else f"{100 * v:.0f}%"
 
-            def num(v):
+            def num(v: float | None) -> str:
                 return "-" if v is None else f"{v:.3g}"
 
-            rows.append((c["finger"], num(c["plan_normal_force_min_N"]), num(c["plan_normal_force_mean_N"]),
-                         num(c["sim_normal_force_mean_N"]), num(c["normal_force_error_mean_N"]),
-                         num(c["normal_force_error_max_N"]), pct(c["contact_share"]), pct(c["planned_slide_share"]),
-                         pct(c["slip_when_rolling_share"]), pct(c["stick_when_sliding_share"])))
+            row: tuple[str, ...] = (c["finger"], num(c["plan_normal_force_min_N"]), num(c["plan_normal_force_mean_N"]),
+                   num(c["sim_normal_force_mean_N"]), num(c["normal_force_error_mean_N"]),
+                   num(c["normal_force_error_max_N"]), pct(c["contact_share"]), pct(c["planned_slide_share"]),
+                   pct(c["slip_when_rolling_share"]), pct(c["stick_when_sliding_share"]))
+            if gaits:
+                row += (pct(c["held_share"]), pct(c["touch_when_released_share"]))
+            rows.append(row)
         widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
         lines.append("  ".join(h.ljust(w) for h, w in zip(head, widths)) + "   (normal forces N [N])")
         lines += ["  ".join(v.ljust(w) for v, w in zip(r, widths)) for r in rows]
         return "\n".join(lines)
 
-    def save(self, path) -> Path:
+    def save(self, path: str | os.PathLike) -> Path:
         """The recorded arrays and the summary (JSON in ``summary``) as one ``.npz``."""
         path = Path(path)
         np.savez_compressed(path, t=self.t, object_pose=self.object_pose, plan_pose=self.plan_pose,
                             normal_force=self.normal_force, plan_normal_force=self.plan_normal_force,
                             slip_speed=self.slip_speed, penetration=self.penetration,
-                            planned_sliding=self.planned_sliding, q=self.q,
+                            planned_sliding=self.planned_sliding, planned_active=self.planned_active, q=self.q,
                             fingertip_overlap=self.fingertip_overlap,
                             summary=np.array(json.dumps(self.summary_dict(), sort_keys=True)))
         return path
 
-    def plot(self, folder) -> list[Path]:
+    def plot(self, folder: str | os.PathLike) -> list[Path]:
         """Figures of the replay in ``folder`` (:mod:`handplan.simulation.plots`)."""
         from handplan.simulation.plots import plot_simulation
 

@@ -2,35 +2,44 @@
 
 - ``sim_object_error``: the object's position error [mm] and orientation error [deg] against the plan
   vs time [s] (the hold shaded);
-- ``sim_normal_force``: each contact's normal force in MuJoCo (solid) and the plan's (dashed) [N];
-- ``sim_slip``: each contact's slip speed in MuJoCo [mm/s], the steps the plan slides shaded.
+- ``sim_normal_force``: each contact's normal force in MuJoCo (solid) and the plan's (dashed, with gaps
+  where the plan releases the contact: finger gaiting) [N];
+- ``sim_slip``: each contact's slip speed in MuJoCo [mm/s], the steps the plan slides shaded (yellow), and
+  those it releases the contact (grey).
 
 Colours: one per finger, as in the plan's figures (:data:`handplan.plots.FINGER_COLOURS`).
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from handplan.plots import FINGER_COLOURS
 
+if TYPE_CHECKING:
+    from handplan.simulation.metrics import Simulation
+from handplan.plots.common import RELEASED_SHADE, masked
 
-def _shade_hold(ax, sim) -> None:
+
+def _shade_hold(ax: Axes, sim: Simulation) -> None:
     if sim.hold_samples:
         ax.axvspan(sim.t[0], 0.0, color="0.92", zorder=0, label="hold")
 
 
-def _title(sim) -> str:
+def _title(sim: Simulation) -> str:
     s = sim.settings
     name = Path(sim.result.path).stem if sim.result.path is not None else "plan"
     return f"{name}: {s.mode} replay (kp {s.kp:g}, solref {s.solref[0]:g} s)"
 
 
-def plot_simulation(sim, folder) -> list[Path]:
+def plot_simulation(sim: Simulation, folder: str | os.PathLike) -> list[Path]:
     """Write the replay's figures (PNG) in ``folder``; returns the files."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -49,9 +58,10 @@ def plot_simulation(sim, folder) -> list[Path]:
     for ax in (a1, a2):
         _shade_hold(ax, sim)
         ax.grid(alpha=0.3)
-    if sim.dropped:
+    drop = sim.drop  # None unless sim.dropped
+    if drop is not None:
         for ax in (a1, a2):
-            ax.axvline(sim.drop["time"], color="k", ls=":", label="dropped")
+            ax.axvline(drop["time"], color="k", ls=":", label="dropped")
         a1.legend(loc="upper left", fontsize=8)
     a1.set_title(_title(sim), fontsize=10)
     fig.tight_layout()
@@ -61,7 +71,7 @@ def plot_simulation(sim, folder) -> list[Path]:
     fig = Figure(figsize=(7.0, 4.5), dpi=120)
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-    plan = sim.plan_normal_force
+    plan = masked(sim.plan_normal_force, sim.planned_active)
     for c, name in enumerate(names):
         col = FINGER_COLOURS[c % len(FINGER_COLOURS)]
         ax.plot(t, sim.normal_force[:, c], color=col, label=f"{name} (MuJoCo)")
@@ -80,10 +90,14 @@ def plot_simulation(sim, folder) -> list[Path]:
     FigureCanvasAgg(fig)
     axes = np.atleast_1d(fig.subplots(len(names), 1, sharex=True))
     slide = sim.planned_sliding
+    released = ~sim.planned_active
     for c, (ax, name) in enumerate(zip(axes, names)):
         col = FINGER_COLOURS[c % len(FINGER_COLOURS)]
         ax.fill_between(t, 0, 1, where=slide[:, c], transform=ax.get_xaxis_transform(), color="#F0E442",
                         alpha=0.5, label="plan slides")
+        if released[:, c].any():
+            ax.fill_between(t, 0, 1, where=released[:, c], transform=ax.get_xaxis_transform(),
+                            color=RELEASED_SHADE["color"], label="plan releases it")
         ax.plot(t, 1e3 * sim.slip_speed[:, c], color=col, label=name)
         ax.axhline(1e3 * sim.settings.slip_threshold, color="0.5", ls=":", lw=0.8)
         ax.set_ylabel("slip [mm/s]", fontsize=8)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from handplan.exceptions import HandplanError, PlanningError
-from handplan.results import sliding_share
+from handplan.results import normal_force
 from handplan.sweep.spec import SweepCase, _sha
 
 #: Outcomes of a case (column ``status``): planned every step / stopped at a step (``meta.stopped``) /
@@ -24,7 +24,8 @@ STATUSES = ("ok", "stopped", "bad-input", "error", "not-run")
 #: Table columns before and after the swept keys.
 LEAD_COLUMNS = ("case_id", "status", "success", "reason", "message")
 METRIC_COLUMNS = ("steps", "steps_requested", "planned_time", "objective_total", "qdot_sq_dt", "force_sq_dt",
-                  "sliding_share", "max_abs_gap", "solve_time", "wall_time", "file")
+                  "sliding_share", "min_normal_force", "min_cone_margin", "gaits", "max_abs_gap", "solve_time",
+                  "wall_time", "file")
 
 
 # ------------------------------------------------------------------------------------------- one case
@@ -82,7 +83,17 @@ def _unlink(path: Path) -> None:
 
 
 def _metrics(result) -> dict:
+    """The table's numbers of a plan. Those of the contacts are over the held ones (finger gaiting: a
+    released contact, not ``active``, neither slides nor carries a force, and its gap is a clearance):
+    ``sliding_share`` of the held contact-steps, ``min_normal_force`` and ``min_cone_margin`` [N] over the
+    held contact-steps, ``max_abs_gap`` [m] over the states at which a contact touches; ``gaits`` counts the
+    plan's gaits (:func:`handplan.plots.common.gait_count`)."""
+    from handplan.plots.common import active_sliding_share, contact_active, gait_count, state_active
+
     N, dt = result.n_steps, float(result.meta["dt"])
+    held = contact_active(result)
+    touching = state_active(result)
+    grip = result.grip() if N and held.any() else None
 
     def finite(x):
         x = float(x)
@@ -95,8 +106,11 @@ def _metrics(result) -> dict:
         "objective_total": finite(np.sum(result.objective)),
         "qdot_sq_dt": finite(np.sum(result.qdot ** 2) * dt),
         "force_sq_dt": finite(np.sum(result.contact_force ** 2) * dt),
-        "sliding_share": finite(sliding_share(result)) if result.mode.size else None,
-        "max_abs_gap": finite(np.max(np.abs(result.gap))) if result.gap.size else None,
+        "sliding_share": finite(active_sliding_share(result)) if result.mode.size else None,
+        "min_normal_force": finite(np.min(normal_force(result)[held])) if grip is not None else None,
+        "min_cone_margin": finite(np.min(grip["cone_margin"][held])) if grip is not None else None,
+        "gaits": gait_count(result),
+        "max_abs_gap": finite(np.max(np.abs(result.gap[touching]))) if touching.any() else None,
         "solve_time": finite(np.sum(result.solve_time)),
     }
 

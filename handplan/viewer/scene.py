@@ -327,7 +327,7 @@ class HandScene:
                 self._arrow_states(self._arrows[f"slips/c{i}"], p, s, self.options.slip_scale, out)
         return out
 
-    def contact_held(self, i: int, modes, active) -> bool:
+    def contact_held(self, i: int, modes: Sequence | np.ndarray | None, active: Sequence | np.ndarray | None) -> bool:
         """Whether contact ``i`` is held: ``active[i]`` (true when not given) and not in the mode ``free``."""
         if active is not None and not bool(np.asarray(active).reshape(-1)[i]):
             return False
@@ -458,7 +458,7 @@ def build_animation(scene: HandScene, result, speed: float = 1.0) -> Animation:
     return anim
 
 
-def _path_line(p: np.ndarray, colour) -> mg.Object | None:
+def _path_line(p: np.ndarray, colour: tuple[float, float, float]) -> mg.Object | None:
     """A contact path (T, 3) as a meshcat line: one strip, or segments between consecutive finite points
     when it has gaps (non-finite rows: a released contact); ``None`` for fewer than two joined points."""
     ok = np.all(np.isfinite(p), axis=1)

@@ -70,7 +70,7 @@ def test_no_relative_imports_anywhere():
 
 
 def test_every_module_belongs_to_a_layer_or_is_an_application_or_a_utility():
-    utilities = {"__init__", "__main__", "exceptions", "progress", "signals", "nesting", "palette"}
+    utilities = {"__init__", "__main__", "exceptions", "progress", "signals", "nesting", "palette", "folders"}
     top = {p.stem for p in ROOT.glob("*.py")} | {p.name for p in ROOT.iterdir() if (p / "__init__.py").is_file()}
     unknown = top - set(ALLOWED) - APPLICATIONS - utilities
     assert not unknown, f"modules outside the layers: {sorted(unknown)} (docs/method.md lists the layers)"

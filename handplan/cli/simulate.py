@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 from handplan.cli.options import EXIT_OK, OutputError, print_json
+from handplan.folders import output_folder
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -19,13 +19,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         overrides["solref"] = (args.solref, 1.0)
     out = None
     if args.output:
-        out = Path(args.output)
-        if out.exists() and not out.is_dir():
-            raise OutputError(f"-o {out}: is a file; give a folder for the figures")
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise OutputError(f"-o {out}: cannot create the folder: {err.strerror or err}") from None
+        out = output_folder(args.output, OutputError, "figures", label=f"-o {args.output}")
     sim = simulate(args.result, **overrides)
     summary = sim.summary_dict()
     files = []

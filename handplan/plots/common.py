@@ -17,6 +17,7 @@ from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 
 from handplan.exceptions import HandplanError
+from handplan.folders import output_folder
 from handplan.results import Result, read_result
 
 #: One colour per finger (contact ``i`` uses ``FINGER_COLOURS[i % len]``): Okabe-Ito, colour-blind safe.
@@ -37,6 +38,7 @@ CASE_STYLES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1, 1, 1)), (0, (3, 1, 1, 1)),
 CASE_MARKERS = ("o", "s", "^", "v", "D", "x", "P", "*")
 #: Size of every figure [in] and its resolution [dots per inch].
 FIGSIZE = (8.0, 5.0)
+#: Resolution of every figure [dots per inch].
 DPI = 120
 #: Size of every PNG [px] (width, height).
 FIGURE_PIXELS = (int(round(FIGSIZE[0] * DPI)), int(round(FIGSIZE[1] * DPI)))
@@ -101,14 +103,7 @@ def _formats(formats: str | Iterable[str]) -> tuple:
 
 
 def _outdir(outdir: str | os.PathLike) -> Path:
-    outdir = Path(outdir)
-    if outdir.exists() and not outdir.is_dir():
-        raise PlotError(f"{outdir}: exists and is not a folder; give a folder for the figures")
-    try:
-        outdir.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise PlotError(f"{outdir}: cannot create the figure folder ({err.strerror or err})") from None
-    return outdir
+    return output_folder(outdir, PlotError, "figures")
 
 
 def _check(r: Result) -> None:

@@ -43,6 +43,7 @@ import numpy as np
 
 from handplan import paper
 from handplan.exceptions import HandplanError
+from handplan.folders import output_folder
 from handplan.plots.common import _formats
 from handplan.reproduce.cases import CASES, REFERENCE_CASES, SWEEP_MU, Case, run_cases, run_sweep
 from handplan.reproduce.claims import (
@@ -136,15 +137,7 @@ def _check_steps(steps: object) -> int:
 
 def _output_folder(outdir: str | os.PathLike) -> Path:
     """``outdir`` with ``plans/sweep/`` and ``figures/`` in it (created); :class:`ReproduceError` if it cannot be."""
-    root = Path(outdir)
-    if root.exists() and not root.is_dir():
-        raise ReproduceError(f"{root}: exists and is not a folder")
-    try:
-        for sub in ("plans/sweep", "figures"):
-            (root / sub).mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ReproduceError(f"{root}: cannot create the output folder ({err.strerror or err})") from None
-    return root
+    return output_folder(outdir, ReproduceError, "reproduction", subfolders=("plans/sweep", "figures"))
 
 
 __all__ = ["reproduce", "CASES", "SWEEP_MU", "Case", "ReproduceError", "claim_weight", "claim_inertia",

@@ -21,11 +21,13 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from handplan.folders import output_folder
 from handplan.plots import FINGER_COLOURS
 
 if TYPE_CHECKING:
     from handplan.simulation.metrics import Simulation
 from handplan.plots.common import RELEASED_SHADE, masked
+from handplan.simulation.settings import SimulationError
 
 
 def _shade_hold(ax: Axes, sim: Simulation) -> None:
@@ -41,8 +43,7 @@ def _title(sim: Simulation) -> str:
 
 def plot_simulation(sim: Simulation, folder: str | os.PathLike) -> list[Path]:
     """Write the replay's figures (PNG) in ``folder``; returns the files."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = output_folder(folder, SimulationError, "replay's figures")
     files = []
     t = sim.t
     names = sim.result.finger_names

@@ -14,6 +14,7 @@ from types import ModuleType
 from typing import Any
 
 from handplan.exceptions import ScenarioError
+from handplan.folders import output_folder
 from handplan.sweep.case import LEAD_COLUMNS, METRIC_COLUMNS, _done_row, _public, _row, _run_case, _sha, _store
 from handplan.sweep.spec import (
     DEFAULT_WORKER_TIMEOUT,
@@ -76,8 +77,7 @@ def run_sweep(sweep_toml_path: str | os.PathLike, outdir: str | os.PathLike, sch
         worker_timeout = DEFAULT_WORKER_TIMEOUT if sweep.worker_timeout is None else sweep.worker_timeout
     worker_timeout = check_worker_timeout(worker_timeout)
     outdir = Path(outdir)
-    cases_dir = outdir / "cases"
-    cases_dir.mkdir(parents=True, exist_ok=True)
+    cases_dir = output_folder(outdir, SweepError, "sweep", subfolders=("cases",)) / "cases"
     base_sha = hashlib.sha256(sweep.base.read_bytes()).hexdigest()
 
     rows: dict = {}

@@ -348,6 +348,7 @@ def allegro_hand(side: str = "right", fingers: Sequence[str] | None = None) -> H
     return HandModel(urdf, allegro_fingertips(side, fingers), [str(example_robot_data_dir().parent)])
 
 
+#: The named hands (the scenario's ``hand.name``, :func:`load_hand`): each name's function builds the hand.
 HANDS = {
     "paper": paper_hand,
     "allegro_right": lambda: allegro_hand("right"),

@@ -45,6 +45,9 @@ class Case:
         return f"{self.objective}, {self.modes} modes{floor}{mu}"
 
 
+#: The cases of the reproduction (the table in :mod:`handplan.reproduce`).
+#:
+#: :meta hide-value:
 CASES = (
     Case("min-force", "min-force", "general", 0.0, paper="Figs. 7-9 (contact forces); Fig. 6"),
     Case("pure-rolling", "min-force", "pure-rolling", 0.0, paper="Figs. 10-12"),

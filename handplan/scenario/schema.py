@@ -21,6 +21,10 @@ DEFAULT_SCENARIO = SCENARIO_DIR / "paper.toml"
 # field: (kind, default, description with unit). kind: "float", "int", "bool", "str", "vec3", "floats",
 # "table" (free-form list of tables), "any". A default of REQUIRED must be given.
 REQUIRED = object()
+#: Every field of a scenario, by table: ``{table: {field: (kind, default, description with unit)}}``
+#: (``docs/scenarios.md`` is generated from it).
+#:
+#: :meta hide-value:
 SCHEMA: dict[str, dict[str, tuple]] = {
     "hand": {
         "name": ("str", None, "a named hand: \"paper\", \"allegro_right\", \"allegro_left\" (docs/hands.md); "

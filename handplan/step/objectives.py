@@ -158,6 +158,7 @@ TERMS = {cls.name: cls for cls in (JointVelocityCost, ContactForceCost, SlipCost
 
 REG = 1e-4
 
+#: The presets by name (the module's table): each a tuple of ``(term name, weight)``.
 PRESETS = {
     "min-force": (("contact-force", 1.0), ("joint-velocity", REG)),
     "min-slip": (("slip", 1.0), ("contact-force", REG), ("joint-velocity", REG)),

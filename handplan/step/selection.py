@@ -56,6 +56,7 @@ from handplan.step.contact_modes import PURE_ROLL, RELAXED, ROLL, SLIDE, SLIDING
 from handplan.step.joint_qp import Prepared, StepQP, StepSolution
 from handplan.step.split import SplitStep
 
+#: The mode sets (``planner.modes``): roll or slide, spin free; no slip, spin free; no slip, no spin.
 MODE_SETS = ("general", "rolling", "pure-rolling")
 
 

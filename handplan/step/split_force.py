@@ -87,10 +87,13 @@ class ForcePart:
         _, _, ray_idx, slide_idx = aux
         mu = self.sq.mu
         rays = np.zeros((dirs.shape[0], 3))
-        rays[ray_idx, 2] = 1.0
-        if len(slide_idx):
-            rays[slide_idx, 0] = -mu * dirs[slide_idx, 0]
-            rays[slide_idx, 1] = -mu * dirs[slide_idx, 1]
+        for i in ray_idx:
+            rays[i, 2] = 1.0
+        if slide_idx:
+            dl = dirs.tolist()  # Python floats: the same double arithmetic, less overhead for three contacts
+            for i in slide_idx:
+                rays[i, 0] = -mu * dl[i][0]
+                rays[i, 1] = -mu * dl[i][1]
         return rays
 
     def _force_shortcut(self, roles: tuple, pk: np.ndarray, isray: np.ndarray, rays: np.ndarray, ws,
@@ -163,7 +166,7 @@ class ForcePart:
                 pk[i] = 2
         slide = np.array([ro == F_SLIDE for ro in roles])
         faces0 = np.where(pk > 0, INTERIOR, np.where(isray, ON, APEX)).astype(np.int64)
-        aux = (bool(isray.any()), faces0, np.flatnonzero(isray), np.flatnonzero(slide))
+        aux = (bool(isray.any()), faces0, np.flatnonzero(isray).tolist(), np.flatnonzero(slide).tolist())
         return pk, isray, slide, aux
 
     def _sign_certificate(self, pk: np.ndarray, isray: np.ndarray, rays: np.ndarray) -> bool:

@@ -287,14 +287,18 @@ class ModeSelector:
         th_slip, th_force = np.zeros(k), np.zeros(k)
         for i in L:
             vt, ft = rel.slip[i], rel.force[i, :2]
-            th_slip[i] = math.atan2(vt[1], vt[0]) if np.linalg.norm(vt) > 1e-12 else math.atan2(-ft[1], -ft[0])
-            th_force[i] = math.atan2(-ft[1], -ft[0]) if np.linalg.norm(ft) > 1e-12 else th_slip[i]
+            # |v| by numpy.linalg.norm's formula, without its checks
+            th_slip[i] = math.atan2(vt[1], vt[0]) if math.sqrt(vt.dot(vt)) > 1e-12 else math.atan2(-ft[1], -ft[0])
+            th_force[i] = math.atan2(-ft[1], -ft[0]) if math.sqrt(ft.dot(ft)) > 1e-12 else th_slip[i]
         starts = [th_slip, th_force]
         if modes in self._last_dirs:
             starts.append(self._last_dirs[modes])
 
         def dirs(th):
-            return np.column_stack((np.cos(th), np.sin(th)))
+            out = np.empty((k, 2))  # np.column_stack((cos, sin)), without its conversions
+            out[:, 0] = np.cos(th)
+            out[:, 1] = np.sin(th)
+            return out
 
         manifold = False
         if self._split_now:

@@ -147,7 +147,7 @@ class SplitStep(KinematicPart, ForcePart):
         self.Hf = Hf
         self.gf = prep.gy[f]
         self.cf = 0.0
-        if Ck0 is not None:
+        if Ck0 is not None and Ck0.shape[0]:
             shift = Ck0 @ y0k
             self.Ck = Ck0 @ Yk
             self.lk = np.where(ly_k > -_BIG, ly_k - shift, -INF)
@@ -163,7 +163,7 @@ class SplitStep(KinematicPart, ForcePart):
         sq = self.sq
         self.maint = -st.B[:, 2, :]
         self.maint_rhs = sq.gap_gain * st.gap / st.dt - st.a[:, 2]
-        self.Wstack = np.concatenate(list(st.wrench_map), axis=1)  # (6, 3k)
+        self.Wstack = st.wrench_map.transpose(1, 0, 2).reshape(6, 3 * k)  # (6, 3k): [W_1 ... W_k] (a copy)
         self.qlo, self.qhi = prep.qdot_lower, prep.qdot_upper
         self.bad_bounds = bool(np.any(self.qlo > self.qhi + 1e-12))
         self._pyramids(sq)

@@ -19,10 +19,15 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from types import ModuleType
+from typing import Any
 
 
 class HandplanError(Exception):
     """Root of every handplan error."""
+
+    #: The steps planned before this error stopped a run (a :class:`handplan.results.Result`), set by
+    #: :meth:`handplan.planner.Planner.run` when it raises after saving them; absent otherwise.
+    result: Any
 
 
 class ParameterError(HandplanError, ValueError):
@@ -149,6 +154,10 @@ class PlanningError(HandplanError):
         time: Time at the start of that step [s].
         reason: Short machine-readable reason (``"infeasible"``, ``"surface-domain"``, ...).
     """
+
+    #: The contact (index) whose update failed and its fingertip's name, set by the planner when one did.
+    contact: int | None
+    finger: str | None
 
     def __init__(self, message: str, step: int | None = None, time: float | None = None, reason: str = "error") -> None:
         self.step = step

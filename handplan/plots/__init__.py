@@ -14,7 +14,7 @@ Figures of one plan (:func:`plot_result`), file stems in brackets:
   (Figs. 10-18; the title names the objective and the contact modes);
 - ``contact_paths``: each contact's path in the object's and in the fingertip's surface coordinates, one
   column of panels per finger (paths that coincide in coordinates stay visible);
-- ``contact_modes``: timeline of the contact modes (roll, slide, pure roll);
+- ``contact_modes``: timeline of the contact modes (roll, slide, pure roll; free, hatched: a released contact);
 - ``slip``: tangential slip speed [m/s] and spin [rad/s] per contact;
 - ``friction_ratio``: :math:`|F_t| / (\mu F_n)` per contact, :math:`F_n = -F\cdot n_o` (1 is the
   friction cone's edge);

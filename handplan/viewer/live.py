@@ -32,7 +32,7 @@ class LiveView:
         fingertips_meta: One entry per contact (``[tip.meta() for tip in hand.fingertips]``).
         object_meta: ``obj.meta()``: the object's ``shape`` and parameters.
         mu: Friction coefficient (cones); ``None``: no cones.
-        mode_names: Names of the mode indices (default roll, slide, pure-roll).
+        mode_names: Names of the mode indices (default roll, slide, pure-roll, free: the planner's).
         joint_names: Order of ``q`` (default: the URDF model's).
         vis: A meshcat visualizer to draw on; default: start a meshcat server (or connect to ``zmq_url``).
         zmq_url: An already running meshcat server.

@@ -26,8 +26,8 @@ placement; an angle coordinate (``rad``, unbounded: a sphere's ``beta``, a cylin
 short way round. In the palm frame the target is :math:`x^*(t) = T(t)\,P(\tau(t))`, ``T(t)`` the object's
 pose. Since :math:`\dot\sigma = \dot b = 0` at both ends, the centre's velocity there is the object's
 material point's: the relative velocity is zero at lift-off and at touchdown (so is the relative normal
-velocity of the contact point; a tangential one, :math:`r\,(\omega_f - \omega_o) \times n`, is left
-when the finger turns relative to the object).
+velocity of the contact point; a tangential one, :math:`r\, n \times (\omega_f - \omega_o)`, is left
+when the finger turns relative to the object: about 1-2 cm/s on the Allegro example's ball at 1 rad/s).
 
 **The joints: differential IK at each sample.** At each sample time, starting from the previous sample,
 damped least-squares steps on Pinocchio's frame Jacobian :math:`J` of the tip centre (3 rows, the finger's
@@ -36,8 +36,12 @@ columns, ``LOCAL_WORLD_ALIGNED``),
 .. math:: \Delta q = J^T (J J^T + \lambda^2 I)^{-1} (x^* - x(q)) + (I - J^+ J)(q_{ref}(\tau) - q),
 
 (:math:`\lambda = 10^{-4}` m) are iterated until the centre is on its target (1e-10 m) and the joints
-are the ones nearest the reference :math:`q_{ref} = q_0 + s(\tau)(q_1 - q_0)` along the null space of
-:math:`J` (the redundancy of a four-joint finger, which fixes the tip's orientation). Each step is clipped
+are the ones nearest the reference :math:`q_{ref}(\tau)` along the null space of :math:`J` (the
+redundancy of a four-joint finger, which fixes the tip's orientation). :math:`q_{ref}` is the quintic
+Hermite from :math:`(q_0, v_0)` to :math:`(q_1, v_1)` (zero accelerations at the ends), whose end
+velocities :math:`v_0, v_1` are null-space velocities chosen so that the contact point slips least while
+the centre moves with the object (:func:`_end_velocity`): a four-joint finger cancels one of the two
+tangential slip components, not both. Each step is clipped
 to the joint limits (a joint a step would push past its limit is held there). At both ends :math:`q_{ref}`
 and the target are those of ``q_0`` and ``q_1``, so the path starts at the release joints and ends at the
 placement's exactly: the fingertip touches the object with the placement's ``u_finger`` (a hemispherical

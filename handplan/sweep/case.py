@@ -10,11 +10,12 @@ import time
 import uuid
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from handplan.exceptions import HandplanError, PlanningError
-from handplan.results import normal_force
+from handplan.results import Result, normal_force
 from handplan.sweep.spec import SweepCase, _sha
 
 #: Outcomes of a case (column ``status``): planned every step / stopped at a step (``meta.stopped``) /
@@ -59,7 +60,7 @@ def _public(resolved: dict) -> dict:
     return json.loads(json.dumps({k: v for k, v in resolved.items() if not k.startswith("_")}))
 
 
-def _atomic_write(path: Path, write: Callable, newline=None) -> None:
+def _atomic_write(path: Path, write: Callable, newline: str | None = None) -> None:
     """Write a text file through a temporary file in the same folder, then rename it over ``path``."""
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.part")
     try:
@@ -71,7 +72,7 @@ def _atomic_write(path: Path, write: Callable, newline=None) -> None:
         raise
 
 
-def _write_json(path: Path, obj) -> None:
+def _write_json(path: Path, obj: object) -> None:
     _atomic_write(path, lambda f: json.dump(obj, f, indent=1, sort_keys=True, default=str))
 
 
@@ -82,7 +83,7 @@ def _unlink(path: Path) -> None:
         pass
 
 
-def _metrics(result) -> dict:
+def _metrics(result: Result) -> dict:
     """The table's numbers of a plan. Those of the contacts are over the held ones (finger gaiting: a
     released contact, not ``active``, neither slides nor carries a force, and its gap is a clearance):
     ``sliding_share`` of the held contact-steps, ``min_normal_force`` and ``min_cone_margin`` [N] over the
@@ -95,7 +96,7 @@ def _metrics(result) -> dict:
     touching = state_active(result)
     grip = result.grip() if N and held.any() else None
 
-    def finite(x):
+    def finite(x: Any) -> float | None:
         x = float(x)
         return x if math.isfinite(x) else None
 
@@ -115,7 +116,8 @@ def _metrics(result) -> dict:
     }
 
 
-def _row(case: SweepCase, status: str, reason=None, message=None, metrics=None, wall_time=None, file=None) -> dict:
+def _row(case: SweepCase, status: str, reason: object = None, message: object = None,
+         metrics: dict | None = None, wall_time: float | None = None, file: str | None = None) -> dict:
     row = {"case_id": case.case_id, "status": status, "success": status == "ok", "reason": reason,
            "message": message, **case.overrides}
     row.update({c: None for c in METRIC_COLUMNS})
@@ -125,7 +127,7 @@ def _row(case: SweepCase, status: str, reason=None, message=None, metrics=None, 
     return row
 
 
-def _row_from_result(case: SweepCase, result, file: str) -> dict:
+def _row_from_result(case: SweepCase, result: Result, file: str) -> dict:
     s = result.stopped
     info = result.meta.get("sweep", {})
     return _row(case, "stopped" if s else "ok", s and s.get("reason"), s and s.get("message"), _metrics(result),

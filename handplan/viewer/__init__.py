@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import html as html_lib
 import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,7 +56,7 @@ from pathlib import Path
 import meshcat
 
 from handplan.plots.common import FREE_MODE, contact_active, state_active
-from handplan.results import read_result
+from handplan.results import Result, read_result
 from handplan.viewer.base import (
     BACKGROUND,
     BODY_PATH_COLOUR,
@@ -91,7 +92,7 @@ from handplan.viewer.server import start_visualizer
 from handplan.viewer.urdf import meta_package_dirs, package_dirs_for, resolve_urdf, trusted_package_dirs
 
 
-def scene_for_result(vis: meshcat.Visualizer, result, options: ViewOptions | None = None) -> HandScene:
+def scene_for_result(vis: meshcat.Visualizer, result: Result, options: ViewOptions | None = None) -> HandScene:
     """Build a plan's scene on ``vis`` (paths drawn, camera framed, state 0 shown)."""
     meta = result.meta
     urdf = resolve_urdf(meta, result.path)
@@ -104,10 +105,10 @@ def scene_for_result(vis: meshcat.Visualizer, result, options: ViewOptions | Non
     return scene
 
 
-def _legend(result, scene: HandScene, title: str) -> str:
+def _legend(result: Result, scene: HandScene, title: str) -> str:
     o = scene.options
     rows = [f"<b>{html_lib.escape(title)}</b>"]
-    def swatch(m) -> str:
+    def swatch(m: str) -> str:
         rgb = ",".join(str(int(255 * c)) for c in MODE_COLOURS.get(m, OTHER_MODE_COLOUR))
         return f'<span class="sw" style="background:rgb({rgb})"></span>{html_lib.escape(m)}'
 
@@ -128,8 +129,8 @@ def _legend(result, scene: HandScene, title: str) -> str:
     return '<div id="handplan-legend">' + "<br>".join(rows) + "</div>"
 
 
-def export_html(result_path, html_path, options: ViewOptions | None = None, frame: int | None = None,
-                loop: bool = True, speed: float = 1.0) -> Path:
+def export_html(result_path: str | os.PathLike, html_path: str | os.PathLike, options: ViewOptions | None = None,
+                frame: int | None = None, loop: bool = True, speed: float = 1.0) -> Path:
     """Write a plan's scene and animation as one self-contained HTML file that opens offline.
 
     Args:
@@ -168,7 +169,7 @@ class ViewSession:
     """A plan served by a meshcat server (:func:`view`)."""
 
     vis: meshcat.Visualizer
-    scene: HandScene
+    scene: HandScene | None  # None only for the session closed when its scene failed to build
     url: str
 
     def close(self) -> None:
@@ -179,7 +180,7 @@ class ViewSession:
             proc.wait()
 
 
-def view(result_path, open_browser: bool = True, block: bool = True, zmq_url: str | None = None,
+def view(result_path: str | os.PathLike, open_browser: bool = True, block: bool = True, zmq_url: str | None = None,
          options: ViewOptions | None = None, loop: bool = True, speed: float = 1.0, host: str = "127.0.0.1",
          port: int | None = None) -> ViewSession:
     """Serve a plan's scene and animation with meshcat (``handplan view RESULT.npz``).

@@ -8,17 +8,24 @@ forces, modes and slips). Nothing is integrated, solved or planned here.
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import meshcat
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from handplan.plots.common import state_active
 from handplan.viewer.base import ViewerError, ViewOptions
-from handplan.viewer.scene import HandScene, build_animation, result_state
+from handplan.viewer.scene import HandScene, _PerContact, build_animation, result_state
 from handplan.viewer.server import start_visualizer
+
+if TYPE_CHECKING:
+    from handplan.planner import Planner
+    from handplan.results import Result
 
 #: The keys of a step record :meth:`LiveView.on_step` draws from (the planner's record has them all).
 RECORD_STATE = ("q", "object_pose", "contact_point")
@@ -47,9 +54,10 @@ class LiveView:
     server up until Ctrl-C.
     """
 
-    def __init__(self, hand_urdf_path, fingertips_meta, object_meta, mu: float | None = None,
-                 mode_names: Sequence[str] | None = None, joint_names: Sequence[str] | None = None,
-                 vis: meshcat.Visualizer | None = None, zmq_url: str | None = None, open_browser: bool = False,
+    def __init__(self, hand_urdf_path: str | os.PathLike, fingertips_meta: Sequence[dict], object_meta: dict,
+                 mu: float | None = None, mode_names: Sequence[str] | None = None,
+                 joint_names: Sequence[str] | None = None, vis: meshcat.Visualizer | None = None,
+                 zmq_url: str | None = None, open_browser: bool = False,
                  options: ViewOptions | None = None, trail: int = 2000, package_dirs: Sequence[str] = (),
                  every: int = 1, host: str = "127.0.0.1", port: int | None = None) -> None:
         self._own = vis is None
@@ -62,14 +70,15 @@ class LiveView:
         self._points: list[np.ndarray] = []
         self._poses: list[np.ndarray] = []
         self._framed = False
-        self._planner = None
+        self._planner: Planner | None = None
         if self._own:
             print(f"handplan: live view at {self.url}", flush=True)
         if open_browser and self.url:
             self.vis.open()
 
-    def update(self, q, object_pose, contact_points=None, forces=None, modes=None, normals=None, slips=None,
-               active=None) -> None:
+    def update(self, q: ArrayLike, object_pose: ArrayLike, contact_points: _PerContact | None = None,
+               forces: _PerContact | None = None, modes: _PerContact | None = None, normals: _PerContact | None = None,
+               slips: _PerContact | None = None, active: _PerContact | None = None) -> None:
         """Show one state (see :meth:`HandScene.state` for the arguments); a released contact (``active``
         false, or the mode ``free``) draws nothing and leaves a gap in its path."""
         object_pose = np.asarray(object_pose, dtype=float)
@@ -94,7 +103,7 @@ class LiveView:
 
     # -- the planner's callback -------------------------------------------------------------------------
     @classmethod
-    def for_planner(cls, planner, **kw) -> LiveView:
+    def for_planner(cls, planner: Planner, **kw: Any) -> LiveView:
         """A live view of ``planner`` (a :class:`handplan.planner.Planner`), showing its initial state;
         pass :meth:`on_step` as ``planner.run(on_step=...)``."""
         hand = planner.hand
@@ -103,7 +112,7 @@ class LiveView:
         live.attach(planner)
         return live
 
-    def attach(self, planner) -> None:
+    def attach(self, planner: Planner) -> None:
         """Follow ``planner``: its start is drawn now, and again at step 0 of each run."""
         self._planner = planner
         self._start()
@@ -112,12 +121,13 @@ class LiveView:
         # the start as the planner holds it, the state it saves as row 0: its q0, the contacts it found
         # when it was built (contacts0) and its motion's pose at t = 0; nothing is solved here
         p = self._planner
+        assert p is not None  # attached
         T = p.motion.pose(0.0)
         self.reset()
         self.update(p.q0, np.concatenate((T.translation, pin.Quaternion(T.rotation).coeffs())),
                     [c.point for c in p.contacts0], normals=[c.frame[:, 2] for c in p.contacts0])
 
-    def on_step(self, step: int, record: dict):
+    def on_step(self, step: int, record: dict) -> None:
         """The planner's ``on_step(step, record)`` callback: draws the state step ``step`` reached.
 
         The state is the record's ``q``, ``object_pose`` and ``contact_point`` (:data:`RECORD_STATE`, which
@@ -144,7 +154,7 @@ class LiveView:
                     modes=record.get("mode"), normals=record.get("object_normal"), slips=record.get("slip_velocity"),
                     active=record.get("active"))
 
-    def play(self, result, speed: float = 1.0, loop: bool = True) -> None:
+    def play(self, result: Result, speed: float = 1.0, loop: bool = True) -> None:
         """Replace the live drawing by a finished plan (a :class:`handplan.results.Result`): its whole
         contact paths and its animation (:func:`build_animation`)."""
         self.scene.set_paths(result.contact_point, result.object_pose, state_active(result))

@@ -6,8 +6,11 @@ from __future__ import annotations
 
 import html as html_lib
 import math
+import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
+import meshcat
 import numpy as np
 from meshcat.animation import Animation
 
@@ -17,9 +20,13 @@ from handplan.viewer.html import recording_visualizer, write_page
 from handplan.viewer.scene import HandScene
 from handplan.viewer.urdf import resolve_urdf, trusted_package_dirs
 
+if TYPE_CHECKING:
+    from handplan.results import Result
+    from handplan.simulation.metrics import Simulation
 
-def export_replay_html(sim, html_path, options: ViewOptions | None = None, loop: bool = True,
-                       speed: float = 1.0) -> Path:
+
+def export_replay_html(sim: Simulation, html_path: str | os.PathLike, options: ViewOptions | None = None,
+                       loop: bool = True, speed: float = 1.0) -> Path:
     """Write the plan (left) and its MuJoCo replay (right, :func:`handplan.simulate`) side by side as one
     self-contained HTML animation: the same hand and object, the plan's joints and object pose on the
     left with its contacts, forces and cones, MuJoCo's on the right, one frame per recorded instant
@@ -41,8 +48,8 @@ def export_replay_html(sim, html_path, options: ViewOptions | None = None, loop:
     meta = result.meta
     urdf = resolve_urdf(meta, result.path)
     vis = recording_visualizer()
-    common = dict(mode_names=meta.get("mode_names"), joint_names=meta.get("joint_names"),
-                  package_dirs=trusted_package_dirs(meta, result.path, urdf), options=options)
+    common: dict[str, Any] = dict(mode_names=meta.get("mode_names"), joint_names=meta.get("joint_names"),
+                                  package_dirs=trusted_package_dirs(meta, result.path, urdf), options=options)
     plan = HandScene(vis, urdf, meta.get("fingertips", []), meta.get("object", {}), mu=meta.get("mu"),
                      root=f"{ROOT}/plan", **common)
     replay = HandScene(vis, urdf, meta.get("fingertips", []), meta.get("object", {}), mu=None,
@@ -67,7 +74,7 @@ def export_replay_html(sim, html_path, options: ViewOptions | None = None, loop:
     return write_page(vis.window.get_scene(title=title, overlay=_legend(sim, title)), html_path)
 
 
-def _side_by_side(vis, plan: HandScene, result) -> None:
+def _side_by_side(vis: meshcat.Visualizer, plan: HandScene, result: Result) -> None:
     """The camera framed on the plan's first state, then the plan moved left and the replay right along
     the view's horizontal (each by 0.6 of the plan's width seen from the camera), the camera twice as far."""
     plan.frame_camera(result.q[0], result.object_pose[0])
@@ -84,7 +91,7 @@ def _side_by_side(vis, plan: HandScene, result) -> None:
                                                                        float(-offset[1])])
 
 
-def _legend(sim, title: str) -> str:
+def _legend(sim: Simulation, title: str) -> str:
     """The page's legend: what each side is, the replay's object error and whether it dropped the object."""
     d = sim.summary_dict()
     verdict = ("DROPPED: " + d["drop"]["message"]) if d["dropped"] else "not dropped"

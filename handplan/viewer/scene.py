@@ -12,6 +12,7 @@ handed.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,9 +22,11 @@ import meshcat.geometry as mg
 import numpy as np
 import pinocchio as pin
 from meshcat.animation import Animation
+from numpy.typing import ArrayLike
 
 from handplan.model.urdf_safety import confined_urdf_xml
 from handplan.plots.common import FREE_MODE, contact_active
+from handplan.results import Result
 from handplan.viewer.base import (
     BODY_PATH_COLOUR,
     CAMERA_ASPECT,
@@ -47,6 +50,9 @@ from handplan.viewer.base import (
 )
 from handplan.viewer.object import box_corners, object_box, object_geometry, object_markers, object_normal
 from handplan.viewer.urdf import package_dirs_for
+
+#: One row (a value, a vector) per contact: an array or a list.
+_PerContact = Sequence | np.ndarray
 
 #: The mode names of a scene not told them (the planner's ``MODE_NAMES``, saved codes 0-3).
 DEFAULT_MODE_NAMES = ("roll", "slide", "pure-roll", FREE_MODE)
@@ -98,9 +104,10 @@ class HandScene:
         ViewerError: If the URDF is missing or cannot be parsed, or a joint name is not in it.
     """
 
-    def __init__(self, vis: meshcat.Visualizer, urdf, fingertips: Sequence[dict], obj: dict, mu: float | None = None,
-                 mode_names: Sequence[str] | None = None, joint_names: Sequence[str] | None = None,
-                 package_dirs: Sequence[str] = (), options: ViewOptions | None = None, root: str = ROOT) -> None:
+    def __init__(self, vis: meshcat.Visualizer, urdf: str | os.PathLike, fingertips: Sequence[dict], obj: dict,
+                 mu: float | None = None, mode_names: Sequence[str] | None = None,
+                 joint_names: Sequence[str] | None = None, package_dirs: Sequence[str] = (),
+                 options: ViewOptions | None = None, root: str = ROOT) -> None:
         from pinocchio.visualize import MeshcatVisualizer
 
         self.vis = vis
@@ -141,7 +148,7 @@ class HandScene:
         self._build_contacts()
 
     # -- construction ---------------------------------------------------------------------------------
-    def _joint_map(self, joint_names):
+    def _joint_map(self, joint_names: Sequence[str] | None) -> np.ndarray | None:
         if joint_names is None:
             return None
         index = []
@@ -239,7 +246,7 @@ class HandScene:
                     self._node(f"object/paths/c{i}").set_object(line)
 
     # -- states ---------------------------------------------------------------------------------------
-    def full_q(self, q) -> np.ndarray:
+    def full_q(self, q: ArrayLike) -> np.ndarray:
         """The Pinocchio configuration of the plan's joints ``q`` (in ``joint_names`` order)."""
         q = np.asarray(q, dtype=float).reshape(-1)
         if self._q_index is None:
@@ -250,13 +257,13 @@ class HandScene:
         full[self._q_index] = q
         return full
 
-    def link_placements(self, q) -> list[np.ndarray]:
+    def link_placements(self, q: ArrayLike) -> list[np.ndarray]:
         """The 4x4 placement (no mesh scale) of every visual geometry at joints ``q``."""
         pin.forwardKinematics(self.model, self.data, self.full_q(q))
         pin.updateGeometryPlacements(self.model, self.data, self.visual_model, self.visual_data)
         return [self.visual_data.oMg[i].homogeneous.copy() for i in range(len(self.link_paths))]
 
-    def _arrow_states(self, a: _Arrow, tail, vec, scale: float, out: dict) -> None:
+    def _arrow_states(self, a: _Arrow, tail: ArrayLike | None, vec: ArrayLike | None, scale: float, out: dict) -> None:
         length = float(np.linalg.norm(vec)) * scale if vec is not None else 0.0
         if vec is None or not np.isfinite(length) or length < 1e-5:
             out[a.path] = NodeState(np.asarray(tail, dtype=float) if tail is not None else np.zeros(3), np.eye(3),
@@ -272,8 +279,9 @@ class HandScene:
                                            np.array([1.0, max(shaft, 1e-6), 1.0]))
         out[a.path + "/head"] = NodeState(np.array([0.0, shaft + head / 2, 0.0]), np.eye(3), np.full(3, s))
 
-    def state(self, q, object_pose, contact_points=None, normals=None, forces=None, modes=None,
-              slips=None, active=None) -> dict[str, NodeState]:
+    def state(self, q: ArrayLike, object_pose: ArrayLike, contact_points: _PerContact | None = None,
+              normals: _PerContact | None = None, forces: _PerContact | None = None, modes: _PerContact | None = None,
+              slips: _PerContact | None = None, active: _PerContact | None = None) -> dict[str, NodeState]:
         """Every animated node's state for one instant.
 
         Args:
@@ -361,7 +369,7 @@ class HandScene:
                     node.set_property("visible", "boolean", bool(st.visible))
 
     # -- camera ---------------------------------------------------------------------------------------
-    def scene_points(self, q, object_pose) -> np.ndarray:
+    def scene_points(self, q: ArrayLike, object_pose: ArrayLike) -> np.ndarray:
         """Corners (M, 3) of the bounding boxes of the hand's visual geometries and of the object, palm
         frame: every point the camera must show."""
         pts = []
@@ -380,13 +388,13 @@ class HandScene:
         out = np.concatenate(pts)
         return out[np.all(np.isfinite(out), axis=1)]
 
-    def bounding_sphere(self, q, object_pose) -> tuple[np.ndarray, float]:
+    def bounding_sphere(self, q: ArrayLike, object_pose: ArrayLike) -> tuple[np.ndarray, float]:
         """Centre and radius [m] of a sphere holding the hand's visual geometry and the object."""
         pts = self.scene_points(q, object_pose)
         centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
         return centre, max(float(np.max(np.linalg.norm(pts - centre, axis=1))), 1e-3)
 
-    def frame_camera(self, q, object_pose, aspect: float = CAMERA_ASPECT) -> None:
+    def frame_camera(self, q: ArrayLike, object_pose: ArrayLike, aspect: float = CAMERA_ASPECT) -> None:
         """Point meshcat's default camera at the hand and the object so that both fill the view.
 
         The camera looks from ``camera_direction`` (z up); its target is the centre of the scene's
@@ -427,7 +435,7 @@ class HandScene:
         self.vis["/Cameras/default/rotated/<object>"].set_property("near", max(1e-3, 0.01 * dist))
 
 
-def result_state(scene: HandScene, result, i: int) -> dict[str, NodeState]:
+def result_state(scene: HandScene, result: Result, i: int) -> dict[str, NodeState]:
     """State ``i`` of a plan: its saved state with the step arrays of step ``min(i, N - 1)``; a contact
     released in that step (its ``active`` flag false) draws no marker, cone or arrow."""
     N = result.n_steps
@@ -438,7 +446,7 @@ def result_state(scene: HandScene, result, i: int) -> dict[str, NodeState]:
                        None if j is None else contact_active(result)[j])
 
 
-def build_animation(scene: HandScene, result, speed: float = 1.0) -> Animation:
+def build_animation(scene: HandScene, result: Result, speed: float = 1.0) -> Animation:
     """The plan's animation: one frame per saved state (N+1), at ``frame = (t[i] - t[0]) * fps`` with
     ``fps = 1 / dt``, so that it plays at real time and each frame sits at its saved time.
 

@@ -372,7 +372,7 @@ class Planner:
         if self.gait is not None and self.gait.enabled:  # contacts may be released (handplan.gait.runner)
             runner = GaitRunner(self, _stop_record, _interrupt_record, _keep_finished)
             out = runner.steps(steps, rec, srec, q, T, contacts, progress, on_step)
-            self._gaits, self.gait_stats = runner.gaits, runner.stats
+            self._gaits, self.gait_stats, self.gait_log = runner.gaits, runner.stats, runner.log
             return out
         dt = self.settings.dt
         qdot_prev = np.zeros(self.hand.nq)

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import inspect
 import math
 import time
 from dataclasses import dataclass, field
@@ -47,7 +48,7 @@ from handplan.results.stability import step_figures
 from handplan.step.backends import make_solver
 from handplan.step.diagnose import diagnose_infeasible
 from handplan.step.joint_qp import MODE_NAMES, StepQP
-from handplan.step.limits import JointPositionLimit
+from handplan.step.limits import JointPositionLimit, JointVelocityLimit, NormalForceLimit
 from handplan.step.selection import ModeSelector, saved_modes
 
 _FLIP = np.array([1.0, 1.0, -1.0])
@@ -99,14 +100,14 @@ def default_place(*args, **kwargs):
     """:func:`handplan.gait.placement.choose_placement` (imported when first needed)."""
     from handplan.gait.placement import choose_placement
 
-    return choose_placement(*args, **kwargs)
+    return choose_placement(*args, **_accepted(choose_placement, kwargs))
 
 
 def default_transfer(*args, **kwargs):
     """:func:`handplan.gait.transfer.plan_transfer` (imported when first needed)."""
     from handplan.gait.transfer import plan_transfer
 
-    return plan_transfer(*args, **kwargs)
+    return plan_transfer(*args, **_accepted(plan_transfer, kwargs))
 
 
 class GaitRunner:
@@ -132,13 +133,24 @@ class GaitRunner:
                       "gait_steps": 0, "gait_step_time": 0.0, "normal_steps": 0, "normal_step_time": 0.0,
                       "release_time": 0.0}
         self._joints: dict = {}
+        self.log: list = []  # (failing step, rolled back to, released contact, error, message)
         dt = planner.settings.dt
         self._lead = max(1, int(round(self.settings.lead / dt)))
         self._forced: dict[int, list[GaitRequest]] = {}
         self._problem: _Problem | None = None
+        self._qdot_prev = np.zeros(planner.hand.nq)
+        self._costs: dict[int, float] = {}  # id of a meta.gait record -> its placement and transfer time [s]
+        self._cool: dict[int, int] = {}  # contact -> the first step it may be released again ahead of time
         lim = next((lim for lim in planner.limits if isinstance(lim, JointPositionLimit)), None)
         self._lower = planner.hand.lower if lim is None else lim.lower
         self._upper = planner.hand.upper if lim is None else lim.upper
+        # the plan's limits, for the placement and the transfer (passed to the ones that take them)
+        self._limits_kw = {"lower": self._lower, "upper": self._upper, "facets": planner.settings.facets}
+        for lim in planner.limits:
+            if isinstance(lim, JointVelocityLimit):
+                self._limits_kw["velocity_limit"] = lim.limit
+            if isinstance(lim, NormalForceLimit):
+                self._limits_kw["force_max"] = lim.maximum
 
     # ------------------------------------------------------------------------------------------------
     def qp_for(self, held: tuple) -> tuple[StepQP, ModeSelector]:
@@ -187,9 +199,14 @@ class GaitRunner:
                            len(self.gaits))
             snaps.pop(step - window, None)
             t_step = time.perf_counter()
+            self._qdot_prev = qdot_prev
             try:
                 for req in (*schedule.get(step, ()), *self._forced.get(step, ())):
                     self._release(req, step, q, contacts, away)
+                if not away and self.settings.mode == "auto" and self.settings.horizon > 0 and step > 0 \
+                        and (self._problem is None or step > self._problem.step):
+                    self._release_urgent(step, q, qdot_prev, contacts, snaps[step - 1][2] if step - 1 in snaps
+                                         else None, away)
                 if away:
                     rec_step, q, T, contacts = self.step(step, t, q, qdot_prev, T, contacts, away)
                     self.stats["gait_steps"] += 1
@@ -202,6 +219,8 @@ class GaitRunner:
             except HandplanError as err:
                 back = self._recover(step, err, away, snaps) if self.settings.mode == "auto" else None
                 if back is not None:
+                    if self._problem is not None and self._problem.tried and self._problem.tried[-1][0] >= back:
+                        self.log.append((step, back, self._problem.tried[-1], type(err).__name__, str(err)[:160]))
                     self.stats["rollbacks"] += 1
                     self.stats["rolled_back_steps"] += step - back + 1
                     # the look-ahead's cost: the steps planned again, and the failing one
@@ -257,6 +276,7 @@ class GaitRunner:
             step += 1
         for a in away.values():  # the plan ended (or stopped) with a finger away: say so
             a.record["touchdown_step"] = None
+        self.stats["kept_release_time"] = sum(self._costs.get(id(g), 0.0) for g in self.gaits)
         return stopped, stop_error, interrupted
 
     # ------------------------------------------------------------------------------------------------
@@ -279,9 +299,14 @@ class GaitRunner:
         if not held_u:
             raise GaitError("is the last held contact: the object would fall", contact=c, finger=tip.name,
                             reason="last-contact")
+        if not self._holds(step, q, contacts, c, away):
+            raise GaitError(f"cannot be released at t = {t0s:.4g} s: the other contacts cannot hold the object (no "
+                            "feasible step without it)", contact=c, finger=tip.name, reason="not-holdable")
         cands = None if req.u_object is None else [np.asarray(req.u_object, dtype=float)]
-        placement = self.place(hand, pl.obj, T_td, q.copy(), c, held_u, pl.settings.mu, pl.gravity, cands)
-        path = self.transfer(hand, pl.obj, pl.motion, c, q.copy(), t0s, t1s, placement, clearance=req.clearance, dt=dt)
+        placement = self.place(hand, pl.obj, T_td, q.copy(), c, held_u, pl.settings.mu, pl.gravity, cands,
+                               **_accepted(self.place, self._limits_kw))
+        path = self.transfer(hand, pl.obj, pl.motion, c, q.copy(), t0s, t1s, placement, clearance=req.clearance, dt=dt,
+                             **_accepted(self.transfer, self._limits_kw))
         pj = np.asarray(path.joints, dtype=np.int64)
         if set(pj.tolist()) != set(joints.tolist()):
             raise GaitError(f"the transfer path moves joints {pj.tolist()}, not the finger's {joints.tolist()}",
@@ -294,7 +319,30 @@ class GaitRunner:
                   "release_u_object": [float(x) for x in g.contact.u_object]}
         away[c] = Away(req, path, placement, s0, s1, record, (g.contact.u_object, g.contact.u_finger))
         self.gaits.append(record)
-        self.stats["release_time"] += time.perf_counter() - t0
+        cost = time.perf_counter() - t0
+        self.stats["release_time"] += cost
+        self._costs[id(record)] = cost
+
+    def _holds(self, step: int, q, contacts, c: int, away: dict) -> bool:
+        """Can the contacts other than ``c`` (and those away) hold the object in the step from ``step``, its
+        finger's joints at rest (within the step's bounds)? One step QP of the held set: the cheap check made
+        before a placement is searched; the whole time the finger is away is checked by planning it."""
+        pl = self.pl
+        dt = pl.settings.dt
+        held = tuple(i for i in range(self.k) if i != c and i not in away)
+        t = step * dt
+        T = pl.motion.pose(t)
+        T1 = pl.motion.pose(t + dt)
+        xi = pin.log6(T1 * T.inverse()).vector / dt
+        sq, selector = self.qp_for(held)
+        qdot_prev = self._qdot_prev
+        st, _ = pl._step_state(step, t, q, qdot_prev, T, [contacts[i] for i in held], xi[:3], xi[3:],
+                               pl.motion.accel(t + 0.5 * dt), index=held)
+        prep = sq.prepare(st)
+        J = self.joints_of(c)
+        lo, hi = prep.qdot_lower.copy(), prep.qdot_upper.copy()
+        lo[J] = hi[J] = np.clip(0.0, lo[J], hi[J])
+        return selector.select(prep._replace(qdot_lower=lo, qdot_upper=hi)).best.status == "solved"
 
     def step(self, step: int, t: float, q, qdot_prev, T, contacts, away: dict):
         """One step with the contacts of ``away`` released: ``(record, q1, T1, contacts1)`` like
@@ -463,6 +511,63 @@ class GaitRunner:
         return out
 
     # ------------------------------------------------------------------------------------------------
+    def _release_urgent(self, step: int, q, qdot_prev, contacts, before, away: dict) -> None:
+        """Release the held contact whose predicted failure comes first, when it comes within
+        ``horizon``: the time to a joint limit of its finger (at the last step's joint velocities) or to
+        the rim of its fingertip's chart (at the last step's rate of ``u_finger``). A release that cannot be
+        placed or moved is not made (that contact is left alone for ``lead`` seconds)."""
+        pl = self.pl
+        dt = pl.settings.dt
+        ttf, reasons = self.time_to_failure(q, qdot_prev, contacts, before)
+        for c in [int(i) for i in np.argsort(ttf)]:
+            if not ttf[c] < self.settings.horizon or self._cool.get(c, -1) > step:
+                continue
+            req = GaitRequest(time=step * dt, contact=c, duration=self.settings.duration,
+                              clearance=self.settings.clearance, reason=reasons[c])
+            try:
+                self._release(req, step, q, contacts, away)
+            except HandplanError as err:
+                longer = self._longer(err, req)
+                if longer is not None:
+                    try:
+                        self._release(longer, step, q, contacts, away)
+                    except HandplanError:
+                        longer = None
+                if longer is None:
+                    self._cool[c] = step + self._lead
+                    continue
+            self._cool[c] = away[c].touchdown_step + int(round(self.settings.duration / dt))
+            return
+
+    def time_to_failure(self, q, qdot, contacts, before) -> tuple[np.ndarray, list]:
+        """Each contact's predicted time [s] to a joint limit of its finger or to its fingertip chart's rim,
+        by extrapolating the last step (``inf``: none foreseen, or a finger that cannot be released), and
+        which of the two (``"joint-limit"``, ``"rim"``)."""
+        pl = self.pl
+        dt = pl.settings.dt
+        ttf = np.full(self.k, np.inf)
+        reasons = ["joint-limit"] * self.k
+        with np.errstate(divide="ignore", invalid="ignore"):
+            to_limit = np.where(qdot < 0, (q - self._lower) / -qdot, np.where(qdot > 0, (self._upper - q) / qdot,
+                                                                                np.inf))
+        for i in range(self.k):
+            try:
+                J = self.joints_of(i)
+            except GaitError:
+                continue
+            ttf[i] = float(np.min(to_limit[J])) if len(J) else np.inf
+            if before is None:
+                continue
+            surface = pl.hand.fingertips[i].surface
+            u, u0 = contacts[i].contact.u_finger, before[i].contact.u_finger
+            rate = (np.asarray(u) - np.asarray(u0)) / dt
+            for j in range(2):
+                lo, hi = surface.bounds[j]
+                t_rim = (u[j] - lo) / -rate[j] if rate[j] < 0 else (hi - u[j]) / rate[j] if rate[j] > 0 else np.inf
+                if t_rim < ttf[i]:
+                    ttf[i], reasons[i] = float(t_rim), "rim"
+        return ttf, reasons
+
     def _recover(self, step: int, err: HandplanError, away: dict, snaps: dict) -> int | None:
         """The look-ahead's answer to a failure at ``step``: the step to roll back to (a release set there in
         ``_forced``), or ``None`` (stop)."""
@@ -471,21 +576,57 @@ class GaitRunner:
             if any(a.request.reason == "schedule" for a in away.values()):
                 return None  # a hand-given release failing is the schedule's error
             p = self._problem
+            ours = p is not None and any((a.release_step, c) in p.tried for c, a in away.items())
+            ahead = [a for a in away.values() if a.request.reason != "schedule" and a.release_step in snaps]
+            if not ours and ahead:
+                # a release made ahead of time (the horizon) failed: give its finger more time when its path
+                # was too fast, else undo it and leave that contact alone for a while
+                a = min(ahead, key=lambda a: a.release_step)
+                longer = self._longer(err, a.request)
+                if longer is not None:
+                    self._forced[a.release_step] = [longer]
+                    return a.release_step
+                self._cool[a.request.contact] = a.release_step + 2 * max(1, int(round(self.settings.horizon
+                                                                                      / self.pl.settings.dt)))
+                self.log.append((step, a.release_step, (a.release_step, a.request.contact), type(err).__name__,
+                                 "ahead-of-time release undone: " + str(err)[:120]))
+                return a.release_step
             if p is None:
                 p = self._problem = _Problem(step, err, self._choices(step, err, away, snaps))
+            elif p.tried and p.tried[-1][0] == step and self._forced.get(step):
+                # the last choice's release failed at once: its finger gets more time when its path was too fast
+                longer = self._longer(err, self._forced[step][0])
+                if longer is not None:
+                    self._forced[step] = [longer]
+                    return min(b for b, _ in p.tried)
             while p.choices and len(p.tried) < self.settings.tries:
                 back, c, reason = p.choices.pop(0)
-                if back not in snaps or back > step:
+                restore = min([back] + [b for b, _ in p.tried])  # before every release an earlier choice made
+                if restore not in snaps or back > step:
                     continue
+                for b, _ in p.tried:
+                    self._forced.pop(b, None)
                 p.tried.append((back, c))
                 dt = self.pl.settings.dt
                 req = GaitRequest(time=back * dt, contact=c, duration=self.settings.duration,
                                   clearance=self.settings.clearance, reason=reason)
                 self._forced[back] = [req]
-                return back
+                return restore
             return None
         finally:
             self.stats["lookahead_time"] += time.perf_counter() - t0
+
+    def _longer(self, err: HandplanError, req: GaitRequest) -> GaitRequest | None:
+        """``req`` with 1.5 times its duration when ``err`` says its finger's path was too fast (a transfer's
+        ``velocity``/``timing``/``tracking``, or a joint velocity beyond the step's bounds), up to twice
+        ``gait.duration``; else ``None``."""
+        fast = getattr(err, "reason", "") in ("velocity", "timing", "tracking", "transfer-limits")
+        if not fast or getattr(err, "contact", req.contact) != req.contact:
+            return None
+        duration = 1.5 * req.duration
+        if duration > 2 * self.settings.duration + 1e-12:
+            return None
+        return dataclasses.replace(req, duration=duration)
 
     def _choices(self, step: int, err: HandplanError, away: dict, snaps: dict) -> list:
         """``(release step, contact, reason)`` to try for a failure at ``step``, best first."""
@@ -508,8 +649,8 @@ class GaitRunner:
                     continue
                 order.append(i)
         earliest = 0
-        for g in self.gaits:  # one finger away at a time: after the last touchdown
-            if g.get("touchdown_step") is not None:
+        for g in self.gaits:  # one finger away at a time: after the last touchdown before this step
+            if g.get("touchdown_step") is not None and g["touchdown_step"] <= step:
                 earliest = max(earliest, g["touchdown_step"])
         out = []
         for i in order:
@@ -517,11 +658,10 @@ class GaitRunner:
                 back = step - m * self._lead
                 if back >= earliest and back in snaps:
                     out.append((back, i, reason))
-        # the first contact's choices first, then one choice of each other contact, then the rest
-        first = [ch for ch in out if ch[1] == order[0]] if order else []
-        rest = [ch for ch in out if ch not in first]
-        rest.sort(key=lambda ch: (step - ch[0], order.index(ch[1])))
-        return first[:2] + rest[:1] + first[2:] + rest[1:]
+        # the contact the failure names, latest release first; then the others, latest first
+        named = [ch for ch in out if blamed and ch[1] == blamed[0]]
+        rest = sorted((ch for ch in out if ch not in named), key=lambda ch: (step - ch[0], order.index(ch[1])))
+        return named + rest
 
     def _joint_margins(self, q) -> np.ndarray:
         """Each contact's finger: the smallest distance of its joints from their limits [rad] (``inf`` for
@@ -535,6 +675,18 @@ class GaitRunner:
                 continue
             out[i] = float(np.min(d[J])) if len(J) else np.inf
         return out
+
+
+def _accepted(fn, kwargs: dict) -> dict:
+    """The entries of ``kwargs`` that ``fn`` takes by name (the placement and transfer functions may take the
+    plan's limits; a scripted stand-in need not)."""
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return {}
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return dict(kwargs)
+    return {k: v for k, v in kwargs.items() if k in params}
 
 
 def _reason(err: HandplanError) -> str:

@@ -68,8 +68,9 @@ class GaitSettings:
         duration: Time a released finger is away [s].
         clearance: Smallest fingertip-object distance of its path [m].
         lead: How far before a predicted failure a contact is released [s].
-        joint_margin: Release a contact early when one of its finger's joints comes within this distance of
-            a limit it moves towards [rad] (0: only on a predicted failure).
+        horizon: Release the held contact whose predicted failure (a joint limit of its finger, the rim of its
+            fingertip's chart, extrapolated from the last step) comes first, when it is this close [s] (0: only
+            on a failing step).
         tries: Largest number of (release step, contact) choices the look-ahead tries for one failure.
         schedule: The hand-given releases, in time order.
     """
@@ -78,7 +79,7 @@ class GaitSettings:
     duration: float = 0.2
     clearance: float = 0.002
     lead: float = 0.05
-    joint_margin: float = 0.0
+    horizon: float = 0.5
     tries: int = 6
     schedule: tuple[GaitRequest, ...] = ()
 
@@ -86,7 +87,7 @@ class GaitSettings:
         if self.mode not in GAIT_MODES:
             raise ParameterError(f"must be one of {', '.join(GAIT_MODES)}, got {self.mode!r}", "mode",
                                  "GaitSettings", self.mode)
-        for name in ("duration", "clearance", "lead", "joint_margin"):
+        for name in ("duration", "clearance", "lead", "horizon"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ParameterError(f"must be a finite number >= 0, got {v!r}", name, "GaitSettings", v)

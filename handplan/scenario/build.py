@@ -252,7 +252,7 @@ def _build_gait(g: dict, hand, steps: int, dt: float, src):
         requests.append(req)
     requests.sort(key=lambda r: r.time)
     return GaitSettings(mode=g["mode"], duration=g["duration"], clearance=g["clearance"], lead=g["lead"],
-                        tries=g["tries"], schedule=tuple(requests))
+                        horizon=g["horizon"], tries=g["tries"], schedule=tuple(requests))
 
 
 def _build_motion(m: dict, T0, src):

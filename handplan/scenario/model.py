@@ -138,6 +138,7 @@ class GaitSection(_Section):
     duration: float = 0.2
     clearance: float = 0.002
     lead: float = 0.05
+    horizon: float = 0.5
     tries: int = 6
     schedule: list[dict] | None = None
 

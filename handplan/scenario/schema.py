@@ -112,6 +112,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "clearance": ("float", 0.002, "smallest distance [m] between a released fingertip and the object along its "
                       "path, at most 0.1"),
         "lead": ("float", 0.05, "auto: how long before a failing step a contact is released [s], at most 10"),
+        "horizon": ("float", 0.5, "auto: release the held contact whose predicted failure (a joint limit of its "
+                    "finger, the rim of its fingertip) comes first when it is this close [s], at most 10 (0: only on a "
+                    "failing step)"),
         "tries": ("int", 6, "auto: the (release time, finger) choices tried for one failure, 1 to 100"),
         "schedule": ("table", None, "releases given by hand, [[gait.schedule]] entries: time [s] (required), finger "
                      "(required: its name or index), target [u1, u2] (the object surface coordinates to touch down at; "
@@ -136,6 +139,7 @@ RANGES = {
     "planner.dt": (1e-5, 1.0, False), "planner.duration": (0.0, 1e5, True), "planner.steps": (1, 10**6, False),
     "planner.gap_gain": (0.0, 1.0, True), "planner.enumerate_max": (0, 10, False),
     "gait.duration": (0.0, 10.0, True), "gait.clearance": (0.0, 0.1, False), "gait.lead": (0.0, 10.0, False),
+    "gait.horizon": (0.0, 10.0, False),
     "gait.tries": (1, 100, False),
 }
 #: Largest magnitude of each component of the vector fields (their units).
@@ -160,7 +164,7 @@ UNITS = {"object.radius": "m", "object.length": "m", "object.mass": "kg", "motio
          "planner.duration": "s", "object.axes": "m", "object.com": "m", "object.position": "m", "motion.centre": "m",
          "motion.linear": "m/s", "motion.angular": "rad/s", "motion.times": "s", "limits.joint_lower": "rad",
          "limits.joint_upper": "rad", "planner.gravity": "m/s^2", "gait.duration": "s", "gait.clearance": "m",
-         "gait.lead": "s"}
+         "gait.lead": "s", "gait.horizon": "s"}
 
 
 def _short(value, limit: int = 120) -> str:

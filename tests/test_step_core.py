@@ -170,6 +170,57 @@ def test_compiled_kernels_equal_the_python_solvers(preset_states):
     assert all(used[n] > 0 for n in ("force_part", "kin_shortcut", "eq_residual", "project")), used
 
 
+def test_kinematic_rows_equal_the_rows_written_from_the_state(preset_states):
+    """The kinematic QP's rows of every role assignment (gathered from the step's unit-scaled candidate rows
+    by a per-role template) equal the rows written here from the state: contact maintenance
+    ``-B_z q' = gap_gain gap / dt - a_z``, ``-B_t q' = -a_t`` for every contact not free (the slip columns
+    zero, those rows left unscaled), ``-D_z q' = -c_z`` for pure rolling; every other row scaled to unit
+    norm; the objective, limit rows and bounds of its number of slip columns; twice in a row (the
+    step's shared part cached)."""
+    import itertools
+
+    from handplan.step.split_parts import K_FREE, K_PURE, K_ROLL, K_SLIDE
+
+    preset, pl, states = preset_states
+    sq = pl.step_qp
+    for st in states.values():
+        sp = SplitStep(sq)
+        sp.begin(sq.prepare(st))
+        n, k = st.n, st.k
+        for roles in itertools.product((K_ROLL, K_PURE, K_SLIDE, K_FREE), repeat=k):
+            rows = [-st.B[i, 2] for i in range(k)]
+            rhs, slide_rows = list(sq.gap_gain * st.gap / st.dt - st.a[:, 2]), []
+            for i, ro in enumerate(roles):
+                if ro == K_FREE:
+                    continue
+                if ro == K_SLIDE:
+                    slide_rows += [len(rows), len(rows) + 1]
+                rows += [-st.B[i, 0], -st.B[i, 1]]
+                rhs += [-st.a[i, 0], -st.a[i, 1]]
+                if ro == K_PURE:
+                    rows.append(-st.D[i, 2])
+                    rhs.append(-st.c[i, 2])
+            ns = roles.count(K_SLIDE)
+            A = np.hstack((np.array(rows), np.zeros((len(rows), ns))))
+            b = np.array(rhs)
+            for r in range(len(rows)):
+                nr = np.linalg.norm(A[r])
+                if r not in slide_rows and nr >= 1e-12:
+                    A[r] /= nr
+                    b[r] /= nr
+            for _ in range(2):
+                A0, b0, sl, srow, H, g, C, l, u, lb, ub = sp._kin_rows(roles)[:11]
+                assert A0.shape == A.shape and np.allclose(A0, A, rtol=0, atol=1e-15), roles
+                assert np.allclose(b0, b, rtol=1e-15, atol=1e-300), roles
+                assert sl == [i for i, ro in enumerate(roles) if ro == K_SLIDE]
+                assert sorted(r + t for r in srow.values() for t in (0, 1)) == slide_rows
+                assert np.array_equal(H[:n, :n], sp.Hq) and np.array_equal(H[n:, n:], 2 * sq.lambda_reg * np.eye(ns))
+                assert not H[:n, n:].any() and np.array_equal(g, np.concatenate((sp.gq, np.zeros(ns))))
+                assert np.array_equal(lb, np.concatenate((sp.qlo, np.zeros(ns))))
+                assert np.array_equal(ub, np.concatenate((sp.qhi, np.full(ns, INF))))
+                assert C.shape == (sp.Ck.shape[0], n + ns) and not C[:, n:].any() and len(l) == len(u) == C.shape[0]
+
+
 def test_force_qp_on_faces_equals_clarabel_on_facet_rows(preset_states):
     preset, pl, states = preset_states
     rng = np.random.default_rng(3)

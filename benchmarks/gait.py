@@ -1,7 +1,8 @@
 """Finger gaiting's cost (issue 17), as ratios measured in one process: ``python -m benchmarks.gait``.
 
 1. **A gait step against a normal step**: the Allegro example (``examples/allegro_sphere.toml``) with the
-   index finger released by hand for ``--duration`` seconds; the median solve time of the steps with
+   index finger released by hand for ``--duration`` seconds (and the turning example's acceleration
+   limit); the median solve time of the steps with
    three contacts held and the released finger on its path, against the median of the steps with all
    four held, in the same plan (planned twice, the second run timed: the kernels warm).
 2. **The look-ahead's share of a plan's time**: ``examples/allegro_sphere_turn.toml`` (``gait.mode =
@@ -26,12 +27,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def gait_step_ratio(duration: float = 0.2, steps: int = 120) -> dict:
+def gait_step_ratio(duration: float = 0.3, steps: int = 120) -> dict:
     """Median step solve time with a finger released against the median with every finger held."""
     from handplan import Scenario
     from handplan.gait.schedule import GaitRequest, GaitSettings
 
-    s = Scenario.load(ROOT / "examples" / "allegro_sphere.toml").with_overrides({"planner.steps": steps})
+    # the turning example's acceleration limit (a released finger's path starts faster than 200 rad/s^2)
+    s = Scenario.load(ROOT / "examples" / "allegro_sphere.toml").with_overrides({"planner.steps": steps,
+                                                                                "limits.acceleration": 1000.0})
     result = None
     for _ in range(2):  # the second run is timed (kernels loaded, caches warm)
         p = s.build_planner()
@@ -67,7 +70,7 @@ def lookahead_share(steps: int = 400) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.gait", description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=400, help="steps of the turning example (default 400)")
-    ap.add_argument("--duration", type=float, default=0.2, help="time the index finger is away in part 1 [s]")
+    ap.add_argument("--duration", type=float, default=0.3, help="time the index finger is away in part 1 [s]")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
     try:

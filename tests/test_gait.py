@@ -240,3 +240,30 @@ def test_a_finger_whose_joints_move_another_contact_cannot_be_released():
     with pytest.raises(GaitError, match="joint_0.0 also moves contact 0"):
         check_independent(shared, 1)
     assert len(check_independent(hand, 0)) == 4  # the Allegro hand's fingers are independent chains
+
+
+@pytest.mark.slow
+def test_the_look_ahead_releases_the_index_before_the_limit_that_stops_the_example(tmp_path):
+    """The Allegro example with its motion repeated stops at step 157 (joint_0.0 at its lower limit). With
+    the look-ahead on (handplan's placement and transfer) the index finger is released before that step,
+    placed again, and the plan goes on past it; the laws hold on the saved file. (The acceleration limit is
+    the turning example's: the transfer paths start faster than the default 200 rad/s^2 allows.)"""
+    s = Scenario.load(ALLEGRO).with_overrides({"motion.repeat": True, "planner.steps": 220, "gait.mode": "auto",
+                                               "gait.duration": 0.3, "limits.acceleration": 1000.0})
+    path = tmp_path / "ahead.npz"
+    r = s.build_planner().run(out=path, on_stop="return")
+    assert r.n_steps > 157, r.stopped
+    index = [g for g in r.gaits if g["contact"] == 0]
+    assert index and index[0]["release_step"] < 157 and index[0]["touchdown_step"] is not None
+    assert index[0]["reason"] in ("joint-limit", "rim")
+    plan = laws.Plan(path)
+    fres, mres = laws.balance_residual(plan)
+    assert fres.max() < 1e-8 and mres.max() < 1e-8
+    assert laws.released_force(plan) == 0.0
+    model = laws.urdf_model(plan)
+    assert np.abs(laws.recomputed_gap(plan, model)[laws.contact_states(plan)]).max() < 1e-6
+    assert laws.clearance(plan, model).min() > 0
+    lim = r.meta["scenario"]["limits"]
+    hand = s.build_planner().hand
+    ex = laws.limit_excess(plan, hand.lower, hand.upper, lim["velocity"], lim["acceleration"])
+    assert ex["position"] <= 1e-9 and ex["velocity"] <= 1e-9 and ex["acceleration"] <= 1e-9

@@ -588,6 +588,11 @@ class GaitRunner:
                     return a.release_step
                 self._cool[a.request.contact] = a.release_step + 2 * max(1, int(round(self.settings.horizon
                                                                                       / self.pl.settings.dt)))
+                forced = [r for r in self._forced.get(a.release_step, ()) if r.contact != a.request.contact]
+                if forced:
+                    self._forced[a.release_step] = forced
+                else:
+                    self._forced.pop(a.release_step, None)
                 self.log.append((step, a.release_step, (a.release_step, a.request.contact), type(err).__name__,
                                  "ahead-of-time release undone: " + str(err)[:120]))
                 return a.release_step

@@ -171,3 +171,52 @@ def test_too_fast_and_unsupported_transfers_are_refused(allegro):
     with pytest.raises(TransferError, match="not a sphere") as info:
         plan_transfer(hand, pl.obj, motion, 0, pl.q0, 0.0, 0.25, place)
     assert info.value.reason == "unsupported"
+
+
+def test_the_path_starts_with_the_joint_velocities_before_release(allegro):
+    """Given the finger's joint velocities of a rolling contact (the contact point moving with the ball,
+    built here from Pinocchio's Jacobian), the path starts with them: no jump at release."""
+    pl, motion = allegro
+    hand, obj, q0 = pl.hand, pl.obj, pl.q0
+    T0 = motion.pose(0.0)
+    cs = find_contacts(hand, q0, obj, T0.rotation, T0.translation)
+    held = {i: c.contact.u_object for i, c in enumerate(cs) if i != 0}
+    place = choose_placement(hand, obj, motion.pose(0.25), q0, 0, held, 0.8, GRAVITY)
+    model, data = hand.model, hand.model.createData()
+    pin.computeJointJacobians(model, data, q0)
+    pin.updateFramePlacements(model, data)
+    tip = hand.fingertips[0]
+    fid = model.getFrameId(tip.link)
+    point = cs[0].point  # the contact point, as a point of the tip link
+    placement = pin.SE3(np.eye(3), data.oMf[fid].actInv(point))
+    frame = model.frames[fid]
+    Jp = pin.getFrameJacobian(model, data, frame.parentJoint, frame.placement * placement,
+                              pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+    J = np.arange(4)  # the index finger's joints
+    v_point = np.cross(motion.w, point - T0.translation)
+    A = Jp[:, J]
+    qd = np.zeros(hand.nq)
+    qd[J] = np.linalg.pinv(A) @ v_point + 0.3 * (np.eye(4) - np.linalg.pinv(A) @ A) @ np.ones(4)
+    assert np.linalg.norm(Jp @ qd - v_point) < 1e-12  # rolling: the contact point does not slip
+    path = plan_transfer(hand, obj, motion, 0, q0, 0.0, 0.25, place, qdot_release=qd)
+    assert np.allclose(path.qdot(0.0), qd[J], atol=1e-5)
+    assert np.array_equal(path.q(0.25), place.q[J]) and path.min_clearance >= 0.002
+    d = np.array([distance_to_ball(pl, motion, path, t) for t in np.linspace(0.0, 0.25, 201)])
+    assert d.min() >= -1e-9
+
+
+def test_a_placement_within_the_transfers_speed(allegro):
+    """With a velocity limit and the time away, the placement keeps each joint's change within
+    0.8 v T / 1.875 (a necessary condition for the transfer to keep to the limit, not a sufficient one)."""
+    pl, motion = allegro
+    hand, obj, q0 = pl.hand, pl.obj, pl.q0
+    T0 = motion.pose(0.0)
+    cs = find_contacts(hand, q0, obj, T0.rotation, T0.translation)
+    held = {i: c.contact.u_object for i, c in enumerate(cs) if i != 3}
+    v, T = 3.0, 0.2
+    bound = 0.8 * v * T / 1.875
+    free = choose_placement(hand, obj, motion.pose(T), q0, 3, held, 0.8, GRAVITY)
+    assert free.margins["travel"] > bound  # the favourite is too far for that speed
+    near = choose_placement(hand, obj, motion.pose(T), q0, 3, held, 0.8, GRAVITY, velocity_limit=v, duration=T)
+    assert near.margins["travel"] <= bound and np.max(np.abs(near.q - q0)) <= bound
+    assert not np.array_equal(near.u_object, free.u_object)

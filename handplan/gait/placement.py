@@ -265,10 +265,10 @@ class TipKinematics:
         :math:`\Delta q = J^T (J J^T + \lambda^2 I)^{-1} e`, :math:`\lambda = 10^{-3}` m, each clipped to the
         limits (the joints that a step would push past a limit are held there). With ``prefer`` (a unit
         vector, palm frame) the null space of :math:`J` turns the tip's distal direction ``d`` towards it:
-        :math:`+ N (J_\omega N)^+ (\omega^* - J_\omega \Delta q_1)` (at most 0.1 rad a step),
-        :math:`N = I - J^+ J`, :math:`\omega^*` the rotation vector that turns ``d`` onto ``prefer`` (the grasp
-        IK's orientation preference, as a secondary task, after the centre is reached; dropped if it does
-        not keep it reached). Returns the joints and the distance left [m].
+        :math:`+ Z (J_\omega Z)^+ (\omega^* - J_\omega \Delta q_1)` (at most 0.3 rad a step), ``Z`` a basis
+        of the null space of ``J`` (its SVD), :math:`\omega^*` the rotation vector that turns ``d`` onto
+        ``prefer`` (the grasp IK's orientation preference, as a secondary task, after the centre is reached;
+        dropped if it does not keep it reached). Returns the joints and the distance left [m].
         """
         if prefer is not None:  # reach first, then turn in the null space (kept only when it still reaches)
             q1, err1 = self.reach_centre(i, q, target, idx, lower, upper, None, iterations, tolerance)
@@ -302,10 +302,13 @@ class TipKinematics:
                 J, Jw = J6[:3, free], J6[3:, free]
                 dq = np.zeros(n)
                 step = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(3), e)
-                if prefer is not None:
-                    N = np.eye(int(free.sum())) - np.linalg.pinv(J) @ J
-                    sec = N @ (np.linalg.pinv(Jw @ N, rcond=1e-3) @ (w - Jw @ step))
-                    step = step + sec * min(1.0, 0.1 / max(float(np.max(np.abs(sec))), 1e-300))
+                if prefer is not None and J.shape[1] > 3:
+                    # null space of J from its SVD; the secondary task by regularised least squares there
+                    Z = np.linalg.svd(J)[2][3:].T
+                    A = Jw @ Z
+                    c = np.linalg.solve(A.T @ A + 1e-6 * np.eye(Z.shape[1]), A.T @ (w - Jw @ step))
+                    sec = Z @ c
+                    step = step + sec * min(1.0, 0.3 / max(float(np.max(np.abs(sec))), 1e-300))
                 dq[free] = step
                 x = q[idx] + dq
                 out = free & (((x < lower[idx]) & (dq < 0)) | ((x > upper[idx]) & (dq > 0)))
@@ -324,7 +327,8 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
                      held_u_object: dict[int, np.ndarray], mu: float, gravity: np.ndarray,
                      candidates: Sequence[np.ndarray] | None = None, *, lower=None, upper=None,
                      force_max: float = 10.0, facets: int = 8, tip_gap: float = 0.002, starts: int = 3,
-                     refine: int = 3, max_travel: float | None = None, weights: dict | None = None) -> Placement:
+                     refine: int = 3, max_travel: float | None = None, velocity_limit=None,
+                     duration: float | None = None, weights: dict | None = None) -> Placement:
     """The best-scored reachable new contact for released contact ``contact`` (the module docstring).
 
     Args:
@@ -343,8 +347,13 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
         tip_gap: Smallest distance between the new fingertip's surface and another's [m].
         starts: Starting joints of the grasp IK per candidate.
         refine: How many of the best provisional candidates go through the grasp IK (pass 2).
-        max_travel: Largest joint change of the finger from the given ``q`` [rad] (``None``: any); e.g.
-            ``velocity_limit * duration / 1.875``, the largest a quintic transfer of that duration allows.
+        max_travel: Largest joint change of the finger from the given ``q`` [rad] (``None``: any).
+        velocity_limit, duration: With both, the joint speed limits [rad/s] (scalar or (n,)) and the time
+            the finger is away [s]: each joint of the finger may change by at most
+            ``0.8 * velocity_limit * duration / 1.875`` (a quintic move's peak speed is 1.875 times its mean;
+            0.8 leaves room for the path's shape). A necessary condition for the transfer to keep to the
+            limits, not a sufficient one: the finger also follows the object, and lifts and descends (on the
+            Allegro ball at 1 rad/s the transfer's peak joint speed was 2-4 times ``travel / duration``).
         weights: :data:`WEIGHTS` overridden, ``{term: (weight, reference)}``.
 
     Raises:
@@ -391,6 +400,13 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
     mid = q0.copy()
     mid[idx] = 0.5 * (np.where(np.isfinite(lower), lower, -math.pi) + np.where(np.isfinite(upper), upper, math.pi))[idx]
     f_ref = force_max / facets if w["friction"][1] is None else w["friction"][1]
+    reach_j = np.full(len(idx), math.inf if max_travel is None else float(max_travel))
+    if velocity_limit is not None and duration is not None:
+        v = np.broadcast_to(np.asarray(velocity_limit, dtype=float), (hand.nq,))[idx]
+        reach_j = np.minimum(reach_j, np.where((v > 0) & np.isfinite(v), 0.8 * v * float(duration) / 1.875, np.inf))
+
+    def too_far(qn) -> bool:
+        return bool(len(idx)) and bool(np.any(np.abs(qn[idx] - q[idx]) > reach_j))
 
     def margins_of(qn, uf, point, frame, dom):
         m_q = float(np.min(np.minimum(qn[idx] - lower[idx], upper[idx] - qn[idx]))) if len(idx) else math.inf
@@ -435,7 +451,7 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
         else:
             rejected["ik"] += 1
             continue
-        if max_travel is not None and len(idx) and float(np.max(np.abs(qn[idx] - q[idx]))) > max_travel:
+        if too_far(qn):
             rejected["travel"] += 1
             continue
         kin.update(qn)
@@ -460,7 +476,7 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
             continue
         qs = q.copy()
         qs[idx] = sol.q[idx]
-        if max_travel is not None and len(idx) and float(np.max(np.abs(qs[idx] - q[idx]))) > max_travel:
+        if too_far(qs):
             rejected["travel"] += 1
             continue
         score, margins = margins_of(qs, np.asarray(sol.u_finger[0], dtype=float), point, frame, dom)

@@ -19,7 +19,7 @@ where :math:`\rho(\sigma)` and :math:`e(\sigma)` interpolate linearly the centre
 are the centres at release and at the placement exactly. The height profile :math:`b` rises from 0 to 1
 over the lift-off :math:`\tau \in [0, 0.3]`, stays 1, and falls back over the descent
 :math:`[0.7, 1]`; the progress along the surface :math:`\sigma` goes from 0 to 1 over
-:math:`[0.15, 0.85]` (both with the quintic :math:`s(x) = 10x^3 - 15x^4 + 6x^5`, zero velocity and
+:math:`[0.1, 0.9]` (both with the quintic :math:`s(x) = 10x^3 - 15x^4 + 6x^5`, zero velocity and
 acceleration at its ends). So the fingertip first leaves along the object's normal, moves over the
 surface at the height ``H`` (default :math:`1.25` ``clearance``), and comes down along the normal at the
 placement; an angle coordinate (``rad``, unbounded: a sphere's ``beta``, a cylinder's ``eta``) goes the
@@ -82,7 +82,7 @@ from handplan.model.motion import ObjectMotion
 from handplan.model.objects import ObjectModel
 
 #: ``tau`` phases: the lift-off ends, the move along the surface starts, ends; the descent starts.
-LIFT_END, MOVE_START, MOVE_END, DESCENT_START = 0.3, 0.15, 0.85, 0.7
+LIFT_END, MOVE_START, MOVE_END, DESCENT_START = 0.3, 0.1, 0.9, 0.7
 #: Time step of the central differences that give the joint velocities [s].
 FD_STEP = 1e-6
 #: Damping of the least-squares steps [m].
@@ -216,6 +216,7 @@ class _Path:
         self.q0, self.q1, self.H = q0, q1, height
         self.v0 = np.zeros(len(q0)) if v0 is None else v0
         self.v1 = np.zeros(len(q0)) if v1 is None else v1
+        self.dv = None  # the centre's velocity relative to the object at release, body frame [m/s]
         g0, g1 = surface.at(self.u0), surface.at(self.u0 + self.du)
         n0, n1 = g0.frame[:, 2], g1.frame[:, 2]
         self.rho0, self.rho1 = float(n0 @ (c0_b - g0.point)), float(n1 @ (c1_b - g1.point))
@@ -228,16 +229,21 @@ class _Path:
     def u(self, tau: float) -> np.ndarray:
         return self.u0 + _progress(tau) * self.du
 
-    def body_target(self, tau: float) -> np.ndarray:
-        """``P(tau)``, body frame [m]."""
+    def body_target(self, tau: float, x: float | None = None) -> np.ndarray:
+        """``P(tau)``, body frame [m], plus the start-velocity term ``(t1 - t0) dv g(x)`` (``x``: ``tau``
+        unclamped; :math:`g(x) = x (1 - x)^3` on ``[0, 1]``, ``x`` before it, 0 after)."""
         sig = _progress(tau)
         g = self.surface.at(self.u0 + sig * self.du)
         rho = (1 - sig) * self.rho0 + sig * self.rho1
-        return g.point + (rho + self.H * _height(tau)) * g.frame[:, 2] + (1 - sig) * self.e0 + sig * self.e1
+        P = g.point + (rho + self.H * _height(tau)) * g.frame[:, 2] + (1 - sig) * self.e0 + sig * self.e1
+        x = tau if x is None else x
+        if self.dv is not None and x < 1.0:
+            P = P + (self.t1 - self.t0) * self.dv * (x if x < 0.0 else x * (1.0 - x) ** 3)
+        return P
 
     def target(self, t: float) -> np.ndarray:
         """``x*(t)``, palm frame [m]."""
-        return self.motion.pose(t).act(self.body_target(self.tau(t)))
+        return self.motion.pose(t).act(self.body_target(self.tau(t), (t - self.t0) / (self.t1 - self.t0)))
 
     def reference(self, t: float) -> np.ndarray:
         """``q_ref(t)``: the quintic Hermite from ``(q0, v0)`` to ``(q1, v1)``, zero accelerations at the ends;
@@ -264,7 +270,7 @@ def _tip_radius(tip) -> float | None:
 def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, contact: int, q_release: np.ndarray,
                   t0: float, t1: float, placement: Placement, clearance: float = 0.002, dt: float = 0.005, *,
                   lower=None, upper=None, velocity_limit=None, height: float | None = None,
-                  retries: int = 3) -> TransferPath:
+                  retries: int = 3, qdot_release=None) -> TransferPath:
     """The path of released contact ``contact``'s finger from ``q_release`` at ``t0`` to ``placement`` at ``t1``.
 
     Args:
@@ -280,6 +286,11 @@ def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, conta
             or 0: not checked).
         height: Height of the move over the surface [m] (default ``1.25 * clearance``).
         retries: How many times the height is raised when the measured clearance falls short.
+        qdot_release: The joint velocities just before the release [rad/s] (n,), e.g. the last step's:
+            the path then starts with the finger's joints at exactly those velocities (no jump for the
+            acceleration limits): the centre starts with its velocity relative to the object then (a
+            rolling contact's), fading out, and the joint reference's start velocity is their null-space
+            part. Without it the path starts with the centre at rest relative to the object.
 
     Raises:
         TransferError: ``reason`` ``"unsupported"`` (a tip that is not a sphere, a finger whose joints move
@@ -356,7 +367,21 @@ def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, conta
 
     n0 = T0.rotation @ surface.at(u0).frame[:, 2]
     n1 = T1.rotation @ surface.at(placement.u_object).frame[:, 2]
-    v0 = _end_velocity(kin, contact, J, full, qa, motion, t0, n0, vmax[J])
+    dv = None
+    if qdot_release is None:
+        v0 = _end_velocity(kin, contact, J, full, qa, motion, t0, n0, vmax[J])
+    else:  # start with the finger's velocities before release (module docstring)
+        qd = hand.joints(qdot_release, "qdot_release", "plan_transfer")[J]
+        full[J] = qa
+        kin.update(full, jacobians=True)
+        Jc = kin.centre_jacobian(contact)[:, J]
+        v_o, w_o = (np.asarray(a, dtype=float) for a in motion.twist(t0))
+        v_star = v_o + np.cross(w_o, c0 - T0.translation)
+        Jp = np.linalg.pinv(Jc, rcond=1e-9)
+        v0 = (np.eye(len(J)) - Jp @ Jc) @ qd
+        dv = T0.rotation.T @ (Jc @ qd - v_star)
+        nb = T0.rotation.T @ n0
+        dv = dv - min(float(dv @ nb), 0.0) * nb  # never towards the object (a held contact has none)
     v1 = _end_velocity(kin, contact, J, full, qb, motion, t1, n1, vmax[J])
     K = max(2, int(math.ceil((t1 - t0) / dt - 1e-9)))
     times = t0 + (t1 - t0) * np.arange(K + 1) / K
@@ -364,6 +389,7 @@ def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, conta
     H = 1.25 * clearance if height is None else float(height)
     for _attempt in range(retries + 1):
         path = _Path(surface, motion, t0, t1, c0_b, c1_b, u0, placement.u_object, qa, qb, H, v0, v1)
+        path.dv = dv
         qs, qds = _track(kin, contact, J, full, path, times, lower, upper, fail)
         tp = TransferPath(contact, J.copy(), t0, t1, math.nan, times, qs, qds)
         gaps, taus = _measure(tp, kin, contact, full, surface, motion, radius, path)

@@ -29,6 +29,14 @@ material point's: the relative velocity is zero at lift-off and at touchdown (so
 velocity of the contact point; a tangential one, :math:`r\, n \times (\omega_f - \omega_o)`, is left
 when the finger turns relative to the object: about 1-2 cm/s on the Allegro example's ball at 1 rad/s).
 
+**Starting from the last step's motion** (``qdot_release``). Before the release the finger rolled on the
+object, its centre moving relative to the object at :math:`dv = R_0^T (J \dot q_{release} - v^*)` (body
+frame; a component towards the object is dropped). Given it, :math:`P` gets the term
+:math:`(t_1 - t_0)\, dv\, g(\tau)`, :math:`g(x) = x(1 - x)^3` (:math:`g(0) = 0`, :math:`g'(0) = 1`,
+:math:`g(1) = g'(1) = 0`), and the joint reference's start velocity is the null-space part of
+:math:`\dot q_{release}`: the path starts with exactly the joint velocities before the release, the
+contact point not slipping (no jump for the acceleration limits).
+
 **The joints: differential IK at each sample.** At each sample time, starting from the previous sample,
 damped least-squares steps on Pinocchio's frame Jacobian :math:`J` of the tip centre (3 rows, the finger's
 columns, ``LOCAL_WORLD_ALIGNED``),

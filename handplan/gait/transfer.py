@@ -54,7 +54,8 @@ to the joint limits (a joint a step would push past its limit is held there). At
 and the target are those of ``q_0`` and ``q_1``, so the path starts at the release joints and ends at the
 placement's exactly: the fingertip touches the object with the placement's ``u_finger`` (a hemispherical
 tip's orientation, the paper's, is the placement's). The velocity at a sample is the central difference
-of two such solves :math:`\pm 10^{-6}` s apart (the derivative of the solved path, not a model of it).
+of two such solves :math:`\pm 10^{-6}` s apart, one-sided (second order) at ``t0`` and ``t1`` (the
+derivative of the solved path, not a model of it).
 
 **Sampling.** The samples are ``dt`` apart at most (the interval is split evenly); between them
 :meth:`TransferPath.q` is the cubic Hermite interpolant of the samples' joints and velocities, and
@@ -398,7 +399,7 @@ def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, conta
     for _attempt in range(retries + 1):
         path = _Path(surface, motion, t0, t1, c0_b, c1_b, u0, placement.u_object, qa, qb, H, v0, v1)
         path.dv = dv
-        qs, qds = _track(kin, contact, J, full, path, times, lower, upper, fail)
+        qs, qds = _track(kin, contact, J, full, path, times, lower, upper, fail, [hand.joint_names[j] for j in J])
         tp = TransferPath(contact, J.copy(), t0, t1, math.nan, times, qs, qds)
         gaps, taus = _measure(tp, kin, contact, full, surface, motion, radius, path)
         move = (taus >= LIFT_END - 1e-12) & (taus <= DESCENT_START + 1e-12)
@@ -463,11 +464,11 @@ def _end_velocity(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, q
 def _solve(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, target, ref, start, lower, upper,
            iterations: int = 50):
     """The finger's joints with tip ``i``'s centre at ``target`` nearest ``ref`` along the null space (the
-    module docstring); ``(q, distance left [m], a joint at a limit)``."""
+    module docstring); ``(q, distance left [m], the positions in ``J`` of the joints held at a limit)``."""
     lo, hi = lower[J], upper[J]
     q = np.clip(np.asarray(start, dtype=float).copy(), lo, hi)
     n = len(J)
-    err, limited = math.inf, False
+    err, limited = math.inf, np.zeros(0, dtype=int)
     for _ in range(iterations):
         full[J] = q
         kin.update(full, jacobians=True)
@@ -488,14 +489,14 @@ def _solve(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, target, 
             free &= ~out
             if not free.any():
                 break
-        limited = not free.all()
+        limited = np.flatnonzero(~free)
         q = np.clip(q + dq, lo, hi)
         if err < 1e-10 and float(np.max(np.abs(dq))) < 1e-12:
             break
     return q, err, limited
 
 
-def _track(kin, i, J, full, path: _Path, times, lower, upper, fail):
+def _track(kin, i, J, full, path: _Path, times, lower, upper, fail, names=None):
     """The samples' joints and velocities (central differences of the solves at ``t +- FD_STEP``)."""
     K = len(times) - 1
     qs = np.empty((K + 1, len(J)))
@@ -505,13 +506,21 @@ def _track(kin, i, J, full, path: _Path, times, lower, upper, fail):
         start = q_prev + v_prev * (t - t_prev)
         q, err, limited = _solve(kin, i, J, full, path.target(t), path.reference(t), start, lower, upper)
         if err > 1e-7:
+            held = ", ".join(f"{names[j] if names else int(J[j])} = {q[j]:.4g} rad" for j in limited)
             raise fail(f"the finger cannot follow its path over the object: the fingertip stays {err:.3g} m off it"
-                       + (" with a joint at its limit" if limited else "")
-                       + "; another placement, or a longer time away", "joint-limit" if limited else "tracking",
-                       float(t))
-        qp = _solve(kin, i, J, full, path.target(t + FD_STEP), path.reference(t + FD_STEP), q, lower, upper)[0]
-        qm = _solve(kin, i, J, full, path.target(t - FD_STEP), path.reference(t - FD_STEP), q, lower, upper)[0]
-        v = (qp - qm) / (2 * FD_STEP)
+                       + (f" with {held} at its limit" if len(limited) else "")
+                       + "; release it earlier (before the limit), place it elsewhere, or give it more time",
+                       "joint-limit" if len(limited) else "tracking", float(t))
+        def at(dt_, q=q, t=t):
+            return _solve(kin, i, J, full, path.target(t + dt_), path.reference(t + dt_), q, lower, upper)[0]
+
+        h = FD_STEP
+        if k == 0:  # one-sided (second order) at the ends: nothing of the path before t0 or after t1 is used
+            v = (-3 * q + 4 * at(h) - at(2 * h)) / (2 * h)
+        elif k == K:
+            v = (3 * q - 4 * at(-h) + at(-2 * h)) / (2 * h)
+        else:
+            v = (at(h) - at(-h)) / (2 * h)
         if k == 0:
             q = path.q0.copy()
         elif k == K:

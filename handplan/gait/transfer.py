@@ -256,8 +256,8 @@ class _Path:
 
     def reference(self, t: float) -> np.ndarray:
         """``q_ref(t)``: the quintic Hermite from ``(q0, v0)`` to ``(q1, v1)``, zero accelerations at the ends;
-        before ``t0`` and after ``t1`` it goes on at ``v0``, ``v1`` (so the central differences at the ends
-        see one smooth reference)."""
+        before ``t0`` and after ``t1`` it goes on at ``v0``, ``v1`` (a smooth continuation; the end samples'
+        velocities do not use it)."""
         if t < self.t0:
             return self.q0 + (t - self.t0) * self.v0
         if t > self.t1:

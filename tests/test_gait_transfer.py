@@ -98,6 +98,8 @@ def test_allegro_transfer_keeps_its_clearance_and_limits(allegro, contact):
 
 def test_qdot_is_the_derivative_of_q(allegro):
     _, path = transfer_of(allegro, 0)
+    _, again = transfer_of(allegro, 0)  # deterministic
+    assert np.array_equal(path.q_samples, again.q_samples) and np.array_equal(path.qdot_samples, again.qdot_samples)
     h = 1e-6
     for t in np.linspace(path.t0 + 2 * h, path.t1 - 2 * h, 97):
         fd = (path.q(t + h) - path.q(t - h)) / (2 * h)

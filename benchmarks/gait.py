@@ -1,8 +1,7 @@
 """Finger gaiting's cost (issue 17), as ratios measured in one process: ``python -m benchmarks.gait``.
 
 1. **A gait step against a normal step**: the Allegro example (``examples/allegro_sphere.toml``) with the
-   index finger released by hand for ``--duration`` seconds (and the turning example's acceleration
-   limit); the median solve time of the steps with
+   index finger released by hand for ``--duration`` seconds; the median solve time of the steps with
    three contacts held and the released finger on its path, against the median of the steps with all
    four held, in the same plan (planned twice, the second run timed: the kernels warm).
 2. **The look-ahead's share of a plan's time**: ``examples/allegro_sphere_turn.toml`` (``gait.mode =
@@ -32,9 +31,7 @@ def gait_step_ratio(duration: float = 0.3, steps: int = 120) -> dict:
     from handplan import Scenario
     from handplan.gait.schedule import GaitRequest, GaitSettings
 
-    # the turning example's acceleration limit (a released finger's path starts faster than 200 rad/s^2)
-    s = Scenario.load(ROOT / "examples" / "allegro_sphere.toml").with_overrides({"planner.steps": steps,
-                                                                                "limits.acceleration": 1000.0})
+    s = Scenario.load(ROOT / "examples" / "allegro_sphere.toml").with_overrides({"planner.steps": steps})
     result = None
     for _ in range(2):  # the second run is timed (kernels loaded, caches warm)
         p = s.build_planner()

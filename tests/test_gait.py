@@ -246,10 +246,9 @@ def test_a_finger_whose_joints_move_another_contact_cannot_be_released():
 def test_the_look_ahead_releases_the_index_before_the_limit_that_stops_the_example(tmp_path):
     """The Allegro example with its motion repeated stops at step 157 (joint_0.0 at its lower limit). With
     the look-ahead on (handplan's placement and transfer) the index finger is released before that step,
-    placed again, and the plan goes on past it; the laws hold on the saved file. (The acceleration limit is
-    the turning example's: the transfer paths start faster than the default 200 rad/s^2 allows.)"""
+    placed again, and the plan goes on past it; the laws hold on the saved file."""
     s = Scenario.load(ALLEGRO).with_overrides({"motion.repeat": True, "planner.steps": 220, "gait.mode": "auto",
-                                               "gait.duration": 0.3, "limits.acceleration": 1000.0})
+                                               "gait.duration": 0.3})
     path = tmp_path / "ahead.npz"
     r = s.build_planner().run(out=path, on_stop="return")
     assert r.n_steps > 157, r.stopped

@@ -41,7 +41,7 @@ import numpy as np
 import pinocchio as pin
 
 from handplan.exceptions import HandplanError, InfeasibleStepError, PlanningError
-from handplan.gait.errors import GaitError
+from handplan.gait.errors import GaitError, TransferError
 from handplan.gait.schedule import GaitRequest, GaitScheduleError, GaitSettings, check_independent
 from handplan.geometry.contact import Contact, ContactGeometry, solve_contact_from
 from handplan.results.stability import step_figures
@@ -140,11 +140,13 @@ class GaitRunner:
         self._problem: _Problem | None = None
         self._qdot_prev = np.zeros(planner.hand.nq)
         self._costs: dict[int, float] = {}  # id of a meta.gait record -> its placement and transfer time [s]
+        self._tried_at: dict[int, np.ndarray] = {}  # contact -> the placement of its last transfer searched
         self._cool: dict[int, int] = {}  # contact -> the first step it may be released again ahead of time
         lim = next((lim for lim in planner.limits if isinstance(lim, JointPositionLimit)), None)
         self._lower = planner.hand.lower if lim is None else lim.lower
         self._upper = planner.hand.upper if lim is None else lim.upper
-        # the plan's limits, for the placement and the transfer (passed to the ones that take them)
+        # the plan's limits, for the placement and the transfer (passed to the ones that take them, with the
+        # finger's time away and the joint velocities before the release)
         self._limits_kw = {"lower": self._lower, "upper": self._upper, "facets": planner.settings.facets}
         for lim in planner.limits:
             if isinstance(lim, JointVelocityLimit):
@@ -303,10 +305,17 @@ class GaitRunner:
             raise GaitError(f"cannot be released at t = {t0s:.4g} s: the other contacts cannot hold the object (no "
                             "feasible step without it)", contact=c, finger=tip.name, reason="not-holdable")
         cands = None if req.u_object is None else [np.asarray(req.u_object, dtype=float)]
+        if cands is None and req.exclude:  # another placement than those whose transfer failed
+            from handplan.gait.placement import candidate_grid
+
+            grid = candidate_grid(pl.obj.surface)
+            cands = [u for u in grid if min(float(np.linalg.norm(u - np.asarray(e))) for e in req.exclude) > 0.3]
+        extra = {**self._limits_kw, "duration": t1s - t0s, "qdot_release": self._qdot_prev.copy()}
         placement = self.place(hand, pl.obj, T_td, q.copy(), c, held_u, pl.settings.mu, pl.gravity, cands,
-                               **_accepted(self.place, self._limits_kw))
+                               **_accepted(self.place, extra))
+        self._tried_at[c] = np.asarray(placement.u_object, dtype=float)
         path = self.transfer(hand, pl.obj, pl.motion, c, q.copy(), t0s, t1s, placement, clearance=req.clearance, dt=dt,
-                             **_accepted(self.transfer, self._limits_kw))
+                             **_accepted(self.transfer, extra))
         pj = np.asarray(path.joints, dtype=np.int64)
         if set(pj.tolist()) != set(joints.tolist()):
             raise GaitError(f"the transfer path moves joints {pj.tolist()}, not the finger's {joints.tolist()}",
@@ -512,22 +521,29 @@ class GaitRunner:
 
     # ------------------------------------------------------------------------------------------------
     def _release_urgent(self, step: int, q, qdot_prev, contacts, before, away: dict) -> None:
-        """Release the held contact whose predicted failure comes first, when it comes within
-        ``horizon``: the time to a joint limit of its finger (at the last step's joint velocities) or to
-        the rim of its fingertip's chart (at the last step's rate of ``u_finger``). A release that cannot be
+        """Release the held contact whose predicted failure comes first, when the queue of predicted failures
+        comes within ``horizon`` (the first of them, or the ``i``-th one ``i`` gaits later): the time to a
+        joint limit of its finger (at the last step's joint velocities) or to the rim of its fingertip's chart
+        (at the last step's rate of ``u_finger``). A release that cannot be
         placed or moved is not made (that contact is left alone for ``lead`` seconds)."""
         pl = self.pl
         dt = pl.settings.dt
         ttf, reasons = self.time_to_failure(q, qdot_prev, contacts, before)
-        for c in [int(i) for i in np.argsort(ttf)]:
-            if not ttf[c] < self.settings.horizon or self._cool.get(c, -1) > step:
+        order = [int(i) for i in np.argsort(ttf, kind="stable") if self._cool.get(int(i), -1) <= step]
+        # one finger away at a time, earliest failure first: the i-th contact due (0-based) can go only after
+        # the i before it, so the queue is due when any ttf_i - i * duration comes within the horizon
+        due = min((ttf[c] - i * self.settings.duration for i, c in enumerate(order)), default=np.inf)
+        if not due < self.settings.horizon:
+            return
+        for c in order:
+            if not np.isfinite(ttf[c]):
                 continue
             req = GaitRequest(time=step * dt, contact=c, duration=self.settings.duration,
                               clearance=self.settings.clearance, reason=reasons[c])
             try:
                 self._release(req, step, q, contacts, away)
             except HandplanError as err:
-                longer = self._longer(err, req)
+                longer = self._retry(err, req)
                 if longer is not None:
                     try:
                         self._release(longer, step, q, contacts, away)
@@ -582,7 +598,7 @@ class GaitRunner:
                 # a release made ahead of time (the horizon) failed: give its finger more time when its path
                 # was too fast, else undo it and leave that contact alone for a while
                 a = min(ahead, key=lambda a: a.release_step)
-                longer = self._longer(err, a.request)
+                longer = self._retry(err, a.request)
                 if longer is not None:
                     self._forced[a.release_step] = [longer]
                     return a.release_step
@@ -600,7 +616,7 @@ class GaitRunner:
                 p = self._problem = _Problem(step, err, self._choices(step, err, away, snaps))
             elif p.tried and p.tried[-1][0] == step and self._forced.get(step):
                 # the last choice's release failed at once: its finger gets more time when its path was too fast
-                longer = self._longer(err, self._forced[step][0])
+                longer = self._retry(err, self._forced[step][0])
                 if longer is not None:
                     self._forced[step] = [longer]
                     return min(b for b, _ in p.tried)
@@ -620,6 +636,19 @@ class GaitRunner:
             return None
         finally:
             self.stats["lookahead_time"] += time.perf_counter() - t0
+
+    def _retry(self, err: HandplanError, req: GaitRequest) -> GaitRequest | None:
+        """The same release again when ``err`` says its path failed: with more time (:meth:`_longer`), or
+        else towards another placement (a transfer that could not follow its path, touch down or keep its
+        clearance: the failed placement excluded, at most twice); else ``None``."""
+        longer = self._longer(err, req)
+        if longer is not None:
+            return longer
+        failed = self._tried_at.get(req.contact)
+        if not isinstance(err, TransferError) or failed is None or req.u_object is not None or len(req.exclude) >= 2 \
+                or getattr(err, "contact", req.contact) != req.contact:
+            return None
+        return dataclasses.replace(req, exclude=req.exclude + (tuple(float(x) for x in failed),))
 
     def _longer(self, err: HandplanError, req: GaitRequest) -> GaitRequest | None:
         """``req`` with 1.5 times its duration when ``err`` says its finger's path was too fast (a transfer's

@@ -44,6 +44,7 @@ class GaitRequest:
         duration: Time the finger is away [s].
         clearance: Smallest fingertip-object distance of the free-space path [m].
         reason: ``"schedule"`` for a hand-given release, else what the look-ahead foresaw.
+        exclude: Object surface coordinates not to touch down near (placements whose transfer failed).
     """
 
     time: float
@@ -52,6 +53,7 @@ class GaitRequest:
     duration: float = 0.2
     clearance: float = 0.002
     reason: str = "schedule"
+    exclude: tuple = ()
 
     def steps(self, dt: float) -> tuple[int, int]:
         """``(s0, s1)``: the release step and the touchdown step (the state index where it is held again)."""

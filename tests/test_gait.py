@@ -193,9 +193,10 @@ def test_a_file_whose_flags_disagree_with_its_modes_is_refused(released, tmp_pat
 
 
 def test_no_gait_plans_are_those_without_gaiting():
-    """Gaiting allowed (the look-ahead on) but never needed: the plan is the one without it, bit for bit."""
+    """Gaiting allowed (the look-ahead on, releasing on a failing step only) but never needed: the plan is
+    the one without it, bit for bit."""
     a = _planner(30, None).run()
-    b = _planner(30, GaitSettings(mode="auto")).run()
+    b = _planner(30, GaitSettings(mode="auto", horizon=0.0)).run()
     assert laws.differing_arrays(a, b) == []
     assert b.gaits == [] and b.active.all()
 

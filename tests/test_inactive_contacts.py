@@ -218,8 +218,7 @@ def test_the_viewer_draws_no_marker_cone_or_force_on_a_released_contact(gait):
 
 
 def test_the_viewer_legend_lists_free_only_when_a_contact_is_released(gait, plain):
-    from handplan.viewer import recording_visualizer, scene_for_result
-    from handplan.viewer import _legend
+    from handplan.viewer import _legend, recording_visualizer, scene_for_result
 
     for r, want in ((gait, True), (plain, False)):
         scene = scene_for_result(recording_visualizer(), r)
@@ -327,10 +326,9 @@ def test_a_released_finger_off_the_object_is_not_a_drop(gait, plain):
 
 def test_the_mujoco_replay_of_a_plan_with_a_released_finger(gait, tmp_path):
     pytest.importorskip("mujoco")
-    from handplan.simulation import simulate
+    from handplan.simulation import SimSettings, simulate
     from handplan.simulation.drive import feedforward_torques, plan_hand
     from handplan.simulation.model import build_model
-    from handplan.simulation import SimSettings
 
     # the feedforward of the released finger's joints is its zero force's: J^T 0
     sm = build_model(gait.meta, SimSettings(), gait.path)

@@ -19,13 +19,17 @@ is released:
 - at the touchdown step the contact is solved geometrically from the placement's coordinates and must be
   within ``contact.tolerance``; it joins the next step's QP.
 
-**The look-ahead** (``mode = "auto"``) plans ahead speculatively and keeps what it planned: when a step
-fails (a joint limit, a fingertip at its surface's rim, a force the remaining friction cannot give), the
-runner rolls back to ``lead`` seconds before the failing step, releases the contact the failure names (or
-the one whose finger is nearest its joint limits) there, and plans on. Whether the other contacts hold the
-object while it is away is not assumed: it is planned, with ``k - 1`` contacts; a step that fails during
-the transfer rejects that choice, and the next one is tried (an earlier release, another contact), at most
-``tries`` choices a failure. When none works, the plan stops with the first failure's error.
+**The look-ahead** (``mode = "auto"``) plans ahead speculatively and keeps what it planned. Ahead of
+time (``horizon``): each held contact's time to failure (a joint limit of its finger, its fingertip's rim)
+is extrapolated from the last step, and the contact due first is released when the queue comes within the
+horizon (one finger away at a time). On a failing step (a joint limit, a fingertip at its rim, a force
+the friction cannot give) the runner rolls back ``lead`` seconds before it, releases there the contact
+the failure names (or the one whose finger is nearest its joint limits), and plans on. Whether the other
+contacts hold the object while it is away is not assumed: one step QP of the held set is checked before a
+placement is searched, and the whole time away is planned with ``k - 1`` contacts; a step that fails during
+the transfer rejects that choice, and the next one is tried (an earlier release, another contact, a longer
+time, another placement), at most ``tries`` choices a failure. When none works it gives up on that failure
+and plans again without its choices; the plan then stops where that plan stops.
 """
 
 from __future__ import annotations
@@ -94,6 +98,7 @@ class _Problem:
     error: HandplanError
     choices: list
     tried: list = field(default_factory=list)
+    given_up: bool = False
 
 
 def default_place(*args, **kwargs):
@@ -142,6 +147,7 @@ class GaitRunner:
         self._costs: dict[int, float] = {}  # id of a meta.gait record -> its placement and transfer time [s]
         self._tried_at: dict[int, np.ndarray] = {}  # contact -> the placement of its last transfer searched
         self._cool: dict[int, int] = {}  # contact -> the first step it may be released again ahead of time
+        self._max_rollbacks = 50 + planner.settings.steps // 5  # a bound on the look-ahead's work
         lim = next((lim for lim in planner.limits if isinstance(lim, JointPositionLimit)), None)
         self._lower = planner.hand.lower if lim is None else lim.lower
         self._upper = planner.hand.upper if lim is None else lim.upper
@@ -331,6 +337,22 @@ class GaitRunner:
         cost = time.perf_counter() - t0
         self.stats["release_time"] += cost
         self._costs[id(record)] = cost
+
+    def _holds_at(self, back: int, c: int, snaps: dict) -> bool:
+        """:meth:`_holds` at the saved state of step ``back`` (a choice the others cannot follow there is not
+        worth a placement)."""
+        q, _, contacts, qdot_prev, away, _ = snaps[back]
+        if c in away:
+            return False
+        keep = self._qdot_prev
+        self._qdot_prev = qdot_prev
+        try:
+            self.pl.hand.update(q)
+            return self._holds(back, q, contacts, c, away)
+        except HandplanError:
+            return False
+        finally:
+            self._qdot_prev = keep
 
     def _holds(self, step: int, q, contacts, c: int, away: dict) -> bool:
         """Can the contacts other than ``c`` (and those away) hold the object in the step from ``step``, its
@@ -591,7 +613,11 @@ class GaitRunner:
         try:
             if any(a.request.reason == "schedule" for a in away.values()):
                 return None  # a hand-given release failing is the schedule's error
+            if self.stats["rollbacks"] >= self._max_rollbacks:
+                return None
             p = self._problem
+            if p is not None and p.given_up:
+                return None
             ours = p is not None and any((a.release_step, c) in p.tried for c, a in away.items())
             ahead = [a for a in away.values() if a.request.reason != "schedule" and a.release_step in snaps]
             if not ours and ahead:
@@ -623,7 +649,7 @@ class GaitRunner:
             while p.choices and len(p.tried) < self.settings.tries:
                 back, c, reason = p.choices.pop(0)
                 restore = min([back] + [b for b, _ in p.tried])  # before every release an earlier choice made
-                if restore not in snaps or back > step:
+                if restore not in snaps or back > step or not self._holds_at(back, c, snaps):
                     continue
                 for b, _ in p.tried:
                     self._forced.pop(b, None)
@@ -633,6 +659,14 @@ class GaitRunner:
                                   clearance=self.settings.clearance, reason=reason)
                 self._forced[back] = [req]
                 return restore
+            if p.tried:
+                # no choice worked: plan again without them, to end with the plan that got furthest (the first
+                # failure's), not the last choice's
+                p.given_up = True
+                for b, _ in p.tried:
+                    self._forced.pop(b, None)
+                restore = min(b for b, _ in p.tried)
+                return restore if restore in snaps else None
             return None
         finally:
             self.stats["lookahead_time"] += time.perf_counter() - t0
@@ -692,10 +726,17 @@ class GaitRunner:
                 back = step - m * self._lead
                 if back >= earliest and back in snaps:
                     out.append((back, i, reason))
-        # the contact the failure names, latest release first; then the others, latest first
+        # the contact the failure names, latest release first, then further back, before the gaits that came
+        # before (they are planned again after it); then the others, latest first
         named = [ch for ch in out if blamed and ch[1] == blamed[0]]
         rest = sorted((ch for ch in out if ch not in named), key=lambda ch: (step - ch[0], order.index(ch[1])))
-        return named + rest
+        deep = []
+        if blamed and self.settings.horizon > 0:
+            reach = max(1, int(round(2 * self.settings.horizon / self.pl.settings.dt)))
+            deep = [(b, blamed[0], reason) for b in range(step - (self.settings.tries + 1) * self._lead,
+                                                         step - reach - 1, -self._lead)
+                    if b in snaps and b < earliest and not snaps[b][4]]
+        return named + deep + rest
 
     def _joint_margins(self, q) -> np.ndarray:
         """Each contact's finger: the smallest distance of its joints from their limits [rad] (``inf`` for

@@ -217,7 +217,9 @@ class Planner:
         solver: A QP solver or its name (default ProxSuite).
         scenario: The resolved scenario, saved in ``meta`` (optional).
         gait: Finger gaiting (:class:`handplan.gait.schedule.GaitSettings`): releases given by hand and the
-            look-ahead (``None``: every contact is held for the whole plan).
+            look-ahead (``None``: every contact is held for the whole plan). After a run with gaiting,
+            ``gait_stats`` holds the look-ahead's counts and times (``benchmarks/gait.py``) and ``gait_log``
+            its roll-backs.
 
     Raises:
         ContactLostError: If a fingertip does not touch the object at ``q0``.

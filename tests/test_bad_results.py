@@ -76,7 +76,7 @@ CASES = [
     ("string-array", lambda p: (*changed(p, q=p[0]["q"].astype(str)), None), ["array 'q' holds <U", "expected real"]),
     ("complex-array", lambda p: (*changed(p, contact_force=p[0]["contact_force"] * (1 + 1j)), None),
      ["array 'contact_force' holds complex128 values"]),
-    ("mode-99", lambda p: (*changed(p, mode=_mode(p, 99)), None), ["array 'mode' holds 99", "0 to 2"]),
+    ("mode-99", lambda p: (*changed(p, mode=_mode(p, 99)), None), ["array 'mode' holds 99", "0 to 3"]),
     ("mode-minus-5", lambda p: (*changed(p, mode=_mode(p, -5)), None), ["array 'mode' holds -5"]),
     ("nan-gap", lambda p: (*changed(p, gap=np.where(np.eye(4, 3) > 0, np.nan, p[0]["gap"])), None),
      ["array 'gap' has a non-finite value (nan) at index (0, 0)"]),

@@ -27,7 +27,8 @@ from handplan.step.active_set import INF, _kkt, solve_active_set
 from handplan.step.selection import ModeSelector
 from handplan.paper import paper_planner
 from handplan.step.backends import QPProblem, QpsolversSolver, _solve_qpsolvers, polish
-from handplan.step.split import F_IN, F_OUT, F_SLIDE, F_ZERO, SplitStep
+from handplan.step.contact_modes import F_IN, F_OUT, F_SLIDE, F_ZERO
+from handplan.step.split import SplitStep
 from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
 from laws import step_residuals
 
@@ -179,7 +180,7 @@ def test_kinematic_rows_equal_the_rows_written_from_the_state(preset_states):
     step's shared part cached)."""
     import itertools
 
-    from handplan.step.split_parts import K_FREE, K_PURE, K_ROLL, K_SLIDE
+    from handplan.step.contact_modes import K_FREE, K_PURE, K_ROLL, K_SLIDE
 
     preset, pl, states = preset_states
     sq = pl.step_qp

@@ -57,27 +57,12 @@ import numpy as np
 
 from handplan.step import _kernels
 from handplan.step.active_set import INF
-from handplan.step.contact_modes import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED
+from handplan.step.contact_modes import F_OUT, K_FREE, PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED
 from handplan.step.force_qp import facet_normals
 from handplan.step.joint_qp import Prepared, StepQP, StepSolution, pyramid_edges
 from handplan.step.split_force import ForcePart, _farkas_holds, _farkas_vector, _wrench_certificate  # noqa: F401
 from handplan.step.split_kinematic import KinematicPart
-from handplan.step.split_parts import (  # noqa: F401  (importable from here, as before the split)
-    _BIG,
-    _FORCE_ROLE,
-    _KIN_ROLE,
-    F_IN,
-    F_OUT,
-    F_SLIDE,
-    F_ZERO,
-    K_FREE,
-    K_PURE,
-    K_ROLL,
-    K_SLIDE,
-    RELAXED_FACETS,
-    PartSolution,
-    _unit_rows,
-)
+from handplan.step.split_parts import _BIG, _FORCE_ROLE, _KIN_ROLE, RELAXED_FACETS, PartSolution, _unit_rows  # noqa: F401
 
 
 class SplitStep(KinematicPart, ForcePart):

@@ -12,8 +12,9 @@ import numpy as np
 from handplan.step import _kernels
 from handplan.step.active_set import INF
 from handplan.step.backends import QPProblem
+from handplan.step.contact_modes import F_IN, F_OUT, F_SLIDE, F_ZERO
 from handplan.step.force_qp import APEX, INTERIOR, OFF, ON, ForceResult, classify, solve_force_qp
-from handplan.step.split_parts import _BIG, F_IN, F_OUT, F_SLIDE, F_ZERO, PartSolution, _unit_rows
+from handplan.step.split_parts import _BIG, PartSolution, _unit_rows
 
 #: What :meth:`ForcePart._force_shortcut` returns when a certificate proves the part infeasible.
 _INFEASIBLE = object()

@@ -12,7 +12,8 @@ import numpy as np
 from handplan.step import _kernels
 from handplan.step.active_set import INF, ActiveSetResult, solve_active_set, working_set_of
 from handplan.step.backends import QPProblem
-from handplan.step.split_parts import K_FREE, K_PURE, K_SLIDE, PartSolution, _unit_rows
+from handplan.step.contact_modes import K_FREE, K_PURE, K_SLIDE
+from handplan.step.split_parts import PartSolution, _unit_rows
 
 
 class KinematicPart:

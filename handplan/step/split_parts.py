@@ -8,17 +8,7 @@ from typing import NamedTuple
 import numpy as np
 
 from handplan.step.active_set import INF
-from handplan.step.contact_modes import (  # noqa: F401  (the roles, re-exported for the split's parts)
-    F_IN,
-    F_OUT,
-    F_SLIDE,
-    F_ZERO,
-    K_FREE,
-    K_PURE,
-    K_ROLL,
-    K_SLIDE,
-    MODES,
-)
+from handplan.step.contact_modes import MODES
 
 #: Facets of the circumscribed pyramid of the relaxation (the bound of a sliding contact).
 RELAXED_FACETS = 64

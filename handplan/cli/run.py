@@ -59,10 +59,9 @@ def _summary(result: Result, wall: float) -> str:
         lines.append(f"max |gap|: {d['max_abs_gap']:.3g} m; median step time: "
                      f"{1e3 * d['median_step_time']:.3g} ms; sum |qdot|^2 dt: "
                      f"{d['joint_velocity_cost']:.4g} rad^2/s")
-    if d.get("gaits"):
-        clear = "" if d["min_clearance"] is None else \
-            f"; smallest clearance of a moving fingertip {1e3 * d['min_clearance']:.3g} mm"
-        lines.append(f"gaits: {d['gaits']} releases{clear}")
+    gaits = result.gait_summary(d)
+    if gaits:
+        lines.append(gaits)
     if result.stopped:  # the reason only: the message itself is the one line on stderr
         s = result.stopped
         lines.append(f"stopped at step {s['step']} of {result.meta.get('steps_requested', '?')} "

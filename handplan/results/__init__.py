@@ -281,13 +281,9 @@ class Result:
                          f"sum |qdot|^2 dt: {d['joint_velocity_cost']:.4g} rad^2/s")
             lines.append(f"grip: smallest normal force {d['min_normal_force']:.4g} N ({d['min_normal_force_finger']}), "
                          f"smallest distance from the friction cone's edge {d['min_cone_margin']:.4g} N")
-        if d["gaits"]:
-            per = {}
-            for g in self.gaits:
-                per[g["finger"]] = per.get(g["finger"], 0) + 1
-            clear = "" if d["min_clearance"] is None else \
-                f"; smallest clearance of a moving fingertip {1e3 * d['min_clearance']:.3g} mm"
-            lines.append(f"gaits: {d['gaits']} ({', '.join(f'{f} {n}' for f, n in per.items())}){clear}")
+        gaits = self.gait_summary(d)
+        if gaits:
+            lines.append(gaits)
         if self.stopped:
             s = self.stopped
             lines.append(f"STOPPED at step {s.get('step')} (t = {float(s.get('time') or 0.0):.4g} s): "
@@ -295,6 +291,19 @@ class Result:
         if self.path is not None:
             lines.append(f"result: {self.path}")
         return "\n".join(lines)
+
+    def gait_summary(self, d: dict | None = None) -> str | None:
+        """The summary's line on finger gaiting (releases per finger, the smallest clearance of a moving
+        fingertip), or ``None`` for a plan without gaits; ``d``: :meth:`summary_dict` when already made."""
+        d = self.summary_dict() if d is None else d
+        if not d.get("gaits"):
+            return None
+        per: dict[str, int] = {}
+        for g in self.gaits:
+            per[g["finger"]] = per.get(g["finger"], 0) + 1
+        clear = "" if d["min_clearance"] is None else \
+            f"; smallest clearance of a moving fingertip {1e3 * d['min_clearance']:.3g} mm"
+        return f"gaits: {d['gaits']} ({', '.join(f'{f} {n}' for f, n in per.items())}){clear}"
 
     # --- export ----------------------------------------------------------------------------------
     def table(self) -> dict:

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from handplan.exceptions import ScenarioError
+from handplan.gait.schedule import GaitSettings
 from handplan.scenario import DEFAULT_SCENARIO, apply_overrides, load_scenario, resolve
 
 
@@ -132,14 +133,15 @@ class PlannerSection(_Section):
 
 @dataclass
 class GaitSection(_Section):
-    """``[gait]``: finger gaiting; see docs/scenarios.md and docs/gaiting.md."""
+    """``[gait]``: finger gaiting; see docs/scenarios.md and docs/gaiting.md (the defaults are
+    :class:`handplan.gait.schedule.GaitSettings`'s)."""
 
-    mode: str = "off"
-    duration: float = 0.2
-    clearance: float = 0.002
-    lead: float = 0.05
-    horizon: float = 0.5
-    tries: int = 6
+    mode: str = GaitSettings.mode
+    duration: float = GaitSettings.duration
+    clearance: float = GaitSettings.clearance
+    lead: float = GaitSettings.lead
+    horizon: float = GaitSettings.horizon
+    tries: int = GaitSettings.tries
     schedule: list[dict] | None = None
 
 

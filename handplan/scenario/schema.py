@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from handplan.exceptions import ScenarioError
+from handplan.gait.schedule import GaitSettings as _GAIT  # the [gait] defaults are the planner's
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_SCENARIO = SCENARIO_DIR / "paper.toml"
@@ -105,17 +106,17 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "gravity": ("vec3", [0.0, 0.0, -9.81], "gravity [m/s^2] (palm frame)"),
     },
     "gait": {
-        "mode": ("str", "off", "finger gaiting (docs/gaiting.md): off (only the releases of gait.schedule) | auto (the "
-                 "planner also releases a contact, and places it again, before a joint limit, its fingertip's rim or a "
-                 "lost friction margin would stop the plan)"),
-        "duration": ("float", 0.2, "time a released finger is away [s], at least 2 steps, at most 10"),
-        "clearance": ("float", 0.002, "smallest distance [m] between a released fingertip and the object along its "
-                      "path, at most 0.1"),
-        "lead": ("float", 0.05, "auto: how long before a failing step a contact is released [s], at most 10"),
-        "horizon": ("float", 0.5, "auto: release the held contact whose predicted failure (a joint limit of its "
-                    "finger, the rim of its fingertip) comes first when it is this close [s], at most 10 (0: only on a "
-                    "failing step)"),
-        "tries": ("int", 6, "auto: the (release time, finger) choices tried for one failure, 1 to 100"),
+        "mode": ("str", _GAIT.mode, "finger gaiting (docs/gaiting.md): off (only the releases of gait.schedule) | "
+                 "auto (the planner also releases a contact, and places it again, before a joint limit, its "
+                 "fingertip's rim or a lost friction margin would stop the plan)"),
+        "duration": ("float", _GAIT.duration, "time a released finger is away [s], at least 2 steps, at most 10"),
+        "clearance": ("float", _GAIT.clearance, "smallest distance [m] between a released fingertip and the object "
+                      "along its path, at most 0.1"),
+        "lead": ("float", _GAIT.lead, "auto: how long before a failing step a contact is released [s], at most 10"),
+        "horizon": ("float", _GAIT.horizon, "auto: release the held contact whose predicted failure (a joint limit "
+                    "of its finger, the rim of its fingertip) comes first when it is this close [s], at most 10 (0: "
+                    "only on a failing step)"),
+        "tries": ("int", _GAIT.tries, "auto: the (release time, finger) choices tried for one failure, 1 to 100"),
         "schedule": ("table", None, "releases given by hand, [[gait.schedule]] entries: time [s] (required), finger "
                      "(required: its name or index), target [u1, u2] (the object surface coordinates to touch down at; "
                      "default: the placement's choice), duration [s], clearance [m] (default: gait.duration, "

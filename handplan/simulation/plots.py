@@ -42,14 +42,32 @@ def _title(sim: Simulation) -> str:
 
 
 def plot_simulation(sim: Simulation, folder: str | os.PathLike) -> list[Path]:
-    """Write the replay's figures (PNG) in ``folder``; returns the files."""
+    """Write the replay's figures (PNG) in ``folder``: the object's error, the normal forces against the
+    plan's, each contact's slip; returns the files."""
     folder = output_folder(folder, SimulationError, "replay's figures")
-    files = []
-    t = sim.t
-    names = sim.result.finger_names
+    return [_save(draw(sim), sim, folder / name)
+            for draw, name in ((_object_error, "sim_object_error.png"), (_normal_force, "sim_normal_force.png"),
+                               (_slip, "sim_slip.png"))]
 
-    fig = Figure(figsize=(7.0, 5.0), dpi=120)
+
+def _figure(height: float) -> Figure:
+    fig = Figure(figsize=(7.0, height), dpi=120)
     FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, sim: Simulation, path: Path) -> Path:
+    """Title the figure's first axes with the replay, lay it out and write it to ``path``."""
+    fig.axes[0].set_title(_title(sim), fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    return path
+
+
+def _object_error(sim: Simulation) -> Figure:
+    """The object's position and orientation error against the plan, the drop marked."""
+    fig = _figure(5.0)
+    t = sim.t
     a1, a2 = fig.subplots(2, 1, sharex=True)
     a1.plot(t, 1e3 * sim.position_error, color="#0072B2")
     a1.set_ylabel("position error [mm]")
@@ -64,16 +82,16 @@ def plot_simulation(sim: Simulation, folder: str | os.PathLike) -> list[Path]:
         for ax in (a1, a2):
             ax.axvline(drop["time"], color="k", ls=":", label="dropped")
         a1.legend(loc="upper left", fontsize=8)
-    a1.set_title(_title(sim), fontsize=10)
-    fig.tight_layout()
-    files.append(folder / "sim_object_error.png")
-    fig.savefig(files[-1])
+    return fig
 
-    fig = Figure(figsize=(7.0, 4.5), dpi=120)
-    FigureCanvasAgg(fig)
+
+def _normal_force(sim: Simulation) -> Figure:
+    """Each contact's normal force in MuJoCo against the plan's (masked where the plan releases it)."""
+    fig = _figure(4.5)
+    t = sim.t
     ax = fig.subplots()
     plan = masked(sim.plan_normal_force, sim.planned_active)
-    for c, name in enumerate(names):
+    for c, name in enumerate(sim.result.finger_names):
         col = FINGER_COLOURS[c % len(FINGER_COLOURS)]
         ax.plot(t, sim.normal_force[:, c], color=col, label=f"{name} (MuJoCo)")
         ax.plot(t, plan[:, c], color=col, ls="--", label=f"{name} (plan)")
@@ -82,13 +100,14 @@ def plot_simulation(sim: Simulation, folder: str | os.PathLike) -> list[Path]:
     ax.set_ylabel("normal force [N]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
-    ax.set_title(_title(sim), fontsize=10)
-    fig.tight_layout()
-    files.append(folder / "sim_normal_force.png")
-    fig.savefig(files[-1])
+    return fig
 
-    fig = Figure(figsize=(7.0, 4.5), dpi=120)
-    FigureCanvasAgg(fig)
+
+def _slip(sim: Simulation) -> Figure:
+    """Each contact's slip speed in MuJoCo, where the plan slides or releases it shaded."""
+    fig = _figure(4.5)
+    t = sim.t
+    names = sim.result.finger_names
     axes = np.atleast_1d(fig.subplots(len(names), 1, sharex=True))
     slide = sim.planned_sliding
     released = ~sim.planned_active
@@ -105,8 +124,4 @@ def plot_simulation(sim: Simulation, folder: str | os.PathLike) -> list[Path]:
         ax.legend(fontsize=7, loc="upper right")
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")
-    axes[0].set_title(_title(sim), fontsize=10)
-    fig.tight_layout()
-    files.append(folder / "sim_slip.png")
-    fig.savefig(files[-1])
-    return files
+    return fig

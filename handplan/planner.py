@@ -86,6 +86,12 @@ def _interrupt_record(step: int, t: float, err: BaseException) -> dict:
             "message": f"step {step} (t = {t:.4g} s): {describe(name)}"}
 
 
+def _internal_record(step: int, t: float, err: BaseException) -> dict:
+    """``meta.stopped`` for an internal error at ``step`` (a bug: the finished steps are kept, then it propagates)."""
+    return {"step": step, "time": t, "reason": "internal-error", "error": type(err).__name__,
+            "message": f"step {step} (t = {t:.4g} s): internal error: {type(err).__name__}: {err}"}
+
+
 def _keep_finished(rec: _Recorder, srec: _Recorder) -> int:
     """Drop a partly recorded step (interrupted while recording): ``N`` step rows and ``N + 1`` states."""
     n = min(srec.counts.values(), default=0)
@@ -372,7 +378,7 @@ class Planner:
         """The steps, recorded: ``(stopped, stop_error, interrupted)``, the stop record (``None``: all planned),
         the planning error and the interruption (or internal error) to re-raise once the plan is saved."""
         if self.gait is not None and self.gait.enabled:  # contacts may be released (handplan.gait.runner)
-            runner = GaitRunner(self, _stop_record, _interrupt_record, _keep_finished)
+            runner = GaitRunner(self, _stop_record, _interrupt_record, _keep_finished, _internal_record)
             out = runner.steps(steps, rec, srec, q, T, contacts, progress, on_step)
             self._gaits, self.gait_stats, self.gait_log = runner.gaits, runner.stats, runner.log
             return out
@@ -392,8 +398,7 @@ class Planner:
                 interrupted = err
                 break
             except Exception as err:  # a bug: keep the finished steps, say so, then let it propagate
-                stopped = {"step": step, "time": t, "reason": "internal-error", "error": type(err).__name__,
-                           "message": f"step {step} (t = {t:.4g} s): internal error: {type(err).__name__}: {err}"}
+                stopped = _internal_record(step, t, err)
                 interrupted = err
                 break
             try:

@@ -69,15 +69,18 @@ class GaitRunner(LookAhead):
     Args:
         planner: The :class:`handplan.planner.Planner` (its ``gait`` a :class:`GaitSettings`).
         stop_record, interrupt_record, keep_finished: The planner's stop records (``handplan.planner``).
+        internal_record: The planner's record of an internal error (``meta.stopped`` for a bug).
         place, transfer: The placement and transfer functions (default: :mod:`handplan.gait.placement`'s
             ``choose_placement`` and :mod:`handplan.gait.transfer`'s ``plan_transfer``; tests pass scripted ones).
     """
 
-    def __init__(self, planner, stop_record, interrupt_record, keep_finished, place=None, transfer=None):
+    def __init__(self, planner, stop_record, interrupt_record, keep_finished, internal_record, place=None,
+                 transfer=None):
         self.pl = planner
         self.settings: GaitSettings = planner.gait
         self.k = len(planner.hand.fingertips)
         self.stop_record, self.interrupt_record, self.keep_finished = stop_record, interrupt_record, keep_finished
+        self.internal_record = internal_record
         self.place = place or getattr(planner, "gait_place", None) or default_place
         self.transfer = transfer or getattr(planner, "gait_transfer", None) or default_transfer
         self.qps: dict = {}
@@ -173,8 +176,7 @@ class GaitRunner(LookAhead):
                 interrupted = err
                 break
             except Exception as err:  # a bug: keep the finished steps, say so, then let it propagate
-                stopped = {"step": step, "time": t, "reason": "internal-error", "error": type(err).__name__,
-                           "message": f"step {step} (t = {t:.4g} s): internal error: {type(err).__name__}: {err}"}
+                stopped = self.internal_record(step, t, err)
                 interrupted = err
                 break
             qdot_prev = rec_step["qdot"]

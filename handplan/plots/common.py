@@ -342,6 +342,17 @@ def _mark_gaits(r: Result, axes: Any, contact: int | None = None) -> None:  # as
 
 
 # ----------------------------------------------------------------------------------------------------
+def _finish_panels(fig: Figure, ax: Any, r: Result, title: str) -> Figure:
+    """A panel figure's common end: gaits and the stop marked, every panel gridded with its legend, the title
+    (with the stop's suffix)."""
+    _mark_gaits(r, ax)
+    suffix = _mark_stop(r, ax)
+    for a in ax.ravel():
+        a.grid(True, alpha=0.3)
+        a.legend(loc="best", fontsize=8)
+    return _finish(fig, f"{title}{suffix}")
+
+
 # saving
 def save_figure(fig: Figure, outdir: str | os.PathLike, stem: str,
                 formats: str | Sequence[str] = ("png", "svg")) -> list[Path]:

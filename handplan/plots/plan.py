@@ -26,6 +26,7 @@ from handplan.plots.common import (
     _figure,
     _finger_joints,
     _finish,
+    _finish_panels,
     _formats,
     _joint_label,
     _label,
@@ -300,12 +301,7 @@ def fig_slip(r: Result, label: str | None = None) -> Figure:
     ax[0, 0].set_ylabel("slip speed |v\u209c| [m/s]")
     ax[1, 0].set_ylabel("spin \u03c9_z [rad/s]")
     ax[1, 0].set_xlabel("time [s]")
-    _mark_gaits(r, ax)
-    suffix = _mark_stop(r, ax)
-    for a in ax.ravel():
-        a.grid(True, alpha=0.3)
-        a.legend(loc="best", fontsize=8)
-    return _finish(fig, f"Slip speed and spin at each contact\n{_label(r, label)}{suffix}")
+    return _finish_panels(fig, ax, r, f"Slip speed and spin at each contact\n{_label(r, label)}")
 
 
 def fig_friction_ratio(r: Result, label: str | None = None) -> Figure:
@@ -395,12 +391,8 @@ def fig_grip(r: Result, label: str | None = None) -> Figure:
     ax[0, 0].set_ylabel("normal force F\u2099 [N]")
     ax[1, 0].set_ylabel("cone margin [N]")
     ax[1, 0].set_xlabel("time [s]")
-    _mark_gaits(r, ax)
-    suffix = _mark_stop(r, ax)
-    for a in ax.ravel():
-        a.grid(True, alpha=0.3)
-        a.legend(loc="best", fontsize=8)
-    return _finish(fig, f"Grip: normal force and distance from the friction cone's edge\n{_label(r, label)}{suffix}")
+    return _finish_panels(fig, ax, r,
+                          f"Grip: normal force and distance from the friction cone's edge\n{_label(r, label)}")
 
 
 

@@ -285,6 +285,20 @@ class Planner:
                 u_object=[g.contact.u_object for g in contacts], u_finger=[g.contact.u_finger for g in contacts],
                 psi=[g.contact.psi for g in contacts], gap=[g.contact.gap for g in contacts])
 
+    def _record_step(self, step: int, steps: int, rec_step: dict, rec: _Recorder, srec: _Recorder, q: np.ndarray,
+                     T: pin.SE3, contacts: list[ContactGeometry], progress: Callable[[int, int], None] | None,
+                     on_step: Callable[[int, dict], None] | None) -> None:
+        """Record step ``step`` (``rec_step``) and the state it reached, then call ``on_step`` and ``progress``."""
+        dt = self.settings.dt
+        srec.add(**rec_step)
+        self._record_state(rec, (step + 1) * dt, q, T, contacts)
+        if on_step is not None:
+            on_step(step, {**rec_step, "t": (step + 1) * dt, "q": q.copy(),
+                           "object_pose": np.concatenate((T.translation, pin.Quaternion(T.rotation).coeffs())),
+                           "contact_point": np.array([g.point for g in contacts])})
+        if progress is not None:
+            progress(step + 1, steps)
+
     def _step_state(self, step, t, q, qdot_prev, T, contacts, v_s, w, accel, index=None) -> tuple[StepState, list]:
         """The step's state over ``contacts``; ``index`` their fingertips (default: contact ``i`` on fingertip
         ``i``; a gait step passes the held ones)."""
@@ -403,14 +417,7 @@ class Planner:
                 break
             try:
                 qdot_prev = rec_step["qdot"]
-                srec.add(**rec_step)
-                self._record_state(rec, (step + 1) * dt, q, T, contacts)
-                if on_step is not None:
-                    on_step(step, {**rec_step, "t": (step + 1) * dt, "q": q.copy(),
-                                   "object_pose": np.concatenate((T.translation, pin.Quaternion(T.rotation).coeffs())),
-                                   "contact_point": np.array([g.point for g in contacts])})
-                if progress is not None:
-                    progress(step + 1, steps)
+                self._record_step(step, steps, rec_step, rec, srec, q, T, contacts, progress, on_step)
             except KeyboardInterrupt as err:  # while recording a step or in a callback: keep the finished steps
                 done = _keep_finished(rec, srec)
                 stopped = _interrupt_record(done, done * dt, err)

@@ -181,7 +181,7 @@ class GaitRunner(LookAhead):
                 break
             qdot_prev = rec_step["qdot"]
             try:
-                self._record(step, steps, rec_step, rec, srec, q, T, contacts, progress, on_step)
+                pl._record_step(step, steps, rec_step, rec, srec, q, T, contacts, progress, on_step)
             except KeyboardInterrupt as err:
                 done = self.keep_finished(rec, srec)
                 stopped = self.interrupt_record(done, done * dt, err)
@@ -196,19 +196,6 @@ class GaitRunner(LookAhead):
             a.record["touchdown_step"] = None
         self.stats["kept_release_time"] = sum(self._costs.get(id(g), 0.0) for g in self.gaits)
         return stopped, stop_error, interrupted
-
-    def _record(self, step: int, steps: int, rec_step: dict, rec, srec, q: np.ndarray, T: pin.SE3, contacts: list,
-                progress, on_step) -> None:
-        """Record step ``step`` and the state it reached; then the callbacks (as ``Planner._steps``)."""
-        dt = self.pl.settings.dt
-        srec.add(**rec_step)
-        self.pl._record_state(rec, (step + 1) * dt, q, T, contacts)
-        if on_step is not None:
-            on_step(step, {**rec_step, "t": (step + 1) * dt, "q": q.copy(),
-                           "object_pose": np.concatenate((T.translation, pin.Quaternion(T.rotation).coeffs())),
-                           "contact_point": np.array([g.point for g in contacts])})
-        if progress is not None:
-            progress(step + 1, steps)
 
     def _plan_step(self, step: int, t: float, q: np.ndarray, qdot_prev: np.ndarray, T: pin.SE3, contacts: list,
                    away: dict, snaps: dict) -> tuple[dict, np.ndarray, pin.SE3, list]:

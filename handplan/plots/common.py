@@ -342,6 +342,15 @@ def _mark_gaits(r: Result, axes: Any, contact: int | None = None) -> None:  # as
 
 
 # ----------------------------------------------------------------------------------------------------
+def _finish_finger(fig: Figure, ax: Any, r: Result, finger: int, title: str) -> Figure:
+    """A one-finger figure's common end: grid, the finger's gaits and the stop marked, legend, title."""
+    ax.grid(True, alpha=0.3)
+    _mark_gaits(r, [ax], finger)
+    suffix = _mark_stop(r, [ax])
+    ax.legend(loc="best", fontsize=8)
+    return _finish(fig, f"{title}{suffix}")
+
+
 def _finish_panels(fig: Figure, ax: Any, r: Result, title: str) -> Figure:
     """A panel figure's common end: gaits and the stop marked, every panel gridded with its legend, the title
     (with the stop's suffix)."""

@@ -26,6 +26,7 @@ from handplan.plots.common import (
     _figure,
     _finger_joints,
     _finish,
+    _finish_finger,
     _finish_panels,
     _formats,
     _joint_label,
@@ -101,11 +102,7 @@ def fig_contact_forces(r: Result, finger: int, label: str | None = None) -> Figu
     _min_span(ax, 0.01)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("contact force on the object [N]")
-    ax.grid(True, alpha=0.3)
-    _mark_gaits(r, [ax], finger)
-    suffix = _mark_stop(r, [ax])
-    ax.legend(loc="best", fontsize=8)
-    return _finish(fig, f"Contact force of {name} (palm frame)\n{_label(r, label)}{suffix}")
+    return _finish_finger(fig, ax, r, finger, f"Contact force of {name} (palm frame)\n{_label(r, label)}")
 
 
 def fig_joint_velocities(r: Result, finger: int, label: str | None = None) -> Figure:
@@ -129,11 +126,7 @@ def fig_joint_velocities(r: Result, finger: int, label: str | None = None) -> Fi
     _min_span(ax, 0.01)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("joint velocity [rad/s]")
-    ax.grid(True, alpha=0.3)
-    _mark_gaits(r, [ax], finger)
-    suffix = _mark_stop(r, [ax])
-    ax.legend(loc="best", fontsize=8)
-    return _finish(fig, f"Joint velocities of {name}\n{_label(r, label)}{suffix}")
+    return _finish_finger(fig, ax, r, finger, f"Joint velocities of {name}\n{_label(r, label)}")
 
 
 def _coord_labels(shape: str | None) -> tuple[str, str]:

@@ -101,6 +101,13 @@ def _keep_finished(rec: _Recorder, srec: _Recorder) -> int:
     return n
 
 
+def _cross_floats(a: Sequence[float], b: Sequence[float]) -> list[float]:
+    """The cross product of two 3-vectors of Python floats (the formula of ``geometry._vec.cross``)."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]
+
+
 def _contact_step_error(step: int, t: float, i: int, tip, object_surface, err: HandplanError) -> PlanningError:
     """The planning error of contact ``i`` whose update failed: the surface whose domain it left, or why."""
     if isinstance(err, SurfaceDomainError):
@@ -304,33 +311,39 @@ class Planner:
         ``i``; a gait step passes the held ones)."""
         hand, obj, dt = self.hand, self.obj, self.settings.dt
         k, n = len(contacts), hand.nq
-        a = np.empty((k, 3))
-        B = np.empty((k, 3, n))
-        c = np.empty((k, 3))
-        D = np.empty((k, 3, n))
-        W = np.empty((k, 6, 3))
         R = T.rotation
         com = T.translation + R @ obj.com
-        jacobians = []
-        flip = _FLIP
-        for i, g in enumerate(contacts):
-            L = g.frame
-            J = hand.point_jacobian(i if index is None else index[i], g.g_finger.point)
-            jacobians.append(J)
-            a[i] = L.T @ (v_s + cross(w, g.point))
-            B[i] = L.T @ J[:3]
-            c[i] = L.T @ w
-            D[i] = L.T @ J[3:]
-            Lf = L * flip  # local (Fx, Fy, Fn) -> palm-frame force; Fn pushes along -z_o
-            W[i, :3] = Lf
-            W[i, 3:] = pin.skew(g.point - com) @ Lf
+        jacobians = [hand.point_jacobian(i if index is None else index[i], g.g_finger.point)
+                     for i, g in enumerate(contacts)]
+        # every contact at once: the same products as one contact at a time (numpy's matmul makes the
+        # same BLAS call for each stacked matrix), so the same numbers (tests/test_step_core.py)
+        frames = np.array([g.frame for g in contacts]).reshape(k, 3, 3)
+        points = np.array([g.point for g in contacts]).reshape(k, 3)
+        Lt = frames.transpose(0, 2, 1)
+        J = np.array(jacobians).reshape(k, 6, n)
+        B = np.matmul(Lt, J[:, :3])
+        D = np.matmul(Lt, J[:, 3:])
+        # the small vectors in Python floats: the same double arithmetic as numpy's, without its overhead
+        wl, (v0, v1, v2), pts, (c0, c1, c2) = w.tolist(), v_s.tolist(), points.tolist(), com.tolist()
+        v = np.array([(v0 + x, v1 + y, v2 + z) for x, y, z in (_cross_floats(wl, p) for p in pts)])  # v_s + w x p
+        a = np.matmul(Lt, v.reshape(k, 3, 1)).reshape(k, 3)
+        c = np.matmul(Lt, w)
+        Lf = frames * _FLIP  # local (Fx, Fy, Fn) -> palm-frame force; Fn pushes along -z_o
+        # pin.skew of each contact's point about the centre of mass
+        S = np.array([((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0))
+                      for x, y, z in ((px - c0, py - c1, pz - c2) for px, py, pz in pts)]).reshape(k, 3, 3)
+        W = np.empty((k, 6, 3))
+        W[:, :3] = Lf
+        W[:, 3:] = np.matmul(S, Lf)
         a_o, alpha = accel
-        r = com - T.translation
-        a_com = a_o + cross(alpha, r) + cross(w, cross(w, r))
+        r = (com - T.translation).tolist()
+        wr = _cross_floats(wl, r)
+        a_com = [x + y + z for x, y, z in zip(a_o.tolist(), _cross_floats(alpha.tolist(), r), _cross_floats(wl, wr))]
         Iw = R @ obj.inertia @ R.T
-        wrench = np.concatenate((obj.mass * (a_com - self.gravity), Iw @ alpha + cross(w, Iw @ w)))
-        st = StepState(step, t, dt, q.copy(), qdot_prev.copy(), a, B, c, D,
-                       np.array([g.frame for g in contacts]), np.array([g.point for g in contacts]),
+        m = obj.mass
+        wrench = np.array([m * (x - y) for x, y in zip(a_com, self.gravity.tolist())]
+                          + [x + y for x, y in zip((Iw @ alpha).tolist(), _cross_floats(wl, (Iw @ w).tolist()))])
+        st = StepState(step, t, dt, q.copy(), qdot_prev.copy(), a, B, c, D, frames, points,
                        np.array([g.contact.gap for g in contacts]), W, wrench, self.settings.mu)
         return st, jacobians
 

@@ -397,3 +397,70 @@ def test_selector_uses_the_split_and_counts_its_paths():
     stats = sel.split.stats
     assert stats["shortcut"] + stats["proxsuite"] + stats["daqp"] > 0
     assert stats["failed"] == 0
+
+
+def _reference_state(pl, step, t, q, qdot_prev, T, contacts, v_s, w, accel, index=None):
+    """The step state written one contact at a time (eq. 10's a, B, c, D; the wrench map with Pinocchio's skew;
+    the wrench with numpy's vectors): what ``Planner._step_state`` computed before it did every contact at once."""
+    import pinocchio as pin
+
+    from handplan.geometry._vec import cross
+
+    k, n, R, obj = len(contacts), pl.hand.nq, T.rotation, pl.obj
+    com = T.translation + R @ obj.com
+    a, B, c, D, W = np.empty((k, 3)), np.empty((k, 3, n)), np.empty((k, 3)), np.empty((k, 3, n)), np.empty((k, 6, 3))
+    for i, g in enumerate(contacts):
+        L = g.frame
+        J = pl.hand.point_jacobian(i if index is None else index[i], g.g_finger.point)
+        a[i] = L.T @ (v_s + cross(w, g.point))
+        B[i], c[i], D[i] = L.T @ J[:3], L.T @ w, L.T @ J[3:]
+        Lf = L * np.array([1.0, 1.0, -1.0])
+        W[i, :3] = Lf
+        W[i, 3:] = pin.skew(g.point - com) @ Lf
+    a_o, alpha = accel
+    r = com - T.translation
+    a_com = a_o + cross(alpha, r) + cross(w, cross(w, r))
+    Iw = R @ obj.inertia @ R.T
+    wrench = np.concatenate((obj.mass * (a_com - pl.gravity), Iw @ alpha + cross(w, Iw @ w)))
+    return {"a": a, "B": B, "c": c, "D": D, "wrench_map": W, "wrench": wrench,
+            "frames": np.array([g.frame for g in contacts]), "points": np.array([g.point for g in contacts])}
+
+
+def test_step_state_equals_the_state_written_contact_by_contact():
+    """``Planner._step_state`` (every contact at once, the small vectors in Python floats) gives the numbers of
+    the contact-by-contact formulas bit for bit, also for a subset of the fingertips (``index``, as a gait
+    step passes the held ones); the joints' bound groups, worked out when read, are those of the limits."""
+    pl = paper_planner("min-joint-velocity", "rolling")
+    calls = []
+    step_state = pl._step_state
+
+    def spy(*args, **kw):
+        calls.append(args)
+        return step_state(*args, **kw)
+
+    pl._step_state = spy
+    pl.run(steps=40)
+    del pl._step_state
+    for args in calls[::6]:
+        step, t, q, qdot_prev, T, contacts, v_s, w, accel = args
+        pl.hand.update(q)
+        for sub, index in ((contacts, None), (contacts[1:], [1, 2])):
+            st, jac = pl._step_state(step, t, q, qdot_prev, T, sub, v_s, w, accel, index=index)
+            ref = _reference_state(pl, step, t, q, qdot_prev, T, sub, v_s, w, accel, index=index)
+            for name, value in ref.items():
+                got = getattr(st, name)
+                assert got.shape == value.shape and np.array_equal(got, value), name
+                assert np.array_equal(np.signbit(got), np.signbit(value)), name
+            assert len(jac) == len(sub) and st.a.flags.c_contiguous
+        prep = pl.step_qp.prepare(st)
+        lo, hi = np.full(st.n, -INF), np.full(st.n, INF)
+        groups = [[] for _ in range(st.n)]
+        for lim in pl.step_qp.limits:
+            b = lim.qdot_bounds(st)
+            if b is not None:
+                for j in range(st.n):
+                    if b[0][j] > lo[j] or b[1][j] < hi[j]:
+                        groups[j].append(lim.group)
+                lo, hi = np.maximum(lo, b[0]), np.minimum(hi, b[1])
+        assert [list(g) for g in prep.qdot_groups] == groups and len(prep.qdot_groups) == st.n
+        assert np.array_equal(prep.qdot_lower, lo) and np.array_equal(prep.qdot_upper, hi)

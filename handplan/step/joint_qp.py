@@ -61,6 +61,8 @@ from handplan.step.state import StepState
 #: Built-in objective terms whose Hessian depends only on the weight, the sizes and ``dt`` (exact types:
 #: a subclass may override ``cost``).
 _CONSTANT_HESSIAN = frozenset({JointVelocityCost, ContactForceCost, SlipCost, SpinCost, JointAccelerationCost})
+#: Built-in limits whose ``qdot_bounds`` are new arrays at every call (kept as they are by :class:`BoundGroups`).
+_FRESH_BOUNDS = frozenset({JointPositionLimit, JointVelocityLimit, JointAccelerationLimit})
 #: Built-in limits whose rows ``(C, l, u)`` depend only on these parameters, the sizes and ``mu`` (exact types);
 #: limits with no rows map to ``()``.
 _CONSTANT_ROWS = {
@@ -68,6 +70,49 @@ _CONSTANT_ROWS = {
     NormalForceLimit: lambda lim: (lim.minimum, lim.maximum),
     GripMarginLimit: lambda lim: (lim.margin, lim.facets),
 }
+
+
+class BoundGroups(Sequence):
+    """Each joint's list of the groups of the limits that tighten its velocity bounds (``Prepared.qdot_groups``):
+    a limit tightens joint ``j`` when its bound is above (below) the bounds of the limits before it. Worked
+    out when first read: the step itself never reads them (the diagnosis may).
+
+    Args:
+        n: Number of joints.
+        bounds: ``(group, lower, upper)`` of each limit that bounds the joint velocities, in order [rad/s].
+    """
+
+    __slots__ = ("_n", "_bounds", "_groups")
+
+    def __init__(self, n: int, bounds: list):
+        self._n = n
+        self._bounds = bounds
+        self._groups: list | None = None
+
+    def _lists(self) -> list:
+        if self._groups is None:
+            n = self._n
+            lo, hi = np.full(n, -INF), np.full(n, INF)
+            groups: list = [[] for _ in range(n)]
+            for group, bl, bu in self._bounds:
+                for j, tighter in enumerate(((bl > lo) | (bu < hi)).tolist()):
+                    if tighter:
+                        groups[j].append(group)
+                lo, hi = np.maximum(lo, bl), np.minimum(hi, bu)
+            self._groups = groups
+        return self._groups
+
+    def __getitem__(self, j):
+        return self._lists()[j]
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Sequence) and list(self) == list(other)
+
+    def __repr__(self) -> str:
+        return repr(self._lists())
 
 
 class Prepared(NamedTuple):
@@ -81,7 +126,7 @@ class Prepared(NamedTuple):
     y0: np.ndarray
     qdot_lower: np.ndarray
     qdot_upper: np.ndarray
-    qdot_groups: list
+    qdot_groups: Sequence[list]
     Cy: np.ndarray
     ly: np.ndarray
     uy: np.ndarray
@@ -182,6 +227,7 @@ class StepQP:
         self._objective_cache: dict = {}
         self._rows_cache: dict = {}
         self._yq: np.ndarray | None = None
+        self._lo_inf: np.ndarray | None = None
 
     # ------------------------------------------------------------------------------------------------
     def prepare(self, state: StepState) -> Prepared:
@@ -204,20 +250,31 @@ class StepQP:
         y0[s0:s0 + 2 * k] = state.a[:, :2].reshape(2 * k)
         Yq[w0:w0 + k] = -state.D[:, 2]
         y0[w0:w0 + k] = state.c[:, 2]
-        lo = np.full(n, -INF)
-        hi = np.full(n, INF)
-        groups = [[] for _ in range(n)]
+        lo = lo0 = self._no_bounds(n)
+        hi = hi0 = -lo0
+        bounds = []  # (group, lower, upper) of each bounding limit, in order
         for lim in self.limits:
             b = lim.qdot_bounds(state)
             if b is not None:
                 bl, bu = _as_n(b[0], n), _as_n(b[1], n)
-                for j, tighter in enumerate(((bl > lo) | (bu < hi)).tolist()):
-                    if tighter:
-                        groups[j].append(lim.group)
+                if type(lim) not in _FRESH_BOUNDS:  # a user limit may reuse its arrays: keep this step's
+                    bl, bu = np.array(bl), np.array(bu)
+                bounds.append((lim.group, bl, bu))
                 lo = np.maximum(lo, bl)
                 hi = np.minimum(hi, bu)
+        if lo is lo0:  # no limit bounds the joint velocities
+            lo, hi = lo0.copy(), hi0.copy()
         Cy, ly, uy, rgroups = self._rows(state)
-        return Prepared(state, Hy, gy, offset, Yq, y0, lo, hi, groups, Cy, ly, uy, list(rgroups))
+        return Prepared(state, Hy, gy, offset, Yq, y0, lo, hi, BoundGroups(n, bounds), Cy, ly, uy, list(rgroups))
+
+    def _no_bounds(self, n: int) -> np.ndarray:
+        """``n`` times ``-INF`` (kept per size, read-only; ``prepare`` hands out copies or new arrays)."""
+        t = self._lo_inf
+        if t is None or t.shape != (n,):
+            t = np.full(n, -INF)
+            t.setflags(write=False)
+            self._lo_inf = t
+        return t
 
     def _yq_template(self, n: int, ny: int) -> np.ndarray:
         """``(ny, n)`` zeros with the identity on the first ``n`` rows (kept per size, read-only)."""

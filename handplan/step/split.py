@@ -126,8 +126,8 @@ class SplitStep(KinematicPart, ForcePart):
         Yk = prep.Yq[kin]
         y0k = prep.y0[kin]
         gk = prep.gy[kin]
-        self.Hq = np.ascontiguousarray(Yk.T @ Hkk @ Yk)
-        self.gq = np.ascontiguousarray(Yk.T @ (Hkk @ y0k + gk))
+        self.Hq = Yk.T @ Hkk @ Yk  # matmul's results are C-contiguous, as the kernels want them
+        self.gq = Yk.T @ (Hkk @ y0k + gk)
         self.cq = float(0.5 * y0k @ Hkk @ y0k + gk @ y0k)
         self.Hf = Hf
         self.gf = prep.gy[f]
@@ -150,7 +150,7 @@ class SplitStep(KinematicPart, ForcePart):
         self.maint_rhs = sq.gap_gain * st.gap / st.dt - st.a[:, 2]
         self.Wstack = st.wrench_map.transpose(1, 0, 2).reshape(6, 3 * k)  # (6, 3k): [W_1 ... W_k] (a copy)
         self.qlo, self.qhi = prep.qdot_lower, prep.qdot_upper
-        self.bad_bounds = bool(np.any(self.qlo > self.qhi + 1e-12))
+        self.bad_bounds = bool((self.qlo > self.qhi + 1e-12).any())
         self._pyramids(sq)
         self._perp: dict = {}
         self.cache_kin: dict = {}

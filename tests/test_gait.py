@@ -267,3 +267,35 @@ def test_the_look_ahead_releases_the_index_before_the_limit_that_stops_the_examp
     hand = s.build_planner().hand
     ex = laws.limit_excess(plan, hand.lower, hand.upper, lim["velocity"], lim["acceleration"])
     assert ex["position"] <= 1e-9 and ex["velocity"] <= 1e-9 and ex["acceleration"] <= 1e-9
+
+
+@pytest.mark.slow
+def test_the_turning_example_to_its_stop_keeps_the_laws(tmp_path):
+    """examples/allegro_sphere_turn.toml (2 pi about palm z, the look-ahead on) planned to where it stops
+    (docs/gaiting.md: 485 steps, the thumb at its fingertip's rim): further than the 469 steps before the
+    placement looked along the motion; the laws from the saved file, and at least 2 mm between a moving
+    fingertip and the ball over the middle 40 % of every transfer (forward kinematics done here)."""
+    s = Scenario.load("examples/allegro_sphere_turn.toml")
+    path = tmp_path / "turn.npz"
+    r = s.build_planner().run(out=path, on_stop="return")
+    assert r.n_steps >= 480 and len(r.gaits) >= 5, r.stopped
+    plan = laws.Plan(path)
+    fres, mres = laws.balance_residual(plan)
+    assert fres.max() < 1e-8 and mres.max() < 1e-8
+    assert laws.released_force(plan) == 0.0
+    Fn, Ft, _ = laws.force_parts(plan)
+    active = laws.active_flags(plan)
+    assert laws.cone_excess(Ft, Fn, s.build_planner().settings.mu)[active].max() <= 1e-12
+    model = laws.urdf_model(plan)
+    assert np.abs(laws.recomputed_gap(plan, model)[laws.contact_states(plan)]).max() < 1e-6
+    assert laws.clearance(plan, model).min() > 0
+    for g in r.gaits:
+        if g["touchdown_step"] is None:
+            continue
+        s0, s1 = g["release_step"], g["touchdown_step"]
+        rows = list(range(s0 + int(math.ceil(0.3 * (s1 - s0))), s0 + int(0.7 * (s1 - s0)) + 1))
+        assert laws.recomputed_gap(plan, model, rows)[rows, g["contact"]].min() >= 0.002 - 1e-8, g
+    lim = r.meta["scenario"]["limits"]
+    hand = s.build_planner().hand
+    ex = laws.limit_excess(plan, hand.lower, hand.upper, lim["velocity"], lim["acceleration"])
+    assert ex["position"] <= 1e-9 and ex["velocity"] <= 1e-9 and ex["acceleration"] <= 1e-9

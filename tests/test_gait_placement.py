@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from handplan.exceptions import PlanningError
+from handplan.exceptions import ParameterError, PlanningError
 from handplan.gait.errors import PlacementError
 from handplan.gait.placement import candidate_grid, choose_placement, friction_margin
 from handplan.geometry.contact import find_contacts
@@ -155,3 +155,45 @@ def test_friction_margin_against_hand_computed_values():
     # a weight pulling the object away from a single contact is held only by pulling: -m g / N
     d2 = friction_margin(pts[:1], [L0], np.zeros(3), m, -g, mu, N, fmax)
     assert d2 == pytest.approx(-m * 9.81 / N, rel=1e-7)
+
+
+@pytest.fixture(scope="module")
+def planned(allegro):
+    """The example planned without gaiting (rolling, min-joint-velocity) for 60 steps."""
+    return allegro.run(steps=60)
+
+
+@pytest.mark.parametrize("contact", [0, 2, 3])
+def test_rolling_ahead_predicts_the_planners_own_rolling(allegro, planned, contact):
+    """roll_ahead from the plan's state at step 20 (after the ramp) over 0.2 s lands where the planner's
+    own steps took the finger (its joints and the fingertip coordinates at step 60), to the Euler error."""
+    from handplan.gait.kinematics import TipKinematics, roll_ahead
+
+    dt = allegro.settings.dt
+    q, uf = np.asarray(planned.arrays["q"]), np.asarray(planned.arrays["u_finger"])
+    kin = TipKinematics(allegro.hand)
+    idx = kin.indices(contact)
+    roll = roll_ahead(kin, contact, allegro.obj, allegro.motion, 20 * dt, q[20], idx, allegro.hand.lower,
+                      allegro.hand.upper, np.full(allegro.hand.nq, 7.0), 0.2, h=dt)
+    assert roll.life == pytest.approx(0.2) and len(roll.times) == 41
+    assert np.max(np.abs(roll.u_finger - uf[60, contact])) < 5e-3
+    assert np.max(np.abs(uf[60, contact] - uf[20, contact])) > 5 * np.max(np.abs(roll.u_finger - uf[60, contact]))
+    cp = np.asarray(planned.arrays["contact_point"])
+    assert np.linalg.norm(roll.points[-1] - cp[60, contact]) < 5e-4
+
+
+def test_a_placement_scored_along_the_motion(allegro):
+    """Given the motion and the touchdown time, the margins along the roll are at most those at touchdown,
+    the life is within the look, and the held contact predicted to fail first is named."""
+    T = allegro.motion.pose(0.3)
+    held = held_contacts(allegro, 0.3, 0)
+    pl = choose_placement(allegro.hand, allegro.obj, T, allegro.q0, 0, held, 0.8, np.array([-9.81, 0, 0]),
+                          object_motion=allegro.motion, touchdown_time=0.3, duration=0.3, look=0.6)
+    check_touches(allegro, T, pl)
+    m = pl.margins
+    assert m["rolled_rim"] <= m["rim"] + 1e-12 and m["rolled_joint_limit"] <= m["joint_limit"] + 1e-12
+    assert 0 < m["life"] <= 0.6 + 1e-12 and m["next_release"] in held
+    assert 0.0 <= m["next_time"] <= 0.9 + 1e-9 and math.isfinite(m["next_friction"])
+    with pytest.raises(ParameterError, match="touchdown_time"):
+        choose_placement(allegro.hand, allegro.obj, T, allegro.q0, 0, held, 0.8, np.zeros(3),
+                         object_motion=allegro.motion)

@@ -222,3 +222,25 @@ def test_a_placement_within_the_transfers_speed(allegro):
     near = choose_placement(hand, obj, motion.pose(T), q0, 3, held, 0.8, GRAVITY, velocity_limit=v, duration=T)
     assert near.margins["travel"] <= bound and np.max(np.abs(near.q - q0)) <= bound
     assert not np.array_equal(near.u_object, free.u_object)
+
+
+def test_the_steps_accelerations_along_the_path_are_checked(allegro):
+    """With the steps' acceleration limit, the joint velocities a step takes along the path,
+    (q(t + dt) - q(t)) / dt recomputed here on the steps' grid, change by at most a dt a step from the
+    velocities before the release; a limit the path cannot keep is refused before any step is planned."""
+    pl, motion = allegro
+    hand, obj, q0 = pl.hand, pl.obj, pl.q0
+    T0 = motion.pose(0.0)
+    cs = find_contacts(hand, q0, obj, T0.rotation, T0.translation)
+    held = {i: c.contact.u_object for i, c in enumerate(cs) if i != 0}
+    place = choose_placement(hand, obj, motion.pose(0.3), q0, 0, held, 0.8, GRAVITY)
+    dt, a = 0.005, 200.0
+    path = plan_transfer(hand, obj, motion, 0, q0, 0.0, 0.3, place, dt=dt, acceleration_limit=a,
+                         qdot_release=np.zeros(hand.nq))
+    qs = np.array([path.q(k * dt) for k in range(61)])
+    v = np.vstack((np.zeros(len(path.joints)), np.diff(qs, axis=0) / dt))
+    assert np.max(np.abs(np.diff(v, axis=0))) <= a * dt * (1 + 1e-9)
+    with pytest.raises(TransferError) as info:
+        plan_transfer(hand, obj, motion, 0, q0, 0.0, 0.3, place, dt=dt, acceleration_limit=1.0,
+                      qdot_release=np.zeros(hand.nq))
+    assert info.value.reason == "transfer-limits" and "rad/s^2" in str(info.value)

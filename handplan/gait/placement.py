@@ -31,6 +31,15 @@ each one:
 - :math:`d_q` [rad]: the travel, :math:`\max_j |q_j - q_j^{given}|` over the finger's chain: how far its
   joints must move from the given ones (at release, the transfer's amplitude; reference :math:`r_t` = 1 rad).
 
+**Along the motion to come** (given the object's motion and the touchdown time): the ``rolled`` best
+candidates of the provisional score are rolled ahead for ``look`` seconds
+(:func:`handplan.gait.kinematics.roll_ahead`, the planner's rolling kinematics of that finger), and
+:math:`m_q, m_r` become their smallest values along the roll; the score adds
+:math:`w_l\, l / T_{look}` (``l`` the time until the roll meets a limit, the rim or a speed limit) and
+:math:`w_n \max(\min(\delta_n / \delta_{max}, 1), -1)`, :math:`\delta_n` the friction margin, at its
+predicted release, of the set without the held contact predicted to fail first (rolled from the release,
+the new contact at its rolled point): a placement that lets the next finger go.
+
 The weights are :data:`WEIGHTS` (1 for the margins, 0.5 for the travel). The largest score wins; ties go
 to the earliest candidate, and nothing is random (the grasp IK's starts are seeded), so the choice is
 deterministic.
@@ -48,13 +57,16 @@ import pinocchio as pin
 
 from handplan.exceptions import GraspError, HandplanError, ParameterError
 from handplan.gait.errors import PlacementError
+from handplan.gait.kinematics import Roll, TipKinematics, domain_margin, roll_ahead
 from handplan.model.grasp import solve_grasp
 from handplan.model.hand import HandModel
 from handplan.model.objects import ObjectModel
 
 #: Score weights and references: term -> (weight, reference). ``joint_limit`` [rad], ``rim`` [rad],
-#: ``friction``: its reference is ``force_max / facets`` [N] (``None`` here), ``travel`` [rad].
-WEIGHTS = {"joint_limit": (1.0, 0.5), "rim": (1.0, math.pi / 4), "friction": (1.0, None), "travel": (0.5, 1.0)}
+#: ``friction`` and ``next_friction``: their reference is ``force_max / facets`` [N] (``None`` here),
+#: ``travel`` [rad], ``life``: its reference is the roll's ``look`` [s] (``None``).
+WEIGHTS = {"joint_limit": (1.0, 0.5), "rim": (1.0, math.pi / 4), "friction": (1.0, None), "travel": (0.5, 1.0),
+           "next_friction": (1.0, None), "life": (1.0, None)}
 
 
 @dataclass(frozen=True)
@@ -83,15 +95,6 @@ class Placement:
 
 def _is_angle(surface, j: int) -> bool:
     return surface.coordinate_units[j] == "rad"
-
-
-def _domain_margin(surface, u) -> float:
-    """Distance of ``u`` to the edges of ``surface``'s chart (its own units; ``inf`` when unbounded)."""
-    m = math.inf
-    for j in range(2):
-        lo, hi = surface.bounds[j]
-        m = min(m, u[j] - lo, hi - u[j])
-    return float(m)
 
 
 def candidate_grid(surface, n1: int = 9, n2: int = 16, margin: float = 0.08) -> list[np.ndarray]:
@@ -165,17 +168,17 @@ def friction_margin(points, frames, com, mass: float, gravity, mu: float, facets
         G[:3, i * facets:(i + 1) * facets] = E
         G[3:, i * facets:(i + 1) * facets] = np.cross(r, E.T).T
     w = np.concatenate((mass * np.asarray(gravity, dtype=float), np.zeros(3)))
+    # lambda = mu + delta with mu >= 0: the same optimum, as a programme with bounds and k rows (faster)
     n = k * facets
     c = np.zeros(n + 1)
     c[-1] = -1.0
-    A_eq = np.hstack((G, np.zeros((6, 1))))
-    A_ub = np.zeros((n + k, n + 1))
-    A_ub[:n, :n] = -np.eye(n)
-    A_ub[:n, -1] = 1.0
+    A_eq = np.hstack((G, G.sum(axis=1, keepdims=True)))
+    A_ub = np.zeros((k, n + 1))
     for i in range(k):
-        A_ub[n + i, i * facets:(i + 1) * facets] = 1.0
-    b_ub = np.concatenate((np.zeros(n), np.full(k, float(force_max))))
-    res = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=-w, bounds=[(None, None)] * (n + 1), method="highs")
+        A_ub[i, i * facets:(i + 1) * facets] = 1.0
+    A_ub[:, -1] = facets
+    res = linprog(c, A_ub=A_ub, b_ub=np.full(k, float(force_max)), A_eq=A_eq, b_eq=-w,
+                  bounds=[(0.0, None)] * n + [(None, None)], method="highs")
     if res.status != 0:
         return -math.inf
     return float(res.x[-1])
@@ -196,131 +199,191 @@ def _subhand(hand: HandModel, i: int) -> HandModel:
     return per[i]
 
 
-class TipKinematics:
-    """Forward kinematics and fingertip Jacobians of a hand on a private ``pin.Data`` (the hand's own
-    state, :meth:`HandModel.update`, is left alone)."""
+class _Search:
+    """The context of one :func:`choose_placement` (its arguments and what is computed once from them)."""
 
-    def __init__(self, hand: HandModel) -> None:
-        self.hand, self.model = hand, hand.model
-        self.data = hand.model.createData()
-        self.frames = [self.model.getFrameId(t.link) for t in hand.fingertips]
-        self.joints = [self.model.frames[f].parentJoint for f in self.frames]
-        # the tip sphere's centre as a frame placement relative to its parent joint (HandModel's chart)
-        self._centre_in_joint = [self.model.frames[f].placement * pin.SE3(np.eye(3), np.asarray(t.centre, dtype=float))
-                                 for f, t in zip(self.frames, hand.fingertips)]
+    def __init__(self, hand, obj, T, q, contact, held_u_object, mu, gravity, kw) -> None:
+        self.hand, self.obj, self.contact, self.mu, self.gravity = hand, obj, contact, mu, gravity
+        self.q, self.tip, k = q, hand.fingertips[contact], len(hand.fingertips)
+        self.lower = np.asarray(hand.lower if kw["lower"] is None else kw["lower"], dtype=float)
+        self.upper = np.asarray(hand.upper if kw["upper"] is None else kw["upper"], dtype=float)
+        self.kw, self.w = kw, {**WEIGHTS, **(kw["weights"] or {})}
+        self.R, self.p = np.asarray(T.rotation), np.asarray(T.translation)
+        self.kin = kin = TipKinematics(hand)
+        kin.update(q)
+        self.idx = kin.indices(contact)
+        self.base, self.reach = kin.reach(contact)
+        tip = self.tip
+        self.radius = getattr(tip.surface, "radius", float(np.max(getattr(tip.surface, "axes", [0.0]))))
+        self.others = [(kin.centre(j), getattr(hand.fingertips[j].surface, "radius", 0.0)) for j in range(k)
+                       if j != contact]
+        self.held = sorted(int(j) for j in held_u_object if int(j) != contact)
+        gs = [obj.surface.at(np.asarray(held_u_object[j], dtype=float), contact=j) for j in self.held]
+        self.held_pts = [self.p + self.R @ g.point for g in gs]
+        self.held_frames = [self.R @ g.frame for g in gs]
+        self.com = self.p + self.R @ obj.com
+        self.f_ref = kw["force_max"] / kw["facets"] if self.w["friction"][1] is None else self.w["friction"][1]
+        reach_j = np.full(len(self.idx), math.inf if kw["max_travel"] is None else float(kw["max_travel"]))
+        v, dur = kw["velocity_limit"], kw["duration"]
+        self.vmax = np.broadcast_to(np.asarray(hand.velocity_limit if v is None else v, dtype=float), (hand.nq,))
+        if v is not None and dur is not None:
+            vj = self.vmax[self.idx]
+            reach_j = np.minimum(reach_j, np.where((vj > 0) & np.isfinite(vj), 0.8 * vj * float(dur) / 1.875, np.inf))
+        self.reach_j = reach_j
+        self.next = self._next_release() if kw["motion"] is not None else None
 
-    def update(self, q, jacobians: bool = False) -> None:
-        """Forward kinematics at ``q`` [rad] (and the joint Jacobians when ``jacobians``)."""
-        q = np.asarray(q, dtype=float)
-        if jacobians:
-            pin.computeJointJacobians(self.model, self.data, q)
-            pin.updateFramePlacements(self.model, self.data)
-        else:
-            pin.framesForwardKinematics(self.model, self.data, q)
+    def too_far(self, qn) -> bool:
+        return bool(len(self.idx)) and bool(np.any(np.abs(qn[self.idx] - self.q[self.idx]) > self.reach_j))
 
-    def centre(self, i: int) -> np.ndarray:
-        """Fingertip ``i``'s chart origin (the tip sphere's centre) in the palm frame [m]."""
-        tip = self.hand.fingertips[i]
-        return self.data.oMf[self.frames[i]].act(np.asarray(tip.centre, dtype=float))
+    def look(self) -> float:
+        """How far ahead a new contact is rolled [s]: ``look``, or the other fingers' gaits (``k - 1``
+        times the time away), or 1 s."""
+        kw = self.kw
+        if kw["look"] is not None:
+            return float(kw["look"])
+        return (len(self.hand.fingertips) - 1) * float(kw["duration"]) if kw["duration"] else 1.0
 
-    def chart_pose(self, i: int) -> pin.SE3:
-        """Fingertip ``i``'s chart frame in the palm frame."""
-        tip = self.hand.fingertips[i]
-        return self.data.oMf[self.frames[i]] * pin.SE3(tip.rotation, np.asarray(tip.centre, dtype=float))
+    def _next_release(self):
+        """The held contact predicted to fail first after the touchdown (rolled from the release, at the
+        given ``q``, over the time away and :meth:`look`), its time and the other held rolls:
+        ``(contact, time, {contact: Roll})`` (``None`` without held contacts)."""
+        kw = self.kw
+        t1 = float(kw["time"])
+        t0 = t1 - float(kw["duration"] or 0.0)
+        rolls = {}
+        for j in self.held:
+            idx = self.kin.indices(j)
+            rolls[j] = roll_ahead(self.kin, j, self.obj, kw["motion"], t0, self.q, idx, self.lower, self.upper,
+                                  self.vmax, t1 - t0 + self.look())
+        if not rolls:
+            return None
+        j = min(rolls, key=lambda j: (rolls[j].life, j))
+        return j, t0 + rolls[j].life, rolls
 
-    def centre_jacobian(self, i: int, angular: bool = False) -> np.ndarray:
-        """(3, n): joint velocities to the tip centre's velocity [m/s], palm axes (Pinocchio's frame Jacobian,
-        ``LOCAL_WORLD_ALIGNED``; after :meth:`update` with ``jacobians``); (6, n) with the tip's angular
-        velocity [rad/s] below when ``angular``."""
-        J = pin.getFrameJacobian(self.model, self.data, self.joints[i], self._centre_in_joint[i],
-                                 pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        return J if angular else J[:3]
+    def margins(self, qn, uf, point, frame, dom) -> tuple[float, dict]:
+        """The score and margins of a new contact at ``point`` (module docstring; rolled ahead when the
+        motion is given)."""
+        idx, w, lower, upper = self.idx, self.w, self.lower, self.upper
+        m_q = float(np.min(np.minimum(qn[idx] - lower[idx], upper[idx] - qn[idx]))) if len(idx) else math.inf
+        m_r = domain_margin(self.tip.surface, uf)
+        delta = self._delta(self.held_pts + [point], self.held_frames + [frame], self.com)
+        travel = float(np.max(np.abs(qn[idx] - self.q[idx]))) if len(idx) else 0.0
+        out = {"joint_limit": m_q, "rim": m_r, "friction": delta, "travel": travel, "object_domain": dom}
+        s_q, s_r, s_n = m_q, m_r, None
+        if self.kw["motion"] is not None:
+            roll = roll_ahead(self.kin, self.contact, self.obj, self.kw["motion"], float(self.kw["time"]), qn, idx,
+                              lower, upper, self.vmax, self.look())
+            s_q, s_r = roll.joint_limit, roll.rim
+            out.update(rolled_joint_limit=s_q, rolled_rim=s_r, life=roll.life)
+            if self.next is not None:
+                j, t_n, rolls = self.next
+                pts = [rolls[i].at(t_n) for i in self.held if i != j] + [roll.at(t_n)]
+                com = self.kw["motion"].pose(t_n).act(np.asarray(self.obj.com, dtype=float))
+                s_n = self._delta([a for a, _ in pts], [b for _, b in pts], com)
+                out.update(next_release=j, next_time=t_n, next_friction=s_n)
+        score = (w["joint_limit"][0] * min(s_q / w["joint_limit"][1], 1.0) + w["rim"][0] * min(s_r / w["rim"][1], 1.0)
+                 + w["friction"][0] * self._clip(delta) - w["travel"][0] * min(travel / w["travel"][1], 1.0))
+        if s_n is not None:
+            score += w["next_friction"][0] * self._clip(s_n)
+        if self.kw["motion"] is not None:
+            score += w["life"][0] * out["life"] / self.look()
+        return float(score), out
 
-    def chain(self, i: int) -> list[int]:
-        """Pinocchio joint ids supporting fingertip ``i`` (``model.supports``, root excluded), root to tip."""
-        return [int(j) for j in self.model.supports[self.joints[i]] if j != 0]
+    def _delta(self, points, frames, com) -> float:
+        kw = self.kw
+        return friction_margin(points, frames, com, self.obj.mass, self.gravity, self.mu, kw["facets"],
+                               kw["force_max"])
 
-    def indices(self, i: int) -> np.ndarray:
-        """Indices into ``q`` of the joints of fingertip ``i``'s chain."""
-        idx = []
-        for j in self.chain(i):
-            jm = self.model.joints[j]
-            idx += list(range(jm.idx_q, jm.idx_q + jm.nq))
-        return np.array(sorted(set(idx)), dtype=int)
+    def _clip(self, delta: float) -> float:
+        return -1.0 if not math.isfinite(delta) else max(min(delta / self.f_ref, 1.0), -1.0)
 
-    def reach(self, i: int) -> tuple[np.ndarray, float]:
-        """The first joint of fingertip ``i``'s chain (palm frame [m]) and the chain's largest reach from it
-        [m] (``inf`` when a joint is not revolute)."""
-        chain = self.chain(i)
-        pts = [self.data.oMi[j].translation for j in chain] + [self.centre(i)]
-        if any("P" in self.model.joints[j].shortname().replace("JointModel", "") for j in chain):
-            return pts[0], math.inf
-        return pts[0], float(sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:])))
 
-    def reach_centre(self, i: int, q, target, idx, lower, upper, prefer=None, iterations: int = 60,
-                     tolerance: float = 1e-7) -> tuple[np.ndarray, float]:
-        r"""Joints ``q`` with ``idx`` moved so that tip ``i``'s centre reaches ``target`` [m].
-
-        Damped least-squares steps on Pinocchio's Jacobian :math:`J` (3 rows),
-        :math:`\Delta q = J^T (J J^T + \lambda^2 I)^{-1} e`, :math:`\lambda = 10^{-3}` m, each clipped to the
-        limits (the joints that a step would push past a limit are held there). With ``prefer`` (a unit
-        vector, palm frame) the null space of :math:`J` turns the tip's distal direction ``d`` towards it:
-        :math:`+ Z (J_\omega Z)^+ (\omega^* - J_\omega \Delta q_1)` (at most 0.3 rad a step), ``Z`` a basis
-        of the null space of ``J`` (its SVD), :math:`\omega^*` the rotation vector that turns ``d`` onto
-        ``prefer`` (the grasp IK's orientation preference, as a secondary task, after the centre is reached;
-        dropped if it does not keep it reached). Returns the joints and the distance left [m].
-        """
-        if prefer is not None:  # reach first, then turn in the null space (kept only when it still reaches)
-            q1, err1 = self.reach_centre(i, q, target, idx, lower, upper, None, iterations, tolerance)
-            if err1 >= tolerance:
-                return q1, err1
-            q2, err2 = self._reach(i, q1, target, idx, lower, upper, prefer, iterations, tolerance)
-            return (q2, err2) if err2 < tolerance else (q1, err1)
-        return self._reach(i, q, target, idx, lower, upper, None, iterations, tolerance)
-
-    def _reach(self, i, q, target, idx, lower, upper, prefer, iterations, tolerance):
-        q = np.clip(np.asarray(q, dtype=float).copy(), lower, upper)
-        err = math.inf
-        n = len(idx)
-        history = []
-        for it in range(iterations):
-            self.update(q, jacobians=True)
-            e = target - self.centre(i)
-            err = float(np.linalg.norm(e))
-            history.append(err)
-            if it >= 10 and err > 1e-4 and err > 0.9 * history[-6]:
-                break  # stalled far from the target (a joint limit, out of reach)
-            J6 = self.centre_jacobian(i, angular=True)[:, idx]
-            w = np.zeros(3)
-            if prefer is not None:  # the rotation vector that turns d onto prefer
-                d = -self.chart_pose(i).rotation[:, 1]
-                axis = np.cross(d, prefer)
-                s_, c_ = float(np.linalg.norm(axis)), float(d @ prefer)
-                w = axis * (math.atan2(s_, c_) / s_) if s_ > 1e-12 else np.zeros(3)
-            free = np.ones(n, dtype=bool)
-            for _inner in range(n):
-                J, Jw = J6[:3, free], J6[3:, free]
-                dq = np.zeros(n)
-                step = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(3), e)
-                if prefer is not None and J.shape[1] > 3:
-                    # null space of J from its SVD; the secondary task by regularised least squares there
-                    Z = np.linalg.svd(J)[2][3:].T
-                    A = Jw @ Z
-                    c = np.linalg.solve(A.T @ A + 1e-6 * np.eye(Z.shape[1]), A.T @ (w - Jw @ step))
-                    sec = Z @ c
-                    step = step + sec * min(1.0, 0.3 / max(float(np.max(np.abs(sec))), 1e-300))
-                dq[free] = step
-                x = q[idx] + dq
-                out = free & (((x < lower[idx]) & (dq < 0)) | ((x > upper[idx]) & (dq > 0)))
-                if not out.any():
-                    break
-                free &= ~out
-                if not free.any():
-                    break
-            if err < tolerance and float(np.max(np.abs(dq))) < 1e-6:
+def _pass1(s: _Search, candidates, rejected: dict) -> list:
+    """Pass 1 (module docstring): filters, the tip centre reached, a provisional score at touchdown;
+    ``(-score, n, u, q, point, frame, domain margin)``, best first."""
+    surface, kin, contact, tip = s.obj.surface, s.kin, s.contact, s.tip
+    q0 = np.clip(s.q, s.lower, s.upper)
+    mid = q0.copy()
+    lo, hi = np.where(np.isfinite(s.lower), s.lower, -math.pi), np.where(np.isfinite(s.upper), s.upper, math.pi)
+    mid[s.idx] = 0.5 * (lo + hi)[s.idx]
+    tc = np.asarray(getattr(tip.surface, "centre", np.zeros(3)))
+    scored = []
+    for n_c, u in enumerate(candidates):
+        dom = domain_margin(surface, u)
+        try:
+            g = surface.at(u) if surface.domain_violation(u) is None and dom >= 1e-3 else None
+        except HandplanError:
+            g = None
+        if g is None:
+            rejected["domain"] += 1
+            continue
+        point, frame = s.p + s.R @ g.point, s.R @ g.frame
+        normal = frame[:, 2]
+        centre = point + s.radius * normal
+        to_base = s.base - point
+        if np.linalg.norm(centre - s.base) > s.reach + 1e-9:
+            rejected["reach"] += 1
+            continue
+        if normal @ to_base < SIDE_COS * np.linalg.norm(to_base):
+            rejected["side"] += 1
+            continue
+        for start in (q0, mid):
+            qn, err = kin.reach_centre(contact, start, centre, s.idx, s.lower, s.upper, prefer=-normal)
+            if err < 1e-7:
                 break
-            q[idx] = np.clip(q[idx] + dq, lower[idx], upper[idx])
-        return q, err
+        else:
+            rejected["ik"] += 1
+            continue
+        if s.too_far(qn):
+            rejected["travel"] += 1
+            continue
+        kin.update(qn)
+        c_new = kin.centre(contact)
+        if any(np.linalg.norm(c_new - c) < s.radius + r + s.kw["tip_gap"] for c, r in s.others):
+            rejected["tip-spacing"] += 1
+            continue
+        uf = tip.surface.project(kin.chart_pose(contact).rotation.T @ (point - c_new) + tc)
+        score, _ = s.margins(qn, uf, point, frame, dom) if s.kw["motion"] is None else _touchdown_score(s, qn, uf,
+                                                                                                      point, frame, dom)
+        scored.append((-score, n_c, u, qn, point, frame, dom))
+    scored.sort(key=lambda e: (e[0], e[1]))
+    return scored
+
+
+def _touchdown_score(s: _Search, qn, uf, point, frame, dom):
+    """:meth:`_Search.margins` without the roll (pass 1's provisional score when the motion is given)."""
+    motion, s.kw["motion"] = s.kw["motion"], None
+    try:
+        return s.margins(qn, uf, point, frame, dom)
+    finally:
+        s.kw["motion"] = motion
+
+
+def _pass2(s: _Search, scored: list, rejected: dict):
+    """Pass 2: the candidates in order through the grasp IK (polished to 1e-9 m, the contact on the tip's
+    chart), scored again on its joints; the best of the first ``refine`` that pass, or ``None``."""
+    sub = _subhand(s.hand, s.contact)
+    kw = s.kw
+    best, reached = None, 0
+    for _, n_c, u, qn, point, frame, dom in scored:
+        try:
+            sol = solve_grasp(sub, s.obj, s.R, s.p, [u], q_guess=qn, lower=s.lower, upper=s.upper, starts=kw["starts"])
+        except (GraspError, ParameterError):
+            rejected["ik"] += 1
+            continue
+        qs = s.q.copy()
+        qs[s.idx] = sol.q[s.idx]
+        if s.too_far(qs):
+            rejected["travel"] += 1
+            continue
+        uf = np.asarray(sol.u_finger[0], dtype=float)
+        score, margins = s.margins(qs, uf, point, frame, dom)
+        if best is None or (score, -n_c) > (best[0], -best[1]):
+            best = (score, n_c, u, uf, qs, margins)
+        reached += 1
+        if reached >= kw["refine"]:
+            break
+    return best
 
 
 def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarray, contact: int,
@@ -328,16 +391,17 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
                      candidates: Sequence[np.ndarray] | None = None, *, lower=None, upper=None,
                      force_max: float = 10.0, facets: int = 8, tip_gap: float = 0.002, starts: int = 3,
                      refine: int = 3, max_travel: float | None = None, velocity_limit=None,
-                     duration: float | None = None, weights: dict | None = None) -> Placement:
+                     duration: float | None = None, weights: dict | None = None, object_motion=None,
+                     touchdown_time: float | None = None, look: float | None = None, rolled: int = 8) -> Placement:
     """The best-scored reachable new contact for released contact ``contact`` (the module docstring).
 
     Args:
         hand, obj: The hand (sphere or ellipsoid tips: the grasp IK's) and the object.
         T: The object's pose at touchdown (palm frame).
-        q: Joints at touchdown [rad] (n,): the other fingers' (their prediction); the released finger's
-            are the IK's first guess.
+        q: Joints at release [rad] (n,): the other fingers'; the released finger's are the IK's first guess
+            and the reference of the travel.
         contact: Index of the released contact (fingertip).
-        held_u_object: Object coordinates of the contacts held at touchdown, ``{i: (2,)}``.
+        held_u_object: Object coordinates of the contacts that are held, ``{i: (2,)}``.
         mu: Friction coefficient.
         gravity: Gravity in the palm frame [m/s^2] (3,).
         candidates: Object surface coordinates to try, in order (default :func:`candidate_grid`).
@@ -348,13 +412,16 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
         starts: Starting joints of the grasp IK per candidate.
         refine: How many of the best provisional candidates go through the grasp IK (pass 2).
         max_travel: Largest joint change of the finger from the given ``q`` [rad] (``None``: any).
-        velocity_limit, duration: With both, the joint speed limits [rad/s] (scalar or (n,)) and the time
-            the finger is away [s]: each joint of the finger may change by at most
-            ``0.8 * velocity_limit * duration / 1.875`` (a quintic move's peak speed is 1.875 times its mean;
-            0.8 leaves room for the path's shape). A necessary condition for the transfer to keep to the
-            limits, not a sufficient one: the finger also follows the object, and lifts and descends (on the
-            Allegro ball at 1 rad/s the transfer's peak joint speed was 2-4 times ``travel / duration``).
+        velocity_limit, duration: The joint speed limits [rad/s] (scalar or (n,), default the URDF's) and the
+            time the finger is away [s]: with both given each joint of the finger may change by at most
+            ``0.8 * velocity_limit * duration / 1.875`` (a quintic move's peak speed is 1.875 times its
+            mean; necessary for the transfer to keep to the limits, not sufficient).
         weights: :data:`WEIGHTS` overridden, ``{term: (weight, reference)}``.
+        object_motion, touchdown_time: The object's motion (:class:`handplan.model.motion.ObjectMotion`) and
+            the time [s] of the pose ``T``: with both, the margins are scored
+            along the motion to come (:func:`roll_ahead`, ``look`` seconds; the ``rolled`` best provisional
+            candidates), and the held contact that fails first is named and the friction margin of the set
+            without it, at its predicted release, is scored (module docstring).
 
     Raises:
         PlacementError: ``reason="unreachable"`` when no candidate passes (the message counts the
@@ -367,124 +434,26 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
                              contact)
     contact = int(contact)
     q = hand.joints(q, "q", "choose_placement").copy()
-    tip = hand.fingertips[contact]
-    name = tip.name
-    lower = np.asarray(hand.lower if lower is None else lower, dtype=float)
-    upper = np.asarray(hand.upper if upper is None else upper, dtype=float)
-    w = dict(WEIGHTS)
-    w.update(weights or {})
-    surface = obj.surface
-    R, p = np.asarray(T.rotation), np.asarray(T.translation)
-    if candidates is None:
-        candidates = candidate_grid(surface)
+    name = hand.fingertips[contact].name
+    candidates = candidate_grid(obj.surface) if candidates is None else candidates
     candidates = [np.asarray(u, dtype=float).reshape(2) for u in candidates]
     if not candidates:
         raise PlacementError("no candidate contacts were given; give object surface coordinates or None (a grid)",
                              contact=contact, finger=name, reason="no-candidates")
-
-    kin = TipKinematics(hand)
-    kin.update(q)
-    idx = kin.indices(contact)
-    base, reach = kin.reach(contact)
-    radius = getattr(tip.surface, "radius", float(np.max(getattr(tip.surface, "axes", [0.0]))))
-    others = [(j, kin.centre(j), getattr(hand.fingertips[j].surface, "radius", 0.0)) for j in range(k) if j != contact]
-    held = sorted(int(j) for j in held_u_object if int(j) != contact)
-    held_pts, held_frames = [], []
-    for j in held:
-        g = surface.at(np.asarray(held_u_object[j], dtype=float), contact=j)
-        held_pts.append(p + R @ g.point)
-        held_frames.append(R @ g.frame)
-    com = p + R @ obj.com
-    sub = _subhand(hand, contact)
-    q0 = np.clip(q, lower, upper)
-    mid = q0.copy()
-    mid[idx] = 0.5 * (np.where(np.isfinite(lower), lower, -math.pi) + np.where(np.isfinite(upper), upper, math.pi))[idx]
-    f_ref = force_max / facets if w["friction"][1] is None else w["friction"][1]
-    reach_j = np.full(len(idx), math.inf if max_travel is None else float(max_travel))
-    if velocity_limit is not None and duration is not None:
-        v = np.broadcast_to(np.asarray(velocity_limit, dtype=float), (hand.nq,))[idx]
-        reach_j = np.minimum(reach_j, np.where((v > 0) & np.isfinite(v), 0.8 * v * float(duration) / 1.875, np.inf))
-
-    def too_far(qn) -> bool:
-        return bool(len(idx)) and bool(np.any(np.abs(qn[idx] - q[idx]) > reach_j))
-
-    def margins_of(qn, uf, point, frame, dom):
-        m_q = float(np.min(np.minimum(qn[idx] - lower[idx], upper[idx] - qn[idx]))) if len(idx) else math.inf
-        m_r = _domain_margin(tip.surface, uf)
-        delta = friction_margin(held_pts + [point], held_frames + [frame], com, obj.mass, gravity, mu, facets,
-                                force_max)
-        s_f = -1.0 if not math.isfinite(delta) else max(min(delta / f_ref, 1.0), -1.0)
-        travel = float(np.max(np.abs(qn[idx] - q[idx]))) if len(idx) else 0.0
-        score = (w["joint_limit"][0] * min(m_q / w["joint_limit"][1], 1.0)
-                 + w["rim"][0] * min(m_r / w["rim"][1], 1.0) + w["friction"][0] * s_f
-                 - w["travel"][0] * min(travel / w["travel"][1], 1.0))
-        return float(score), {"joint_limit": m_q, "rim": m_r, "friction": delta, "travel": travel,
-                              "object_domain": dom}
-
-    # pass 1: filters, the tip centre reached by damped least squares (with the orientation preference), a
-    # provisional score
+    motion, time = object_motion, touchdown_time
+    if motion is not None and time is None:
+        raise ParameterError("must be given with object_motion (the time of T [s])", "touchdown_time",
+                             "choose_placement")
+    kw = {"lower": lower, "upper": upper, "force_max": force_max, "facets": facets, "tip_gap": tip_gap,
+          "starts": starts, "refine": refine, "max_travel": max_travel, "velocity_limit": velocity_limit,
+          "duration": duration, "weights": weights, "motion": motion, "time": time, "look": look}
+    s = _Search(hand, obj, T, q, contact, held_u_object, mu, gravity, kw)
     rejected = {"domain": 0, "reach": 0, "side": 0, "ik": 0, "tip-spacing": 0, "travel": 0}
-    scored = []
-    for n_c, u in enumerate(candidates):
-        dom = _domain_margin(surface, u)
-        if surface.domain_violation(u) is not None or dom < 1e-3:
-            rejected["domain"] += 1
-            continue
-        try:
-            g = surface.at(u)
-        except HandplanError:
-            rejected["domain"] += 1
-            continue
-        point, normal, frame = p + R @ g.point, R @ g.frame[:, 2], R @ g.frame
-        centre = point + radius * normal
-        if np.linalg.norm(centre - base) > reach + 1e-9:
-            rejected["reach"] += 1
-            continue
-        to_base = base - point
-        if normal @ to_base < SIDE_COS * np.linalg.norm(to_base):
-            rejected["side"] += 1
-            continue
-        for start in (q0, mid):
-            qn, err = kin.reach_centre(contact, start, centre, idx, lower, upper, prefer=-normal)
-            if err < 1e-7:
-                break
-        else:
-            rejected["ik"] += 1
-            continue
-        if too_far(qn):
-            rejected["travel"] += 1
-            continue
-        kin.update(qn)
-        c_new = kin.centre(contact)
-        if any(np.linalg.norm(c_new - c) < radius + r + tip_gap for _, c, r in others):
-            rejected["tip-spacing"] += 1
-            continue
-        Rc = kin.chart_pose(contact).rotation
-        uf = tip.surface.project(Rc.T @ (point - c_new) + np.asarray(getattr(tip.surface, "centre", np.zeros(3))))
-        score, margins = margins_of(qn, uf, point, frame, dom)
-        scored.append((-score, n_c, u, qn, point, frame, dom))
-    # pass 2: the best ones, in order, through the grasp IK (polish to 1e-9 m, the contact on the tip's
-    # chart), scored again on its answer; the first `refine` that pass decide
-    scored.sort(key=lambda s: (s[0], s[1]))
-    best = None
-    reached = 0
-    for _, n_c, u, qn, point, frame, dom in scored:
-        try:
-            sol = solve_grasp(sub, obj, R, p, [u], q_guess=qn, lower=lower, upper=upper, starts=starts)
-        except (GraspError, ParameterError):
-            rejected["ik"] += 1
-            continue
-        qs = q.copy()
-        qs[idx] = sol.q[idx]
-        if too_far(qs):
-            rejected["travel"] += 1
-            continue
-        score, margins = margins_of(qs, np.asarray(sol.u_finger[0], dtype=float), point, frame, dom)
-        if best is None or (score, -n_c) > (best[0], -best[1]):
-            best = (score, n_c, u, np.asarray(sol.u_finger[0], dtype=float), qs, margins)
-        reached += 1
-        if reached >= refine:
-            break
+    scored = _pass1(s, candidates, rejected)
+    if motion is not None:  # the best provisional ones scored again along the motion to come
+        head = [(-s.margins(e[3], _u_finger(s, e[3], e[4]), e[4], e[5], e[6])[0], *e[1:]) for e in scored[:rolled]]
+        scored = sorted(head, key=lambda e: (e[0], e[1])) + scored[rolled:]
+    best = _pass2(s, scored, rejected)
     if best is None:
         causes = ", ".join(f"{n} {c}" for n, c in rejected.items() if c)
         raise PlacementError(
@@ -496,4 +465,12 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
     return Placement(contact, u.copy(), uf, qn, float(score), margins)
 
 
-__all__ = ["WEIGHTS", "Placement", "candidate_grid", "choose_placement", "friction_margin"]
+def _u_finger(s: _Search, qn, point) -> np.ndarray:
+    """The fingertip coordinates of the tip point nearest ``point`` at joints ``qn``."""
+    s.kin.update(qn)
+    tc = np.asarray(getattr(s.tip.surface, "centre", np.zeros(3)))
+    return s.tip.surface.project(s.kin.chart_pose(s.contact).rotation.T @ (point - s.kin.centre(s.contact)) + tc)
+
+
+
+__all__ = ["WEIGHTS", "Placement", "Roll", "candidate_grid", "choose_placement", "friction_margin", "roll_ahead"]

@@ -41,7 +41,7 @@ from handplan.results.stability import step_figures
 from handplan.step.backends import make_solver
 from handplan.step.diagnose import diagnose_infeasible
 from handplan.step.joint_qp import StepQP
-from handplan.step.limits import JointPositionLimit, JointVelocityLimit, NormalForceLimit
+from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
 from handplan.step.selection import ModeSelector, saved_modes
 
 _FLIP = np.array([1.0, 1.0, -1.0])
@@ -110,6 +110,8 @@ class GaitRunner(LookAhead):
                 self._limits_kw["velocity_limit"] = lim.limit
             if isinstance(lim, NormalForceLimit):
                 self._limits_kw["force_max"] = lim.maximum
+            if isinstance(lim, JointAccelerationLimit):
+                self._limits_kw["acceleration_limit"] = lim.limit
 
     # ------------------------------------------------------------------------------------------------
     def qp_for(self, held: tuple) -> tuple[StepQP, ModeSelector]:
@@ -270,7 +272,8 @@ class GaitRunner(LookAhead):
 
             grid = candidate_grid(pl.obj.surface)
             cands = [u for u in grid if min(float(np.linalg.norm(u - np.asarray(e))) for e in req.exclude) > 0.3]
-        extra = {**self._limits_kw, "duration": t1s - t0s, "qdot_release": self._qdot_prev.copy()}
+        extra = {**self._limits_kw, "duration": t1s - t0s, "qdot_release": self._qdot_prev.copy(),
+                 "object_motion": pl.motion, "touchdown_time": t1s}
         placement = self.place(hand, pl.obj, T_td, q.copy(), c, held_u, pl.settings.mu, pl.gravity, cands,
                                **_accepted(self.place, extra))
         self._tried_at[c] = np.asarray(placement.u_object, dtype=float)

@@ -1,76 +1,27 @@
 r"""The free-space path of a released finger, from its release to its placement (issue 17).
 
-:func:`plan_transfer` moves the finger's joints (its kinematic chain: the joints that support the
-fingertip's frame in Pinocchio, ``model.supports``, checked to move no other fingertip) from their
-values at release ``q_0`` (time ``t_0``) to the placement's ``q_1`` (time ``t_1``) while the object moves
-as ``motion`` says. With :math:`\tau = (t - t_0)/(t_1 - t_0)`:
-
-**The path of the tip sphere's centre, in the moving object's body frame.** With the object chart
-:math:`c(u)`, its outward normal :math:`n(u)`, ``u_0`` the object coordinates of the contact at release and
-``u_1 = placement.u_object``, the centre (radius ``r``) is at
+:func:`plan_transfer` moves the finger's joints (its chain: the joints that support the fingertip's frame
+in Pinocchio, checked to move no other fingertip) from ``q_0`` at ``t_0`` to the placement's ``q_1`` at
+``t_1`` while the object moves. With :math:`\tau = (t - t_0)/(t_1 - t_0)` the tip sphere's centre follows,
+in the moving object's body frame,
 
 .. math::
 
-    P(\tau) = c(u(\sigma)) + \big(\rho(\sigma) + H\,b(\tau)\big)\, n(u(\sigma)) + e(\sigma), \qquad
-    u(\sigma) = u_0 + \sigma\,(u_1 - u_0),
+    P(\tau) = c(u(\sigma)) + \big(\rho(\sigma) + H\,b(\tau)\big)\, n(u(\sigma)) + e(\sigma)
+               + (t_1 - t_0)\, dv\, g(\tau), \qquad u(\sigma) = u_0 + \sigma\,(u_1 - u_0)
 
-where :math:`\rho(\sigma)` and :math:`e(\sigma)` interpolate linearly the centre's normal offset
-(:math:`\rho = r` + the gap) and its tangential residual at the two ends, so :math:`P(0)` and :math:`P(1)`
-are the centres at release and at the placement exactly. The height profile :math:`b` rises from 0 to 1
-over the lift-off :math:`\tau \in [0, 0.3]`, stays 1, and falls back over the descent
-:math:`[0.7, 1]`; the progress along the surface :math:`\sigma` goes from 0 to 1 over
-:math:`[0.1, 0.9]` (both with the quintic :math:`s(x) = 10x^3 - 15x^4 + 6x^5`, zero velocity and
-acceleration at its ends). So the fingertip first leaves along the object's normal, moves over the
-surface at the height ``H`` (default :math:`1.25` ``clearance``), and comes down along the normal at the
-placement; an angle coordinate (``rad``, unbounded: a sphere's ``beta``, a cylinder's ``eta``) goes the
-short way round. In the palm frame the target is :math:`x^*(t) = T(t)\,P(\tau(t))`, ``T(t)`` the object's
-pose. Since :math:`\dot\sigma = \dot b = 0` at both ends, the centre's velocity there is the object's
-material point's: the relative velocity is zero at lift-off and at touchdown (so is the relative normal
-velocity of the contact point; a tangential one, :math:`r\, n \times (\omega_f - \omega_o)`, is left
-when the finger turns relative to the object: about 1-2 cm/s on the Allegro example's ball at 1 rad/s).
-
-**Starting from the last step's motion** (``qdot_release``). Before the release the finger rolled on the
-object, its centre moving relative to the object at :math:`dv = R_0^T (J \dot q_{release} - v^*)` (body
-frame; a component towards the object is dropped). Given it, :math:`P` gets the term
-:math:`(t_1 - t_0)\, dv\, g(\tau)`, :math:`g(x) = x(1 - x)^3` (:math:`g(0) = 0`, :math:`g'(0) = 1`,
-:math:`g(1) = g'(1) = 0`), and the joint reference's start velocity is the null-space part of
-:math:`\dot q_{release}`: the path starts with exactly the joint velocities before the release, the
-contact point not slipping (no jump for the acceleration limits).
-
-**The joints: differential IK at each sample.** At each sample time, starting from the previous sample,
-damped least-squares steps on Pinocchio's frame Jacobian :math:`J` of the tip centre (3 rows, the finger's
-columns, ``LOCAL_WORLD_ALIGNED``),
-
-.. math:: \Delta q = J^T (J J^T + \lambda^2 I)^{-1} (x^* - x(q)) + (I - J^+ J)(q_{ref}(\tau) - q),
-
-(:math:`\lambda = 10^{-4}` m) are iterated until the centre is on its target (1e-10 m) and the joints
-are the ones nearest the reference :math:`q_{ref}(\tau)` along the null space of :math:`J` (the
-redundancy of a four-joint finger, which fixes the tip's orientation). :math:`q_{ref}` is the quintic
-Hermite from :math:`(q_0, v_0)` to :math:`(q_1, v_1)` (zero accelerations at the ends), whose end
-velocities :math:`v_0, v_1` are null-space velocities chosen so that the contact point slips least while
-the centre moves with the object (:func:`_end_velocity`): a four-joint finger cancels one of the two
-tangential slip components, not both. Each step is clipped
-to the joint limits (a joint a step would push past its limit is held there). At both ends :math:`q_{ref}`
-and the target are those of ``q_0`` and ``q_1``, so the path starts at the release joints and ends at the
-placement's exactly: the fingertip touches the object with the placement's ``u_finger`` (a hemispherical
-tip's orientation, the paper's, is the placement's). The velocity at a sample is the central difference
-of two such solves :math:`\pm 10^{-6}` s apart, one-sided (second order) at ``t0`` and ``t1`` (the
-derivative of the solved path, not a model of it).
-
-**Sampling.** The samples are ``dt`` apart at most (the interval is split evenly); between them
-:meth:`TransferPath.q` is the cubic Hermite interpolant of the samples' joints and velocities, and
-:meth:`TransferPath.qdot` its derivative, so ``qdot`` is exactly the derivative of ``q``.
-
-**Clearance, measured.** On four points per sample interval the fingertip's distance to the object is
-computed geometrically (Pinocchio's forward kinematics of the interpolated joints; the closest-point pair
-of the tip sphere and the object's surface, :func:`handplan.geometry.contact.solve_contact_from`).
-``min_clearance`` is its minimum between the lift-off and the descent (:math:`\tau \in [0.3, 0.7]`); when
-it is below ``clearance`` the height is raised and the path planned again (at most 3 times). The
-fingertip never enters the object: the distance is nowhere below the smaller end gap (minus 1e-9 m).
-
-Only spherical (and hemispherical) fingertips: the centre tracks the path whatever the tip's
-orientation; an ellipsoid tip would need its orientation tracked along the path, and raises a
-:class:`handplan.gait.errors.TransferError` (``reason="unsupported"``).
+(:math:`c, n` the object chart and its outward normal; :math:`\rho, e` the centre's normal offset and
+tangential residual interpolated between the ends; the height :math:`b` 0 -> 1 over :math:`\tau \in
+[0, 0.3]` and back over :math:`[0.7, 1]`, the progress :math:`\sigma` 0 -> 1 over :math:`[0.1, 0.9]`,
+both quintic; :math:`dv` the centre's velocity relative to the object before the release, faded out by
+:math:`g(x) = x(1 - x)^3`). The relative velocity is zero at both ends (so is the relative normal velocity
+of the contact point). The joints at each sample come from damped least-squares steps on Pinocchio's
+Jacobian of the centre, nearest a joint reference (a quintic Hermite between the ends, kept
+:data:`AVOID` off the limits it comes near) along the null space, clipped to the limits; velocities by
+central differences of those solves; cubic Hermite interpolation between samples. The clearance over
+:math:`\tau \in [0.3, 0.7]` is measured from forward kinematics (the height raised when it falls short);
+the speeds and, given ``acceleration_limit``, the steps' accelerations are checked. Spherical tips only.
+``docs/gaiting-placement.md`` ("Transfer") has the method in full and its measures.
 """
 
 from __future__ import annotations
@@ -79,13 +30,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
-from handplan.exceptions import HandplanError, ParameterError
+from handplan.exceptions import ParameterError
 from handplan.gait.errors import TransferError
-from handplan.gait.placement import Placement, TipKinematics
-from handplan.geometry.contact import solve_contact_from
-from handplan.geometry.surfaces import Sphere
+from handplan.gait.kinematics import TipKinematics, skew, sphere_gap, tip_radius
+from handplan.gait.placement import Placement
 from handplan.model.hand import HandModel
 from handplan.model.motion import ObjectMotion
 from handplan.model.objects import ObjectModel
@@ -96,6 +45,9 @@ LIFT_END, MOVE_START, MOVE_END, DESCENT_START = 0.3, 0.1, 0.9, 0.7
 FD_STEP = 1e-6
 #: Damping of the least-squares steps [m].
 DAMPING = 1e-4
+#: The joint reference is pushed this far [rad] from the joint limits it comes nearer, faded in and out over
+#: this part of ``tau`` at each end (a joint held at its limit by the clipping would jump in speed).
+AVOID, AVOID_FADE = 0.15, 0.2
 
 
 @dataclass(frozen=True)
@@ -106,11 +58,9 @@ class TransferPath:
         contact: Fingertip / contact index.
         joints: Indices into ``q`` of the finger's joints (its kinematic chain).
         t0, t1: Release and touchdown times [s].
-        min_clearance: Smallest fingertip-object distance between the lift-off and the descent [m],
-            measured (the module docstring).
-        times: Sample times [s] (K + 1,), ``t0`` to ``t1``.
-        q_samples: The finger's joints at the samples [rad] (K + 1, m).
-        qdot_samples: Their velocities [rad/s] (K + 1, m).
+        min_clearance: Smallest fingertip-object distance between the lift-off and the descent [m].
+        times, q_samples, qdot_samples: Sample times [s] (K + 1,), ``t0`` to ``t1``; the finger's joints
+            [rad] and velocities [rad/s] there (K + 1, m).
         min_gap: Smallest fingertip-object distance over the whole path, ends included [m].
         height: Height ``H`` of the move over the surface [m].
         lift_end, descent_start: End of the lift-off and start of the descent [s].
@@ -160,11 +110,8 @@ def _quintic(x: float) -> float:
 
 def _height(tau: float) -> float:
     """``b(tau)``: 0 -> 1 over the lift-off, 1, 1 -> 0 over the descent."""
-    if tau <= LIFT_END:
-        return _quintic(tau / LIFT_END)
-    if tau >= DESCENT_START:
-        return _quintic((1.0 - tau) / (1.0 - DESCENT_START))
-    return 1.0
+    return (_quintic(tau / LIFT_END) if tau <= LIFT_END else
+            _quintic((1.0 - tau) / (1.0 - DESCENT_START)) if tau >= DESCENT_START else 1.0)
 
 
 def _progress(tau: float) -> float:
@@ -184,38 +131,6 @@ def _short_way(surface, u0: np.ndarray, u1: np.ndarray) -> np.ndarray:
     return d
 
 
-def _facing_frame(direction: np.ndarray) -> np.ndarray:
-    """A rotation whose ``-y`` axis is ``direction`` (a full sphere's chart point ``(0, pi/2)`` faces it)."""
-    y = -np.asarray(direction, dtype=float)
-    y = y / np.linalg.norm(y)
-    a = np.array([1.0, 0.0, 0.0]) if abs(y[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
-    z = np.cross(a, y)
-    z /= np.linalg.norm(z)
-    x = np.cross(y, z)
-    return np.column_stack((x, y, z))
-
-
-def sphere_gap(surface, T: pin.SE3, centre: np.ndarray, radius: float, u_guess) -> tuple[float, np.ndarray]:
-    """The distance [m] between a sphere (``centre`` [m], palm frame; ``radius``) and the object's surface at
-    pose ``T``, and the object coordinates of the nearest point: the geometric closest-point pair
-    (:func:`handplan.geometry.contact.solve_contact_from`, a full sphere whose chart faces the object);
-    when that solve fails, the distance from the centre to the object's point ``project`` gives, minus
-    the radius."""
-    R, p = np.asarray(T.rotation), np.asarray(T.translation)
-    u_guess = np.asarray(u_guess, dtype=float)
-    try:
-        n = R @ surface.at(u_guess).frame[:, 2]
-        g, _ = solve_contact_from(surface, R, p, Sphere(radius), _facing_frame(-n), centre,
-                                  guess=(u_guess, np.array([0.0, math.pi / 2])))
-        return float(g.contact.gap), np.asarray(g.contact.u_object, dtype=float)
-    except HandplanError:
-        uo = surface.project(R.T @ (np.asarray(centre) - p))
-        point = p + R @ surface.point(uo)
-        outside = (np.asarray(centre) - point) @ (R @ surface.at(uo).frame[:, 2]) >= 0
-        d = float(np.linalg.norm(np.asarray(centre) - point))
-        return (d if outside else -d) - radius, np.asarray(uo, dtype=float)
-
-
 class _Path:
     """The centre's target and the joints' reference of one transfer (the module docstring)."""
 
@@ -226,6 +141,7 @@ class _Path:
         self.v0 = np.zeros(len(q0)) if v0 is None else v0
         self.v1 = np.zeros(len(q0)) if v1 is None else v1
         self.dv = None  # the centre's velocity relative to the object at release, body frame [m/s]
+        self.limits = None  # the finger's joint limits (lower, upper) [rad]: the reference keeps AVOID off them
         g0, g1 = surface.at(self.u0), surface.at(self.u0 + self.du)
         n0, n1 = g0.frame[:, 2], g1.frame[:, 2]
         self.rho0, self.rho1 = float(n0 @ (c0_b - g0.point)), float(n1 @ (c1_b - g1.point))
@@ -265,21 +181,20 @@ class _Path:
         x = self.tau(t)
         x3, x4, x5 = x**3, x**4, x**5
         D = self.t1 - self.t0
-        return ((1 - 10 * x3 + 15 * x4 - 6 * x5) * self.q0 + (10 * x3 - 15 * x4 + 6 * x5) * self.q1
-                + D * ((x - 6 * x3 + 8 * x4 - 3 * x5) * self.v0 + (-4 * x3 + 7 * x4 - 3 * x5) * self.v1))
-
-
-def _tip_radius(tip) -> float | None:
-    s = tip.surface
-    if isinstance(s, Sphere) or (hasattr(s, "axes") and np.allclose(s.axes, s.axes[0])):
-        return float(getattr(s, "radius", s.axes[0]))
-    return None
+        ref = ((1 - 10 * x3 + 15 * x4 - 6 * x5) * self.q0 + (10 * x3 - 15 * x4 + 6 * x5) * self.q1
+               + D * ((x - 6 * x3 + 8 * x4 - 3 * x5) * self.v0 + (-4 * x3 + 7 * x4 - 3 * x5) * self.v1))
+        if self.limits is None:
+            return ref
+        # away from the joint limits, faded in and out (0 at both ends: the ends are exact)
+        lo, hi = self.limits
+        fade = _quintic(min(x, 1.0 - x) / AVOID_FADE)
+        return ref + fade * (np.maximum(AVOID - (ref - lo), 0.0) - np.maximum(AVOID - (hi - ref), 0.0))
 
 
 def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, contact: int, q_release: np.ndarray,
                   t0: float, t1: float, placement: Placement, clearance: float = 0.002, dt: float = 0.005, *,
                   lower=None, upper=None, velocity_limit=None, height: float | None = None,
-                  retries: int = 3, qdot_release=None) -> TransferPath:
+                  retries: int = 3, qdot_release=None, acceleration_limit=None) -> TransferPath:
     """The path of released contact ``contact``'s finger from ``q_release`` at ``t0`` to ``placement`` at ``t1``.
 
     Args:
@@ -295,27 +210,22 @@ def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, conta
             or 0: not checked).
         height: Height of the move over the surface [m] (default ``1.25 * clearance``).
         retries: How many times the height is raised when the measured clearance falls short.
-        qdot_release: The joint velocities just before the release [rad/s] (n,), e.g. the last step's:
-            the path then starts with the finger's joints at exactly those velocities (no jump for the
-            acceleration limits): the centre starts with its velocity relative to the object then (a
-            rolling contact's), fading out, and the joint reference's start velocity is their null-space
-            part. Without it the path starts with the centre at rest relative to the object.
+        qdot_release: The joint velocities just before the release [rad/s] (n,): the path starts with
+            exactly those (the centre with its velocity relative to the object then, fading out); without
+            it, with the centre at rest relative to the object.
+        acceleration_limit: The steps' joint acceleration limit [rad/s^2], scalar or (n,) (``None``: not
+            checked): the velocities ``(q(t + dt) - q(t)) / dt`` the planner's steps take along the path
+            (``qdot_release`` before it) change by at most ``acceleration_limit * dt`` a step.
 
     Raises:
         TransferError: ``reason`` ``"unsupported"`` (a tip that is not a sphere, a finger whose joints move
             another fingertip), ``"touch"`` (the fingertip does not touch the object at release, or the
             placement at touchdown), ``"joint-limit"`` / ``"tracking"`` (the differential IK cannot follow
-            the path; the time is named), ``"velocity"``, ``"clearance"`` (the measured distance falls short
-            or the tip enters the object).
+            the path; the time is named), ``"velocity"``, ``"transfer-limits"`` (an acceleration),
+            ``"clearance"`` (the measured distance falls short or the tip enters the object).
         ParameterError: Bad times, clearance, ``dt`` or joint vector.
     """
-    k = len(hand.fingertips)
-    if not (isinstance(contact, (int, np.integer)) and 0 <= contact < k):
-        raise ParameterError(f"must be a fingertip index 0..{k - 1}, got {contact!r}", "contact", "plan_transfer",
-                             contact)
-    contact = int(contact)
-    tip = hand.fingertips[contact]
-    name = tip.name
+    job = _Job(hand, obj, motion, contact, lower, upper, velocity_limit)
     q_release = hand.joints(q_release, "q_release", "plan_transfer").copy()
     t0, t1 = float(t0), float(t1)
     if not (math.isfinite(t0) and math.isfinite(t1) and t1 > t0):
@@ -323,112 +233,151 @@ def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, conta
     for pname, v in (("clearance", clearance), ("dt", dt)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ParameterError(f"must be a positive number, got {v!r}", pname, "plan_transfer", v)
-    if placement.contact != contact:
-        raise ParameterError(f"is a placement of contact {placement.contact}, not of contact {contact}", "placement",
-                             "plan_transfer", placement.contact)
-    lower = np.asarray(hand.lower if lower is None else lower, dtype=float)
-    upper = np.asarray(hand.upper if upper is None else upper, dtype=float)
-    vmax = np.broadcast_to(np.asarray(hand.velocity_limit if velocity_limit is None else velocity_limit, dtype=float),
-                           (hand.nq,))
-
-    def fail(message, reason, time=None):
-        return TransferError(message, contact=contact, finger=name, time=time, reason=reason)
-
-    radius = _tip_radius(tip)
-    if radius is None:
-        raise fail(f"its {tip.surface.name} fingertip is not a sphere: the transfer tracks a sphere's centre, and "
-                   "another tip would need its orientation tracked along the path (not supported); use a spherical "
-                   "or hemispherical fingertip", "unsupported")
-    kin = TipKinematics(hand)
-    J = kin.indices(contact)
-    for j in range(k):
-        if j != contact:
-            shared = np.intersect1d(J, kin.indices(j))
-            if shared.size:
-                raise fail(f"its joint {hand.joint_names[int(shared[0])]} also moves contact {j} "
-                           f"({hand.fingertips[j].name}): only a finger whose joints move no other fingertip can be "
-                           "moved alone", "unsupported")
-    q1_full = hand.joints(placement.q, "placement.q", "plan_transfer")
-    qa, qb = q_release[J].copy(), q1_full[J].copy()
+    if placement.contact != job.contact:
+        raise ParameterError(f"is a placement of contact {placement.contact}, not of contact {job.contact}",
+                             "placement", "plan_transfer", placement.contact)
+    J = job.J
+    qa, qb = q_release[J].copy(), hand.joints(placement.q, "placement.q", "plan_transfer")[J].copy()
     for qq, what, tt in ((qa, "release", t0), (qb, "placement", t1)):
-        j = np.flatnonzero((qq < lower[J] - 1e-12) | (qq > upper[J] + 1e-12))
+        j = np.flatnonzero((qq < job.lower[J] - 1e-12) | (qq > job.upper[J] + 1e-12))
         if j.size:
             jj = int(J[j[0]])
-            raise fail(f"the {what} joints put {hand.joint_names[jj]} = {qq[j[0]]:.6g} rad outside its limits "
-                       f"[{lower[jj]:.6g}, {upper[jj]:.6g}]", "joint-limit", tt)
-
-    surface = obj.surface
-    T0, T1 = motion.pose(t0), motion.pose(t1)
-    full = q_release.copy()
-
-    def centre_at(qf):
-        full[J] = qf
-        kin.update(full)
-        return kin.centre(contact)
-
-    c0, c1 = centre_at(qa), centre_at(qb)
-    gap0, u0 = sphere_gap(surface, T0, c0, radius, surface.project(T0.rotation.T @ (c0 - T0.translation)))
-    gap1, _ = sphere_gap(surface, T1, c1, radius, placement.u_object)
-    for gap, what, tt in ((gap0, "at release", t0), (gap1, "at the placement", t1)):
-        if abs(gap) > 1e-4:
-            raise fail(f"the fingertip does not touch the object {what}: gap {gap:.3g} m", "touch", tt)
-    c0_b, c1_b = T0.actInv(c0), T1.actInv(c1)
-
-    n0 = T0.rotation @ surface.at(u0).frame[:, 2]
-    n1 = T1.rotation @ surface.at(placement.u_object).frame[:, 2]
-    dv = None
-    if qdot_release is None:
-        v0 = _end_velocity(kin, contact, J, full, qa, motion, t0, n0, vmax[J])
-    else:  # start with the finger's velocities before release (module docstring)
-        qd = hand.joints(qdot_release, "qdot_release", "plan_transfer")[J]
-        full[J] = qa
-        kin.update(full, jacobians=True)
-        Jc = kin.centre_jacobian(contact)[:, J]
-        v_o, w_o = (np.asarray(a, dtype=float) for a in motion.twist(t0))
-        v_star = v_o + np.cross(w_o, c0 - T0.translation)
-        Jp = np.linalg.pinv(Jc, rcond=1e-9)
-        v0 = (np.eye(len(J)) - Jp @ Jc) @ qd
-        dv = T0.rotation.T @ (Jc @ qd - v_star)
-        nb = T0.rotation.T @ n0
-        dv = dv - min(float(dv @ nb), 0.0) * nb  # never towards the object (a held contact has none)
-    v1 = _end_velocity(kin, contact, J, full, qb, motion, t1, n1, vmax[J])
+            raise job.fail(f"the {what} joints put {hand.joint_names[jj]} = {qq[j[0]]:.6g} rad outside its limits "
+                           f"[{job.lower[jj]:.6g}, {job.upper[jj]:.6g}]", "joint-limit", tt)
+    job.full = q_release.copy()
+    prev = None if qdot_release is None else hand.joints(qdot_release, "qdot_release", "plan_transfer")[J]
+    ends = _ends(job, qa, qb, t0, t1, placement, prev)
     K = max(2, int(math.ceil((t1 - t0) / dt - 1e-9)))
     times = t0 + (t1 - t0) * np.arange(K + 1) / K
     times[-1] = t1
     H = 1.25 * clearance if height is None else float(height)
+    qs, qds, gaps, taus, min_clear, H = _follow(job, ends, qa, qb, t0, t1, placement, times, H, clearance, retries)
+    floor = min(ends["gap0"], ends["gap1"], 0.0) - 1e-9
+    if np.min(gaps) < floor:
+        i = int(np.argmin(gaps))
+        raise job.fail(f"the fingertip enters the object on its path: distance {gaps[i]:.3g} m", "clearance",
+                       t0 + (t1 - t0) * float(taus[i]))
+    vmax = job.vmax[J]
+    speed = np.abs(qds) / np.where((vmax > 0) & np.isfinite(vmax), vmax, np.inf)
+    if np.max(speed) > 1.0:
+        s, j = np.unravel_index(int(np.argmax(speed)), speed.shape)
+        raise job.fail(f"its path needs {abs(qds[s, j]):.3g} rad/s at joint {job.names[j]} (limit {vmax[j]:g} "
+                       "rad/s); give the finger more time or a nearer placement", "velocity", float(times[s]))
+    out = TransferPath(job.contact, J.copy(), t0, t1, min_clear, times, qs, qds, float(np.min(gaps)), H,
+                       t0 + LIFT_END * (t1 - t0), t0 + DESCENT_START * (t1 - t0))
+    if acceleration_limit is not None:
+        amax = np.broadcast_to(np.asarray(acceleration_limit, dtype=float), (hand.nq,))[J]
+        _check_acceleration(out, prev, amax, dt, job.fail, job.names)
+    return out
+
+
+class _Job:
+    """What one :func:`plan_transfer` works with: the finger (its joints ``J``, checked to move no other
+    fingertip; its tip sphere's radius), the limits, a private kinematics and joint vector ``full``."""
+
+    def __init__(self, hand, obj, motion, contact, lower, upper, velocity_limit) -> None:
+        k = len(hand.fingertips)
+        if not (isinstance(contact, (int, np.integer)) and 0 <= contact < k):
+            raise ParameterError(f"must be a fingertip index 0..{k - 1}, got {contact!r}", "contact",
+                                 "plan_transfer", contact)
+        self.hand, self.obj, self.motion, self.contact = hand, obj, motion, int(contact)
+        self.tip = tip = hand.fingertips[self.contact]
+        self.lower = np.asarray(hand.lower if lower is None else lower, dtype=float)
+        self.upper = np.asarray(hand.upper if upper is None else upper, dtype=float)
+        v = hand.velocity_limit if velocity_limit is None else velocity_limit
+        self.vmax = np.broadcast_to(np.asarray(v, dtype=float), (hand.nq,))
+        self.radius = tip_radius(tip)
+        if self.radius is None:
+            raise self.fail(f"its {tip.surface.name} fingertip is not a sphere: the transfer tracks a sphere's centre, "
+                            "and another tip would need its orientation tracked along the path (not supported); use "
+                            "a spherical or hemispherical fingertip", "unsupported")
+        self.kin = TipKinematics(hand)
+        self.J = J = self.kin.indices(self.contact)
+        for j in range(k):
+            shared = np.intersect1d(J, self.kin.indices(j)) if j != self.contact else np.zeros(0)
+            if shared.size:
+                raise self.fail(f"its joint {hand.joint_names[int(shared[0])]} also moves contact {j} "
+                                f"({hand.fingertips[j].name}): only a finger whose joints move no other fingertip "
+                                "can be moved alone", "unsupported")
+        self.names = [hand.joint_names[j] for j in J]
+        self.full = np.zeros(hand.nq)
+
+    def fail(self, message, reason, time=None) -> TransferError:
+        return TransferError(message, contact=self.contact, finger=self.tip.name, time=time, reason=reason)
+
+    def centre_at(self, qf) -> np.ndarray:
+        self.full[self.J] = qf
+        self.kin.update(self.full)
+        return self.kin.centre(self.contact)
+
+
+def _ends(job: _Job, qa, qb, t0, t1, placement, qd) -> dict:
+    """The path's ends: the centres in the body frame at release and placement (both must touch), the
+    contact's object coordinates at release, the joint reference's end velocities and the centre's start
+    velocity relative to the object (with ``qd``, the joint velocities before the release)."""
+    surface, motion, kin, J, i = job.obj.surface, job.motion, job.kin, job.J, job.contact
+    T0, T1 = motion.pose(t0), motion.pose(t1)
+    c0, c1 = job.centre_at(qa), job.centre_at(qb)
+    gap0, u0 = sphere_gap(surface, T0, c0, job.radius, surface.project(T0.rotation.T @ (c0 - T0.translation)))
+    gap1, _ = sphere_gap(surface, T1, c1, job.radius, placement.u_object)
+    for gap, what, tt in ((gap0, "at release", t0), (gap1, "at the placement", t1)):
+        if abs(gap) > 1e-4:
+            raise job.fail(f"the fingertip does not touch the object {what}: gap {gap:.3g} m", "touch", tt)
+    n0 = T0.rotation @ surface.at(u0).frame[:, 2]
+    n1 = T1.rotation @ surface.at(placement.u_object).frame[:, 2]
+    dv = None
+    if qd is None:
+        v0 = _end_velocity(kin, i, J, job.full, qa, motion, t0, n0, job.vmax[J])
+    else:  # start with the finger's velocities before release (module docstring)
+        job.full[J] = qa
+        kin.update(job.full, jacobians=True)
+        Jc = kin.centre_jacobian(i)[:, J]
+        v_o, w_o = (np.asarray(a, dtype=float) for a in motion.twist(t0))
+        Jp = np.linalg.pinv(Jc, rcond=1e-9)
+        v0 = (np.eye(len(J)) - Jp @ Jc) @ qd
+        dv = T0.rotation.T @ (Jc @ qd - (v_o + np.cross(w_o, c0 - T0.translation)))
+        nb = T0.rotation.T @ n0
+        dv = dv - min(float(dv @ nb), 0.0) * nb  # never towards the object (a held contact has none)
+    v1 = _end_velocity(kin, i, J, job.full, qb, motion, t1, n1, job.vmax[J])
+    return {"c0_b": T0.actInv(c0), "c1_b": T1.actInv(c1), "u0": u0, "gap0": gap0, "gap1": gap1, "v0": v0,
+            "v1": v1, "dv": dv}
+
+
+def _follow(job: _Job, ends: dict, qa, qb, t0, t1, placement, times, H, clearance, retries):
+    """The joints along the path and the measured distances, the height raised while the clearance falls
+    short: ``(q samples, qdot samples, distances, their tau, min clearance, height)``."""
+    surface, J = job.obj.surface, job.J
     for _attempt in range(retries + 1):
-        path = _Path(surface, motion, t0, t1, c0_b, c1_b, u0, placement.u_object, qa, qb, H, v0, v1)
-        path.dv = dv
-        qs, qds = _track(kin, contact, J, full, path, times, lower, upper, fail, [hand.joint_names[j] for j in J])
-        tp = TransferPath(contact, J.copy(), t0, t1, math.nan, times, qs, qds)
-        gaps, taus = _measure(tp, kin, contact, full, surface, motion, radius, path)
+        path = _Path(surface, job.motion, t0, t1, ends["c0_b"], ends["c1_b"], ends["u0"], placement.u_object, qa, qb,
+                     H, ends["v0"], ends["v1"])
+        path.dv = ends["dv"]
+        path.limits = (job.lower[J], job.upper[J])
+        qs, qds = _track(job.kin, job.contact, J, job.full, path, times, job.lower, job.upper, job.fail, job.names)
+        tp = TransferPath(job.contact, J.copy(), t0, t1, math.nan, times, qs, qds)
+        gaps, taus = _measure(tp, job.kin, job.contact, job.full, surface, job.motion, job.radius, path)
         move = (taus >= LIFT_END - 1e-12) & (taus <= DESCENT_START + 1e-12)
         min_clear = float(np.min(gaps[move]))
         if min_clear >= clearance:
-            break
+            return qs, qds, gaps, taus, min_clear, H
         H += 1.5 * (clearance - min_clear) + 1e-4
-    else:
-        raise fail(f"the fingertip comes within {min_clear:.3g} m of the object over the surface (clearance "
+    raise job.fail(f"the fingertip comes within {min_clear:.3g} m of the object over the surface (clearance "
                    f"{clearance:g} m), even {H:.3g} m above it; a smaller clearance or another placement",
                    "clearance", float(times[0] + (t1 - t0) * taus[move][np.argmin(gaps[move])]))
-    floor = min(gap0, gap1, 0.0) - 1e-9
-    if np.min(gaps) < floor:
-        i = int(np.argmin(gaps))
-        raise fail(f"the fingertip enters the object on its path: distance {gaps[i]:.3g} m", "clearance",
-                   t0 + (t1 - t0) * float(taus[i]))
-    speed = np.abs(qds) / np.where((vmax[J] > 0) & np.isfinite(vmax[J]), vmax[J], np.inf)
-    if np.max(speed) > 1.0:
-        s, j = np.unravel_index(int(np.argmax(speed)), speed.shape)
-        jj = int(J[j])
-        raise fail(f"its path needs {abs(qds[s, j]):.3g} rad/s at joint {hand.joint_names[jj]} (limit "
-                   f"{vmax[jj]:g} rad/s); give the finger more time or a nearer placement", "velocity",
-                   float(times[s]))
-    return TransferPath(contact, J.copy(), t0, t1, min_clear, times, qs, qds, float(np.min(gaps)), H,
-                        t0 + LIFT_END * (t1 - t0), t0 + DESCENT_START * (t1 - t0))
 
 
-def _skew(v):
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+def _check_acceleration(tp: TransferPath, prev, amax, dt: float, fail, names) -> None:
+    """The steps' joint velocities along ``tp`` change by at most ``amax * dt`` a step (the module's
+    ``plan_transfer``, ``acceleration_limit``); raises ``fail(..., "transfer-limits")``."""
+    n = max(1, int(round((tp.t1 - tp.t0) / dt)))
+    v = np.diff(np.array([tp.q(tp.t0 + k * dt) for k in range(n)] + [tp.q(tp.t1)]), axis=0) / dt
+    v = v if prev is None else np.vstack((prev, v))
+    jump = np.abs(np.diff(v, axis=0)) / np.where(np.isfinite(amax) & (amax > 0), amax * dt, np.inf)
+    if jump.size and float(np.max(jump)) > 1.0 + 1e-9:
+        k, j = np.unravel_index(int(np.argmax(jump)), jump.shape)
+        t = tp.t0 + (k if prev is not None else k + 1) * dt
+        raise fail(f"its path changes the speed of joint {names[j]} by {jump[k, j] * amax[j]:.4g} rad/s^2 at "
+                   f"t = {t:.4g} s (limit {amax[j]:g} rad/s^2); give the finger more time or a nearer placement",
+                   "transfer-limits", float(t))
 
 
 def _end_velocity(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, qf, motion, t: float,
@@ -453,7 +402,7 @@ def _end_velocity(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, q
     v_star = v_o + np.cross(w_o, kin.centre(i) - T.translation)
     Jp = np.linalg.pinv(Jc, rcond=1e-9)
     N = np.eye(len(J)) - Jp @ Jc
-    S = _skew(np.asarray(normal, dtype=float))
+    S = skew(np.asarray(normal, dtype=float))
     z = np.linalg.lstsq(S @ Jw @ N, S @ (w_o - Jw @ Jp @ v_star), rcond=1e-6)[0]
     v = N @ z
     lim = np.where(np.isfinite(vmax) & (vmax > 0), 0.5 * vmax, np.inf)
@@ -499,8 +448,7 @@ def _solve(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, target, 
 def _track(kin, i, J, full, path: _Path, times, lower, upper, fail, names=None):
     """The samples' joints and velocities (central differences of the solves at ``t +- FD_STEP``)."""
     K = len(times) - 1
-    qs = np.empty((K + 1, len(J)))
-    qds = np.empty((K + 1, len(J)))
+    qs, qds = np.empty((K + 1, len(J))), np.empty((K + 1, len(J)))
     q_prev, v_prev, t_prev = path.q0.copy(), np.zeros(len(J)), times[0]
     for k, t in enumerate(times):
         start = q_prev + v_prev * (t - t_prev)

@@ -240,15 +240,16 @@ class StepQP:
         and ``mu``. With a user term or limit, every term or limit is asked every step. The values are
         those of asking every term and limit every step.
         """
-        n, k, ny = state.n, state.k, state.ny
+        n, k = state.q.shape[0], state.gap.shape[0]
+        ny = n + 6 * k  # StepState's sizes and slices, without its properties' calls
         Hy, gy, offset = self._objective(state)
         Yq = self._yq_template(n, ny).copy()  # zeros, with the identity on the joint rows
         y0 = np.zeros(ny)
-        s0, w0 = state.slip_slice.start, state.spin_slice.start
+        s0, w0 = n + 3 * k, n + 5 * k
         # rows s0 + 2i, s0 + 2i + 1: -B[i, :2]; row w0 + i: -D[i, 2]
-        Yq[s0:s0 + 2 * k] = -state.B[:, :2].reshape(2 * k, n)
+        np.negative(state.B[:, :2].reshape(2 * k, n), out=Yq[s0:s0 + 2 * k])
         y0[s0:s0 + 2 * k] = state.a[:, :2].reshape(2 * k)
-        Yq[w0:w0 + k] = -state.D[:, 2]
+        np.negative(state.D[:, 2], out=Yq[w0:w0 + k])
         y0[w0:w0 + k] = state.c[:, 2]
         lo = lo0 = self._no_bounds(n)
         hi = hi0 = -lo0

@@ -325,13 +325,19 @@ class Planner:
         D = np.matmul(Lt, J[:, 3:])
         # the small vectors in Python floats: the same double arithmetic as numpy's, without its overhead
         wl, (v0, v1, v2), pts, (c0, c1, c2) = w.tolist(), v_s.tolist(), points.tolist(), com.tolist()
-        v = np.array([(v0 + x, v1 + y, v2 + z) for x, y, z in (_cross_floats(wl, p) for p in pts)])  # v_s + w x p
-        a = np.matmul(Lt, v.reshape(k, 3, 1)).reshape(k, 3)
+        v = [0.0] * (3 * k)  # v_s + w x p of each contact
+        for i, p in enumerate(pts):
+            x, y, z = _cross_floats(wl, p)
+            v[3 * i:3 * i + 3] = v0 + x, v1 + y, v2 + z
+        a = np.matmul(Lt, np.array(v).reshape(k, 3, 1)).reshape(k, 3)
         c = np.matmul(Lt, w)
         Lf = frames * _FLIP  # local (Fx, Fy, Fn) -> palm-frame force; Fn pushes along -z_o
         # pin.skew of each contact's point about the centre of mass
-        S = np.array([((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0))
-                      for x, y, z in ((px - c0, py - c1, pz - c2) for px, py, pz in pts)]).reshape(k, 3, 3)
+        S = [0.0] * (9 * k)
+        for i, (px, py, pz) in enumerate(pts):
+            x, y, z = px - c0, py - c1, pz - c2
+            S[9 * i + 1:9 * i + 8] = -z, y, z, 0.0, -x, -y, x
+        S = np.array(S).reshape(k, 3, 3)
         W = np.empty((k, 6, 3))
         W[:, :3] = Lf
         W[:, 3:] = np.matmul(S, Lf)

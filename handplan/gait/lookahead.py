@@ -257,6 +257,10 @@ class LookAhead:
         # before (they are planned again after it); then the others, latest first
         named = [ch for ch in out if blamed and ch[1] == blamed[0]]
         rest = sorted((ch for ch in out if ch not in named), key=lambda ch: (step - ch[0], order.index(ch[1])))
+        if reason == "rim" and blamed:
+            # the object's motion is given, so each held finger rolls by its own kinematics: releasing another
+            # one cannot keep the named contact off its rim (its choices cost a placement and transfer each)
+            rest = []
         deep = []
         if blamed and self.settings.horizon > 0:
             reach = max(1, int(round(2 * self.settings.horizon / self.pl.settings.dt)))

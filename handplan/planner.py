@@ -331,16 +331,14 @@ class Planner:
             v[3 * i:3 * i + 3] = v0 + x, v1 + y, v2 + z
         a = np.matmul(Lt, np.array(v).reshape(k, 3, 1)).reshape(k, 3)
         c = np.matmul(Lt, w)
-        Lf = frames * _FLIP  # local (Fx, Fy, Fn) -> palm-frame force; Fn pushes along -z_o
+        W = np.empty((k, 6, 3))
+        Lf = np.multiply(frames, _FLIP, out=W[:, :3])  # local (Fx, Fy, Fn) -> palm-frame force; Fn pushes along -z_o
         # pin.skew of each contact's point about the centre of mass
         S = [0.0] * (9 * k)
         for i, (px, py, pz) in enumerate(pts):
             x, y, z = px - c0, py - c1, pz - c2
             S[9 * i + 1:9 * i + 8] = -z, y, z, 0.0, -x, -y, x
-        S = np.array(S).reshape(k, 3, 3)
-        W = np.empty((k, 6, 3))
-        W[:, :3] = Lf
-        W[:, 3:] = np.matmul(S, Lf)
+        np.matmul(np.array(S).reshape(k, 3, 3), Lf, out=W[:, 3:])
         a_o, alpha = accel
         r = (com - T.translation).tolist()
         wr = _cross_floats(wl, r)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import re
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -13,32 +13,29 @@ ROOT = Path(__file__).resolve().parents[1]
 API = ROOT / "docs" / "api"
 
 
-def public_modules() -> set[str]:
-    """Every module of handplan whose dotted name has no part starting with ``_`` (``__init__`` is its package)."""
-    names = set()
-    for path in (ROOT / "handplan").rglob("*.py"):
-        parts = list(path.relative_to(ROOT).with_suffix("").parts)
-        if parts[-1] == "__init__":
-            parts.pop()
-        if parts[-1] == "__main__" or any(p.startswith("_") for p in parts):
-            continue
-        names.add(".".join(parts))
-    return names
+# docs/api/pages.py: which page documents which modules (loaded by path: docs/ is no package)
+_spec = importlib.util.spec_from_file_location("handplan_docs_pages", API / "pages.py")
+pages = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(pages)
 
 
-def documented_modules() -> set[str]:
-    return {m for page in API.glob("*.rst") for m in re.findall(r"^\.\. automodule:: (\S+)", page.read_text(), re.M)}
-
-
-def test_every_public_module_has_an_automodule():
-    missing = sorted(public_modules() - documented_modules())
-    assert not missing, (f"public modules without a page in docs/api: {missing}; add an "
-                         "'.. automodule::' for each to its layer's page (docs/api/README.md)")
+def test_every_public_module_is_on_a_page():
+    missing = sorted(pages.public_modules() - pages.documented())
+    assert not missing, (f"public modules on no page of docs/api: {missing}; add an '.. automodule::' for each "
+                         "to its layer's page, or the new package to pages.PAGE_PACKAGES (docs/api/README.md)")
 
 
 def test_no_page_names_a_module_that_is_gone():
-    gone = sorted(documented_modules() - public_modules())
+    gone = sorted(pages.documented() - pages.public_modules())
     assert not gone, f"docs/api documents modules that do not exist (or are private): {gone}"
+
+
+def test_a_module_a_page_does_not_list_is_appended_to_it():
+    text = (API / "step.rst").read_text()
+    assert "handplan.step.state" in pages.listed(text)
+    without = text.replace(".. automodule:: handplan.step.state\n", "")
+    assert pages.unlisted("step", without) == ["handplan.step.state"]
+    assert pages.listed(pages.appended("step", without))[-1] == "handplan.step.state"
 
 
 @pytest.mark.slow

@@ -17,7 +17,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))  # the checkout's handplan, installed or not
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # pages.py
 
+import pages  # noqa: E402
 from sphinx.ext.napoleon.docstring import GoogleDocstring  # noqa: E402
 from sphinx.util import inspect as sphinx_inspect  # noqa: E402
 
@@ -69,7 +71,7 @@ html_theme = "alabaster"
 html_theme_options = {"description": "quasistatic motion/force planning for multifingered hands", "fixed_sidebar": True}
 html_static_path: list[str] = []
 templates_path: list[str] = []
-exclude_patterns = ["_build", "README.md"]
+exclude_patterns = ["_build", "README.md", "pages.py"]
 root_doc = "index"
 
 
@@ -136,6 +138,12 @@ def _reexported_reference(app, env, node, contnode):
     return None
 
 
+def _append_unlisted(app, docname, source):
+    """A module added to a page's package since the page was written is documented at the page's end."""
+    source[0] = pages.appended(docname, source[0])
+
+
 def setup(app):
+    app.connect("source-read", _append_unlisted)
     app.connect("autodoc-skip-member", _skip_namedtuple_fields)
     app.connect("missing-reference", _reexported_reference)

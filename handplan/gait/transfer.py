@@ -248,8 +248,7 @@ def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, conta
     prev = None if qdot_release is None else hand.joints(qdot_release, "qdot_release", "plan_transfer")[J]
     ends = _ends(job, qa, qb, t0, t1, placement, prev)
     K = max(2, int(math.ceil((t1 - t0) / dt - 1e-9)))
-    times = t0 + (t1 - t0) * np.arange(K + 1) / K
-    times[-1] = t1
+    times = np.append(t0 + (t1 - t0) * np.arange(K) / K, t1)
     H = 1.25 * clearance if height is None else float(height)
     qs, qds, gaps, taus, min_clear, H = _follow(job, ends, qa, qb, t0, t1, placement, times, H, clearance, retries)
     floor = min(ends["gap0"], ends["gap1"], 0.0) - 1e-9
@@ -257,12 +256,6 @@ def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, conta
         i = int(np.argmin(gaps))
         raise job.fail(f"the fingertip enters the object on its path: distance {gaps[i]:.3g} m", "clearance",
                        t0 + (t1 - t0) * float(taus[i]))
-    vmax = job.vmax[J]
-    speed = np.abs(qds) / np.where((vmax > 0) & np.isfinite(vmax), vmax, np.inf)
-    if np.max(speed) > 1.0:
-        s, j = np.unravel_index(int(np.argmax(speed)), speed.shape)
-        raise job.fail(f"its path needs {abs(qds[s, j]):.3g} rad/s at joint {job.names[j]} (limit {vmax[j]:g} "
-                       "rad/s); give the finger more time or a nearer placement", "velocity", float(times[s]))
     out = TransferPath(job.contact, J.copy(), t0, t1, min_clear, times, qs, qds, float(np.min(gaps)), H,
                        t0 + LIFT_END * (t1 - t0), t0 + DESCENT_START * (t1 - t0))
     if acceleration_limit is not None:
@@ -299,8 +292,7 @@ class _Job:
                 raise self.fail(f"its joint {hand.joint_names[int(shared[0])]} also moves contact {j} "
                                 f"({hand.fingertips[j].name}): only a finger whose joints move no other fingertip "
                                 "can be moved alone", "unsupported")
-        self.names = [hand.joint_names[j] for j in J]
-        self.full = np.zeros(hand.nq)
+        self.names, self.full = [hand.joint_names[j] for j in J], np.zeros(hand.nq)
 
     def fail(self, message, reason, time=None) -> TransferError:
         return TransferError(message, contact=self.contact, finger=self.tip.name, time=time, reason=reason)
@@ -352,7 +344,9 @@ def _follow(job: _Job, ends: dict, qa, qb, t0, t1, placement, times, H, clearanc
                      H, ends["v0"], ends["v1"])
         path.dv = ends["dv"]
         path.limits = (job.lower[J], job.upper[J])
-        qs, qds = _track(job.kin, job.contact, J, job.full, path, times, job.lower, job.upper, job.fail, job.names)
+        vmax = np.where((job.vmax[J] > 0) & np.isfinite(job.vmax[J]), job.vmax[J], np.inf)
+        qs, qds = _track(job.kin, job.contact, J, job.full, path, times, job.lower, job.upper, job.fail, job.names,
+                         vmax)
         tp = TransferPath(job.contact, J.copy(), t0, t1, math.nan, times, qs, qds)
         gaps, taus = _measure(tp, job.kin, job.contact, job.full, surface, job.motion, job.radius, path)
         move = (taus >= LIFT_END - 1e-12) & (taus <= DESCENT_START + 1e-12)
@@ -445,8 +439,9 @@ def _solve(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, target, 
     return q, err, limited
 
 
-def _track(kin, i, J, full, path: _Path, times, lower, upper, fail, names=None):
-    """The samples' joints and velocities (central differences of the solves at ``t +- FD_STEP``)."""
+def _track(kin, i, J, full, path: _Path, times, lower, upper, fail, names=None, vmax=None):
+    """The samples' joints and velocities (central differences of the solves at ``t +- FD_STEP``); given
+    ``vmax`` (the finger's), the first sample faster than it is a ``"velocity"`` error at once."""
     K = len(times) - 1
     qs, qds = np.empty((K + 1, len(J))), np.empty((K + 1, len(J)))
     q_prev, v_prev, t_prev = path.q0.copy(), np.zeros(len(J)), times[0]
@@ -478,6 +473,11 @@ def _track(kin, i, J, full, path: _Path, times, lower, upper, fail, names=None):
                            float(t))
             q = path.q1.copy()
         qs[k], qds[k] = q, v
+        over = np.flatnonzero(np.abs(v) > vmax) if vmax is not None else ()  # (the speeds, checked here)
+        if len(over):
+            j = int(over[np.argmax(np.abs(v[over]) / vmax[over])])
+            raise fail(f"its path needs {abs(v[j]):.3g} rad/s at joint {names[j] if names else int(J[j])} (limit "
+                       f"{vmax[j]:g} rad/s); give the finger more time or a nearer placement", "velocity", float(t))
         q_prev, v_prev, t_prev = q, v, t
     return qs, qds
 

@@ -270,15 +270,15 @@ def test_the_look_ahead_releases_the_index_before_the_limit_that_stops_the_examp
 
 
 @pytest.mark.slow
-def test_the_turning_example_to_its_stop_keeps_the_laws(tmp_path):
-    """examples/allegro_sphere_turn.toml (2 pi about palm z, the look-ahead on) planned to where it stops
-    (docs/gaiting.md: 485 steps, the thumb at its fingertip's rim): further than the 469 steps before the
-    placement looked along the motion; the laws from the saved file, and at least 2 mm between a moving
-    fingertip and the ball over the middle 40 % of every transfer (forward kinematics done here)."""
+def test_the_full_turn_keeps_the_laws(tmp_path):
+    """examples/allegro_sphere_turn.toml (2 pi about palm z, the look-ahead on) planned to the end: every
+    one of its 1277 steps, the thumb released too; the laws from the saved file, and at least 2 mm between
+    a moving fingertip and the ball over the middle 40 % of every transfer (forward kinematics done here)."""
     s = Scenario.load("examples/allegro_sphere_turn.toml")
     path = tmp_path / "turn.npz"
     r = s.build_planner().run(out=path, on_stop="return")
-    assert r.n_steps >= 480 and len(r.gaits) >= 5, r.stopped
+    assert r.stopped is None and r.n_steps == 1277, r.stopped
+    assert any(g["finger"] == "thumb" and g["touchdown_step"] is not None for g in r.gaits)
     plan = laws.Plan(path)
     fres, mres = laws.balance_residual(plan)
     assert fres.max() < 1e-8 and mres.max() < 1e-8

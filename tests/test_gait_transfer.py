@@ -244,3 +244,36 @@ def test_the_steps_accelerations_along_the_path_are_checked(allegro):
         plan_transfer(hand, obj, motion, 0, q0, 0.0, 0.3, place, dt=dt, acceleration_limit=1.0,
                       qdot_release=np.zeros(hand.nq))
     assert info.value.reason == "transfer-limits" and "rad/s^2" in str(info.value)
+
+
+def test_a_rolling_touchdown_lands_with_the_contact_point_at_rest(allegro):
+    """touchdown="rolling": at t1 the fingertip's material point at the contact moves with the ball's
+    (recomputed here from Pinocchio's Jacobian of that point and the path's qdot), while the tip centre
+    does not (a rolling finger turns relative to the ball); the path still ends at the placement."""
+    pl, motion = allegro
+    hand, obj, q0 = pl.hand, pl.obj, pl.q0
+    T0 = motion.pose(0.0)
+    cs = find_contacts(hand, q0, obj, T0.rotation, T0.translation)
+    held = {i: c.contact.u_object for i, c in enumerate(cs) if i != 0}
+    place = choose_placement(hand, obj, motion.pose(0.3), q0, 0, held, 0.8, GRAVITY)
+    path = plan_transfer(hand, obj, motion, 0, q0, 0.0, 0.3, place, touchdown="rolling")
+    assert np.array_equal(path.q(0.3), place.q[path.joints])
+    q1 = full_q(q0, path, 0.3)
+    qd = np.zeros(hand.nq)
+    qd[path.joints] = path.qdot(0.3)
+    model, data = hand.model, hand.model.createData()
+    pin.computeJointJacobians(model, data, q1)
+    pin.updateFramePlacements(model, data)
+    fid = model.getFrameId(hand.fingertips[0].link)
+    T1 = motion.pose(0.3)
+    p = T1.act(obj.surface.at(place.u_object).point)
+    frame = model.frames[fid]
+    local = pin.SE3(np.eye(3), data.oMf[fid].actInv(p))
+    Jp = pin.getFrameJacobian(model, data, frame.parentJoint, frame.placement * local,
+                              pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+    v_ball = np.cross(motion.w, p - T1.translation)
+    assert np.linalg.norm(Jp @ qd - v_ball) < 1e-4 * np.linalg.norm(v_ball)
+    c = tip_centre(hand, q1, 0)
+    centre = frame.placement * pin.SE3(np.eye(3), hand.fingertips[0].centre)
+    Jc = pin.getFrameJacobian(model, data, frame.parentJoint, centre, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+    assert np.linalg.norm(Jc @ qd - np.cross(motion.w, c - T1.translation)) > 1e-3

@@ -296,4 +296,34 @@ def tip_radius(tip) -> float | None:
 
 
 
-__all__ = ["Roll", "TipKinematics", "domain_margin", "roll_ahead", "skew", "sphere_gap", "tip_radius"]
+def end_velocity(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, qf, motion, t: float,
+                  normal: np.ndarray, vmax) -> np.ndarray:
+    r"""The null-space velocity of the joint reference at an end (joints ``qf`` at ``t``, the object's outward
+    normal ``normal`` at the contact, palm frame): the one that makes the contact point slip least while the
+    tip centre moves with the object.
+
+    With the centre's velocity the object's material point's, :math:`J\dot q = v^*`,
+    :math:`\dot q = J^+ v^* + N z`, the contact point :math:`c - r n` slips at
+    :math:`r\, n \times (\omega_f - \omega_o)`; ``z`` minimises
+    :math:`|[n]_\times (J_\omega (J^+ v^* + N z) - \omega_o)|` (least squares: a four-joint finger can cancel
+    one of the two tangential components), scaled down to at most half the velocity limits. Returns
+    :math:`N z` [rad/s].
+    """
+    full[J] = qf
+    kin.update(full, jacobians=True)
+    J6 = kin.centre_jacobian(i, angular=True)[:, J]
+    Jc, Jw = J6[:3], J6[3:]
+    T = motion.pose(t)
+    v_o, w_o = (np.asarray(a, dtype=float) for a in motion.twist(t))
+    v_star = v_o + np.cross(w_o, kin.centre(i) - T.translation)
+    Jp = np.linalg.pinv(Jc, rcond=1e-9)
+    N = np.eye(len(J)) - Jp @ Jc
+    S = skew(np.asarray(normal, dtype=float))
+    z = np.linalg.lstsq(S @ Jw @ N, S @ (w_o - Jw @ Jp @ v_star), rcond=1e-6)[0]
+    v = N @ z
+    lim = np.where(np.isfinite(vmax) & (vmax > 0), 0.5 * vmax, np.inf)
+    worst = float(np.max(np.abs(v) / lim))
+    return v / worst if worst > 1.0 else v
+
+
+__all__ = ["Roll", "TipKinematics", "domain_margin", "end_velocity", "roll_ahead", "skew", "sphere_gap", "tip_radius"]

@@ -66,7 +66,7 @@ from handplan.model.objects import ObjectModel
 #: ``friction`` and ``next_friction``: their reference is ``force_max / facets`` [N] (``None`` here),
 #: ``travel`` [rad], ``life``: its reference is the roll's ``look`` [s] (``None``).
 WEIGHTS = {"joint_limit": (1.0, 0.5), "rim": (1.0, math.pi / 4), "friction": (1.0, None), "travel": (0.5, 1.0),
-           "next_friction": (1.0, None), "life": (1.0, None)}
+           "next_friction": (1.0, None), "life": (1.0, None), "support": (1.0, None)}
 
 
 @dataclass(frozen=True)
@@ -283,10 +283,22 @@ class _Search:
                 out.update(next_release=j, next_time=t_n, next_friction=s_n)
         score = (w["joint_limit"][0] * min(s_q / w["joint_limit"][1], 1.0) + w["rim"][0] * min(s_r / w["rim"][1], 1.0)
                  + w["friction"][0] * self._clip(delta) - w["travel"][0] * min(travel / w["travel"][1], 1.0))
+        life, look = out.get("life"), self.look()
         if s_n is not None:
             score += w["next_friction"][0] * self._clip(s_n)
+            t_need = t_n + float(self.kw["duration"] or 0.0) - float(self.kw["time"])
+            if w["support"][0] > 0 and s_n > 0 and 0 < t_need < look:
+                # it lets the next one go: scored only until that one is back (then it may go itself)
+                short = roll_ahead(self.kin, self.contact, self.obj, self.kw["motion"], float(self.kw["time"]), qn,
+                                   idx, lower, upper, self.vmax, t_need)
+                score += (w["joint_limit"][0] * (min(short.joint_limit / w["joint_limit"][1], 1.0)
+                                                 - min(s_q / w["joint_limit"][1], 1.0))
+                          + w["rim"][0] * (min(short.rim / w["rim"][1], 1.0) - min(s_r / w["rim"][1], 1.0))
+                          + w["support"][0])
+                life, look = short.life, t_need
+                out["support"] = True
         if self.kw["motion"] is not None:
-            score += w["life"][0] * out["life"] / self.look()
+            score += w["life"][0] * life / look
         return float(score), out
 
     def _delta(self, points, frames, com) -> float:

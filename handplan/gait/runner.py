@@ -273,7 +273,7 @@ class GaitRunner(LookAhead):
             grid = candidate_grid(pl.obj.surface)
             cands = [u for u in grid if min(float(np.linalg.norm(u - np.asarray(e))) for e in req.exclude) > 0.3]
         extra = {**self._limits_kw, "duration": t1s - t0s, "qdot_release": self._qdot_prev.copy(),
-                 "object_motion": pl.motion, "touchdown_time": t1s}
+                 "object_motion": pl.motion, "touchdown_time": t1s, "touchdown": "rolling"}
         placement = self.place(hand, pl.obj, T_td, q.copy(), c, held_u, pl.settings.mu, pl.gravity, cands,
                                **_accepted(self.place, extra))
         self._tried_at[c] = np.asarray(placement.u_object, dtype=float)

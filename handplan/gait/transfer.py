@@ -33,7 +33,7 @@ import numpy as np
 
 from handplan.exceptions import ParameterError
 from handplan.gait.errors import TransferError
-from handplan.gait.kinematics import TipKinematics, skew, sphere_gap, tip_radius
+from handplan.gait.kinematics import TipKinematics, end_velocity, skew, sphere_gap, tip_radius
 from handplan.gait.placement import Placement
 from handplan.model.hand import HandModel
 from handplan.model.motion import ObjectMotion
@@ -140,7 +140,7 @@ class _Path:
         self.q0, self.q1, self.H = q0, q1, height
         self.v0 = np.zeros(len(q0)) if v0 is None else v0
         self.v1 = np.zeros(len(q0)) if v1 is None else v1
-        self.dv = None  # the centre's velocity relative to the object at release, body frame [m/s]
+        self.dv = self.dv1 = None  # the centre's velocity relative to the object at release, touchdown [m/s]
         self.limits = None  # the finger's joint limits (lower, upper) [rad]: the reference keeps AVOID off them
         g0, g1 = surface.at(self.u0), surface.at(self.u0 + self.du)
         n0, n1 = g0.frame[:, 2], g1.frame[:, 2]
@@ -164,6 +164,8 @@ class _Path:
         x = tau if x is None else x
         if self.dv is not None and x < 1.0:
             P = P + (self.t1 - self.t0) * self.dv * (x if x < 0.0 else x * (1.0 - x) ** 3)
+        if self.dv1 is not None and x > 0.0:  # the end's: h(x) = (x - 1) x^3, h(1) = 0, h'(1) = 1
+            P = P + (self.t1 - self.t0) * self.dv1 * ((x - 1.0) * x**3 if x < 1.0 else x - 1.0)
         return P
 
     def target(self, t: float) -> np.ndarray:
@@ -194,7 +196,8 @@ class _Path:
 def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, contact: int, q_release: np.ndarray,
                   t0: float, t1: float, placement: Placement, clearance: float = 0.002, dt: float = 0.005, *,
                   lower=None, upper=None, velocity_limit=None, height: float | None = None,
-                  retries: int = 3, qdot_release=None, acceleration_limit=None) -> TransferPath:
+                  retries: int = 3, qdot_release=None, acceleration_limit=None,
+                  touchdown: str = "rest") -> TransferPath:
     """The path of released contact ``contact``'s finger from ``q_release`` at ``t0`` to ``placement`` at ``t1``.
 
     Args:
@@ -216,6 +219,9 @@ def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, conta
         acceleration_limit: The steps' joint acceleration limit [rad/s^2], scalar or (n,) (``None``: not
             checked): the velocities ``(q(t + dt) - q(t)) / dt`` the planner's steps take along the path
             (``qdot_release`` before it) change by at most ``acceleration_limit * dt`` a step.
+        touchdown: ``"rest"``: the centre lands at rest relative to the object; ``"rolling"``: the finger
+            lands with the least-norm joint velocities of a rolling contact there (the contact point at
+            rest relative to the object; the centre's relative velocity ``dv1`` fades in, mirroring the start).
 
     Raises:
         TransferError: ``reason`` ``"unsupported"`` (a tip that is not a sphere, a finger whose joints move
@@ -226,6 +232,9 @@ def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, conta
         ParameterError: Bad times, clearance, ``dt`` or joint vector.
     """
     job = _Job(hand, obj, motion, contact, lower, upper, velocity_limit)
+    if touchdown not in ("rest", "rolling"):
+        raise ParameterError(f"must be 'rest' or 'rolling', got {touchdown!r}", "touchdown", "plan_transfer", touchdown)
+    job.rolling = touchdown == "rolling"
     q_release = hand.joints(q_release, "q_release", "plan_transfer").copy()
     t0, t1 = float(t0), float(t1)
     if not (math.isfinite(t0) and math.isfinite(t1) and t1 > t0):
@@ -319,7 +328,7 @@ def _ends(job: _Job, qa, qb, t0, t1, placement, qd) -> dict:
     n1 = T1.rotation @ surface.at(placement.u_object).frame[:, 2]
     dv = None
     if qd is None:
-        v0 = _end_velocity(kin, i, J, job.full, qa, motion, t0, n0, job.vmax[J])
+        v0 = end_velocity(kin, i, J, job.full, qa, motion, t0, n0, job.vmax[J])
     else:  # start with the finger's velocities before release (module docstring)
         job.full[J] = qa
         kin.update(job.full, jacobians=True)
@@ -330,8 +339,18 @@ def _ends(job: _Job, qa, qb, t0, t1, placement, qd) -> dict:
         dv = T0.rotation.T @ (Jc @ qd - (v_o + np.cross(w_o, c0 - T0.translation)))
         nb = T0.rotation.T @ n0
         dv = dv - min(float(dv @ nb), 0.0) * nb  # never towards the object (a held contact has none)
-    v1 = _end_velocity(kin, i, J, job.full, qb, motion, t1, n1, job.vmax[J])
-    return {"c0_b": T0.actInv(c0), "c1_b": T1.actInv(c1), "u0": u0, "gap0": gap0, "gap1": gap1, "v0": v0,
+    v1, dv1 = end_velocity(kin, i, J, job.full, qb, motion, t1, n1, job.vmax[J]), None
+    if job.rolling:  # touch down rolling: the least-norm rolling joint velocities (the planner's next step)
+        job.full[J] = qb
+        kin.update(job.full, jacobians=True)
+        J6 = kin.centre_jacobian(i, angular=True)[:, J]
+        v_o, w_o = (np.asarray(a, dtype=float) for a in motion.twist(t1))
+        p1 = c1 - job.radius * n1
+        qr = np.linalg.lstsq(J6[:3] - skew(p1 - c1) @ J6[3:], v_o + np.cross(w_o, p1 - T1.translation), rcond=1e-9)[0]
+        Jp = np.linalg.pinv(J6[:3], rcond=1e-9)
+        v1 = (np.eye(len(J)) - Jp @ J6[:3]) @ qr
+        dv1 = T1.rotation.T @ (J6[:3] @ qr - (v_o + np.cross(w_o, c1 - T1.translation)))
+    return {"dv1": dv1, "c0_b": T0.actInv(c0), "c1_b": T1.actInv(c1), "u0": u0, "gap0": gap0, "gap1": gap1, "v0": v0,
             "v1": v1, "dv": dv}
 
 
@@ -342,7 +361,7 @@ def _follow(job: _Job, ends: dict, qa, qb, t0, t1, placement, times, H, clearanc
     for _attempt in range(retries + 1):
         path = _Path(surface, job.motion, t0, t1, ends["c0_b"], ends["c1_b"], ends["u0"], placement.u_object, qa, qb,
                      H, ends["v0"], ends["v1"])
-        path.dv = ends["dv"]
+        path.dv, path.dv1 = ends["dv"], ends["dv1"]
         path.limits = (job.lower[J], job.upper[J])
         vmax = np.where((job.vmax[J] > 0) & np.isfinite(job.vmax[J]), job.vmax[J], np.inf)
         qs, qds = _track(job.kin, job.contact, J, job.full, path, times, job.lower, job.upper, job.fail, job.names,
@@ -372,36 +391,6 @@ def _check_acceleration(tp: TransferPath, prev, amax, dt: float, fail, names) ->
         raise fail(f"its path changes the speed of joint {names[j]} by {jump[k, j] * amax[j]:.4g} rad/s^2 at "
                    f"t = {t:.4g} s (limit {amax[j]:g} rad/s^2); give the finger more time or a nearer placement",
                    "transfer-limits", float(t))
-
-
-def _end_velocity(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, qf, motion, t: float,
-                  normal: np.ndarray, vmax) -> np.ndarray:
-    r"""The null-space velocity of the joint reference at an end (joints ``qf`` at ``t``, the object's outward
-    normal ``normal`` at the contact, palm frame): the one that makes the contact point slip least while the
-    tip centre moves with the object.
-
-    With the centre's velocity the object's material point's, :math:`J\dot q = v^*`,
-    :math:`\dot q = J^+ v^* + N z`, the contact point :math:`c - r n` slips at
-    :math:`r\, n \times (\omega_f - \omega_o)`; ``z`` minimises
-    :math:`|[n]_\times (J_\omega (J^+ v^* + N z) - \omega_o)|` (least squares: a four-joint finger can cancel
-    one of the two tangential components), scaled down to at most half the velocity limits. Returns
-    :math:`N z` [rad/s].
-    """
-    full[J] = qf
-    kin.update(full, jacobians=True)
-    J6 = kin.centre_jacobian(i, angular=True)[:, J]
-    Jc, Jw = J6[:3], J6[3:]
-    T = motion.pose(t)
-    v_o, w_o = (np.asarray(a, dtype=float) for a in motion.twist(t))
-    v_star = v_o + np.cross(w_o, kin.centre(i) - T.translation)
-    Jp = np.linalg.pinv(Jc, rcond=1e-9)
-    N = np.eye(len(J)) - Jp @ Jc
-    S = skew(np.asarray(normal, dtype=float))
-    z = np.linalg.lstsq(S @ Jw @ N, S @ (w_o - Jw @ Jp @ v_star), rcond=1e-6)[0]
-    v = N @ z
-    lim = np.where(np.isfinite(vmax) & (vmax > 0), 0.5 * vmax, np.inf)
-    worst = float(np.max(np.abs(v) / lim))
-    return v / worst if worst > 1.0 else v
 
 
 def _solve(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, target, ref, start, lower, upper,

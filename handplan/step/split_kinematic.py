@@ -14,6 +14,7 @@ from handplan.step.active_set import INF, ActiveSetResult, solve_active_set, wor
 from handplan.step.backends import QPProblem
 from handplan.step.contact_modes import K_FREE, K_PURE, K_SLIDE
 from handplan.step.split_parts import PartSolution, _unit_rows
+from handplan.step.state import StepState
 
 
 class KinematicPart:
@@ -176,6 +177,8 @@ class KinematicPart:
         st = self.prep.state
         k, n = st.k, st.n
         nx = n + ns
+        if ns == 0:
+            return self._kin_common_rolling(st, k, n)
         Sp = np.zeros((4 * k, nx))
         Sp[:k, :n] = self.maint
         Sp[k:3 * k, :n] = -st.B[:, :2, :].reshape(2 * k, n)
@@ -199,6 +202,29 @@ class KinematicPart:
         c = np.ascontiguousarray
         scaled = (c(H / hs), c(g / hs), hs)  # unit curvature, as solve_active_set scales it
         return Su, bu, Sp, rhs, (H, g, c(C), c(l), c(u), c(lb), c(ub), scaled)
+
+    def _kin_common_rolling(self, st: StepState, k: int, n: int) -> tuple:
+        """:meth:`_kin_common` with no slip column (rolling and pure rolling): the same rows and data, built
+        without the slip columns' zero padding and concatenations (the same values)."""
+        Sp = np.empty((4 * k, n))
+        Sp[:k] = self.maint
+        np.negative(st.B[:, :2, :].reshape(2 * k, n), out=Sp[k:3 * k])
+        np.negative(st.D[:, 2, :], out=Sp[3 * k:])
+        rhs = np.empty(4 * k)
+        rhs[:k] = self.maint_rhs
+        np.negative(st.a[:, :2].reshape(2 * k), out=rhs[k:3 * k])
+        np.negative(st.c[:, 2], out=rhs[3 * k:])
+        Su, bu, _ = _unit_rows(Sp, rhs)
+        H = self.Hq.copy()
+        g = self.gq.copy()
+        if self.Ck.shape[0]:
+            C, l, u, _ = _unit_rows(self.Ck.copy(), self.lk, self.uk)
+        else:
+            C, l, u = np.zeros((0, n)), np.zeros(0), np.zeros(0)
+        hs = float(np.abs(H).max(initial=0.0))
+        hs = hs if hs > 0 else 1.0
+        c = np.ascontiguousarray
+        return Su, bu, Sp, rhs, (H, g, c(C), c(l), c(u), self.qlo.copy(), self.qhi.copy(), (H / hs, g / hs, hs))
 
     def _solve(self, key, H, g, A, b, C, l, u, lb, ub, scaled=None):
         """``(status, x, y, z, path)`` of the kinematic QP: shortcut, ProxSuite, DAQP, phase 1."""

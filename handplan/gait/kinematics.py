@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -181,8 +182,8 @@ class Roll:
         return self.points[k], self.frames[k]
 
 
-def roll_ahead(kin: TipKinematics, i: int, obj: ObjectModel, motion, t0: float, q, idx, lower, upper, vmax,
-               look: float, h: float = 0.04) -> Roll:
+def roll_ahead(kin: TipKinematics, i: int, obj: ObjectModel, motion: Any, t0: float, q: np.ndarray, idx: np.ndarray,
+               lower: np.ndarray, upper: np.ndarray, vmax: np.ndarray, look: float, h: float = 0.04) -> Roll:
     r"""Contact ``i`` rolled over ``motion`` from ``t0`` for ``look`` seconds, the finger's joints ``q[idx]``
     moving so that it rolls without slipping (the planner's ``rolling`` mode): at each sample ``h`` apart,
     :math:`\dot q` is the least-norm solution of
@@ -235,7 +236,8 @@ def roll_ahead(kin: TipKinematics, i: int, obj: ObjectModel, motion, t0: float, 
     return Roll(m_q, m_r, life, times, points, frames, uf)
 
 
-def _rolling_rates(A, b, qi, lo, hi, h):
+def _rolling_rates(A: np.ndarray, b: np.ndarray, qi: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                   h: float) -> np.ndarray | None:
     """The least-norm joint velocities with ``A qdot = b`` whose Euler step ``h`` keeps within ``[lo, hi]``:
     a joint the step would push past its limit is held there (its column dropped, as the step QP's bounds
     do); ``None`` when the others cannot follow."""
@@ -251,7 +253,7 @@ def _rolling_rates(A, b, qi, lo, hi, h):
     return None
 
 
-def skew(v) -> np.ndarray:
+def skew(v: np.ndarray) -> np.ndarray:
     """``[v]_x`` (3, 3): ``skew(v) @ w = v x w``."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 

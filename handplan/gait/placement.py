@@ -202,7 +202,8 @@ def _subhand(hand: HandModel, i: int) -> HandModel:
 class _Search:
     """The context of one :func:`choose_placement` (its arguments and what is computed once from them)."""
 
-    def __init__(self, hand, obj, T, q, contact, held_u_object, mu, gravity, kw) -> None:
+    def __init__(self, hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarray, contact: int,
+                 held_u_object: dict, mu: float, gravity: np.ndarray, kw: dict) -> None:
         self.hand, self.obj, self.contact, self.mu, self.gravity = hand, obj, contact, mu, gravity
         self.q, self.tip, k = q, hand.fingertips[contact], len(hand.fingertips)
         self.lower = np.asarray(hand.lower if kw["lower"] is None else kw["lower"], dtype=float)
@@ -232,7 +233,7 @@ class _Search:
         self.reach_j = reach_j
         self.next = self._next_release() if kw["motion"] is not None else None
 
-    def too_far(self, qn) -> bool:
+    def too_far(self, qn: np.ndarray) -> bool:
         return bool(len(self.idx)) and bool(np.any(np.abs(qn[self.idx] - self.q[self.idx]) > self.reach_j))
 
     def look(self) -> float:
@@ -243,7 +244,7 @@ class _Search:
             return float(kw["look"])
         return (len(self.hand.fingertips) - 1) * float(kw["duration"]) if kw["duration"] else 1.0
 
-    def _next_release(self):
+    def _next_release(self) -> tuple[int, float, dict] | None:
         """The held contact predicted to fail first after the touchdown (rolled from the release, at the
         given ``q``, over the time away and :meth:`look`), its time and the other held rolls:
         ``(contact, time, {contact: Roll})`` (``None`` without held contacts)."""
@@ -260,7 +261,8 @@ class _Search:
         j = min(rolls, key=lambda j: (rolls[j].life, j))
         return j, t0 + rolls[j].life, rolls
 
-    def margins(self, qn, uf, point, frame, dom) -> tuple[float, dict]:
+    def margins(self, qn: np.ndarray, uf: np.ndarray, point: np.ndarray, frame: np.ndarray,
+                dom: float) -> tuple[float, dict]:
         """The score and margins of a new contact at ``point`` (module docstring; rolled ahead when the
         motion is given)."""
         idx, w, lower, upper = self.idx, self.w, self.lower, self.upper
@@ -301,7 +303,7 @@ class _Search:
             score += w["life"][0] * life / look
         return float(score), out
 
-    def _delta(self, points, frames, com) -> float:
+    def _delta(self, points: list, frames: list, com: np.ndarray) -> float:
         kw = self.kw
         return friction_margin(points, frames, com, self.obj.mass, self.gravity, self.mu, kw["facets"],
                                kw["force_max"])
@@ -310,7 +312,7 @@ class _Search:
         return -1.0 if not math.isfinite(delta) else max(min(delta / self.f_ref, 1.0), -1.0)
 
 
-def _pass1(s: _Search, candidates, rejected: dict) -> list:
+def _pass1(s: _Search, candidates: list, rejected: dict) -> list:
     """Pass 1 (module docstring): filters, the tip centre reached, a provisional score at touchdown;
     ``(-score, n, u, q, point, frame, domain margin)``, best first."""
     surface, kin, contact, tip = s.obj.surface, s.kin, s.contact, s.tip
@@ -362,7 +364,8 @@ def _pass1(s: _Search, candidates, rejected: dict) -> list:
     return scored
 
 
-def _touchdown_score(s: _Search, qn, uf, point, frame, dom):
+def _touchdown_score(s: _Search, qn: np.ndarray, uf: np.ndarray, point: np.ndarray, frame: np.ndarray,
+                     dom: float) -> tuple[float, dict]:
     """:meth:`_Search.margins` without the roll (pass 1's provisional score when the motion is given)."""
     motion, s.kw["motion"] = s.kw["motion"], None
     try:
@@ -371,7 +374,7 @@ def _touchdown_score(s: _Search, qn, uf, point, frame, dom):
         s.kw["motion"] = motion
 
 
-def _pass2(s: _Search, scored: list, rejected: dict):
+def _pass2(s: _Search, scored: list, rejected: dict) -> tuple | None:
     """Pass 2: the candidates in order through the grasp IK (polished to 1e-9 m, the contact on the tip's
     chart), scored again on its joints; the best of the first ``refine`` that pass, or ``None``."""
     sub = _subhand(s.hand, s.contact)
@@ -477,7 +480,7 @@ def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarra
     return Placement(contact, u.copy(), uf, qn, float(score), margins)
 
 
-def _u_finger(s: _Search, qn, point) -> np.ndarray:
+def _u_finger(s: _Search, qn: np.ndarray, point: np.ndarray) -> np.ndarray:
     """The fingertip coordinates of the tip point nearest ``point`` at joints ``qn``."""
     s.kin.update(qn)
     tc = np.asarray(getattr(s.tip.surface, "centre", np.zeros(3)))

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -277,7 +278,8 @@ class _Job:
     """What one :func:`plan_transfer` works with: the finger (its joints ``J``, checked to move no other
     fingertip; its tip sphere's radius), the limits, a private kinematics and joint vector ``full``."""
 
-    def __init__(self, hand, obj, motion, contact, lower, upper, velocity_limit) -> None:
+    def __init__(self, hand: HandModel, obj: ObjectModel, motion: ObjectMotion, contact: int, lower: Any, upper: Any,
+                 velocity_limit: Any) -> None:
         k = len(hand.fingertips)
         if not (isinstance(contact, (int, np.integer)) and 0 <= contact < k):
             raise ParameterError(f"must be a fingertip index 0..{k - 1}, got {contact!r}", "contact",
@@ -288,11 +290,12 @@ class _Job:
         self.upper = np.asarray(hand.upper if upper is None else upper, dtype=float)
         v = hand.velocity_limit if velocity_limit is None else velocity_limit
         self.vmax = np.broadcast_to(np.asarray(v, dtype=float), (hand.nq,))
-        self.radius = tip_radius(tip)
-        if self.radius is None:
+        radius = tip_radius(tip)
+        if radius is None:
             raise self.fail(f"its {tip.surface.name} fingertip is not a sphere: the transfer tracks a sphere's centre, "
                             "and another tip would need its orientation tracked along the path (not supported); use "
                             "a spherical or hemispherical fingertip", "unsupported")
+        self.radius: float = radius
         self.kin = TipKinematics(hand)
         self.J = J = self.kin.indices(self.contact)
         for j in range(k):
@@ -302,17 +305,19 @@ class _Job:
                                 f"({hand.fingertips[j].name}): only a finger whose joints move no other fingertip "
                                 "can be moved alone", "unsupported")
         self.names, self.full = [hand.joint_names[j] for j in J], np.zeros(hand.nq)
+        self.rolling = False  # touch down rolling (plan_transfer's touchdown)
 
-    def fail(self, message, reason, time=None) -> TransferError:
+    def fail(self, message: str, reason: str, time: float | None = None) -> TransferError:
         return TransferError(message, contact=self.contact, finger=self.tip.name, time=time, reason=reason)
 
-    def centre_at(self, qf) -> np.ndarray:
+    def centre_at(self, qf: np.ndarray) -> np.ndarray:
         self.full[self.J] = qf
         self.kin.update(self.full)
         return self.kin.centre(self.contact)
 
 
-def _ends(job: _Job, qa, qb, t0, t1, placement, qd) -> dict:
+def _ends(job: _Job, qa: np.ndarray, qb: np.ndarray, t0: float, t1: float, placement: Placement,
+          qd: np.ndarray | None) -> dict:
     """The path's ends: the centres in the body frame at release and placement (both must touch), the
     contact's object coordinates at release, the joint reference's end velocities and the centre's start
     velocity relative to the object (with ``qd``, the joint velocities before the release)."""
@@ -354,7 +359,8 @@ def _ends(job: _Job, qa, qb, t0, t1, placement, qd) -> dict:
             "v1": v1, "dv": dv}
 
 
-def _follow(job: _Job, ends: dict, qa, qb, t0, t1, placement, times, H, clearance, retries):
+def _follow(job: _Job, ends: dict, qa: np.ndarray, qb: np.ndarray, t0: float, t1: float, placement: Placement,
+            times: np.ndarray, H: float, clearance: float, retries: int) -> tuple:
     """The joints along the path and the measured distances, the height raised while the clearance falls
     short: ``(q samples, qdot samples, distances, their tau, min clearance, height)``."""
     surface, J = job.obj.surface, job.J
@@ -378,7 +384,8 @@ def _follow(job: _Job, ends: dict, qa, qb, t0, t1, placement, times, H, clearanc
                    "clearance", float(times[0] + (t1 - t0) * taus[move][np.argmin(gaps[move])]))
 
 
-def _check_acceleration(tp: TransferPath, prev, amax, dt: float, fail, names) -> None:
+def _check_acceleration(tp: TransferPath, prev: np.ndarray | None, amax: np.ndarray, dt: float, fail: Any,
+                        names: list) -> None:
     """The steps' joint velocities along ``tp`` change by at most ``amax * dt`` a step (the module's
     ``plan_transfer``, ``acceleration_limit``); raises ``fail(..., "transfer-limits")``."""
     n = max(1, int(round((tp.t1 - tp.t0) / dt)))

@@ -303,3 +303,60 @@ def test_side_by_side_page_of_plan_and_replay(plans, tmp_path, capsys):
     code = main(["simulate", str(plans["floor"].path), "--html", str(tmp_path / "cli.html"), "--json"])
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and str(tmp_path / "cli.html") in out["files"] and (tmp_path / "cli.html").is_file()
+
+
+# --- finger gaiting: the full turn's first touchdown (docs/gaiting.md, "MuJoCo replay") -----------------
+
+TURN_STEPS = 90  # examples/allegro_sphere_turn.toml: the index away from step 14, back at step 74 (t = 0.37 s)
+# in the same step in which the middle finger is released
+
+
+@pytest.fixture(scope="module")
+def turn():
+    return handplan.plan("examples/allegro_sphere_turn.toml", steps=TURN_STEPS)
+
+
+def _tip_gap(sim, hand, c, j):
+    """Fingertip ``c``'s distance to the ball at instant ``j`` [m]: Pinocchio's forward kinematics of
+    MuJoCo's joint angles against MuJoCo's ball centre (the example's ball is centred on its body frame)."""
+    hand.update(sim.q[j])
+    centre = hand.chart_pose(c)[1]
+    tip = sim.result.meta["fingertips"][c]["radius"]
+    return float(np.linalg.norm(centre - sim.object_pose[j, :3])) - sim.result.meta["object"]["radius"] - tip
+
+
+def test_the_turns_touchdown_lands_with_stiff_friction_and_misses_at_impratio_10(turn):
+    """At ``impratio`` 10 MuJoCo's friction creeps (the ball 0.04 mm off the plan at the motion's start,
+    0.1 mm at the touchdown), so the index, planned to land at zero relative velocity, stops 0.09 mm short of
+    the ball while the middle finger lets go: the ball drops. At 100 the creep is ten times smaller and the
+    index lands within 0.01 mm, pressing from the first instant."""
+    hand = plan_hand(turn.meta, turn.meta["urdf"]["path"])
+    assert list(turn.joint_names) == hand.joint_names
+    assert turn.meta["object"]["centre"] == [0.0, 0.0, 0.0]
+    stiff = simulate(turn, impratio=100.0)
+    active = stiff.planned_active
+    j = int(np.flatnonzero(active[1:, 0] & ~active[:-1, 0])[0]) + 1  # the index's touchdown
+    assert stiff.t[j] == pytest.approx(0.37) and not active[j, 1]  # the middle released in the same step
+    assert not stiff.dropped
+    assert np.nanmax(stiff.position_error) < 1e-4 and np.nanmax(stiff.orientation_error) < 0.5
+    assert abs(_tip_gap(stiff, hand, 0, j - 1)) < 2e-5
+    assert np.all(stiff.normal_force[j:j + 4, 0] > 0.02)
+    soft = simulate(turn, impratio=10.0)
+    assert soft.drop["finger"] == "index" and soft.drop["time"] == pytest.approx(stiff.t[j])
+    assert soft.position_error[j - 1] > 5e-5 > 2 * stiff.position_error[j - 1]
+    assert _tip_gap(soft, hand, 0, j - 1) > 5e-5
+    assert np.all(soft.normal_force[j:j + 4, 0] == 0.0)
+
+
+def test_the_turn_without_a_grip_margin_drops_in_the_hold_even_with_stiff_friction():
+    """Without ``limits.grip_margin`` the plan's forces lie on the friction cone's edge (0.2 N, the floor,
+    on the index); MuJoCo's are 10 % lower, and the index lets go in the hold whatever the friction's
+    stiffness (``impratio`` 100 here)."""
+    from laws import force_parts
+
+    bare = handplan.plan("examples/allegro_sphere_turn.toml", steps=5, overrides={"limits.grip_margin": 0.0})
+    Fn, Ft, _ = force_parts(bare)
+    assert Fn[0, 0] == pytest.approx(0.2, abs=1e-6)
+    assert np.linalg.norm(Ft[0, 0]) / (bare.meta["mu"] * Fn[0, 0]) > 0.999  # on the cone's edge
+    sim = simulate(bare, impratio=100.0)
+    assert sim.drop["finger"] == "index" and sim.drop["time"] < 0

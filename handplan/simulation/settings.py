@@ -17,7 +17,10 @@ The defaults and why (``docs/simulation.md`` has the measurements behind them):
   contact whose force lies near the cone's edge creeps (1-3 mm/s at ``impratio`` 1), and plans often put
   forces there (friction ratios 0.95-1 in the Allegro examples), so with MuJoCo's default 1 the grasp
   creeps apart in the hold; 10 is what MuJoCo's documentation suggests for manipulation with elliptic
-  cones.
+  cones. A plan with finger gaiting needs more: at 10 the creep (about 0.1 mm/s at each contact) puts
+  the ball 0.1 mm off the plan by the first touchdown, and the finger, planned to land at zero relative
+  velocity, stops short of it; ``impratio`` 50-300 replay the full turn of
+  ``examples/allegro_sphere_turn.toml`` (``docs/gaiting.md``, "MuJoCo replay").
 - ``hold`` 0.2 s at the initial configuration with the initial forces fed forward, before the motion.
 - ``drop_time`` 0.05 s: a contact lost for longer than this drops the object.
 """

@@ -37,6 +37,8 @@ compilation is announced through :data:`handplan.progress.on_compile`.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -1274,7 +1276,7 @@ _compiled: dict = {}
 _announced = False
 
 
-def _announce(name: str, fn) -> None:
+def _announce(name: str, fn: Any) -> None:  # fn: a Numba dispatcher
     global _announced
     if _announced:
         return
@@ -1299,13 +1301,14 @@ def _numba_wanted() -> bool:
     return os.environ.get("HANDPLAN_NO_NUMBA", "") in ("", "0")
 
 
-def get(name: str):
+def get(name: str) -> Callable | None:
     """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"active_set"``,
     ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``), or ``None`` without Numba."""
     if name in _compiled:
         return _compiled[name]
     fn = None
     if _numba_wanted():
+        numba: Any  # the module, or None without it (Numba ships no types)
         try:
             import numba
         except ImportError:

@@ -76,7 +76,7 @@ def _kkt(K: np.ndarray, rhs: np.ndarray, nf: int, tol: float) -> np.ndarray | No
     kmax = float(np.max(np.abs(K), initial=0.0))
     rmax = max(1.0, float(np.max(np.abs(rhs), initial=0.0)))
 
-    def ok(s, factor=1.0):
+    def ok(s: np.ndarray, factor: float = 1.0) -> bool:
         # stationarity rows against |K| |s| (large multipliers of nearly dependent rows are legitimate);
         # the constraint rows against |K| |x| only: an inconsistent system is not accepted
         if not np.all(np.isfinite(s)):
@@ -124,7 +124,8 @@ def _kkt(K: np.ndarray, rhs: np.ndarray, nf: int, tol: float) -> np.ndarray | No
     return s if ok(s, 10.0) else None
 
 
-def most_violated(value: np.ndarray, lower: np.ndarray, upper: np.ndarray, mask: np.ndarray):
+def most_violated(value: np.ndarray, lower: np.ndarray, upper: np.ndarray, mask: np.ndarray
+                  ) -> tuple[float, int, int]:
     """The largest violation of ``lower <= value <= upper`` over the entries in ``mask`` (absent bounds,
     ``+-1e20``, never violated): ``(violation, index, side)`` with ``side`` -1 (lower) or +1 (upper);
     ``(-inf, -1, 0)`` when nothing is in ``mask``."""
@@ -159,7 +160,7 @@ def independent_rows(E: np.ndarray, tol: float = 1e-9) -> np.ndarray:
 
 
 def _kkt_eliminating(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray, tol: float,
-                     always: bool = False):
+                     always: bool = False) -> tuple[np.ndarray | None, np.ndarray]:
     """The KKT system of ``min 1/2 x'Hx + g'x, Ex = e``: ``(x, lambda)`` stacked, or ``None``; and the rows
     kept. With ``always``, the dependent rows are eliminated first (:func:`independent_rows`; their
     multipliers zero); otherwise every row is tried first, and the elimination follows only when that fails
@@ -179,7 +180,7 @@ def _kkt_eliminating(H: np.ndarray, g: np.ndarray, E: np.ndarray, e: np.ndarray,
         lam[keep] = s[n:]
         return np.concatenate((s[:n], lam)), keep
 
-    def solve(rows):
+    def solve(rows: np.ndarray) -> np.ndarray | None:
         Er = E[rows]
         mr = Er.shape[0]
         K = np.zeros((n + mr, n + mr))
@@ -231,6 +232,7 @@ def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray,
         res = solve_active_set(H / hs, g / hs, A, b, C, l, u, lb, ub, rows, bounds, max_changes, primal_tol,
                                dual_tol, kkt_tol)
         if res.verified:
+            assert res.y is not None and res.z is not None and res.zb is not None  # set when verified
             return res._replace(y=res.y * hs, z=res.z * hs, zb=res.zb * hs)
         return res
     wc = np.zeros(mi, dtype=np.int8) if rows is None else np.array(rows, dtype=np.int8)
@@ -330,7 +332,10 @@ def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray,
     return ActiveSetResult(None, False, wc, wb, None, None, None, its)
 
 
-def _compiled_active_set(H, g, A, b, C, l, u, lb, ub, wc, wb, restarted, max_changes, primal_tol, dual_tol):
+def _compiled_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, C: np.ndarray, l: np.ndarray,
+                         u: np.ndarray, lb: np.ndarray, ub: np.ndarray, wc: np.ndarray, wb: np.ndarray,
+                         restarted: bool, max_changes: int, primal_tol: float,
+                         dual_tol: float) -> ActiveSetResult | None:
     """The iteration compiled (:mod:`handplan.step._kernels`): its result, or ``None`` when Numba is absent or the
     kernel bails (a KKT system that needs the regularised solve below); ``wc``, ``wb`` are then unchanged."""
     from handplan.step import _kernels

@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -48,7 +50,7 @@ from handplan.step.qp_problem import (  # noqa: F401  (importable from here, as 
 )
 
 
-def proxsuite_dense(p: QPProblem, **settings):
+def proxsuite_dense(p: QPProblem, **settings: Any) -> Any:
     """A ProxSuite dense QP object for ``p`` (variable bounds as ProxSuite's box), initialised, not solved.
 
     The object is created, ``verbose`` turned off, each of ``settings`` set on ``qp.settings``
@@ -76,7 +78,7 @@ class QPSolverBase:
 
     name = "base"
 
-    def solve(self, p: QPProblem, key=None) -> QPSolution:  # pragma: no cover - interface
+    def solve(self, p: QPProblem, key: Hashable | None = None) -> QPSolution:  # pragma: no cover - interface
         raise NotImplementedError
 
     def reset(self) -> None:
@@ -112,17 +114,17 @@ class ProxSuiteSolver(QPSolverBase):
     _cache: dict = field(default_factory=dict, repr=False)
     stats: dict = field(default_factory=lambda: {"warm": 0, "cold": 0, "phase1": 0, "elastic": 0}, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         from proxsuite import proxqp  # noqa: F401  (import error here is a clear SolverError below)
 
-    def reset(self):
+    def reset(self) -> None:
         self._cache.clear()
 
-    def _new(self, p: QPProblem, eps_inf: float):
+    def _new(self, p: QPProblem, eps_inf: float) -> Any:
         return proxsuite_dense(p, eps_abs=self.eps_abs, eps_rel=0.0, eps_primal_inf=eps_inf, max_iter=self.max_iter,
                                initial_guess="NO_INITIAL_GUESS")
 
-    def _accept(self, qp, p: QPProblem):
+    def _accept(self, qp: Any, p: QPProblem) -> np.ndarray | None:
         from proxsuite import proxqp
 
         if qp.results.info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
@@ -132,7 +134,7 @@ class ProxSuiteSolver(QPSolverBase):
             return None
         return polish(p, x, feasibility_tol=self.feasibility_tol) if self.polish else x
 
-    def _attempt(self, qp, p: QPProblem, label: str, attempts: list) -> tuple[int, np.ndarray | None]:
+    def _attempt(self, qp: Any, p: QPProblem, label: str, attempts: list) -> tuple[int, np.ndarray | None]:
         """Solve the ProxSuite QP ``qp`` of ``p`` (a ``"warm"`` or ``"cold"`` attempt): its iterations and
         the accepted solution (or ``None``)."""
         qp.solve()
@@ -140,10 +142,11 @@ class ProxSuiteSolver(QPSolverBase):
         self.stats[label] += 1
         return qp.results.info.iter, self._accept(qp, p)
 
-    def solve(self, p: QPProblem, key=None) -> QPSolution:
+    def solve(self, p: QPProblem, key: Hashable | None = None) -> QPSolution:
         from proxsuite import proxqp
 
-        attempts, iters = [], 0
+        attempts: list[str] = []
+        iters = 0
         dims = (p.H.shape[0], p.A.shape[0], p.C.shape[0])
         entry = self._cache.get(key) if key is not None else None
         qp = None
@@ -167,6 +170,7 @@ class ProxSuiteSolver(QPSolverBase):
             self._cache[key] = (dims, qp, False)  # never warm-start from a failed solve
         feasible, viol, iters = self._phase1(p, attempts, iters)
         if not feasible:
+            assert viol is not None  # an infeasible verdict comes with its violations
             eqv, inv, boxv = viol
             return QPSolution(None, "infeasible", np.inf, iters, tuple(attempts), eqv, inv, boxv)
         # Feasible, yet ProxSuite refused it: an active-set solver arbitrates.
@@ -177,7 +181,8 @@ class ProxSuiteSolver(QPSolverBase):
             return QPSolution(x, "solved", objective_value(p, x), iters, tuple(attempts))
         return self._elastic(p, attempts, iters)
 
-    def _phase1(self, p: QPProblem, attempts: list, iters: int):
+    def _phase1(self, p: QPProblem, attempts: list, iters: int
+                ) -> tuple[bool, tuple[np.ndarray, np.ndarray, np.ndarray] | None, int]:
         from proxsuite import proxqp
 
         pp, sl = phase1_problem(p)
@@ -213,14 +218,16 @@ class ProxSuiteSolver(QPSolverBase):
         if qp.results.info.status != proxqp.QPSolverOutput.PROXQP_SOLVED or not np.all(np.isfinite(z)):
             # The elastic QP is always feasible; ProxSuite's ill-conditioning on its exact penalty is
             # handed to an active-set solver.
-            z = _solve_qpsolvers(ep, "daqp")
+            z_daqp = _solve_qpsolvers(ep, "daqp")
             attempts.append("elastic-daqp")
-            if z is None:
+            if z_daqp is None:
                 return QPSolution(None, "failed", np.inf, iters, tuple(attempts))
+            z = z_daqp
         return _elastic_outcome(p, z, sl, self.infeasible_tol, self.feasibility_tol, iters, attempts)
 
 
-def _elastic_outcome(p, z, sl, infeasible_tol, feasibility_tol, iters, attempts) -> QPSolution:
+def _elastic_outcome(p: QPProblem, z: np.ndarray, sl: dict, infeasible_tol: float, feasibility_tol: float, iters: int,
+                     attempts: list[str]) -> QPSolution:
     x = z[sl["x"]]
     eqv = z[sl["ep"]] + z[sl["em"]]
     inv = z[sl["tin"]]
@@ -233,7 +240,7 @@ def _elastic_outcome(p, z, sl, infeasible_tol, feasibility_tol, iters, attempts)
 
 
 #: Tolerances that make each backend as accurate as the step needs (equilibrium to 1e-8).
-_ACCURACY = {
+_ACCURACY: dict[str, dict[str, Any]] = {
     "daqp": {"primal_tol": 1e-12, "dual_tol": 1e-12},
     "osqp": {"eps_abs": 1e-10, "eps_rel": 0.0, "polish": True, "max_iter": 100000},
     "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
@@ -242,7 +249,8 @@ _ACCURACY = {
 }
 
 
-def to_qpsolvers(p: QPProblem, drop_free_bounds: bool = False, solver: str | None = None):
+def to_qpsolvers(p: QPProblem, drop_free_bounds: bool = False, solver: str | None = None
+                 ) -> tuple[Any, np.ndarray, np.ndarray]:
     """``(qpsolvers.Problem, fin_u, fin_l)`` of ``p``: ``G = [C[fin_u]; -C[fin_l]]``, ``h = [u[fin_u];
     -l[fin_l]]`` over the rows with a finite upper (``fin_u``) or lower (``fin_l``) bound; absent variable
     bounds (``+-1e20``) as ``+-inf``. ``drop_free_bounds``: no ``lb`` (``ub``) vector at all when none of its
@@ -257,11 +265,13 @@ def to_qpsolvers(p: QPProblem, drop_free_bounds: bool = False, solver: str | Non
     fin_u = p.u < INF / 2
     G = np.vstack((p.C[fin_u], -p.C[fin_l]))
     h = np.concatenate((p.u[fin_u], -p.l[fin_l]))
-    lb = np.where(p.lb > -INF / 2, p.lb, -np.inf)
-    ub = np.where(p.ub < INF / 2, p.ub, np.inf)
+    lb_all = np.where(p.lb > -INF / 2, p.lb, -np.inf)
+    ub_all = np.where(p.ub < INF / 2, p.ub, np.inf)
+    lb: np.ndarray | None = lb_all
+    ub: np.ndarray | None = ub_all
     if drop_free_bounds:
-        lb = lb if np.any(np.isfinite(lb)) else None
-        ub = ub if np.any(np.isfinite(ub)) else None
+        lb = lb_all if np.any(np.isfinite(lb_all)) else None
+        ub = ub_all if np.any(np.isfinite(ub_all)) else None
     H, A = p.H, p.A
     if solver in qpsolvers.sparse_solvers and solver not in qpsolvers.dense_solvers:
         from scipy import sparse
@@ -272,7 +282,7 @@ def to_qpsolvers(p: QPProblem, drop_free_bounds: bool = False, solver: str | Non
     return prob, fin_u, fin_l
 
 
-def _solve_qpsolvers(p: QPProblem, solver: str):
+def _solve_qpsolvers(p: QPProblem, solver: str) -> np.ndarray | None:
     import qpsolvers
 
     prob, _, _ = to_qpsolvers(p, solver=solver)
@@ -303,7 +313,7 @@ class QpsolversSolver(QPSolverBase):
     rho: float = 1e5
     infeasible_tol: float = 1e-7
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         import qpsolvers
 
         if self.solver not in qpsolvers.available_solvers:
@@ -313,7 +323,7 @@ class QpsolversSolver(QPSolverBase):
         if self.solver == "highs":
             _silence_highs_banner()
 
-    def solve(self, p: QPProblem, key=None) -> QPSolution:
+    def solve(self, p: QPProblem, key: Hashable | None = None) -> QPSolution:
         x = _solve_qpsolvers(p, self.solver)
         if x is not None and primal_residual(p, x) <= 1e3 * self.feasibility_tol:
             # active-set and interior-point solvers stop at their own tolerances: polish on the active set
@@ -348,6 +358,9 @@ def _silence_highs_banner() -> None:
         os.close(saved)
 
 
+_T = TypeVar("_T")
+
+
 def make_solver(name: str = "proxsuite") -> QPSolverBase:
     """A solver by name: ``"proxsuite"`` (default), or any ``qpsolvers`` solver name.
 
@@ -362,7 +375,7 @@ def make_solver(name: str = "proxsuite") -> QPSolverBase:
     return QpsolversSolver(name)
 
 
-def timed(fn, *args, **kwargs):
+def timed(fn: Callable[..., _T], *args: Any, **kwargs: Any) -> tuple[_T, float]:
     """Call ``fn`` and return ``(result, seconds)``."""
     t0 = time.perf_counter()
     out = fn(*args, **kwargs)

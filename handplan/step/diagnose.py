@@ -26,13 +26,19 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 
 from handplan.step.backends import make_solver
-from handplan.step.joint_qp import StepQP
-from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
+from handplan.step.joint_qp import Prepared, StepQP, StepSolution
+from handplan.step.limits import (
+    JointAccelerationLimit,
+    JointPositionLimit,
+    JointVelocityLimit,
+    Limit,
+    NormalForceLimit,
+)
 
 #: Friction coefficient of the "friction relaxed" variant.
 RELAXED_MU = 1e3
@@ -61,7 +67,8 @@ def _fmt(x: float) -> str:
 
 
 class _Diagnoser:
-    def __init__(self, step_qp: StepQP, prep, modes, joint_names=None, contact_names=None):
+    def __init__(self, step_qp: StepQP, prep: Prepared, modes: Sequence[int], joint_names: Sequence[str] | None = None,
+                 contact_names: Sequence[str] | None = None) -> None:
         self.base = step_qp
         self.state = prep.state
         self.modes = tuple(modes)
@@ -81,7 +88,8 @@ class _Diagnoser:
             self.exact_solver = self.solver_name
 
     # -- feasibility ---------------------------------------------------------------------------------
-    def solve(self, mu=None, limits=None, quick: bool = False):
+    def solve(self, mu: float | None = None, limits: Sequence[Limit] | None = None,
+              quick: bool = False) -> StepSolution | None:
         """The solution of the failing assignment under a variant, or ``None`` when infeasible.
 
         ``quick``: the plain QP by the active-set solver only (for the bisections, where a wrong "no" only
@@ -103,10 +111,10 @@ class _Diagnoser:
                 return sol
         return None
 
-    def limits_without(self, groups) -> list:
+    def limits_without(self, groups: Iterable[str]) -> list:
         return [lim for lim in self.base.limits if lim.group not in groups]
 
-    def variant(self, relaxed) -> dict:
+    def variant(self, relaxed: set[str]) -> dict:
         return {"mu": RELAXED_MU if "friction" in relaxed else None, "limits": self.limits_without(relaxed)}
 
     def groups(self) -> list:
@@ -114,7 +122,8 @@ class _Diagnoser:
         return [g for g in GROUP_ORDER if g == "friction" or g in present] + sorted(present - set(GROUP_ORDER))
 
     # -- the smallest value that suffices ------------------------------------------------------------
-    def threshold(self, feasible_at, start: float, stop: float):
+    def threshold(self, feasible_at: Callable[[float], StepSolution | None], start: float,
+                  stop: float) -> tuple[float, StepSolution] | None:
         """``(x, solution)``: about the smallest ``x`` in ``(start, stop]`` (to 5 %) at which ``feasible_at(x)``
         solves (it does not at ``start``), or ``None`` when it does not at ``stop`` either."""
         if start > 0:
@@ -151,7 +160,7 @@ class _Diagnoser:
         return hi, sol
 
     # -- details -------------------------------------------------------------------------------------
-    def detail(self, group: str, sol) -> str:
+    def detail(self, group: str, sol: StepSolution | None) -> str:
         """The hint of a group of constraints that alone makes the step infeasible (``sol``: the step
         without that group)."""
         if group == "friction":
@@ -172,18 +181,19 @@ class _Diagnoser:
             return HINTS[group]
         mu_needed, s = found
         F = s.force
+        assert F is not None  # a solved step's arrays are set
         ft = np.hypot(F[:, 0], F[:, 1])
         over = [self.contact_names[i] for i in range(st.k) if ft[i] > b.mu * F[i, 2] + 1e-9]
         where = f" at {', '.join(over)}" if over else ""
         return (f"friction{where}: mu >= {_fmt(mu_needed)} would do (contact.mu = {_fmt(b.mu)}): raise "
                 "contact.mu or lower the object's speed")
 
-    def _joint_limits_detail(self, sol) -> str:
+    def _joint_limits_detail(self, sol: StepSolution | None) -> str:
         st, b = self.state, self.base
         group = "joint limits"
         blocked = []
         for lim in b.limits:
-            if isinstance(lim, JointPositionLimit) and sol is not None:
+            if isinstance(lim, JointPositionLimit) and sol is not None and sol.qdot is not None:
                 q1 = st.q + sol.qdot * st.dt
                 for j in range(st.n):
                     if q1[j] < lim.lower[j] - 1e-12:
@@ -202,7 +212,7 @@ class _Diagnoser:
             lim0 = mine[0]
             cur = float(lim0.limit)
 
-            def at(x):
+            def at(x: float) -> StepSolution | None:
                 lim = copy.copy(lim0)
                 lim.limit = np.asarray(x, dtype=float)
                 return self.solve(limits=[lim if m is lim0 else m for m in b.limits], quick=True)
@@ -210,6 +220,7 @@ class _Diagnoser:
             found = self.threshold(at, cur, cur * 1e6)
             if found is not None:
                 need, s = found
+                assert s.qdot is not None  # a solved step's arrays are set
                 rate = s.qdot if cls is JointVelocityLimit else (s.qdot - st.qdot_prev) / st.dt
                 over = [self.joint_names[j] for j in range(st.n) if abs(rate[j]) > cur * (1 + 1e-9)]
                 unit = "rad/s" if cls is JointVelocityLimit else "rad/s^2"
@@ -225,7 +236,7 @@ class _Diagnoser:
         if len(mine) == 1:
             lim0 = mine[0]
 
-            def at(x):
+            def at(x: float) -> StepSolution | None:
                 lim = copy.copy(lim0)
                 lim.maximum = float(x)
                 return self.solve(limits=[lim if m is lim0 else m for m in b.limits], quick=True)
@@ -233,6 +244,7 @@ class _Diagnoser:
             found = self.threshold(at, lim0.maximum, lim0.maximum * 1e6)
             if found is not None:
                 need, s = found
+                assert s.force is not None  # a solved step's arrays are set
                 over = [self.contact_names[i] for i in range(st.k) if s.force[i, 2] > lim0.maximum * (1 + 1e-9)]
                 where = f" at {', '.join(over)}" if over else ""
                 return (f"force bounds: the grip needs normal forces up to {_fmt(need)} N{where}, "
@@ -275,7 +287,7 @@ class _Diagnoser:
         return [group], HINTS[group]
 
 
-def diagnose_infeasible(step_qp: StepQP, prep, modes, joint_names: Sequence[str] | None = None,
+def diagnose_infeasible(step_qp: StepQP, prep: Prepared, modes: Sequence[int], joint_names: Sequence[str] | None = None,
                         contact_names: Sequence[str] | None = None) -> tuple[list, str]:
     """Groups that make the step of ``prep`` with ``modes`` infeasible, and what to do.
 

@@ -65,7 +65,7 @@ class ForceResult(NamedTuple):
 
     F: np.ndarray | None
     verified: bool
-    faces: list
+    faces: list | tuple  # a list of (kind, index) per contact; the compiled kernel's (kinds, indices) arrays
     rows: np.ndarray
     y: np.ndarray | None
     iterations: int
@@ -81,11 +81,14 @@ def _basis(kind: int, j: int, G: np.ndarray | None, ray: np.ndarray | None) -> n
     if kind == INTERIOR:
         return np.eye(3)
     if kind == FACET:
+        assert G is not None  # a facet's pyramid is given
         N = G.shape[1]
         return np.column_stack((G[:, j], G[:, (j + 1) % N]))
     if kind == EDGE:
+        assert G is not None  # an edge's pyramid is given
         return G[:, j:j + 1]
     if kind == ON:
+        assert ray is not None  # a ray contact's ray is given
         return ray[:, None]
     return np.zeros((3, 0))
 
@@ -272,8 +275,9 @@ def solve_force_qp(Hf: np.ndarray, gf: np.ndarray, W: np.ndarray, w: np.ndarray,
     return ForceResult(None, False, faces, wc, None, its)
 
 
-def _compiled_faces(Hf, gf, W, w, pyramids, rays, C, l, u, faces, rows, restarted, max_changes, primal_tol,
-                    dual_tol):
+def _compiled_faces(Hf: np.ndarray, gf: np.ndarray, W: np.ndarray, w: np.ndarray, pyramids: list, rays: list,
+                    C: np.ndarray, l: np.ndarray, u: np.ndarray, faces: list, rows: np.ndarray | None, restarted: bool,
+                    max_changes: int, primal_tol: float, dual_tol: float) -> ForceResult | None:
     """The face iteration compiled (:func:`handplan.step._kernels.force_faces`): its result, or ``None`` when
     Numba is absent or the iteration meets a case that the Python code below handles (the kernel bails;
     this function then changes nothing)."""
@@ -329,7 +333,9 @@ def _compiled_faces(Hf, gf, W, w, pyramids, rays, C, l, u, faces, rows, restarte
     return ForceResult(None, False, out_faces, wc.astype(np.int8), None, int(its))
 
 
-def _dual_shift(E, W, C, act, faces, pyramids, rays, r, zr, wc, dtol):
+def _dual_shift(E: np.ndarray, W: np.ndarray, C: np.ndarray, act: np.ndarray, faces: list, pyramids: list, rays: list,
+                r: np.ndarray, zr: np.ndarray, wc: np.ndarray,
+                dtol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """A shift of the multipliers along the left null space of the dependent rows ``E`` that meets the
     dual conditions (feasibility LP), as ``(dy, dz, dr)``; ``None`` when there is none."""
     U, sv, _ = np.linalg.svd(E)
@@ -340,7 +346,8 @@ def _dual_shift(E, W, C, act, faces, pyramids, rays, r, zr, wc, dtol):
     dW = W.T @ Nl[:6]
     dC = C[act].T @ Nl[6:] if len(act) else np.zeros_like(dW)
     M = dW + dC  # dr = M t
-    rows, rhs = [], []  # rows t >= rhs
+    rows: list[np.ndarray] = []  # rows t >= rhs
+    rhs: list[np.ndarray] = []
     for i, (p, ray) in enumerate(zip(pyramids, rays)):
         Mi, ri = M[3 * i:3 * i + 3], r[3 * i:3 * i + 3]
         if p is not None:

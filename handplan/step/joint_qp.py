@@ -32,10 +32,11 @@ ProxSuite's infeasibility detection).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from typing import NamedTuple
+from collections.abc import Hashable, Sequence
+from typing import TYPE_CHECKING, NamedTuple, overload
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import ParameterError
 from handplan.step.backends import INF, QPProblem, QPSolution, QPSolverBase, make_solver
@@ -57,6 +58,9 @@ from handplan.step.objectives import (
     SpinCost,
 )
 from handplan.step.state import StepState
+
+if TYPE_CHECKING:
+    from handplan.step.split_parts import PartSolution
 
 #: Built-in objective terms whose Hessian depends only on the weight, the sizes and ``dt`` (exact types:
 #: a subclass may override ``cost``).
@@ -84,7 +88,7 @@ class BoundGroups(Sequence):
 
     __slots__ = ("_n", "_bounds", "_groups")
 
-    def __init__(self, n: int, bounds: list):
+    def __init__(self, n: int, bounds: list) -> None:
         self._n = n
         self._bounds = bounds
         self._groups: list | None = None
@@ -102,13 +106,18 @@ class BoundGroups(Sequence):
             self._groups = groups
         return self._groups
 
-    def __getitem__(self, j):
+    @overload
+    def __getitem__(self, j: int) -> list[str]: ...
+    @overload
+    def __getitem__(self, j: slice) -> list[list[str]]: ...
+
+    def __getitem__(self, j: int | slice) -> list[str] | list[list[str]]:
         return self._lists()[j]
 
     def __len__(self) -> int:
         return self._n
 
-    def __eq__(self, other) -> bool:
+    def __eq__(self, other: object) -> bool:
         return isinstance(other, Sequence) and list(self) == list(other)
 
     def __repr__(self) -> str:
@@ -160,14 +169,14 @@ class StepSolution(NamedTuple):
     slip: np.ndarray | None
     spin: np.ndarray | None
     qp: QPProblem | None
-    solution: QPSolution | None
+    solution: QPSolution | tuple[PartSolution, PartSolution] | None
 
     @property
     def n_sliding(self) -> int:
         return sum(1 for m in self.modes if m in SLIDING)
 
 
-def _as_n(v, n: int) -> np.ndarray:
+def _as_n(v: ArrayLike, n: int) -> np.ndarray:
     """``v`` as ``n`` floats (a scalar broadcast; a view when it already is)."""
     a = np.asarray(v, dtype=float)
     return a if a.shape == (n,) else np.broadcast_to(a, (n,))
@@ -207,7 +216,7 @@ class StepQP:
 
     def __init__(self, objectives: Sequence[Objective], limits: Sequence[Limit], mu: float, facets: int = 8,
                  gap_gain: float = 1.0, solver: QPSolverBase | None = None, lambda_reg: float = 1e-9,
-                 elastic_rho: float = 1e3, elastic_tol: float = 1e-8, elastic_recheck: float = 1e-4):
+                 elastic_rho: float = 1e3, elastic_tol: float = 1e-8, elastic_recheck: float = 1e-4) -> None:
         if int(facets) != facets or facets < 3:
             raise ParameterError(f"must be an integer >= 3, got {facets}", "facets", "StepQP", facets)
         if not (math.isfinite(mu) and mu >= 0):
@@ -287,7 +296,7 @@ class StepQP:
             self._yq = t
         return t
 
-    def _objective(self, state: StepState):
+    def _objective(self, state: StepState) -> tuple[np.ndarray, np.ndarray, float]:
         """``(Hy, gy, offset)``: the sum of the terms' ``cost`` and ``offset`` (see :meth:`prepare`)."""
         ny = state.ny
         key = None
@@ -316,7 +325,7 @@ class StepQP:
             self._objective_cache = {key: Hy}
         return Hy, gy, offset
 
-    def _rows(self, state: StepState):
+    def _rows(self, state: StepState) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
         """``(Cy, ly, uy, groups)``: the limits' rows stacked (see :meth:`prepare`)."""
         key = None
         if all(type(lim) in _CONSTANT_ROWS for lim in self.limits):
@@ -325,7 +334,10 @@ class StepQP:
             cached = self._rows_cache.get(key)
             if cached is not None:
                 return cached
-        rows, ls, us, rgroups = [], [], [], []
+        rows: list[np.ndarray] = []
+        ls: list[np.ndarray] = []
+        us: list[np.ndarray] = []
+        rgroups: list[str] = []
         for lim in self.limits:
             c = lim.constraint(state)
             if c is not None:
@@ -347,7 +359,8 @@ class StepQP:
     def _block_size(self, mode: int) -> int:
         return MODES[mode].block_size(self.facets)
 
-    def build(self, prep: Prepared, modes: Sequence[int], directions=None):
+    def build(self, prep: Prepared, modes: Sequence[int], directions: np.ndarray | Sequence | None = None
+              ) -> tuple[QPProblem, np.ndarray, list[int], list[str]]:
         """The QP of a mode assignment.
 
         Args:
@@ -389,7 +402,8 @@ class StepQP:
             H, g, A, C, lb, ub, Y = self._elastic_equilibrium(H, g, A, C, lb, ub, Y)
         return QPProblem(H, g, A, b, C, l, u, lb, ub), Y, cols, groups
 
-    def _force_map(self, prep: Prepared, modes: Sequence[int], directions):
+    def _force_map(self, prep: Prepared, modes: Sequence[int], directions: np.ndarray | Sequence | None
+                   ) -> tuple[np.ndarray, list[int], np.ndarray, np.ndarray]:
         """The map ``Y`` of the variables onto ``y`` (the joint velocities, each contact's force block), the
         first column of each block, the unit slip directions and the equilibrium row block ``W Y``."""
         st = prep.state
@@ -408,6 +422,7 @@ class StepQP:
             c0 = cols[i]
             mode = MODES[m]
             if mode.directed:
+                assert directions is not None  # a directed mode comes with its direction
                 d = np.asarray(directions[i], dtype=float)
                 d = d / np.linalg.norm(d)
                 dirs[i] = d
@@ -417,11 +432,14 @@ class StepQP:
             eqW += st.wrench_map[i] @ Y[f0 + 3 * i:f0 + 3 * i + 3]
         return Y, cols, dirs, eqW
 
-    def _equality_rows(self, st, modes: Sequence[int], cols: list, dirs: np.ndarray, eqW: np.ndarray):
+    def _equality_rows(self, st: StepState, modes: Sequence[int], cols: list, dirs: np.ndarray, eqW: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, list[str]]:
         """The equality rows (equilibrium, contact maintenance, rolling or sliding, no spin), unscaled, with
         each row's group."""
         n, nx = st.n, eqW.shape[1]
-        A_rows, b_vals, groups = [], [], []
+        A_rows: list[np.ndarray] = []
+        b_vals: list[ArrayLike] = []
+        groups: list[str] = []
         A_rows.append(eqW)
         b_vals.append(st.wrench)
         groups += ["equilibrium"] * 6
@@ -439,7 +457,8 @@ class StepQP:
         b = np.concatenate([np.atleast_1d(v) for v in b_vals]).astype(float)
         return A, b, groups
 
-    def _assignment_objective(self, prep: Prepared, Y: np.ndarray, modes: Sequence[int], cols: list):
+    def _assignment_objective(self, prep: Prepared, Y: np.ndarray, modes: Sequence[int], cols: list
+                              ) -> tuple[np.ndarray, np.ndarray]:
         """``H, g`` over the variables, the force blocks regularised, scaled to unit curvature."""
         H = Y.T @ prep.Hy @ Y
         g = Y.T @ (prep.Hy @ prep.y0 + prep.gy)
@@ -457,7 +476,8 @@ class StepQP:
         g /= scale
         return H, g
 
-    def _elastic_equilibrium(self, H, g, A, C, lb, ub, Y):
+    def _elastic_equilibrium(self, H: np.ndarray, g: np.ndarray, A: np.ndarray, C: np.ndarray, lb: np.ndarray,
+                             ub: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, ...]:
         """The QP with an elastic equilibrium (``elastic_rho > 0``)."""
         nx = H.shape[0]
         # Elastic equilibrium: A_eq x + e+ - e- = w, e+-  >= 0, cost rho 1'(e+ + e-). Mode
@@ -481,7 +501,8 @@ class StepQP:
         Y = np.hstack((Y, np.zeros((Y.shape[0], ne))))
         return H, g, A, C, lb, ub, Y
 
-    def solve(self, prep: Prepared, modes: Sequence[int], directions=None, key=None) -> StepSolution:
+    def solve(self, prep: Prepared, modes: Sequence[int], directions: np.ndarray | Sequence | None = None,
+              key: Hashable | None = None) -> StepSolution:
         """Solve the QP of a mode assignment (see :meth:`build`)."""
         st = prep.state
         modes = tuple(int(m) for m in modes)
@@ -500,7 +521,8 @@ class StepQP:
             if np.any(empty & ((qp.l > 1e-12) | (qp.u < -1e-12))):
                 return StepSolution(modes, dirs, "infeasible", math.inf, None, None, None, None, qp, None)
         sol = self.solver.solve(qp, key=modes if key is None else key)
-        if sol.status == "solved" and self.elastic_rho > 0 and np.max(sol.x[-12:]) > self.elastic_tol:
+        if sol.status == "solved" and sol.x is not None and self.elastic_rho > 0 and \
+                np.max(sol.x[-12:]) > self.elastic_tol:  # (a solved QP has its x)
             if np.max(sol.x[-12:]) < self.elastic_recheck:
                 # a small slack may be the solver's inaccuracy or an inexact penalty: decide with the
                 # equilibrium rows hard (slacks fixed at zero)
@@ -512,6 +534,7 @@ class StepQP:
                 sol = sol._replace(status="infeasible")  # the forces cannot balance the object
         if sol.status != "solved":
             return StepSolution(modes, dirs, sol.status, math.inf, None, None, None, None, qp, sol)
+        assert sol.x is not None  # a solved QP has its x
         y = Y @ sol.x + prep.y0
         obj = float(0.5 * y @ prep.Hy @ y + prep.gy @ y + prep.offset)
         for i, m in enumerate(modes):

@@ -10,6 +10,7 @@ from __future__ import annotations
 from abc import ABC
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from handplan.step.backends import INF
 from handplan.step.state import StepState
@@ -40,11 +41,11 @@ class JointPositionLimit(Limit):
 
     group = "joint limits"
 
-    def __init__(self, lower, upper):
+    def __init__(self, lower: ArrayLike, upper: ArrayLike) -> None:
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
 
-    def qdot_bounds(self, state):
+    def qdot_bounds(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
         return (self.lower - state.q) / state.dt, (self.upper - state.q) / state.dt
 
 
@@ -57,10 +58,10 @@ class JointVelocityLimit(Limit):
 
     group = "velocity limits"
 
-    def __init__(self, limit):
+    def __init__(self, limit: ArrayLike) -> None:
         self.limit = np.asarray(limit, dtype=float)
 
-    def qdot_bounds(self, state):
+    def qdot_bounds(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
         if self.limit.ndim == 0:
             return np.full(state.q.shape, -self.limit), np.full(state.q.shape, self.limit)
         v = np.broadcast_to(self.limit, state.q.shape)
@@ -77,10 +78,10 @@ class JointAccelerationLimit(Limit):
 
     group = "acceleration limits"
 
-    def __init__(self, limit):
+    def __init__(self, limit: ArrayLike) -> None:
         self.limit = np.asarray(limit, dtype=float)
 
-    def qdot_bounds(self, state):
+    def qdot_bounds(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
         if self.limit.ndim == 0:
             d = self.limit * state.dt  # broadcast by the differences below
             return state.qdot_prev - d, state.qdot_prev + d
@@ -94,11 +95,11 @@ class NormalForceLimit(Limit):
 
     group = "force bounds"
 
-    def __init__(self, minimum: float = 0.0, maximum: float = 20.0):
+    def __init__(self, minimum: float = 0.0, maximum: float = 20.0) -> None:
         self.minimum = float(minimum)
         self.maximum = float(maximum)
 
-    def constraint(self, state):
+    def constraint(self, state: StepState) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         C = np.zeros((state.k, state.ny))
         for i in range(state.k):
             C[i, state.normal_force_index(i)] = 1.0
@@ -157,7 +158,7 @@ class GripMarginLimit(Limit):
 
     group = "grip margin"
 
-    def __init__(self, margin: float, facets: int = 8):
+    def __init__(self, margin: float, facets: int = 8) -> None:
         from handplan.exceptions import ParameterError
 
         margin = float(margin)
@@ -177,7 +178,7 @@ class GripMarginLimit(Limit):
             out = self._normals[mu] = pyramid_facet_normals(mu, self.facets)
         return out
 
-    def constraint(self, state):
+    def constraint(self, state: StepState) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         if self.margin == 0:
             return None
         if not state.mu > 0:

@@ -46,7 +46,7 @@ class Objective(ABC):
 
     name = "objective"
 
-    def __init__(self, weight: float = 1.0):
+    def __init__(self, weight: float = 1.0) -> None:
         try:
             ok = bool(np.isfinite(float(weight)) and float(weight) >= 0)
         except (TypeError, ValueError):
@@ -77,7 +77,7 @@ class _BlockNorm(Objective):
     #: The :class:`StepState` slice of ``y`` the term weighs (``"qdot_slice"``, ``"force_slice"``...).
     block: str
 
-    def cost(self, state):
+    def cost(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
         H = np.zeros((state.ny, state.ny))
         s = getattr(state, self.block)
         idx = np.arange(s.start, s.stop)
@@ -120,7 +120,7 @@ class JointAccelerationCost(Objective):
 
     name = "joint-acceleration"
 
-    def cost(self, state):
+    def cost(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
         H = np.zeros((state.ny, state.ny))
         g = np.zeros(state.ny)
         s = state.qdot_slice
@@ -130,7 +130,7 @@ class JointAccelerationCost(Objective):
         g[s] = -c * state.qdot_prev
         return H, g
 
-    def offset(self, state):
+    def offset(self, state: StepState) -> float:
         return float(self.weight * state.qdot_prev @ state.qdot_prev / state.dt**2)
 
 
@@ -140,12 +140,12 @@ class UserCost(Objective):
     name = "user"
 
     def __init__(self, func: Callable[[StepState], tuple[np.ndarray, np.ndarray]], weight: float = 1.0,
-                 name: str = "user"):
+                 name: str = "user") -> None:
         super().__init__(weight)
         self.func = func
         self.name = name
 
-    def cost(self, state):
+    def cost(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
         H, g = self.func(state)
         H, g = np.asarray(H, dtype=float), np.asarray(g, dtype=float)
         if H.shape != (state.ny, state.ny) or g.shape != (state.ny,):
@@ -154,7 +154,8 @@ class UserCost(Objective):
         return self.weight * H, self.weight * g
 
 
-TERMS = {cls.name: cls for cls in (JointVelocityCost, ContactForceCost, SlipCost, SpinCost, JointAccelerationCost)}
+TERMS: dict[str, type[Objective]] = {
+    cls.name: cls for cls in (JointVelocityCost, ContactForceCost, SlipCost, SpinCost, JointAccelerationCost)}
 
 REG = 1e-4
 
@@ -186,7 +187,7 @@ def terms_from_weights(weights: dict) -> list[Objective]:
         ParameterError: For an unknown term name or a bad weight, named by its key:
             ``terms_from_weights(weights['slip'])``.
     """
-    out = []
+    out: list[Objective] = []
     for name, w in weights.items():
         if name not in TERMS:
             raise ParameterError(f"unknown objective term '{name}'; terms: {', '.join(TERMS)}", "weights",

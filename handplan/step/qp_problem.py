@@ -140,11 +140,13 @@ def elastic_problem(p: QPProblem, rho: float = 1e6, eps: float = 1e-10) -> tuple
     A[:, :n] = p.A
     A[:, n:n + me] = np.eye(me)
     A[:, n + me:n + 2 * me] = -np.eye(me)
-    rows, lo, hi = [], [], []
+    rows: list[np.ndarray] = []
+    lo: list[float] = []
+    hi: list[float] = []
     o = n + 2 * me
     o2 = o + mi
 
-    def elastic_pair(coef, slack: int, low: float, up: float) -> None:
+    def elastic_pair(coef: np.ndarray, slack: int, low: float, up: float) -> None:
         # coef x + t >= low and coef x - t <= up, t >= 0 (the row's slack)
         r1 = np.zeros(N)
         r1[:n] = coef

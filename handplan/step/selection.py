@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -151,14 +152,14 @@ class ModeSelector:
         self.split = SplitStep(step_qp, use_proxsuite=getattr(step_qp.solver, "name", "") == "proxsuite")
         self._last_dirs: dict = {}
         self._split_now = False
-        self._sep_last = None
+        self._sep_last: tuple[np.ndarray, np.ndarray, bool] | None = None
 
     def reset(self) -> None:
         self._last_dirs.clear()
         self.split.reset()
 
     # ------------------------------------------------------------------------------------------------
-    def _solve(self, modes, directions=None) -> StepSolution:
+    def _solve(self, modes: Sequence[int], directions: np.ndarray | None = None) -> StepSolution:
         self._count += 1
         if self._split_now:
             return self.split.solve(modes, directions)
@@ -200,7 +201,7 @@ class ModeSelector:
         self._sep_last = (Hy, Cy, answer)
         return answer
 
-    def _exact(self, modes, directions) -> StepSolution:
+    def _exact(self, modes: tuple[int, ...], directions: np.ndarray | None) -> StepSolution:
         sol = self._solve(modes, directions)
         if sol.status == "solved":
             key = saved_modes(modes)
@@ -211,7 +212,7 @@ class ModeSelector:
         k = self._prep.state.k
         return self._solve(tuple(RELAXED if i in sliding else ROLL for i in range(k)))
 
-    def _enumerate(self, best):
+    def _enumerate(self, best: StepSolution | None) -> StepSolution | None:
         k = self._prep.state.k
         bounds = []
         for r in range(1, k + 1):
@@ -228,7 +229,7 @@ class ModeSelector:
                 best = cand
         return best
 
-    def _local_search(self, best):
+    def _local_search(self, best: StepSolution | None) -> StepSolution | None:
         k = self._prep.state.k
         current: frozenset = frozenset()
         while True:
@@ -236,6 +237,7 @@ class ModeSelector:
             for i in range(k):
                 S = tuple(sorted(current ^ {i}))
                 ref = improved if improved is not None else best
+                cand: StepSolution | None
                 if not S:
                     cand = self._exact((ROLL,) * k, None)
                 else:
@@ -256,7 +258,7 @@ class ModeSelector:
         k = self._prep.state.k
         lb = rel.objective
 
-        def reached(sol):
+        def reached(sol: StepSolution | None) -> bool:
             return (sol is not None and sol.status == "solved"
                     and sol.objective <= lb + self.bound_tol * max(abs(lb), 1e-300))
 
@@ -271,6 +273,7 @@ class ModeSelector:
                     ref = top if top is not None and _better(top, incumbent, self.tie_tol) else incumbent
                     if not _may_win(vb, S, k, ref, self.tie_tol):
                         continue
+                cand: StepSolution | None
                 if not L:
                     cand = self._exact(modes, None)
                 else:
@@ -285,6 +288,7 @@ class ModeSelector:
         """Best slip directions of the loaded contacts ``L`` of ``modes`` (see the module docstring)."""
         k = self._prep.state.k
         th_slip, th_force = np.zeros(k), np.zeros(k)
+        assert rel.slip is not None and rel.force is not None  # a solved relaxation's arrays are set
         for i in L:
             vt, ft = rel.slip[i], rel.force[i, :2]
             # |v| by numpy.linalg.norm's formula, without its checks
@@ -294,7 +298,7 @@ class ModeSelector:
         if modes in self._last_dirs:
             starts.append(self._last_dirs[modes])
 
-        def dirs(th):
+        def dirs(th: np.ndarray) -> np.ndarray:
             out = np.empty((k, 2))  # np.column_stack((cos, sin)), without its conversions
             out[:, 0] = np.cos(th)
             out[:, 1] = np.sin(th)
@@ -310,7 +314,7 @@ class ModeSelector:
                 # the equilibrium holds only on a manifold of the angles: start from the starts' projections
                 # (the previous step's optimum first: when it projects, the others are distinct starts only
                 # if they project elsewhere, which Newton along the manifold then decides)
-                projected = []
+                projected: list[np.ndarray] = []
                 for th in reversed(starts):
                     p = self._project(modes, L, th)
                     if p is not None and not any(np.max(np.abs(np.angle(np.exp(1j * (p - q))))) < 1e-6
@@ -334,6 +338,7 @@ class ModeSelector:
                         best, best_th = cand, th.copy()
         if best is None:
             return None
+        assert best_th is not None  # set with best
         if self._split_now:
             best, best_th = self._newton(modes, L, best, best_th, dirs, manifold)
         else:
@@ -342,19 +347,21 @@ class ModeSelector:
         self._last_dirs[modes] = best_th.copy()
         return best
 
-    def _project(self, modes, L, th, iterations: int = 12):
+    def _project(self, modes: tuple[int, ...], L: tuple, th: np.ndarray,
+                 iterations: int = 12) -> np.ndarray | None:
         """Gauss-Newton projection of the angles ``L`` onto the manifold where the equilibrium holds
         (:meth:`SplitStep.project`), or ``None`` when it does not converge."""
         return self.split.project(modes, L, th, iterations)
 
-    def _tangent(self, modes, L, th) -> np.ndarray:
+    def _tangent(self, modes: tuple[int, ...], L: tuple, th: np.ndarray) -> np.ndarray:
         """An orthonormal basis (|L|, d) of the manifold's tangent space at ``th``."""
         _, _, J = self.split.equilibrium_residual(modes, th, list(L))
         _, sv, Vt = np.linalg.svd(J)
         rank = int(np.sum(sv > 1e-6 * max(float(sv[0]) if len(sv) else 0.0, 1e-300)))
         return Vt[rank:].T
 
-    def _newton(self, modes, L, best, th, dirs, manifold: bool = False):
+    def _newton(self, modes: tuple[int, ...], L: tuple, best: StepSolution, th: np.ndarray,
+                dirs: Callable[[np.ndarray], np.ndarray], manifold: bool = False) -> tuple[StepSolution, np.ndarray]:
         """Newton refinement of the angles ``L`` with the multiplier gradient and secant curvature (on the
         equilibrium's manifold when there is one: tangent steps, then projection)."""
         idx = list(L)
@@ -391,7 +398,8 @@ class ModeSelector:
                 break
         return best, th
 
-    def _newton_manifold(self, modes, L, best, th, dirs):
+    def _newton_manifold(self, modes: tuple[int, ...], L: tuple, best: StepSolution, th: np.ndarray,
+                         dirs: Callable[[np.ndarray], np.ndarray]) -> tuple[StepSolution, np.ndarray]:
         """Newton along the equilibrium's manifold: the gradient projected on its tangent space, a secant
         curvature, each trial point projected back onto the manifold."""
         idx = list(L)
@@ -434,14 +442,15 @@ class ModeSelector:
                 break
         return best, th
 
-    def _golden(self, modes, best, theta, i, dirs):
+    def _golden(self, modes: tuple[int, ...], best: StepSolution, theta: np.ndarray, i: int,
+                dirs: Callable[[np.ndarray], np.ndarray]) -> tuple[StepSolution, np.ndarray]:
         """Golden-section search of contact ``i``'s angle in ``theta[i] +- refine_width`` (joint QP)."""
-        def f(a):
+        def f(a: float) -> StepSolution:
             th = theta.copy()
             th[i] = a
             return self._exact(modes, dirs(th))
 
-        def val(sol):
+        def val(sol: StepSolution) -> float:
             return sol.objective if sol.status == "solved" else math.inf
 
         lo, hi = theta[i] - self.refine_width, theta[i] + self.refine_width

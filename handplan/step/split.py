@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import cast, overload
 
 import numpy as np
 
@@ -81,11 +82,11 @@ class SplitStep(KinematicPart, ForcePart):
         self._prox: dict = {}  # (part, key, dims) -> proxqp object
         self._farkas: dict = {}  # force key -> Farkas vector
         self._force_static: dict = {}  # force roles -> (pyramid kinds, ray flags, sliding flags)
-        self._static_last = None  # (objective and rows, what begin() takes from them alone)
+        self._static_last: tuple | None = None  # (objective and rows, what begin() takes from them alone)
         self._roles: dict = {}  # modes -> (kinematic roles, force roles, sliding, unloaded contacts)
         self.stats = {"shortcut": 0, "proxsuite": 0, "daqp": 0, "nearest": 0, "certificate": 0, "phase1": 0,
                       "failed": 0}
-        self.prep: Prepared | None = None
+        self.prep = None  # type: ignore[assignment]  # a Prepared once begin() ran; the parts run after it
         #: ``on_part(record)`` after each part QP solved (benchmarks): ``kind``, ``roles``, ``qp``
         #: (:class:`handplan.step.backends.QPProblem`; the force QP in :meth:`force_problem` form), ``x``, ``status``,
         #: ``path``, ``seconds``. ``None`` (the default) costs nothing.
@@ -193,7 +194,7 @@ class SplitStep(KinematicPart, ForcePart):
         self._static_last = (objs, static)
         return static
 
-    def _pyramids(self, sq) -> None:
+    def _pyramids(self, sq: StepQP) -> None:
         """The rolling (inscribed) and relaxation (circumscribed) pyramids with their facet normals, made
         once for the step QP's friction and facets (they do not change from step to step)."""
         key = (sq.mu, sq.facets, id(sq.E_in))
@@ -211,7 +212,7 @@ class SplitStep(KinematicPart, ForcePart):
         self._Nn = (None, np.ascontiguousarray(pin[1]), np.ascontiguousarray(pout[1]))
 
     # ------------------------------------------------------------------------------------------------
-    def solve(self, modes: Sequence[int], directions=None) -> StepSolution:
+    def solve(self, modes: Sequence[int], directions: np.ndarray | Sequence | None = None) -> StepSolution:
         """An assignment's step (the same as :meth:`StepQP.solve` on the joint QP)."""
         st = self.prep.state
         k, n = st.k, st.n
@@ -233,6 +234,7 @@ class SplitStep(KinematicPart, ForcePart):
         ks = self.kinematic(kr, dirs)
         if ks.status != "solved":
             return StepSolution(modes, dirs, ks.status, math.inf, None, None, None, None, None, None)
+        assert ks.x is not None and fs.x is not None  # solved parts have their solution
         qdot = ks.x[:n]
         slip = (st.a[:, :2] - np.einsum("kij,j->ki", st.B[:, :2, :], qdot))
         spin = st.c[:, 2] - st.D[:, 2, :] @ qdot
@@ -257,8 +259,15 @@ class SplitStep(KinematicPart, ForcePart):
         ks = self.kinematic(kr, z)
         return ks.value + fs.value + self.prep.offset if ks.status == "solved" else math.inf
 
+    @overload
     def equilibrium_residual(self, modes: Sequence[int], thetas: np.ndarray,
-                             jacobian: Sequence[int] | None = None):
+                             jacobian: None = None) -> tuple[np.ndarray, int]: ...
+    @overload
+    def equilibrium_residual(self, modes: Sequence[int], thetas: np.ndarray,
+                             jacobian: Sequence[int]) -> tuple[np.ndarray, int, np.ndarray]: ...
+
+    def equilibrium_residual(self, modes: Sequence[int], thetas: np.ndarray, jacobian: Sequence[int] | None = None
+                             ) -> tuple[np.ndarray, int] | tuple[np.ndarray, int, np.ndarray]:
         r"""The equilibrium's least-squares residual on the largest faces, and its deficit.
 
         With every rolling force free in :math:`\mathbb R^3`, every loaded sliding force on its ray
@@ -331,7 +340,8 @@ class SplitStep(KinematicPart, ForcePart):
             self._perp[key] = proj
         return proj
 
-    def project(self, modes: Sequence[int], L: Sequence[int], thetas: np.ndarray, iterations: int = 12):
+    def project(self, modes: Sequence[int], L: Sequence[int], thetas: np.ndarray,
+                iterations: int = 12) -> np.ndarray | None:
         r"""Gauss-Newton projection of the angles of the contacts ``L`` onto the manifold where the
         equilibrium holds (:math:`r(\theta) = 0`, :meth:`equilibrium_residual` with its analytic
         Jacobian; steps of at most 0.5 rad, ``lstsq`` with ``rcond`` 1e-10): the projected angles, or
@@ -362,5 +372,6 @@ class SplitStep(KinematicPart, ForcePart):
 
     def gradient(self, sol: StepSolution) -> np.ndarray:
         """``d objective / d theta_i`` of a solved loaded-sliding assignment (k,)."""
-        ks, fs = sol.solution
+        ks, fs = cast("tuple[PartSolution, PartSolution]", sol.solution)  # the split core's parts
+        assert ks.grad is not None and fs.grad is not None  # solved parts have their gradients
         return ks.grad + fs.grad

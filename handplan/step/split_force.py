@@ -6,8 +6,11 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from handplan.step import _kernels
 from handplan.step.active_set import INF
@@ -16,12 +19,47 @@ from handplan.step.contact_modes import F_IN, F_OUT, F_SLIDE, F_ZERO
 from handplan.step.force_qp import APEX, INTERIOR, OFF, ON, ForceResult, classify, solve_force_qp
 from handplan.step.split_parts import _BIG, PartSolution, _unit_rows
 
+if TYPE_CHECKING:
+    from handplan.step.joint_qp import Prepared, StepQP
+
 #: What :meth:`ForcePart._force_shortcut` returns when a certificate proves the part infeasible.
 _INFEASIBLE = object()
 
 
 class ForcePart:
     """The force part of :class:`handplan.step.split.SplitStep` (a mixin: the state is the split step's)."""
+
+    # the split step's state this part reads (set by SplitStep.__init__ and begin), declared for the types
+    sq: StepQP
+    prep: Prepared
+    stats: dict[str, int]
+    on_part: Callable[[dict], None] | None
+    Hf: np.ndarray
+    gf: np.ndarray
+    cf: float
+    Cf: np.ndarray
+    lf: np.ndarray
+    uf: np.ndarray
+    Wstack: np.ndarray
+    pyr_in: tuple[np.ndarray, np.ndarray] | None
+    pyr_out: tuple[np.ndarray, np.ndarray] | None
+    cache_force: dict
+    _ws: dict
+    _farkas: dict
+    _force_static: dict
+    _fstep: dict
+    _G: tuple
+    _Nn: tuple
+    _hf_scale: float
+    _Hf_unit: np.ndarray
+    _gf_unit: np.ndarray
+    _no_rays: np.ndarray
+    _no_cert: np.ndarray
+    _sign_data: Any
+    _floorless_keep: tuple[np.ndarray, np.ndarray, np.ndarray, dict]
+
+    if TYPE_CHECKING:  # the kinematic part's (SplitStep has both)
+        def _phase1(self, p: QPProblem) -> str: ...
 
     def force(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
         """The force QP of per-contact force roles (``F_*``) and slip directions ``dirs`` (k, 2), on the
@@ -58,11 +96,13 @@ class ForcePart:
             return PartSolution("infeasible", math.inf, None, None, "certificate")
         wkey = ("force", roles)
         ws = self._ws.get(wkey)
-        res = self._force_shortcut(roles, pk, isray, rays, ws, aux[1])
-        if res is _INFEASIBLE:
+        shortcut = self._force_shortcut(roles, pk, isray, rays, ws, aux[1])
+        if shortcut is _INFEASIBLE:
             self.stats["certificate"] += 1
             return PartSolution("infeasible", math.inf, None, None, "certificate")
-        pyr = ray_list = None
+        res = cast("ForceResult | None", shortcut)  # not the sentinel: a result or None
+        pyr: list = []  # read only when the shortcut did not verify (then set below)
+        ray_list: list = []
         if res is None or not res.verified:
             pyr = [self.pyr_in if pk[i] == 1 else self.pyr_out if pk[i] == 2 else None for i in range(k)]
             ray_list = [rays[i] if isray[i] else None for i in range(k)]
@@ -97,8 +137,8 @@ class ForcePart:
                 rays[i, 1] = -mu * dl[i][1]
         return rays
 
-    def _force_shortcut(self, roles: tuple, pk: np.ndarray, isray: np.ndarray, rays: np.ndarray, ws,
-                        faces0: np.ndarray):
+    def _force_shortcut(self, roles: tuple, pk: np.ndarray, isray: np.ndarray, rays: np.ndarray, ws: tuple | None,
+                        faces0: np.ndarray) -> ForceResult | object | None:
         """The compiled shortcut (the cached certificate, the faces and a new certificate by NNLS in one
         call): its :class:`ForceResult`, ``None`` for the Python solver, or ``_INFEASIBLE`` (a certificate);
         without Numba only the cached certificate is tried. ``faces0``: the largest faces (no guess)."""
@@ -130,7 +170,8 @@ class ForcePart:
             return ForceResult(None, False, (ffk, ffj), wc, None, its)
         return None
 
-    def _force_solution(self, roles: tuple, dirs: np.ndarray, res: ForceResult, path: str, wkey) -> PartSolution:
+    def _force_solution(self, roles: tuple, dirs: np.ndarray, res: ForceResult, path: str,
+                        wkey: tuple) -> PartSolution:
         """A solved force part: its working set kept, its value and its slip-direction derivatives."""
         k, mu = len(roles), self.sq.mu
         faces = res.faces
@@ -138,6 +179,7 @@ class ForcePart:
             faces = (np.array([f[0] for f in faces], dtype=np.int64), np.array([f[1] for f in faces], dtype=np.int64))
         self._ws[wkey] = (faces, np.asarray(res.rows, dtype=np.int64))
         F = res.F
+        assert F is not None and res.y is not None  # a verified result has its forces and multipliers
         HF = self.Hf @ F
         val = float(0.5 * F @ HF + self.gf @ F + self.cf)
         grad = np.zeros(k)
@@ -151,7 +193,7 @@ class ForcePart:
                     grad[i] = fn * mu * (gradF[3 * i] * dl[i][1] - gradF[3 * i + 1] * dl[i][0])
         return PartSolution("solved", val, F, grad, path)
 
-    def _static_of(self, roles: tuple):
+    def _static_of(self, roles: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple]:
         """Per force-role assignment: each contact's pyramid (1 inscribed, 2 circumscribed, 0 none), whether
         its force is a ray, whether it slides, and ``(any ray, the largest faces, the ray contacts, the
         sliding contacts)`` (the same every step: they depend on the roles and ``mu`` only)."""
@@ -245,7 +287,11 @@ class ForcePart:
         of each pyramid; the force-bound rows."""
         st = self.prep.state
         k, mu = st.k, self.sq.mu
-        A_rows, b_rows, C_rows, l_rows, u_rows = [self.Wstack], [st.wrench], [], [], []
+        A_rows: list[np.ndarray] = [self.Wstack]
+        b_rows: list[np.ndarray] = [st.wrench]
+        C_rows: list[np.ndarray] = []
+        l_rows: list[ArrayLike] = []
+        u_rows: list[ArrayLike] = []
         for i in range(k):
             ro = roles[i]
             sel = np.zeros((3, 3 * k))
@@ -262,7 +308,9 @@ class ForcePart:
                 l_rows.append([0.0])
                 u_rows.append([INF])
             else:
-                Nn = (self.pyr_in if ro == F_IN else self.pyr_out)[1]
+                pyramid = self.pyr_in if ro == F_IN else self.pyr_out
+                assert pyramid is not None  # mu > 0 here
+                Nn = pyramid[1]
                 C_rows.append(Nn @ sel)
                 l_rows.append(np.zeros(Nn.shape[0]))
                 u_rows.append(np.full(Nn.shape[0], INF))
@@ -277,7 +325,7 @@ class ForcePart:
         return QPProblem(self.Hf.copy(), self.gf.copy(), np.vstack(A_rows), np.concatenate(b_rows), C,
                          np.asarray(l, dtype=float), np.asarray(u, dtype=float), np.full(n, -INF), np.full(n, INF))
 
-    def _edge_form(self, roles, dirs):
+    def _edge_form(self, roles: tuple, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The equilibrium in edge form ``A x = b``, ``x >= 0`` (edge weights, normal forces) and ``F = Y x``."""
         st = self.prep.state
         k, sq = st.k, self.sq
@@ -287,6 +335,7 @@ class ForcePart:
             if ro == F_IN:
                 blocks.append(sq.E_in)
             elif ro == F_OUT:
+                assert self.pyr_out is not None  # a circumscribed pyramid: mu > 0
                 blocks.append(self.pyr_out[0])
             elif ro == F_SLIDE:
                 blocks.append(np.array([[-sq.mu * dirs[i, 0]], [-sq.mu * dirs[i, 1]], [1.0]]))
@@ -303,7 +352,8 @@ class ForcePart:
         A, b, self._edge_norms = _unit_rows(A, b)
         return A, b, Y
 
-    def _force_fallback(self, roles, dirs, pyr, rays, A, b, Y):
+    def _force_fallback(self, roles: tuple, dirs: np.ndarray, pyr: list, rays: list, A: np.ndarray, b: np.ndarray,
+                        Y: np.ndarray) -> tuple[ForceResult | None, str]:
         """A Farkas certificate (non-negative least squares, cheap) first; else DAQP on the facet form (then
         the edge form), its faces verified; else the phase-1 QP's verdict."""
         from handplan.step.backends import QPProblem, _solve_qpsolvers

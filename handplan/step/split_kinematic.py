@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 
@@ -16,9 +18,36 @@ from handplan.step.contact_modes import K_FREE, K_PURE, K_SLIDE
 from handplan.step.split_parts import PartSolution, _unit_rows
 from handplan.step.state import StepState
 
+if TYPE_CHECKING:
+    from handplan.step.joint_qp import Prepared, StepQP
+
 
 class KinematicPart:
     """The kinematic part of :class:`handplan.step.split.SplitStep` (a mixin: the state is the split step's)."""
+
+    # the split step's state this part reads (set by SplitStep.__init__ and begin), declared for the types
+    sq: StepQP
+    prep: Prepared
+    use_proxsuite: bool
+    stats: dict[str, int]
+    on_part: Callable[[dict], None] | None
+    Hq: np.ndarray
+    gq: np.ndarray
+    cq: float
+    Ck: np.ndarray
+    lk: np.ndarray
+    uk: np.ndarray
+    maint: np.ndarray
+    maint_rhs: np.ndarray
+    qlo: np.ndarray
+    qhi: np.ndarray
+    bad_bounds: bool
+    cache_kin: dict
+    _ws: dict
+    _prox: dict
+    _kin_data: dict
+    _kin_tmpl: dict  # made on first use (hasattr)
+    _kin_last: tuple[Prepared, dict]
 
     def kinematic(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
         """The kinematic QP of per-contact kinematic roles (``K_*``) and slip directions ``dirs`` (k, 2)."""
@@ -53,7 +82,7 @@ class KinematicPart:
             self.cache_kin[key] = out
         return out
 
-    def _kin_compiled(self, kern, roles: tuple, dirs: np.ndarray, data) -> PartSolution | None:
+    def _kin_compiled(self, kern: Callable, roles: tuple, dirs: np.ndarray, data: tuple) -> PartSolution | None:
         """The compiled shortcut of the whole part, or ``None``: a guess it cannot verify goes the full way."""
         A0, b0, sl, slip_rows, H, g, C, l, u, lb, ub, scaled, sl_a, srow_a = data
         n = self.prep.state.n
@@ -71,7 +100,8 @@ class KinematicPart:
         self.stats["shortcut"] += 1
         return PartSolution("solved", float(val), x, grad, "shortcut")
 
-    def _slip_columns(self, A0: np.ndarray, b0: np.ndarray, sl: list, slip_rows: dict, dirs: np.ndarray):
+    def _slip_columns(self, A0: np.ndarray, b0: np.ndarray, sl: list, slip_rows: dict,
+                      dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The rows with the slip columns: row pair r of contact i is [-B_t, -d_i s_i] = -a_t, unit-scaled;
         ``(A, b, row norms)``."""
         n = self.prep.state.n
@@ -88,7 +118,8 @@ class KinematicPart:
         b /= na
         return A, b, na
 
-    def _kin_solution(self, sol: tuple, sl: list, slip_rows: dict, na, dirs: np.ndarray) -> PartSolution:
+    def _kin_solution(self, sol: tuple, sl: list, slip_rows: dict, na: np.ndarray | None,
+                      dirs: np.ndarray) -> PartSolution:
         """A solved kinematic part: its value and its slip-direction derivatives from the multipliers."""
         st = self.prep.state
         n = st.n
@@ -98,6 +129,7 @@ class KinematicPart:
         val = float(0.5 * xq @ self.Hq @ xq + self.gq @ xq + self.cq + reg * x[n:] @ x[n:])
         grad = np.zeros(st.k)
         for j, i in enumerate(sl):
+            assert na is not None  # sliding contacts come with their row norms
             # row pair (unit-scaled) r: [-B_t, -d] x = -a_t ; d/dtheta of the unscaled rows: -s d'
             r = slip_rows[i]
             s_ = x[n + j]
@@ -105,10 +137,10 @@ class KinematicPart:
         return PartSolution("solved", val, x, grad, sol[4])
 
     @staticmethod
-    def _sl_arr(values) -> np.ndarray:
+    def _sl_arr(values: list) -> np.ndarray:
         return np.asarray(values, dtype=np.int64).reshape(-1)
 
-    def _kin_rows(self, roles: tuple):
+    def _kin_rows(self, roles: tuple) -> tuple:
         """The kinematic QP's data of a role assignment, but for the slip columns (which hold ``d_i``):
         rows unit-scaled where they do not depend on ``d``; the slip rows unscaled, with zero slip columns.
 
@@ -136,14 +168,14 @@ class KinematicPart:
         return (A, b, sl, slip_rows, *rest, sl_a, srow_a)
 
     @staticmethod
-    def _kin_template(roles: tuple):
+    def _kin_template(roles: tuple) -> tuple:
         """Which candidate rows of :meth:`_kin_step` make a role assignment's rows, in order: maintenance
         (every contact), the tangential pair of each contact that is not free, the spin row of a purely
         rolling one; the sliding contacts, their first rows, and the rows that hold a slip column."""
         k = len(roles)
         idx = list(range(k))
         sl = [i for i in range(k) if roles[i] == K_SLIDE]
-        slip_rows = {}
+        slip_rows: dict[int, int] = {}
         for i in range(k):
             ro = roles[i]
             if ro == K_FREE:
@@ -164,7 +196,7 @@ class KinematicPart:
         last = getattr(self, "_kin_last", None)
         if last is not None and last[0] is prep:
             return last[1]
-        out = {}
+        out: dict = {}
         self._kin_last = (prep, out)
         return out
 
@@ -226,14 +258,16 @@ class KinematicPart:
         c = np.ascontiguousarray
         return Su, bu, Sp, rhs, (H, g, c(C), c(l), c(u), self.qlo.copy(), self.qhi.copy(), (H / hs, g / hs, hs))
 
-    def _solve(self, key, H, g, A, b, C, l, u, lb, ub, scaled=None):
+    def _solve(self, key: tuple, H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, C: np.ndarray,
+               l: np.ndarray, u: np.ndarray, lb: np.ndarray, ub: np.ndarray,
+               scaled: tuple | None = None) -> tuple:
         """``(status, x, y, z, path)`` of the kinematic QP: shortcut, ProxSuite, DAQP, phase 1."""
         ws = self._ws.get(key)
         rows, bounds = (ws if ws is not None and len(ws[0]) == C.shape[0] and len(ws[1]) == H.shape[0]
                         else (None, None))
         res = None
         kern = _kernels.get("active_set") if scaled is not None else None
-        if kern is not None:
+        if kern is not None and scaled is not None:  # (kern is None without scaled)
             # the compiled shortcut straight from the cached unit-curvature objective (what
             # solve_active_set does, without its conversions)
             Hs, gs, hs = scaled
@@ -251,7 +285,7 @@ class KinematicPart:
             self.stats["shortcut"] += 1
             return "solved", res.x, res.y, res.z, "shortcut"
         x = None
-        path = None
+        path = "proxsuite"  # read only when ProxSuite set x
         if self.use_proxsuite:
             x = self._proxsuite(key, H, g, A, b, C, l, u, lb, ub)
             path = "proxsuite"
@@ -289,7 +323,12 @@ class KinematicPart:
         self.stats[verdict] += 1
         return "infeasible" if verdict == "phase1" else "failed", None, None, None, verdict
 
-    def _phase1(self, p, count: bool = True):
+    @overload
+    def _phase1(self, p: QPProblem, count: Literal[True] = ...) -> str: ...
+    @overload
+    def _phase1(self, p: QPProblem, count: Literal[False]) -> tuple[str, np.ndarray | None, dict]: ...
+
+    def _phase1(self, p: QPProblem, count: bool = True) -> str | tuple[str, np.ndarray | None, dict]:
         """``"phase1"`` when the least-squares feasibility QP (DAQP) proves ``p`` infeasible beyond the
         shortcut's primal tolerance (the same verdict either way), else ``"failed"`` (counted unless
         ``count`` is false; then ``(verdict, phase-1 point or None, its slices)`` is returned)."""
@@ -310,7 +349,8 @@ class KinematicPart:
         self.stats[verdict] += 1
         return verdict
 
-    def _proxsuite(self, key, H, g, A, b, C, l, u, lb, ub):
+    def _proxsuite(self, key: tuple, H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, C: np.ndarray,
+                   l: np.ndarray, u: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> np.ndarray | None:
         from proxsuite import proxqp
 
         from handplan.step.backends import proxsuite_dense
@@ -320,7 +360,7 @@ class KinematicPart:
         qp = self._prox.get(pk)
         try:
             if qp is None:
-                rows = (C, l, u) if mi else (None, None, None)
+                rows: tuple[Any, Any, Any] = (C, l, u) if mi else (None, None, None)  # None: no rows
                 qp = proxsuite_dense(QPProblem(H, g, A, b, *rows, lb, ub), eps_abs=1e-10, eps_rel=0.0,
                                      eps_primal_inf=1e-6, max_iter=300, initial_guess="NO_INITIAL_GUESS")
             else:

@@ -39,7 +39,7 @@ class PartSolution(NamedTuple):
     path: str
 
 
-def _unit_rows(M: np.ndarray, *vecs: np.ndarray):
+def _unit_rows(M: np.ndarray, *vecs: np.ndarray) -> tuple[np.ndarray, ...]:
     """Rows of ``M`` scaled to unit norm (``vecs`` scaled with them); returns the norms too."""
     nr = np.sqrt(np.einsum("ij,ij->i", M, M))
     nr[nr < 1e-12] = 1.0

@@ -19,6 +19,8 @@ Saved code 3, ``free``, is a released contact (finger gaiting): it is not in the
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 from handplan.step.contact_modes.base import (
     F_IN,
     F_OUT,
@@ -60,7 +62,7 @@ def _check_registry() -> None:
 _check_registry()
 
 
-def saved_modes(modes) -> tuple:
+def saved_modes(modes: Iterable[int]) -> tuple:
     """The saved mode codes of an assignment (``relaxed`` and ``unloaded`` are saved as ``slide``)."""
     return tuple(SAVED[m] for m in modes)
 

@@ -117,7 +117,8 @@ class ContactMode:
         return f"<contact mode {self.name} (code {self.code}, saved as {self.saved.label})>"
 
 
-def no_slip_rows(B: np.ndarray, a: np.ndarray, n: int, nx: int, group: str):
+def no_slip_rows(B: np.ndarray, a: np.ndarray, n: int, nx: int, group: str
+                 ) -> tuple[np.ndarray, np.ndarray, list[str]]:
     r"""The rows :math:`v_{x,i} = v_{y,i} = 0`: :math:`-B_{i,xy}\dot q = -a_{i,xy}` (eq. 22 with no slip)."""
     rows = np.zeros((2, nx))
     rows[:, :n] = -B[:2]

@@ -17,7 +17,8 @@ class PureRoll(Roll):
     saved = SavedMode.PURE_ROLL
     kinematic = K_PURE
 
-    def tangential_rows(self, B, a, D, c, n, nx, col, d):
+    def tangential_rows(self, B: np.ndarray, a: np.ndarray, D: np.ndarray, c: np.ndarray, n: int, nx: int,
+                        col: int, d: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, list[str]]]:
         row = np.zeros((1, nx))
         row[0, :n] = -D[2]
         return [*super().tangential_rows(B, a, D, c, n, nx, col, d), (row, np.array([-c[2]]), ["no spin"])]

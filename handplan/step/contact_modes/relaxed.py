@@ -2,6 +2,8 @@ r"""``relaxed`` (internal): the bound of a sliding set, a relaxation of both ``r
 
 from __future__ import annotations
 
+import numpy as np
+
 from handplan.step.contact_modes.base import F_OUT, K_FREE, ContactMode, SavedMode
 
 
@@ -25,7 +27,7 @@ class Relaxed(ContactMode):
     def block_size(self, facets: int) -> int:
         return facets
 
-    def force_columns(self, E_in, E_out, mu, d):
+    def force_columns(self, E_in: np.ndarray, E_out: np.ndarray, mu: float, d: np.ndarray) -> np.ndarray | None:
         return E_out
 
 

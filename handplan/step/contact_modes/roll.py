@@ -2,6 +2,8 @@ r"""``roll``: the contact rolls (no slip), its force inside the inscribed fricti
 
 from __future__ import annotations
 
+import numpy as np
+
 from handplan.step.contact_modes.base import F_IN, K_ROLL, ContactMode, SavedMode, no_slip_rows
 
 
@@ -17,10 +19,11 @@ class Roll(ContactMode):
     def block_size(self, facets: int) -> int:
         return facets
 
-    def force_columns(self, E_in, E_out, mu, d):
+    def force_columns(self, E_in: np.ndarray, E_out: np.ndarray, mu: float, d: np.ndarray) -> np.ndarray | None:
         return E_in
 
-    def tangential_rows(self, B, a, D, c, n, nx, col, d):
+    def tangential_rows(self, B: np.ndarray, a: np.ndarray, D: np.ndarray, c: np.ndarray, n: int, nx: int,
+                        col: int, d: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, list[str]]]:
         return [no_slip_rows(B, a, n, nx, "rolling")]
 
 

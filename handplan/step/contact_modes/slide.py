@@ -27,12 +27,13 @@ class Slide(ContactMode):
     def block_size(self, facets: int) -> int:
         return 2
 
-    def force_columns(self, E_in, E_out, mu, d):
+    def force_columns(self, E_in: np.ndarray, E_out: np.ndarray, mu: float, d: np.ndarray) -> np.ndarray | None:
         cols = np.zeros((3, 2))
         cols[:, 0] = (-mu * d[0], -mu * d[1], 1.0)
         return cols
 
-    def tangential_rows(self, B, a, D, c, n, nx, col, d):
+    def tangential_rows(self, B: np.ndarray, a: np.ndarray, D: np.ndarray, c: np.ndarray, n: int, nx: int,
+                        col: int, d: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, list[str]]]:
         rows, rhs, _ = no_slip_rows(B, a, n, nx, "sliding")
         rows[:, col + 1] = -d
         return [(rows, rhs, ["sliding"] * 2)]

@@ -2,6 +2,8 @@ r"""``unloaded`` (internal): a sliding contact that carries no load."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from handplan.step.contact_modes.base import F_ZERO, K_FREE, ContactMode, SavedMode
 
 
@@ -24,7 +26,7 @@ class Unloaded(ContactMode):
     def block_size(self, facets: int) -> int:
         return 0
 
-    def force_columns(self, E_in, E_out, mu, d):
+    def force_columns(self, E_in: np.ndarray, E_out: np.ndarray, mu: float, d: np.ndarray) -> np.ndarray | None:
         return None
 
 

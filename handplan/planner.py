@@ -26,9 +26,11 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from handplan import __version__
 from handplan.exceptions import (
@@ -43,8 +45,9 @@ from handplan.gait.runner import GaitRunner
 from handplan.gait.schedule import GaitSettings
 from handplan.geometry._vec import cross
 from handplan.geometry.contact import ContactGeometry, find_contacts, solve_contact_from
-from handplan.geometry.contact_kinematics import montana_rates
-from handplan.model.hand import HandModel
+from handplan.geometry.contact_kinematics import ContactRates, montana_rates
+from handplan.geometry.surfaces import Surface, SurfacePoint
+from handplan.model.hand import Fingertip, HandModel
 from handplan.model.motion import ObjectMotion
 from handplan.model.objects import ObjectModel
 from handplan.results import Result, write_result
@@ -52,13 +55,16 @@ from handplan.results.stability import step_figures
 from handplan.signals import deferred, describe, signal_name
 from handplan.step.backends import QPSolverBase, make_solver
 from handplan.step.diagnose import diagnose_infeasible
-from handplan.step.joint_qp import MODE_NAMES, RELAXED, StepQP
+from handplan.step.joint_qp import MODE_NAMES, RELAXED, Prepared, StepQP
 from handplan.step.limits import Limit
 from handplan.step.objectives import Objective
-from handplan.step.selection import ModeSelector, saved_modes
+from handplan.step.selection import ModeSelector, Selection, saved_modes
 from handplan.step.state import StepState
 
 #: ``meta.stopped.reason`` of the errors that carry no ``reason`` of their own.
+#: A state's contacts, in contact order.
+_Contacts = list[ContactGeometry]
+
 _REASONS = {"SingularContactError": "singular-contact", "ContactLostError": "contact-lost",
             "ContactError": "contact-solve", "SurfaceDomainError": "surface-domain", "SurfaceError": "surface",
             "SolverError": "solver"}
@@ -108,7 +114,8 @@ def _cross_floats(a: Sequence[float], b: Sequence[float]) -> list[float]:
     return [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]
 
 
-def _contact_step_error(step: int, t: float, i: int, tip, object_surface, err: HandplanError) -> PlanningError:
+def _contact_step_error(step: int, t: float, i: int, tip: Fingertip, object_surface: Surface,
+                        err: HandplanError) -> PlanningError:
     """The planning error of contact ``i`` whose update failed: the surface whose domain it left, or why."""
     if isinstance(err, SurfaceDomainError):
         name = getattr(err, "surface", "")
@@ -186,12 +193,12 @@ class _Recorder:
     knows its rows).
     """
 
-    def __init__(self, rows: int = 512):
+    def __init__(self, rows: int = 512) -> None:
         self.rows = max(1, int(rows))
         self._buffers: dict[str, np.ndarray] = {}
         self.counts: dict[str, int] = {}
 
-    def add(self, **kw) -> None:
+    def add(self, **kw: Any) -> None:
         """Append one row to each named array (created on its first row, with that row's shape)."""
         for key, v in kw.items():
             buf = self._buffers.get(key)
@@ -241,10 +248,11 @@ class Planner:
             selector (``settings.mu``, ``facets``, ``modes``, ``enumerate_max``).
     """
 
-    def __init__(self, hand: HandModel, obj: ObjectModel, motion: ObjectMotion, q0, objectives: Sequence[Objective],
+    def __init__(self, hand: HandModel, obj: ObjectModel, motion: ObjectMotion, q0: ArrayLike,
+                 objectives: Sequence[Objective],
                  limits: Sequence[Limit], settings: PlannerSettings | None = None,
                  solver: QPSolverBase | str = "proxsuite", scenario: dict | None = None,
-                 gait: GaitSettings | None = None):
+                 gait: GaitSettings | None = None) -> None:
         self.hand = hand
         self.obj = obj
         self.motion = motion
@@ -286,14 +294,14 @@ class Planner:
             "solver": self.solver.name,
         }
 
-    def _record_state(self, rec: _Recorder, t: float, q, T: pin.SE3, contacts: list[ContactGeometry]):
+    def _record_state(self, rec: _Recorder, t: float, q: np.ndarray, T: pin.SE3, contacts: _Contacts) -> None:
         rec.add(t=t, q=q, object_pose=np.concatenate((T.translation, pin.Quaternion(T.rotation).coeffs())),
                 contact_point=[g.point for g in contacts], object_normal=[g.frame[:, 2] for g in contacts],
                 u_object=[g.contact.u_object for g in contacts], u_finger=[g.contact.u_finger for g in contacts],
                 psi=[g.contact.psi for g in contacts], gap=[g.contact.gap for g in contacts])
 
     def _record_step(self, step: int, steps: int, rec_step: dict, rec: _Recorder, srec: _Recorder, q: np.ndarray,
-                     T: pin.SE3, contacts: list[ContactGeometry], progress: Callable[[int, int], None] | None,
+                     T: pin.SE3, contacts: _Contacts, progress: Callable[[int, int], None] | None,
                      on_step: Callable[[int, dict], None] | None) -> None:
         """Record step ``step`` (``rec_step``) and the state it reached, then call ``on_step`` and ``progress``."""
         dt = self.settings.dt
@@ -306,7 +314,9 @@ class Planner:
         if progress is not None:
             progress(step + 1, steps)
 
-    def _step_state(self, step, t, q, qdot_prev, T, contacts, v_s, w, accel, index=None) -> tuple[StepState, list]:
+    def _step_state(self, step: int, t: float, q: np.ndarray, qdot_prev: np.ndarray, T: pin.SE3, contacts: _Contacts,
+                    v_s: np.ndarray, w: np.ndarray, accel: tuple[np.ndarray, np.ndarray],
+                    index: Sequence[int] | None = None) -> tuple[StepState, list]:
         """The step's state over ``contacts``; ``index`` their fingertips (default: contact ``i`` on fingertip
         ``i``; a gait step passes the held ones)."""
         hand, obj, dt = self.hand, self.obj, self.settings.dt
@@ -351,7 +361,9 @@ class Planner:
                        np.array([g.contact.gap for g in contacts]), W, wrench, self.settings.mu)
         return st, jacobians
 
-    def _rates(self, i, g_o, g_f, psi, L, p, J, qdot, v_s, w):
+    def _rates(self, i: int, g_o: SurfacePoint, g_f: SurfacePoint, psi: float, L: np.ndarray, p: np.ndarray,
+               J: np.ndarray, qdot: np.ndarray, v_s: np.ndarray, w: np.ndarray
+               ) -> tuple[ContactRates, np.ndarray, np.ndarray]:
         v = L.T @ (v_s + cross(w, p) - J[:3] @ qdot)
         om = L.T @ (w - J[3:] @ qdot)
         tip = self.hand.fingertips[i]
@@ -395,17 +407,20 @@ class Planner:
             with deferred(deliver=interrupted is None):
                 result = self._finish(rec, srec, steps, stopped, out)
         except KeyboardInterrupt as late:
-            late.result = result
+            late.result = result  # type: ignore[attr-defined]  # the saved steps ride on the interruption
             raise
         if interrupted is not None:
-            interrupted.result = result
+            interrupted.result = result  # type: ignore[attr-defined]  # as above (any exception)
             raise interrupted
         if stopped is not None and on_stop == "raise":
+            assert stop_error is not None  # set with stopped
             stop_error.result = result
             raise stop_error
         return result
 
-    def _steps(self, steps: int, rec: _Recorder, srec: _Recorder, q, T, contacts, progress, on_step):
+    def _steps(self, steps: int, rec: _Recorder, srec: _Recorder, q: np.ndarray, T: pin.SE3, contacts: _Contacts,
+               progress: Callable[[int, int], None] | None, on_step: Callable[[int, dict], None] | None
+               ) -> tuple[dict | None, HandplanError | None, BaseException | None]:
         """The steps, recorded: ``(stopped, stop_error, interrupted)``, the stop record (``None``: all planned),
         the planning error and the interruption (or internal error) to re-raise once the plan is saved."""
         if self.gait is not None and self.gait.enabled:  # contacts may be released (handplan.gait.runner)
@@ -415,7 +430,9 @@ class Planner:
             return out
         dt = self.settings.dt
         qdot_prev = np.zeros(self.hand.nq)
-        stopped = stop_error = interrupted = None
+        stopped: dict | None = None
+        stop_error: HandplanError | None = None
+        interrupted: BaseException | None = None
         for step in range(steps):
             t = step * dt
             try:
@@ -442,7 +459,8 @@ class Planner:
                 break
         return stopped, stop_error, interrupted
 
-    def _finish(self, rec: _Recorder, srec: _Recorder, steps: int, stopped: dict | None, out) -> Result:
+    def _finish(self, rec: _Recorder, srec: _Recorder, steps: int, stopped: dict | None,
+                out: str | Path | None) -> Result:
         """The plan from the recorders, written to ``out`` when given."""
         k, n = len(self.hand.fingertips), self.hand.nq
         arrays = rec.arrays()
@@ -467,7 +485,8 @@ class Planner:
         path = write_result(out, arrays, meta) if out is not None else None
         return Result(arrays, meta, path)
 
-    def _one_step(self, step, t, q, qdot_prev, T, contacts):
+    def _one_step(self, step: int, t: float, q: np.ndarray, qdot_prev: np.ndarray, T: pin.SE3, contacts: _Contacts
+                  ) -> tuple[dict, np.ndarray, pin.SE3, _Contacts]:
         s, hand, dt = self.settings, self.hand, self.settings.dt
         T1 = self.motion.pose(t + dt)
         xi = pin.log6(T1 * T.inverse()).vector / dt
@@ -481,12 +500,13 @@ class Planner:
         if best.status != "solved":
             raise self._infeasible_error(step, t, prep, sel)
         solve_time = time.perf_counter() - t0
-        qdot = best.qdot
+        qdot, force = best.qdot, best.force
+        assert qdot is not None and force is not None  # a solved step's arrays are set
         k = len(contacts)
         forces, slips, rates1, ws = np.empty((k, 3)), np.empty((k, 3)), [], []
         for i, g in enumerate(contacts):
             L = g.frame
-            forces[i] = L @ (best.force[i] * _FLIP)
+            forces[i] = L @ (force[i] * _FLIP)
             r, v, om = self._rates(i, g.g_object, g.g_finger, g.contact.psi, L, g.point, jac[i], qdot, v_s, w)
             rates1.append(r)
             slips[i] = L @ v
@@ -503,11 +523,12 @@ class Planner:
                "object_accel": np.concatenate(accel), "contact_force": forces, "slip_velocity": slips,
                "spin": np.array([om[2] for om in ws]), "mode": np.array(saved_modes(best.modes), dtype=float),
                "objective": best.objective, "solve_time": solve_time, "contact_drift": drift,
-               "qp_count": sel.evaluated, **step_figures(best.force, s.mu)}
+               "qp_count": sel.evaluated, **step_figures(force, s.mu)}
         return rec, q1, T1, new_contacts
 
-    def _infeasible_error(self, step, t, prep, sel) -> InfeasibleStepError:
+    def _infeasible_error(self, step: int, t: float, prep: Prepared, sel: Selection) -> InfeasibleStepError:
         """The error of a step with no feasible mode assignment, naming the constraints that conflict."""
+        assert sel.infeasible is not None  # an infeasible selection names its assignment
         groups, hint = diagnose_infeasible(self.step_qp, prep, sel.infeasible.modes, joint_names=self.hand.joint_names,
                                            contact_names=[tip.name for tip in self.hand.fingertips])
         return InfeasibleStepError(
@@ -516,7 +537,9 @@ class Planner:
                if groups and groups != ["solver"] else "")
             + (f"; {hint}" if hint else ""), step=step, time=t, groups=groups)
 
-    def _advance_contact(self, step, t, i, g, r1, T1, qdot, v_s, w):
+    def _advance_contact(self, step: int, t: float, i: int, g: ContactGeometry, r1: ContactRates, T1: pin.SE3,
+                         qdot: np.ndarray, v_s: np.ndarray, w: np.ndarray
+                         ) -> tuple[ContactGeometry, tuple[float, float]]:
         """Problem II for contact ``i``: Heun's step of its coordinates, re-anchored; the contact, its drift."""
         s, hand, obj, dt = self.settings, self.hand, self.obj, self.settings.dt
         R1, p1 = T1.rotation, T1.translation
@@ -547,6 +570,7 @@ class Planner:
                                    f"gap {gap:.3g} m (tolerance {s.contact_tolerance:g} m)",
                                    contact=i, finger=tip.name, gap=gap)
         # the surface points of the integrated coordinates: the contact solve's starting points
+        assert start is not None  # max_iter > 0: the solve started somewhere
         do, df = start[0] - ng.g_object.point, start[1] - ng.g_finger.point
         return ng, (math.sqrt(do.dot(do)), math.sqrt(df.dot(df)))  # numpy.linalg.norm's formula, no checks
 

@@ -16,10 +16,14 @@ import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from handplan.exceptions import HandplanError
+
+if TYPE_CHECKING:
+    import pandas
 from handplan.results.partfiles import SUFFIX as PART_SUFFIX
 from handplan.results.partfiles import part_prefix, remove_stale_parts
 
@@ -41,13 +45,16 @@ class ResultFormatError(HandplanError):
     """A file is not a readable ``handplan-result/1`` plan."""
 
 
-def _array_property(name: str, doc: str):
-    def get(self) -> np.ndarray:
-        return self.arrays[name]
+if TYPE_CHECKING:  # to a type checker, the attribute is the array it returns
+    def _array_property(name: str, doc: str) -> np.ndarray: ...
+else:
+    def _array_property(name: str, doc: str) -> property:
+        def get(self: Result) -> np.ndarray:
+            return self.arrays[name]
 
-    get.__name__ = name
-    get.__doc__ = doc
-    return property(get)
+        get.__name__ = name
+        get.__doc__ = doc
+        return property(get)
 
 
 @dataclass(frozen=True, repr=False)
@@ -204,7 +211,7 @@ class Result:
         return list(self.meta.get("joint_names", []))
 
     @classmethod
-    def load(cls, path) -> Result:
+    def load(cls, path: str | os.PathLike) -> Result:
         """Read a result file (:func:`read_result`)."""
         return read_result(path)
 
@@ -261,7 +268,7 @@ class Result:
             "max_normal_force": float(normal.max()) if normal.size else None,
             "min_normal_force": float(held.min()) if normal.size else None,
             "min_normal_force_finger": self.finger_names[weakest] if weakest is not None else None,
-            "min_cone_margin": float(margins.min()) if grip is not None else None,
+            "min_cone_margin": float(margins.min()) if margins is not None else None,  # (set with grip)
             "gaits": len(self.gaits),
             "min_clearance": _min_clearance(self),
             "stopped": self.stopped,
@@ -319,13 +326,13 @@ class Result:
         N = self.n_steps
         joints = self.joint_names or [str(j) for j in range(self.n_joints)]
         fingers = self.finger_names
-        comps = {3: ("x", "y", "z"), 2: ("u1", "u2")}
+        comps: dict[Any, tuple[str, ...]] = {3: ("x", "y", "z"), 2: ("u1", "u2")}
         named = {"object_pose": ("x", "y", "z", "qx", "qy", "qz", "qw"),
                  "object_twist": ("vx", "vy", "vz", "wx", "wy", "wz"),
                  "object_accel": ("ax", "ay", "az", "alphax", "alphay", "alphaz")}
         cols: dict = {}
 
-        def pad(values):  # step rows (N) to N + 1 rows
+        def pad(values: np.ndarray) -> np.ndarray:  # step rows (N) to N + 1 rows
             values = np.asarray(values, dtype=float)
             return np.concatenate((values, np.full((1, *values.shape[1:]), np.nan)))
 
@@ -356,7 +363,7 @@ class Result:
                                          dtype=object)
         return cols
 
-    def to_csv(self, path) -> Path:
+    def to_csv(self, path: str | os.PathLike) -> Path:
         """Write :meth:`table` as CSV (a header line, then ``N + 1`` rows; no pandas needed).
 
         Returns:
@@ -376,7 +383,7 @@ class Result:
                             for v in (cols[n][i] for n in names)])
         return path
 
-    def to_dataframe(self):
+    def to_dataframe(self) -> pandas.DataFrame:
         """:meth:`table` as a pandas DataFrame indexed by ``t`` (pandas is optional: ``pip install
         "handplan[pandas]"``).
 
@@ -427,7 +434,7 @@ def sliding_share_per_contact(r: Result) -> np.ndarray:
     return np.mean(sliding(r), axis=0)
 
 
-def write_result(path, arrays: dict, meta: dict) -> Path:
+def write_result(path: str | os.PathLike, arrays: dict, meta: dict) -> Path:
     """Write a plan atomically.
 
     Args:
@@ -443,7 +450,7 @@ def write_result(path, arrays: dict, meta: dict) -> Path:
         path = path.with_name(path.name + ".npz")
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = {"format": FORMAT, **meta}
-    payload = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
+    payload: dict[str, Any] = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
     payload["meta"] = np.array(json.dumps(meta, sort_keys=True))
     remove_stale_parts(path)  # the .part files a killed run left for this target (handplan.results.partfiles)
     fd, tmp = tempfile.mkstemp(prefix=part_prefix(path), suffix=PART_SUFFIX, dir=path.parent)
@@ -465,7 +472,7 @@ def write_result(path, arrays: dict, meta: dict) -> Path:
     return path
 
 
-def read_result(path, extra: bool | Sequence[str] = ()) -> Result:
+def read_result(path: str | os.PathLike, extra: bool | Sequence[str] = ()) -> Result:
     """Read a ``handplan-result/1`` file, checked first (:func:`handplan.results.check.load_checked`).
 
     Args:

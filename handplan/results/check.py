@@ -22,9 +22,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import zipfile
 from collections.abc import Iterable
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -73,15 +75,15 @@ def json_depth(text: str) -> int:
     return deepest
 
 
-def _number(v) -> bool:
+def _number(v: object) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def _str_list(v, most: int) -> bool:
+def _str_list(v: object, most: int) -> bool:
     return isinstance(v, list) and len(v) <= most and all(isinstance(x, str) for x in v)
 
 
-def check_meta(meta, path: Path) -> dict:
+def check_meta(meta: object, path: Path) -> dict:
     """``meta`` decoded: a JSON object with the types of the format's fields (see the module docstring)."""
     if not isinstance(meta, dict):
         raise _fail(path, f"'meta' must be a JSON object, got a JSON {type(meta).__name__}")
@@ -121,7 +123,7 @@ def check_meta(meta, path: Path) -> dict:
     return meta
 
 
-def _header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path):
+def _header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> tuple[tuple[int, ...], bool, np.dtype]:
     """``(shape, fortran_order, dtype)`` of a member's ``.npy`` header (its data is not read)."""
     name = info.filename[:-4]
     try:
@@ -136,7 +138,8 @@ def _header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path):
         raise _fail(path, f"array '{name}' is not a readable .npy array ({err})") from None
 
 
-def _read(zf: zipfile.ZipFile, info: zipfile.ZipInfo, shape, fortran: bool, dtype, path: Path) -> np.ndarray:
+def _read(zf: zipfile.ZipFile, info: zipfile.ZipInfo, shape: tuple[int, ...], fortran: bool, dtype: np.dtype,
+          path: Path) -> np.ndarray:
     """A member's data (its header already checked)."""
     name = info.filename[:-4]
     count = int(np.prod(shape, dtype=np.int64))
@@ -148,9 +151,9 @@ def _read(zf: zipfile.ZipFile, info: zipfile.ZipInfo, shape, fortran: bool, dtyp
             version = np.lib.format.read_magic(f)
             (np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0)(
                 f, max_header_size=10000)
-            view = memoryview(array).cast("B") if want else memoryview(b"")
+            view = array.data.cast("B") if want else memoryview(b"")  # (array.data: its memoryview)
             while got < want:
-                n = f.readinto(view[got:])
+                n = cast(zipfile.ZipExtFile, f).readinto(view[got:])  # what ZipFile.open reads with
                 if not n:
                     break
                 got += n
@@ -161,7 +164,7 @@ def _read(zf: zipfile.ZipFile, info: zipfile.ZipInfo, shape, fortran: bool, dtyp
     return array.reshape(shape[::-1]).T if fortran else array.reshape(shape)
 
 
-def load_checked(path, extra: bool | Iterable[str] = ()) -> tuple[dict, dict]:
+def load_checked(path: str | os.PathLike, extra: bool | Iterable[str] = ()) -> tuple[dict, dict]:
     """The arrays and ``meta`` of a ``handplan-result/1`` file, every check of the module docstring passed.
 
     Args:
@@ -217,7 +220,8 @@ def load_checked(path, extra: bool | Iterable[str] = ()) -> tuple[dict, dict]:
     return arrays, meta
 
 
-def _check_header(name: str, shape, dtype, wanted, dims: dict, N: int, path: Path) -> None:
+def _check_header(name: str, shape: tuple[int, ...], dtype: np.dtype, wanted: tuple | None, dims: dict, N: int,
+                  path: Path) -> None:
     """An array's declared shape and type: ``wanted`` its ``(rows, tail)`` for an array of the format
     (``None`` for another one, which only must not hold pickled objects)."""
     if wanted is not None:
@@ -235,7 +239,7 @@ def _check_header(name: str, shape, dtype, wanted, dims: dict, N: int, path: Pat
         raise _fail(path, f"array '{name}' holds Python objects (pickled): not read")
 
 
-def _check_values(arrays: dict, wanted, meta: dict, path: Path) -> None:
+def _check_values(arrays: dict, wanted: dict, meta: dict, path: Path) -> None:
     """The format's arrays as float64 (all finite) or int64, in place; the modes indices of
     ``meta.mode_names``."""
     for name in wanted:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import difflib
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,10 +16,20 @@ from handplan.exceptions import ContactError, MissingExtraError, ModelError, Sce
 from handplan.scenario.fields import scenario_fields
 from handplan.scenario.schema import MAX_STEPS, _check, _suggest
 
+if TYPE_CHECKING:
+    import pinocchio as pin
+
+    from handplan.gait.schedule import GaitSettings
+    from handplan.model.hand import HandModel
+    from handplan.model.motion import ObjectMotion
+    from handplan.model.objects import ObjectModel
+    from handplan.planner import Planner
+    from handplan.step.backends import QPSolverBase
+
 FINGERTIP_KEYS = ("link", "radius", "centre", "axes", "distal", "pole", "name")
 
 
-def _build_hand(h: dict, base_dir: Path, src):
+def _build_hand(h: dict, base_dir: Path, src: str | None) -> HandModel:
     """The hand of a scenario's ``[hand]``: a named hand, or a URDF and its fingertips."""
     from handplan.model.catalogue import load_hand, urdf_fingertip, urdf_hand
 
@@ -54,7 +65,7 @@ def _build_hand(h: dict, base_dir: Path, src):
     return urdf_hand(urdf, built, dirs)
 
 
-def _fingertip_args(f: str, ft: dict, src) -> dict:
+def _fingertip_args(f: str, ft: dict, src: str | None) -> dict:
     """The keyword arguments of :func:`handplan.model.catalogue.urdf_fingertip` from one
     ``[[hand.fingertips]]`` entry, checked (``f`` its field)."""
     unknown = [key for key in ft if key not in FINGERTIP_KEYS]
@@ -80,7 +91,7 @@ def _fingertip_args(f: str, ft: dict, src) -> dict:
     return args
 
 
-def _urdf_path(raw: str, dirs: list, base_dir: Path, src) -> Path:
+def _urdf_path(raw: str, dirs: list, base_dir: Path, src: str | None) -> Path:
     """The URDF file of ``hand.urdf`` (a package:// URI resolved in ``dirs``, a relative path in ``base_dir``)."""
     from handplan.model.catalogue import resolve_package_uri
 
@@ -97,7 +108,7 @@ def _urdf_path(raw: str, dirs: list, base_dir: Path, src) -> Path:
     return urdf
 
 
-def _build_object(o: dict, src):
+def _build_object(o: dict, src: str | None) -> ObjectModel:
     """The object of a scenario's ``[object]`` (uniform solid's com and inertia unless given)."""
     from handplan.model.objects import make_object
 
@@ -109,7 +120,7 @@ def _build_object(o: dict, src):
         raise ScenarioError(str(err), field="object", source=src) from None
 
 
-def _grasp_guess(g: dict, hand, src) -> np.ndarray:
+def _grasp_guess(g: dict, hand: HandModel, src: str | None) -> np.ndarray:
     """``grasp.q`` (checked against the hand), or the middle of the joint limits with contacts."""
     if g["q"] is None:
         if g["contacts"] is None:
@@ -122,7 +133,8 @@ def _grasp_guess(g: dict, hand, src) -> np.ndarray:
         return hand.joints(g["q"], "q0", "Planner")
 
 
-def _grasp_ik(g: dict, hand, obj, T0, q_guess, lower, upper, src) -> np.ndarray:
+def _grasp_ik(g: dict, hand: HandModel, obj: ObjectModel, T0: pin.SE3, q_guess: np.ndarray, lower: np.ndarray,
+              upper: np.ndarray, src: str | None) -> np.ndarray:
     """The joints that put the fingertips on ``grasp.contacts`` (:func:`handplan.model.grasp.solve_grasp`)."""
     from handplan.model.grasp import solve_grasp
 
@@ -139,7 +151,7 @@ def _grasp_ik(g: dict, hand, obj, T0, q_guess, lower, upper, src) -> np.ndarray:
         raise ScenarioError(str(err), field="grasp.contacts", source=src) from None
 
 
-def build_planner(resolved: dict, base_dir: Path | None = None):
+def build_planner(resolved: dict, base_dir: Path | None = None) -> Planner:
     """A :class:`handplan.planner.Planner` from a resolved scenario.
 
     Raises:
@@ -202,7 +214,7 @@ def build_planner(resolved: dict, base_dir: Path | None = None):
         raise ScenarioError(f"the initial grasp: {err}", field=field, source=src) from None
 
 
-def _build_gait(g: dict, hand, steps: int, dt: float, src):
+def _build_gait(g: dict, hand: HandModel, steps: int, dt: float, src: str | None) -> GaitSettings:
     """The :class:`handplan.gait.schedule.GaitSettings` of ``[gait]``: each ``[[gait.schedule]]`` entry's finger
     named on the hand, its release and touchdown within the plan, no finger released again before it is
     back, and each released finger free to move (its joints move no other fingertip)."""
@@ -255,7 +267,7 @@ def _build_gait(g: dict, hand, steps: int, dt: float, src):
                         horizon=g["horizon"], tries=g["tries"], schedule=tuple(requests))
 
 
-def _build_motion(m: dict, T0, src):
+def _build_motion(m: dict, T0: pin.SE3, src: str | None) -> ObjectMotion:
     """The motion of a scenario's ``[motion]``, starting at ``T0`` (waypoints: at their first pose)."""
     import pinocchio as pin
 
@@ -271,7 +283,7 @@ def _build_motion(m: dict, T0, src):
         return Waypoints(m["times"], poses)
 
 
-def _joint_limits(lim: dict, hand, src) -> tuple[np.ndarray, np.ndarray]:
+def _joint_limits(lim: dict, hand: HandModel, src: str | None) -> tuple[np.ndarray, np.ndarray]:
     """``limits.joint_lower`` and ``joint_upper`` (default: the hand's), one per joint and ordered."""
     lower = hand.lower if lim["joint_lower"] is None else np.asarray(lim["joint_lower"])
     upper = hand.upper if lim["joint_upper"] is None else np.asarray(lim["joint_upper"])
@@ -286,7 +298,7 @@ def _joint_limits(lim: dict, hand, src) -> tuple[np.ndarray, np.ndarray]:
     return lower, upper
 
 
-def _steps(pl: dict, motion, src) -> int:
+def _steps(pl: dict, motion: ObjectMotion, src: str | None) -> int:
     """``planner.steps``, else the planned duration (default: the motion's) in steps of ``planner.dt``."""
     steps = pl["steps"]
     if steps is None:
@@ -311,7 +323,7 @@ _MOTION_FIELDS = {"trapezoid": "motion.peak, motion.ramp, motion.hold", "twist":
                   "waypoints": "motion.times, motion.poses"}
 
 
-def _check_motion(motion, kind: str, dt: float, steps: int, src) -> None:
+def _check_motion(motion: ObjectMotion, kind: str, dt: float, steps: int, src: str | None) -> None:
     """The motion's pose, twist and acceleration are finite where the planner will ask for them: at the
     start, at each waypoint and between, at the trapezoid's corners, and on 257 times over the plan.
 
@@ -336,7 +348,7 @@ def _check_motion(motion, kind: str, dt: float, steps: int, src) -> None:
                                 field=_MOTION_FIELDS.get(kind, "motion"), source=src)
 
 
-def _make_solver(name: str, src):
+def _make_solver(name: str, src: str | None) -> QPSolverBase:
     """The QP solver named by ``planner.solver``.
 
     Raises:

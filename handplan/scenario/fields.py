@@ -13,6 +13,7 @@ inside :func:`scenario_fields`, which re-raises such an error as the
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from contextlib import contextmanager
 
 from handplan.exceptions import GraspError, ParameterError, ScenarioError
@@ -72,7 +73,7 @@ def to_scenario_error(err: ParameterError, source: str | None = None) -> Scenari
 
 
 @contextmanager
-def scenario_fields(source: str | None = None):
+def scenario_fields(source: str | None = None) -> Iterator[None]:
     """Re-raise a core :class:`~handplan.exceptions.ParameterError` raised inside as a
     :class:`~handplan.exceptions.ScenarioError` naming the scenario field (:func:`to_scenario_error`)."""
     try:

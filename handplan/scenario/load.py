@@ -4,8 +4,10 @@
 from __future__ import annotations
 
 import copy
+import os
 import sys
 from pathlib import Path
+from typing import Any
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -18,7 +20,7 @@ from handplan.scenario.resolve import resolve
 from handplan.scenario.schema import DEFAULT_SCENARIO, MAX_SCENARIO_BYTES, MAX_TOML_DEPTH, SCHEMA, _err, _suggest
 
 
-def parse_value(text: str):
+def parse_value(text: str) -> Any:
     """A ``--set`` value: a TOML value (number, bool, array, quoted string), else a bare string."""
     depth, _ = toml_nesting(f"v = {text}")
     if depth > MAX_TOML_DEPTH:
@@ -52,7 +54,7 @@ def apply_overrides(data: dict, overrides: dict, source: str | None = None) -> d
     return data
 
 
-def load_scenario(path=None, overrides: dict | None = None) -> tuple[dict, Path]:
+def load_scenario(path: str | os.PathLike | None = None, overrides: dict | None = None) -> tuple[dict, Path]:
     """Read, override and resolve a scenario file (default: the paper's task).
 
     Returns:

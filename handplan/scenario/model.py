@@ -26,16 +26,22 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from handplan.exceptions import ScenarioError
 from handplan.gait.schedule import GaitSettings
 from handplan.scenario import DEFAULT_SCENARIO, apply_overrides, load_scenario, resolve
 
+if TYPE_CHECKING:
+    from handplan.planner import Planner
+
 
 class _Section:
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field]]  # each section is a dataclass
+
     def to_dict(self) -> dict:
         """The fields that are set (``None`` ones left out, as in a TOML file)."""
         return {f.name: copy.deepcopy(getattr(self, f.name)) for f in dataclasses.fields(self)
@@ -169,7 +175,7 @@ class Scenario:
 
     # --- construction ------------------------------------------------------------------------------
     @classmethod
-    def load(cls, path=None, overrides: dict | None = None) -> Scenario:
+    def load(cls, path: str | os.PathLike | None = None, overrides: dict | None = None) -> Scenario:
         """Read a scenario file (default: the paper's task), apply ``overrides`` (``{"contact.mu": 0.3}``,
         as ``--set``) and validate it.
 
@@ -185,7 +191,7 @@ class Scenario:
         return cls.load(DEFAULT_SCENARIO)
 
     @classmethod
-    def from_dict(cls, data: dict, source=None) -> Scenario:
+    def from_dict(cls, data: dict, source: str | os.PathLike | None = None) -> Scenario:
         """A validated scenario from a nested ``dict`` (as read from TOML).
 
         Raises:
@@ -231,7 +237,7 @@ class Scenario:
             out["_source"] = str(Path(self.source).resolve())
         return out
 
-    def build_planner(self):
+    def build_planner(self) -> Planner:
         """A ready :class:`handplan.planner.Planner` (:func:`handplan.scenario.build_planner`)."""
         from handplan.scenario import build_planner
 
@@ -246,7 +252,7 @@ class Scenario:
         """The scenario as TOML text; reading it back gives the same scenario."""
         return dumps_toml(self.to_dict())
 
-    def save(self, path) -> Path:
+    def save(self, path: str | os.PathLike) -> Path:
         """Write the scenario as a TOML file. Relative ``hand.urdf`` and ``hand.package_dirs`` are made
         absolute when the file goes to another folder than :attr:`source`'s, so that they still resolve.
 
@@ -270,7 +276,7 @@ def _toml_key(key: str) -> str:
     return key if key and all(c.isalnum() or c in "-_" for c in key) else _toml_value(key)
 
 
-def _toml_value(v) -> str:
+def _toml_value(v: object) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -309,7 +315,7 @@ def dumps_toml(data: dict) -> str:
     return "\n".join(lines)
 
 
-def as_scenario(scenario) -> Scenario:
+def as_scenario(scenario: str | os.PathLike | Scenario | dict | None) -> Scenario:
     """A :class:`Scenario` from a path, a :class:`Scenario`, a ``dict`` or ``None`` (the paper's task).
 
     Raises:

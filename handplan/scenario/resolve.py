@@ -71,7 +71,7 @@ def resolve(data: dict, source: str | None = None) -> dict:
     return out
 
 
-def _gait_schedule(g: dict, source) -> None:
+def _gait_schedule(g: dict, source: str | None) -> None:
     """``gait.mode`` and each ``[[gait.schedule]]`` entry on its own: its keys, a time >= 0 [s], a finger (a name
     or an index >= 0), a target of 2 numbers, a duration and a clearance in :data:`RANGES`' ranges
     (``g["schedule"]`` is replaced by the checked entries). The times against the plan's duration and the
@@ -119,7 +119,7 @@ def _gait_schedule(g: dict, source) -> None:
     g["schedule"] = out
 
 
-def _timings(s: dict, source) -> None:
+def _timings(s: dict, source: str | None) -> None:
     """Durations of at least :data:`MIN_DURATION` (a microsecond): a ramp, a hold (or 0), the planned
     duration, and each gap between waypoint times. Shorter ones are typos that would give a NaN or an
     acceleration of 1e400."""
@@ -139,7 +139,7 @@ def _timings(s: dict, source) -> None:
                            "times must increase by at least that", "motion.times", times, source)
 
 
-def _waypoint_start(s: dict, given: set, source) -> None:
+def _waypoint_start(s: dict, given: set, source: str | None) -> None:
     """A waypoints motion starts at its first pose: ``[object]`` position and orientation, when given,
     must be that pose (else the plan would start elsewhere than the scenario says); when not given, they
     are set to it, so ``meta.scenario`` records where the object really starts."""
@@ -163,7 +163,7 @@ def _waypoint_start(s: dict, given: set, source) -> None:
     o["position"], o["orientation"] = list(first[:3]), list(first[3:])
 
 
-def _in_range(field: str, v, source) -> None:
+def _in_range(field: str, v: Any, source: str | None) -> None:
     lo, hi, lo_open = RANGES[field]
     unit = f" {UNITS[field]}" if field in UNITS else ""
     if lo_open and not v > lo or not lo_open and not v >= lo or not v <= hi:
@@ -174,14 +174,14 @@ def _in_range(field: str, v, source) -> None:
         raise _err(f"must be {want}, got {_fmt(v)}", field, v, source)
 
 
-def _quaternion(q, field: str, source) -> None:
+def _quaternion(q: Any, field: str, source: str | None) -> None:
     norm = math.sqrt(sum(x * x for x in q)) if len(q) == 4 else math.nan
     if not abs(norm - 1.0) <= QUATERNION_TOL:
         what = f"norm {norm:.6g}" if len(q) == 4 else f"{len(q)} numbers"
         raise _err(f"must be a unit quaternion [x, y, z, w], got {_short(q)} ({what})", field, q, source)
 
 
-def _inertia(value, source) -> None:
+def _inertia(value: Any, source: str | None) -> None:
     field = "object.inertia"
     if not (isinstance(value, list) and len(value) == 3
             and all(isinstance(row, list) and len(row) == 3 and all(_finite(x) for x in row) for row in value)):
@@ -198,7 +198,7 @@ def _inertia(value, source) -> None:
                    "positive and each at most the sum of the other two", field, value, source)
 
 
-def _weights(value, source) -> dict:
+def _weights(value: Any, source: str | None) -> dict:
     from handplan.step.objectives import TERMS
 
     field = "planner.weights"
@@ -217,7 +217,7 @@ def _weights(value, source) -> dict:
     return out
 
 
-def _grip_margin_fits(lim: dict, contact: dict, source) -> None:
+def _grip_margin_fits(lim: dict, contact: dict, source: str | None) -> None:
     r"""``limits.grip_margin`` against friction and the force bounds: a margin ``m`` needs friction, and
     it implies a normal force of at least :math:`m\sqrt{1+\mu^2c^2}/(\mu c)`, :math:`c = \cos(\pi/N)`
     (``handplan.step.limits.GripMarginLimit``), which must not exceed ``limits.force_max``."""
@@ -233,7 +233,7 @@ def _grip_margin_fits(lim: dict, contact: dict, source) -> None:
                    "limits.grip_margin", m, source)
 
 
-def _consistency(s: dict, source) -> None:
+def _consistency(s: dict, source: str | None) -> None:
     """The checks across fields, in this order: the object, the limits, the planner, the motion, the hand
     and the mode set (the first one that fails raises)."""
     _object_consistency(s, source)
@@ -250,7 +250,7 @@ def _consistency(s: dict, source) -> None:
                    source)
 
 
-def _object_consistency(s: dict, source) -> None:
+def _object_consistency(s: dict, source: str | None) -> None:
     """The object's shape and its dimensions, every field's range and vector bound, the object's
     orientation and inertia."""
     o = s["object"]
@@ -281,7 +281,7 @@ def _object_consistency(s: dict, source) -> None:
         _inertia(o["inertia"], source)
 
 
-def _limits_consistency(lim: dict, c: dict, source) -> None:
+def _limits_consistency(lim: dict, c: dict, source: str | None) -> None:
     """The force bounds ordered, the grip margin within them, the joint limits paired and ordered."""
     if lim["force_min"] > lim["force_max"]:
         raise _err(f"must not exceed limits.force_max ({lim['force_max']:g} N), got {lim['force_min']:g}",
@@ -299,7 +299,7 @@ def _limits_consistency(lim: dict, c: dict, source) -> None:
                            "(limits.joint_upper)", "limits.joint_lower", None, source)
 
 
-def _planner_consistency(pl: dict, source) -> None:
+def _planner_consistency(pl: dict, source: str | None) -> None:
     """The planned duration within the steps one run may plan, the objective's weights or preset, a solver
     named (``pl["weights"]`` is replaced by its checked copy)."""
     if pl["steps"] is None and pl["duration"] is not None and pl["duration"] / pl["dt"] > MAX_STEPS:
@@ -318,7 +318,7 @@ def _planner_consistency(pl: dict, source) -> None:
                    pl["solver"], source)
 
 
-def _motion_consistency(m: dict, source) -> None:
+def _motion_consistency(m: dict, source: str | None) -> None:
     """The motion's type, a trapezoid's axis, the waypoints' times and poses (``m["poses"]`` is replaced by
     floats)."""
     types = ("trapezoid", "twist", "waypoints")

@@ -11,7 +11,9 @@ import datetime
 import difflib
 import math
 import sys
+from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 from handplan.exceptions import ScenarioError
 from handplan.gait.schedule import GaitSettings as _GAIT  # the [gait] defaults are the planner's
@@ -168,40 +170,40 @@ UNITS = {"object.radius": "m", "object.length": "m", "object.mass": "kg", "motio
          "gait.lead": "s", "gait.horizon": "s"}
 
 
-def _short(value, limit: int = 120) -> str:
+def _short(value: object, limit: int = 120) -> str:
     text = repr(value)
     return text if len(text) <= limit else text[:limit - 5] + " ...]"
 
 
-def _err(msg, field, value, source):
+def _err(msg: str, field: str | None, value: object, source: str | None) -> ScenarioError:
     """A :class:`ScenarioError` whose message ends with the offending value (unless it shows it already)."""
     if value is not None and "got " not in msg:
         msg = f"{msg}, got {_short(value)}"
     return ScenarioError(msg, field=field, value=value, source=source)
 
 
-def _finite(x) -> bool:
+def _finite(x: object) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
-def _subnormal(x) -> bool:
+def _subnormal(x: object) -> bool:
     """A non-zero float below the smallest normal one (2.2e-308): a typo or a unit gone wrong."""
     return isinstance(x, float) and x != 0.0 and abs(x) < sys.float_info.min
 
 
-def _no_subnormal(values, field: str, source) -> None:
+def _no_subnormal(values: Iterable, field: str, source: str | None) -> None:
     for x in values:
         if _subnormal(x):
             raise _err(f"must be 0 or at least {sys.float_info.min:.3g} in magnitude (a normal number), got the "
                        f"subnormal {x!r}: a typo or a unit mistake", field, x, source)
 
 
-def _fmt(v) -> str:
+def _fmt(v: float) -> str:
     """A bound or value as written: integers whole (1000001, not 1e+06), floats short."""
     return str(v) if isinstance(v, int) and not isinstance(v, bool) else f"{v:g}"
 
 
-def _check(kind: str, value, field: str, source):
+def _check(kind: str, value: Any, field: str, source: str | None) -> Any:
     if kind == "float":
         if not _finite(value):
             raise _err(f"must be a finite number, got {_short(value)}", field, value, source)
@@ -235,7 +237,7 @@ def _check(kind: str, value, field: str, source):
     return copy.deepcopy(value)
 
 
-def _date_in(value):
+def _date_in(value: object) -> datetime.date | datetime.time | None:
     """The first date, time or datetime inside ``value`` (lists and tables searched), or ``None``."""
     if isinstance(value, (datetime.date, datetime.time)):
         return value
@@ -247,6 +249,6 @@ def _date_in(value):
     return None
 
 
-def _suggest(key: str, valid) -> str:
+def _suggest(key: str, valid: Iterable) -> str:
     close = difflib.get_close_matches(str(key), [str(v) for v in valid], n=1, cutoff=0.5)
     return f"; did you mean '{close[0]}'?" if close else f"; valid: {', '.join(str(v) for v in valid)}"

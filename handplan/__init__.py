@@ -14,6 +14,19 @@ The public API (``docs/python-api.md``)::
 a user can cause is a :class:`HandplanError`.
 """
 
+# Deliberate repetitions (what the `duplicates` tool still pairs in handplan/, each kept on purpose):
+# - step/_kernels.py with itself and with step/active_set.py, step/force_qp.py: the compiled kernels mirror the
+#   Python solvers line for line (the Python solver is their reference and their fallback), and the small dense
+#   loops (A @ B, A.T @ B...) are written out for Numba;
+# - step/contact_modes/*.py: one class a mode, each declaring the same attributes (code, name, saved, roles);
+# - step/split_force.py ~ step/split_kinematic.py: the split step's attributes each part reads, declared for mypy;
+# - step/objectives.py: the block-norm terms, one class a term, each naming its block;
+# - viewer/__init__.py ~ viewer/scene.py: the package re-exports viewer.base's public names, which scene uses;
+# - results/__init__.py: one typed property a saved array; reproduce/report.py: the report's table headers;
+# - cli/run.py ~ results/__init__.py: the two summaries' last lines (the command's summary leaves the stop's
+#   message to stderr, Result.summary prints it);
+# - the constructors of exceptions.py, and two argument blocks in gait/lookahead.py and model/grasp.py (marked
+#   boilerplate by the tool).
 __version__ = "0.1.0"
 
 from typing import Any  # noqa: E402

@@ -22,7 +22,7 @@ class GaitError(PlanningError):
     """
 
     def __init__(self, message: str, contact: int | None = None, finger: str | None = None,
-                 step: int | None = None, time: float | None = None, reason: str = "error"):
+                 step: int | None = None, time: float | None = None, reason: str = "error") -> None:
         self.contact = contact
         self.finger = finger
         where = []

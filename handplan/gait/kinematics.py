@@ -12,15 +12,16 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import HandplanError
 from handplan.geometry.contact import solve_contact_from
-from handplan.geometry.surfaces import Sphere
-from handplan.model.hand import HandModel
+from handplan.geometry.surfaces import Sphere, Surface
+from handplan.model.hand import Fingertip, HandModel
 from handplan.model.objects import ObjectModel
 
 
-def domain_margin(surface, u) -> float:
+def domain_margin(surface: Surface, u: np.ndarray) -> float:
     """Distance of ``u`` to the edges of ``surface``'s chart (its own units; ``inf`` when unbounded)."""
     m = math.inf
     for j in range(2):
@@ -43,7 +44,7 @@ class TipKinematics:
         self._centre_in_joint = [self.model.frames[f].placement * pin.SE3(np.eye(3), np.asarray(t.centre, dtype=float))
                                  for f, t in zip(self.frames, hand.fingertips)]
 
-    def update(self, q, jacobians: bool = False) -> None:
+    def update(self, q: ArrayLike, jacobians: bool = False) -> None:
         """Forward kinematics at ``q`` [rad] (and the joint Jacobians when ``jacobians``)."""
         q = np.asarray(q, dtype=float)
         if jacobians:
@@ -91,7 +92,8 @@ class TipKinematics:
             return pts[0], math.inf
         return pts[0], float(sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:])))
 
-    def reach_centre(self, i: int, q, target, idx, lower, upper, prefer=None, iterations: int = 60,
+    def reach_centre(self, i: int, q: np.ndarray, target: np.ndarray, idx: np.ndarray, lower: np.ndarray,
+                     upper: np.ndarray, prefer: np.ndarray | None = None, iterations: int = 60,
                      tolerance: float = 1e-7) -> tuple[np.ndarray, float]:
         r"""Joints ``q`` with ``idx`` moved so that tip ``i``'s centre reaches ``target`` [m].
 
@@ -112,7 +114,8 @@ class TipKinematics:
             return (q2, err2) if err2 < tolerance else (q1, err1)
         return self._reach(i, q, target, idx, lower, upper, None, iterations, tolerance)
 
-    def _reach(self, i, q, target, idx, lower, upper, prefer, iterations, tolerance):
+    def _reach(self, i: int, q: np.ndarray, target: np.ndarray, idx: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+               prefer: np.ndarray | None, iterations: int, tolerance: float) -> tuple[np.ndarray, float]:
         q = np.clip(np.asarray(q, dtype=float).copy(), lower, upper)
         err = math.inf
         n = len(idx)
@@ -269,18 +272,19 @@ def _facing_frame(direction: np.ndarray) -> np.ndarray:
     return np.column_stack((x, y, z))
 
 
-def sphere_gap(surface, T: pin.SE3, centre: np.ndarray, radius: float, u_guess) -> tuple[float, np.ndarray]:
+def sphere_gap(surface: Surface, T: pin.SE3, centre: np.ndarray, radius: float,
+               u_guess: ArrayLike) -> tuple[float, np.ndarray]:
     """The distance [m] between a sphere (``centre`` [m], palm frame; ``radius``) and the object's surface at
     pose ``T``, and the object coordinates of the nearest point: the geometric closest-point pair
     (:func:`handplan.geometry.contact.solve_contact_from`, a full sphere whose chart faces the object);
     when that solve fails, the distance from the centre to the object's point ``project`` gives, minus
     the radius."""
     R, p = np.asarray(T.rotation), np.asarray(T.translation)
-    u_guess = np.asarray(u_guess, dtype=float)
+    u_g = np.asarray(u_guess, dtype=float)
     try:
-        n = R @ surface.at(u_guess).frame[:, 2]
+        n = R @ surface.at(u_g).frame[:, 2]
         g, _ = solve_contact_from(surface, R, p, Sphere(radius), _facing_frame(-n), centre,
-                                  guess=(u_guess, np.array([0.0, math.pi / 2])))
+                                  guess=(u_g, np.array([0.0, math.pi / 2])))
         return float(g.contact.gap), np.asarray(g.contact.u_object, dtype=float)
     except HandplanError:
         uo = surface.project(R.T @ (np.asarray(centre) - p))
@@ -290,7 +294,7 @@ def sphere_gap(surface, T: pin.SE3, centre: np.ndarray, radius: float, u_guess) 
         return (d if outside else -d) - radius, np.asarray(uo, dtype=float)
 
 
-def tip_radius(tip) -> float | None:
+def tip_radius(tip: Fingertip) -> float | None:
     s = tip.surface
     if isinstance(s, Sphere) or (hasattr(s, "axes") and np.allclose(s.axes, s.axes[0])):
         return float(getattr(s, "radius", s.axes[0]))
@@ -298,8 +302,8 @@ def tip_radius(tip) -> float | None:
 
 
 
-def end_velocity(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, qf, motion, t: float,
-                  normal: np.ndarray, vmax) -> np.ndarray:
+def end_velocity(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, qf: np.ndarray, motion: Any, t: float,
+                 normal: np.ndarray, vmax: np.ndarray) -> np.ndarray:
     r"""The null-space velocity of the joint reference at an end (joints ``qf`` at ``t``, the object's outward
     normal ``normal`` at the contact, palm frame): the one that makes the contact point slip least while the
     tip centre moves with the object.

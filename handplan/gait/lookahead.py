@@ -28,6 +28,7 @@ import numpy as np
 from handplan.exceptions import HandplanError, InfeasibleStepError, PlanningError
 from handplan.gait.errors import GaitError, TransferError
 from handplan.gait.schedule import GaitRequest, GaitSettings
+from handplan.geometry.contact import ContactGeometry
 
 
 @dataclass
@@ -69,7 +70,8 @@ class LookAhead:
     def joints_of(self, contact: int) -> np.ndarray:
         raise NotImplementedError
 
-    def _release_urgent(self, step: int, q, qdot_prev, contacts, before, away: dict) -> None:
+    def _release_urgent(self, step: int, q: np.ndarray, qdot_prev: np.ndarray, contacts: list[ContactGeometry],
+                        before: list[ContactGeometry] | None, away: dict) -> None:
         """Release the held contact whose predicted failure comes first, when the queue of predicted failures
         comes within ``horizon`` (the first of them, or the ``i``-th one ``i`` gaits later): the time to a
         joint limit of its finger (at the last step's joint velocities) or to the rim of its fingertip's chart
@@ -104,7 +106,8 @@ class LookAhead:
             self._cool[c] = away[c].touchdown_step + int(round(self.settings.duration / dt))
             return
 
-    def time_to_failure(self, q, qdot, contacts, before) -> tuple[np.ndarray, list]:
+    def time_to_failure(self, q: np.ndarray, qdot: np.ndarray, contacts: list[ContactGeometry],
+                        before: list[ContactGeometry] | None) -> tuple[np.ndarray, list]:
         """Each contact's predicted time [s] to a joint limit of its finger or to its fingertip chart's rim,
         by extrapolating the last step (``inf``: none foreseen, or a finger that cannot be released), and
         which of the two (``"joint-limit"``, ``"rim"``)."""
@@ -269,7 +272,7 @@ class LookAhead:
                     if b in snaps and b < earliest and not snaps[b][4]]
         return named + deep + rest
 
-    def _joint_margins(self, q) -> np.ndarray:
+    def _joint_margins(self, q: np.ndarray) -> np.ndarray:
         """Each contact's finger: the smallest distance of its joints from their limits [rad] (``inf`` for
         a contact that cannot be released)."""
         d = np.minimum(q - self._lower, self._upper - q)

@@ -54,12 +54,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import GraspError, HandplanError, ParameterError
 from handplan.gait.errors import PlacementError
 from handplan.gait.kinematics import Roll, TipKinematics, domain_margin, roll_ahead
+from handplan.geometry.surfaces import Surface
 from handplan.model.grasp import solve_grasp
 from handplan.model.hand import HandModel
+from handplan.model.motion import ObjectMotion
 from handplan.model.objects import ObjectModel
 
 #: Score weights and references: term -> (weight, reference). ``joint_limit`` [rad], ``rim`` [rad],
@@ -93,11 +96,11 @@ class Placement:
     margins: dict = field(default_factory=dict)
 
 
-def _is_angle(surface, j: int) -> bool:
+def _is_angle(surface: Surface, j: int) -> bool:
     return surface.coordinate_units[j] == "rad"
 
 
-def candidate_grid(surface, n1: int = 9, n2: int = 16, margin: float = 0.08) -> list[np.ndarray]:
+def candidate_grid(surface: Surface, n1: int = 9, n2: int = 16, margin: float = 0.08) -> list[np.ndarray]:
     """A grid over ``surface``'s chart coordinates: ``n1`` values of the first coordinate, ``n2`` of the
     second (row-major, first coordinate outer).
 
@@ -133,7 +136,8 @@ def _edges(frame: np.ndarray, mu: float, facets: int) -> np.ndarray:
     return frame @ local
 
 
-def friction_margin(points, frames, com, mass: float, gravity, mu: float, facets: int = 8,
+def friction_margin(points: Sequence[np.ndarray], frames: Sequence[np.ndarray], com: np.ndarray, mass: float,
+                    gravity: ArrayLike, mu: float, facets: int = 8,
                     force_max: float = 10.0) -> float:
     r"""The largest uniform edge force :math:`\delta` [N] with which contacts hold an object against gravity.
 
@@ -403,10 +407,12 @@ def _pass2(s: _Search, scored: list, rejected: dict) -> tuple | None:
 
 def choose_placement(hand: HandModel, obj: ObjectModel, T: pin.SE3, q: np.ndarray, contact: int,
                      held_u_object: dict[int, np.ndarray], mu: float, gravity: np.ndarray,
-                     candidates: Sequence[np.ndarray] | None = None, *, lower=None, upper=None,
+                     candidates: Sequence[np.ndarray] | None = None, *, lower: ArrayLike | None = None,
+                     upper: ArrayLike | None = None,
                      force_max: float = 10.0, facets: int = 8, tip_gap: float = 0.002, starts: int = 3,
-                     refine: int = 3, max_travel: float | None = None, velocity_limit=None,
-                     duration: float | None = None, weights: dict | None = None, object_motion=None,
+                     refine: int = 3, max_travel: float | None = None, velocity_limit: ArrayLike | None = None,
+                     duration: float | None = None, weights: dict | None = None,
+                     object_motion: ObjectMotion | None = None,
                      touchdown_time: float | None = None, look: float | None = None, rolled: int = 8) -> Placement:
     """The best-scored reachable new contact for released contact ``contact`` (the module docstring).
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -21,6 +21,10 @@ from handplan.gait.errors import GaitError
 from handplan.gait.schedule import GaitRequest
 from handplan.geometry.contact import Contact, ContactGeometry, solve_contact_from
 from handplan.step.joint_qp import MODE_NAMES
+
+if TYPE_CHECKING:
+    from handplan.gait.placement import Placement
+    from handplan.gait.transfer import TransferPath
 
 
 def free_code() -> int:
@@ -44,8 +48,8 @@ class Away:
     """
 
     request: GaitRequest
-    path: object
-    placement: object
+    path: TransferPath
+    placement: Placement
     release_step: int
     touchdown_step: int
     record: dict

@@ -28,6 +28,8 @@ import copy
 import dataclasses
 import inspect
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -37,26 +39,31 @@ from handplan.gait.errors import GaitError
 from handplan.gait.lookahead import LookAhead, _Problem
 from handplan.gait.released import Away, clearance_state, free_code, touchdown
 from handplan.gait.schedule import GaitRequest, GaitScheduleError, GaitSettings, check_independent
+from handplan.geometry.contact import ContactGeometry
 from handplan.results.stability import step_figures
 from handplan.step.backends import make_solver
 from handplan.step.diagnose import diagnose_infeasible
-from handplan.step.joint_qp import StepQP
+from handplan.step.joint_qp import Prepared, StepQP
 from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
-from handplan.step.selection import ModeSelector, saved_modes
+from handplan.step.selection import ModeSelector, Selection, saved_modes
+
+if TYPE_CHECKING:
+    from handplan.gait.placement import Placement
+    from handplan.gait.transfer import TransferPath
 
 _FLIP = np.array([1.0, 1.0, -1.0])
 #: Tolerance of the released finger's joint velocities against the step's bounds [rad/s].
 _BOUND_TOL = 1e-9
 
 
-def default_place(*args, **kwargs):
+def default_place(*args: Any, **kwargs: Any) -> Placement:
     """:func:`handplan.gait.placement.choose_placement` (imported when first needed)."""
     from handplan.gait.placement import choose_placement
 
     return choose_placement(*args, **_accepted(choose_placement, kwargs))
 
 
-def default_transfer(*args, **kwargs):
+def default_transfer(*args: Any, **kwargs: Any) -> TransferPath:
     """:func:`handplan.gait.transfer.plan_transfer` (imported when first needed)."""
     from handplan.gait.transfer import plan_transfer
 
@@ -74,8 +81,9 @@ class GaitRunner(LookAhead):
             ``choose_placement`` and :mod:`handplan.gait.transfer`'s ``plan_transfer``; tests pass scripted ones).
     """
 
-    def __init__(self, planner, stop_record, interrupt_record, keep_finished, internal_record, place=None,
-                 transfer=None):
+    def __init__(self, planner: Any, stop_record: Callable, interrupt_record: Callable, keep_finished: Callable,
+                 internal_record: Callable, place: Callable[..., Placement] | None = None,
+                 transfer: Callable[..., TransferPath] | None = None) -> None:
         self.pl = planner
         self.settings: GaitSettings = planner.gait
         self.k = len(planner.hand.fingertips)
@@ -99,9 +107,9 @@ class GaitRunner(LookAhead):
         self._tried_at: dict[int, np.ndarray] = {}  # contact -> the placement of its last transfer searched
         self._cool: dict[int, int] = {}  # contact -> the first step it may be released again ahead of time
         self._max_rollbacks = 50 + planner.settings.steps // 5  # a bound on the look-ahead's work
-        lim = next((lim for lim in planner.limits if isinstance(lim, JointPositionLimit)), None)
-        self._lower = planner.hand.lower if lim is None else lim.lower
-        self._upper = planner.hand.upper if lim is None else lim.upper
+        pos = next((lim for lim in planner.limits if isinstance(lim, JointPositionLimit)), None)
+        self._lower = planner.hand.lower if pos is None else pos.lower
+        self._upper = planner.hand.upper if pos is None else pos.upper
         # the plan's limits, for the placement and the transfer (passed to the ones that take them, with the
         # finger's time away and the joint velocities before the release)
         self._limits_kw = {"lower": self._lower, "upper": self._upper, "facets": planner.settings.facets}
@@ -138,7 +146,9 @@ class GaitRunner(LookAhead):
         return got
 
     # ------------------------------------------------------------------------------------------------
-    def steps(self, steps: int, rec, srec, q, T, contacts, progress, on_step):
+    def steps(self, steps: int, rec: Any, srec: Any, q: np.ndarray, T: pin.SE3, contacts: list[ContactGeometry],
+              progress: Callable[[int, int], None] | None, on_step: Callable[[int, dict], None] | None
+              ) -> tuple[dict | None, HandplanError | None, BaseException | None]:
         """The steps, recorded (as ``Planner._steps``): ``(stopped, stop_error, interrupted)``."""
         pl = self.pl
         dt = pl.settings.dt
@@ -150,7 +160,9 @@ class GaitRunner(LookAhead):
         for req in self.settings.schedule:
             schedule.setdefault(req.steps(dt)[0], []).append(req)
         self._schedule = schedule
-        stopped = stop_error = interrupted = None
+        stopped: dict | None = None
+        stop_error: HandplanError | None = None
+        interrupted: BaseException | None = None
         step = 0
         walls: dict[int, float] = {}  # each kept step's wall time [s]
         while step < steps:
@@ -220,8 +232,8 @@ class GaitRunner(LookAhead):
             self.stats["normal_step_time"] += rec_step["solve_time"]
         return rec_step, q, T, contacts
 
-    def _roll_back(self, step: int, back: int, err: HandplanError, t_step: float, walls: dict, snaps: dict, rec,
-                   srec) -> tuple:
+    def _roll_back(self, step: int, back: int, err: HandplanError, t_step: float, walls: dict, snaps: dict,
+                   rec: Any, srec: Any) -> tuple:
         """Back to the saved state of step ``back`` after the failure ``err`` at ``step``: the recorders cut,
         the rejected choice's releases and gaits dropped; ``(q, T, contacts, qdot_prev, away)`` there."""
         if self._problem is not None and self._problem.tried and self._problem.tried[-1][0] >= back:
@@ -244,7 +256,7 @@ class GaitRunner(LookAhead):
         return q, T, contacts, qdot_prev, away
 
     # ------------------------------------------------------------------------------------------------
-    def _release(self, req: GaitRequest, step: int, q, contacts, away: dict) -> None:
+    def _release(self, req: GaitRequest, step: int, q: np.ndarray, contacts: list[ContactGeometry], away: dict) -> None:
         """Release ``req.contact`` at ``step``: its placement and path (raises their errors)."""
         t0 = time.perf_counter()
         pl = self.pl
@@ -311,7 +323,7 @@ class GaitRunner(LookAhead):
         finally:
             self._qdot_prev = keep
 
-    def _holds(self, step: int, q, contacts, c: int, away: dict) -> bool:
+    def _holds(self, step: int, q: np.ndarray, contacts: list[ContactGeometry], c: int, away: dict) -> bool:
         """Can the contacts other than ``c`` (and those away) hold the object in the step from ``step``, its
         finger's joints at rest (within the step's bounds)? One step QP of the held set: the cheap check made
         before a placement is searched; the whole time the finger is away is checked by planning it."""
@@ -332,7 +344,8 @@ class GaitRunner(LookAhead):
         lo[J] = hi[J] = np.clip(0.0, lo[J], hi[J])
         return selector.select(prep._replace(qdot_lower=lo, qdot_upper=hi)).best.status == "solved"
 
-    def step(self, step: int, t: float, q, qdot_prev, T, contacts, away: dict):
+    def step(self, step: int, t: float, q: np.ndarray, qdot_prev: np.ndarray, T: pin.SE3,
+             contacts: list[ContactGeometry], away: dict) -> tuple[dict, np.ndarray, pin.SE3, list[ContactGeometry]]:
         """One step with the contacts of ``away`` released: ``(record, q1, T1, contacts1)`` like
         ``Planner._one_step``; a contact whose touchdown is at ``step + 1`` is held again in ``contacts1``."""
         pl = self.pl
@@ -351,14 +364,15 @@ class GaitRunner(LookAhead):
         if best.status != "solved":
             raise self._infeasible(step, t, sq, prep, sel, held)
         solve_time = time.perf_counter() - t0
-        qdot = best.qdot
+        qdot, force = best.qdot, best.force
+        assert qdot is not None and force is not None  # a solved step's arrays are set
         forces, slips, spin = np.zeros((k, 3)), np.zeros((k, 3)), np.zeros(k)
         modes = np.full(k, float(free_code()))
         rates1 = {}
         for j, i in enumerate(held):
             g = contacts[i]
             L = g.frame
-            forces[i] = L @ (best.force[j] * _FLIP)
+            forces[i] = L @ (force[j] * _FLIP)
             r, v, om = pl._rates(i, g.g_object, g.g_finger, g.contact.psi, L, g.point, jac[j], qdot, v_s, w)
             rates1[i] = r
             slips[i] = L @ v
@@ -378,7 +392,7 @@ class GaitRunner(LookAhead):
                 del away[c]
             else:
                 new[c] = clearance_state(self.pl, c, a, T1)
-        figs = step_figures(best.force, s.mu)
+        figs = step_figures(force, s.mu)
         cone = np.zeros(k)
         cone[list(held)] = figs["cone_margin"]
         active = np.zeros(k, dtype=bool)
@@ -391,7 +405,7 @@ class GaitRunner(LookAhead):
                "min_cone_margin": figs["min_cone_margin"], "active": active}
         return rec, q1, T1, new
 
-    def _path_bounds(self, prep, t: float, q: np.ndarray, away: dict) -> tuple:
+    def _path_bounds(self, prep: Prepared, t: float, q: np.ndarray, away: dict) -> tuple:
         """``prep`` with each released finger's joint velocities fixed to its path's over the step, checked
         against the step's bounds first; and each one's ``(joints, q at t + dt)``."""
         hand, dt = self.pl.hand, self.pl.settings.dt
@@ -413,9 +427,11 @@ class GaitRunner(LookAhead):
             targets[c] = (J, qn)
         return prep._replace(qdot_lower=lo, qdot_upper=hi), targets
 
-    def _infeasible(self, step, t, sq, prep, sel, held) -> InfeasibleStepError:
+    def _infeasible(self, step: int, t: float, sq: StepQP, prep: Prepared, sel: Selection,
+                    held: tuple) -> InfeasibleStepError:
         """The error of a step with the contacts ``held`` and no feasible mode assignment."""
         names = [self.pl.hand.fingertips[i].name for i in held]
+        assert sel.infeasible is not None  # an infeasible selection names its assignment
         groups, hint = diagnose_infeasible(sq, prep, sel.infeasible.modes, joint_names=self.pl.hand.joint_names,
                                            contact_names=names)
         return InfeasibleStepError(
@@ -451,7 +467,7 @@ class GaitRunner(LookAhead):
     # ------------------------------------------------------------------------------------------------
 
 
-def _accepted(fn, kwargs: dict) -> dict:
+def _accepted(fn: Callable, kwargs: dict) -> dict:
     """The entries of ``kwargs`` that ``fn`` takes by name (the placement and transfer functions may take the
     plan's limits; a scripted stand-in need not)."""
     try:

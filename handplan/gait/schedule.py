@@ -14,11 +14,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from handplan.exceptions import ParameterError
 from handplan.gait.errors import GaitError
+
+if TYPE_CHECKING:
+    from handplan.model.hand import HandModel
 
 #: ``GaitSettings.mode``: ``"off"`` (only the hand-given releases) or ``"auto"`` (the planner's look-ahead).
 GAIT_MODES = ("off", "auto")
@@ -85,7 +89,7 @@ class GaitSettings:
     tries: int = 6
     schedule: tuple[GaitRequest, ...] = ()
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.mode not in GAIT_MODES:
             raise ParameterError(f"must be one of {', '.join(GAIT_MODES)}, got {self.mode!r}", "mode",
                                  "GaitSettings", self.mode)
@@ -102,7 +106,7 @@ class GaitSettings:
         return self.mode == "auto" or bool(self.schedule)
 
 
-def finger_joints(hand, contact: int) -> np.ndarray:
+def finger_joints(hand: HandModel, contact: int) -> np.ndarray:
     """The joints (indices into ``q``) that move fingertip ``contact``: its kinematic chain, from Pinocchio's
     joint supports (``model.supports``)."""
     model = hand.model
@@ -111,7 +115,7 @@ def finger_joints(hand, contact: int) -> np.ndarray:
     return np.array(sorted(out), dtype=np.int64)
 
 
-def check_independent(hand, contact: int, others: Sequence[int] | None = None) -> np.ndarray:
+def check_independent(hand: HandModel, contact: int, others: Sequence[int] | None = None) -> np.ndarray:
     """:func:`finger_joints` of ``contact``, checked not to move any other fingertip.
 
     Raises:

@@ -27,15 +27,18 @@ the speeds and, given ``acceleration_limit``, the steps' accelerations are check
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from handplan.exceptions import ParameterError
 from handplan.gait.errors import TransferError
 from handplan.gait.kinematics import TipKinematics, end_velocity, skew, sphere_gap, tip_radius
 from handplan.gait.placement import Placement
+from handplan.geometry.surfaces import Surface
 from handplan.model.hand import HandModel
 from handplan.model.motion import ObjectMotion
 from handplan.model.objects import ObjectModel
@@ -80,7 +83,7 @@ class TransferPath:
     lift_end: float = math.nan
     descent_start: float = math.nan
 
-    def _segment(self, t: float):
+    def _segment(self, t: float) -> tuple[int, float, float]:
         t = min(max(float(t), self.t0), self.t1)
         K = len(self.times) - 1
         k = min(max(int(np.searchsorted(self.times, t, side="right")) - 1, 0), K - 1)
@@ -120,7 +123,7 @@ def _progress(tau: float) -> float:
     return _quintic((tau - MOVE_START) / (MOVE_END - MOVE_START))
 
 
-def _short_way(surface, u0: np.ndarray, u1: np.ndarray) -> np.ndarray:
+def _short_way(surface: Surface, u0: np.ndarray, u1: np.ndarray) -> np.ndarray:
     """``u1 - u0``, an unbounded angle coordinate wrapped to ``(-pi, pi]``."""
     d = np.asarray(u1, dtype=float) - np.asarray(u0, dtype=float)
     for j in range(2):
@@ -135,14 +138,17 @@ def _short_way(surface, u0: np.ndarray, u1: np.ndarray) -> np.ndarray:
 class _Path:
     """The centre's target and the joints' reference of one transfer (the module docstring)."""
 
-    def __init__(self, surface, motion, t0, t1, c0_b, c1_b, u0, u1, q0, q1, height, v0=None, v1=None):
+    def __init__(self, surface: Surface, motion: ObjectMotion, t0: float, t1: float, c0_b: np.ndarray,
+                 c1_b: np.ndarray, u0: np.ndarray, u1: np.ndarray, q0: np.ndarray, q1: np.ndarray, height: float,
+                 v0: np.ndarray | None = None, v1: np.ndarray | None = None) -> None:
         self.surface, self.motion, self.t0, self.t1 = surface, motion, t0, t1
         self.u0, self.du = np.asarray(u0, dtype=float), _short_way(surface, u0, u1)
         self.q0, self.q1, self.H = q0, q1, height
         self.v0 = np.zeros(len(q0)) if v0 is None else v0
         self.v1 = np.zeros(len(q0)) if v1 is None else v1
         self.dv = self.dv1 = None  # the centre's velocity relative to the object at release, touchdown [m/s]
-        self.limits = None  # the finger's joint limits (lower, upper) [rad]: the reference keeps AVOID off them
+        # the finger's joint limits (lower, upper) [rad]: the reference keeps AVOID off them
+        self.limits: tuple[np.ndarray, np.ndarray] | None = None
         g0, g1 = surface.at(self.u0), surface.at(self.u0 + self.du)
         n0, n1 = g0.frame[:, 2], g1.frame[:, 2]
         self.rho0, self.rho1 = float(n0 @ (c0_b - g0.point)), float(n1 @ (c1_b - g1.point))
@@ -196,8 +202,9 @@ class _Path:
 
 def plan_transfer(hand: HandModel, obj: ObjectModel, motion: ObjectMotion, contact: int, q_release: np.ndarray,
                   t0: float, t1: float, placement: Placement, clearance: float = 0.002, dt: float = 0.005, *,
-                  lower=None, upper=None, velocity_limit=None, height: float | None = None,
-                  retries: int = 3, qdot_release=None, acceleration_limit=None,
+                  lower: ArrayLike | None = None, upper: ArrayLike | None = None,
+                  velocity_limit: ArrayLike | None = None, height: float | None = None, retries: int = 3,
+                  qdot_release: np.ndarray | None = None, acceleration_limit: ArrayLike | None = None,
                   touchdown: str = "rest") -> TransferPath:
     """The path of released contact ``contact``'s finger from ``q_release`` at ``t0`` to ``placement`` at ``t1``.
 
@@ -400,8 +407,8 @@ def _check_acceleration(tp: TransferPath, prev: np.ndarray | None, amax: np.ndar
                    "transfer-limits", float(t))
 
 
-def _solve(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, target, ref, start, lower, upper,
-           iterations: int = 50):
+def _solve(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, target: np.ndarray, ref: np.ndarray,
+           start: np.ndarray, lower: np.ndarray, upper: np.ndarray, iterations: int = 50) -> tuple:
     """The finger's joints with tip ``i``'s centre at ``target`` nearest ``ref`` along the null space (the
     module docstring); ``(q, distance left [m], the positions in ``J`` of the joints held at a limit)``."""
     lo, hi = lower[J], upper[J]
@@ -435,7 +442,9 @@ def _solve(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, target, 
     return q, err, limited
 
 
-def _track(kin, i, J, full, path: _Path, times, lower, upper, fail, names=None, vmax=None):
+def _track(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, path: _Path, times: np.ndarray,
+           lower: np.ndarray, upper: np.ndarray, fail: Callable[..., TransferError], names: list[str] | None = None,
+           vmax: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The samples' joints and velocities (central differences of the solves at ``t +- FD_STEP``); given
     ``vmax`` (the finger's), the first sample faster than it is a ``"velocity"`` error at once."""
     K = len(times) - 1
@@ -450,7 +459,7 @@ def _track(kin, i, J, full, path: _Path, times, lower, upper, fail, names=None, 
                        + (f" with {held} at its limit" if len(limited) else "")
                        + "; release it earlier (before the limit), place it elsewhere, or give it more time",
                        "joint-limit" if len(limited) else "tracking", float(t))
-        def at(dt_, q=q, t=t):
+        def at(dt_: float, q: np.ndarray = q, t: float = t) -> np.ndarray:
             return _solve(kin, i, J, full, path.target(t + dt_), path.reference(t + dt_), q, lower, upper)[0]
 
         h = FD_STEP
@@ -470,7 +479,7 @@ def _track(kin, i, J, full, path: _Path, times, lower, upper, fail, names=None, 
             q = path.q1.copy()
         qs[k], qds[k] = q, v
         over = np.flatnonzero(np.abs(v) > vmax) if vmax is not None else ()  # (the speeds, checked here)
-        if len(over):
+        if len(over) and vmax is not None:  # (over is empty without vmax)
             j = int(over[np.argmax(np.abs(v[over]) / vmax[over])])
             raise fail(f"its path needs {abs(v[j]):.3g} rad/s at joint {names[j] if names else int(J[j])} (limit "
                        f"{vmax[j]:g} rad/s); give the finger more time or a nearer placement", "velocity", float(t))
@@ -478,7 +487,8 @@ def _track(kin, i, J, full, path: _Path, times, lower, upper, fail, names=None, 
     return qs, qds
 
 
-def _measure(tp: TransferPath, kin, i, full, surface, motion, radius, path: _Path, per: int = 4):
+def _measure(tp: TransferPath, kin: TipKinematics, i: int, full: np.ndarray, surface: Surface, motion: ObjectMotion,
+             radius: float, path: _Path, per: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """The fingertip-object distance [m] on ``per`` points a sample interval (Pinocchio's forward kinematics
     of the interpolated joints, :func:`sphere_gap`), and their ``tau``."""
     K = len(tp.times) - 1

@@ -495,15 +495,16 @@ def test_the_core_speaks_no_toml():
 
     fields = {f"{section}.{key}" for section, keys in SCHEMA.items() for key in keys}
     # the core: the geometry, model and step layers and the planner loop
-    core = [p for layer in ("geometry", "model", "step") for p in sorted((ROOT / "handplan" / layer).glob("*.py"))]
-    core.append(ROOT / "handplan" / "planner.py")
+    core = [p for layer in ("geometry", "model", "step", "gait", "planner")
+            for p in sorted((ROOT / "handplan" / layer).rglob("*.py"))]
     assert len(core) > 20
     for path in core:
         name = path.name
         text = path.read_text()
         assert "ScenarioError(" not in text, name
         for message in re.findall(r'raise \w+Error\((f?"[^"]*")', text):
-            assert not any(f in message for f in fields), (name, message)
+            words = re.sub(r"\{[^}]*\}", "", message)  # the text, not an f-string's code (hand.fingertips[j])
+            assert not any(f in words for f in fields), (name, message)
 
 
 def test_a_grasp_error_names_the_parameter_in_the_core_and_the_field_in_the_scenario():

@@ -46,7 +46,7 @@ def _imports(path: Path) -> set[str]:
 
 
 def _files(layer: str) -> list[Path]:
-    return [ROOT / "planner.py"] if layer == "planner" else sorted((ROOT / layer).glob("*.py"))
+    return sorted((ROOT / layer).rglob("*.py"))  # every module of the layer's package, sub-packages too
 
 
 def test_each_core_layer_imports_only_the_layers_below_it():

@@ -20,6 +20,7 @@ PAGE_PACKAGES = {
     "model": ("handplan.model",),
     "step": ("handplan.step",),
     "gait": ("handplan.gait",),
+    "planner": ("handplan.planner",),
     "results": ("handplan.results",),
     "scenario": ("handplan.scenario",),
     "simulation": ("handplan.simulation",),

@@ -30,7 +30,6 @@ def domain_margin(surface: Surface, u: np.ndarray) -> float:
     return float(m)
 
 
-
 class TipKinematics:
     """Forward kinematics and fingertip Jacobians of a hand on a private ``pin.Data`` (the hand's own
     state, :meth:`HandModel.update`, is left alone)."""
@@ -301,7 +300,6 @@ def tip_radius(tip: Fingertip) -> float | None:
     return None
 
 
-
 def end_velocity(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, qf: np.ndarray, motion: Any, t: float,
                  normal: np.ndarray, vmax: np.ndarray) -> np.ndarray:
     r"""The null-space velocity of the joint reference at an end (joints ``qf`` at ``t``, the object's outward
@@ -332,4 +330,17 @@ def end_velocity(kin: TipKinematics, i: int, J: np.ndarray, full: np.ndarray, qf
     return v / worst if worst > 1.0 else v
 
 
-__all__ = ["Roll", "TipKinematics", "domain_margin", "end_velocity", "roll_ahead", "skew", "sphere_gap", "tip_radius"]
+def short_way(surface: Surface, u0: np.ndarray, u1: np.ndarray) -> np.ndarray:
+    """``u1 - u0``, an unbounded angle coordinate wrapped to ``(-pi, pi]``."""
+    d = np.asarray(u1, dtype=float) - np.asarray(u0, dtype=float)
+    for j in range(2):
+        lo, hi = surface.bounds[j]
+        if surface.coordinate_units[j] == "rad" and not (math.isfinite(lo) or math.isfinite(hi)):
+            d[j] = (d[j] + math.pi) % (2 * math.pi) - math.pi
+            if d[j] == -math.pi:
+                d[j] = math.pi
+    return d
+
+
+__all__ = ["Roll", "TipKinematics", "domain_margin", "end_velocity", "roll_ahead", "short_way", "skew", "sphere_gap",
+           "tip_radius"]

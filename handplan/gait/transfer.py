@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike
 
 from handplan.exceptions import ParameterError
 from handplan.gait.errors import TransferError
-from handplan.gait.kinematics import TipKinematics, end_velocity, skew, sphere_gap, tip_radius
+from handplan.gait.kinematics import TipKinematics, end_velocity, short_way, skew, sphere_gap, tip_radius
 from handplan.gait.placement import Placement
 from handplan.geometry.surfaces import Surface
 from handplan.model.hand import HandModel
@@ -123,18 +123,6 @@ def _progress(tau: float) -> float:
     return _quintic((tau - MOVE_START) / (MOVE_END - MOVE_START))
 
 
-def _short_way(surface: Surface, u0: np.ndarray, u1: np.ndarray) -> np.ndarray:
-    """``u1 - u0``, an unbounded angle coordinate wrapped to ``(-pi, pi]``."""
-    d = np.asarray(u1, dtype=float) - np.asarray(u0, dtype=float)
-    for j in range(2):
-        lo, hi = surface.bounds[j]
-        if surface.coordinate_units[j] == "rad" and not (math.isfinite(lo) or math.isfinite(hi)):
-            d[j] = (d[j] + math.pi) % (2 * math.pi) - math.pi
-            if d[j] == -math.pi:
-                d[j] = math.pi
-    return d
-
-
 class _Path:
     """The centre's target and the joints' reference of one transfer (the module docstring)."""
 
@@ -142,7 +130,7 @@ class _Path:
                  c1_b: np.ndarray, u0: np.ndarray, u1: np.ndarray, q0: np.ndarray, q1: np.ndarray, height: float,
                  v0: np.ndarray | None = None, v1: np.ndarray | None = None) -> None:
         self.surface, self.motion, self.t0, self.t1 = surface, motion, t0, t1
-        self.u0, self.du = np.asarray(u0, dtype=float), _short_way(surface, u0, u1)
+        self.u0, self.du = np.asarray(u0, dtype=float), short_way(surface, u0, u1)
         self.q0, self.q1, self.H = q0, q1, height
         self.v0 = np.zeros(len(q0)) if v0 is None else v0
         self.v1 = np.zeros(len(q0)) if v1 is None else v1

@@ -33,21 +33,33 @@ from __future__ import annotations
 
 import math
 from collections.abc import Hashable, Sequence
-from typing import TYPE_CHECKING, NamedTuple, overload
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from handplan.exceptions import ParameterError
 from handplan.step.backends import INF, QPProblem, QPSolution, QPSolverBase, make_solver
-from handplan.step.contact_modes import MODE_NAMES, MODES, PURE_ROLL, RELAXED, ROLL, SLIDE, SLIDING, UNLOADED
+from handplan.step.contact_modes import (
+    MODE_NAMES,
+    MODES,
+    PURE_ROLL,
+    RELAXED,
+    ROLL,
+    SLIDE,
+    SLIDING,
+    UNLOADED,
+    pyramid_edges,
+)
 from handplan.step.limits import (
+    BoundGroups,
     GripMarginLimit,
     JointAccelerationLimit,
     JointPositionLimit,
     JointVelocityLimit,
     Limit,
     NormalForceLimit,
+    broadcast_joints,
 )
 from handplan.step.objectives import (
     ContactForceCost,
@@ -57,6 +69,7 @@ from handplan.step.objectives import (
     SlipCost,
     SpinCost,
 )
+from handplan.step.qp_problem import elastic_equilibrium
 from handplan.step.state import StepState
 
 if TYPE_CHECKING:
@@ -65,7 +78,8 @@ if TYPE_CHECKING:
 #: Built-in objective terms whose Hessian depends only on the weight, the sizes and ``dt`` (exact types:
 #: a subclass may override ``cost``).
 _CONSTANT_HESSIAN = frozenset({JointVelocityCost, ContactForceCost, SlipCost, SpinCost, JointAccelerationCost})
-#: Built-in limits whose ``qdot_bounds`` are new arrays at every call (kept as they are by :class:`BoundGroups`).
+#: Built-in limits whose ``qdot_bounds`` are new arrays at every call (kept as they are by
+#: :class:`handplan.step.limits.BoundGroups`).
 _FRESH_BOUNDS = frozenset({JointPositionLimit, JointVelocityLimit, JointAccelerationLimit})
 #: Built-in limits whose rows ``(C, l, u)`` depend only on these parameters, the sizes and ``mu`` (exact types);
 #: limits with no rows map to ``()``.
@@ -74,54 +88,6 @@ _CONSTANT_ROWS = {
     NormalForceLimit: lambda lim: (lim.minimum, lim.maximum),
     GripMarginLimit: lambda lim: (lim.margin, lim.facets),
 }
-
-
-class BoundGroups(Sequence):
-    """Each joint's list of the groups of the limits that tighten its velocity bounds (``Prepared.qdot_groups``):
-    a limit tightens joint ``j`` when its bound is above (below) the bounds of the limits before it. Worked
-    out when first read: the step itself never reads them (the diagnosis may).
-
-    Args:
-        n: Number of joints.
-        bounds: ``(group, lower, upper)`` of each limit that bounds the joint velocities, in order [rad/s].
-    """
-
-    __slots__ = ("_n", "_bounds", "_groups")
-
-    def __init__(self, n: int, bounds: list) -> None:
-        self._n = n
-        self._bounds = bounds
-        self._groups: list | None = None
-
-    def _lists(self) -> list:
-        if self._groups is None:
-            n = self._n
-            lo, hi = np.full(n, -INF), np.full(n, INF)
-            groups: list = [[] for _ in range(n)]
-            for group, bl, bu in self._bounds:
-                for j, tighter in enumerate(((bl > lo) | (bu < hi)).tolist()):
-                    if tighter:
-                        groups[j].append(group)
-                lo, hi = np.maximum(lo, bl), np.minimum(hi, bu)
-            self._groups = groups
-        return self._groups
-
-    @overload
-    def __getitem__(self, j: int) -> list[str]: ...
-    @overload
-    def __getitem__(self, j: slice) -> list[list[str]]: ...
-
-    def __getitem__(self, j: int | slice) -> list[str] | list[list[str]]:
-        return self._lists()[j]
-
-    def __len__(self) -> int:
-        return self._n
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, Sequence) and list(self) == list(other)
-
-    def __repr__(self) -> str:
-        return repr(self._lists())
 
 
 class Prepared(NamedTuple):
@@ -174,22 +140,6 @@ class StepSolution(NamedTuple):
     @property
     def n_sliding(self) -> int:
         return sum(1 for m in self.modes if m in SLIDING)
-
-
-def _as_n(v: ArrayLike, n: int) -> np.ndarray:
-    """``v`` as ``n`` floats (a scalar broadcast; a view when it already is)."""
-    a = np.asarray(v, dtype=float)
-    return a if a.shape == (n,) else np.broadcast_to(a, (n,))
-
-
-def pyramid_edges(mu: float, facets: int, outer: bool = False) -> np.ndarray:
-    r"""Edges of the friction pyramid, columns ``(mu' cos th_j, mu' sin th_j, 1)``, (3, facets).
-
-    ``mu' = mu`` (inscribed: edges on the true cone) or ``mu / cos(pi/facets)`` (circumscribed).
-    """
-    th = 2 * np.pi * np.arange(facets) / facets
-    m = mu / math.cos(math.pi / facets) if outer else mu
-    return np.vstack((m * np.cos(th), m * np.sin(th), np.ones(facets)))
 
 
 class StepQP:
@@ -266,7 +216,7 @@ class StepQP:
         for lim in self.limits:
             b = lim.qdot_bounds(state)
             if b is not None:
-                bl, bu = _as_n(b[0], n), _as_n(b[1], n)
+                bl, bu = broadcast_joints(b[0], n), broadcast_joints(b[1], n)
                 if type(lim) not in _FRESH_BOUNDS:  # a user limit may reuse its arrays: keep this step's
                     bl, bu = np.array(bl), np.array(bu)
                 bounds.append((lim.group, bl, bu))
@@ -399,7 +349,7 @@ class StepQP:
         lb[:n] = prep.qdot_lower
         ub[:n] = prep.qdot_upper
         if self.elastic_rho > 0:
-            H, g, A, C, lb, ub, Y = self._elastic_equilibrium(H, g, A, C, lb, ub, Y)
+            H, g, A, C, lb, ub, Y = elastic_equilibrium(H, g, A, C, lb, ub, Y, self.elastic_rho)
         return QPProblem(H, g, A, b, C, l, u, lb, ub), Y, cols, groups
 
     def _force_map(self, prep: Prepared, modes: Sequence[int], directions: np.ndarray | Sequence | None
@@ -476,31 +426,6 @@ class StepQP:
         g /= scale
         return H, g
 
-    def _elastic_equilibrium(self, H: np.ndarray, g: np.ndarray, A: np.ndarray, C: np.ndarray, lb: np.ndarray,
-                             ub: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, ...]:
-        """The QP with an elastic equilibrium (``elastic_rho > 0``)."""
-        nx = H.shape[0]
-        # Elastic equilibrium: A_eq x + e+ - e- = w, e+-  >= 0, cost rho 1'(e+ + e-). Mode
-        # assignments whose forces cannot balance the object are then feasible QPs with e != 0,
-        # instead of infeasible QPs that ProxSuite misjudges or takes max_iter to reject.
-        ne = 12
-        Z = np.zeros((A.shape[0], ne))
-        Z[:6, :6] = np.eye(6)
-        Z[:6, 6:] = -np.eye(6)
-        A = np.hstack((A, Z))
-        C = np.hstack((C, np.zeros((C.shape[0], ne))))
-        H2 = np.zeros((nx + ne, nx + ne))
-        H2[:nx, :nx] = H
-        H2[nx:, nx:] = 1e-4 * np.eye(ne)  # strictly convex for active-set solvers; e = 0 when feasible
-        H = H2
-        # The L1 penalty is exact when it exceeds the equilibrium multipliers, which scale with the
-        # objective's curvature and gradient (|qddot|^2 carries 1/dt^2): scale it with them.
-        g = np.concatenate((g, np.full(ne, self.elastic_rho)))
-        lb = np.concatenate((lb, np.zeros(ne)))
-        ub = np.concatenate((ub, np.full(ne, INF)))
-        Y = np.hstack((Y, np.zeros((Y.shape[0], ne))))
-        return H, g, A, C, lb, ub, Y
-
     def solve(self, prep: Prepared, modes: Sequence[int], directions: np.ndarray | Sequence | None = None,
               key: Hashable | None = None) -> StepSolution:
         """Solve the QP of a mode assignment (see :meth:`build`)."""
@@ -552,7 +477,6 @@ class StepQP:
                             y[st.slip_slice].reshape(k, 2), y[st.spin_slice].copy(), qp, sol)
 
 
-# The mode codes and saved names are defined by handplan.step.contact_modes; re-exported here for the
-# modules that build assignments next to the step QP.
+# The mode codes, saved names and pyramids are handplan.step.contact_modes'; re-exported for the step's modules.
 __all__ = ["MODE_NAMES", "PURE_ROLL", "RELAXED", "ROLL", "SLIDE", "UNLOADED", "Prepared", "StepQP", "StepSolution",
            "pyramid_edges"]

@@ -8,6 +8,8 @@ box constraints) or returns rows ``(C, l, u)`` over the physical vector ``y`` of
 from __future__ import annotations
 
 from abc import ABC
+from collections.abc import Sequence
+from typing import overload
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -194,3 +196,57 @@ class GripMarginLimit(Limit):
         for i in range(k):
             C[i * N:(i + 1) * N, f0 + 3 * i:f0 + 3 * i + 3] = Nn
         return C, np.full(k * N, self.margin), np.full(k * N, INF)
+
+
+class BoundGroups(Sequence):
+    """Each joint's list of the groups of the limits that tighten its velocity bounds (``Prepared.qdot_groups``):
+    a limit tightens joint ``j`` when its bound is above (below) the bounds of the limits before it. Worked
+    out when first read: the step itself never reads them (the diagnosis may).
+
+    Args:
+        n: Number of joints.
+        bounds: ``(group, lower, upper)`` of each limit that bounds the joint velocities, in order [rad/s].
+    """
+
+    __slots__ = ("_n", "_bounds", "_groups")
+
+    def __init__(self, n: int, bounds: list) -> None:
+        self._n = n
+        self._bounds = bounds
+        self._groups: list | None = None
+
+    def _lists(self) -> list:
+        if self._groups is None:
+            n = self._n
+            lo, hi = np.full(n, -INF), np.full(n, INF)
+            groups: list = [[] for _ in range(n)]
+            for group, bl, bu in self._bounds:
+                for j, tighter in enumerate(((bl > lo) | (bu < hi)).tolist()):
+                    if tighter:
+                        groups[j].append(group)
+                lo, hi = np.maximum(lo, bl), np.minimum(hi, bu)
+            self._groups = groups
+        return self._groups
+
+    @overload
+    def __getitem__(self, j: int) -> list[str]: ...
+    @overload
+    def __getitem__(self, j: slice) -> list[list[str]]: ...
+
+    def __getitem__(self, j: int | slice) -> list[str] | list[list[str]]:
+        return self._lists()[j]
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Sequence) and list(self) == list(other)
+
+    def __repr__(self) -> str:
+        return repr(self._lists())
+
+
+def broadcast_joints(v: ArrayLike, n: int) -> np.ndarray:
+    """``v`` as ``n`` floats, one a joint (a scalar broadcast; a view when it already is)."""
+    a = np.asarray(v, dtype=float)
+    return a if a.shape == (n,) else np.broadcast_to(a, (n,))

@@ -202,3 +202,30 @@ def phase1_problem(p: QPProblem, eps: float = 1e-10) -> tuple[QPProblem, dict]:
     sl = {"x": slice(0, n), "e": slice(n, n + me), "tin": slice(n + me, n + me + mi),
           "tbox": slice(n + me + mi, N), "box_idx": two}
     return QPProblem(H, g, A, np.array(p.b, dtype=float), C, l, u, lb, ub), sl
+
+
+def elastic_equilibrium(H: np.ndarray, g: np.ndarray, A: np.ndarray, C: np.ndarray, lb: np.ndarray, ub: np.ndarray,
+                        Y: np.ndarray, rho: float) -> tuple[np.ndarray, ...]:
+    """The step QP's data with an elastic equilibrium (:class:`handplan.step.joint_qp.StepQP`'s ``elastic_rho``
+    ``= rho > 0``): twelve slack columns on the first six (equilibrium) rows of ``A``, an L1 cost ``rho``."""
+    nx = H.shape[0]
+    # Elastic equilibrium: A_eq x + e+ - e- = w, e+-  >= 0, cost rho 1'(e+ + e-). Mode
+    # assignments whose forces cannot balance the object are then feasible QPs with e != 0,
+    # instead of infeasible QPs that ProxSuite misjudges or takes max_iter to reject.
+    ne = 12
+    Z = np.zeros((A.shape[0], ne))
+    Z[:6, :6] = np.eye(6)
+    Z[:6, 6:] = -np.eye(6)
+    A = np.hstack((A, Z))
+    C = np.hstack((C, np.zeros((C.shape[0], ne))))
+    H2 = np.zeros((nx + ne, nx + ne))
+    H2[:nx, :nx] = H
+    H2[nx:, nx:] = 1e-4 * np.eye(ne)  # strictly convex for active-set solvers; e = 0 when feasible
+    H = H2
+    # The L1 penalty is exact when it exceeds the equilibrium multipliers, which scale with the
+    # objective's curvature and gradient (|qddot|^2 carries 1/dt^2): scale it with them.
+    g = np.concatenate((g, np.full(ne, rho)))
+    lb = np.concatenate((lb, np.zeros(ne)))
+    ub = np.concatenate((ub, np.full(ne, INF)))
+    Y = np.hstack((Y, np.zeros((Y.shape[0], ne))))
+    return H, g, A, C, lb, ub, Y

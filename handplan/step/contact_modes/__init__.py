@@ -32,6 +32,7 @@ from handplan.step.contact_modes.base import (
     K_SLIDE,
     ContactMode,
     SavedMode,
+    pyramid_edges,
 )
 from handplan.step.contact_modes.pure_roll import PURE_ROLL_MODE, PureRoll
 from handplan.step.contact_modes.relaxed import RELAXED_MODE, Relaxed
@@ -71,5 +72,5 @@ __all__ = [
     "F_IN", "F_OUT", "F_SLIDE", "F_ZERO", "K_FREE", "K_PURE", "K_ROLL", "K_SLIDE", "MODES", "MODE_NAMES",
     "PURE_ROLL", "PURE_ROLL_MODE", "RELAXED", "RELAXED_MODE", "ROLL", "ROLL_MODE", "SAVED", "SLIDE", "SLIDE_MODE",
     "SLIDING", "UNLOADED", "UNLOADED_MODE", "ContactMode", "PureRoll", "Relaxed", "Roll", "SavedMode", "Slide",
-    "Unloaded", "saved_modes",
+    "Unloaded", "pyramid_edges", "saved_modes",
 ]

@@ -24,6 +24,7 @@ needs its part in :mod:`handplan.step.split_kinematic` / :mod:`handplan.step.spl
 
 from __future__ import annotations
 
+import math
 from enum import IntEnum
 from typing import ClassVar
 
@@ -123,3 +124,13 @@ def no_slip_rows(B: np.ndarray, a: np.ndarray, n: int, nx: int, group: str
     rows = np.zeros((2, nx))
     rows[:, :n] = -B[:2]
     return rows, -a[:2], [group] * 2
+
+
+def pyramid_edges(mu: float, facets: int, outer: bool = False) -> np.ndarray:
+    r"""Edges of the friction pyramid, columns ``(mu' cos th_j, mu' sin th_j, 1)``, (3, facets) (eq. 26).
+
+    ``mu' = mu`` (inscribed: edges on the true cone) or ``mu / cos(pi/facets)`` (circumscribed).
+    """
+    th = 2 * np.pi * np.arange(facets) / facets
+    m = mu / math.cos(math.pi / facets) if outer else mu
+    return np.vstack((m * np.cos(th), m * np.sin(th), np.ones(facets)))

@@ -155,8 +155,8 @@ def _run_jobs(todo: list[Job], rows: dict, cases_dir: Path, scheduler: Any, n_wo
         pending = distributed.as_completed(list(futures))
         while not pending.is_empty():
             batch = pending.next_batch(block=False)
-            _collect(batch, futures, rows, cases_dir, progress, total)
-            if batch or pending.is_empty():
+            got = _collect(batch, futures, rows, cases_dir, progress, total, pending, min(worker_timeout, 5.0))
+            if got or pending.is_empty():
                 continue
             live = _live_workers(client, max(poll, min(5.0, worker_timeout / 2)))
             now = time.monotonic()
@@ -199,21 +199,33 @@ def _connect(distributed: ModuleType, scheduler: Any, n_workers: int) -> tuple[A
 
 
 def _collect(batch: list, futures: dict[Any, tuple[SweepCase, str]], rows: dict, cases_dir: Path,
-             progress: Progress | None, total: int) -> None:
+             progress: Progress | None, total: int, pending: Any = None, fetch_timeout: float | None = None) -> int:
     """The finished jobs of ``batch``: each one's row in ``rows`` (its outcome stored in ``cases/``, or an
-    ``error`` row for a crash), told to ``progress``."""
+    ``error`` row for a crash), told to ``progress``; returns how many were collected.
+
+    A result that cannot be fetched within ``fetch_timeout`` seconds (its worker died after finishing it: the
+    scheduler waits for a worker to compute it again) goes back to ``pending``, and the caller's count of live
+    workers decides (a fetch without a timeout waited for ever there)."""
+    got = 0
     for fut in batch:
         case, fp = futures[fut]
         try:
-            out = fut.result()
+            out = fut.result(timeout=fetch_timeout)
+        except TimeoutError:
+            if pending is None:
+                raise
+            pending.add(fut)
+            continue
         except Exception as err:  # noqa: BLE001 - a crash or a lost worker: a row, not a record
             row = _row(case, "error", type(err).__name__, str(err) or repr(err))
         else:
             row = _store(case, out, cases_dir, fp)
         fut.release()
         rows[case.case_id] = row
+        got += 1
         if progress is not None:
             progress(len(rows), total, row)
+    return got
 
 
 def _no_worker(worker_timeout: float, where: str, done: int, total: int, cases_dir: Path) -> NoWorkerError:

@@ -15,6 +15,10 @@ from typing import Any
 import numpy as np
 
 from handplan.exceptions import HandplanError, PlanningError
+
+# imported with the module, not when the first case is stored: a Ctrl-C then could land inside the import of
+# matplotlib and be reported as a missing module (the interrupt-of-a-sweep test)
+from handplan.plots.common import active_sliding_share, contact_active, gait_count, state_active
 from handplan.results import Result, normal_force
 from handplan.sweep.spec import SweepCase, _sha
 
@@ -89,8 +93,6 @@ def _metrics(result: Result) -> dict:
     ``sliding_share`` of the held contact-steps, ``min_normal_force`` and ``min_cone_margin`` [N] over the
     held contact-steps, ``max_abs_gap`` [m] over the states at which a contact touches; ``gaits`` counts the
     plan's gaits (:func:`handplan.plots.common.gait_count`)."""
-    from handplan.plots.common import active_sliding_share, contact_active, gait_count, state_active
-
     N, dt = result.n_steps, float(result.meta["dt"])
     held = contact_active(result)
     touching = state_active(result)

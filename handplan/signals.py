@@ -44,6 +44,20 @@ class Interrupted(KeyboardInterrupt):
         super().__init__(describe(self.name))
 
 
+def interrupt_in(err: BaseException) -> KeyboardInterrupt | None:
+    """The interruption (Ctrl-C, a stop signal) behind ``err``, or ``None``: a signal that arrives while a
+    compiled function runs (a Numba kernel) raises its ``KeyboardInterrupt`` there, and the call returns as a
+    ``SystemError`` ("returned a result with an exception set") chained to it."""
+    seen = set()
+    e: BaseException | None = err
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return e
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return None
+
+
 def describe(name: str) -> str:
     """The words for a stop signal: ``"interrupted by the user (Ctrl-C, SIGINT)"``, ``"stopped by SIGTERM"``."""
     if name == "SIGINT":

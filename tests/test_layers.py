@@ -18,7 +18,7 @@ ALLOWED = {
     "model": {"exceptions", "geometry"},
     "step": {"exceptions", "progress", "geometry", "model"},
     "results": {"exceptions"},
-    "gait": {"exceptions", "geometry", "model", "step", "results"},
+    "gait": {"exceptions", "signals", "geometry", "model", "step", "results"},
     "planner": {"exceptions", "signals", "__version__", "geometry", "model", "step", "results", "gait"},
 }
 APPLICATIONS = {"scenario", "cli", "viewer", "plots", "reproduce", "sweep", "simulation", "api", "paper"}

@@ -180,3 +180,19 @@ def test_the_signal_module_restores_the_handlers():
             np.zeros(1)  # the handler runs at the next bytecode
     assert info.value.name == "SIGTERM" and info.value.exit_code == 143
     assert {s: signal.getsignal(s) for s in before} == before
+
+
+def test_an_interrupt_inside_a_compiled_call_is_found_behind_its_system_error():
+    """A signal handled while a Numba kernel runs makes the call return as a SystemError chained to the
+    interruption: the planner treats it as the interruption (exit 130, steps kept), not as a bug."""
+    from handplan.signals import Interrupted, interrupt_in
+
+    ki = Interrupted(signal.SIGINT)
+    try:
+        try:
+            raise ki
+        except KeyboardInterrupt as inner:
+            raise SystemError("returned a result with an exception set") from inner
+    except SystemError as err:
+        assert interrupt_in(err) is ki
+    assert interrupt_in(ValueError("x")) is None

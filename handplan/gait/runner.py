@@ -41,6 +41,7 @@ from handplan.gait.released import Away, clearance_state, free_code, touchdown
 from handplan.gait.schedule import GaitRequest, GaitScheduleError, GaitSettings, check_independent
 from handplan.geometry.contact import ContactGeometry
 from handplan.results.stability import step_figures
+from handplan.signals import interrupt_in
 from handplan.step.backends import make_solver
 from handplan.step.diagnose import diagnose_infeasible
 from handplan.step.joint_qp import Prepared, StepQP
@@ -190,8 +191,9 @@ class GaitRunner(LookAhead):
                 interrupted = err
                 break
             except Exception as err:  # a bug: keep the finished steps, say so, then let it propagate
-                stopped = self.internal_record(step, t, err)
-                interrupted = err
+                ki = interrupt_in(err)  # or a signal that arrived inside a compiled kernel
+                stopped = self.internal_record(step, t, err) if ki is None else self.interrupt_record(step, t, ki)
+                interrupted = err if ki is None else ki
                 break
             qdot_prev = rec_step["qdot"]
             try:

@@ -58,7 +58,7 @@ from handplan.planner.records import (
 )
 from handplan.results import Result, write_result
 from handplan.results.stability import step_figures
-from handplan.signals import deferred
+from handplan.signals import deferred, interrupt_in
 from handplan.step.backends import QPSolverBase, make_solver
 from handplan.step.diagnose import diagnose_infeasible
 from handplan.step.joint_qp import MODE_NAMES, RELAXED, Prepared, StepQP
@@ -333,8 +333,9 @@ class Planner:
                 interrupted = err
                 break
             except Exception as err:  # a bug: keep the finished steps, say so, then let it propagate
-                stopped = _internal_record(step, t, err)
-                interrupted = err
+                ki = interrupt_in(err)  # or a signal that arrived inside a compiled kernel
+                stopped = _internal_record(step, t, err) if ki is None else _interrupt_record(step, t, ki)
+                interrupted = err if ki is None else ki
                 break
             try:
                 qdot_prev = rec_step["qdot"]

@@ -367,7 +367,9 @@ class GaitRunner(LookAhead):
             raise self._infeasible(step, t, sq, prep, sel, held)
         solve_time = time.perf_counter() - t0
         qdot, force = best.qdot, best.force
-        assert qdot is not None and force is not None  # a solved step's arrays are set
+        if not (qdot is not None and force is not None):  # a solved step's arrays are set
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(a solved step's arrays are set)")
         forces, slips, spin = np.zeros((k, 3)), np.zeros((k, 3)), np.zeros(k)
         modes = np.full(k, float(free_code()))
         rates1 = {}
@@ -433,7 +435,9 @@ class GaitRunner(LookAhead):
                     held: tuple) -> InfeasibleStepError:
         """The error of a step with the contacts ``held`` and no feasible mode assignment."""
         names = [self.pl.hand.fingertips[i].name for i in held]
-        assert sel.infeasible is not None  # an infeasible selection names its assignment
+        if not (sel.infeasible is not None):  # an infeasible selection names its assignment
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(an infeasible selection names its assignment)")
         groups, hint = diagnose_infeasible(sq, prep, sel.infeasible.modes, joint_names=self.pl.hand.joint_names,
                                            contact_names=names)
         return InfeasibleStepError(

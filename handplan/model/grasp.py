@@ -415,7 +415,9 @@ class _GroupSearch:
                 best = (score, x, dist, bad)
             if bad is None and max(dist) <= self.tolerance:
                 break
-        assert best is not None  # seeds holds at least two starts (an invariant, for the type)
+        if not (best is not None):  # seeds holds at least two starts (an invariant, for the type)
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(seeds holds at least two starts (an invariant, for the type))")
         return best, tried
 
     def _check(self, tips: list[int], q: np.ndarray, dist: list[float], bad: int | None, tried: int) -> None:

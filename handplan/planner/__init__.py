@@ -300,7 +300,9 @@ class Planner:
             interrupted.result = result  # type: ignore[attr-defined]  # as above (any exception)
             raise interrupted
         if stopped is not None and on_stop == "raise":
-            assert stop_error is not None  # set with stopped
+            if not (stop_error is not None):  # set with stopped
+                raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                    "(set with stopped)")
             stop_error.result = result
             raise stop_error
         return result
@@ -389,7 +391,9 @@ class Planner:
             raise self._infeasible_error(step, t, prep, sel)
         solve_time = time.perf_counter() - t0
         qdot, force = best.qdot, best.force
-        assert qdot is not None and force is not None  # a solved step's arrays are set
+        if not (qdot is not None and force is not None):  # a solved step's arrays are set
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(a solved step's arrays are set)")
         k = len(contacts)
         forces, slips, rates1, ws = np.empty((k, 3)), np.empty((k, 3)), [], []
         for i, g in enumerate(contacts):
@@ -416,7 +420,9 @@ class Planner:
 
     def _infeasible_error(self, step: int, t: float, prep: Prepared, sel: Selection) -> InfeasibleStepError:
         """The error of a step with no feasible mode assignment, naming the constraints that conflict."""
-        assert sel.infeasible is not None  # an infeasible selection names its assignment
+        if not (sel.infeasible is not None):  # an infeasible selection names its assignment
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(an infeasible selection names its assignment)")
         groups, hint = diagnose_infeasible(self.step_qp, prep, sel.infeasible.modes, joint_names=self.hand.joint_names,
                                            contact_names=[tip.name for tip in self.hand.fingertips])
         return InfeasibleStepError(
@@ -458,7 +464,9 @@ class Planner:
                                    f"gap {gap:.3g} m (tolerance {s.contact_tolerance:g} m)",
                                    contact=i, finger=tip.name, gap=gap)
         # the surface points of the integrated coordinates: the contact solve's starting points
-        assert start is not None  # max_iter > 0: the solve started somewhere
+        if not (start is not None):  # max_iter > 0: the solve started somewhere
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(max_iter > 0: the solve started somewhere)")
         do, df = start[0] - ng.g_object.point, start[1] - ng.g_finger.point
         return ng, (math.sqrt(do.dot(do)), math.sqrt(df.dot(df)))  # numpy.linalg.norm's formula, no checks
 

@@ -40,6 +40,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from handplan.exceptions import HandplanError
+
 #: Stands for an absent bound (as in :mod:`handplan.step.backends`).
 INF = 1e20
 _BIG = INF / 2
@@ -232,7 +234,9 @@ def solve_active_set(H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray,
         res = solve_active_set(H / hs, g / hs, A, b, C, l, u, lb, ub, rows, bounds, max_changes, primal_tol,
                                dual_tol, kkt_tol)
         if res.verified:
-            assert res.y is not None and res.z is not None and res.zb is not None  # set when verified
+            if not (res.y is not None and res.z is not None and res.zb is not None):  # set when verified
+                raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                    "(set when verified)")
             return res._replace(y=res.y * hs, z=res.z * hs, zb=res.zb * hs)
         return res
     wc = np.zeros(mi, dtype=np.int8) if rows is None else np.array(rows, dtype=np.int8)

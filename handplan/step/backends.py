@@ -37,7 +37,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from handplan.exceptions import SolverError
+from handplan.exceptions import HandplanError, SolverError
 from handplan.step.qp_problem import (  # noqa: F401  (importable from here, as before)
     INF,
     QPProblem,
@@ -170,7 +170,9 @@ class ProxSuiteSolver(QPSolverBase):
             self._cache[key] = (dims, qp, False)  # never warm-start from a failed solve
         feasible, viol, iters = self._phase1(p, attempts, iters)
         if not feasible:
-            assert viol is not None  # an infeasible verdict comes with its violations
+            if not (viol is not None):  # an infeasible verdict comes with its violations
+                raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                    "(an infeasible verdict comes with its violations)")
             eqv, inv, boxv = viol
             return QPSolution(None, "infeasible", np.inf, iters, tuple(attempts), eqv, inv, boxv)
         # Feasible, yet ProxSuite refused it: an active-set solver arbitrates.

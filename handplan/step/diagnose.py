@@ -30,6 +30,7 @@ from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 
+from handplan.exceptions import HandplanError
 from handplan.step.backends import make_solver
 from handplan.step.joint_qp import Prepared, StepQP, StepSolution
 from handplan.step.limits import (
@@ -181,7 +182,9 @@ class _Diagnoser:
             return HINTS[group]
         mu_needed, s = found
         F = s.force
-        assert F is not None  # a solved step's arrays are set
+        if not (F is not None):  # a solved step's arrays are set
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(a solved step's arrays are set)")
         ft = np.hypot(F[:, 0], F[:, 1])
         over = [self.contact_names[i] for i in range(st.k) if ft[i] > b.mu * F[i, 2] + 1e-9]
         where = f" at {', '.join(over)}" if over else ""
@@ -220,7 +223,9 @@ class _Diagnoser:
             found = self.threshold(at, cur, cur * 1e6)
             if found is not None:
                 need, s = found
-                assert s.qdot is not None  # a solved step's arrays are set
+                if not (s.qdot is not None):  # a solved step's arrays are set
+                    raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                        "(a solved step's arrays are set)")
                 rate = s.qdot if cls is JointVelocityLimit else (s.qdot - st.qdot_prev) / st.dt
                 over = [self.joint_names[j] for j in range(st.n) if abs(rate[j]) > cur * (1 + 1e-9)]
                 unit = "rad/s" if cls is JointVelocityLimit else "rad/s^2"
@@ -244,7 +249,9 @@ class _Diagnoser:
             found = self.threshold(at, lim0.maximum, lim0.maximum * 1e6)
             if found is not None:
                 need, s = found
-                assert s.force is not None  # a solved step's arrays are set
+                if not (s.force is not None):  # a solved step's arrays are set
+                    raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                        "(a solved step's arrays are set)")
                 over = [self.contact_names[i] for i in range(st.k) if s.force[i, 2] > lim0.maximum * (1 + 1e-9)]
                 where = f" at {', '.join(over)}" if over else ""
                 return (f"force bounds: the grip needs normal forces up to {_fmt(need)} N{where}, "

@@ -41,6 +41,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from handplan.exceptions import HandplanError
 from handplan.step.active_set import INF, _kkt_eliminating, most_violated
 
 _BIG = INF / 2
@@ -81,14 +82,20 @@ def _basis(kind: int, j: int, G: np.ndarray | None, ray: np.ndarray | None) -> n
     if kind == INTERIOR:
         return np.eye(3)
     if kind == FACET:
-        assert G is not None  # a facet's pyramid is given
+        if not (G is not None):  # a facet's pyramid is given
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(a facet's pyramid is given)")
         N = G.shape[1]
         return np.column_stack((G[:, j], G[:, (j + 1) % N]))
     if kind == EDGE:
-        assert G is not None  # an edge's pyramid is given
+        if not (G is not None):  # an edge's pyramid is given
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(an edge's pyramid is given)")
         return G[:, j:j + 1]
     if kind == ON:
-        assert ray is not None  # a ray contact's ray is given
+        if not (ray is not None):  # a ray contact's ray is given
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(a ray contact's ray is given)")
         return ray[:, None]
     return np.zeros((3, 0))
 

@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
-from handplan.exceptions import ParameterError
+from handplan.exceptions import HandplanError, ParameterError
 from handplan.step.backends import INF, QPProblem, QPSolution, QPSolverBase, make_solver
 from handplan.step.contact_modes import (
     MODE_NAMES,
@@ -372,7 +372,9 @@ class StepQP:
             c0 = cols[i]
             mode = MODES[m]
             if mode.directed:
-                assert directions is not None  # a directed mode comes with its direction
+                if not (directions is not None):  # a directed mode comes with its direction
+                    raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                        "(a directed mode comes with its direction)")
                 d = np.asarray(directions[i], dtype=float)
                 d = d / np.linalg.norm(d)
                 dirs[i] = d
@@ -459,7 +461,9 @@ class StepQP:
                 sol = sol._replace(status="infeasible")  # the forces cannot balance the object
         if sol.status != "solved":
             return StepSolution(modes, dirs, sol.status, math.inf, None, None, None, None, qp, sol)
-        assert sol.x is not None  # a solved QP has its x
+        if not (sol.x is not None):  # a solved QP has its x
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(a solved QP has its x)")
         y = Y @ sol.x + prep.y0
         obj = float(0.5 * y @ prep.Hy @ y + prep.gy @ y + prep.offset)
         for i, m in enumerate(modes):

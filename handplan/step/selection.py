@@ -52,7 +52,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from handplan.exceptions import ParameterError
+from handplan.exceptions import HandplanError, ParameterError
 from handplan.step.contact_modes import PURE_ROLL, RELAXED, ROLL, SLIDE, SLIDING, UNLOADED, saved_modes
 from handplan.step.joint_qp import Prepared, StepQP, StepSolution
 from handplan.step.split import SplitStep
@@ -288,7 +288,9 @@ class ModeSelector:
         """Best slip directions of the loaded contacts ``L`` of ``modes`` (see the module docstring)."""
         k = self._prep.state.k
         th_slip, th_force = np.zeros(k), np.zeros(k)
-        assert rel.slip is not None and rel.force is not None  # a solved relaxation's arrays are set
+        if not (rel.slip is not None and rel.force is not None):  # a solved relaxation's arrays are set
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(a solved relaxation's arrays are set)")
         for i in L:
             vt, ft = rel.slip[i], rel.force[i, :2]
             # |v| by numpy.linalg.norm's formula, without its checks
@@ -338,7 +340,9 @@ class ModeSelector:
                         best, best_th = cand, th.copy()
         if best is None:
             return None
-        assert best_th is not None  # set with best
+        if not (best_th is not None):  # set with best
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(set with best)")
         if self._split_now:
             best, best_th = self._newton(modes, L, best, best_th, dirs, manifold)
         else:

@@ -56,6 +56,7 @@ from typing import cast, overload
 
 import numpy as np
 
+from handplan.exceptions import HandplanError
 from handplan.step import _kernels
 from handplan.step.active_set import INF
 from handplan.step.contact_modes import F_OUT, K_FREE, PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED
@@ -234,7 +235,9 @@ class SplitStep(KinematicPart, ForcePart):
         ks = self.kinematic(kr, dirs)
         if ks.status != "solved":
             return StepSolution(modes, dirs, ks.status, math.inf, None, None, None, None, None, None)
-        assert ks.x is not None and fs.x is not None  # solved parts have their solution
+        if not (ks.x is not None and fs.x is not None):  # solved parts have their solution
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(solved parts have their solution)")
         qdot = ks.x[:n]
         slip = (st.a[:, :2] - np.einsum("kij,j->ki", st.B[:, :2, :], qdot))
         spin = st.c[:, 2] - st.D[:, 2, :] @ qdot
@@ -373,5 +376,7 @@ class SplitStep(KinematicPart, ForcePart):
     def gradient(self, sol: StepSolution) -> np.ndarray:
         """``d objective / d theta_i`` of a solved loaded-sliding assignment (k,)."""
         ks, fs = cast("tuple[PartSolution, PartSolution]", sol.solution)  # the split core's parts
-        assert ks.grad is not None and fs.grad is not None  # solved parts have their gradients
+        if not (ks.grad is not None and fs.grad is not None):  # solved parts have their gradients
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(solved parts have their gradients)")
         return ks.grad + fs.grad

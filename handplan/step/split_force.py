@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
+from handplan.exceptions import HandplanError
 from handplan.step import _kernels
 from handplan.step.active_set import INF
 from handplan.step.backends import QPProblem
@@ -179,7 +180,9 @@ class ForcePart:
             faces = (np.array([f[0] for f in faces], dtype=np.int64), np.array([f[1] for f in faces], dtype=np.int64))
         self._ws[wkey] = (faces, np.asarray(res.rows, dtype=np.int64))
         F = res.F
-        assert F is not None and res.y is not None  # a verified result has its forces and multipliers
+        if not (F is not None and res.y is not None):  # a verified result has its forces and multipliers
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(a verified result has its forces and multipliers)")
         HF = self.Hf @ F
         val = float(0.5 * F @ HF + self.gf @ F + self.cf)
         grad = np.zeros(k)
@@ -309,7 +312,9 @@ class ForcePart:
                 u_rows.append([INF])
             else:
                 pyramid = self.pyr_in if ro == F_IN else self.pyr_out
-                assert pyramid is not None  # mu > 0 here
+                if not (pyramid is not None):  # mu > 0 here
+                    raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                        "(mu > 0 here)")
                 Nn = pyramid[1]
                 C_rows.append(Nn @ sel)
                 l_rows.append(np.zeros(Nn.shape[0]))
@@ -335,7 +340,9 @@ class ForcePart:
             if ro == F_IN:
                 blocks.append(sq.E_in)
             elif ro == F_OUT:
-                assert self.pyr_out is not None  # a circumscribed pyramid: mu > 0
+                if not (self.pyr_out is not None):  # a circumscribed pyramid: mu > 0
+                    raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                        "(a circumscribed pyramid: mu > 0)")
                 blocks.append(self.pyr_out[0])
             elif ro == F_SLIDE:
                 blocks.append(np.array([[-sq.mu * dirs[i, 0]], [-sq.mu * dirs[i, 1]], [1.0]]))

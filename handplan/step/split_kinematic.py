@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 
+from handplan.exceptions import HandplanError
 from handplan.step import _kernels
 from handplan.step.active_set import INF, ActiveSetResult, solve_active_set, working_set_of
 from handplan.step.backends import QPProblem
@@ -129,7 +130,9 @@ class KinematicPart:
         val = float(0.5 * xq @ self.Hq @ xq + self.gq @ xq + self.cq + reg * x[n:] @ x[n:])
         grad = np.zeros(st.k)
         for j, i in enumerate(sl):
-            assert na is not None  # sliding contacts come with their row norms
+            if not (na is not None):  # sliding contacts come with their row norms
+                raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                    "(sliding contacts come with their row norms)")
             # row pair (unit-scaled) r: [-B_t, -d] x = -a_t ; d/dtheta of the unscaled rows: -s d'
             r = slip_rows[i]
             s_ = x[n + j]

@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from handplan.exceptions import HandplanError
 from handplan.plots.common import state_active
 from handplan.viewer.base import ViewerError, ViewOptions
 from handplan.viewer.scene import HandScene, _PerContact, build_animation, result_state
@@ -121,7 +122,9 @@ class LiveView:
         # the start as the planner holds it, the state it saves as row 0: its q0, the contacts it found
         # when it was built (contacts0) and its motion's pose at t = 0; nothing is solved here
         p = self._planner
-        assert p is not None  # attached
+        if not (p is not None):  # attached
+            raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                                "(attached)")
         T = p.motion.pose(0.0)
         self.reset()
         self.update(p.q0, np.concatenate((T.translation, pin.Quaternion(T.rotation).coeffs())),

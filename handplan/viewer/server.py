@@ -28,6 +28,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import IO, Any
 
+from handplan.exceptions import HandplanError
+
 LOCAL = "127.0.0.1"
 #: How often the server checks that its parent is still there [s].
 WATCH_PERIOD = 0.5
@@ -88,7 +90,9 @@ def start_server(host: str = LOCAL, port: int | None = None) -> Server:
         args += ["--port", str(int(port))]
     proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             start_new_session=True)
-    assert proc.stdout is not None and proc.stderr is not None  # both PIPE
+    if not (proc.stdout is not None and proc.stderr is not None):  # both PIPE
+        raise HandplanError("internal invariant broken: a bug in handplan, please report it "
+                            "(both PIPE)")
     urls: dict[str, str] = {}
     while len(urls) < 2:
         line = proc.stdout.readline().decode("utf-8", "replace").strip()

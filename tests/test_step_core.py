@@ -36,8 +36,8 @@ PRESETS = ("min-force", "min-slip", "min-joint-velocity", "min-joint-acceleratio
 STEPS = (0, 37, 120)
 
 
-def _states(preset, steps=STEPS):
-    pl = paper_planner(preset, "general", force_min=0.0)
+def _states(preset, steps=STEPS, **kw):
+    pl = paper_planner(preset, "general", **{"force_min": 0.0, **kw})
     out = {}
     prepare = pl.step_qp.prepare
 
@@ -169,6 +169,45 @@ def test_compiled_kernels_equal_the_python_solvers(preset_states):
     # the parts run force_part and kin_shortcut (force_faces and active_set inside them); those two alone
     # only on a fallback
     assert all(used[n] > 0 for n in ("force_part", "kin_shortcut", "eq_residual", "project")), used
+
+
+def test_compiled_search_equals_the_python_search(preset_states):
+    """The compiled slip-direction search (handplan.step.split_search) makes the Python search's decisions:
+    on recorded states of every preset (with and without a force floor), a selector with it and one
+    without choose the same modes with the same objective (1e-12 relative), after the same number of
+    evaluations, and the compiled search really ran."""
+    from handplan.step import _kernels
+    preset, pl, states = preset_states
+    floor_pl, floor_states = _states(preset, steps=(5, 60), force_min=0.2)  # rows for the sign certificate
+    kern = _kernels.get("search")
+    assert kern is not None
+    used = [0]
+
+    def counting(*a):
+        used[0] += 1
+        return kern(*a)
+
+    for planner, sts in ((pl, states), (floor_pl, floor_states)):
+        fast, slow = ModeSelector(planner.step_qp, "general"), ModeSelector(planner.step_qp, "general")
+        for step, st in sts.items():
+            _kernels._compiled["search"] = counting
+            try:
+                a = fast.select(planner.step_qp.prepare(st))
+            finally:
+                _kernels._compiled["search"] = None
+            try:
+                b = slow.select(planner.step_qp.prepare(st))
+            finally:
+                _kernels._compiled["search"] = kern
+            assert a.best.status == b.best.status == "solved", (preset, step)
+            assert a.best.modes == b.best.modes, (preset, step)
+            assert abs(a.best.objective - b.best.objective) <= 1e-12 * max(1.0, abs(b.best.objective)), (preset, step)
+            assert np.allclose(a.best.qdot, b.best.qdot, atol=1e-9) and np.allclose(a.best.force, b.best.force, atol=1e-9)
+            assert a.evaluated == b.evaluated, (preset, step)
+            assert a.candidates.keys() == b.candidates.keys()
+            assert all(abs(a.candidates[m] - b.candidates[m]) <= 1e-12 * max(1.0, abs(b.candidates[m]))
+                       for m in b.candidates), (preset, step)
+    assert used[0] > 0
 
 
 def test_kinematic_rows_equal_the_rows_written_from_the_state(preset_states):

@@ -1,5 +1,6 @@
 # Size, a deliberate exception (issue 13: no function over 60 lines of code, no module over 500 lines): this
-# module (about 1,300 lines) and its long kernels (_force_faces, _active_set, _dual_shift, _nnls) stay whole.
+# module (about 1,700 lines) and its long kernels (_force_faces, _active_set, _dual_shift, _nnls, _search) stay
+# whole.
 # The compiled loops mirror handplan.step.force_qp.solve_force_qp and handplan.step.active_set.solve_active_set
 # line for line, so that the Python solvers stay their reference and their fallback (a kernel that bails hands
 # the same guess to them) and a change to one is checked against the other by reading them side by side;
@@ -19,6 +20,10 @@ the cost (about 0.4 ms a force QP). The kernels here run the *common path* of th
 - ``eq_residual`` and ``project``: the equilibrium's residual over the slip angles and the Gauss-Newton
   projection onto its manifold (:meth:`handplan.step.split.SplitStep.equilibrium_residual`,
   :meth:`handplan.step.selection.ModeSelector._project`);
+- ``search``: the whole slip-direction search of one loaded-sliding assignment
+  (:meth:`handplan.step.selection.ModeSelector._directions`: starts, scan, Newton, on the manifold or
+  not), each evaluation by ``force_part`` and ``kin_shortcut`` in :func:`_eval_point`; it stops for the
+  Python search at the first evaluation that needs a Python fallback (:mod:`handplan.step.split_search`);
 - the KKT solves under them: LU with partial pivoting and iterative refinement, which never raises (a
   zero pivot is reported, not thrown), and the rank-revealing row elimination of
   :func:`handplan.step.active_set.independent_rows`.
@@ -26,8 +31,8 @@ the cost (about 0.4 ms a force QP). The kernels here run the *common path* of th
 A kernel returns :data:`BAIL` whenever the Python solver would take one of its rare branches (a KKT
 system that LU does not solve to the backward-error test, nearly dependent rows to eliminate, a face
 that over-constrains the equilibrium): the Python solver then runs from the same guess, so the compiled
-path changes the speed, never the answer. A verified answer is verified by the same KKT conditions
-either way.
+path changes the speed, never the answer, but for rounding (``search`` sums values and gradients in its
+loops' order, not BLAS's). A verified answer is verified by the same KKT conditions either way.
 
 Numba is imported lazily and optional: without it (``HANDPLAN_NO_NUMBA=1``, or not installed) the pure
 Python solvers run. Kernels are compiled on first use and cached on disk (``cache=True``); the first
@@ -1271,6 +1276,332 @@ def _force_part(Hf, gf, W, w, pk, Gin, Nin, Gout, Nout, rays, isray, C, l, u, fk
     return status, F, y, its
 
 
+#: A force part proved infeasible by sign alone (:meth:`handplan.step.split_force.ForcePart._sign_certificate`).
+SIGN = 6
+
+
+def _sign_cert(rays, pk, isray, Cr, ext_hi, ext_lo, need_pos, need_neg, scale):
+    """:meth:`handplan.step.split_force.ForcePart._sign_certificate` past its cached data (``ext_hi``,
+    ``ext_lo`` (k, 3, rows): each pyramid kind's extreme coefficients over its edges)."""
+    nr = Cr.shape[0]
+    if nr == 0:
+        return False
+    hi = np.zeros(nr)
+    lo = np.zeros(nr)
+    for i in range(pk.shape[0]):
+        if pk[i] != 0:
+            for r in range(nr):
+                hi[r] = max(hi[r], ext_hi[i, pk[i], r])
+                lo[r] = min(lo[r], ext_lo[i, pk[i], r])
+        elif isray[i]:
+            for r in range(nr):
+                v = Cr[r, 3 * i] * rays[i, 0] + Cr[r, 3 * i + 1] * rays[i, 1] + Cr[r, 3 * i + 2] * rays[i, 2]
+                hi[r] = max(hi[r], v)
+                lo[r] = min(lo[r], v)
+    for r in range(nr):
+        if (hi[r] <= scale and need_pos[r]) or (lo[r] >= -scale and need_neg[r]):
+            return True
+    return False
+
+
+def _eval_point(fd, kd, sw, th, offset, counts):
+    """One evaluation of a loaded-sliding assignment at the slip angles ``th`` (k,) (as
+    :meth:`handplan.step.split.SplitStep.solve` through its parts' shortcuts): ``(code, objective, F, force
+    value, force gradient, x, kinematic value, kinematic gradient)``, code 1 solved, 0 infeasible, -1 a
+    case for the Python parts. ``fd``, ``kd``: the force and kinematic data of :func:`_search`; ``sw``:
+    its working sets and Farkas vector, committed when a part verifies."""
+    (Hf_unit, gf_unit, W, w, pk, Gin, Nin, Gout, Nout, isray, Cf, lf, uf, mu, ray_idx, slide_idx, Hf, gf, hf_scale,
+     Cr, ext_hi, ext_lo, need_pos, need_neg, sscale, faces0) = fd
+    A0, b0, sl, srow, n, Hs, gs, hs, Hq, gq, cq, reg, Ck, lk, uk, lb, ub = kd
+    ffk, ffj, wcf, fhas, cert, chas, wck, wbk, khas = sw
+    k = pk.shape[0]
+    none = np.zeros(0)
+    zk = np.zeros(k)
+    counts[0] += 1
+    dirs = np.zeros((k, 2))
+    rays = np.zeros((k, 3))
+    for i in ray_idx:
+        rays[i, 2] = 1.0
+    for i in slide_idx:
+        c, s_ = np.cos(th[i]), np.sin(th[i])
+        nd = np.sqrt(c * c + s_ * s_)
+        dirs[i, 0] = c / nd
+        dirs[i, 1] = s_ / nd
+        rays[i, 0] = -mu * dirs[i, 0]
+        rays[i, 1] = -mu * dirs[i, 1]
+    if Cf.shape[0] and _sign_cert(rays, pk, isray, Cr, ext_hi, ext_lo, need_pos, need_neg, sscale):
+        counts[2] += 1
+        return 0, np.inf, none, 0.0, zk, none, 0.0, zk
+    if fhas[0]:
+        fk_, fj_, wc_ = ffk.copy(), ffj.copy(), wcf.copy()
+    else:
+        fk_, fj_, wc_ = faces0.copy(), np.zeros(k, dtype=np.int64), np.zeros(Cf.shape[0], dtype=np.int64)
+    fs, F, y, _ = _force_part(Hf_unit, gf_unit, W, w, pk, Gin, Nin, Gout, Nout, rays, isray, Cf, lf, uf, fk_, fj_,
+                              wc_, not fhas[0], 12, 1e-9, 1e-9, cert, chas[0])
+    if fs == FARKAS:
+        for a in range(6):
+            cert[a] = y[a]
+        chas[0] = True
+    if fs == INFEASIBLE or fs == FARKAS or fs == CACHED:
+        counts[2] += 1
+        return 0, np.inf, none, 0.0, zk, none, 0.0, zk
+    if fs != VERIFIED:
+        return -1, np.inf, none, 0.0, zk, none, 0.0, zk
+    ffk[:] = fk_
+    ffj[:] = fj_
+    wcf[:] = wc_
+    fhas[0] = True
+    counts[1] += 1
+    for a in range(6):
+        y[a] *= hf_scale
+    HF = _mv(Hf, F)
+    fval = 0.0
+    for a in range(3 * k):
+        fval += 0.5 * F[a] * HF[a] + gf[a] * F[a]
+    fgrad = np.zeros(k)
+    Wy = _mtv(W, y)
+    for i in slide_idx:
+        fn = F[3 * i + 2]
+        g0 = HF[3 * i] + gf[3 * i] + Wy[3 * i]
+        g1 = HF[3 * i + 1] + gf[3 * i + 1] + Wy[3 * i + 1]
+        fgrad[i] = fn * mu * (g0 * dirs[i, 1] - g1 * dirs[i, 0])
+    if khas[0]:
+        wc2, wb2 = wck.copy(), wbk.copy()
+    else:
+        wc2, wb2 = np.zeros(Ck.shape[0], dtype=np.int64), np.zeros(Hs.shape[0], dtype=np.int64)
+    ks, x, _, kval, kgrad, _ = _kin_shortcut(A0, b0, sl, srow, dirs, n, Hs, gs, hs, Hq, gq, cq, reg, Ck, lk, uk, lb,
+                                             ub, wc2, wb2, not khas[0])
+    if ks != VERIFIED:
+        return -1, np.inf, none, 0.0, zk, none, 0.0, zk
+    wck[:] = wc2
+    wbk[:] = wb2
+    khas[0] = True
+    counts[1] += 1
+    return 1, kval + fval + offset, F, fval, fgrad, x, kval, kgrad
+
+
+def _wrapped_max(a, b, idx):
+    """``max |angle(exp(i (a - b)))|`` over the angles ``idx``: the largest difference modulo a turn."""
+    out = 0.0
+    for i in idx:
+        d = abs((a[i] - b[i] + np.pi) % (2 * np.pi) - np.pi)
+        if d > out:
+            out = d
+    return out
+
+
+def _tangent_of(md, th, idx):
+    """:meth:`handplan.step.selection.ModeSelector._tangent`: an orthonormal basis (|L|, d) of the
+    equilibrium manifold's tangent space at ``th``."""
+    P, wp, Wst, mu, sl, scale = md
+    _, _, J = _eq_residual(P, wp, Wst, mu, sl, th, idx, True)
+    _, sv, Vt = np.linalg.svd(J)
+    top = sv[0] if sv.shape[0] else 0.0
+    rank = 0
+    for a in range(sv.shape[0]):
+        if sv[a] > 1e-6 * max(top, 1e-300):
+            rank += 1
+    m = idx.shape[0]
+    T = np.empty((m, m - rank))
+    for c in range(m - rank):
+        for a in range(m):
+            T[a, c] = Vt[rank + c, a]
+    return T
+
+
+def _search(fd, kd, md, sw, starts, th_slip, idx, manifold, scan, newton_iterations, offset, counts):
+    """:meth:`handplan.step.selection.ModeSelector._directions` for a split step, compiled: the starts
+    (projected onto the equilibrium's manifold when ``manifold``), the coarse scan, then Newton
+    (:meth:`~handplan.step.selection.ModeSelector._newton`, or along the manifold,
+    :meth:`~handplan.step.selection.ModeSelector._newton_manifold`), every evaluation by
+    :func:`_eval_point`. ``(code, angles, objective, F, force value, force gradient, x, kinematic value,
+    kinematic gradient, the smallest objective evaluated)``: code 1 found, 0 none feasible, -1 a case for
+    the Python search (the working sets and the Farkas vector in ``sw`` are then not to be kept)."""
+    P, wp, Wst, mu, sl, scale = md
+    k = th_slip.shape[0]
+    none = np.zeros(0)
+    zk = np.zeros(k)
+    fail = (-1, th_slip, np.inf, none, 0.0, zk, none, 0.0, zk, np.inf)
+    pts = starts.copy()
+    if manifold:
+        proj = np.empty((starts.shape[0], k))
+        npj = 0
+        for s in range(starts.shape[0] - 1, -1, -1):  # the previous step's optimum first
+            ok, p = _project(P, wp, Wst, mu, sl, starts[s], idx, scale, 12)
+            if not ok:
+                continue
+            dup = False
+            for q in range(npj):
+                if _wrapped_max(p, proj[q], np.arange(k)) < 1e-6:
+                    dup = True
+                    break
+            if not dup:
+                proj[npj] = p
+                npj += 1
+        pts = proj[:npj].copy()
+    found = False
+    best_obj = np.inf
+    best_th = th_slip.copy()
+    bF, bfv, bfg, bx, bkv, bkg = none, 0.0, zk, none, 0.0, zk
+    cand_min = np.inf
+    for s in range(pts.shape[0]):
+        code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, pts[s], offset, counts)
+        if code < 0:
+            return fail
+        if code == 1:
+            cand_min = min(cand_min, obj)
+            if not found or obj < best_obj:
+                found, best_obj, best_th = True, obj, pts[s].copy()
+                bF, bfv, bfg, bx, bkv, bkg = F, fv, fg, x, kv, kg
+    if scan > 0 and (idx.shape[0] == 1 or not found) and not manifold:
+        for i in idx:
+            base = best_th.copy() if found else th_slip.copy()
+            for j in range(1, scan):
+                th = base.copy()
+                th[i] = base[i] + 2 * np.pi * j / scan
+                code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, th, offset, counts)
+                if code < 0:
+                    return fail
+                if code == 1:
+                    cand_min = min(cand_min, obj)
+                    if not found or obj < best_obj:
+                        found, best_obj, best_th = True, obj, th.copy()
+                        bF, bfv, bfg, bx, bkv, bkg = F, fv, fg, x, kv, kg
+    if not found:
+        return 0, best_th, np.inf, none, 0.0, zk, none, 0.0, zk, cand_min
+    m = idx.shape[0]
+    th = best_th
+    g = np.empty(m)
+    for a in range(m):
+        g[a] = bkg[idx[a]] + bfg[idx[a]]
+    tiny = max(abs(best_obj), 1e-300)
+    if not manifold:
+        h = np.full(m, np.nan)
+        step_max = 2 * np.pi / max(scan, 4)
+        for _ in range(newton_iterations):
+            finite = True
+            gmax = 0.0
+            for a in range(m):
+                if not np.isfinite(g[a]):
+                    finite = False
+                gmax = max(gmax, abs(g[a]))
+            if not finite or gmax <= 1e-14 * tiny:
+                break
+            step = np.empty(m)
+            for a in range(m):
+                if np.isfinite(h[a]) and h[a] > 0:
+                    step[a] = -g[a] / h[a]
+                else:
+                    step[a] = -np.sign(g[a]) * step_max / 8
+                step[a] = min(max(step[a], -step_max), step_max)
+            pred = 0.0
+            for a in range(m):
+                pred += g[a] * step[a]
+            if abs(pred) <= 1e-10 * tiny:
+                break
+            improved = False
+            for bt in range(3):
+                th2 = th.copy()
+                for a in range(m):
+                    th2[idx[a]] = th[idx[a]] + step[a]
+                code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, th2, offset, counts)
+                if code < 0:
+                    return fail
+                if code == 1:
+                    cand_min = min(cand_min, obj)
+                if code == 1 and obj < best_obj - 1e-12 * abs(best_obj):
+                    g2 = np.empty(m)
+                    for a in range(m):
+                        g2[a] = kg[idx[a]] + fg[idx[a]]
+                    for a in range(m):
+                        h[a] = (g2[a] - g[a]) / step[a] if abs(step[a]) > 1e-14 else np.nan
+                    best_obj, th, g = obj, th2, g2
+                    bF, bfv, bfg, bx, bkv, bkg = F, fv, fg, x, kv, kg
+                    tiny = max(abs(best_obj), 1e-300)
+                    improved = True
+                    break
+                for a in range(m):
+                    step[a] = step[a] / 2
+                if bt == 0:
+                    h[:] = np.nan
+            if not improved:
+                break
+        return 1, th, best_obj, bF, bfv, bfg, bx, bkv, bkg, cand_min
+    T = _tangent_of(md, th, idx)
+    if T.shape[1] == 0:
+        return 1, th, best_obj, bF, bfv, bfg, bx, bkv, bkg, cand_min
+    d = T.shape[1]
+    gt = _mtv(T, g)
+    curv = -1.0  # none
+    step_max = np.pi / 8
+    for _ in range(newton_iterations):
+        gmax = 0.0
+        for a in range(d):
+            gmax = max(gmax, abs(gt[a]))
+        if gmax <= 1e-14 * tiny:
+            break
+        step = np.empty(d)
+        for a in range(d):
+            step[a] = -gt[a] / curv if curv > 0 else -np.sign(gt[a]) * step_max / 8
+            step[a] = min(max(step[a], -step_max), step_max)
+        pred = 0.0
+        for a in range(d):
+            pred += gt[a] * step[a]
+        if abs(pred) <= 1e-10 * tiny:
+            break
+        improved = False
+        for _bt in range(3):
+            th2 = th.copy()
+            Ts = _mv(T, step)
+            for a in range(m):
+                th2[idx[a]] = th[idx[a]] + Ts[a]
+            ok, th2 = _project(P, wp, Wst, mu, sl, th2, idx, scale, 12)
+            if ok:
+                code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, th2, offset, counts)
+                if code < 0:
+                    return fail
+                if code == 1:
+                    cand_min = min(cand_min, obj)
+                if code == 1 and obj < best_obj - 1e-12 * abs(best_obj):
+                    T2 = _tangent_of(md, th2, idx)
+                    if T2.shape[1] != d:
+                        return 1, th2, obj, F, fv, fg, x, kv, kg, cand_min
+                    for c in range(d):
+                        dot = 0.0
+                        for a in range(m):
+                            dot += T2[a, c] * T[a, c]
+                        sg = np.sign(dot)
+                        for a in range(m):
+                            T2[a, c] *= sg
+                    g2 = np.empty(m)
+                    for a in range(m):
+                        g2[a] = kg[idx[a]] + fg[idx[a]]
+                    gt2 = _mtv(T2, g2)
+                    dth = np.empty(m)
+                    for a in range(m):
+                        dth[a] = th2[idx[a]] - th[idx[a]]
+                    tds = _mtv(T, dth)
+                    ds = _norm(tds)
+                    dg = _sub(gt2, gt)
+                    curv = _norm(dg) / ds if ds > 1e-14 else -1.0
+                    if curv > 0:
+                        dd = 0.0
+                        for a in range(d):
+                            dd += dg[a] * tds[a]
+                        if dd < 0:
+                            curv = -1.0
+                    best_obj, th, T, gt = obj, th2, T2, gt2
+                    bF, bfv, bfg, bx, bkv, bkg = F, fv, fg, x, kv, kg
+                    tiny = max(abs(best_obj), 1e-300)
+                    improved = True
+                    break
+            for a in range(d):
+                step[a] = step[a] / 2
+        if not improved:
+            break
+    return 1, th, best_obj, bF, bfv, bfg, bx, bkv, bkg, cand_min
+
+
 _compiled: dict = {}
 
 _announced = False
@@ -1303,7 +1634,7 @@ def _numba_wanted() -> bool:
 
 def get(name: str) -> Callable | None:
     """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"active_set"``,
-    ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``), or ``None`` without Numba."""
+    ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"search"``), or ``None`` without Numba."""
     if name in _compiled:
         return _compiled[name]
     fn = None
@@ -1321,7 +1652,9 @@ def get(name: str) -> Callable | None:
                            "_kkt_ok", "_kkt", "_independent_rows", "_kkt_rows",
                            "_kkt_eliminating", "_dual_shift", "_default_face", "_face_size", "_most_violated",
                            "_active_set", "_eq_residual", "_nnls", "_edge_farkas", "_wrench_cert",
-                           "_force_faces", "_sector", "_onto", "_release"):
+                           "_force_faces", "_sector", "_onto", "_release", "_force_part",
+                           "_kin_shortcut", "_sign_cert", "_eval_point", "_wrapped_max", "_project",
+                           "_tangent_of"):
                 if not hasattr(g[helper], "py_func"):
                     g[helper] = jit(g[helper])
             f = g["_" + name]

@@ -65,6 +65,7 @@ from handplan.step.joint_qp import Prepared, StepQP, StepSolution, pyramid_edges
 from handplan.step.split_force import ForcePart, _farkas_holds, _farkas_vector, _wrench_certificate  # noqa: F401
 from handplan.step.split_kinematic import KinematicPart
 from handplan.step.split_parts import _BIG, _FORCE_ROLE, _KIN_ROLE, RELAXED_FACETS, PartSolution, _unit_rows  # noqa: F401
+from handplan.step.split_search import compiled_search
 
 
 class SplitStep(KinematicPart, ForcePart):
@@ -215,15 +216,9 @@ class SplitStep(KinematicPart, ForcePart):
     # ------------------------------------------------------------------------------------------------
     def solve(self, modes: Sequence[int], directions: np.ndarray | Sequence | None = None) -> StepSolution:
         """An assignment's step (the same as :meth:`StepQP.solve` on the joint QP)."""
-        st = self.prep.state
-        k, n = st.k, st.n
+        k = self.prep.state.k
         modes = tuple(int(m) for m in modes)
-        roles = self._roles.get(modes)
-        if roles is None:
-            roles = self._roles[modes] = (tuple(_KIN_ROLE[m] for m in modes), tuple(_FORCE_ROLE[m] for m in modes),
-                                          [i for i, m in enumerate(modes) if m == SLIDE],
-                                          [i for i, m in enumerate(modes) if m == UNLOADED])
-        kr, fr, sliding, unloaded = roles
+        kr, fr, sliding, unloaded = self.roles_of(modes)
         dirs = np.zeros((k, 2))
         if directions is not None:
             for i in sliding:
@@ -235,6 +230,14 @@ class SplitStep(KinematicPart, ForcePart):
         ks = self.kinematic(kr, dirs)
         if ks.status != "solved":
             return StepSolution(modes, dirs, ks.status, math.inf, None, None, None, None, None, None)
+        return self.assemble(modes, dirs, ks, fs, unloaded)
+
+    def assemble(self, modes: tuple, dirs: np.ndarray, ks: PartSolution, fs: PartSolution,
+                 unloaded: Sequence[int]) -> StepSolution:
+        """The :class:`StepSolution` of solved parts: the joint velocities, the forces (k, 3), the slip and
+        spin of every contact (eq. 10), and the slip direction of each unloaded contact (its slip's)."""
+        st = self.prep.state
+        k, n = st.k, st.n
         if not (ks.x is not None and fs.x is not None):  # solved parts have their solution
             raise HandplanError("internal invariant broken: a bug in handplan, please report it "
                                 "(solved parts have their solution)")
@@ -248,6 +251,21 @@ class SplitStep(KinematicPart, ForcePart):
             dirs[i] = slip[i] / nv if nv > 1e-15 else (1.0, 0.0)
         sol = StepSolution(modes, dirs, "solved", obj, qdot.copy(), force, slip, spin, None, (ks, fs))
         return sol
+
+    def roles_of(self, modes: tuple) -> tuple:
+        """``(kinematic roles, force roles, sliding contacts, unloaded contacts)`` of an assignment."""
+        roles = self._roles.get(modes)
+        if roles is None:
+            roles = self._roles[modes] = (tuple(_KIN_ROLE[m] for m in modes), tuple(_FORCE_ROLE[m] for m in modes),
+                                          [i for i, m in enumerate(modes) if m == SLIDE],
+                                          [i for i, m in enumerate(modes) if m == UNLOADED])
+        return roles
+
+    def search(self, modes: tuple, L: Sequence[int], starts: list, th_slip: np.ndarray, manifold: bool, scan: int,
+               newton_iterations: int) -> tuple | None:
+        """The slip-direction search of a loaded-sliding assignment compiled
+        (:func:`handplan.step.split_search.compiled_search`), or ``None`` for the Python search."""
+        return compiled_search(self, modes, L, starts, th_slip, manifold, scan, newton_iterations)
 
     def variant_bound(self, modes: Sequence[int]) -> float:
         """A lower bound of every slip direction of an assignment with loaded (``SLIDE``) and unloaded

@@ -56,6 +56,7 @@ class ForcePart:
     _gf_unit: np.ndarray
     _no_rays: np.ndarray
     _no_cert: np.ndarray
+    _sign_packed: tuple
     _sign_data: Any
     _floorless_keep: tuple[np.ndarray, np.ndarray, np.ndarray, dict]
 
@@ -81,13 +82,7 @@ class ForcePart:
     def _force(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
         st = self.prep.state
         k = st.k
-        step = self._fstep.get(roles)
-        if step is None:
-            static = self._force_static.get(roles)
-            if static is None:
-                static = self._force_static[roles] = self._static_of(roles)
-            step = self._fstep[roles] = (*static, self._floorless_of(roles))
-        pk, isray, slide, aux, floorless = step
+        pk, isray, slide, aux, floorless = self._force_step(roles)
         if floorless:
             # a force floor on a contact that carries no force: infeasible, whatever the rest
             return PartSolution("infeasible", math.inf, None, None, "certificate")
@@ -122,6 +117,17 @@ class ForcePart:
                 return PartSolution("failed" if path == "failed" else "infeasible", math.inf, None, None, path)
         self.stats[path] += 1
         return self._force_solution(roles, dirs, res, path, wkey)
+
+    def _force_step(self, roles: tuple) -> tuple:
+        """``(pyramid kinds, ray flags, sliding flags, aux, floorless)`` of force roles this step (see
+        :meth:`_static_of` and :meth:`_floorless_of`)."""
+        step = self._fstep.get(roles)
+        if step is None:
+            static = self._force_static.get(roles)
+            if static is None:
+                static = self._force_static[roles] = self._static_of(roles)
+            step = self._fstep[roles] = (*static, self._floorless_of(roles))
+        return step
 
     def _rays(self, aux: tuple, dirs: np.ndarray) -> np.ndarray:
         """Each ray contact's force direction (k, 3): on the cone's edge against the slip (sliding), or the
@@ -222,6 +228,26 @@ class ForcePart:
         reach a bound :math:`l > 0` (and :math:`c^T g \ge 0` everywhere cannot reach :math:`u < 0`): e.g. a
         grip margin on a sliding contact, whose force lies on the cone's edge. Only the rows with such a
         bound are looked at; the pyramids' coefficients are made once a step."""
+        rows, Cr, ext, need_pos, need_neg, scale = self._sign_rows()
+        if not len(rows):
+            return False
+        hi = np.zeros(len(rows))
+        lo = np.zeros(len(rows))
+        for i in range(len(pk)):
+            if pk[i]:
+                mx, mn = ext[i, int(pk[i])]
+            elif isray[i]:
+                mx = mn = Cr[:, 3 * i:3 * i + 3] @ rays[i]
+            else:
+                continue
+            np.maximum(hi, mx, out=hi)
+            np.minimum(lo, mn, out=lo)
+        return bool(np.any((hi <= scale) & need_pos) or np.any((lo >= -scale) & need_neg))
+
+    def _sign_rows(self) -> tuple:
+        """``(rows, their coefficients, {(contact, pyramid kind): (largest, smallest) coefficient over the
+        edges}, rows with a positive lower bound, rows with a negative upper bound, zero tolerance)`` of
+        :meth:`_sign_certificate`, made once a step."""
         sign = self._sign_data
         if sign is None:
             C, l, u = self.Cf, self.lf, self.uf
@@ -242,21 +268,27 @@ class ForcePart:
             scale = 1e-12 * max(1.0, float(np.max(np.abs(C), initial=0.0)))
             sign = self._sign_data = (rows, Cr, ext, l[rows] > 1e-12, u[rows] < -1e-12, scale)
             self._sign_keep = (C, l, u, self._G, sign)
+        return sign
+
+    def sign_arrays(self) -> tuple:
+        """:meth:`_sign_rows` as arrays for the compiled kernels: ``(coefficients (rows, 3k), largest and
+        smallest (k, 3, rows), positive lower bounds, negative upper bounds, tolerance)``, made once for the
+        same rows."""
+        sign = self._sign_rows()
+        keep = getattr(self, "_sign_packed", None)
+        if keep is not None and keep[0] is sign:
+            return keep[1]
         rows, Cr, ext, need_pos, need_neg, scale = sign
-        if not len(rows):
-            return False
-        hi = np.zeros(len(rows))
-        lo = np.zeros(len(rows))
-        for i in range(len(pk)):
-            if pk[i]:
-                mx, mn = ext[i, int(pk[i])]
-            elif isray[i]:
-                mx = mn = Cr[:, 3 * i:3 * i + 3] @ rays[i]
-            else:
-                continue
-            np.maximum(hi, mx, out=hi)
-            np.minimum(lo, mn, out=lo)
-        return bool(np.any((hi <= scale) & need_pos) or np.any((lo >= -scale) & need_neg))
+        k = self.Cf.shape[1] // 3
+        hi = np.zeros((k, 3, len(rows)))
+        lo = np.zeros((k, 3, len(rows)))
+        for (i, kind), (mx, mn) in ext.items():
+            hi[i, kind], lo[i, kind] = mx, mn
+        packed = (np.ascontiguousarray(Cr, dtype=float).reshape(len(rows), 3 * k), hi, lo,
+                  np.asarray(need_pos, dtype=np.bool_).reshape(-1), np.asarray(need_neg, dtype=np.bool_).reshape(-1),
+                  float(scale))
+        self._sign_packed = (sign, packed)
+        return packed
 
     def _floorless_of(self, roles: tuple) -> bool:
         """Whether a force bound of this step that excludes zero falls on contacts that all carry no force

@@ -109,8 +109,11 @@ def test_split_equals_the_joint_qp(preset_states):
                 # (the arrays themselves are compared through the laws above: where a term weighs 1e-4 the
                 # interior-point answer is only as close as its tolerance divided by that weight)
                 compared += 1
-            else:
-                assert a.status != "solved", (step, modes, a.objective)
+            elif a.status == "solved":
+                # the reference found no answer: the split's must then meet the laws by itself (pure rolling on
+                # nearly dependent rows, ~1e-9 apart, is consistent to within the core's tolerance; Clarabel
+                # may call it infeasible)
+                _check_physics(joint, prep, a)
     assert compared >= 5
 
 
@@ -120,7 +123,7 @@ def test_compiled_kernels_equal_the_python_solvers(preset_states):
     the compiled run really used the kernels (no silent fallback to Python)."""
     from handplan.step import _kernels
     preset, pl, states = preset_states
-    names = ("force_part", "force_faces", "active_set", "kin_shortcut", "eq_residual", "project")
+    names = ("force_part", "force_faces", "active_set", "kin_shortcut", "eq_residual", "project", "projector")
     compiled = {n: _kernels.get(n) for n in names}
     assert all(f is not None for f in compiled.values())
     used = {n: 0 for n in names}
@@ -168,7 +171,7 @@ def test_compiled_kernels_equal_the_python_solvers(preset_states):
         _kernels._compiled.update(compiled)
     # the parts run force_part and kin_shortcut (force_faces and active_set inside them); those two alone
     # only on a fallback
-    assert all(used[n] > 0 for n in ("force_part", "kin_shortcut", "eq_residual", "project")), used
+    assert all(used[n] > 0 for n in ("force_part", "kin_shortcut", "eq_residual", "project", "projector")), used
 
 
 def test_compiled_search_equals_the_python_search(preset_states):

@@ -1380,6 +1380,33 @@ def _eval_point(fd, kd, sw, th, offset, counts):
     return 1, kval + fval + offset, F, fval, fgrad, x, kval, kgrad
 
 
+def _projector(Wst, held, w):
+    r""":meth:`handplan.step.split.SplitStep._projector`: ``(P, P w, rank)``, :math:`P = U_\perp U_\perp^T`
+    off the columns of the contacts ``held`` (their rank by singular values above 1e-12 of the largest)."""
+    h = held.shape[0]
+    if h == 0:
+        P = np.eye(6)
+        return P, w.copy(), 0
+    M = np.empty((6, 3 * h))
+    for j in range(h):
+        for a in range(3):
+            for r in range(6):
+                M[r, 3 * j + a] = Wst[r, 3 * held[j] + a]
+    U, sv, _ = np.linalg.svd(M, full_matrices=True)
+    rank = 0
+    for a in range(sv.shape[0]):
+        if sv[a] > 1e-12 * max(sv[0], 1e-300):
+            rank += 1
+    P = np.zeros((6, 6))
+    for r in range(6):
+        for c in range(6):
+            acc = 0.0
+            for a in range(rank, 6):
+                acc += U[r, a] * U[c, a]
+            P[r, c] = acc
+    return P, _mv(P, w), rank
+
+
 def _wrapped_max(a, b, idx):
     """``max |angle(exp(i (a - b)))|`` over the angles ``idx``: the largest difference modulo a turn."""
     out = 0.0
@@ -1409,9 +1436,10 @@ def _tangent_of(md, th, idx):
     return T
 
 
-def _search(fd, kd, md, sw, starts, th_slip, idx, manifold, scan, newton_iterations, offset, counts):
-    """:meth:`handplan.step.selection.ModeSelector._directions` for a split step, compiled: the starts
-    (projected onto the equilibrium's manifold when ``manifold``), the coarse scan, then Newton
+def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations, offset, counts):
+    """:meth:`handplan.step.selection.ModeSelector._directions` for a split step, compiled: the deficit of
+    the equilibrium (``rank``: the rolling contacts' columns'), the starts (projected onto the
+    equilibrium's manifold when the deficit is positive), the coarse scan, then Newton
     (:meth:`~handplan.step.selection.ModeSelector._newton`, or along the manifold,
     :meth:`~handplan.step.selection.ModeSelector._newton_manifold`), every evaluation by
     :func:`_eval_point`. ``(code, angles, objective, F, force value, force gradient, x, kinematic value,
@@ -1422,6 +1450,12 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, manifold, scan, newton_iterati
     none = np.zeros(0)
     zk = np.zeros(k)
     fail = (-1, th_slip, np.inf, none, 0.0, zk, none, 0.0, zk, np.inf)
+    # the equilibrium's deficit (SplitStep.equilibrium_residual): more than the angles, nothing balances
+    _, rB, _ = _eq_residual(P, wp, Wst, mu, sl, th_slip, idx[:0], False)
+    deficit = 6 - rank - rB
+    if deficit > idx.shape[0]:
+        return 0, th_slip, np.inf, none, 0.0, zk, none, 0.0, zk, np.inf
+    manifold = deficit > 0
     pts = starts.copy()
     if manifold:
         proj = np.empty((starts.shape[0], k))
@@ -1634,7 +1668,8 @@ def _numba_wanted() -> bool:
 
 def get(name: str) -> Callable | None:
     """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"active_set"``,
-    ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"search"``), or ``None`` without Numba."""
+    ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"projector"``, ``"search"``), or ``None`` without
+    Numba."""
     if name in _compiled:
         return _compiled[name]
     fn = None

@@ -311,12 +311,8 @@ class ModeSelector:
             held = sum(1 for m in modes if m in (ROLL, PURE_ROLL, RELAXED))
             if 6 - min(6, 3 * held) - len(L) > len(L):
                 return None  # as below, by counting alone: the deficit is at least this
-            _, deficit = self.split.equilibrium_residual(modes, th_slip)
-            if deficit > len(L):
-                return None  # fewer angles than missing force directions: the object cannot be balanced
-            manifold = deficit > 0
-            fast = self.split.search(modes, L, starts, th_slip, manifold, self.scan, self.newton_iterations)
-            if fast is not None:  # the same search, compiled (handplan.step.split_search)
+            fast = self.split.search(modes, L, starts, th_slip, self.scan, self.newton_iterations)
+            if fast is not None:  # this search compiled, deficit included (handplan.step.split_search)
                 found, found_th, evaluations, smallest = fast
                 self._count += evaluations
                 if math.isfinite(smallest):
@@ -325,6 +321,10 @@ class ModeSelector:
                 if found is not None:
                     self._last_dirs[modes] = found_th.copy()
                 return found
+            _, deficit = self.split.equilibrium_residual(modes, th_slip)
+            if deficit > len(L):
+                return None  # fewer angles than missing force directions: the object cannot be balanced
+            manifold = deficit > 0
             if manifold:
                 # the equilibrium holds only on a manifold of the angles: start from the starts' projections
                 # (the previous step's optimum first: when it projects, the others are distinct starts only

@@ -261,11 +261,11 @@ class SplitStep(KinematicPart, ForcePart):
                                           [i for i, m in enumerate(modes) if m == UNLOADED])
         return roles
 
-    def search(self, modes: tuple, L: Sequence[int], starts: list, th_slip: np.ndarray, manifold: bool, scan: int,
+    def search(self, modes: tuple, L: Sequence[int], starts: list, th_slip: np.ndarray, scan: int,
                newton_iterations: int) -> tuple | None:
         """The slip-direction search of a loaded-sliding assignment compiled
         (:func:`handplan.step.split_search.compiled_search`), or ``None`` for the Python search."""
-        return compiled_search(self, modes, L, starts, th_slip, manifold, scan, newton_iterations)
+        return compiled_search(self, modes, L, starts, th_slip, scan, newton_iterations)
 
     def variant_bound(self, modes: Sequence[int]) -> float:
         """A lower bound of every slip direction of an assignment with loaded (``SLIDE``) and unloaded
@@ -348,6 +348,12 @@ class SplitStep(KinematicPart, ForcePart):
         :math:`P_\perp` projects off the columns of its rolling (and relaxed) contacts, of that rank."""
         key = tuple(int(m) for m in modes)
         proj = self._perp.get(key)
+        kern = _kernels.get("projector")
+        if proj is None and kern is not None:
+            held = np.array([i for i, m in enumerate(key) if m in (ROLL, PURE_ROLL, RELAXED)], dtype=np.int64)
+            P, wp, rank = kern(self.Wstack, held, self.prep.state.wrench)
+            sl = [i for i, m in enumerate(key) if m == SLIDE]
+            proj = self._perp[key] = (P, wp, int(rank), sl, np.asarray(sl, dtype=np.int64))
         if proj is None:
             cols = [self.Wstack[:, 3 * i:3 * i + 3] for i, m in enumerate(key) if m in (ROLL, PURE_ROLL, RELAXED)]
             if cols:

@@ -30,8 +30,7 @@ if TYPE_CHECKING:
 
 
 def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list, th_slip: np.ndarray,
-                    manifold: bool, scan: int, newton_iterations: int
-                    ) -> tuple[StepSolution | None, np.ndarray, int, float] | None:
+                    scan: int, newton_iterations: int) -> tuple[StepSolution | None, np.ndarray, int, float] | None:
     """``(best solution or None, its angles, evaluations, smallest objective evaluated)`` of the search,
     or ``None`` when the Python search is to run (no Numba, a recording hook, bounds that cannot hold, a
     force floor that no force can meet, or an evaluation the compiled shortcuts did not verify)."""
@@ -46,7 +45,7 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
         return None
     fd, fws, cert0 = force
     kd, kws = _kinematic_data(sp, kr)
-    P, wp, _, _, sl_arr = sp._projector(modes)
+    P, wp, rank, _, sl_arr = sp._projector(modes)
     md = (P, wp, sp.Wstack, fd[13], sl_arr, max(1.0, float(np.linalg.norm(st.wrench))))
     cert = np.zeros(6) if cert0 is None else np.array(cert0, dtype=float)
     fhas, chas, khas = np.array([fws[3]]), np.array([cert0 is not None]), np.array([kws[2]])
@@ -54,7 +53,7 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
     counts = np.zeros(3, dtype=np.int64)
     code, th, _, F, fval, fgrad, x, kval, kgrad, cand_min = kern(
         fd, kd, md, sw, np.array(starts, dtype=float).reshape(len(starts), k), np.asarray(th_slip, dtype=float),
-        np.asarray(L, dtype=np.int64), manifold, int(scan), int(newton_iterations), float(sp.prep.offset), counts)
+        np.asarray(L, dtype=np.int64), rank, int(scan), int(newton_iterations), float(sp.prep.offset), counts)
     if code < 0:
         return None
     # the search's working sets and Farkas vector become the parts' (as the Python search leaves them)

@@ -971,6 +971,64 @@ def _active_set(H, g, A, b, C, l, u, lb, ub, wc, wb, restarted, max_changes, pri
     return UNVERIFIED, x, y, z, zb, its
 
 
+def _svd_thin(A):
+    """The thin SVD ``(U, s, Vt)`` of a tall matrix ``A`` (rows >= columns, a few columns) by one-sided
+    Jacobi rotations (Hestenes): the columns are rotated pairwise until orthogonal, their norms are the
+    singular values (in decreasing order), accurate to their own size, not only to the largest's. For the
+    6 x 1-3 matrices of the equilibrium's residual and the projection it takes well under a microsecond,
+    against a few for LAPACK's ``gesdd`` through NumPy's bindings."""
+    m, n = A.shape
+    U = A.copy()
+    V = np.eye(n)
+    for _ in range(30):
+        rotated = False
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                alpha = 0.0
+                beta = 0.0
+                gamma = 0.0
+                for i in range(m):
+                    alpha += U[i, p] * U[i, p]
+                    beta += U[i, q] * U[i, q]
+                    gamma += U[i, p] * U[i, q]
+                if gamma == 0.0 or abs(gamma) <= 1e-15 * np.sqrt(alpha * beta):
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = (1.0 if zeta >= 0 else -1.0) / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / np.sqrt(1.0 + t * t)
+                sn = c * t
+                for i in range(m):
+                    up, uq = U[i, p], U[i, q]
+                    U[i, p] = c * up - sn * uq
+                    U[i, q] = sn * up + c * uq
+                for i in range(n):
+                    vp, vq = V[i, p], V[i, q]
+                    V[i, p] = c * vp - sn * vq
+                    V[i, q] = sn * vp + c * vq
+        if not rotated:
+            break
+    sv = np.empty(n)
+    for j in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += U[i, j] * U[i, j]
+        sv[j] = np.sqrt(acc)
+    order = np.argsort(-sv)
+    Us = np.zeros((m, n))
+    ss = np.empty(n)
+    Vt = np.empty((n, n))
+    for a in range(n):
+        j = order[a]
+        ss[a] = sv[j]
+        if sv[j] > 0.0:
+            for i in range(m):
+                Us[i, a] = U[i, j] / sv[j]
+        for i in range(n):
+            Vt[a, i] = V[i, j]
+    return Us, ss, Vt
+
+
 def _eq_residual(P, wp, Wst, mu, sl, th, jac, want):
     """:meth:`handplan.step.split.SplitStep.equilibrium_residual` past its cached projector: ``(r, rank of
     B, J)`` for the sliding contacts ``sl``, the angles ``th`` (k,) and the Jacobian's contacts ``jac``."""
@@ -985,7 +1043,7 @@ def _eq_residual(P, wp, Wst, mu, sl, th, jac, want):
         for a in range(6):
             B[a, j] = -mu * c[j] * Wst[a, 3 * i] - mu * s_[j] * Wst[a, 3 * i + 1] + Wst[a, 3 * i + 2]
     B = _mm(P, B)
-    U, sv, Vt = np.linalg.svd(B, full_matrices=False)
+    U, sv, Vt = _svd_thin(B)
     top = sv[0] if sv.shape[0] else 0.0
     rB = 0
     for a in range(sv.shape[0]):
@@ -1031,7 +1089,7 @@ def _project(P, wp, Wst, mu, sl, th, idx, scale, iterations):
         if _norm(r) <= 1e-14 * scale:
             return True, th
         # least squares, minimum norm, singular values below 1e-10 of the largest cut (lstsq's rcond)
-        U, sv, Vt = np.linalg.svd(J, full_matrices=False)
+        U, sv, Vt = _svd_thin(J)
         step = np.zeros(J.shape[1])
         for a in range(sv.shape[0]):
             if sv[a] > 1e-10 * sv[0]:
@@ -1422,7 +1480,7 @@ def _tangent_of(md, th, idx):
     equilibrium manifold's tangent space at ``th``."""
     P, wp, Wst, mu, sl, scale = md
     _, _, J = _eq_residual(P, wp, Wst, mu, sl, th, idx, True)
-    _, sv, Vt = np.linalg.svd(J)
+    _, sv, Vt = _svd_thin(J)
     top = sv[0] if sv.shape[0] else 0.0
     rank = 0
     for a in range(sv.shape[0]):
@@ -1686,7 +1744,7 @@ def get(name: str) -> Callable | None:
             for helper in ("_mv", "_mtv", "_mm", "_mtm", "_norm", "_sub", "_axpy", "_lu_factor", "_lu_apply",
                            "_kkt_ok", "_kkt", "_independent_rows", "_kkt_rows",
                            "_kkt_eliminating", "_dual_shift", "_default_face", "_face_size", "_most_violated",
-                           "_active_set", "_eq_residual", "_nnls", "_edge_farkas", "_wrench_cert",
+                           "_active_set", "_svd_thin", "_eq_residual", "_nnls", "_edge_farkas", "_wrench_cert",
                            "_force_faces", "_sector", "_onto", "_release", "_force_part",
                            "_kin_shortcut", "_sign_cert", "_eval_point", "_wrapped_max", "_project",
                            "_tangent_of"):

@@ -175,33 +175,36 @@ def test_compiled_kernels_equal_the_python_solvers(preset_states):
 
 
 def test_compiled_search_equals_the_python_search(preset_states):
-    """The compiled slip-direction search (handplan.step.split_search) makes the Python search's decisions:
-    on recorded states of every preset (with and without a force floor), a selector with it and one
-    without choose the same modes with the same objective (1e-12 relative), after the same number of
-    evaluations, and the compiled search really ran."""
+    """The compiled slip-direction search and the compiled batch of angle-free assignments
+    (handplan.step.split_search) make the Python selection's decisions: on recorded states of every preset
+    (with and without a force floor), a selector with them and one without choose the same modes with the
+    same objective (1e-12 relative), after the same number of evaluations, and both kernels really ran."""
     from handplan.step import _kernels
     preset, pl, states = preset_states
     floor_pl, floor_states = _states(preset, steps=(5, 60), force_min=0.2)  # rows for the sign certificate
-    kern = _kernels.get("search")
-    assert kern is not None
-    used = [0]
+    names = ("search", "eval_batch")
+    kerns = {n: _kernels.get(n) for n in names}
+    assert all(f is not None for f in kerns.values())
+    used = {n: 0 for n in names}
 
-    def counting(*a):
-        used[0] += 1
-        return kern(*a)
+    def counting(n):
+        def call(*a):
+            used[n] += 1
+            return kerns[n](*a)
+        return call
 
     for planner, sts in ((pl, states), (floor_pl, floor_states)):
         fast, slow = ModeSelector(planner.step_qp, "general"), ModeSelector(planner.step_qp, "general")
         for step, st in sts.items():
-            _kernels._compiled["search"] = counting
+            _kernels._compiled.update({n: counting(n) for n in names})
             try:
                 a = fast.select(planner.step_qp.prepare(st))
             finally:
-                _kernels._compiled["search"] = None
+                _kernels._compiled.update({n: None for n in names})
             try:
                 b = slow.select(planner.step_qp.prepare(st))
             finally:
-                _kernels._compiled["search"] = kern
+                _kernels._compiled.update(kerns)
             assert a.best.status == b.best.status == "solved", (preset, step)
             assert a.best.modes == b.best.modes, (preset, step)
             assert abs(a.best.objective - b.best.objective) <= 1e-12 * max(1.0, abs(b.best.objective)), (preset, step)
@@ -210,7 +213,7 @@ def test_compiled_search_equals_the_python_search(preset_states):
             assert a.candidates.keys() == b.candidates.keys()
             assert all(abs(a.candidates[m] - b.candidates[m]) <= 1e-12 * max(1.0, abs(b.candidates[m]))
                        for m in b.candidates), (preset, step)
-    assert used[0] > 0
+    assert all(v > 0 for v in used.values()), used
 
 
 def test_kinematic_rows_equal_the_rows_written_from_the_state(preset_states):

@@ -1366,11 +1366,12 @@ def _eval_point(fd, kd, sw, th, offset, counts):
     """One evaluation of a loaded-sliding assignment at the slip angles ``th`` (k,) (as
     :meth:`handplan.step.split.SplitStep.solve` through its parts' shortcuts): ``(code, objective, F, force
     value, force gradient, x, kinematic value, kinematic gradient)``, code 1 solved, 0 infeasible, -1 a
-    case for the Python parts. ``fd``, ``kd``: the force and kinematic data of :func:`_search`; ``sw``:
-    its working sets and Farkas vector, committed when a part verifies."""
-    (Hf_unit, gf_unit, W, w, pk, Gin, Nin, Gout, Nout, isray, Cf, lf, uf, mu, ray_idx, slide_idx, Hf, gf, hf_scale,
-     Cr, ext_hi, ext_lo, need_pos, need_neg, sscale, faces0) = fd
-    A0, b0, sl, srow, n, Hs, gs, hs, Hq, gq, cq, reg, Ck, lk, uk, lb, ub = kd
+    case for the Python parts. ``fd``, ``kd``: the force and kinematic data (the step's, then the
+    assignment's: :mod:`handplan.step.split_search`); ``sw``: its working sets and Farkas vector, committed
+    when a part verifies."""
+    (Hf_unit, gf_unit, W, w, Gin, Nin, Gout, Nout, Cf, lf, uf, mu, Hf, gf, hf_scale, Cr, ext_hi, ext_lo, need_pos,
+     need_neg, sscale, pk, isray, ray_idx, slide_idx, faces0) = fd
+    n, Hs, gs, hs, Hq, gq, cq, reg, Ck, lk, uk, lb, ub, A0, b0, sl, srow = kd
     ffk, ffj, wcf, fhas, cert, chas, wck, wbk, khas = sw
     k = pk.shape[0]
     none = np.zeros(0)
@@ -1463,6 +1464,23 @@ def _projector(Wst, held, w):
                 acc += U[r, a] * U[c, a]
             P[r, c] = acc
     return P, _mv(P, w), rank
+
+
+def _eval_batch(fc, fas, kc, kas, sws, offset, codes, objs, Fs, fvals, xs, kvals, counts):
+    """:func:`_eval_point` for assignments with no loaded sliding contact (the all-rolling one and the
+    sliding sets' relaxations, whose parts depend on no angle), each with its own data (``fas[i]``,
+    ``kas[i]``) and working sets (``sws[i]``) over the step's (``fc``, ``kc``): their codes, objectives,
+    forces, force values, joint velocities and kinematic values, in place."""
+    for i in range(len(fas)):
+        code, obj, F, fv, _, x, kv, _ = _eval_point(fc + fas[i], kc + kas[i], sws[i], np.zeros(fas[i][0].shape[0]),
+                                                    offset, counts)
+        codes[i] = code
+        objs[i] = obj
+        if code == 1:
+            Fs[i] = F
+            fvals[i] = fv
+            xs[i] = x
+            kvals[i] = kv
 
 
 def _wrapped_max(a, b, idx):
@@ -1726,8 +1744,8 @@ def _numba_wanted() -> bool:
 
 def get(name: str) -> Callable | None:
     """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"active_set"``,
-    ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"projector"``, ``"search"``), or ``None`` without
-    Numba."""
+    ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"projector"``, ``"search"``, ``"eval_batch"``), or
+    ``None`` without Numba."""
     if name in _compiled:
         return _compiled[name]
     fn = None
@@ -1746,7 +1764,7 @@ def get(name: str) -> Callable | None:
                            "_kkt_eliminating", "_dual_shift", "_default_face", "_face_size", "_most_violated",
                            "_active_set", "_svd_thin", "_eq_residual", "_nnls", "_edge_farkas", "_wrench_cert",
                            "_force_faces", "_sector", "_onto", "_release", "_force_part",
-                           "_kin_shortcut", "_sign_cert", "_eval_point", "_wrapped_max", "_project",
+                           "_kin_shortcut", "_sign_cert", "_eval_point", "_eval_batch", "_wrapped_max", "_project",
                            "_tangent_of"):
                 if not hasattr(g[helper], "py_func"):
                     g[helper] = jit(g[helper])

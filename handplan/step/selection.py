@@ -152,6 +152,7 @@ class ModeSelector:
         self.split = SplitStep(step_qp, use_proxsuite=getattr(step_qp.solver, "name", "") == "proxsuite")
         self._last_dirs: dict = {}
         self._split_now = False
+        self._pre: dict = {}  # this step's assignments solved ahead in one call: sliding set -> solution
         self._sep_last: tuple[np.ndarray, np.ndarray, bool] | None = None
 
     def reset(self) -> None:
@@ -171,6 +172,7 @@ class ModeSelector:
         self._prep = prep
         self._count = 0
         self._cands: dict = {}
+        self._pre = {}
         proxsuite = getattr(self.qp.solver, "name", "") == "proxsuite"
         self._split_now = self.use_split and proxsuite and self.qp.elastic_rho >= 0 and self._separable(prep)
         if self._split_now:
@@ -179,6 +181,12 @@ class ModeSelector:
             m = ROLL if self.modes == "rolling" else PURE_ROLL
             sol = self._exact((m,) * k, None)
             return Selection(sol, self._count, self._cands, None if sol.status == "solved" else sol)
+        if self._split_now and k <= self.enumerate_max:
+            # all-rolling and every sliding set's relaxation depend on no slip angle: one compiled call
+            sets = [S for r in range(1, k + 1) for S in itertools.combinations(range(k), r)]
+            sols = self.split.solve_many([(ROLL,) * k] + [self._relaxed_modes(S) for S in sets])
+            if sols is not None:
+                self._pre = {(): sols[0], **dict(zip(sets, sols[1:]))}
         roll = self._exact((ROLL,) * k, None)
         best = roll if roll.status == "solved" else None
         if k <= self.enumerate_max:
@@ -202,15 +210,24 @@ class ModeSelector:
         return answer
 
     def _exact(self, modes: tuple[int, ...], directions: np.ndarray | None) -> StepSolution:
-        sol = self._solve(modes, directions)
+        pre = self._pre.pop((), None) if directions is None and all(m == ROLL for m in modes) else None
+        if pre is not None:
+            self._count += 1
+        sol = pre if pre is not None else self._solve(modes, directions)
         if sol.status == "solved":
             key = saved_modes(modes)
             self._cands[key] = min(sol.objective, self._cands.get(key, math.inf))
         return sol
 
+    def _relaxed_modes(self, sliding: tuple) -> tuple:
+        return tuple(RELAXED if i in sliding else ROLL for i in range(self._prep.state.k))
+
     def _relaxed(self, sliding: tuple) -> StepSolution:
-        k = self._prep.state.k
-        return self._solve(tuple(RELAXED if i in sliding else ROLL for i in range(k)))
+        pre = self._pre.pop(sliding, None)
+        if pre is not None:  # solved by the step's first compiled call (select)
+            self._count += 1
+            return pre
+        return self._solve(self._relaxed_modes(sliding))
 
     def _enumerate(self, best: StepSolution | None) -> StepSolution | None:
         k = self._prep.state.k

@@ -65,7 +65,7 @@ from handplan.step.joint_qp import Prepared, StepQP, StepSolution, pyramid_edges
 from handplan.step.split_force import ForcePart, _farkas_holds, _farkas_vector, _wrench_certificate  # noqa: F401
 from handplan.step.split_kinematic import KinematicPart
 from handplan.step.split_parts import _BIG, _FORCE_ROLE, _KIN_ROLE, RELAXED_FACETS, PartSolution, _unit_rows  # noqa: F401
-from handplan.step.split_search import compiled_search
+from handplan.step.split_search import compiled_batch, compiled_search
 
 
 class SplitStep(KinematicPart, ForcePart):
@@ -266,6 +266,11 @@ class SplitStep(KinematicPart, ForcePart):
         """The slip-direction search of a loaded-sliding assignment compiled
         (:func:`handplan.step.split_search.compiled_search`), or ``None`` for the Python search."""
         return compiled_search(self, modes, L, starts, th_slip, scan, newton_iterations)
+
+    def solve_many(self, assignments: list[tuple]) -> list[StepSolution] | None:
+        """Assignments with no loaded sliding contact in one compiled call
+        (:func:`handplan.step.split_search.compiled_batch`), or ``None`` for :meth:`solve` one by one."""
+        return compiled_batch(self, assignments)
 
     def variant_bound(self, modes: Sequence[int]) -> float:
         """A lower bound of every slip direction of an assignment with loaded (``SLIDE``) and unloaded

@@ -1,4 +1,5 @@
-"""The slip-direction search of one loaded-sliding assignment in one compiled call.
+"""The slip-direction search of one loaded-sliding assignment, and the step's assignments that depend on no
+slip angle, each in one compiled call.
 
 An assignment with loaded sliding contacts depends on their slip angles, so the mode selection
 (:meth:`handplan.step.selection.ModeSelector._directions`) evaluates it a dozen times or more: at its
@@ -12,20 +13,28 @@ cached data, working sets and Farkas vector. When an evaluation needs one of the
 (a shortcut that does not verify), the kernel stops and the Python search runs instead, from the working
 sets it had before: the answer is the Python search's, to rounding (sums in the kernel's order rather than
 BLAS's).
+
+:func:`compiled_batch` does the same for the assignments that the selection evaluates first and whose
+parts depend on no angle, all-rolling and each sliding set's relaxation (:func:`handplan.step._kernels.
+_eval_batch`): their parts go to the per-step caches of :meth:`SplitStep.force` and
+:meth:`SplitStep.kinematic` as if those had solved them, and one that needs a Python fallback is solved by
+:meth:`SplitStep.solve` instead.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from handplan.step import _kernels
+from handplan.step.contact_modes import K_SLIDE
+from handplan.step.joint_qp import StepSolution
 from handplan.step.split_parts import PartSolution
 
 if TYPE_CHECKING:
-    from handplan.step.joint_qp import StepSolution
     from handplan.step.split import SplitStep
 
 
@@ -40,35 +49,28 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
     st = sp.prep.state
     k = st.k
     kr, fr, _, unloaded = sp.roles_of(modes)
-    force = _force_data(sp, fr)
-    if force is None:
+    fa = _force_of(sp, fr)
+    if fa is None:
         return None
-    fd, fws, cert0 = force
-    kd, kws = _kinematic_data(sp, kr)
+    fc, kc = _step_data(sp, 0 if K_SLIDE not in kr else kr.count(K_SLIDE))
+    ka = _kinematic_of(sp, kr)
+    sw, fws, kws, cert = _working_sets(sp, fr, kr)
     P, wp, rank, _, sl_arr = sp._projector(modes)
-    md = (P, wp, sp.Wstack, fd[13], sl_arr, max(1.0, float(np.linalg.norm(st.wrench))))
-    cert = np.zeros(6) if cert0 is None else np.array(cert0, dtype=float)
-    fhas, chas, khas = np.array([fws[3]]), np.array([cert0 is not None]), np.array([kws[2]])
-    sw = (fws[0], fws[1], fws[2], fhas, cert, chas, kws[0], kws[1], khas)
+    md = (P, wp, sp.Wstack, float(sp.sq.mu), sl_arr, max(1.0, float(np.linalg.norm(st.wrench))))
     counts = np.zeros(3, dtype=np.int64)
     code, th, _, F, fval, fgrad, x, kval, kgrad, cand_min = kern(
-        fd, kd, md, sw, np.array(starts, dtype=float).reshape(len(starts), k), np.asarray(th_slip, dtype=float),
-        np.asarray(L, dtype=np.int64), rank, int(scan), int(newton_iterations), float(sp.prep.offset), counts)
+        fc + fa, kc + ka, md, sw, np.array(starts, dtype=float).reshape(len(starts), k),
+        np.asarray(th_slip, dtype=float), np.asarray(L, dtype=np.int64), rank, int(scan), int(newton_iterations),
+        float(sp.prep.offset), counts)
     if code < 0:
         return None
-    # the search's working sets and Farkas vector become the parts' (as the Python search leaves them)
-    if fhas[0]:
-        sp._ws[("force", fr)] = ((fws[0], fws[1]), fws[2])
-    if khas[0]:
-        sp._ws[("kin", kr)] = (kws[0], kws[1])
-    if chas[0]:
-        sp._farkas[fr] = cert
+    _commit(sp, fr, kr, sw)
     sp.stats["shortcut"] += int(counts[1])
     sp.stats["certificate"] += int(counts[2])
     if code == 0:
         return None, th, int(counts[0]), float(cand_min)
     dirs = np.zeros((k, 2))
-    for i in fd[15]:
+    for i in fa[3]:
         c, s_ = np.cos(th[i]), np.sin(th[i])
         nd = np.sqrt(c * c + s_ * s_)
         dirs[i] = (c / nd, s_ / nd)
@@ -77,45 +79,132 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
     return sp.assemble(modes, dirs, ks, fs, unloaded), th, int(counts[0]), float(cand_min)
 
 
-def _force_data(sp: SplitStep, fr: tuple) -> tuple[tuple, tuple, np.ndarray | None] | None:
-    """``(the kernel's force data, (faces' kinds, their indices, rows' working set, whether they were
-    kept), Farkas vector)`` of force roles ``fr`` (copies of the kept working set), or ``None`` when a
-    force floor falls on contacts that carry no force (the Python search then says so)."""
-    k = len(fr)
-    pk, isray, _, aux, floorless = sp._force_step(fr)
-    if floorless:
+def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution] | None:
+    """The solutions of assignments with no loaded sliding contact (as :meth:`SplitStep.solve` gives them),
+    their parts kept in the step's caches; ``None`` when the Python parts are to run (no Numba, a
+    recording hook, bounds that cannot hold, or a part already cached)."""
+    kern = _kernels.get("eval_batch")
+    if kern is None or sp.on_part is not None or sp.bad_bounds or not assignments:
         return None
-    _, faces0, ray_idx, slide_idx = aux
-    ws = sp._ws.get(("force", fr))
-    if ws is None:
-        fws = (faces0.copy(), np.zeros(k, dtype=np.int64), np.zeros(sp.Cf.shape[0], dtype=np.int64), False)
-    else:
-        fws = (ws[0][0].copy(), ws[0][1].copy(), ws[1].copy(), True)
+    st = sp.prep.state
+    k, n = st.k, st.n
+    roles = [sp.roles_of(m) for m in assignments]
+    if any(r[2] or r[0] in sp.cache_kin or r[1] in sp.cache_force for r in roles):
+        return None
+    fas, kas, sws = [], [], []
+    for kr, fr, _, _ in roles:
+        fa = _force_of(sp, fr)
+        if fa is None:  # a force floor no force meets: the Python part says so
+            return None
+        fas.append(fa)
+        kas.append(_kinematic_of(sp, kr))
+        sws.append(_working_sets(sp, fr, kr)[0])
+    fc, kc = _step_data(sp, 0)
+    N = len(assignments)
+    codes, objs, fvals, kvals = np.zeros(N, dtype=np.int64), np.zeros(N), np.zeros(N), np.zeros(N)
+    Fs, xs = np.zeros((N, 3 * k)), np.zeros((N, n))
+    counts = np.zeros(3, dtype=np.int64)
+    kern(fc, tuple(fas), kc, tuple(kas), tuple(sws), float(sp.prep.offset), codes, objs, Fs, fvals, xs, kvals, counts)
+    sp.stats["shortcut"] += int(counts[1])
+    sp.stats["certificate"] += int(counts[2])
+    out = []
+    zk = np.zeros(k)
+    for modes, (kr, fr, _, unloaded), sw, code, i in zip(assignments, roles, sws, codes, range(N)):
+        _commit(sp, fr, kr, sw)
+        if code < 0:  # a part for its Python fallback (the other part's cache entry is not made either)
+            out.append(sp.solve(modes))
+            continue
+        if code == 0:
+            sp.cache_force[fr] = PartSolution("infeasible", math.inf, None, None, "certificate")
+            out.append(StepSolution(modes, np.zeros((k, 2)), "infeasible", math.inf, None, None, None, None, None,
+                                    None))
+            continue
+        fs = sp.cache_force[fr] = PartSolution("solved", float(fvals[i]) + sp.cf, Fs[i].copy(), zk, "shortcut")
+        ks = sp.cache_kin[kr] = PartSolution("solved", float(kvals[i]), xs[i].copy(), zk, "shortcut")
+        out.append(sp.assemble(modes, np.zeros((k, 2)), ks, fs, unloaded))
+    return out
+
+
+def _step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple]:
+    """The step's force data and kinematic data for ``ns`` slip columns, shared by every assignment."""
+    k = sp.prep.state.k
     if sp.Cf.shape[0]:
         Cr, ext_hi, ext_lo, need_pos, need_neg, sscale = sp.sign_arrays()
     else:
         Cr, ext_hi, ext_lo = np.zeros((0, 3 * k)), np.zeros((k, 3, 0)), np.zeros((k, 3, 0))
         need_pos = need_neg = np.zeros(0, dtype=np.bool_)
         sscale = 0.0
-    fd = (sp._Hf_unit, sp._gf_unit, sp.Wstack, sp.prep.state.wrench, pk, sp._G[1], sp._Nn[1], sp._G[2], sp._Nn[2],
-          isray, sp.Cf, sp.lf, sp.uf, float(sp.sq.mu), np.asarray(ray_idx, dtype=np.int64),
-          np.asarray(slide_idx, dtype=np.int64), sp.Hf, sp.gf, float(sp._hf_scale), Cr, ext_hi, ext_lo, need_pos,
-          need_neg, float(sscale), faces0)
-    return fd, fws, sp._farkas.get(fr)
+    fc = (sp._Hf_unit, sp._gf_unit, sp.Wstack, sp.prep.state.wrench, sp._G[1], sp._Nn[1], sp._G[2], sp._Nn[2], sp.Cf,
+          sp.lf, sp.uf, float(sp.sq.mu), sp.Hf, sp.gf, float(sp._hf_scale), Cr, ext_hi, ext_lo, need_pos, need_neg,
+          float(sscale))
+    common = sp._kin_step().get(ns)
+    if common is None:
+        common = sp._kin_step()[ns] = sp._kin_common(ns)
+    H, g, Ck, lk, uk, lb, ub, (Hs, gs, hs) = common[4]
+    kc = (sp.prep.state.n, Hs, gs, float(hs), sp.Hq, sp.gq, float(sp.cq), float(sp.sq.lambda_reg), Ck, lk, uk, lb, ub)
+    return fc, kc
 
 
-def _kinematic_data(sp: SplitStep, kr: tuple) -> tuple[tuple, tuple]:
-    """``(the kernel's kinematic data, (rows' and bounds' working sets, whether they were kept))`` of
-    kinematic roles ``kr`` (copies of the kept working sets)."""
+def _force_of(sp: SplitStep, fr: tuple) -> tuple | None:
+    """An assignment's force data (pyramid kinds, ray flags, ray and sliding contacts, default faces), or
+    ``None`` when a force floor falls on contacts that carry no force."""
+    pk, isray, _, aux, floorless = sp._force_step(fr)
+    if floorless:
+        return None
+    _, faces0, ray_idx, slide_idx = aux
+    return pk, isray, _int_array(ray_idx), _int_array(slide_idx), faces0
+
+
+def _kinematic_of(sp: SplitStep, kr: tuple) -> tuple:
+    """An assignment's kinematic rows (unit-scaled but for the slip rows) and slip columns' indices."""
     data = sp._kin_data.get(kr)
     if data is None:
         data = sp._kin_data[kr] = sp._kin_rows(kr)
-    A0, b0, _, _, _, _, Ck, lk, uk, lb, ub, (Hs, gs, hs), sl_a, srow_a = data
-    ws = sp._ws.get(("kin", kr))
+    return data[0], data[1], data[12], data[13]
+
+
+def _working_sets(sp: SplitStep, fr: tuple, kr: tuple) -> tuple[tuple, tuple, tuple, np.ndarray]:
+    """Copies of an assignment's kept working sets and Farkas vector, with flags of whether they were
+    kept, in the kernels' layout."""
+    k = len(fr)
+    ws = sp._ws.get(("force", fr))
     if ws is None:
-        kws = (np.zeros(Ck.shape[0], dtype=np.int64), np.zeros(Hs.shape[0], dtype=np.int64), False)
+        aux = sp._force_step(fr)[3]
+        fws = (aux[1].copy(), np.zeros(k, dtype=np.int64), np.zeros(sp.Cf.shape[0], dtype=np.int64))
     else:
-        kws = (ws[0].astype(np.int64), ws[1].astype(np.int64), True)
-    kd = (A0, b0, sl_a, srow_a, sp.prep.state.n, Hs, gs, float(hs), sp.Hq, sp.gq, float(sp.cq),
-          float(sp.sq.lambda_reg), Ck, lk, uk, lb, ub)
-    return kd, kws
+        fws = (ws[0][0].copy(), ws[0][1].copy(), ws[1].copy())
+    data = sp._kin_data[kr]
+    kws0 = sp._ws.get(("kin", kr))
+    if kws0 is None:
+        kws = (np.zeros(data[6].shape[0], dtype=np.int64), np.zeros(data[11][0].shape[0], dtype=np.int64))
+    else:
+        kws = (kws0[0].astype(np.int64), kws0[1].astype(np.int64))
+    cert0 = sp._farkas.get(fr)
+    cert = np.zeros(6) if cert0 is None else np.array(cert0, dtype=float)
+    sw = (fws[0], fws[1], fws[2], np.array([ws is not None]), cert, np.array([cert0 is not None]), kws[0], kws[1],
+          np.array([kws0 is not None]))
+    return sw, fws, kws, cert
+
+
+def _commit(sp: SplitStep, fr: tuple, kr: tuple, sw: tuple) -> None:
+    """The working sets and Farkas vector a compiled call left become the parts' (as the Python parts leave
+    them)."""
+    ffk, ffj, wcf, fhas, cert, chas, wck, wbk, khas = sw
+    if fhas[0]:
+        sp._ws[("force", fr)] = ((ffk, ffj), wcf)
+    if khas[0]:
+        sp._ws[("kin", kr)] = (wck, wbk)
+    if chas[0]:
+        sp._farkas[fr] = cert
+
+
+_INT_ARRAYS: dict[tuple, np.ndarray] = {}
+
+
+def _int_array(values: list) -> np.ndarray:
+    """``values`` as an int64 array, made once per distinct list (the kernels only read it)."""
+    key = tuple(values)
+    arr = _INT_ARRAYS.get(key)
+    if arr is None:
+        arr = _INT_ARRAYS[key] = np.asarray(values, dtype=np.int64).reshape(-1)
+    return arr

@@ -1362,13 +1362,14 @@ def _sign_cert(rays, pk, isray, Cr, ext_hi, ext_lo, need_pos, need_neg, scale):
     return False
 
 
-def _eval_point(fd, kd, sw, th, offset, counts):
+def _eval_point(fd, kd, sw, th, offset, counts, with_kin):
     """One evaluation of a loaded-sliding assignment at the slip angles ``th`` (k,) (as
     :meth:`handplan.step.split.SplitStep.solve` through its parts' shortcuts): ``(code, objective, F, force
     value, force gradient, x, kinematic value, kinematic gradient)``, code 1 solved, 0 infeasible, -1 a
     case for the Python parts. ``fd``, ``kd``: the force and kinematic data (the step's, then the
     assignment's: :mod:`handplan.step.split_search`); ``sw``: its working sets and Farkas vector, committed
-    when a part verifies."""
+    when a part verifies. Without ``with_kin`` the kinematic part is not solved (the caller has it): a
+    verified force part is then code 1 with an empty ``x``."""
     (Hf_unit, gf_unit, W, w, Gin, Nin, Gout, Nout, Cf, lf, uf, mu, Hf, gf, hf_scale, Cr, ext_hi, ext_lo, need_pos,
      need_neg, sscale, pk, isray, ray_idx, slide_idx, faces0) = fd
     n, Hs, gs, hs, Hq, gq, cq, reg, Ck, lk, uk, lb, ub, A0, b0, sl, srow = kd
@@ -1424,6 +1425,8 @@ def _eval_point(fd, kd, sw, th, offset, counts):
         g0 = HF[3 * i] + gf[3 * i] + Wy[3 * i]
         g1 = HF[3 * i + 1] + gf[3 * i + 1] + Wy[3 * i + 1]
         fgrad[i] = fn * mu * (g0 * dirs[i, 1] - g1 * dirs[i, 0])
+    if not with_kin:
+        return 1, fval + offset, F, fval, fgrad, none, 0.0, zk
     if khas[0]:
         wc2, wb2 = wck.copy(), wbk.copy()
     else:
@@ -1466,21 +1469,23 @@ def _projector(Wst, held, w):
     return P, _mv(P, w), rank
 
 
-def _eval_batch(fc, fas, kc, kas, sws, offset, codes, objs, Fs, fvals, xs, kvals, counts):
-    """:func:`_eval_point` for assignments with no loaded sliding contact (the all-rolling one and the
-    sliding sets' relaxations, whose parts depend on no angle), each with its own data (``fas[i]``,
-    ``kas[i]``) and working sets (``sws[i]``) over the step's (``fc``, ``kc``): their codes, objectives,
-    forces, force values, joint velocities and kinematic values, in place."""
+def _eval_batch(fc, fas, kc, kas, sws, with_kin, offset, codes, objs, Fs, fvals, xs, kvals, counts):
+    """:func:`_eval_point` for assignments with no loaded sliding contact (all-rolling, the sliding sets'
+    relaxations and variant bounds, the unloaded variants: their parts depend on no angle), each with its
+    own data (``fas[i]``, ``kas[i]``), working sets (``sws[i]``) and ``with_kin[i]`` over the step's
+    (``fc``, ``kc``): their codes, objectives, forces, force values, joint velocities and kinematic
+    values, in place."""
     for i in range(len(fas)):
         code, obj, F, fv, _, x, kv, _ = _eval_point(fc + fas[i], kc + kas[i], sws[i], np.zeros(fas[i][0].shape[0]),
-                                                    offset, counts)
+                                                    offset, counts, with_kin[i])
         codes[i] = code
         objs[i] = obj
         if code == 1:
             Fs[i] = F
             fvals[i] = fv
-            xs[i] = x
-            kvals[i] = kv
+            if with_kin[i]:
+                xs[i] = x
+                kvals[i] = kv
 
 
 def _wrapped_max(a, b, idx):
@@ -1555,7 +1560,7 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
     bF, bfv, bfg, bx, bkv, bkg = none, 0.0, zk, none, 0.0, zk
     cand_min = np.inf
     for s in range(pts.shape[0]):
-        code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, pts[s], offset, counts)
+        code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, pts[s], offset, counts, True)
         if code < 0:
             return fail
         if code == 1:
@@ -1569,7 +1574,7 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
             for j in range(1, scan):
                 th = base.copy()
                 th[i] = base[i] + 2 * np.pi * j / scan
-                code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, th, offset, counts)
+                code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, th, offset, counts, True)
                 if code < 0:
                     return fail
                 if code == 1:
@@ -1614,7 +1619,7 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
                 th2 = th.copy()
                 for a in range(m):
                     th2[idx[a]] = th[idx[a]] + step[a]
-                code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, th2, offset, counts)
+                code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, th2, offset, counts, True)
                 if code < 0:
                     return fail
                 if code == 1:
@@ -1667,7 +1672,7 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
                 th2[idx[a]] = th[idx[a]] + Ts[a]
             ok, th2 = _project(P, wp, Wst, mu, sl, th2, idx, scale, 12)
             if ok:
-                code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, th2, offset, counts)
+                code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, th2, offset, counts, True)
                 if code < 0:
                     return fail
                 if code == 1:

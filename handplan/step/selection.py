@@ -152,7 +152,7 @@ class ModeSelector:
         self.split = SplitStep(step_qp, use_proxsuite=getattr(step_qp.solver, "name", "") == "proxsuite")
         self._last_dirs: dict = {}
         self._split_now = False
-        self._pre: dict = {}  # this step's assignments solved ahead in one call: sliding set -> solution
+        self._pre: dict = {}  # assignments solved ahead in one call: (kind, assignment) -> solution
         self._sep_last: tuple[np.ndarray, np.ndarray, bool] | None = None
 
     def reset(self) -> None:
@@ -186,7 +186,7 @@ class ModeSelector:
             sets = [S for r in range(1, k + 1) for S in itertools.combinations(range(k), r)]
             sols = self.split.solve_many([(ROLL,) * k] + [self._relaxed_modes(S) for S in sets])
             if sols is not None:
-                self._pre = {(): sols[0], **dict(zip(sets, sols[1:]))}
+                self._pre = {("exact", (ROLL,) * k): sols[0], **{("relaxed", S): s for S, s in zip(sets, sols[1:])}}
         roll = self._exact((ROLL,) * k, None)
         best = roll if roll.status == "solved" else None
         if k <= self.enumerate_max:
@@ -210,7 +210,7 @@ class ModeSelector:
         return answer
 
     def _exact(self, modes: tuple[int, ...], directions: np.ndarray | None) -> StepSolution:
-        pre = self._pre.pop((), None) if directions is None and all(m == ROLL for m in modes) else None
+        pre = self._pre.pop(("exact", modes), None) if directions is None else None
         if pre is not None:
             self._count += 1
         sol = pre if pre is not None else self._solve(modes, directions)
@@ -223,7 +223,7 @@ class ModeSelector:
         return tuple(RELAXED if i in sliding else ROLL for i in range(self._prep.state.k))
 
     def _relaxed(self, sliding: tuple) -> StepSolution:
-        pre = self._pre.pop(sliding, None)
+        pre = self._pre.pop(("relaxed", sliding), None)
         if pre is not None:  # solved by the step's first compiled call (select)
             self._count += 1
             return pre

@@ -80,16 +80,20 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
 
 
 def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution] | None:
-    """The solutions of assignments with no loaded sliding contact (as :meth:`SplitStep.solve` gives them),
-    their parts kept in the step's caches; ``None`` when the Python parts are to run (no Numba, a
-    recording hook, bounds that cannot hold, or a part already cached)."""
+    """The solutions of assignments with no loaded sliding contact (as :meth:`SplitStep.solve` gives them, in
+    order), their parts kept in the step's caches; a kinematic part already cached is taken from there.
+    ``None`` when the Python parts are to run: no Numba, a recording hook, bounds that cannot hold, a force
+    part already cached, or two assignments that share a part to solve."""
     kern = _kernels.get("eval_batch")
     if kern is None or sp.on_part is not None or sp.bad_bounds or not assignments:
         return None
     st = sp.prep.state
     k, n = st.k, st.n
     roles = [sp.roles_of(m) for m in assignments]
-    if any(r[2] or r[0] in sp.cache_kin or r[1] in sp.cache_force for r in roles):
+    forces = [r[1] for r in roles]
+    fresh_kin = [r[0] for r in roles if r[0] not in sp.cache_kin]
+    if any(r[2] for r in roles) or any(f in sp.cache_force for f in forces) or len(set(forces)) < len(forces) \
+            or len(set(fresh_kin)) < len(fresh_kin):
         return None
     fas, kas, sws = [], [], []
     for kr, fr, _, _ in roles:
@@ -99,30 +103,39 @@ def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution
         fas.append(fa)
         kas.append(_kinematic_of(sp, kr))
         sws.append(_working_sets(sp, fr, kr)[0])
+    with_kin = np.array([r[0] not in sp.cache_kin for r in roles], dtype=np.bool_)
     fc, kc = _step_data(sp, 0)
     N = len(assignments)
     codes, objs, fvals, kvals = np.zeros(N, dtype=np.int64), np.zeros(N), np.zeros(N), np.zeros(N)
     Fs, xs = np.zeros((N, 3 * k)), np.zeros((N, n))
     counts = np.zeros(3, dtype=np.int64)
-    kern(fc, tuple(fas), kc, tuple(kas), tuple(sws), float(sp.prep.offset), codes, objs, Fs, fvals, xs, kvals, counts)
+    kern(fc, tuple(fas), kc, tuple(kas), tuple(sws), with_kin, float(sp.prep.offset), codes, objs, Fs, fvals, xs,
+         kvals, counts)
     sp.stats["shortcut"] += int(counts[1])
     sp.stats["certificate"] += int(counts[2])
     out = []
     zk = np.zeros(k)
-    for modes, (kr, fr, _, unloaded), sw, code, i in zip(assignments, roles, sws, codes, range(N)):
+    for i, (modes, (kr, fr, _, unloaded), sw) in enumerate(zip(assignments, roles, sws)):
         _commit(sp, fr, kr, sw)
-        if code < 0:  # a part for its Python fallback (the other part's cache entry is not made either)
+        if codes[i] < 0:  # a part for its Python fallback (neither part's cache entry is made)
             out.append(sp.solve(modes))
             continue
-        if code == 0:
+        if codes[i] == 0:
             sp.cache_force[fr] = PartSolution("infeasible", math.inf, None, None, "certificate")
-            out.append(StepSolution(modes, np.zeros((k, 2)), "infeasible", math.inf, None, None, None, None, None,
-                                    None))
+            out.append(_failed(modes, k, "infeasible"))
             continue
         fs = sp.cache_force[fr] = PartSolution("solved", float(fvals[i]) + sp.cf, Fs[i].copy(), zk, "shortcut")
-        ks = sp.cache_kin[kr] = PartSolution("solved", float(kvals[i]), xs[i].copy(), zk, "shortcut")
-        out.append(sp.assemble(modes, np.zeros((k, 2)), ks, fs, unloaded))
+        if with_kin[i]:
+            ks = sp.cache_kin[kr] = PartSolution("solved", float(kvals[i]), xs[i].copy(), zk, "shortcut")
+        else:
+            ks = sp.cache_kin[kr]
+        out.append(sp.assemble(modes, np.zeros((k, 2)), ks, fs, unloaded) if ks.status == "solved"
+                   else _failed(modes, k, ks.status))
     return out
+
+
+def _failed(modes: tuple, k: int, status: str) -> StepSolution:
+    return StepSolution(modes, np.zeros((k, 2)), status, math.inf, None, None, None, None, None, None)
 
 
 def _step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple]:

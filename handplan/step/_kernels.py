@@ -1454,6 +1454,21 @@ def _projector(Wst, held, w):
         for a in range(3):
             for r in range(6):
                 M[r, 3 * j + a] = Wst[r, 3 * held[j] + a]
+    if 3 * h <= 6:
+        # P = I - U_r U_r^T over the rank's left singular vectors (a thin SVD suffices)
+        U, sv, _ = _svd_thin(M)
+        rank = 0
+        for a in range(sv.shape[0]):
+            if sv[a] > 1e-12 * max(sv[0], 1e-300):
+                rank += 1
+        P = np.eye(6)
+        for r in range(6):
+            for c in range(6):
+                acc = 0.0
+                for a in range(rank):
+                    acc += U[r, a] * U[c, a]
+                P[r, c] -= acc
+        return P, _mv(P, w), rank
     U, sv, _ = np.linalg.svd(M, full_matrices=True)
     rank = 0
     for a in range(sv.shape[0]):

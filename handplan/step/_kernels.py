@@ -1503,6 +1503,39 @@ def _eval_batch(fc, fas, kc, kas, sws, with_kin, offset, codes, objs, Fs, fvals,
                 kvals[i] = kv
 
 
+def _kin_rows_common(maint, maint_rhs, B, D, a, c, ns):
+    """The kinematic QPs' candidate rows of a step (:meth:`handplan.step.split_kinematic.KinematicPart.
+    _kin_common`): maintenance ``maint``, the tangential pairs ``-B_t``, the spin rows ``-D_z`` with ``ns``
+    zero slip columns, and their right-hand sides, unscaled and unit-scaled: ``(Su, bu, Sp, rhs)``."""
+    k = B.shape[0]
+    n = B.shape[2]
+    Sp = np.zeros((4 * k, n + ns))
+    rhs = np.empty(4 * k)
+    for i in range(k):
+        for j in range(n):
+            Sp[i, j] = maint[i, j]
+            Sp[k + 2 * i, j] = -B[i, 0, j]
+            Sp[k + 2 * i + 1, j] = -B[i, 1, j]
+            Sp[3 * k + i, j] = -D[i, 2, j]
+        rhs[i] = maint_rhs[i]
+        rhs[k + 2 * i] = -a[i, 0]
+        rhs[k + 2 * i + 1] = -a[i, 1]
+        rhs[3 * k + i] = -c[i, 2]
+    Su = np.empty_like(Sp)
+    bu = np.empty(4 * k)
+    for r in range(4 * k):
+        acc = 0.0
+        for j in range(n):
+            acc += Sp[r, j] * Sp[r, j]
+        nr = np.sqrt(acc)
+        if nr < 1e-12:
+            nr = 1.0
+        for j in range(n + ns):
+            Su[r, j] = Sp[r, j] / nr
+        bu[r] = rhs[r] / nr if abs(rhs[r]) < _BIG else rhs[r]
+    return Su, bu, Sp, rhs
+
+
 def _wrapped_max(a, b, idx):
     """``max |angle(exp(i (a - b)))|`` over the angles ``idx``: the largest difference modulo a turn."""
     out = 0.0
@@ -1764,8 +1797,8 @@ def _numba_wanted() -> bool:
 
 def get(name: str) -> Callable | None:
     """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"active_set"``,
-    ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"projector"``, ``"search"``, ``"eval_batch"``), or
-    ``None`` without Numba."""
+    ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"projector"``, ``"search"``, ``"eval_batch"``,
+    ``"kin_rows_common"``), or ``None`` without Numba."""
     if name in _compiled:
         return _compiled[name]
     fn = None
@@ -1784,8 +1817,8 @@ def get(name: str) -> Callable | None:
                            "_kkt_eliminating", "_dual_shift", "_default_face", "_face_size", "_most_violated",
                            "_active_set", "_svd_thin", "_eq_residual", "_nnls", "_edge_farkas", "_wrench_cert",
                            "_force_faces", "_sector", "_onto", "_release", "_force_part",
-                           "_kin_shortcut", "_sign_cert", "_eval_point", "_eval_batch", "_wrapped_max", "_project",
-                           "_tangent_of"):
+                           "_kin_shortcut", "_sign_cert", "_eval_point", "_eval_batch", "_kin_rows_common",
+                           "_wrapped_max", "_project", "_tangent_of"):
                 if not hasattr(g[helper], "py_func"):
                     g[helper] = jit(g[helper])
             f = g["_" + name]

@@ -8,6 +8,7 @@ Writes ``DIR/report.md`` (tables, plots, environment, verdict on issue 12's targ
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import shutil
 import sys
@@ -149,8 +150,16 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
         f"load {env['load_average']}")
 
     # 1. baseline
+    def quiet_heap():
+        # the benchmark's own records (every QP of the recorded steps, the runs so far) would make the
+        # collector's full passes ~50 ms pauses inside a timed step: they are moved out of its reach before
+        # each timed run (the collector stays on for what the run allocates), as timeit keeps it out of timings
+        gc.collect()
+        gc.freeze()
+
     def baseline():
         pl = paper_planner("min-joint-velocity", modes="rolling", steps=cfg.baseline_steps)
+        quiet_heap()
         res = pl.run(on_stop="return")
         if res.n_steps == 0:
             log(f"  baseline STOPPED at step 0: {res.stopped['message'] if res.stopped else '?'}")
@@ -170,6 +179,12 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
                    "relaxed_facets": max(probe.step_qp.facets, RELAXED_FACETS),
                    "solver": getattr(probe.step_qp.solver, "name", "?")}
 
+    # warm-up: the general-mode kernels (the compiled direction search above all) are loaded from Numba's
+    # on-disk cache by the first general step of a process, a one-time cost that is not a step's
+    t0 = time.perf_counter()
+    paper_planner("min-force", steps=3).run(on_stop="return")
+    log(f"warm-up (3 general steps, loads the compiled kernels once a process): {time.perf_counter() - t0:.2f} s")
+
     # 2. handplan's runs
     records, planners = {}, {}
     testset_dir = out / "testset"
@@ -177,6 +192,7 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
         shutil.rmtree(testset_dir)
     for preset in cfg.presets:
         pl = paper_planner(preset, steps=cfg.steps)
+        quiet_heap()
         rec = RunRecorder(pl, preset, qp_steps=cfg.qp_steps).run()
         records[preset], planners[preset] = rec, pl
         save_testset(testset_dir / f"{preset}.npz", rec.qps, {"preset": preset, "contacts": 3, "steps": list(cfg.qp_steps)})
@@ -190,6 +206,7 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
         for modes in cfg.rolling_modes:
             pl = paper_planner(preset, modes=modes, steps=cfg.steps)
             stats0 = dict(pl.selector.split.stats)
+            quiet_heap()
             res = pl.run(on_stop="return")
             t = np.asarray(res.solve_time, dtype=float)
             mode_runs.append({"run": preset, "modes": modes, "steps": int(res.n_steps),
@@ -218,10 +235,12 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
         nlps = S.build_nlps(pl, rec)
         step_rows += S.handplan_rows(rec, nlps)
         for method in ("slsqp", "ipopt"):
+            quiet_heap()  # the same for the NLP's timings
             step_rows += S.nlp_rows(preset, nlps, method, "combined", log=log)
         if preset == cfg.literal_forms_preset:
             for form in cfg.literal_forms:
                 for method in ("slsqp", "ipopt"):
+                    quiet_heap()
                     step_rows += S.nlp_rows(preset, nlps, method, form, ipopt_max_iter=cfg.literal_ipopt_max_iter,
                                             log=log)
     S.compare(step_rows)
@@ -238,6 +257,7 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
     scaling_rows = []
     for k in cfg.scaling_contacts:
         qp_steps = cfg.scaling_qp_steps if k in cfg.scaling_qp_contacts else None
+        quiet_heap()
         rows, rec = scaling.scaling_run(k, cfg.scaling_steps, qp_steps=qp_steps, log=log)
         scaling_rows += rows
         if rec.qps:

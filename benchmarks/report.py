@@ -271,7 +271,13 @@ def _why_summary(results) -> list[str]:
                f"{np.median(t) / TARGET_STEP:.3g}x the {_ms(TARGET_STEP)} ms target. "
                f"{100 * split_share:.0f} % of the steps went through the split step (the rest, the joint QP of "
                "coupled user terms). The recorded steps (those of the QP test set) also carry the recording hook's "
-               "cost (the force QPs' solver-neutral form is built for each); the other steps run without it.")
+               "cost (the force QPs' solver-neutral form is built for each) and take the Python search (the "
+               "compiled one does not call the hook); the other steps run without it. The runs follow a warm-up of "
+               "three general steps in the same process: the first general step of a process loads the compiled "
+               "kernels from Numba's disk cache (about 0.1 s, once), which is not a step's cost; and before each "
+               "timed run (handplan's and the NLP solvers') the objects the benchmark holds are moved out of the "
+               "garbage collector's reach (`gc.freeze()`: its full passes over them were ~50 ms pauses inside a "
+               "step).")
     pc = _path_counts(results)
     if pc:
         tot = {p: sum(d.get(p, 0) for d in pc.values()) for p in PATHS}

@@ -1484,12 +1484,14 @@ def _projector(Wst, held, w):
     return P, _mv(P, w), rank
 
 
-def _eval_batch(fc, fas, kc, kas, sws, with_kin, offset, codes, objs, Fs, fvals, xs, kvals, counts):
-    """:func:`_eval_point` for assignments with no loaded sliding contact (all-rolling, the sliding sets'
+def _eval_batch(fc, fas, kc, kas, sws, with_kin, offset, codes, objs, Fs, fvals, xs, kvals, counts, Bt, Dz, at, cz,
+                slips, spins):
+    r""":func:`_eval_point` for assignments with no loaded sliding contact (all-rolling, the sliding sets'
     relaxations and variant bounds, the unloaded variants: their parts depend on no angle), each with its
     own data (``fas[i]``, ``kas[i]``), working sets (``sws[i]``) and ``with_kin[i]`` over the step's
     (``fc``, ``kc``): their codes, objectives, forces, force values, joint velocities and kinematic
-    values, in place."""
+    values, in place; and for a solved one with its kinematic part the slip :math:`a_t - B_t\dot q` and
+    spin :math:`c_z - D_z\dot q` of each contact (eq. 10; ``Bt`` (k, 2, n), ``Dz`` (k, n))."""
     for i in range(len(fas)):
         code, obj, F, fv, _, x, kv, _ = _eval_point(fc + fas[i], kc + kas[i], sws[i], np.zeros(fas[i][0].shape[0]),
                                                     offset, counts, with_kin[i])
@@ -1501,6 +1503,18 @@ def _eval_batch(fc, fas, kc, kas, sws, with_kin, offset, codes, objs, Fs, fvals,
             if with_kin[i]:
                 xs[i] = x
                 kvals[i] = kv
+                k = Bt.shape[0]
+                n = Bt.shape[2]
+                for j in range(k):
+                    for t in range(2):
+                        acc = 0.0
+                        for q in range(n):
+                            acc += Bt[j, t, q] * x[q]
+                        slips[i, j, t] = at[j, t] - acc
+                    acc = 0.0
+                    for q in range(n):
+                        acc += Dz[j, q] * x[q]
+                    spins[i, j] = cz[j] - acc
 
 
 def _kin_rows_common(maint, maint_rhs, B, D, a, c, ns):

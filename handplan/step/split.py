@@ -149,6 +149,9 @@ class SplitStep(KinematicPart, ForcePart):
         self._Hf_unit = Hf_unit
         self._gf_unit = np.ascontiguousarray(self.gf / hf_scale)
         sq = self.sq
+        # the slip and spin maps of eq. 10 as the kernels read them (C-contiguous)
+        self.Bt, self.at = np.ascontiguousarray(st.B[:, :2, :]), np.ascontiguousarray(st.a[:, :2])
+        self.Dz, self.cz = np.ascontiguousarray(st.D[:, 2, :]), np.ascontiguousarray(st.c[:, 2])
         self.maint = -st.B[:, 2, :]
         self.maint_rhs = sq.gap_gain * st.gap / st.dt - st.a[:, 2]
         self.Wstack = st.wrench_map.transpose(1, 0, 2).reshape(6, 3 * k)  # (6, 3k): [W_1 ... W_k] (a copy)

@@ -108,9 +108,10 @@ def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution
     N = len(assignments)
     codes, objs, fvals, kvals = np.zeros(N, dtype=np.int64), np.zeros(N), np.zeros(N), np.zeros(N)
     Fs, xs = np.zeros((N, 3 * k)), np.zeros((N, n))
+    slips, spins = np.zeros((N, k, 2)), np.zeros((N, k))
     counts = np.zeros(3, dtype=np.int64)
     kern(fc, tuple(fas), kc, tuple(kas), tuple(sws), with_kin, float(sp.prep.offset), codes, objs, Fs, fvals, xs,
-         kvals, counts)
+         kvals, counts, sp.Bt, sp.Dz, sp.at, sp.cz, slips, spins)
     sp.stats["shortcut"] += int(counts[1])
     sp.stats["certificate"] += int(counts[2])
     out = []
@@ -124,13 +125,19 @@ def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution
             sp.cache_force[fr] = PartSolution("infeasible", math.inf, None, None, "certificate")
             out.append(_failed(modes, k, "infeasible"))
             continue
-        fs = sp.cache_force[fr] = PartSolution("solved", float(fvals[i]) + sp.cf, Fs[i].copy(), zk, "shortcut")
-        if with_kin[i]:
-            ks = sp.cache_kin[kr] = PartSolution("solved", float(kvals[i]), xs[i].copy(), zk, "shortcut")
-        else:
+        fs = sp.cache_force[fr] = PartSolution("solved", float(fvals[i]) + sp.cf, Fs[i], zk, "shortcut")
+        if not with_kin[i]:
             ks = sp.cache_kin[kr]
-        out.append(sp.assemble(modes, np.zeros((k, 2)), ks, fs, unloaded) if ks.status == "solved"
-                   else _failed(modes, k, ks.status))
+            out.append(sp.assemble(modes, np.zeros((k, 2)), ks, fs, unloaded) if ks.status == "solved"
+                       else _failed(modes, k, ks.status))
+            continue
+        ks = sp.cache_kin[kr] = PartSolution("solved", float(kvals[i]), xs[i], zk, "shortcut")
+        dirs = np.zeros((k, 2))
+        for j in unloaded:  # as SplitStep.assemble: an unloaded contact's direction is its slip's
+            nv = math.sqrt(slips[i, j] @ slips[i, j])
+            dirs[j] = slips[i, j] / nv if nv > 1e-15 else (1.0, 0.0)
+        out.append(StepSolution(modes, dirs, "solved", float(objs[i]), xs[i, :n].copy(), Fs[i].reshape(k, 3),
+                                slips[i], spins[i], None, (ks, fs)))
     return out
 
 

@@ -17,7 +17,8 @@ a user can cause is a :class:`HandplanError`.
 # Deliberate repetitions (what the `duplicates` tool still pairs in handplan/, each kept on purpose):
 # - step/_kernels.py with itself and with step/active_set.py, step/force_qp.py: the compiled kernels mirror the
 #   Python solvers line for line (the Python solver is their reference and their fallback), and the small dense
-#   loops (A @ B, A.T @ B...) are written out for Numba;
+#   loops (A @ B, A.T @ B...) are written out for Numba; its _search mirrors step/selection.py's two Newton
+#   refinements (off and on the equilibrium's manifold), which share their step rule;
 # - step/contact_modes/*.py: one class a mode, each declaring the same attributes (code, name, saved, roles);
 # - step/split_force.py ~ step/split_kinematic.py: the split step's attributes each part reads, declared for mypy;
 # - step/objectives.py: the block-norm terms, one class a term, each naming its block;

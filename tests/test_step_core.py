@@ -216,6 +216,38 @@ def test_compiled_search_equals_the_python_search(preset_states):
     assert all(v > 0 for v in used.values()), used
 
 
+def test_a_search_point_for_the_python_fallbacks_keeps_the_python_decisions(monkeypatch):
+    """When an evaluation inside the compiled search needs a Python fallback (the force QP's DAQP: on about
+    a quarter of min-force's steps), that point is solved by the Python parts and the search runs again
+    with its answer (split_search._Memo): on 60 recorded steps the selection with it equals the Python
+    selection (modes, objectives to 1e-12, evaluation counts), and the memo path really ran."""
+    from handplan.step import _kernels, split_search
+    pl, states = _states("min-force", steps=tuple(range(60)))
+    added = [0]
+    add = split_search._Memo.add
+
+    def counting(self, th, sol):
+        added[0] += 1
+        return add(self, th, sol)
+
+    monkeypatch.setattr(split_search._Memo, "add", counting)
+    names = ("search", "eval_batch")
+    kerns = {n: _kernels.get(n) for n in names}
+    fast, slow = ModeSelector(pl.step_qp, "general"), ModeSelector(pl.step_qp, "general")
+    try:
+        for step in range(60):
+            a = fast.select(pl.step_qp.prepare(states[step]))
+            _kernels._compiled.update({n: None for n in names})
+            b = slow.select(pl.step_qp.prepare(states[step]))
+            _kernels._compiled.update(kerns)
+            assert a.best.modes == b.best.modes, step
+            assert abs(a.best.objective - b.best.objective) <= 1e-12 * max(1.0, abs(b.best.objective)), step
+            assert a.evaluated == b.evaluated, step
+    finally:
+        _kernels._compiled.update(kerns)
+    assert added[0] > 0
+
+
 def test_kinematic_rows_equal_the_rows_written_from_the_state(preset_states):
     """The kinematic QP's rows of every role assignment (gathered from the step's unit-scaled candidate rows
     by a per-role template) equal the rows written here from the state: contact maintenance

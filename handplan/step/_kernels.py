@@ -1550,6 +1550,31 @@ def _kin_rows_common(maint, maint_rhs, B, D, a, c, ns):
     return Su, bu, Sp, rhs
 
 
+def _eval_memo(fd, kd, sw, th, offset, counts, memo, abort_th):
+    """:func:`_eval_point` in the search, first looking ``th`` up in ``memo`` (the points the Python parts
+    evaluated for an earlier, stopped run: ``(angles, codes, objectives, F, force values, force
+    gradients, x, kinematic values, kinematic gradients, count)``); a point for the Python parts leaves
+    its angles in ``abort_th``."""
+    mth, mcode, mobj, mF, mfv, mfg, mx, mkv, mkg, nm = memo
+    for r in range(nm[0]):
+        same = True
+        for a in range(th.shape[0]):
+            if mth[r, a] != th[a]:
+                same = False
+                break
+        if same:
+            counts[0] += 1
+            if mcode[r] == 1:
+                return 1, mobj[r], mF[r].copy(), mfv[r], mfg[r].copy(), mx[r].copy(), mkv[r], mkg[r].copy()
+            k = th.shape[0]
+            return 0, np.inf, np.zeros(0), 0.0, np.zeros(k), np.zeros(0), 0.0, np.zeros(k)
+    out = _eval_point(fd, kd, sw, th, offset, counts, True)
+    if out[0] < 0:
+        for a in range(th.shape[0]):
+            abort_th[a] = th[a]
+    return out
+
+
 def _wrapped_max(a, b, idx):
     """``max |angle(exp(i (a - b)))|`` over the angles ``idx``: the largest difference modulo a turn."""
     out = 0.0
@@ -1579,15 +1604,16 @@ def _tangent_of(md, th, idx):
     return T
 
 
-def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations, offset, counts):
+def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations, offset, counts, memo, abort_th):
     """:meth:`handplan.step.selection.ModeSelector._directions` for a split step, compiled: the deficit of
     the equilibrium (``rank``: the rolling contacts' columns'), the starts (projected onto the
     equilibrium's manifold when the deficit is positive), the coarse scan, then Newton
     (:meth:`~handplan.step.selection.ModeSelector._newton`, or along the manifold,
     :meth:`~handplan.step.selection.ModeSelector._newton_manifold`), every evaluation by
     :func:`_eval_point`. ``(code, angles, objective, F, force value, force gradient, x, kinematic value,
-    kinematic gradient, the smallest objective evaluated)``: code 1 found, 0 none feasible, -1 a case for
-    the Python search (the working sets and the Farkas vector in ``sw`` are then not to be kept)."""
+    kinematic gradient, the smallest objective evaluated)``: code 1 found, 0 none feasible, -1 a point for
+    the Python parts (its angles in ``abort_th``; :func:`_eval_memo` then takes their answer from ``memo``
+    when the search runs again)."""
     P, wp, Wst, mu, sl, scale = md
     k = th_slip.shape[0]
     none = np.zeros(0)
@@ -1622,7 +1648,7 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
     bF, bfv, bfg, bx, bkv, bkg = none, 0.0, zk, none, 0.0, zk
     cand_min = np.inf
     for s in range(pts.shape[0]):
-        code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, pts[s], offset, counts, True)
+        code, obj, F, fv, fg, x, kv, kg = _eval_memo(fd, kd, sw, pts[s], offset, counts, memo, abort_th)
         if code < 0:
             return fail
         if code == 1:
@@ -1636,7 +1662,7 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
             for j in range(1, scan):
                 th = base.copy()
                 th[i] = base[i] + 2 * np.pi * j / scan
-                code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, th, offset, counts, True)
+                code, obj, F, fv, fg, x, kv, kg = _eval_memo(fd, kd, sw, th, offset, counts, memo, abort_th)
                 if code < 0:
                     return fail
                 if code == 1:
@@ -1681,7 +1707,7 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
                 th2 = th.copy()
                 for a in range(m):
                     th2[idx[a]] = th[idx[a]] + step[a]
-                code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, th2, offset, counts, True)
+                code, obj, F, fv, fg, x, kv, kg = _eval_memo(fd, kd, sw, th2, offset, counts, memo, abort_th)
                 if code < 0:
                     return fail
                 if code == 1:
@@ -1734,7 +1760,7 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
                 th2[idx[a]] = th[idx[a]] + Ts[a]
             ok, th2 = _project(P, wp, Wst, mu, sl, th2, idx, scale, 12)
             if ok:
-                code, obj, F, fv, fg, x, kv, kg = _eval_point(fd, kd, sw, th2, offset, counts, True)
+                code, obj, F, fv, fg, x, kv, kg = _eval_memo(fd, kd, sw, th2, offset, counts, memo, abort_th)
                 if code < 0:
                     return fail
                 if code == 1:
@@ -1831,8 +1857,8 @@ def get(name: str) -> Callable | None:
                            "_kkt_eliminating", "_dual_shift", "_default_face", "_face_size", "_most_violated",
                            "_active_set", "_svd_thin", "_eq_residual", "_nnls", "_edge_farkas", "_wrench_cert",
                            "_force_faces", "_sector", "_onto", "_release", "_force_part",
-                           "_kin_shortcut", "_sign_cert", "_eval_point", "_eval_batch", "_kin_rows_common",
-                           "_wrapped_max", "_project", "_tangent_of"):
+                           "_kin_shortcut", "_sign_cert", "_eval_point", "_eval_memo", "_eval_batch",
+                           "_kin_rows_common", "_wrapped_max", "_project", "_tangent_of"):
                 if not hasattr(g[helper], "py_func"):
                     g[helper] = jit(g[helper])
             f = g["_" + name]

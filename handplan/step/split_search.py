@@ -10,8 +10,10 @@ twice that again. :func:`compiled_search` runs the whole search in the kernel
 :func:`handplan.step._kernels._search`: the same starts, scan, Newton steps, projections, tangents and
 acceptance tests as the Python search, every evaluation by the parts' compiled shortcuts from the same
 cached data, working sets and Farkas vector. When an evaluation needs one of the parts' Python fallbacks
-(a shortcut that does not verify), the kernel stops and the Python search runs instead, from the working
-sets it had before: the answer is the Python search's, to rounding (sums in the kernel's order rather than
+(a shortcut that does not verify), the kernel stops there; that point is solved by the Python parts, from
+the working sets the run had reached, and the search runs again with its answer in a memo (the points
+before it are the same, so is every decision); after :data:`_MEMO_ROWS` such points the Python search
+runs instead. The answer is the Python search's, to rounding (sums in the kernel's order rather than
 BLAS's).
 
 :func:`compiled_batch` does the same for the assignments that the selection evaluates first and whose
@@ -25,7 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -42,7 +44,9 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
                     scan: int, newton_iterations: int) -> tuple[StepSolution | None, np.ndarray, int, float] | None:
     """``(best solution or None, its angles, evaluations, smallest objective evaluated)`` of the search,
     or ``None`` when the Python search is to run (no Numba, a recording hook, bounds that cannot hold, a
-    force floor that no force can meet, or an evaluation the compiled shortcuts did not verify)."""
+    force floor that no force can meet, or more than :data:`_MEMO_ROWS` points that the compiled shortcuts
+    did not verify). Each such point is solved by :meth:`SplitStep.solve` (the parts' Python fallbacks)
+    and the search runs again with its answer."""
     kern = _kernels.get("search")
     if kern is None or sp.on_part is not None or sp.bad_bounds:
         return None
@@ -54,29 +58,79 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
         return None
     fc, kc = _step_data(sp, 0 if K_SLIDE not in kr else kr.count(K_SLIDE))
     ka = _kinematic_of(sp, kr)
-    sw, fws, kws, cert = _working_sets(sp, fr, kr)
     P, wp, rank, _, sl_arr = sp._projector(modes)
     md = (P, wp, sp.Wstack, float(sp.sq.mu), sl_arr, max(1.0, float(np.linalg.norm(st.wrench))))
-    counts = np.zeros(3, dtype=np.int64)
-    code, th, _, F, fval, fgrad, x, kval, kgrad, cand_min = kern(
-        fc + fa, kc + ka, md, sw, np.array(starts, dtype=float).reshape(len(starts), k),
-        np.asarray(th_slip, dtype=float), np.asarray(L, dtype=np.int64), rank, int(scan), int(newton_iterations),
-        float(sp.prep.offset), counts)
-    if code < 0:
+    starts_a = np.array(starts, dtype=float).reshape(len(starts), k)
+    memo = _Memo(k, 3 * k, st.n + len(fa[3]))
+    for _ in range(_MEMO_ROWS + 1):
+        sw = _working_sets(sp, fr, kr)[0]
+        counts = np.zeros(3, dtype=np.int64)
+        abort_th = np.zeros(k)
+        code, th, _, F, fval, fgrad, x, kval, kgrad, cand_min = kern(
+            fc + fa, kc + ka, md, sw, starts_a, np.asarray(th_slip, dtype=float), np.asarray(L, dtype=np.int64),
+            rank, int(scan), int(newton_iterations), float(sp.prep.offset), counts, memo.arrays, abort_th)
+        if code >= 0:
+            break
+        # a point for the Python parts' fallbacks: solved there from the working sets the run had reached,
+        # then the search runs again with its answer (the same points before it, the same decisions)
+        _commit(sp, fr, kr, sw)
+        if not memo.add(abort_th, sp.solve(modes, np.column_stack((np.cos(abort_th), np.sin(abort_th))))):
+            return None  # more such points than the memo holds: the Python search
+    else:
         return None
     _commit(sp, fr, kr, sw)
     sp.stats["shortcut"] += int(counts[1])
     sp.stats["certificate"] += int(counts[2])
     if code == 0:
         return None, th, int(counts[0]), float(cand_min)
-    dirs = np.zeros((k, 2))
-    for i in fa[3]:
-        c, s_ = np.cos(th[i]), np.sin(th[i])
-        nd = np.sqrt(c * c + s_ * s_)
-        dirs[i] = (c / nd, s_ / nd)
+    dirs = _unit_dirs(th, fa[3])
     ks = PartSolution("solved", float(kval), x, kgrad, "shortcut")
     fs = PartSolution("solved", float(fval) + sp.cf, F, fgrad, "shortcut")
     return sp.assemble(modes, dirs, ks, fs, unloaded), th, int(counts[0]), float(cand_min)
+
+
+#: Points of one search that may need the Python parts before the Python search takes over.
+_MEMO_ROWS = 4
+
+
+class _Memo:
+    """The answers of the points of a search that the Python parts solved (:func:`_kernels._eval_memo`)."""
+
+    def __init__(self, k: int, nf: int, nx: int):
+        R = _MEMO_ROWS
+        self.arrays = (np.zeros((R, k)), np.zeros(R, dtype=np.int64), np.zeros(R), np.zeros((R, nf)), np.zeros(R),
+                       np.zeros((R, k)), np.zeros((R, nx)), np.zeros(R), np.zeros((R, k)), np.zeros(1, dtype=np.int64))
+
+    def add(self, th: np.ndarray, sol: StepSolution) -> bool:
+        """Keep the answer ``sol`` at the angles ``th``; ``False`` when the memo is full or the answer does
+        not fit (a solution without its two parts)."""
+        mth, mcode, mobj, mF, mfv, mfg, mx, mkv, mkg, nm = self.arrays
+        r = int(nm[0])
+        if r >= _MEMO_ROWS:
+            return False
+        mth[r] = th
+        mcode[r] = 0
+        if sol.status == "solved":
+            if sol.qp is not None or not isinstance(sol.solution, tuple):  # the split's parts, not a joint QP's
+                return False
+            ks, fs = cast("tuple[PartSolution, PartSolution]", sol.solution)
+            if ks.x is None or fs.x is None or ks.grad is None or fs.grad is None or len(ks.x) != mx.shape[1]:
+                return False
+            mcode[r], mobj[r] = 1, sol.objective
+            mF[r], mfv[r], mfg[r] = fs.x, fs.value, fs.grad
+            mx[r], mkv[r], mkg[r] = ks.x, ks.value, ks.grad
+        nm[0] = r + 1
+        return True
+
+
+def _unit_dirs(th: np.ndarray, sliding: np.ndarray) -> np.ndarray:
+    """The unit slip directions (k, 2) of the sliding contacts at the angles ``th`` (zero elsewhere)."""
+    dirs = np.zeros((len(th), 2))
+    for i in sliding:
+        c, s_ = np.cos(th[i]), np.sin(th[i])
+        nd = np.sqrt(c * c + s_ * s_)
+        dirs[i] = (c / nd, s_ / nd)
+    return dirs
 
 
 def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution] | None:

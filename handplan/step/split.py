@@ -86,6 +86,9 @@ class SplitStep(KinematicPart, ForcePart):
         self._force_static: dict = {}  # force roles -> (pyramid kinds, ray flags, sliding flags)
         self._static_last: tuple | None = None  # (objective and rows, what begin() takes from them alone)
         self._roles: dict = {}  # modes -> (kinematic roles, force roles, sliding, unloaded contacts)
+        #: ``[searches finished with points from the Python fallbacks, searches those sent to Python]``
+        #: (:func:`handplan.step.split_search.compiled_search` uses its memo while the first keeps up)
+        self.memo_record = [0, 0]
         self.stats = {"shortcut": 0, "proxsuite": 0, "daqp": 0, "nearest": 0, "certificate": 0, "phase1": 0,
                       "failed": 0}
         self.prep = None  # type: ignore[assignment]  # a Prepared once begin() ran; the parts run after it
@@ -95,6 +98,7 @@ class SplitStep(KinematicPart, ForcePart):
         self.on_part = None
 
     def reset(self) -> None:
+        self.memo_record = [0, 0]
         self._ws.clear()
         self._prox.clear()
         self._farkas.clear()

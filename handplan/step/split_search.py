@@ -13,8 +13,9 @@ cached data, working sets and Farkas vector. When an evaluation needs one of the
 (a shortcut that does not verify), the kernel stops there; that point is solved by the Python parts, from
 the working sets the run had reached, and the search runs again with its answer in a memo (the points
 before it are the same, so is every decision); after :data:`_MEMO_ROWS` such points the Python search
-runs instead. The answer is the Python search's, to rounding (sums in the kernel's order rather than
-BLAS's).
+runs instead, and so it does at once while more searches have ended that way than with the memo
+(``SplitStep.memo_record``, deterministic: it depends on the steps planned). The answer is the Python
+search's, to rounding (sums in the kernel's order rather than BLAS's).
 
 :func:`compiled_batch` does the same for the assignments that the selection evaluates first and whose
 parts depend on no angle, all-rolling and each sliding set's relaxation (:func:`handplan.step._kernels.
@@ -62,6 +63,8 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
     md = (P, wp, sp.Wstack, float(sp.sq.mu), sl_arr, max(1.0, float(np.linalg.norm(st.wrench))))
     starts_a = np.array(starts, dtype=float).reshape(len(starts), k)
     memo = _Memo(k, 3 * k, st.n + len(fa[3]))
+    keys = (("force", fr), ("kin", kr))
+    before = ({key: sp._ws.get(key) for key in keys}, sp._farkas.get(fr))  # for the Python search, if it runs
     for _ in range(_MEMO_ROWS + 1):
         sw = _working_sets(sp, fr, kr)[0]
         counts = np.zeros(3, dtype=np.int64)
@@ -70,13 +73,24 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
             fc + fa, kc + ka, md, sw, starts_a, np.asarray(th_slip, dtype=float), np.asarray(L, dtype=np.int64),
             rank, int(scan), int(newton_iterations), float(sp.prep.offset), counts, memo.arrays, abort_th)
         if code >= 0:
+            if memo.count():
+                sp.memo_record[0] += 1
             break
+        if memo.full() or sp.memo_record[1] > sp.memo_record[0] + 2:
+            # more such points than the memo holds, or (on a task where searches meet more of them than it
+            # holds more often than not: five contacts) no memo: the Python search, from the state before
+            if memo.full():
+                sp.memo_record[1] += 1
+            _restore(sp, fr, before)  # the Python search starts where this search started
+            return None
         # a point for the Python parts' fallbacks: solved there from the working sets the run had reached,
         # then the search runs again with its answer (the same points before it, the same decisions)
         _commit(sp, fr, kr, sw)
         if not memo.add(abort_th, sp.solve(modes, np.column_stack((np.cos(abort_th), np.sin(abort_th))))):
-            return None  # more such points than the memo holds: the Python search
+            _restore(sp, fr, before)
+            return None
     else:
+        _restore(sp, fr, before)
         return None
     _commit(sp, fr, kr, sw)
     sp.stats["shortcut"] += int(counts[1])
@@ -89,8 +103,10 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
     return sp.assemble(modes, dirs, ks, fs, unloaded), th, int(counts[0]), float(cand_min)
 
 
-#: Points of one search that may need the Python parts before the Python search takes over.
-_MEMO_ROWS = 4
+#: Points of one search that may need the Python parts before the Python search takes over (each costs a
+#: run of the search again: measured best at 2 on the paper's task, where such a search meets 1.6 on average;
+#: with five contacts, where a third of the force QPs need DAQP, more would cost more than the Python search).
+_MEMO_ROWS = 2
 
 
 class _Memo:
@@ -100,6 +116,12 @@ class _Memo:
         R = _MEMO_ROWS
         self.arrays = (np.zeros((R, k)), np.zeros(R, dtype=np.int64), np.zeros(R), np.zeros((R, nf)), np.zeros(R),
                        np.zeros((R, k)), np.zeros((R, nx)), np.zeros(R), np.zeros((R, k)), np.zeros(1, dtype=np.int64))
+
+    def full(self) -> bool:
+        return self.count() >= _MEMO_ROWS
+
+    def count(self) -> int:
+        return int(self.arrays[-1][0])
 
     def add(self, th: np.ndarray, sol: StepSolution) -> bool:
         """Keep the answer ``sol`` at the angles ``th``; ``False`` when the memo is full or the answer does
@@ -269,6 +291,20 @@ def _commit(sp: SplitStep, fr: tuple, kr: tuple, sw: tuple) -> None:
     if khas[0]:
         sp._ws[("kin", kr)] = (wck, wbk)
     if chas[0]:
+        sp._farkas[fr] = cert
+
+
+def _restore(sp: SplitStep, fr: tuple, before: tuple[dict, np.ndarray | None]) -> None:
+    """Put back the working sets and Farkas vector a search started from."""
+    ws, cert = before
+    for key, value in ws.items():
+        if value is None:
+            sp._ws.pop(key, None)
+        else:
+            sp._ws[key] = value
+    if cert is None:
+        sp._farkas.pop(fr, None)
+    else:
         sp._farkas[fr] = cert
 
 

@@ -619,6 +619,7 @@ def unframed_border(img: np.ndarray, width: int = 3) -> dict:
             "right": int(scene[40:, w - width:].sum()), "top": int(scene[:width, 340:760].sum())}
 
 
+@pytest.mark.slow  # a Chromium screenshot of two states of every shipped scenario: about 26 s
 @needs_chromium
 def test_every_shipped_scenario_is_framed(shipped_plans, tmp_path):
     for name, path in shipped_plans.items():

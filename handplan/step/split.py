@@ -64,7 +64,15 @@ from handplan.step.force_qp import facet_normals
 from handplan.step.joint_qp import Prepared, StepQP, StepSolution, pyramid_edges
 from handplan.step.split_force import ForcePart, _farkas_holds, _farkas_vector, _wrench_certificate  # noqa: F401
 from handplan.step.split_kinematic import KinematicPart
-from handplan.step.split_parts import _BIG, _FORCE_ROLE, _KIN_ROLE, RELAXED_FACETS, PartSolution, _unit_rows  # noqa: F401
+from handplan.step.split_parts import (  # noqa: F401
+    _BIG,
+    _FORCE_ROLE,
+    _KIN_ROLE,
+    RELAXED_FACETS,
+    PartSolution,
+    _unit_rows,
+    unloaded_directions,
+)
 from handplan.step.split_search import compiled_batch, compiled_search
 
 
@@ -253,9 +261,7 @@ class SplitStep(KinematicPart, ForcePart):
         spin = st.c[:, 2] - st.D[:, 2, :] @ qdot
         force = fs.x.reshape(k, 3)
         obj = ks.value + fs.value + self.prep.offset
-        for i in unloaded:
-            nv = math.sqrt(slip[i].dot(slip[i]))
-            dirs[i] = slip[i] / nv if nv > 1e-15 else (1.0, 0.0)
+        unloaded_directions(dirs, slip, unloaded)
         sol = StepSolution(modes, dirs, "solved", obj, qdot.copy(), force, slip, spin, None, (ks, fs))
         return sol
 
@@ -360,8 +366,8 @@ class SplitStep(KinematicPart, ForcePart):
         :math:`P_\perp` projects off the columns of its rolling (and relaxed) contacts, of that rank."""
         key = tuple(int(m) for m in modes)
         proj = self._perp.get(key)
-        kern = _kernels.get("projector")
-        if proj is None and kern is not None:
+        kern = _kernels.get("projector") if proj is None else None
+        if kern is not None:
             held = np.array([i for i, m in enumerate(key) if m in (ROLL, PURE_ROLL, RELAXED)], dtype=np.int64)
             P, wp, rank = kern(self.Wstack, held, self.prep.state.wrench)
             sl = [i for i, m in enumerate(key) if m == SLIDE]

@@ -3,6 +3,8 @@ role, a part's solution, the unit scaling of rows."""
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -44,3 +46,12 @@ def _unit_rows(M: np.ndarray, *vecs: np.ndarray) -> tuple[np.ndarray, ...]:
     nr = np.sqrt(np.einsum("ij,ij->i", M, M))
     nr[nr < 1e-12] = 1.0
     return (M / nr[:, None], *[np.where(np.abs(v) < _BIG, v / nr, v) for v in vecs], nr)
+
+
+def unloaded_directions(dirs: np.ndarray, slip: np.ndarray, unloaded: Sequence[int]) -> np.ndarray:
+    """``dirs`` (k, 2) with each unloaded contact's slip direction set to its slip's (``(1, 0)`` where it
+    does not slip): complementarity holds for any direction there, and the saved plan reports the slip's."""
+    for i in unloaded:
+        nv = math.sqrt(slip[i].dot(slip[i]))
+        dirs[i] = slip[i] / nv if nv > 1e-15 else (1.0, 0.0)
+    return dirs

@@ -35,7 +35,7 @@ import numpy as np
 from handplan.step import _kernels
 from handplan.step.contact_modes import K_SLIDE
 from handplan.step.joint_qp import StepSolution
-from handplan.step.split_parts import PartSolution
+from handplan.step.split_parts import PartSolution, unloaded_directions
 
 if TYPE_CHECKING:
     from handplan.step.split import SplitStep
@@ -66,7 +66,7 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
     keys = (("force", fr), ("kin", kr))
     before = ({key: sp._ws.get(key) for key in keys}, sp._farkas.get(fr))  # for the Python search, if it runs
     for _ in range(_MEMO_ROWS + 1):
-        sw = _working_sets(sp, fr, kr)[0]
+        sw = _working_sets(sp, fr, kr)
         counts = np.zeros(3, dtype=np.int64)
         abort_th = np.zeros(k)
         code, th, _, F, fval, fgrad, x, kval, kgrad, cand_min = kern(
@@ -178,7 +178,7 @@ def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution
             return None
         fas.append(fa)
         kas.append(_kinematic_of(sp, kr))
-        sws.append(_working_sets(sp, fr, kr)[0])
+        sws.append(_working_sets(sp, fr, kr))
     with_kin = np.array([r[0] not in sp.cache_kin for r in roles], dtype=np.bool_)
     fc, kc = _step_data(sp, 0)
     N = len(assignments)
@@ -208,10 +208,7 @@ def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution
                        else _failed(modes, k, ks.status))
             continue
         ks = sp.cache_kin[kr] = PartSolution("solved", float(kvals[i]), xs[i], zk, "shortcut")
-        dirs = np.zeros((k, 2))
-        for j in unloaded:  # as SplitStep.assemble: an unloaded contact's direction is its slip's
-            nv = math.sqrt(slips[i, j] @ slips[i, j])
-            dirs[j] = slips[i, j] / nv if nv > 1e-15 else (1.0, 0.0)
+        dirs = unloaded_directions(np.zeros((k, 2)), slips[i], unloaded)
         out.append(StepSolution(modes, dirs, "solved", float(objs[i]), xs[i, :n].copy(), Fs[i].reshape(k, 3),
                                 slips[i], spins[i], None, (ks, fs)))
     return out
@@ -259,9 +256,9 @@ def _kinematic_of(sp: SplitStep, kr: tuple) -> tuple:
     return data[0], data[1], data[12], data[13]
 
 
-def _working_sets(sp: SplitStep, fr: tuple, kr: tuple) -> tuple[tuple, tuple, tuple, np.ndarray]:
+def _working_sets(sp: SplitStep, fr: tuple, kr: tuple) -> tuple:
     """Copies of an assignment's kept working sets and Farkas vector, with flags of whether they were
-    kept, in the kernels' layout."""
+    kept, in the kernels' layout (its kinematic data made first: :func:`_kinematic_of`)."""
     k = len(fr)
     ws = sp._ws.get(("force", fr))
     if ws is None:
@@ -277,9 +274,8 @@ def _working_sets(sp: SplitStep, fr: tuple, kr: tuple) -> tuple[tuple, tuple, tu
         kws = (kws0[0].astype(np.int64), kws0[1].astype(np.int64))
     cert0 = sp._farkas.get(fr)
     cert = np.zeros(6) if cert0 is None else np.array(cert0, dtype=float)
-    sw = (fws[0], fws[1], fws[2], np.array([ws is not None]), cert, np.array([cert0 is not None]), kws[0], kws[1],
-          np.array([kws0 is not None]))
-    return sw, fws, kws, cert
+    return (fws[0], fws[1], fws[2], np.array([ws is not None]), cert, np.array([cert0 is not None]), kws[0], kws[1],
+            np.array([kws0 is not None]))
 
 
 def _commit(sp: SplitStep, fr: tuple, kr: tuple, sw: tuple) -> None:

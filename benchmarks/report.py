@@ -22,7 +22,7 @@ TARGET_REL = 1e-6  # objective excess over the exact reference and over the best
 TARGET_ROLLING = 0.3e-3  # rolling and pure-rolling step, median
 TARGET_CONTACTS = 5.0  # 5-contact step over the 3-contact step
 
-PATHS = ("shortcut", "proxsuite", "daqp", "nearest", "certificate", "phase1", "failed")
+PATHS = ("shortcut", "proxsuite", "dual", "daqp", "nearest", "certificate", "phase1", "failed")
 
 
 def write_csv(path: Path, rows: list[dict]):
@@ -371,12 +371,15 @@ def _paths_section(results) -> list[str]:
     L.append("Which path solved each part QP of the split step (`handplan/step/split.py`): `shortcut` = the "
              "verified active-set solve (`handplan/step/active_set.py`, the force QP on the pyramids' faces in "
              "`handplan/step/force_qp.py`) from the part's last working set; `proxsuite` = ProxSuite warm-started per "
-             "part and assignment (kinematic parts only), its working set then verified; `daqp` = DAQP, "
+             "part and assignment (kinematic parts only), its working set then verified; `dual` = the dual "
+             "active-set method of Goldfarb and Idnani on the equilibrium's null space (compiled: "
+             "`handplan/step/_kernels.py`, `_force_dual`), for a force part the faces do not decide: solved with "
+             "its KKT conditions checked, or infeasible by a checked dual ray; `daqp` = DAQP, "
              "verified the same way; `certificate` = infeasible by a Farkas vector (non-negative least squares "
              "on the equilibrium, cached per assignment and re-checked first; for a force part that the shortcut "
              "did not verify, tried before DAQP) or by the force floor of an unloaded contact; `phase1` = "
              "infeasible by the phase-1 least-squares QP; `failed` = none of them. A kinematic part falls back "
-             "to ProxSuite, DAQP, then phase 1; a force part to a certificate, DAQP, then phase 1; the hook "
+             "to ProxSuite, DAQP, then phase 1; a force part to a certificate, the dual method, DAQP, then phase 1; the hook "
              "records the path that decided each part. Counts from "
              "`selector.split.stats` over every step of each general-mode run (parts taken from the core's "
              "per-step cache are not counted):\n")

@@ -264,7 +264,7 @@ def test_suite_runs_on_a_tiny_test_set(tmp_path):
     problems = load_testsets(out / "testset")
     assert len(problems) > 10
     assert {key_kind(pr.meta["key"]) for pr in problems} == {"kinematic", "force"}
-    paths = {"shortcut", "proxsuite", "daqp", "nearest", "certificate", "phase1", "failed", "infeasible"}
+    paths = {"shortcut", "proxsuite", "dual", "daqp", "nearest", "certificate", "phase1", "failed", "infeasible"}
     for pr in problems:
         assert pr.meta["handplan_attempts"] in paths, pr.meta
         n = pr.qp.H.shape[0]

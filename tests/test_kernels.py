@@ -169,8 +169,8 @@ def test_force_kernel_calls_an_unbalanceable_wrench_infeasible():
                                E, Nn, E, Nn, np.zeros((k, 3)), np.zeros(k, dtype=np.bool_),
                                np.zeros((0, 3 * k)), np.zeros(0), np.zeros(0), np.zeros(k, dtype=np.int64),
                                np.zeros(k, dtype=np.int64), np.zeros(0, dtype=np.int64), True, 12, 1e-9, 1e-9,
-                               np.zeros(6), False)
-        assert status in (_kernels.INFEASIBLE, _kernels.FARKAS)
+                               np.zeros(6), False, True)
+        assert status in (_kernels.INFEASIBLE, _kernels.FARKAS, _kernels.DUAL_INFEASIBLE)
         if status == _kernels.FARKAS:
             found += 1
             # y proves it: y^T W_i g >= 0 for every edge g, y^T w < 0 (recomputed here)

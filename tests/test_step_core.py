@@ -217,10 +217,11 @@ def test_compiled_search_equals_the_python_search(preset_states):
 
 
 def test_a_search_point_for_the_python_fallbacks_keeps_the_python_decisions(monkeypatch):
-    """When an evaluation inside the compiled search needs a Python fallback (the force QP's DAQP: on about
-    a quarter of min-force's steps), that point is solved by the Python parts and the search runs again
-    with its answer (split_search._Memo): on 60 recorded steps the selection with it equals the Python
-    selection (modes, objectives to 1e-12, evaluation counts), and the memo path really ran."""
+    """When an evaluation inside the compiled search needs a Python fallback (with the dual method off, the
+    force QP's DAQP: on about a quarter of min-force's steps), that point is solved by the Python parts and
+    the search runs again with its answer (split_search._Memo): on 60 recorded steps the selection with it
+    equals the Python selection (modes, objectives to 1e-12, evaluation counts), and the memo path really
+    ran."""
     from handplan.step import _kernels, split_search
     pl, states = _states("min-force", steps=tuple(range(60)))
     added = [0]
@@ -234,6 +235,7 @@ def test_a_search_point_for_the_python_fallbacks_keeps_the_python_decisions(monk
     names = ("search", "eval_batch")
     kerns = {n: _kernels.get(n) for n in names}
     fast, slow = ModeSelector(pl.step_qp, "general"), ModeSelector(pl.step_qp, "general")
+    fast.split.dual_method = slow.split.dual_method = False
     try:
         for step in range(60):
             a = fast.select(pl.step_qp.prepare(states[step]))
@@ -246,6 +248,75 @@ def test_a_search_point_for_the_python_fallbacks_keeps_the_python_decisions(monk
     finally:
         _kernels._compiled.update(kerns)
     assert added[0] > 0
+
+
+def test_the_dual_method_decides_the_force_parts_the_faces_do_not(monkeypatch):
+    """The force parts that the face iteration does not decide (caught where the Python fallbacks start, with
+    the dual method off, on 60 min-force steps) are decided by the dual active-set method
+    (``_kernels._force_dual``): where Clarabel (at 1e-12, on the facet form) finds a solution meeting the
+    equilibrium to 1e-9, the method solves it, to the same objective (1e-7 relative), meeting the
+    equilibrium, the facets and the bounds itself; where it says infeasible, non-negative least squares
+    (SciPy) leaves the equilibrium a residual over the pyramids and rays. With the method on, the same steps
+    never reach the Python fallbacks, and the selection keeps the modes and objectives (1e-8) of the
+    selection without it."""
+    import scipy.optimize
+
+    from handplan.step import _kernels, split_force
+
+    pl, states = _states("min-force", steps=tuple(range(60)))
+    cases = []
+    fallback = split_force.ForcePart._force_fallback
+
+    def capture(self, roles, dirs, pyr, rays, A, b, Y):
+        pk, isray, _, aux, _ = self._force_step(roles)
+        cases.append((self._Hf_unit.copy(), self._gf_unit.copy(), self.Wstack.copy(), self.prep.state.wrench.copy(),
+                      pk, self._Nn[1], self._Nn[2], self._rays(aux, dirs), isray, self.Cf.copy(), self.lf.copy(),
+                      self.uf.copy(), self.force_problem(roles, dirs), self._G))
+        return fallback(self, roles, dirs, pyr, rays, A, b, Y)
+
+    monkeypatch.setattr(split_force.ForcePart, "_force_fallback", capture)
+    without, with_dual = ModeSelector(pl.step_qp, "general"), ModeSelector(pl.step_qp, "general")
+    without.split.dual_method = False
+    chosen = {}
+    for step in range(60):
+        chosen[step] = without.select(pl.step_qp.prepare(states[step])).best
+    assert len(cases) > 20, len(cases)
+    _kernels.get("force_part")  # compiles the helpers
+    verdicts = {"solved": 0, "infeasible": 0}
+    for (Hf, gf, W, w, pk, Nin, Nout, rays, isray, C, l, u, p, G) in cases:
+        k = len(pk)
+        fk, fj, wc = np.zeros(k, dtype=np.int64), np.zeros(k, dtype=np.int64), np.zeros(C.shape[0], dtype=np.int64)
+        status, F, _, _ = _kernels._force_dual(Hf, gf, W, w, pk, Nin, Nout, rays, isray, C, l, u, fk, fj, wc, 1e-9,
+                                               1e-9)
+        x = _solve_qpsolvers(p, "clarabel")
+        if x is not None and np.abs(p.A @ x - p.b).max() < 1e-9:
+            assert status == _kernels.VERIFIED, status
+            ref = 0.5 * x @ p.H @ x + p.g @ x
+            ours = 0.5 * F @ p.H @ F + p.g @ F
+            assert abs(ours - ref) <= 1e-7 * max(1.0, abs(ref)), (ours, ref)
+        if status == _kernels.VERIFIED:
+            verdicts["solved"] += 1
+            assert np.abs(p.A @ F - p.b).max() < 1e-8
+            assert np.all(p.C @ F >= p.l - 1e-8) and np.all(p.C @ F <= p.u + 1e-8)
+        else:
+            assert status == _kernels.INFEASIBLE, status
+            verdicts["infeasible"] += 1
+            cols = []  # the equilibrium over the pyramids' edges and the rays, in non-negative weights
+            for i in range(k):
+                for e in (G[pk[i]].T if pk[i] else [rays[i]] if isray[i] else []):
+                    col = np.zeros(3 * k)
+                    col[3 * i:3 * i + 3] = e
+                    cols.append(col)
+            _, residual = scipy.optimize.nnls(W @ np.array(cols).T, w)
+            assert residual > 1e-9 * max(1.0, np.abs(w).max()), residual
+    assert verdicts["solved"] > 0, verdicts
+    cases.clear()
+    for step in range(60):
+        best = with_dual.select(pl.step_qp.prepare(states[step])).best
+        assert best.modes == chosen[step].modes, step
+        assert abs(best.objective - chosen[step].objective) <= 1e-8 * max(1.0, abs(chosen[step].objective)), step
+    assert not cases, len(cases)
+    assert with_dual.split.stats["dual"] > 0 and with_dual.split.stats["daqp"] == 0, with_dual.split.stats
 
 
 def test_kinematic_rows_equal_the_rows_written_from_the_state(preset_states):

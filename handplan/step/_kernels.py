@@ -14,6 +14,9 @@ the cost (about 0.4 ms a force QP). The kernels here run the *common path* of th
 - ``force_faces``: the face iteration of :func:`handplan.step.force_qp.solve_force_qp` (same face
   updates, same acceptance tests), and ``force_part`` around it: the cached Farkas vector re-checked
   first, and a new one sought by non-negative least squares (Lawson-Hanson) when the faces do not verify;
+  then, for a part still undecided, the dual active-set method of Goldfarb and Idnani on the
+  equilibrium's null space (:func:`_force_dual`, which has no Python twin: its answer is checked by the
+  KKT conditions, and what it does not verify goes to the Python fallbacks, DAQP and the phase-1 QP);
 - ``active_set``: the working-set iteration of :func:`handplan.step.active_set.solve_active_set` (the
   kinematic QP), and ``kin_shortcut``, the whole kinematic part of an assignment around it (its slip
   columns, value and slip-angle gradient);
@@ -1317,9 +1320,407 @@ def _wrench_cert(y, W, w, pk, Gin, Gout, rays, isray):
 #: A force part proved infeasible by a new Farkas vector (returned in ``y``), or by the cached one.
 FARKAS, CACHED = 4, 5
 
+#: A force part solved (:data:`DUAL`) or proved infeasible (:data:`DUAL_INFEASIBLE`) by :func:`_force_dual`.
+DUAL, DUAL_INFEASIBLE = 7, 8
+
+
+def _face_of(F0, F1, F2, Nn, tol):
+    """The face of a pyramid (``Nn`` (N, 3) its inward facet normals) that holds the force (as
+    :func:`handplan.step.force_qp.classify`)."""
+    N = Nn.shape[0]
+    scale = np.sqrt(F0 * F0 + F1 * F1 + F2 * F2)
+    if scale < 1e-9:
+        return _APEX, 0
+    na = 0
+    a0 = -1
+    a1 = -1
+    for f in range(N):
+        if Nn[f, 0] * F0 + Nn[f, 1] * F1 + Nn[f, 2] * F2 <= tol * scale:
+            if na == 0:
+                a0 = f
+            elif na == 1:
+                a1 = f
+            na += 1
+    if na == 0:
+        return _INTERIOR, 0
+    if na == 1:
+        return _FACET, a0
+    if na == 2:
+        if (a0 + 1) % N == a1:
+            return _EDGE, a1
+        if (a1 + 1) % N == a0:
+            return _EDGE, a0
+    return _APEX, 0
+
+
+def _range_null(M, tol):
+    """For ``M`` (6, n): ``(R, s, Ur, Z, rank)`` with ``M = Ur diag(s) R^T`` over its rank (``R`` (n, rank)
+    orthonormal, ``Ur`` (6, rank)) and ``Z`` (n, n - rank) an orthonormal basis of its null space."""
+    m, n = M.shape
+    if n <= m:
+        U, sv, Vt = _svd_thin(M)
+        rank = 0
+        for a in range(n):
+            if sv[a] > tol * max(sv[0], 1e-300):
+                rank += 1
+        R = np.zeros((n, rank))
+        Ur = np.zeros((m, rank))
+        for a in range(rank):
+            for j in range(n):
+                R[j, a] = Vt[a, j]
+            for r in range(m):
+                Ur[r, a] = U[r, a]
+        Z = np.zeros((n, n - rank))
+        for a in range(n - rank):
+            for j in range(n):
+                Z[j, a] = Vt[rank + a, j]
+        return R, sv[:rank].copy(), Ur, Z, rank
+    U2, sv, Vt2 = _svd_thin(M.T.copy())  # M^T = U2 S Vt2: M = Vt2^T S U2^T
+    rank = 0
+    for a in range(m):
+        if sv[a] > tol * max(sv[0], 1e-300):
+            rank += 1
+    R = np.zeros((n, rank))
+    Ur = np.zeros((m, rank))
+    for a in range(rank):
+        for j in range(n):
+            R[j, a] = U2[j, a]
+        for r in range(m):
+            Ur[r, a] = Vt2[a, r]
+    # the null space: the unit vectors' parts off the range, orthonormalised (the largest first, twice)
+    Z = np.zeros((n, n - rank))
+    nb = 0
+    Q = np.zeros((n, n))
+    for a in range(rank):
+        for j in range(n):
+            Q[j, a] = R[j, a]
+    nq = rank
+    used = np.zeros(n, dtype=np.bool_)
+    while nb < n - rank:
+        best = -1.0
+        bj = -1
+        bv = np.zeros(n)
+        for e in range(n):
+            if used[e]:
+                continue
+            v = np.zeros(n)
+            v[e] = 1.0
+            for _rep in range(2):
+                for a in range(nq):
+                    d = 0.0
+                    for j in range(n):
+                        d += Q[j, a] * v[j]
+                    for j in range(n):
+                        v[j] -= d * Q[j, a]
+            nv = 0.0
+            for j in range(n):
+                nv += v[j] * v[j]
+            if nv > best:
+                best = nv
+                bj = e
+                bv = v
+        if bj < 0 or best < 1e-20:
+            break
+        used[bj] = True
+        nv = np.sqrt(best)
+        for j in range(n):
+            Q[j, nq] = bv[j] / nv
+            Z[j, nb] = bv[j] / nv
+        nq += 1
+        nb += 1
+    return R, sv[:rank].copy(), Ur, Z[:, :nb].copy(), rank
+
+
+def _dual_free(pk, isray, rays):
+    """``V`` (3k, nz): each contact's free force directions (the axes for a pyramid, the ray for a sliding
+    contact, none for an unloaded one), ``F = V z``."""
+    k = pk.shape[0]
+    nz = 0
+    for i in range(k):
+        if pk[i] != 0:
+            nz += 3
+        elif isray[i]:
+            nz += 1
+    V = np.zeros((3 * k, nz))
+    c0 = 0
+    for i in range(k):
+        if pk[i] != 0:
+            for a in range(3):
+                V[3 * i + a, c0 + a] = 1.0
+            c0 += 3
+        elif isray[i]:
+            for a in range(3):
+                V[3 * i + a, c0] = rays[i, a]
+            c0 += 1
+    return V
+
+
+def _dual_rows(pk, isray, Nin, Nout, CV, l, u):
+    """The inequality rows ``A z >= b`` over ``z``: the facets of each pyramid, each ray's normal force,
+    each finite side of a force bound (``CV = C V``); and the rows' norms."""
+    k = pk.shape[0]
+    nz, mi = CV.shape[1], CV.shape[0]
+    nrow = 0
+    for i in range(k):
+        nrow += Nin.shape[0] if pk[i] == 1 else Nout.shape[0] if pk[i] == 2 else 1 if isray[i] else 0
+    for r in range(mi):
+        nrow += (1 if l[r] > -_BIG else 0) + (1 if u[r] < _BIG else 0)
+    A = np.zeros((nrow, nz))
+    b = np.zeros(nrow)
+    j = 0
+    c0 = 0
+    for i in range(k):
+        if pk[i] != 0:
+            Nn = Nin if pk[i] == 1 else Nout
+            for f in range(Nn.shape[0]):
+                for a in range(3):
+                    A[j, c0 + a] = Nn[f, a]
+                j += 1
+            c0 += 3
+        elif isray[i]:
+            A[j, c0] = 1.0
+            j += 1
+            c0 += 1
+    for r in range(mi):
+        for side in range(2):
+            if (side == 0 and l[r] > -_BIG) or (side == 1 and u[r] < _BIG):
+                sg = 1.0 if side == 0 else -1.0
+                for a in range(nz):
+                    A[j, a] = sg * CV[r, a]
+                b[j] = l[r] if side == 0 else -u[r]
+                j += 1
+    norms = np.zeros(nrow)
+    for j in range(nrow):
+        norms[j] = max(_norm(A[j]), 1e-300)
+    return A, b, norms
+
+
+def _dual_step(Cr, HC, act, q, p):
+    """The Goldfarb-Idnani step directions for adding row ``p`` to the active rows ``act[:q]``: the primal
+    ``z = H^{-1} (c_p - N^T r)`` and the dual ``r = (N H^{-1} N^T)^{-1} N H^{-1} c_p`` (``HC = H^{-1} Cr^T``);
+    ``ok`` false when the active rows' matrix is singular."""
+    m = HC.shape[0]
+    r = np.zeros(q)
+    z = HC[:, p].copy()
+    if q == 0:
+        return z, r, True
+    Mq = np.zeros((q, q))
+    rhs = np.zeros(q)
+    for a in range(q):
+        ja = act[a]
+        acc = 0.0
+        for c in range(m):
+            acc += Cr[ja, c] * HC[c, p]
+        rhs[a] = acc
+        for b in range(q):
+            acc = 0.0
+            for c in range(m):
+                acc += Cr[ja, c] * HC[c, act[b]]
+            Mq[a, b] = acc
+    LU, perm, ok = _lu_factor(Mq)
+    if not ok:
+        return z, r, False
+    r = _lu_apply(LU, perm, rhs)
+    for b in range(q):
+        for c in range(m):
+            z[c] -= HC[c, act[b]] * r[b]
+    return z, r, True
+
+
+def _dual_iterate(Cr, dr, norms, HC, uu, act, lam, tol):
+    """The dual active-set iteration (Goldfarb and Idnani, 1983) of ``min 1/2 u^T H u + g^T u`` s.t.
+    ``Cr u >= dr`` from the unconstrained minimum ``uu`` (updated in place with ``act``, ``lam``):
+    ``(status, active rows, iterations)``, VERIFIED at a point meeting every row (to ``tol`` times its
+    norm), INFEASIBLE on a checked dual ray, UNVERIFIED when it stops otherwise."""
+    m, nrow = HC.shape
+    inact = np.ones(nrow, dtype=np.bool_)
+    q = 0
+    for its in range(1, 4 * nrow + 21):
+        p = -1  # the most violated row, by its norm
+        worst = 0.1 * tol
+        for j in range(nrow):
+            if inact[j]:
+                s = dr[j] - _dot(Cr[j], uu)
+                if s / norms[j] > worst:
+                    worst = s / norms[j]
+                    p = j
+        if p < 0:
+            return VERIFIED, q, its
+        lam_p = 0.0
+        added = False
+        for _inner in range(m + 2):
+            z, r, ok = _dual_step(Cr, HC, act, q, p)
+            if not ok:
+                return UNVERIFIED, q, its
+            zc, ref, sp = _dot(z, Cr[p]), _dot(HC[:, p], Cr[p]), _dot(Cr[p], uu) - dr[p]
+            t1, lidx = np.inf, -1  # the partial step: the first active row whose multiplier reaches zero
+            for a in range(q):
+                if r[a] > 1e-12 and lam[a] / r[a] < t1:
+                    t1, lidx = lam[a] / r[a], a
+            t2 = -sp / zc if zc > 1e-12 * max(ref, 1e-300) else np.inf  # the full step: row p met
+            if not np.isfinite(t1) and not np.isfinite(t2):
+                # a dual ray: row p = sum r_a (active rows), r <= 0, and p still violated: infeasible if checked
+                gap = dr[p]
+                for a in range(q):
+                    gap -= r[a] * dr[act[a]]
+                return (INFEASIBLE if gap > tol * norms[p] else UNVERIFIED), q, its
+            t = min(t1, t2)
+            if np.isfinite(t2):
+                _axpy(uu, t, z)
+            for a in range(q):
+                lam[a] -= t * r[a]
+            lam_p += t
+            if t2 <= t1:
+                act[q], lam[q], inact[p] = p, lam_p, False
+                q += 1
+                added = True
+                break
+            inact[act[lidx]] = True  # the blocking row leaves; the same violated row again
+            for a in range(lidx, q - 1):
+                act[a], lam[a] = act[a + 1], lam[a + 1]
+            q -= 1
+        if not added:
+            return UNVERIFIED, q, its
+    return UNVERIFIED, q, 4 * nrow + 20
+
+
+def _dual_polish(Hr, gr, Cr, dr, act, q, uu, lam):
+    """The final active rows' KKT system solved once more, directly (the iteration's running multipliers
+    carry its rounding): ``[H -N^T; N 0] [u; lam] = [-g; d_N]``, ``uu`` and ``lam`` replaced when it
+    solves."""
+    m = Hr.shape[0]
+    if q == 0:
+        return
+    K = np.zeros((m + q, m + q))
+    rhs = np.zeros(m + q)
+    for a in range(m):
+        for b in range(m):
+            K[a, b] = Hr[a, b]
+        rhs[a] = -gr[a]
+    for a in range(q):
+        for c in range(m):
+            K[a + m, c] = Cr[act[a], c]
+            K[c, a + m] = -Cr[act[a], c]
+        rhs[a + m] = dr[act[a]]
+    LU, perm, ok = _lu_factor(K)
+    if not ok:
+        return
+    sol = _lu_apply(LU, perm, rhs)
+    for a in range(m + q):
+        if not np.isfinite(sol[a]):
+            return
+    for a in range(m):
+        uu[a] = sol[a]
+    for a in range(q):
+        lam[a] = sol[m + a]
+
+
+def _dual_faces(F, pk, isray, Nin, Nout, C, l, u, fk, fj, wc):
+    """The faces of the forces ``F`` (as :func:`handplan.step.force_qp.classify`) and the active force
+    bounds, written into the working sets ``fk, fj, wc`` (where the face iteration starts next time)."""
+    for i in range(pk.shape[0]):
+        if pk[i] != 0:
+            fk[i], fj[i] = _face_of(F[3 * i], F[3 * i + 1], F[3 * i + 2], Nin if pk[i] == 1 else Nout, 1e-7)
+        else:
+            fk[i] = (_ON if F[3 * i + 2] > 1e-9 else _OFF) if isray[i] else _APEX
+            fj[i] = 0
+    CF = _mv(C, F)
+    for r in range(C.shape[0]):
+        wc[r] = 0
+        if l[r] > -_BIG and CF[r] - l[r] <= 1e-7:
+            wc[r] = -1
+        elif u[r] < _BIG and u[r] - CF[r] <= 1e-7:
+            wc[r] = 1
+
+
+def _force_dual(Hf, gf, W, w, pk, Nin, Nout, rays, isray, C, l, u, fk, fj, wc, primal_tol, dual_tol):
+    r"""The force QP by the dual active-set method of Goldfarb and Idnani, on the equilibrium's null space,
+    for the cases the face iteration does not decide.
+
+    ``F = V z`` (:func:`_dual_free`); ``z = z_0 + Z u`` with ``z_0`` the least-norm solution of
+    :math:`WVz = w` and ``Z`` its null space (:func:`_range_null`: rank by singular values); in ``u`` the
+    QP is strictly convex (``H_F`` is) with inequality rows only (:func:`_dual_rows`), which the dual
+    method solves from the unconstrained minimum (:func:`_dual_iterate`), its last active set's KKT
+    system then solved directly (:func:`_dual_polish`). Returns ``(status, F, y, iterations)``:
+    VERIFIED when the KKT conditions hold (every row met, the equilibrium to ``primal_tol``, the rows'
+    multipliers non-negative and the Lagrangian stationary over ``z`` to ``dual_tol``; ``y`` the
+    equilibrium's multipliers, :math:`(WV)^T y = -\nabla_z L`), with ``fk, fj, wc`` set to the solution's
+    faces; INFEASIBLE when :math:`w` is off the range of :math:`WV` or on a checked dual ray; UNVERIFIED
+    otherwise (the Python fallbacks then decide).
+    """
+    n3 = 3 * pk.shape[0]
+    F, y = np.zeros(n3), np.zeros(6)
+    wscale = max(1.0, np.max(np.abs(w)))
+    V = _dual_free(pk, isray, rays)
+    nz = V.shape[1]
+    if nz == 0:  # no contact carries force: only a zero wrench balances
+        return (INFEASIBLE if np.max(np.abs(w)) > primal_tol * wscale else UNVERIFIED), F, y, 0
+    WV = _mm(W, V)
+    R, sv, Ur, Z, rank = _range_null(WV, 1e-11)
+    m = Z.shape[1]
+    tmp = _mtv(Ur, w)
+    for a in range(rank):
+        tmp[a] /= sv[a]
+    z0 = _mv(R, tmp)
+    if np.max(np.abs(_sub(_mv(WV, z0), w))) > primal_tol * wscale:
+        return INFEASIBLE, F, y, 0  # w off the range of W V: no force on these sets balances it
+    Az, bz, norms = _dual_rows(pk, isray, Nin, Nout, _mm(C, V), l, u)
+    Hz, gz = _mtm(V, _mm(Hf, V)), _mtv(V, gf)
+    zscale = max(1.0, np.max(np.abs(z0)))
+    Cr, dr = _mm(Az, Z), _sub(bz, _mv(Az, z0))  # min 1/2 u^T Hr u + gr^T u  s.t.  Cr u >= dr
+    Hr, gr = _mtm(Z, _mm(Hz, Z)), _mtv(Z, _add(_mv(Hz, z0), gz))
+    uu, HC = np.zeros(m), np.zeros((m, Az.shape[0]))  # HC = Hr^-1 Cr^T
+    if m > 0:
+        LU, perm, ok = _lu_factor(Hr)
+        if not ok:
+            return UNVERIFIED, F, y, 0
+        uu = -_lu_apply(LU, perm, gr)
+        for j in range(Az.shape[0]):
+            HC[:, j] = _lu_apply(LU, perm, Cr[j].copy())
+    act, lam = np.zeros(m + 1, dtype=np.int64), np.zeros(m + 1)
+    status, q, its = _dual_iterate(Cr, dr, norms, HC, uu, act, lam, primal_tol * zscale)
+    if status != VERIFIED:
+        return status, F, y, its
+    _dual_polish(Hr, gr, Cr, dr, act, q, uu, lam)
+    zf = _add(z0, _mv(Z, uu))
+    F = _mv(V, zf)
+    lz = np.zeros(Az.shape[0])
+    for a in range(q):
+        lz[act[a]] = lam[a]
+    qv = _sub(_add(_mv(Hz, zf), gz), _mtv(Az, lz))  # the Lagrangian's gradient over z but for W V
+    tmp = _mtv(R, qv)  # (W V)^T y = -qv: y = -Ur diag(1/s) R^T qv
+    for a in range(rank):
+        tmp[a] = -tmp[a] / sv[a]
+    y = _mv(Ur, tmp)
+    hscale = max(1.0, np.max(np.abs(gz)), np.max(np.abs(qv)))
+    fscale = max(1.0, np.max(np.abs(F)))
+    signs = q == 0 or np.min(lam[:q]) >= -dual_tol * hscale
+    rows = Az.shape[0] == 0 or np.min(_sub(_mv(Az, zf), bz) / norms) >= -primal_tol * fscale
+    if not signs or not rows or np.max(np.abs(_add(qv, _mtv(WV, y)))) > dual_tol * hscale \
+            or np.max(np.abs(_sub(_mv(W, F), w))) > primal_tol * wscale:
+        return UNVERIFIED, F, y, its
+    _dual_faces(F, pk, isray, Nin, Nout, C, l, u, fk, fj, wc)
+    return VERIFIED, F, y, its
+
+
+def _dot(a, b):
+    """``a . b`` (1-D)."""
+    acc = 0.0
+    for i in range(a.shape[0]):
+        acc += a[i] * b[i]
+    return acc
+
+
+def _add(a, b):
+    """``a + b`` (1-D)."""
+    out = np.empty(a.shape[0])
+    for i in range(a.shape[0]):
+        out[i] = a[i] + b[i]
+    return out
+
 
 def _force_part(Hf, gf, W, w, pk, Gin, Nin, Gout, Nout, rays, isray, C, l, u, fk, fj, wc, restarted,
-                max_changes, primal_tol, dual_tol, cert, has_cert):
+                max_changes, primal_tol, dual_tol, cert, has_cert, dual):
     """The force part's shortcut in one call: the cached Farkas vector ``cert`` re-checked first
     (:data:`CACHED`), then :func:`_force_faces`; a guess it cannot verify is tested for a new Farkas
     vector by NNLS on the edge form (:data:`FARKAS`, the vector in ``y``) before the Python fallbacks."""
@@ -1331,6 +1732,14 @@ def _force_part(Hf, gf, W, w, pk, Gin, Nin, Gout, Nout, rays, isray, C, l, u, fk
         found, yf = _edge_farkas(W, w, pk, Gin, Gout, rays, isray)
         if found:
             return FARKAS, F, yf, its
+    if dual and (status == UNVERIFIED or status == BAIL):
+        # a case the face iteration does not decide: the dual active-set method decides it
+        ds, Fd, yd, dits = _force_dual(Hf, gf, W, w, pk, Nin, Nout, rays, isray, C, l, u, fk, fj, wc, primal_tol,
+                                       dual_tol)
+        if ds == VERIFIED:
+            return DUAL, Fd, yd, its + dits
+        if ds == INFEASIBLE:
+            return DUAL_INFEASIBLE, Fd, yd, its + dits
     return status, F, y, its
 
 
@@ -1371,7 +1780,7 @@ def _eval_point(fd, kd, sw, th, offset, counts, with_kin):
     when a part verifies. Without ``with_kin`` the kinematic part is not solved (the caller has it): a
     verified force part is then code 1 with an empty ``x``."""
     (Hf_unit, gf_unit, W, w, Gin, Nin, Gout, Nout, Cf, lf, uf, mu, Hf, gf, hf_scale, Cr, ext_hi, ext_lo, need_pos,
-     need_neg, sscale, pk, isray, ray_idx, slide_idx, faces0) = fd
+     need_neg, sscale, dual, pk, isray, ray_idx, slide_idx, faces0) = fd
     n, Hs, gs, hs, Hq, gq, cq, reg, Ck, lk, uk, lb, ub, A0, b0, sl, srow = kd
     ffk, ffj, wcf, fhas, cert, chas, wck, wbk, khas = sw
     k = pk.shape[0]
@@ -1397,7 +1806,7 @@ def _eval_point(fd, kd, sw, th, offset, counts, with_kin):
     else:
         fk_, fj_, wc_ = faces0.copy(), np.zeros(k, dtype=np.int64), np.zeros(Cf.shape[0], dtype=np.int64)
     fs, F, y, _ = _force_part(Hf_unit, gf_unit, W, w, pk, Gin, Nin, Gout, Nout, rays, isray, Cf, lf, uf, fk_, fj_,
-                              wc_, not fhas[0], 12, 1e-9, 1e-9, cert, chas[0])
+                              wc_, not fhas[0], 12, 1e-9, 1e-9, cert, chas[0], dual)
     if fs == FARKAS:
         for a in range(6):
             cert[a] = y[a]
@@ -1405,13 +1814,16 @@ def _eval_point(fd, kd, sw, th, offset, counts, with_kin):
     if fs == INFEASIBLE or fs == FARKAS or fs == CACHED:
         counts[2] += 1
         return 0, np.inf, none, 0.0, zk, none, 0.0, zk
-    if fs != VERIFIED:
+    if fs == DUAL_INFEASIBLE:
+        counts[4] += 1
+        return 0, np.inf, none, 0.0, zk, none, 0.0, zk
+    if fs != VERIFIED and fs != DUAL:
         return -1, np.inf, none, 0.0, zk, none, 0.0, zk
     ffk[:] = fk_
     ffj[:] = fj_
     wcf[:] = wc_
     fhas[0] = True
-    counts[1] += 1
+    counts[1 if fs == VERIFIED else 3] += 1
     for a in range(6):
         y[a] *= hf_scale
     HF = _mv(Hf, F)
@@ -1856,7 +2268,9 @@ def get(name: str) -> Callable | None:
                            "_kkt_ok", "_kkt", "_independent_rows", "_kkt_rows",
                            "_kkt_eliminating", "_dual_shift", "_default_face", "_face_size", "_most_violated",
                            "_active_set", "_svd_thin", "_eq_residual", "_nnls", "_edge_farkas", "_wrench_cert",
-                           "_force_faces", "_sector", "_onto", "_release", "_force_part",
+                           "_force_faces", "_sector", "_onto", "_release", "_add", "_dot", "_face_of", "_range_null",
+                           "_dual_free", "_dual_rows", "_dual_step", "_dual_iterate", "_dual_polish",
+                           "_dual_faces", "_force_dual", "_force_part",
                            "_kin_shortcut", "_sign_cert", "_eval_point", "_eval_memo", "_eval_batch",
                            "_kin_rows_common", "_wrapped_max", "_project", "_tangent_of"):
                 if not hasattr(g[helper], "py_func"):

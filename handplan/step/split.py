@@ -36,8 +36,11 @@ of the whole part hold:
   (path ``"nearest"``);
 - force QP (:func:`handplan.step.force_qp.solve_force_qp`, on the pyramids' faces): the shortcut; else a Farkas
   certificate (the cached one of the assignment, then non-negative least squares on the equilibrium in
-  edge form: its residual ``r`` has :math:`A^T r \ge 0`, :math:`b^T r < 0`); else DAQP on the facet form
-  (then the edge form), its faces verified; else the phase-1 QP.
+  edge form: its residual ``r`` has :math:`A^T r \ge 0`, :math:`b^T r < 0`); else (compiled) the dual
+  active-set method of Goldfarb and Idnani on the equilibrium's null space
+  (:func:`handplan.step._kernels._force_dual`, path ``"dual"``: solved with its KKT conditions checked, or
+  infeasible by a checked dual ray); else DAQP on the facet form (then the edge form), its faces verified;
+  else the phase-1 QP.
 
 The share of parts each path solved is counted in :attr:`SplitStep.stats`.
 
@@ -97,8 +100,11 @@ class SplitStep(KinematicPart, ForcePart):
         #: ``[searches finished with points from the Python fallbacks, searches those sent to Python]``
         #: (:func:`handplan.step.split_search.compiled_search` uses its memo while the first keeps up)
         self.memo_record = [0, 0]
-        self.stats = {"shortcut": 0, "proxsuite": 0, "daqp": 0, "nearest": 0, "certificate": 0, "phase1": 0,
-                      "failed": 0}
+        #: Whether a force part that the faces do not decide goes to the dual active-set method
+        #: (:func:`handplan.step._kernels._force_dual`, compiled) before the Python fallbacks (DAQP, phase 1)
+        self.dual_method = True
+        self.stats = {"shortcut": 0, "proxsuite": 0, "dual": 0, "daqp": 0, "nearest": 0, "certificate": 0,
+                      "phase1": 0, "failed": 0}
         self.prep = None  # type: ignore[assignment]  # a Prepared once begin() ran; the parts run after it
         #: ``on_part(record)`` after each part QP solved (benchmarks): ``kind``, ``roles``, ``qp``
         #: (:class:`handplan.step.backends.QPProblem`; the force QP in :meth:`force_problem` form), ``x``, ``status``,
@@ -107,6 +113,9 @@ class SplitStep(KinematicPart, ForcePart):
 
     def reset(self) -> None:
         self.memo_record = [0, 0]
+        #: Whether a force part that the faces do not decide goes to the dual active-set method
+        #: (:func:`handplan.step._kernels._force_dual`, compiled) before the Python fallbacks (DAQP, phase 1)
+        self.dual_method = True
         self._ws.clear()
         self._prox.clear()
         self._farkas.clear()

@@ -58,6 +58,7 @@ class ForcePart:
     _no_cert: np.ndarray
     _sign_packed: tuple
     _sign_data: Any
+    dual_method: bool
     _floorless_keep: tuple[np.ndarray, np.ndarray, np.ndarray, dict]
 
     if TYPE_CHECKING:  # the kinematic part's (SplitStep has both)
@@ -92,10 +93,10 @@ class ForcePart:
             return PartSolution("infeasible", math.inf, None, None, "certificate")
         wkey = ("force", roles)
         ws = self._ws.get(wkey)
-        shortcut = self._force_shortcut(roles, pk, isray, rays, ws, aux[1])
+        shortcut, path = self._force_shortcut(roles, pk, isray, rays, ws, aux[1])
         if shortcut is _INFEASIBLE:
-            self.stats["certificate"] += 1
-            return PartSolution("infeasible", math.inf, None, None, "certificate")
+            self.stats[path] += 1
+            return PartSolution("infeasible", math.inf, None, None, path)
         res = cast("ForceResult | None", shortcut)  # not the sentinel: a result or None
         pyr: list = []  # read only when the shortcut did not verify (then set below)
         ray_list: list = []
@@ -109,7 +110,6 @@ class ForcePart:
             if res.iterations < 0:
                 self.stats["certificate"] += 1
                 return PartSolution("infeasible", math.inf, None, None, "certificate")
-        path = "shortcut"
         if not res.verified:
             A_e, b_e, Y_e = self._edge_form(roles, dirs)
             res, path = self._force_fallback(roles, dirs, pyr, ray_list, A_e, b_e, Y_e)
@@ -145,18 +145,21 @@ class ForcePart:
         return rays
 
     def _force_shortcut(self, roles: tuple, pk: np.ndarray, isray: np.ndarray, rays: np.ndarray, ws: tuple | None,
-                        faces0: np.ndarray) -> ForceResult | object | None:
-        """The compiled shortcut (the cached certificate, the faces and a new certificate by NNLS in one
-        call): its :class:`ForceResult`, ``None`` for the Python solver, or ``_INFEASIBLE`` (a certificate);
-        without Numba only the cached certificate is tried. ``faces0``: the largest faces (no guess)."""
+                        faces0: np.ndarray) -> tuple[ForceResult | object | None, str]:
+        """The compiled shortcut (the cached certificate, the faces, a new certificate by NNLS and, for a case
+        the faces do not decide, the dual active-set method, in one call: :func:`handplan.step._kernels.
+        _force_part`): ``(outcome, path)``, the outcome its :class:`ForceResult`, ``None`` for the Python
+        solver, or ``_INFEASIBLE``, and the path that decided it (``"shortcut"``, ``"certificate"`` or
+        ``"dual"``); without Numba only the cached certificate is tried. ``faces0``: the largest faces (no
+        guess)."""
         st = self.prep.state
         k = len(roles)
         fk = self._farkas.get(roles)
         kern = _kernels.get("force_part")
         if kern is None:
             if fk is not None and _wrench_certificate(fk, self.Wstack, st.wrench, pk, self._G, rays, isray):
-                return _INFEASIBLE
-            return None
+                return _INFEASIBLE, "certificate"
+            return None, "shortcut"
         if ws is None:
             ffk = faces0.copy()
             ffj = np.zeros(k, dtype=np.int64)
@@ -166,16 +169,19 @@ class ForcePart:
         status, F, y, its = kern(self._Hf_unit, self._gf_unit, self.Wstack, st.wrench, pk, self._G[1],
                                  self._Nn[1], self._G[2], self._Nn[2], rays, isray, self.Cf, self.lf, self.uf,
                                  ffk, ffj, wc, ws is None, 12, 1e-9, 1e-9,
-                                 self._no_cert if fk is None else fk, fk is not None)
+                                 self._no_cert if fk is None else fk, fk is not None, bool(self.dual_method))
         if status == _kernels.FARKAS:
             self._farkas[roles] = y
         if status in (_kernels.INFEASIBLE, _kernels.FARKAS, _kernels.CACHED):
-            return _INFEASIBLE
-        if status == _kernels.VERIFIED:
-            return ForceResult(F, True, (ffk, ffj), wc, y * self._hf_scale, its)
+            return _INFEASIBLE, "certificate"
+        if status == _kernels.DUAL_INFEASIBLE:
+            return _INFEASIBLE, "dual"
+        if status in (_kernels.VERIFIED, _kernels.DUAL):
+            path = "shortcut" if status == _kernels.VERIFIED else "dual"
+            return ForceResult(F, True, (ffk, ffj), wc, y * self._hf_scale, its), path
         if status == _kernels.UNVERIFIED:
-            return ForceResult(None, False, (ffk, ffj), wc, None, its)
-        return None
+            return ForceResult(None, False, (ffk, ffj), wc, None, its), "shortcut"
+        return None, "shortcut"
 
     def _force_solution(self, roles: tuple, dirs: np.ndarray, res: ForceResult, path: str,
                         wkey: tuple) -> PartSolution:

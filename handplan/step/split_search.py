@@ -67,7 +67,7 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
     before = ({key: sp._ws.get(key) for key in keys}, sp._farkas.get(fr))  # for the Python search, if it runs
     for _ in range(_MEMO_ROWS + 1):
         sw = _working_sets(sp, fr, kr)
-        counts = np.zeros(3, dtype=np.int64)
+        counts = np.zeros(5, dtype=np.int64)
         abort_th = np.zeros(k)
         code, th, _, F, fval, fgrad, x, kval, kgrad, cand_min = kern(
             fc + fa, kc + ka, md, sw, starts_a, np.asarray(th_slip, dtype=float), np.asarray(L, dtype=np.int64),
@@ -93,8 +93,7 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
         _restore(sp, fr, before)
         return None
     _commit(sp, fr, kr, sw)
-    sp.stats["shortcut"] += int(counts[1])
-    sp.stats["certificate"] += int(counts[2])
+    _count_paths(sp, counts)
     if code == 0:
         return None, th, int(counts[0]), float(cand_min)
     dirs = _unit_dirs(th, fa[3])
@@ -185,11 +184,10 @@ def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution
     codes, objs, fvals, kvals = np.zeros(N, dtype=np.int64), np.zeros(N), np.zeros(N), np.zeros(N)
     Fs, xs = np.zeros((N, 3 * k)), np.zeros((N, n))
     slips, spins = np.zeros((N, k, 2)), np.zeros((N, k))
-    counts = np.zeros(3, dtype=np.int64)
+    counts = np.zeros(5, dtype=np.int64)
     kern(fc, tuple(fas), kc, tuple(kas), tuple(sws), with_kin, float(sp.prep.offset), codes, objs, Fs, fvals, xs,
          kvals, counts, sp.Bt, sp.Dz, sp.at, sp.cz, slips, spins)
-    sp.stats["shortcut"] += int(counts[1])
-    sp.stats["certificate"] += int(counts[2])
+    _count_paths(sp, counts)
     out = []
     zk = np.zeros(k)
     for i, (modes, (kr, fr, _, unloaded), sw) in enumerate(zip(assignments, roles, sws)):
@@ -214,6 +212,14 @@ def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution
     return out
 
 
+def _count_paths(sp: SplitStep, counts: np.ndarray) -> None:
+    """The kernels' counts of the parts each path decided (shortcut, certificate, dual solved, dual infeasible)
+    into ``SplitStep.stats``."""
+    sp.stats["shortcut"] += int(counts[1])
+    sp.stats["certificate"] += int(counts[2])
+    sp.stats["dual"] += int(counts[3]) + int(counts[4])
+
+
 def _failed(modes: tuple, k: int, status: str) -> StepSolution:
     return StepSolution(modes, np.zeros((k, 2)), status, math.inf, None, None, None, None, None, None)
 
@@ -229,7 +235,7 @@ def _step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple]:
         sscale = 0.0
     fc = (sp._Hf_unit, sp._gf_unit, sp.Wstack, sp.prep.state.wrench, sp._G[1], sp._Nn[1], sp._G[2], sp._Nn[2], sp.Cf,
           sp.lf, sp.uf, float(sp.sq.mu), sp.Hf, sp.gf, float(sp._hf_scale), Cr, ext_hi, ext_lo, need_pos, need_neg,
-          float(sscale))
+          float(sscale), bool(sp.dual_method))
     common = sp._kin_step().get(ns)
     if common is None:
         common = sp._kin_step()[ns] = sp._kin_common(ns)

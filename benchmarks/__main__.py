@@ -193,7 +193,13 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
     for preset in cfg.presets:
         pl = paper_planner(preset, steps=cfg.steps)
         quiet_heap()
-        rec = RunRecorder(pl, preset, qp_steps=cfg.qp_steps).run()
+        rec = RunRecorder(pl, preset).run()
+        if cfg.qp_steps:
+            # the QP test set from a second, untimed run of the same preset up to its last recorded step: the
+            # recording hook builds each part's solver-neutral QP and makes those steps take the Python search,
+            # which is not the cost of a step, so the timed run above goes without it
+            last = min(cfg.steps, max(cfg.qp_steps) + 1)
+            rec.qps = RunRecorder(paper_planner(preset, steps=last), preset, qp_steps=cfg.qp_steps).run().qps
         records[preset], planners[preset] = rec, pl
         save_testset(testset_dir / f"{preset}.npz", rec.qps, {"preset": preset, "contacts": 3, "steps": list(cfg.qp_steps)})
         stop = f"; STOPPED: {rec.result.stopped['message']}" if rec.result.stopped else ""

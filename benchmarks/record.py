@@ -9,14 +9,15 @@ and, on the recorded steps, the QPs the step core solved:
   (variables ``q'`` and the slip speeds) and every force QP (variables the contact forces ``F``, in the
   facet form of :meth:`SplitStep.force_problem`) that the core solved (parts it took from its per-step
   cache are not solved again and not recorded), with the path that solved it (``shortcut``,
-  ``proxsuite``, ``daqp``, ``certificate``, ``phase1``, ``failed``), its status, its time and its
+  ``proxsuite``, ``dual``, ``daqp``, ``certificate``, ``phase1``, ``failed``), its status, its time and its
   answer (no multipliers: the hook gives none);
 - the **joint step QPs** that ``step_qp.solver.solve`` solved (the path of coupled user terms, and the
   core's own fallbacks that call the solver), with ProxSuite's multipliers when a ProxSuite solve was
   accepted.
 
 The hook is set only during recorded steps (it builds the force QP's solver-neutral form, which costs
-time); the recorded steps' times include that. The run's counts of the paths (``selector.split.stats``)
+time); the recorded steps' times include that, so ``python -m benchmarks`` records its QP test set in a
+run of its own, not in the runs it times. The run's counts of the paths (``selector.split.stats``)
 are kept whole (:attr:`RunRecord.paths`), and per step (:attr:`RunRecord.part_counts`: part QPs solved,
 from the same counters). The wrappers only append to lists; they are removed after the run.
 

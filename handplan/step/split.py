@@ -266,8 +266,8 @@ class SplitStep(KinematicPart, ForcePart):
             raise HandplanError("internal invariant broken: a bug in handplan, please report it "
                                 "(solved parts have their solution)")
         qdot = ks.x[:n]
-        slip = (st.a[:, :2] - np.einsum("kij,j->ki", st.B[:, :2, :], qdot))
-        spin = st.c[:, 2] - st.D[:, 2, :] @ qdot
+        slip = self.at - (self.Bt.reshape(2 * k, n) @ qdot).reshape(k, 2)  # a_t - B_t q' (the step's copies)
+        spin = self.cz - self.Dz @ qdot
         force = fs.x.reshape(k, 3)
         obj = ks.value + fs.value + self.prep.offset
         unloaded_directions(dirs, slip, unloaded)

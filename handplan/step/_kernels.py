@@ -2248,7 +2248,7 @@ def _numba_wanted() -> bool:
 
 
 def get(name: str) -> Callable | None:
-    """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"active_set"``,
+    """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"wrench_cert"``, ``"active_set"``,
     ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"projector"``, ``"search"``, ``"eval_batch"``,
     ``"kin_rows_common"``), or ``None`` without Numba."""
     if name in _compiled:

@@ -91,6 +91,15 @@ class ForcePart:
         if self.Cf.shape[0] and self._sign_certificate(pk, isray, rays):
             self.stats["certificate"] += 1
             return PartSolution("infeasible", math.inf, None, None, "certificate")
+        fk = self._farkas.get(roles)
+        if fk is not None:
+            # the assignment's cached Farkas vector first, by the small kernel alone (most variant bounds
+            # and unloaded variants end here: the shortcut's call would re-check it first, at the cost of its
+            # working sets' copies and two dozen arguments)
+            cert = _kernels.get("wrench_cert")
+            if cert is not None and cert(fk, self.Wstack, st.wrench, pk, self._G[1], self._G[2], rays, isray):
+                self.stats["certificate"] += 1
+                return PartSolution("infeasible", math.inf, None, None, "certificate")
         wkey = ("force", roles)
         ws = self._ws.get(wkey)
         shortcut, path = self._force_shortcut(roles, pk, isray, rays, ws, aux[1])

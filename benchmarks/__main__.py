@@ -131,7 +131,9 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
 
     from handplan.paper import paper_planner
 
-    from . import qpbench, reference as REF, report, scaling, steps as S
+    from . import qpbench, report, scaling
+    from . import reference as REF
+    from . import steps as S
     from .record import RunRecorder, as_problems, load_testsets, save_testset
 
     t_start = time.perf_counter()
@@ -201,9 +203,11 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
             last = min(cfg.steps, max(cfg.qp_steps) + 1)
             rec.qps = RunRecorder(paper_planner(preset, steps=last), preset, qp_steps=cfg.qp_steps).run().qps
         records[preset], planners[preset] = rec, pl
-        save_testset(testset_dir / f"{preset}.npz", rec.qps, {"preset": preset, "contacts": 3, "steps": list(cfg.qp_steps)})
+        save_testset(testset_dir / f"{preset}.npz", rec.qps,
+                     {"preset": preset, "contacts": 3, "steps": list(cfg.qp_steps)})
         stop = f"; STOPPED: {rec.result.stopped['message']}" if rec.result.stopped else ""
-        log(f"handplan {preset}: {rec.n_steps} steps in {rec.wall:.1f} s, median step {1e3 * np.median(rec.t_step):.2f} ms, "
+        log(f"handplan {preset}: {rec.n_steps} steps in {rec.wall:.1f} s, "
+            f"median step {1e3 * np.median(rec.t_step):.2f} ms, "
             f"{len(rec.qps)} QPs recorded{stop}")
 
     # 2b. the rolling modes (one assignment a step), same task and presets

@@ -25,16 +25,26 @@ from pathlib import Path
 
 import numpy as np
 
-from handplan.model.hand import HandModel, distal_chart_rotation, sphere_fingertip
-from handplan.model.catalogue import urdf_dir
-from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
-from handplan.model.motion import TrapezoidRotation
-from handplan.step.objectives import preset
-from handplan.model.objects import ObjectModel
-from handplan.paper import (ACCELERATION_LIMIT, CYLINDER, DT, FORCE_MAX, FORCE_MIN, MU, PROFILE, Q0, STEPS,
-                            VELOCITY_LIMIT)
-from handplan.planner import Planner, PlannerSettings
 from handplan.geometry.surfaces import Cylinder
+from handplan.model.catalogue import urdf_dir
+from handplan.model.hand import HandModel, distal_chart_rotation, sphere_fingertip
+from handplan.model.motion import TrapezoidRotation
+from handplan.model.objects import ObjectModel
+from handplan.paper import (
+    ACCELERATION_LIMIT,
+    CYLINDER,
+    DT,
+    FORCE_MAX,
+    FORCE_MIN,
+    MU,
+    PROFILE,
+    Q0,
+    STEPS,
+    VELOCITY_LIMIT,
+)
+from handplan.planner import Planner, PlannerSettings
+from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
+from handplan.step.objectives import preset
 
 #: Base (y, z) of a top finger (paper fingers I/II) and of a bottom finger (paper finger III) [m].
 BASE_YZ = {"top": (-0.10715, 0.045755), "bottom": (-0.10715, -0.045757)}

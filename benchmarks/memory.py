@@ -89,15 +89,15 @@ def measure(out_dir, steps: int = 100_000, every: int = 1000, peak: float = 0.00
     """Plan, sample the RSS, write ``memory.json`` and ``memory.png`` in ``out_dir``; return the summary."""
     import numpy as np
 
-    from handplan.scenario import build_planner, load_scenario
-
-    from .env import describe, limit_threads
-
     # the step core's fallbacks import these on first use (a first step's DAQP, a certificate's NNLS): load
     # them now, so that they count as start-up and not as the save's memory
     import qpsolvers  # noqa: F401
     import scipy.linalg  # noqa: F401
     import scipy.optimize  # noqa: F401
+
+    from handplan.scenario import build_planner, load_scenario
+
+    from .env import describe, limit_threads
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

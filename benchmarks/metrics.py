@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from handplan.step.backends import objective_value as cost, primal_residual  # noqa: F401  (the benchmark's metrics)
+from handplan.step.backends import objective_value as cost  # noqa: F401  (the benchmark's metrics)
+from handplan.step.backends import primal_residual
 
 BIG = 1e19  # |bound| >= BIG: no bound (ProxSuite's convention is 1e20)
 SHIFT = 10.0  # qpbenchmark's shift

@@ -103,7 +103,8 @@ class StepNLP:
         if qdot is not None:
             z[:self.n] = qdot
         z[self.n + 2::3] = 1.0
-        return np.clip(z, np.where(self.lbz > -INF / 2, self.lbz, -np.inf), np.where(self.ubz < INF / 2, self.ubz, np.inf))
+        return np.clip(z, np.where(self.lbz > -INF / 2, self.lbz, -np.inf),
+                       np.where(self.ubz < INF / 2, self.ubz, np.inf))
 
 
 def build_nlp(step_qp, state) -> StepNLP:

@@ -162,9 +162,8 @@ def solve_qpsolvers(p, solver: str, kw: dict):
         t0 = time.perf_counter()
         try:
             sol = qpsolvers.solve_problem(prob, solver=solver, **kw)
-            err = None
-        except Exception as exc:  # noqa: BLE001 - a solver's failure is a result
-            sol, err = None, exc
+        except Exception:  # noqa: BLE001 - a solver's failure is a result
+            sol = None
         dt = time.perf_counter() - t0
     if sol is None or not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
         return None, None, None, None, dt, False
@@ -367,7 +366,8 @@ def run_qp_benchmark(problems, solvers=None, settings=("default", "high_accuracy
     def add(pr, ref, solver, setting, found, dt, x, y, z, zb, iters=None, success_rule="full"):
         status, _, ref_cost, _ = ref
         row = {"problem": pr.name, "run": pr.meta.get("run", ""), "contacts": key_contacts(pr.meta.get("key", "")),
-               "kind": key_kind(pr.meta.get("key", "")), "step": pr.meta.get("step"), "key": pr.meta.get("key"), "n": pr.qp.H.shape[0],
+               "kind": key_kind(pr.meta.get("key", "")), "step": pr.meta.get("step"), "key": pr.meta.get("key"),
+               "n": pr.qp.H.shape[0],
                "n_eq": pr.qp.A.shape[0], "n_in": pr.qp.C.shape[0], "reference": status, "solver": solver,
                "settings": setting, "found": bool(found), "runtime": dt, "iterations": iters}
         if found:

@@ -52,8 +52,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from handplan.step.split import SplitStep
 from handplan.step.joint_qp import ROLL, SLIDE, UNLOADED
+from handplan.step.split import SplitStep
 
 from .metrics import relative_excess
 from .record import key_name
@@ -118,7 +118,6 @@ class _Eval:
     def _rescue(self, modes, dirs) -> float:
         from handplan.step.split import _FORCE_ROLE, _KIN_ROLE
 
-        from .metrics import cost
         from .qpbench import reference
 
         sp = self.split
@@ -342,7 +341,7 @@ class Reference:
             for j, t1 in enumerate(grid):
                 vals[j] = h(t1, branch)[0]
             for (j,) in _local_minima(vals, self.refine):
-                x, v = _pattern(lambda y: h(y[0], branch)[0], np.array([grid[j]]), vals[j], 2 * math.pi / n,
+                x, v = _pattern(lambda y, b=branch: h(y[0], b)[0], np.array([grid[j]]), vals[j], 2 * math.pi / n,
                                 self.levels)
                 if v < best.objective:
                     best.objective, best.thetas = v, h(x[0], branch)[1]
@@ -436,7 +435,8 @@ def compare_run(planner, rec, every: int = 10, log=None, **kw) -> list[dict]:
     if log:
         worse = sum(r["worse"] for r in rows)
         log(f"  reference {rec.label}: {len(rows)} steps, handplan worse by > {REL_TOL:g} on {worse}, "
-            f"max excess {max((r['rel_excess'] for r in rows if math.isfinite(r['rel_excess'])), default=math.nan):.2g} "
+            f"max excess {max((r['rel_excess'] for r in rows if math.isfinite(r['rel_excess'])), default=math.nan):.2g}"
+            " "
             f"({time.perf_counter() - t0:.1f} s)")
     return rows
 
@@ -449,7 +449,8 @@ def summary(rows: list[dict]) -> list[dict]:
         rs = [r for r in rows if run == "all" or r["run"] == run]
         ex = np.array([r["rel_excess"] for r in rs], dtype=float)
         fin = np.isfinite(ex)
-        out.append({"run": run, "steps": len(rs), "compared": int(fin.sum()), "worse_steps": int(np.sum(ex[fin] > REL_TOL)),
+        out.append({"run": run, "steps": len(rs), "compared": int(fin.sum()),
+                    "worse_steps": int(np.sum(ex[fin] > REL_TOL)),
                     "reference_worse_steps": int(np.sum(ex[fin] < -REL_TOL)),
                     "max_rel_excess": float(np.max(ex[fin])) if fin.any() else math.nan,
                     "min_rel_excess": float(np.min(ex[fin])) if fin.any() else math.nan,

@@ -119,7 +119,7 @@ def plots(results, figdir: Path) -> dict:
     srows = results["scaling_summary"]
     if srows:
         fig, ax = plt.subplots(figsize=(6.5, 4))
-        for j, method in enumerate(dict.fromkeys(r["method"] for r in srows)):
+        for method in dict.fromkeys(r["method"] for r in srows):
             rs = [r for r in srows if r["method"] == method]
             ax.semilogy([r["contacts"] for r in rs], [1e3 * r["median_time"] for r in rs], "o-", label=method)
         ax.axhline(1e3 * TARGET_STEP, color="k", lw=0.8, ls="--", label=f"{1e3 * TARGET_STEP:g} ms target (3 contacts)")
@@ -175,7 +175,8 @@ def _verdict(results) -> list:
         med = {r: float(np.median(t)) if len(t) else math.nan for r, t in times.items()}
         p90 = {r: float(np.percentile(t, 90)) if len(t) else math.nan for r, t in times.items()}
         tail = {r: float(np.max(t) / np.median(t)) if len(t) else math.nan for r, t in times.items()}
-        rows.append([f"general-mode step (state, data, mode selection), median <= {_ms(TARGET_STEP)} ms on every preset",
+        rows.append([f"general-mode step (state, data, mode selection), median <= {_ms(TARGET_STEP)} ms on every "
+                     "preset",
                      ", ".join(f"{r} {_ms(med[r])} ms" for r in runs),
                      _mark(all(v <= TARGET_STEP for v in med.values()))])
         rows.append([f"p90 <= {_ms(TARGET_P90)} ms on every preset", ", ".join(f"{r} {_ms(p90[r])} ms" for r in runs),
@@ -380,7 +381,8 @@ def _paths_section(results) -> list[str]:
              "on the equilibrium, cached per assignment and re-checked first; for a force part that the shortcut "
              "did not verify, tried before DAQP) or by the force floor of an unloaded contact; `phase1` = "
              "infeasible by the phase-1 least-squares QP; `failed` = none of them. A kinematic part falls back "
-             "to ProxSuite, DAQP, then phase 1; a force part to a certificate, the dual method, DAQP, then phase 1; the hook "
+             "to ProxSuite, DAQP, then phase 1; a force part to a certificate, the dual method, DAQP, then phase 1; "
+             "the hook "
              "records the path that decided each part. Counts from "
              "`selector.split.stats` over every step of each general-mode run (parts taken from the core's "
              "per-step cache are not counted):\n")
@@ -399,12 +401,13 @@ def _paths_section(results) -> list[str]:
         cells = []
         for d in mr:
             n = sum(d["paths"].values())
-            cells.append(f"{d['run']}/{d['modes']}: " + (", ".join(f"{p} {d['paths'][p]} ({100 * d['paths'][p] / n:.1f} %)"
-                                                                     for p in PATHS if d["paths"].get(p)) if n else "none"))
+            listed = ", ".join(f"{p} {d['paths'][p]} ({100 * d['paths'][p] / n:.1f} %)"
+                               for p in PATHS if d["paths"].get(p)) if n else "none"
+            cells.append(f"{d['run']}/{d['modes']}: " + listed)
         L.append("Rolling modes (one assignment a step), part QPs by path: " + "; ".join(cells) + ".\n")
     # recorded steps: by kind, path and status, with times
     groups = {}
-    for run, rec in results["records"].items():
+    for rec in results["records"].values():
         for q in rec.qps:
             kind = key_kind(q.meta["key"])
             groups.setdefault((kind, q.meta["handplan_attempts"], q.meta["handplan_status"]), []).append(
@@ -506,7 +509,8 @@ def markdown(results, figs: dict, figprefix: str) -> str:
                                         "over the run (other processes shared the machine: absolute times are "
                                         "inflated, ratios within the run are not)" if env.get('cpu_share', 1) < 0.9
                                         else f"start {env['load_average']}, end {env.get('load_average_end')}"],
-        ["threads", "BLAS and OpenMP limited to 1 thread for every method (" + ", ".join(env["blas_threads_limited"]) + ")"],
+        ["threads", "BLAS and OpenMP limited to 1 thread for every method ("
+         + ", ".join(env["blas_threads_limited"]) + ")"],
         ["baseline", f"handplan, all contacts rolling (one assignment a step: a kinematic and a force QP), paper "
                      f"task, `min-joint-velocity`, "
                      f"{cfg.baseline_steps} steps: median step {_ms(env['baseline']['start'])} ms at the start, "
@@ -622,7 +626,7 @@ def markdown(results, figs: dict, figprefix: str) -> str:
     nfeas = sum(1 for r in qp["references"] if r[1] == "feasible")
     L.append("## QP solvers on the step QPs (qpbenchmark's metrics)\n")
     kinds = {}
-    for name, kd in {r["problem"]: r.get("kind", "joint") for r in qp["rows"]}.items():
+    for kd in {r["problem"]: r.get("kind", "joint") for r in qp["rows"]}.values():
         kinds[kd] = kinds.get(kd, 0) + 1
     kind_text = ", ".join(f"{n} {k}" for k, n in sorted(kinds.items()))
     n_rec = sum(len(rec.qps) for rec in results["records"].values())
@@ -639,7 +643,8 @@ def markdown(results, figs: dict, figprefix: str) -> str:
              "its ray, an unloaded one zero: `SplitStep.force_problem`); a *joint* QP is the whole step QP of the "
              "path for coupled user terms. "
              f"{nfeas} are feasible by the reference (Clarabel at 1e-12), "
-             f"{nprob - nfeas} are not ({sum(1 for r in qp['references'] if r[1] == 'infeasible')} certified infeasible: "
+             f"{nprob - nfeas} are not ({sum(1 for r in qp['references'] if r[1] == 'infeasible')} certified "
+             "infeasible: "
              "mostly force QPs of assignments whose forces cannot balance the object) "
              "and are left out of the tables. Metrics as qpbenchmark computes them: success rate; shifted "
              f"geometric means (shift {SHIFT:g}) of runtime, primal residual, dual residual, duality gap and "

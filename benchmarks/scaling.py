@@ -16,18 +16,18 @@ import time
 
 import numpy as np
 
-from handplan.step.selection import ModeSelector
 from handplan.step.backends import make_solver
 from handplan.step.joint_qp import StepQP
+from handplan.step.selection import ModeSelector
 
+from . import steps as S
 from .hands import contact_planner
 from .metrics import relative_excess
 from .record import RunRecorder, key_name
-from . import steps as S
 
 
-def scaling_run(k: int, steps: int, objective: str = "min-joint-velocity", qp_steps=None, nlp_methods=("slsqp", "ipopt"),
-                log=print):
+def scaling_run(k: int, steps: int, objective: str = "min-joint-velocity", qp_steps=None,
+                nlp_methods=("slsqp", "ipopt"), log=print):
     """Returns ``(rows, record)``: one row per step with the times of every method."""
     pl = contact_planner(k, objective, enumerate_max=k, steps=steps)
     st = pl.settings
@@ -59,7 +59,8 @@ def scaling_run(k: int, steps: int, objective: str = "min-joint-velocity", qp_st
             t, obj, n, modes = extra[i][name]
             rows.append({**base, "method": name, "time": t, "time_step": np.nan, "objective": obj, "qps": n,
                          "modes": modes,
-                         "rel_excess_vs_enumeration": relative_excess(obj, b["objective"]) if np.isfinite(obj) else np.inf})
+                         "rel_excess_vs_enumeration": (relative_excess(obj, b["objective"]) if np.isfinite(obj)
+                                                       else np.inf)})
     nlps = S.build_nlps(pl, rec)
     for method in nlp_methods:
         nr = S.nlp_rows(f"contacts-{k}", nlps, method, "combined")

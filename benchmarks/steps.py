@@ -166,8 +166,8 @@ def diagnose_worse(planner, rec, rows: list[dict], rel_tol: float = REL_TOL, sli
     does, the formulations agree and handplan's mode and direction search missed the better step; if
     not, the NLP's answer is one handplan's formulation does not allow (e.g. a rolling force between
     the inscribed pyramid and the true cone)."""
-    from handplan.step.split import SplitStep
     from handplan.step.joint_qp import ROLL, SLIDE
+    from handplan.step.split import SplitStep
 
     out = []
     by = {(r["run"], r["step"]): [] for r in rows if r["run"] == rec.label}
@@ -193,7 +193,8 @@ def diagnose_worse(planner, rec, rows: list[dict], rel_tol: float = REL_TOL, sli
         else:
             sol = planner.step_qp.solve(prep, modes, dirs, key=("benchmark-diagnosis", modes))
         qp_obj = sol.objective if sol.status == "solved" else math.inf
-        out.append({"run": run, "step": step, "handplan_modes": hp[0]["modes"], "handplan_objective": hp[0]["objective"],
+        out.append({"run": run, "step": step, "handplan_modes": hp[0]["modes"],
+                    "handplan_objective": hp[0]["objective"],
                     "nlp": f"{best['method']}/{best['form']}", "nlp_modes": key_name(modes),
                     "nlp_objective": best["objective"], "handplan_qp_at_nlp_modes": qp_obj,
                     "qp_reaches_nlp": bool(np.isfinite(qp_obj) and qp_obj - best["objective"]

@@ -11,8 +11,8 @@ import sys
 
 import numpy as np
 
-from handplan.step.objectives import UserCost, preset
 from handplan.paper import paper_planner
+from handplan.step.objectives import UserCost, preset
 
 steps = int(sys.argv[1]) if len(sys.argv) > 1 else 50
 

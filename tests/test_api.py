@@ -145,13 +145,22 @@ def test_result_arrays_are_explicit_attributes(saved):
 
 
 def test_saved_shapes_rebuild_the_plans_surfaces(saved):
-    """The meta's object and fingertip surfaces rebuild (handplan.geometry.surfaces.surface_from_params, the one table of
-    shape names) into the surfaces that wrote them; every built-in shape round-trips, a generic chart does not."""
+    """The meta's object and fingertip surfaces rebuild (handplan.geometry.surfaces.surface_from_params, the one
+    table of shape names) into the surfaces that wrote them; every built-in shape round-trips, a generic chart
+    does not."""
     import math
 
     from handplan.exceptions import SurfaceError
-    from handplan.geometry.surfaces import (Cylinder, Ellipsoid, Plane, Sphere, Torus, coordinates, surface_class,
-                                   surface_from_params)
+    from handplan.geometry.surfaces import (
+        Cylinder,
+        Ellipsoid,
+        Plane,
+        Sphere,
+        Torus,
+        coordinates,
+        surface_class,
+        surface_from_params,
+    )
 
     r = read_result(saved)
     obj = surface_from_params(r.meta["object"])

@@ -295,8 +295,8 @@ def test_reference_on_one_state():
     from benchmarks import reference as R
     from benchmarks.record import RunRecorder
     from handplan.paper import paper_planner
-    from handplan.step.split import SplitStep
     from handplan.step.joint_qp import SLIDE, UNLOADED
+    from handplan.step.split import SplitStep
 
     pl = paper_planner("min-joint-velocity", steps=21)
     rec = RunRecorder(pl, "t").run()

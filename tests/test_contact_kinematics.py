@@ -23,10 +23,17 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from handplan.geometry.contact import solve_contact
-from handplan.geometry.contact_kinematics import (a_psi, contact_angle, finger_chart_pose, montana_rates, r_psi,
-                                         relative_curvature, relative_velocity)
 from handplan.exceptions import SingularContactError
+from handplan.geometry.contact import solve_contact
+from handplan.geometry.contact_kinematics import (
+    a_psi,
+    contact_angle,
+    finger_chart_pose,
+    montana_rates,
+    r_psi,
+    relative_curvature,
+    relative_velocity,
+)
 from handplan.geometry.surfaces import Cylinder, Ellipsoid, GenericSurface, Plane, Sphere, Torus
 
 PI = math.pi
@@ -114,8 +121,11 @@ def geometric_solve(co, cf, Ro, po, Rf, pf, guess):
     return uo, uf, psi_from_frames(Lo, Lf), gap
 
 
-def contact_pose(co, cf, uo, uf, psi, Ro=np.eye(3), po=np.zeros(3), gap=0.0):
-    """Fingertip chart pose with the Gauss frames in contact relation: L_o^T L_f = A_psi."""
+def contact_pose(co, cf, uo, uf, psi, Ro=None, po=None, gap=0.0):
+    """Fingertip chart pose with the Gauss frames in contact relation: L_o^T L_f = A_psi (object pose
+    ``Ro``, ``po``: the identity by default)."""
+    Ro = np.eye(3) if Ro is None else Ro
+    po = np.zeros(3) if po is None else po
     c, s = math.cos(psi), math.sin(psi)
     A = np.array([[c, -s, 0.0], [-s, -c, 0.0], [0.0, 0.0, -1.0]])  # written out, not handplan's a_psi
     Lo = Ro @ gauss_frame(co, uo)
@@ -193,7 +203,9 @@ def wrap(a):
     return (a + PI) % (2 * PI) - PI
 
 
-def check_recipe(obj, co, tip, cf, uo, uf, psi, kind, rng, Ro0=np.eye(3), po0=np.zeros(3)):
+def check_recipe(obj, co, tip, cf, uo, uf, psi, kind, rng, Ro0=None, po0=None):
+    Ro0 = np.eye(3) if Ro0 is None else Ro0
+    po0 = np.zeros(3) if po0 is None else po0
     Rf0, pf0 = contact_pose(co, cf, uo, uf, psi, Ro0, po0)
     # sanity of the construction: the reference solve returns the chosen coordinates at t = 0
     u0 = geometric_solve(co, cf, Ro0, po0, Rf0, pf0, np.concatenate((uo, uf)))

@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from laws import differing_arrays
 
 from handplan import results
 from handplan.cli import main
 from handplan.results import read_result, write_result
 from handplan.scenario import build_planner, load_scenario
-from laws import differing_arrays
 
 ROOT = Path(__file__).resolve().parents[1]
 

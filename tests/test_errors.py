@@ -321,7 +321,8 @@ def test_subprocess_no_traceback(setup, fragment, code, tmp_path):
 
 
 @pytest.mark.xfail(strict=False, reason="urdfdom (C++) writes its own 'Error: Failed to build tree ...' lines to file "
-                   "descriptor 2 before Pinocchio raises; hand loading (handplan/model/hand.py, catalogue.py) would have to "
+                   "descriptor 2 before Pinocchio raises; hand loading (handplan/model/hand.py, catalogue.py) would "
+                   "have to "
                    "capture them (and could put them in the message)")
 def test_subprocess_bad_urdf_tree_is_one_line(tmp_path):
     proc = _handplan(*_urdf_case(tmp_path, GHOST_JOINT_URDF, tips=("finger1_tip",)), cwd=tmp_path)

@@ -21,11 +21,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from laws import (
+    balance_residual,
+    cone_excess,
+    force_parts,
+    limit_excess,
+    quat_matrix,
+    recomputed_gap,
+    rolling_slip,
+    rotation_vector,
+    sliding_friction,
+    urdf_model,
+)
 
 from handplan.cli import main
 from handplan.results import read_result
-from laws import (balance_residual, cone_excess, force_parts, limit_excess, quat_matrix, recomputed_gap,
-                  rolling_slip, rotation_vector, sliding_friction, urdf_model)
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SCENARIOS = ["allegro_sphere", "allegro_cylinder", "paper_ellipsoid"]

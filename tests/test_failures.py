@@ -29,10 +29,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from laws import cone_excess, force_parts
 
 from handplan.cli import main
 from handplan.results import read_result
-from laws import cone_excess, force_parts
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_LOWER = [-1.5708, -3.1416, -3.1416, -3.1416] * 2 + [-1.5708, -3.1416]
@@ -113,10 +113,10 @@ def _flat_fingertip_planner(build_planner=None):
     with the cylinder, whose relative curvature is singular along the cylinder's axis. The step QP is solved
     by PIQP: ProxSuite's pipeline rejects this degenerate QP in some runs (then the step stops as infeasible,
     diagnosed "solver", before the contact update that finds the singularity)."""
+    from handplan.geometry.surfaces import Plane
     from handplan.model.hand import Fingertip, HandModel
     from handplan.planner import Planner
     from handplan.scenario import load_scenario
-    from handplan.geometry.surfaces import Plane
 
     if build_planner is None:
         from handplan.scenario import build_planner

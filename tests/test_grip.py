@@ -14,15 +14,15 @@ import zipfile
 
 import numpy as np
 import pytest
+from laws import Plan, cone_margin, normal_force, pyramid_normals, quat_matrix
 
 import handplan
 from handplan.cli import main
 from handplan.exceptions import ParameterError, ScenarioError
-from handplan.step.limits import GripMarginLimit
 from handplan.results import ResultFormatError, read_result
 from handplan.scenario import load_scenario
+from handplan.step.limits import GripMarginLimit
 from handplan.step.state import StepState
-from laws import Plan, cone_margin, normal_force, pyramid_normals, quat_matrix
 
 MARGIN = 0.1
 MIN_FORCE = {"planner.objective": "min-force", "planner.modes": "rolling"}  # the whole task: 200 steps

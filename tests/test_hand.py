@@ -17,12 +17,12 @@ import pinocchio as pin
 import pytest
 import yourdfpy
 
-from handplan.geometry.contact import find_contacts
 from handplan.exceptions import ContactLostError, ModelError
-from handplan.model.hand import Fingertip, HandModel, distal_chart_rotation, sphere_fingertip
-from handplan.model.catalogue import PAPER_TIP_RADIUS, load_hand, paper_fingertips, paper_hand, urdf_dir
-from handplan.model.objects import ObjectModel
+from handplan.geometry.contact import find_contacts
 from handplan.geometry.surfaces import Cylinder, Sphere, Torus
+from handplan.model.catalogue import PAPER_TIP_RADIUS, load_hand, paper_fingertips, paper_hand, urdf_dir
+from handplan.model.hand import Fingertip, HandModel, distal_chart_rotation, sphere_fingertip
+from handplan.model.objects import ObjectModel
 
 PI = math.pi
 REPO = Path(__file__).resolve().parents[1]

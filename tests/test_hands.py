@@ -19,17 +19,26 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from handplan.geometry.contact import find_contacts
 from handplan.exceptions import GraspError, ModelError, ParameterError, ScenarioError
+from handplan.geometry.contact import find_contacts
+from handplan.geometry.surfaces import Cylinder, Ellipsoid, GenericSurface, Sphere
+from handplan.model.catalogue import (
+    HANDS,
+    allegro_hand,
+    allegro_urdf,
+    example_robot_data_dir,
+    load_hand,
+    resolve_package_uri,
+    urdf_collision_sphere,
+    urdf_fingertip,
+    urdf_hand,
+)
 from handplan.model.grasp import _chain_joints, contact_targets, solve_grasp
-from handplan.model.catalogue import (HANDS, allegro_hand, allegro_urdf, example_robot_data_dir, load_hand,
-                            resolve_package_uri, urdf_collision_sphere, urdf_fingertip, urdf_hand)
-from handplan.step.selection import ModeSelector
-from handplan.step.split import SplitStep
 from handplan.model.objects import ObjectModel, make_object, solid_inertia
 from handplan.scenario import build_planner, resolve
 from handplan.step.joint_qp import ROLL, SLIDE
-from handplan.geometry.surfaces import Cylinder, Ellipsoid, GenericSurface, Sphere
+from handplan.step.selection import ModeSelector
+from handplan.step.split import SplitStep
 
 PI = math.pi
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -77,7 +86,7 @@ def ring_hand_urdf(n=6, base_radius=0.1, tip_radius=0.008, links=(0.02, 0.03, 0.
                    f'<origin xyz="{base_radius * math.cos(phi):.12g} {base_radius * math.sin(phi):.12g} {z}" '
                    f'rpy="0 0 {phi + PI:.15g}"/></joint>')
         parent = f"{f}_base"
-        for j, (L, axis) in enumerate(zip(links, ("0 0 1", "0 1 0", "0 1 0"))):
+        for j, (_length, axis) in enumerate(zip(links, ("0 0 1", "0 1 0", "0 1 0"))):
             link = f"{f}_l{j + 1}"
             origin = "0 0 0" if j == 0 else f"{links[j - 1]} 0 0"
             out.append(f'  <link name="{link}">{inertial}</link>')
@@ -165,7 +174,8 @@ def test_allegro_fingers_and_tip_spheres_from_the_urdf(allegro, side):
         assert np.allclose(-tip.rotation[:, 1], [0, 0, 1]) and np.allclose(tip.rotation[:, 2], [0, 1, 0])
     # the joint limits are the URDF's
     root = ET.parse(urdf).getroot()
-    lim = {j.get("name"): float(j.find("limit").get("upper")) for j in root.findall("joint") if j.get("type") == "revolute"}
+    lim = {j.get("name"): float(j.find("limit").get("upper")) for j in root.findall("joint")
+           if j.get("type") == "revolute"}
     assert np.allclose(hand.upper, [lim[n] for n in hand.joint_names])
 
 
@@ -228,7 +238,8 @@ def test_fingertip_centre_and_radius_from_the_collision_sphere(ring_urdf):
 
 
 def scenario_for_ring(urdf, tips=None, **sections):
-    sc = {"hand": {"urdf": str(urdf), "fingertips": tips or [{"link": f"f{i}_tip", "pole": [0, 1, 0]} for i in range(6)]},
+    tips = tips or [{"link": f"f{i}_tip", "pole": [0, 1, 0]} for i in range(6)]
+    sc = {"hand": {"urdf": str(urdf), "fingertips": tips},
           "object": {"shape": "sphere", "radius": 0.03, "mass": 0.05},
           "grasp": {"contacts": ring_contacts()},
           "motion": {"type": "trapezoid", "axis": [0.0, 0.0, 1.0], "ramp": 0.1, "hold": 0.1},
@@ -366,7 +377,8 @@ def test_ik_on_the_left_hand_and_from_a_guess(allegro):
     R = pin.Quaternion(*[sc["object"]["orientation"][i] for i in (3, 0, 1, 2)]).matrix()
     obj = make_object("sphere", 0.05, radius=0.04)
     p = np.array(sc["object"]["position"])
-    flip = np.array([-1.0 if n in ("joint_0.0", "joint_4.0", "joint_8.0") else 1.0 for n in allegro["left"].joint_names])
+    flip = np.array([-1.0 if n in ("joint_0.0", "joint_4.0", "joint_8.0") else 1.0
+                     for n in allegro["left"].joint_names])
     right = solve_grasp(allegro["right"], obj, R, p, sc["grasp"]["contacts"])
     left = solve_grasp(allegro["left"], obj, R, p, mirrored)  # both from the middle of the limits
     assert assert_on_contacts(allegro["left"], left.q, obj, R, p, mirrored) <= IK_TOL
@@ -395,12 +407,14 @@ def test_unreachable_grasp_names_the_finger_and_the_distance(allegro):
     with pytest.raises(GraspError) as info:
         solve_grasp(hand, obj, R, far, sc["grasp"]["contacts"])
     err = info.value
-    assert isinstance(err, ParameterError) and (err.owner, err.parameter, err.field) == ("solve_grasp", "contacts", None)
+    assert isinstance(err, ParameterError)
+    assert (err.owner, err.parameter, err.field) == ("solve_grasp", "contacts", None)
     assert err.finger in ("index", "middle", "ring", "thumb") and err.distance > 0.01
     assert f"({err.finger}) cannot reach its contact" in str(err) and f"{err.distance:.3g} m left" in str(err)
     # through a scenario file too
     far_sc, _ = load_scenario(EXAMPLES / "allegro_sphere.toml", {"object.position": [0.2, 0.0, 0.0]})
-    with pytest.raises(GraspError, match=r"fingertip \d \((index|middle|ring|thumb)\) cannot reach its contact .* m left"):
+    with pytest.raises(GraspError,
+                       match=r"fingertip \d \((index|middle|ring|thumb)\) cannot reach its contact .* m left"):
         build_planner(far_sc)
 
 
@@ -478,7 +492,8 @@ def test_four_contacts_enumerate_exactly(monkeypatch):
             if cand is not None and (best.status != "solved" or cand.objective < best.objective):
                 best = cand
         assert sel.best.status == "solved"
-        assert abs(sel.best.objective - best.objective) <= 1e-6 * (1 + abs(best.objective)), (step, sel.best.modes, best.modes)
+        assert abs(sel.best.objective - best.objective) <= 1e-6 * (1 + abs(best.objective)), \
+            (step, sel.best.modes, best.modes)
         assert sel.evaluated < brute._count  # the bounds pruned some
         sliding_seen |= SLIDE in sel.best.modes
     assert sliding_seen

@@ -15,8 +15,8 @@ import pytest
 
 from handplan.step import _kernels
 from handplan.step.active_set import INF, solve_active_set
-from handplan.step.force_qp import facet_normals, solve_force_qp
 from handplan.step.backends import QPProblem, _solve_qpsolvers
+from handplan.step.force_qp import facet_normals, solve_force_qp
 from handplan.step.joint_qp import pyramid_edges
 
 

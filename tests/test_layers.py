@@ -55,7 +55,8 @@ def test_each_core_layer_imports_only_the_layers_below_it():
         assert files, layer
         for path in files:
             wrong = _imports(path) - allowed - {layer}
-            assert not wrong, f"{path.relative_to(ROOT.parent)} imports {sorted(wrong)}; {layer} may import {sorted(allowed)}"
+            assert not wrong, (f"{path.relative_to(ROOT.parent)} imports {sorted(wrong)}; "
+                               f"{layer} may import {sorted(allowed)}")
 
 
 def test_no_core_layer_imports_an_application():

@@ -18,11 +18,11 @@ import math
 import numpy as np
 import pytest
 
-from handplan.step.limits import NormalForceLimit
-from handplan.step.selection import ModeSelector, _better
 from handplan.paper import paper_planner
 from handplan.step.backends import ProxSuiteSolver
 from handplan.step.joint_qp import RELAXED, ROLL, SLIDE, UNLOADED, StepQP
+from handplan.step.limits import NormalForceLimit
+from handplan.step.selection import ModeSelector, _better
 
 STEPS = (10, 20, 100, 170)
 REL = 1e-6

@@ -29,7 +29,8 @@ MOTIONS = {
                            initial=pin.SE3(np.eye(3), np.array([0.1, 0.0, -0.05]))),
     "waypoints": Waypoints([0.0, 0.4, 1.0], [pin.SE3.Identity(),
                                               pin.SE3(pin.exp3(np.array([0.3, 0.1, 0])), np.array([0.01, 0.02, 0])),
-                                              pin.SE3(pin.exp3(np.array([0.5, -0.4, 0.2])), np.array([0.0, 0.05, 0.01]))]),
+                                              pin.SE3(pin.exp3(np.array([0.5, -0.4, 0.2])),
+                                                      np.array([0.0, 0.05, 0.01]))]),
 }
 
 

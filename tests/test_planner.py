@@ -30,19 +30,30 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from laws import (
+    balance_residual,
+    cone_excess,
+    differing_arrays,
+    force_parts,
+    limit_excess,
+    measured_slip,
+    quat_matrix,
+    recomputed_gap,
+    rolling_slip,
+    rotation_vector,
+    sliding_friction,
+)
 
 from handplan import paper as P
+from handplan.geometry.surfaces import Cylinder
 from handplan.model.catalogue import paper_hand
-from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
 from handplan.model.motion import ObjectMotion, TrapezoidRotation
-from handplan.step.objectives import preset
 from handplan.model.objects import ObjectModel
 from handplan.paper import paper_planner
 from handplan.planner import Planner, PlannerSettings
 from handplan.results import read_result
-from handplan.geometry.surfaces import Cylinder
-from laws import (balance_residual, cone_excess, differing_arrays, force_parts, limit_excess, measured_slip,
-                  quat_matrix, recomputed_gap, rolling_slip, rotation_vector, sliding_friction)
+from handplan.step.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, NormalForceLimit
+from handplan.step.objectives import preset
 
 PRESETS = ["min-force", "min-slip", "min-joint-velocity", "min-joint-acceleration"]
 MODES = ["general", "rolling", "pure-rolling"]

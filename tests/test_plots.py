@@ -23,10 +23,16 @@ from handplan import plots
 from handplan.exceptions import HandplanError
 from handplan.paper import paper_planner
 from handplan.plots import PlotError
-from handplan.reproduce import (CASES, REFERENCE_CASES, SWEEP_MU, claim_sliding_lowers, claim_unique, claim_weight,
-                                reproduce)
-from handplan.results import (Result, normal_force, read_result, sliding, sliding_share,
-                              sliding_share_per_contact)
+from handplan.reproduce import (
+    CASES,
+    REFERENCE_CASES,
+    SWEEP_MU,
+    claim_sliding_lowers,
+    claim_unique,
+    claim_weight,
+    reproduce,
+)
+from handplan.results import Result, normal_force, read_result, sliding, sliding_share, sliding_share_per_contact
 
 STEPS = 20
 REPRO_STEPS = 10

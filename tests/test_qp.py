@@ -17,8 +17,15 @@ import numpy as np
 import pytest
 
 from handplan.paper import paper_planner
-from handplan.step.backends import (INF, ProxSuiteSolver, QPProblem, QpsolversSolver, _solve_qpsolvers, primal_residual,
-                         proxsuite_dense)
+from handplan.step.backends import (
+    INF,
+    ProxSuiteSolver,
+    QPProblem,
+    QpsolversSolver,
+    _solve_qpsolvers,
+    primal_residual,
+    proxsuite_dense,
+)
 from handplan.step.joint_qp import RELAXED, ROLL, SLIDE, UNLOADED, StepQP
 
 DATA = Path(__file__).parent / "data"

@@ -18,8 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from handplan.results import partfiles
-from handplan.results import read_result, write_result
+from handplan.results import partfiles, read_result, write_result
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
 

@@ -14,6 +14,7 @@ import sys
 import mujoco
 import numpy as np
 import pytest
+from laws import normal_force
 
 import handplan
 from handplan.cli import main
@@ -22,7 +23,6 @@ from handplan.simulation import SimSettings, SimulationError, simulate
 from handplan.simulation.drive import feedforward_torques, plan_hand
 from handplan.simulation.model import build_model
 from handplan.simulation.replay import initial_state
-from laws import normal_force
 
 STEPS = 60  # 0.3 s of the paper's motion: the ramp up and the start of the constant rotation
 

@@ -22,15 +22,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from laws import step_residuals
 
-from handplan.step.active_set import INF, _kkt, solve_active_set
-from handplan.step.selection import ModeSelector
 from handplan.paper import paper_planner
+from handplan.step.active_set import INF, _kkt, solve_active_set
 from handplan.step.backends import QPProblem, QpsolversSolver, _solve_qpsolvers, polish
 from handplan.step.contact_modes import F_IN, F_OUT, F_SLIDE, F_ZERO
-from handplan.step.split import SplitStep
 from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
-from laws import step_residuals
+from handplan.step.selection import ModeSelector
+from handplan.step.split import SplitStep
 
 PRESETS = ("min-force", "min-slip", "min-joint-velocity", "min-joint-acceleration")
 STEPS = (0, 37, 120)
@@ -208,7 +208,8 @@ def test_compiled_search_equals_the_python_search(preset_states):
             assert a.best.status == b.best.status == "solved", (preset, step)
             assert a.best.modes == b.best.modes, (preset, step)
             assert abs(a.best.objective - b.best.objective) <= 1e-12 * max(1.0, abs(b.best.objective)), (preset, step)
-            assert np.allclose(a.best.qdot, b.best.qdot, atol=1e-9) and np.allclose(a.best.force, b.best.force, atol=1e-9)
+            assert np.allclose(a.best.qdot, b.best.qdot, atol=1e-9)
+            assert np.allclose(a.best.force, b.best.force, atol=1e-9)
             assert a.evaluated == b.evaluated, (preset, step)
             assert a.candidates.keys() == b.candidates.keys()
             assert all(abs(a.candidates[m] - b.candidates[m]) <= 1e-12 * max(1.0, abs(b.candidates[m]))
@@ -406,7 +407,7 @@ def test_direction_gradient_equals_finite_differences():
         for th0 in np.linspace(0, 2 * math.pi, 17)[:-1] + 0.1234:  # off the pyramids' edge angles (kinks)
             th = np.full(3, th0)
 
-            def value(t):
+            def value(t, modes=modes):
                 d = np.column_stack((np.cos(t), np.sin(t)))
                 return sp.solve(modes, d)
 

@@ -20,7 +20,15 @@ import numpy as np
 import pytest
 
 from handplan.exceptions import SurfaceDomainError, SurfaceError
-from handplan.geometry.surfaces import Cylinder, Ellipsoid, GenericSurface, Plane, Sphere, Torus, geometry_from_derivatives
+from handplan.geometry.surfaces import (
+    Cylinder,
+    Ellipsoid,
+    GenericSurface,
+    Plane,
+    Sphere,
+    Torus,
+    geometry_from_derivatives,
+)
 
 INF = math.inf
 PI = math.pi
@@ -136,7 +144,7 @@ def test_gauss_frame_is_right_handed_and_normal_points_out():
               "ellipsoid": lambda p: np.zeros(3), "cylinder": lambda p: np.array([p[0], 0.0, 0.0]),
               "torus": lambda p: 2.0 * np.array([p[0], p[1], 0.0]) / math.hypot(p[0], p[1]),
               "plane": lambda p: p - np.array([0.0, 0.0, 1.0])}
-    for name, (make, chart, _, sample) in CASES.items():
+    for name, (make, _chart, _, sample) in CASES.items():
         surf = make()
         for _ in range(5):
             g = surf.at(sample(rng))
@@ -251,7 +259,7 @@ def test_builtin_project_finds_the_point():
     """``project`` is only an initial guess: exact for the sphere, cylinder, torus and plane, close for
     the ellipsoid (it scales the point by the semi-axes)."""
     rng = np.random.default_rng(6)
-    for name, (make, chart, _, sample) in CASES.items():
+    for name, (make, _chart, _, sample) in CASES.items():
         surf = make()
         L = np.max(np.abs(surf.at(sample(rng)).M))
         for _ in range(4):

@@ -14,8 +14,7 @@ pytest.importorskip("distributed")
 
 from handplan.results import read_result  # noqa: E402
 from handplan.scenario import DEFAULT_SCENARIO, load_scenario  # noqa: E402
-from handplan.sweep import (SweepError, _done_row, _run_case, add_sweep_parser, case_id,  # noqa: E402
-                            load_sweep, run_sweep)
+from handplan.sweep import SweepError, _done_row, _run_case, add_sweep_parser, case_id, load_sweep, run_sweep  # noqa: E402
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "sweep_mu.toml"
 UNREACHABLE = "tcp://127.0.0.1:9"  # nothing listens there: a run that needs a cluster would fail

@@ -1,7 +1,8 @@
 """Every objective term, every limit and every contact mode, on step states of the paper's task.
 
 The classes are found by introspection (every ``Objective`` subclass of ``handplan/step/objectives.py``, every
-``Limit`` subclass of ``handplan/step/limits.py``, every ``ContactMode`` subclass of ``handplan/step/contact_modes/``), so a new one
+``Limit`` subclass of ``handplan/step/limits.py``, every ``ContactMode`` subclass of
+``handplan/step/contact_modes/``), so a new one
 is tested as soon as it exists, and fails here until the tables below say how to build it and what to
 expect of it:
 
@@ -31,19 +32,31 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from handplan.step.contact_modes import MODE_NAMES, ContactMode, SavedMode, saved_modes
-from handplan.step.contact_modes import MODES as MODE_OBJECTS
-from handplan.model.catalogue import paper_hand
-from handplan.step.limits import (GripMarginLimit, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, Limit,
-                             NormalForceLimit)
-from handplan.step.objectives import (ContactForceCost, JointAccelerationCost, JointVelocityCost, Objective, SlipCost,
-                                 SpinCost, UserCost)
-from handplan.paper import paper_planner
-from handplan.step.split import SplitStep
-from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
-from handplan.step.contact_modes import F_OUT, F_SLIDE
 from laws import relative_velocity, step_residuals
+
+from handplan.model.catalogue import paper_hand
+from handplan.paper import paper_planner
+from handplan.step.contact_modes import F_OUT, F_SLIDE, MODE_NAMES, ContactMode, SavedMode, saved_modes
+from handplan.step.contact_modes import MODES as MODE_OBJECTS
+from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
+from handplan.step.limits import (
+    GripMarginLimit,
+    JointAccelerationLimit,
+    JointPositionLimit,
+    JointVelocityLimit,
+    Limit,
+    NormalForceLimit,
+)
+from handplan.step.objectives import (
+    ContactForceCost,
+    JointAccelerationCost,
+    JointVelocityCost,
+    Objective,
+    SlipCost,
+    SpinCost,
+    UserCost,
+)
+from handplan.step.split import SplitStep
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 STEPS = (0, 12, 20)

@@ -183,8 +183,8 @@ def test_a_urdf_with_too_many_links_is_refused(tmp_path):
 
 
 def test_the_allegro_hand_is_drawn_from_its_package():
-    from handplan.model.catalogue import allegro_hand
     from handplan.exceptions import ModelError
+    from handplan.model.catalogue import allegro_hand
 
     try:
         hand = allegro_hand("right")

@@ -26,9 +26,22 @@ import umsgpack
 
 from handplan.paper import paper_planner
 from handplan.results import read_result, write_result
-from handplan.viewer import (MODE_COLOURS, OBJECT_COLOUR, HandScene, LiveView, ViewerError, build_animation,
-                             export_html, external_urls, object_geometry, object_normal, recording_visualizer,
-                             resolve_urdf, scene_for_result, view)
+from handplan.viewer import (
+    MODE_COLOURS,
+    OBJECT_COLOUR,
+    HandScene,
+    LiveView,
+    ViewerError,
+    build_animation,
+    export_html,
+    external_urls,
+    object_geometry,
+    object_normal,
+    recording_visualizer,
+    resolve_urdf,
+    scene_for_result,
+    view,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 URDF = REPO / "urdf" / "paper_hand.urdf"
@@ -299,7 +312,10 @@ def test_view_serves_the_scene_from_a_local_meshcat_server(plan, capsys, tmp_pat
     blobs = [umsgpack.unpackb(base64.b64decode(b))
              for b in re.findall(r"octet-binary;base64,([A-Za-z0-9+/=]+)", served)]
     exported = page_commands(export_html(plan, tmp_path / "view.html").read_text(encoding="utf-8"))
-    kinds = lambda cmds: sorted((c["type"], c.get("path", "")) for c in cmds if c["type"] != "set_property")
+
+    def kinds(cmds):
+        return sorted((c["type"], c.get("path", "")) for c in cmds if c["type"] != "set_property")
+
     assert kinds(blobs) == kinds(exported)  # the same objects, transforms and animation as the page
 
 
@@ -406,7 +422,8 @@ def test_the_viewer_draws_a_saved_plan_without_solving_anything(plan, result, tm
     live = LiveView(URDF, meta["fingertips"], meta["object"], mu=meta["mu"], joint_names=meta["joint_names"], vis=vis)
     for step in range(result.n_steps):
         live.on_step(step, {"q": result.q[step + 1], "object_pose": result.object_pose[step + 1],
-                            "contact_point": result.contact_point[step + 1], "contact_force": result.contact_force[step],
+                            "contact_point": result.contact_point[step + 1],
+                            "contact_force": result.contact_force[step],
                             "mode": result.mode[step], "slip_velocity": result.slip_velocity[step]})
     for c in range(result.n_contacts):
         np.testing.assert_allclose(_transform(vis, f"/meshcat/handplan/contacts/c{c}")[:3, 3],

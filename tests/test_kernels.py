@@ -193,3 +193,103 @@ def test_kernel_nnls_equals_scipy():
         assert ok
         assert np.all(x >= 0)
         assert abs(np.linalg.norm(A @ x - b) - rs) <= 1e-9 * max(1.0, rs)
+
+
+def _random_dual_case(rng):
+    """A force QP of every role mix the step core makes: pyramid contacts (inscribed or circumscribed),
+    sliding rays (or frictionless normals), unloaded contacts, normal-force bounds; sometimes two contacts
+    alike (dependent equilibrium columns); a balanceable wrench or a random one."""
+    k = int(rng.integers(2, 6))
+    mu = 0.0 if rng.random() < 0.1 else float(rng.uniform(0.2, 1.0))
+    Ein = pyramid_edges(mu, 8) if mu > 0 else np.array([[0.0], [0.0], [1.0]])
+    Eout = pyramid_edges(mu / np.cos(np.pi / 16), 16) if mu > 0 else Ein
+    Nin, Nout = (facet_normals(Ein), facet_normals(Eout)) if mu > 0 else (np.zeros((0, 3)), np.zeros((0, 3)))
+    roles = rng.choice([0, 1, 2, 3], size=k, p=[0.4, 0.3, 0.15, 0.15])  # in, slide, out, unloaded
+    pk = np.array([(1 if r == 0 else 2 if r == 2 else 0) if mu > 0 else 0 for r in roles], dtype=np.int64)
+    isray = np.array([r == 1 or (mu == 0 and r in (0, 2)) for r in roles])
+    rays = np.zeros((k, 3))
+    for i in np.flatnonzero(isray):
+        th = rng.uniform(0, 2 * np.pi)
+        rays[i] = (-mu * np.cos(th), -mu * np.sin(th), 1.0) if roles[i] == 1 else (0.0, 0.0, 1.0)
+    W = rng.normal(size=(6, 3 * k))
+    if k >= 3 and rng.random() < 0.3:
+        W[:, 3:6] = W[:, 0:3]
+    F0 = np.zeros(3 * k)
+    for i in range(k):
+        if pk[i]:
+            E = Ein if pk[i] == 1 else Eout
+            F0[3 * i:3 * i + 3] = E @ rng.uniform(0, 1, E.shape[1])
+        elif isray[i]:
+            F0[3 * i:3 * i + 3] = rays[i] * rng.uniform(0, 2)
+    w = W @ F0 if rng.random() < 0.7 else rng.normal(size=6)
+    nb = int(rng.integers(0, k + 1))
+    C, l, u = np.zeros((nb, 3 * k)), np.zeros(nb), np.zeros(nb)
+    for r in range(nb):
+        C[r, 3 * int(rng.integers(0, k)) + 2] = 1.0
+        l[r], u[r] = rng.choice([-INF, 0.0, 0.1]), rng.choice([INF, 1.0, 3.0])
+    R = rng.normal(size=(3 * k, 3 * k))
+    Hf = R @ R.T * 1e-2 + np.eye(3 * k) * rng.choice([1.0, 1e-4])
+    gf = rng.normal(size=3 * k) * 0.1
+    return k, Hf, gf, W, w, pk, Nin, Nout, rays, isray, C, l, u
+
+
+def _dual_reference(k, Hf, gf, W, w, pk, Nin, Nout, rays, isray, C, l, u):
+    """The same QP in facet form (forces as variables; a ray by two equality rows and F_n >= 0)."""
+    A, b, G, h = [W], [w], [], []
+    for i in range(k):
+        sel = np.zeros((3, 3 * k))
+        sel[:, 3 * i:3 * i + 3] = np.eye(3)
+        if pk[i]:
+            Nn = Nin if pk[i] == 1 else Nout
+            G.append(-Nn @ sel)
+            h.append(np.zeros(Nn.shape[0]))
+        elif isray[i]:
+            A.append(np.linalg.svd(rays[i][None, :])[2][1:] @ sel)
+            b.append(np.zeros(2))
+            G.append(-sel[2:3])
+            h.append(np.zeros(1))
+        else:
+            A.append(sel)
+            b.append(np.zeros(3))
+    for r in range(C.shape[0]):
+        if u[r] < INF / 2:
+            G.append(C[r:r + 1])
+            h.append(np.array([u[r]]))
+        if l[r] > -INF / 2:
+            G.append(-C[r:r + 1])
+            h.append(np.array([-l[r]]))
+    Gm = np.vstack(G) if G else np.zeros((0, 3 * k))
+    hv = np.concatenate(h) if h else np.zeros(0)
+    return QPProblem(Hf, gf, np.vstack(A), np.concatenate(b), Gm, np.full(hv.shape[0], -INF), hv,
+                     np.full(3 * k, -INF), np.full(3 * k, INF))
+
+
+def test_dual_method_equals_clarabel_on_random_force_qps():
+    """The dual active-set method (``_force_dual``, for the force QPs the face iteration leaves) on 400
+    random force QPs of every role mix: a QP Clarabel solves (equilibrium to 1e-8) it solves too, to
+    Clarabel's objective (1e-7 relative) or better, its forces meeting every row itself; a QP it calls
+    infeasible Clarabel cannot solve; it leaves undecided (for the Python fallbacks) at most 1 %."""
+    rng = np.random.default_rng(12)
+    verdicts = {"solved": 0, "infeasible": 0, "undecided": 0}
+    for _ in range(400):
+        k, Hf, gf, W, w, pk, Nin, Nout, rays, isray, C, l, u = case = _random_dual_case(rng)
+        hs = np.abs(Hf).max()
+        fk, fj, wc = np.zeros(k, dtype=np.int64), np.zeros(k, dtype=np.int64), np.zeros(C.shape[0], dtype=np.int64)
+        status, F, _, _ = _kernels._force_dual(Hf / hs, gf / hs, W, w, pk, Nin, Nout, rays, isray, C, l, u, fk, fj,
+                                               wc, 1e-9, 1e-9)
+        p = _dual_reference(*case)
+        x = _reference(p)
+        feasible = x is not None and np.abs(p.A @ x - p.b).max() < 1e-8 and np.all(p.C @ x <= p.u + 1e-8)
+        if status == _kernels.VERIFIED:
+            verdicts["solved"] += 1
+            assert np.abs(p.A @ F - p.b).max() < 1e-7 and np.all(p.C @ F <= p.u + 1e-7)
+            if feasible:
+                ref = 0.5 * x @ Hf @ x + gf @ x
+                assert 0.5 * F @ Hf @ F + gf @ F <= ref + 1e-7 * max(1.0, abs(ref))
+        elif status == _kernels.INFEASIBLE:
+            verdicts["infeasible"] += 1
+            assert not feasible
+        else:
+            verdicts["undecided"] += 1
+            assert not feasible
+    assert verdicts["solved"] > 100 and verdicts["infeasible"] > 100 and verdicts["undecided"] <= 4, verdicts

@@ -1653,8 +1653,14 @@ def _force_dual(Hf, gf, W, w, pk, Nin, Nout, rays, isray, C, l, u, fk, fj, wc, p
     wscale = max(1.0, np.max(np.abs(w)))
     V = _dual_free(pk, isray, rays)
     nz = V.shape[1]
-    if nz == 0:  # no contact carries force: only a zero wrench balances
-        return (INFEASIBLE if np.max(np.abs(w)) > primal_tol * wscale else UNVERIFIED), F, y, 0
+    if nz == 0:  # no contact carries force: only a zero wrench balances, at F = 0 within the bounds
+        if np.max(np.abs(w)) > primal_tol * wscale:
+            return INFEASIBLE, F, y, 0
+        for r in range(C.shape[0]):
+            if l[r] > primal_tol or u[r] < -primal_tol:
+                return INFEASIBLE, F, y, 0
+        _dual_faces(F, pk, isray, Nin, Nout, C, l, u, fk, fj, wc)
+        return VERIFIED, F, y, 0
     WV = _mm(W, V)
     R, sv, Ur, Z, rank = _range_null(WV, 1e-11)
     m = Z.shape[1]

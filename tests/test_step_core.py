@@ -527,6 +527,7 @@ def test_allegro_pure_rolling_step0_is_feasible(tmp_path):
     assert abs(res.objective[0] - sol.objective) <= 1e-4 * abs(sol.objective)
 
 
+@pytest.mark.slow  # 2800 rolling steps in a process of their own: about 7 s, the longest of the fast pass
 def test_long_repeated_rolling_run_ends_with_exit_0(tmp_path):
     """The run that crashed at step 2761 in the old polish (LinAlgError from lstsq) ends normally."""
     out = tmp_path / "rep.npz"

@@ -275,6 +275,7 @@ def test_exported_page_is_self_contained_and_holds_the_animation(result, plan, t
     assert geom.height == pytest.approx(0.15) and geom.radiusTop == pytest.approx(0.0273)
 
 
+@pytest.mark.slow  # three headless-Chromium screenshots: about 9 s
 @needs_chromium
 def test_chromium_renders_the_exported_page(plan, tmp_path):
     # played once (a looping animation keeps software WebGL drawing for the whole virtual-time budget)

@@ -1359,42 +1359,32 @@ def _range_null(M, tol):
     m, n = M.shape
     if n <= m:
         U, sv, Vt = _svd_thin(M)
-        rank = 0
-        for a in range(n):
-            if sv[a] > tol * max(sv[0], 1e-300):
-                rank += 1
-        R = np.zeros((n, rank))
-        Ur = np.zeros((m, rank))
-        for a in range(rank):
-            for j in range(n):
-                R[j, a] = Vt[a, j]
-            for r in range(m):
-                Ur[r, a] = U[r, a]
-        Z = np.zeros((n, n - rank))
-        for a in range(n - rank):
-            for j in range(n):
-                Z[j, a] = Vt[rank + a, j]
-        return R, sv[:rank].copy(), Ur, Z, rank
-    U2, sv, Vt2 = _svd_thin(M.T.copy())  # M^T = U2 S Vt2: M = Vt2^T S U2^T
+        left, right = U, Vt.T.copy()  # M = left diag(s) right^T, right square
+    else:
+        U2, sv, Vt2 = _svd_thin(M.T.copy())  # M^T = U2 S Vt2: M = Vt2^T S U2^T, right thin
+        left, right = Vt2.T.copy(), U2
     rank = 0
-    for a in range(m):
+    for a in range(sv.shape[0]):
         if sv[a] > tol * max(sv[0], 1e-300):
             rank += 1
-    R = np.zeros((n, rank))
-    Ur = np.zeros((m, rank))
-    for a in range(rank):
-        for j in range(n):
-            R[j, a] = U2[j, a]
-        for r in range(m):
-            Ur[r, a] = Vt2[a, r]
-    # the null space: the unit vectors' parts off the range, orthonormalised (the largest first, twice)
+    R = right[:, :rank].copy()
+    Ur = left[:, :rank].copy()
+    if right.shape[1] == n:
+        return R, sv[:rank].copy(), Ur, right[:, rank:].copy(), rank
+    return R, sv[:rank].copy(), Ur, _complement(R), rank
+
+
+def _complement(R):
+    """An orthonormal basis (n, n - r) of the complement of the orthonormal columns ``R`` (n, r): the unit
+    vectors' parts off the span, orthonormalised (the largest first, twice)."""
+    n, rank = R.shape
     Z = np.zeros((n, n - rank))
-    nb = 0
     Q = np.zeros((n, n))
     for a in range(rank):
         for j in range(n):
             Q[j, a] = R[j, a]
     nq = rank
+    nb = 0
     used = np.zeros(n, dtype=np.bool_)
     while nb < n - rank:
         best = -1.0
@@ -1428,7 +1418,7 @@ def _range_null(M, tol):
             Z[j, nb] = bv[j] / nv
         nq += 1
         nb += 1
-    return R, sv[:rank].copy(), Ur, Z[:, :nb].copy(), rank
+    return Z[:, :nb].copy()
 
 
 def _dual_free(pk, isray, rays):
@@ -2274,7 +2264,8 @@ def get(name: str) -> Callable | None:
                            "_kkt_ok", "_kkt", "_independent_rows", "_kkt_rows",
                            "_kkt_eliminating", "_dual_shift", "_default_face", "_face_size", "_most_violated",
                            "_active_set", "_svd_thin", "_eq_residual", "_nnls", "_edge_farkas", "_wrench_cert",
-                           "_force_faces", "_sector", "_onto", "_release", "_add", "_dot", "_face_of", "_range_null",
+                           "_force_faces", "_sector", "_onto", "_release", "_add", "_dot", "_face_of", "_complement",
+                           "_range_null",
                            "_dual_free", "_dual_rows", "_dual_step", "_dual_iterate", "_dual_polish",
                            "_dual_faces", "_force_dual", "_force_part",
                            "_kin_shortcut", "_sign_cert", "_eval_point", "_eval_memo", "_eval_batch",

@@ -219,6 +219,7 @@ def test_a_deeply_nested_sweep_file_is_refused_before_it_is_parsed(tmp_path, tex
     assert len(err) == 1 and err[0].startswith(f"handplan: {sweep_file}: line {line}: nests")
 
 
+@pytest.mark.slow  # a Dask scheduler, a worker and a sweep in processes of their own: about 5 s
 def test_a_lost_scheduler_makes_the_unfinished_cases_error_rows(tmp_path, scheduler_process):
     """Not a lost worker: Dask cancels every job at once; they are error rows (exit 1), retried by a rerun."""
     address, proc = scheduler_process

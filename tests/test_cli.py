@@ -72,6 +72,7 @@ def test_json_summary_after_the_subcommand_matches_the_file(tmp_path):
     assert summary["path"] == str(out) and summary["exit_code"] == 0 and summary["stopped"] is None
 
 
+@pytest.mark.slow  # three planning processes: about 5 s
 def test_global_options_before_or_after_the_subcommand(tmp_path):
     before = handplan("-q", "run", "--steps", "1", "-o", str(tmp_path / "a.npz"), cwd=tmp_path)
     after = handplan("run", "--steps", "1", "-o", str(tmp_path / "b.npz"), "-q", cwd=tmp_path)

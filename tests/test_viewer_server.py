@@ -91,8 +91,11 @@ def test_another_host_is_served_with_a_warning(plan):
     assert "warning: the view is served on 0.0.0.0" in proc.stderr.read()
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129), (signal.SIGINT, 0),
-                                       (signal.SIGKILL, -9)], ids=["SIGTERM", "SIGHUP", "SIGINT", "SIGKILL"])
+# SIGINT in the fast pass; the other signals (2-4 s each) in CI's slow pass
+@pytest.mark.parametrize("sig, code", [pytest.param(signal.SIGTERM, 143, marks=pytest.mark.slow),
+                                       pytest.param(signal.SIGHUP, 129, marks=pytest.mark.slow), (signal.SIGINT, 0),
+                                       pytest.param(signal.SIGKILL, -9, marks=pytest.mark.slow)],
+                         ids=["SIGTERM", "SIGHUP", "SIGINT", "SIGKILL"])
 def test_no_server_is_left_running(plan, sig, code):
     proc, server, _, _ = start_view(plan)
     assert stop(proc, server, sig) == code

@@ -1576,33 +1576,18 @@ def _dual_iterate(Cr, dr, norms, HC, uu, act, lam, tol):
 
 def _dual_polish(Hr, gr, Cr, dr, act, q, uu, lam):
     """The final active rows' KKT system solved once more, directly (the iteration's running multipliers
-    carry its rounding): ``[H -N^T; N 0] [u; lam] = [-g; d_N]``, ``uu`` and ``lam`` replaced when it
-    solves."""
+    carry its rounding) by :func:`_kkt_rows`: ``[H N^T; N 0] [u; -lam] = [-g; d_N]``, ``uu`` and ``lam``
+    replaced when the solve passes its backward-error test."""
     m = Hr.shape[0]
     if q == 0:
         return
-    K = np.zeros((m + q, m + q))
-    rhs = np.zeros(m + q)
-    for a in range(m):
-        for b in range(m):
-            K[a, b] = Hr[a, b]
-        rhs[a] = -gr[a]
-    for a in range(q):
-        for c in range(m):
-            K[a + m, c] = Cr[act[a], c]
-            K[c, a + m] = -Cr[act[a], c]
-        rhs[a + m] = dr[act[a]]
-    LU, perm, ok = _lu_factor(K)
+    s, ok = _kkt_rows(Hr, gr, Cr, dr, act[:q].copy())
     if not ok:
         return
-    sol = _lu_apply(LU, perm, rhs)
-    for a in range(m + q):
-        if not np.isfinite(sol[a]):
-            return
     for a in range(m):
-        uu[a] = sol[a]
+        uu[a] = s[a]
     for a in range(q):
-        lam[a] = sol[m + a]
+        lam[a] = -s[m + a]
 
 
 def _dual_faces(F, pk, isray, Nin, Nout, C, l, u, fk, fj, wc):

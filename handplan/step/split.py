@@ -113,9 +113,6 @@ class SplitStep(KinematicPart, ForcePart):
 
     def reset(self) -> None:
         self.memo_record = [0, 0]
-        #: Whether a force part that the faces do not decide goes to the dual active-set method
-        #: (:func:`handplan.step._kernels._force_dual`, compiled) before the Python fallbacks (DAQP, phase 1)
-        self.dual_method = True
         self._ws.clear()
         self._prox.clear()
         self._farkas.clear()

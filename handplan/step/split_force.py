@@ -91,15 +91,6 @@ class ForcePart:
         if self.Cf.shape[0] and self._sign_certificate(pk, isray, rays):
             self.stats["certificate"] += 1
             return PartSolution("infeasible", math.inf, None, None, "certificate")
-        fk = self._farkas.get(roles)
-        if fk is not None:
-            # the assignment's cached Farkas vector first, by the small kernel alone (most variant bounds
-            # and unloaded variants end here: the shortcut's call would re-check it first, at the cost of its
-            # working sets' copies and two dozen arguments)
-            cert = _kernels.get("wrench_cert")
-            if cert is not None and cert(fk, self.Wstack, st.wrench, pk, self._G[1], self._G[2], rays, isray):
-                self.stats["certificate"] += 1
-                return PartSolution("infeasible", math.inf, None, None, "certificate")
         wkey = ("force", roles)
         ws = self._ws.get(wkey)
         shortcut, path = self._force_shortcut(roles, pk, isray, rays, ws, aux[1])
@@ -169,6 +160,13 @@ class ForcePart:
             if fk is not None and _wrench_certificate(fk, self.Wstack, st.wrench, pk, self._G, rays, isray):
                 return _INFEASIBLE, "certificate"
             return None, "shortcut"
+        cert = _kernels.get("wrench_cert")
+        if fk is not None and cert is not None:
+            # the cached Farkas vector by the small kernel alone (most variant bounds and unloaded variants
+            # end here), before the working sets' copies and the shortcut's two dozen arguments
+            if cert(fk, self.Wstack, st.wrench, pk, self._G[1], self._G[2], rays, isray):
+                return _INFEASIBLE, "certificate"
+            fk = None  # checked: the shortcut need not check it again
         if ws is None:
             ffk = faces0.copy()
             ffj = np.zeros(k, dtype=np.int64)

@@ -293,3 +293,32 @@ def test_dual_method_equals_clarabel_on_random_force_qps():
             verdicts["undecided"] += 1
             assert not feasible
     assert verdicts["solved"] > 100 and verdicts["infeasible"] > 100 and verdicts["undecided"] <= 4, verdicts
+
+
+_ONE_SIGNATURE = """
+import handplan
+from handplan.step import _kernels as K
+handplan.plan(None, steps=3)
+handplan.plan(None, steps=3, overrides={"planner.modes": "rolling"})
+for name in ("_force_part", "_force_faces", "_force_dual", "_eval_point", "_eq_residual", "_kkt_eliminating",
+             "_kin_shortcut", "_active_set", "_nnls"):
+    print(name, len(getattr(K, name).signatures))
+"""
+
+
+@pytest.mark.slow  # compiles every kernel from scratch in a fresh cache: about 65 s
+def test_each_large_kernel_compiles_once(tmp_path):
+    """A kernel called with argument types other than Python's (a literal constant, say) compiles a second
+    time, with everything it calls: the one-time compilation of a general-mode plan went from 65 s to 85 s
+    that way. Here every kernel is compiled in a fresh cache and the large ones must have one signature."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "OPENBLAS_NUM_THREADS": "1"}
+    env.pop("HANDPLAN_NO_NUMBA", None)
+    out = subprocess.run([sys.executable, "-c", _ONE_SIGNATURE], env=env, capture_output=True, text=True,
+                         timeout=900)
+    assert out.returncode == 0, out.stderr[-2000:]
+    counts = dict(line.split() for line in out.stdout.splitlines() if line.strip())
+    assert counts and all(c == "1" for c in counts.values()), counts

@@ -868,7 +868,7 @@ def _active_set(H, g, A, b, C, l, u, lb, ub, wc, wb, restarted, max_changes, pri
         for a in range(nf):
             for c in range(nf):
                 Hff[a, c] = H[fidx[a], fidx[c]]
-        s, good, nkeep = _kkt_eliminating(Hff, gf, Ef, e, True)
+        s, good, nkeep = _kkt_eliminating(Hff, gf, Ef, e, np.bool_(True))
         if not good:
             return BAIL, x, y, z, zb, -1
         if m:
@@ -1088,7 +1088,7 @@ def _project(P, wp, Wst, mu, sl, th, idx, scale, iterations):
     ``(converged, th)``."""
     th = th.copy()
     for _ in range(iterations):
-        r, _, J = _eq_residual(P, wp, Wst, mu, sl, th, idx, True)
+        r, _, J = _eq_residual(P, wp, Wst, mu, sl, th, idx, np.bool_(True))
         if _norm(r) <= 1e-14 * scale:
             return True, th
         # least squares, minimum norm, singular values below 1e-10 of the largest cut (lstsq's rcond)
@@ -1110,7 +1110,7 @@ def _project(P, wp, Wst, mu, sl, th, idx, scale, iterations):
                 step[a] *= 0.5 / n
         for a in range(idx.shape[0]):
             th[idx[a]] += step[a]
-    r, _, _ = _eq_residual(P, wp, Wst, mu, sl, th, idx, False)
+    r, _, _ = _eq_residual(P, wp, Wst, mu, sl, th, idx, np.bool_(False))
     return _norm(r) <= 1e-13 * scale, th
 
 
@@ -1787,7 +1787,7 @@ def _eval_point(fd, kd, sw, th, offset, counts, with_kin):
     else:
         fk_, fj_, wc_ = faces0.copy(), np.zeros(k, dtype=np.int64), np.zeros(Cf.shape[0], dtype=np.int64)
     fs, F, y, _ = _force_part(Hf_unit, gf_unit, W, w, pk, Gin, Nin, Gout, Nout, rays, isray, Cf, lf, uf, fk_, fj_,
-                              wc_, not fhas[0], 12, 1e-9, 1e-9, cert, chas[0], dual)
+                              wc_, not fhas[0], np.int64(12), 1e-9, 1e-9, cert, chas[0], dual)
     if fs == FARKAS:
         for a in range(6):
             cert[a] = y[a]
@@ -1961,7 +1961,7 @@ def _eval_memo(fd, kd, sw, th, offset, counts, memo, abort_th):
                 return 1, mobj[r], mF[r].copy(), mfv[r], mfg[r].copy(), mx[r].copy(), mkv[r], mkg[r].copy()
             k = th.shape[0]
             return 0, np.inf, np.zeros(0), 0.0, np.zeros(k), np.zeros(0), 0.0, np.zeros(k)
-    out = _eval_point(fd, kd, sw, th, offset, counts, True)
+    out = _eval_point(fd, kd, sw, th, offset, counts, np.bool_(True))
     if out[0] < 0:
         for a in range(th.shape[0]):
             abort_th[a] = th[a]
@@ -1982,7 +1982,7 @@ def _tangent_of(md, th, idx):
     """:meth:`handplan.step.selection.ModeSelector._tangent`: an orthonormal basis (|L|, d) of the
     equilibrium manifold's tangent space at ``th``."""
     P, wp, Wst, mu, sl, scale = md
-    _, _, J = _eq_residual(P, wp, Wst, mu, sl, th, idx, True)
+    _, _, J = _eq_residual(P, wp, Wst, mu, sl, th, idx, np.bool_(True))
     _, sv, Vt = _svd_thin(J)
     top = sv[0] if sv.shape[0] else 0.0
     rank = 0
@@ -2013,7 +2013,7 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
     zk = np.zeros(k)
     fail = (-1, th_slip, np.inf, none, 0.0, zk, none, 0.0, zk, np.inf)
     # the equilibrium's deficit (SplitStep.equilibrium_residual): more than the angles, nothing balances
-    _, rB, _ = _eq_residual(P, wp, Wst, mu, sl, th_slip, idx[:0], False)
+    _, rB, _ = _eq_residual(P, wp, Wst, mu, sl, th_slip, idx[:0], np.bool_(False))
     deficit = 6 - rank - rB
     if deficit > idx.shape[0]:
         return 0, th_slip, np.inf, none, 0.0, zk, none, 0.0, zk, np.inf

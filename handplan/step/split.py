@@ -100,6 +100,7 @@ class SplitStep(KinematicPart, ForcePart):
         #: ``[searches finished with points from the Python fallbacks, searches those sent to Python]``
         #: (:func:`handplan.step.split_search.compiled_search` uses its memo while the first keeps up)
         self.memo_record = [0, 0]
+        self.memos: dict = {}  # (k, kinematic variables) -> a search's memo, reused (split_search._memo)
         #: Whether a force part that the faces do not decide goes to the dual active-set method
         #: (:func:`handplan.step._kernels._force_dual`, compiled) before the Python fallbacks (DAQP, phase 1)
         self.dual_method = True
@@ -177,6 +178,7 @@ class SplitStep(KinematicPart, ForcePart):
         self.bad_bounds = bool((self.qlo > self.qhi + 1e-12).any())
         self._pyramids(sq)
         self._perp: dict = {}
+        self.step_data: dict = {}  # ns -> the compiled calls' step data (handplan.step.split_search._step_data)
         self.cache_kin: dict = {}
         self.cache_force: dict = {}
         self._fstep: dict = {}  # force roles -> (pyramid kinds, ray flags, sliding flags, floorless)
@@ -374,10 +376,14 @@ class SplitStep(KinematicPart, ForcePart):
         proj = self._perp.get(key)
         kern = _kernels.get("projector") if proj is None else None
         if kern is not None:
-            held = np.array([i for i, m in enumerate(key) if m in (ROLL, PURE_ROLL, RELAXED)], dtype=np.int64)
-            P, wp, rank = kern(self.Wstack, held, self.prep.state.wrench)
+            held = tuple(i for i, m in enumerate(key) if m in (ROLL, PURE_ROLL, RELAXED))
+            # P depends on the held contacts alone: the loaded variants of a sliding set share it
+            Pw = self._perp.get(("held", held))
+            if Pw is None:
+                P, wp, rank = kern(self.Wstack, np.array(held, dtype=np.int64), self.prep.state.wrench)
+                Pw = self._perp[("held", held)] = (P, wp, int(rank))
             sl = [i for i, m in enumerate(key) if m == SLIDE]
-            proj = self._perp[key] = (P, wp, int(rank), sl, np.asarray(sl, dtype=np.int64))
+            proj = self._perp[key] = (*Pw, sl, np.asarray(sl, dtype=np.int64))
         if proj is None:
             cols = [self.Wstack[:, 3 * i:3 * i + 3] for i, m in enumerate(key) if m in (ROLL, PURE_ROLL, RELAXED)]
             if cols:

@@ -60,11 +60,12 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
     fc, kc = _step_data(sp, 0 if K_SLIDE not in kr else kr.count(K_SLIDE))
     ka = _kinematic_of(sp, kr)
     P, wp, rank, _, sl_arr = sp._projector(modes)
-    md = (P, wp, sp.Wstack, float(sp.sq.mu), sl_arr, max(1.0, float(np.linalg.norm(st.wrench))))
+    md = (P, wp, sp.Wstack, float(sp.sq.mu), sl_arr, fc[-1])
+    fc = fc[:-1]
     starts_a = np.array(starts, dtype=float).reshape(len(starts), k)
-    memo = _Memo(k, 3 * k, st.n + len(fa[3]))
+    memo = _memo(sp, k, st.n + len(fa[3]))
     keys = (("force", fr), ("kin", kr))
-    before = ({key: sp._ws.get(key) for key in keys}, sp._farkas.get(fr))  # for the Python search, if it runs
+    before = None  # the working sets and Farkas vector this search started from: taken before the first commit
     for _ in range(_MEMO_ROWS + 1):
         sw = _working_sets(sp, fr, kr)
         counts = np.zeros(5, dtype=np.int64)
@@ -81,16 +82,20 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
             # holds more often than not: five contacts) no memo: the Python search, from the state before
             if memo.full():
                 sp.memo_record[1] += 1
-            _restore(sp, fr, before)  # the Python search starts where this search started
+            if before is not None:
+                _restore(sp, fr, before)  # the Python search starts where this search started
             return None
         # a point for the Python parts' fallbacks: solved there from the working sets the run had reached,
         # then the search runs again with its answer (the same points before it, the same decisions)
+        if before is None:  # (nothing was committed before: the parts' working sets are the search's start)
+            before = ({key: sp._ws.get(key) for key in keys}, sp._farkas.get(fr))
         _commit(sp, fr, kr, sw)
         if not memo.add(abort_th, sp.solve(modes, np.column_stack((np.cos(abort_th), np.sin(abort_th))))):
             _restore(sp, fr, before)
             return None
     else:
-        _restore(sp, fr, before)
+        if before is not None:
+            _restore(sp, fr, before)
         return None
     _commit(sp, fr, kr, sw)
     _count_paths(sp, counts)
@@ -106,6 +111,17 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
 #: run of the search again: measured best at 2 on the paper's task, where such a search meets 1.6 on average;
 #: with five contacts, where a third of the force QPs need DAQP, more would cost more than the Python search).
 _MEMO_ROWS = 2
+
+
+def _memo(sp: SplitStep, k: int, nx: int) -> _Memo:
+    """An empty memo for a search of ``k`` contacts and ``nx`` kinematic variables: the split step's own,
+    reused from search to search (a search reads only the rows it added)."""
+    memos = sp.memos
+    memo = memos.get((k, nx))
+    if memo is None:
+        memo = memos[(k, nx)] = _Memo(k, 3 * k, nx)
+    memo.arrays[-1][0] = 0
+    return memo
 
 
 class _Memo:
@@ -180,6 +196,7 @@ def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution
         sws.append(_working_sets(sp, fr, kr))
     with_kin = np.array([r[0] not in sp.cache_kin for r in roles], dtype=np.bool_)
     fc, kc = _step_data(sp, 0)
+    fc = fc[:-1]
     N = len(assignments)
     codes, objs, fvals, kvals = np.zeros(N, dtype=np.int64), np.zeros(N), np.zeros(N), np.zeros(N)
     Fs, xs = np.zeros((N, 3 * k)), np.zeros((N, n))
@@ -225,8 +242,17 @@ def _failed(modes: tuple, k: int, status: str) -> StepSolution:
 
 
 def _step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple]:
-    """The step's force data and kinematic data for ``ns`` slip columns, shared by every assignment."""
-    k = sp.prep.state.k
+    """The step's force data (with the search's residual scale, ``max(1, |w|)``, last) and kinematic data for
+    ``ns`` slip columns, shared by every assignment: made once a step for each ``ns``."""
+    data = sp.step_data.get(ns)
+    if data is None:
+        data = sp.step_data[ns] = _make_step_data(sp, ns)
+    return data
+
+
+def _make_step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple]:
+    st = sp.prep.state
+    k = st.k
     if sp.Cf.shape[0]:
         Cr, ext_hi, ext_lo, need_pos, need_neg, sscale = sp.sign_arrays()
     else:
@@ -235,7 +261,7 @@ def _step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple]:
         sscale = 0.0
     fc = (sp._Hf_unit, sp._gf_unit, sp.Wstack, sp.prep.state.wrench, sp._G[1], sp._Nn[1], sp._G[2], sp._Nn[2], sp.Cf,
           sp.lf, sp.uf, float(sp.sq.mu), sp.Hf, sp.gf, float(sp._hf_scale), Cr, ext_hi, ext_lo, need_pos, need_neg,
-          float(sscale), bool(sp.dual_method))
+          float(sscale), bool(sp.dual_method), max(1.0, float(np.linalg.norm(st.wrench))))
     common = sp._kin_step().get(ns)
     if common is None:
         common = sp._kin_step()[ns] = sp._kin_common(ns)

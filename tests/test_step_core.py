@@ -123,7 +123,8 @@ def test_compiled_kernels_equal_the_python_solvers(preset_states):
     the compiled run really used the kernels (no silent fallback to Python)."""
     from handplan.step import _kernels
     preset, pl, states = preset_states
-    names = ("force_part", "force_faces", "active_set", "kin_shortcut", "eq_residual", "project", "projector")
+    names = ("force_part", "force_faces", "active_set", "kin_shortcut", "eq_residual", "project", "projector",
+             "kin_common")
     compiled = {n: _kernels.get(n) for n in names}
     assert all(f is not None for f in compiled.values())
     used = {n: 0 for n in names}
@@ -171,7 +172,8 @@ def test_compiled_kernels_equal_the_python_solvers(preset_states):
         _kernels._compiled.update(compiled)
     # the parts run force_part and kin_shortcut (force_faces and active_set inside them); those two alone
     # only on a fallback
-    assert all(used[n] > 0 for n in ("force_part", "kin_shortcut", "eq_residual", "project", "projector")), used
+    assert all(used[n] > 0 for n in ("force_part", "kin_shortcut", "eq_residual", "project", "projector",
+                                     "kin_common")), used
 
 
 def test_compiled_search_equals_the_python_search(preset_states):

@@ -56,6 +56,7 @@ VERIFIED, UNVERIFIED, BAIL, INFEASIBLE = 1, 0, 2, 3
 # face kinds, as in handplan.step.force_qp
 _INTERIOR, _FACET, _EDGE, _APEX, _ON, _OFF = 0, 1, 2, 3, 4, 5
 _BIG = 0.5e20
+_INF = 1e20  # handplan.step.active_set.INF: no bound
 
 
 def _mv(A, x):
@@ -1943,6 +1944,44 @@ def _kin_rows_common(maint, maint_rhs, B, D, a, c, ns):
     return Su, bu, Sp, rhs
 
 
+def _kin_common(maint, maint_rhs, B, D, a, c, ns, Hq, gq, reg, qlo, qhi):
+    """What the kinematic QPs with ``ns`` slip columns share in a step (:meth:`handplan.step.split_kinematic.
+    KinematicPart._kin_common`, but for the limit rows): the candidate rows of :func:`_kin_rows_common`,
+    the objective ``H = diag(Hq, 2 reg I)``, ``g = (gq, 0)``, the bounds ``(qlo, 0)`` to ``(qhi, INF)``, and
+    the objective at unit curvature ``(H / hs, g / hs, hs)``, ``hs = max |H|`` (1 when zero):
+    ``(Su, bu, Sp, rhs, H, g, lb, ub, Hs, gs, hs)``."""
+    Su, bu, Sp, rhs = _kin_rows_common(maint, maint_rhs, B, D, a, c, ns)
+    n = Hq.shape[0]
+    nx = n + ns
+    H = np.zeros((nx, nx))
+    g = np.zeros(nx)
+    lb = np.zeros(nx)
+    ub = np.empty(nx)
+    for i in range(n):
+        for j in range(n):
+            H[i, j] = Hq[i, j]
+        g[i] = gq[i]
+        lb[i] = qlo[i]
+        ub[i] = qhi[i]
+    for j in range(ns):
+        H[n + j, n + j] = 2.0 * reg
+        ub[n + j] = _INF
+    hs = 0.0
+    for i in range(nx):
+        for j in range(nx):
+            if abs(H[i, j]) > hs:
+                hs = abs(H[i, j])
+    if not hs > 0:
+        hs = 1.0
+    Hs = np.empty((nx, nx))
+    gs = np.empty(nx)
+    for i in range(nx):
+        for j in range(nx):
+            Hs[i, j] = H[i, j] / hs
+        gs[i] = g[i] / hs
+    return Su, bu, Sp, rhs, H, g, lb, ub, Hs, gs, hs
+
+
 def _eval_memo(fd, kd, sw, th, offset, counts, memo, abort_th):
     """:func:`_eval_point` in the search, first looking ``th`` up in ``memo`` (the points the Python parts
     evaluated for an earlier, stopped run: ``(angles, codes, objectives, F, force values, force
@@ -2231,7 +2270,7 @@ def _numba_wanted() -> bool:
 def get(name: str) -> Callable | None:
     """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"wrench_cert"``, ``"active_set"``,
     ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"projector"``, ``"search"``, ``"eval_batch"``,
-    ``"kin_rows_common"``), or ``None`` without Numba."""
+    ``"kin_common"``), or ``None`` without Numba."""
     if name in _compiled:
         return _compiled[name]
     fn = None

@@ -372,7 +372,7 @@ class SplitStep(KinematicPart, ForcePart):
     def _projector(self, modes: Sequence[int]) -> tuple:
         r"""``(P, P w, rank, sliding contacts, the same as an array)`` of an assignment, made once a step:
         :math:`P_\perp` projects off the columns of its rolling (and relaxed) contacts, of that rank."""
-        key = tuple(int(m) for m in modes)
+        key = modes if type(modes) is tuple else tuple(int(m) for m in modes)
         proj = self._perp.get(key)
         kern = _kernels.get("projector") if proj is None else None
         if kern is not None:

@@ -212,18 +212,27 @@ class KinematicPart:
         st = self.prep.state
         k, n = st.k, st.n
         nx = n + ns
+        kern = _kernels.get("kin_common")
+        if kern is not None:  # the same values as below in one call (but for the limit rows)
+            Su, bu, Sp, rhs, H, g, lb, ub, Hs, gs, hs = kern(self.maint, self.maint_rhs, st.B, st.D, st.a, st.c, ns,
+                                                             self.Hq, self.gq, float(self.sq.lambda_reg), self.qlo,
+                                                             self.qhi)
+            if self.Ck.shape[0]:
+                C = np.hstack((self.Ck, np.zeros((self.Ck.shape[0], ns)))) if ns else self.Ck.copy()
+                C, l, u, _ = _unit_rows(C, self.lk, self.uk)
+                C, l, u = np.ascontiguousarray(C), np.ascontiguousarray(l), np.ascontiguousarray(u)
+            else:
+                C, l, u = np.zeros((0, nx)), np.zeros(0), np.zeros(0)
+            return Su, bu, Sp, rhs, (H, g, C, l, u, lb, ub, (Hs, gs, float(hs)))
+        # without Numba
         if ns == 0:
             return self._kin_common_rolling(st, k, n)
-        kern = _kernels.get("kin_rows_common")
-        if kern is not None:
-            Su, bu, Sp, rhs = kern(self.maint, self.maint_rhs, st.B, st.D, st.a, st.c, ns)
-        else:
-            Sp = np.zeros((4 * k, nx))
-            Sp[:k, :n] = self.maint
-            Sp[k:3 * k, :n] = -st.B[:, :2, :].reshape(2 * k, n)
-            Sp[3 * k:, :n] = -st.D[:, 2, :]
-            rhs = np.concatenate((self.maint_rhs, -st.a[:, :2].reshape(2 * k), -st.c[:, 2]))
-            Su, bu, _ = _unit_rows(Sp, rhs)
+        Sp = np.zeros((4 * k, nx))
+        Sp[:k, :n] = self.maint
+        Sp[k:3 * k, :n] = -st.B[:, :2, :].reshape(2 * k, n)
+        Sp[3 * k:, :n] = -st.D[:, 2, :]
+        rhs = np.concatenate((self.maint_rhs, -st.a[:, :2].reshape(2 * k), -st.c[:, 2]))
+        Su, bu, _ = _unit_rows(Sp, rhs)
         H = np.zeros((nx, nx))
         H[:n, :n] = self.Hq
         H[n:, n:] = 2 * self.sq.lambda_reg * np.eye(ns)
@@ -243,21 +252,17 @@ class KinematicPart:
         return Su, bu, Sp, rhs, (H, g, c(C), c(l), c(u), c(lb), c(ub), scaled)
 
     def _kin_common_rolling(self, st: StepState, k: int, n: int) -> tuple:
-        """:meth:`_kin_common` with no slip column (rolling and pure rolling): the same rows and data, built
-        without the slip columns' zero padding and concatenations (the same values)."""
-        kern = _kernels.get("kin_rows_common")
-        if kern is not None:
-            Su, bu, Sp, rhs = kern(self.maint, self.maint_rhs, st.B, st.D, st.a, st.c, 0)
-        else:
-            Sp = np.empty((4 * k, n))
-            Sp[:k] = self.maint
-            np.negative(st.B[:, :2, :].reshape(2 * k, n), out=Sp[k:3 * k])
-            np.negative(st.D[:, 2, :], out=Sp[3 * k:])
-            rhs = np.empty(4 * k)
-            rhs[:k] = self.maint_rhs
-            np.negative(st.a[:, :2].reshape(2 * k), out=rhs[k:3 * k])
-            np.negative(st.c[:, 2], out=rhs[3 * k:])
-            Su, bu, _ = _unit_rows(Sp, rhs)
+        """:meth:`_kin_common` with no slip column (rolling and pure rolling) and no Numba: the same rows and
+        data, built without the slip columns' zero padding and concatenations (the same values)."""
+        Sp = np.empty((4 * k, n))
+        Sp[:k] = self.maint
+        np.negative(st.B[:, :2, :].reshape(2 * k, n), out=Sp[k:3 * k])
+        np.negative(st.D[:, 2, :], out=Sp[3 * k:])
+        rhs = np.empty(4 * k)
+        rhs[:k] = self.maint_rhs
+        np.negative(st.a[:, :2].reshape(2 * k), out=rhs[k:3 * k])
+        np.negative(st.c[:, 2], out=rhs[3 * k:])
+        Su, bu, _ = _unit_rows(Sp, rhs)
         H = self.Hq.copy()
         g = self.gq.copy()
         if self.Ck.shape[0]:

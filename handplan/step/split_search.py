@@ -164,8 +164,9 @@ def _unit_dirs(th: np.ndarray, sliding: np.ndarray) -> np.ndarray:
     """The unit slip directions (k, 2) of the sliding contacts at the angles ``th`` (zero elsewhere)."""
     dirs = np.zeros((len(th), 2))
     for i in sliding:
-        c, s_ = np.cos(th[i]), np.sin(th[i])
-        nd = np.sqrt(c * c + s_ * s_)
+        a = float(th[i])
+        c, s_ = math.cos(a), math.sin(a)  # as the kernels compute them (the C library)
+        nd = math.sqrt(c * c + s_ * s_)
         dirs[i] = (c / nd, s_ / nd)
     return dirs
 

@@ -1763,7 +1763,7 @@ def _eval_point(fd, kd, sw, th, offset, counts, with_kin):
     verified force part is then code 1 with an empty ``x``."""
     (Hf_unit, gf_unit, W, w, Gin, Nin, Gout, Nout, Cf, lf, uf, mu, Hf, gf, hf_scale, Cr, ext_hi, ext_lo, need_pos,
      need_neg, sscale, dual, pk, isray, ray_idx, slide_idx, faces0) = fd
-    n, Hs, gs, hs, Hq, gq, cq, reg, Ck, lk, uk, lb, ub, A0, b0, sl, srow = kd
+    n, Hs, gs, hs, Hq, gq, cq, reg, Ck, lk, uk, lb, ub, Su, bu, Sp, rhs, ridx, loose, sl, srow = kd
     ffk, ffj, wcf, fhas, cert, chas, wck, wbk, khas = sw
     k = pk.shape[0]
     none = np.zeros(0)
@@ -1825,6 +1825,7 @@ def _eval_point(fd, kd, sw, th, offset, counts, with_kin):
         wc2, wb2 = wck.copy(), wbk.copy()
     else:
         wc2, wb2 = np.zeros(Ck.shape[0], dtype=np.int64), np.zeros(Hs.shape[0], dtype=np.int64)
+    A0, b0 = _gather_rows(Su, bu, Sp, rhs, ridx, loose)
     ks, x, _, kval, kgrad, _ = _kin_shortcut(A0, b0, sl, srow, dirs, n, Hs, gs, hs, Hq, gq, cq, reg, Ck, lk, uk, lb,
                                              ub, wc2, wb2, not khas[0])
     if ks != VERIFIED:
@@ -1834,6 +1835,27 @@ def _eval_point(fd, kd, sw, th, offset, counts, with_kin):
     khas[0] = True
     counts[1] += 1
     return 1, kval + fval + offset, F, fval, fgrad, x, kval, kgrad
+
+
+def _gather_rows(Su, bu, Sp, rhs, ridx, loose):
+    """An assignment's kinematic rows from the step's candidate rows (:meth:`handplan.step.split_kinematic.
+    KinematicPart._kin_rows`): row ``r`` is candidate ``ridx[r]``, unit-scaled, or unscaled where ``loose[r]``
+    (a slip row, scaled per direction): ``(A0, b0)``."""
+    m = ridx.shape[0]
+    nx = Su.shape[1]
+    A0 = np.empty((m, nx))
+    b0 = np.empty(m)
+    for r in range(m):
+        src = ridx[r]
+        if loose[r]:
+            for j in range(nx):
+                A0[r, j] = Sp[src, j]
+            b0[r] = rhs[src]
+        else:
+            for j in range(nx):
+                A0[r, j] = Su[src, j]
+            b0[r] = bu[src]
+    return A0, b0
 
 
 def _projector(Wst, held, w):
@@ -2292,7 +2314,7 @@ def get(name: str) -> Callable | None:
                            "_range_null",
                            "_dual_free", "_dual_rows", "_dual_step", "_dual_iterate", "_dual_polish",
                            "_dual_faces", "_force_dual", "_force_part",
-                           "_kin_shortcut", "_sign_cert", "_eval_point", "_eval_memo", "_eval_batch",
+                           "_kin_shortcut", "_sign_cert", "_gather_rows", "_eval_point", "_eval_memo", "_eval_batch",
                            "_kin_rows_common", "_wrapped_max", "_project", "_tangent_of"):
                 if not hasattr(g[helper], "py_func"):
                     g[helper] = jit(g[helper])

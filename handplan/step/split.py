@@ -97,6 +97,7 @@ class SplitStep(KinematicPart, ForcePart):
         self._force_static: dict = {}  # force roles -> (pyramid kinds, ray flags, sliding flags)
         self._static_last: tuple | None = None  # (objective and rows, what begin() takes from them alone)
         self._roles: dict = {}  # modes -> (kinematic roles, force roles, sliding, unloaded contacts)
+        self._kin_tmpl: dict = {}  # kinematic roles -> their rows' template (split_kinematic._kin_template)
         #: ``[searches finished with points from the Python fallbacks, searches those sent to Python]``
         #: (:func:`handplan.step.split_search.compiled_search` uses its memo while the first keeps up)
         self.memo_record = [0, 0]

@@ -47,7 +47,7 @@ class KinematicPart:
     _ws: dict
     _prox: dict
     _kin_data: dict
-    _kin_tmpl: dict  # made on first use (hasattr)
+    _kin_tmpl: dict  # roles -> the rows' template, kept across steps (made in SplitStep.__init__)
     _kin_last: tuple[Prepared, dict]
 
     def kinematic(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
@@ -150,12 +150,10 @@ class KinematicPart:
         The rows are gathered from the step's candidate rows (:meth:`_kin_common`, made once a step for each
         number of sliding contacts with the objective, limit rows and bounds) by a per-role template kept
         across steps."""
-        tmpl = self._kin_tmpl.get(roles) if hasattr(self, "_kin_tmpl") else None
+        tmpl = self._kin_tmpl.get(roles)
         if tmpl is None:
-            if not hasattr(self, "_kin_tmpl"):
-                self._kin_tmpl = {}
             tmpl = self._kin_tmpl[roles] = self._kin_template(roles)
-        idx, sl, slip_rows, loose, sl_a, srow_a = tmpl
+        idx, sl, slip_rows, loose, sl_a, srow_a, _ = tmpl
         ns = len(sl)
         common = self._kin_step()
         rows = common.get(ns)
@@ -174,7 +172,8 @@ class KinematicPart:
     def _kin_template(roles: tuple) -> tuple:
         """Which candidate rows of :meth:`_kin_step` make a role assignment's rows, in order: maintenance
         (every contact), the tangential pair of each contact that is not free, the spin row of a purely
-        rolling one; the sliding contacts, their first rows, and the rows that hold a slip column."""
+        rolling one; the sliding contacts, their first rows, and the rows that hold a slip column (their
+        positions, and as a mask over the rows)."""
         k = len(roles)
         idx = list(range(k))
         sl = [i for i in range(k) if roles[i] == K_SLIDE]
@@ -190,8 +189,10 @@ class KinematicPart:
                 idx.append(3 * k + i)
         loose = np.array([slip_rows[i] + t for i in sl for t in (0, 1)], dtype=np.int64)
         srow = [slip_rows[i] for i in sl]
+        mask = np.zeros(len(idx), dtype=np.bool_)
+        mask[loose] = True
         return (np.array(idx, dtype=np.int64), sl, slip_rows, loose, KinematicPart._sl_arr(sl),
-                KinematicPart._sl_arr(srow))
+                KinematicPart._sl_arr(srow), mask)
 
     def _kin_step(self) -> dict:
         """``{ns: what depends on the number of sliding contacts only}`` of this step (:meth:`_kin_common`)."""

@@ -67,7 +67,7 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
     keys = (("force", fr), ("kin", kr))
     before = None  # the working sets and Farkas vector this search started from: taken before the first commit
     for _ in range(_MEMO_ROWS + 1):
-        sw = _working_sets(sp, fr, kr)
+        sw = _working_sets(sp, fr, kr, st.n + len(fa[3]))
         counts = np.zeros(5, dtype=np.int64)
         abort_th = np.zeros(k)
         code, th, _, F, fval, fgrad, x, kval, kgrad, cand_min = kern(
@@ -194,7 +194,7 @@ def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution
             return None
         fas.append(fa)
         kas.append(_kinematic_of(sp, kr))
-        sws.append(_working_sets(sp, fr, kr))
+        sws.append(_working_sets(sp, fr, kr, n))
     with_kin = np.array([r[0] not in sp.cache_kin for r in roles], dtype=np.bool_)
     fc, kc = _step_data(sp, 0)
     fc = fc[:-1]
@@ -266,8 +266,9 @@ def _make_step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple]:
     common = sp._kin_step().get(ns)
     if common is None:
         common = sp._kin_step()[ns] = sp._kin_common(ns)
-    H, g, Ck, lk, uk, lb, ub, (Hs, gs, hs) = common[4]
-    kc = (sp.prep.state.n, Hs, gs, float(hs), sp.Hq, sp.gq, float(sp.cq), float(sp.sq.lambda_reg), Ck, lk, uk, lb, ub)
+    Su, bu, Sp, rhs, (H, g, Ck, lk, uk, lb, ub, (Hs, gs, hs)) = common
+    kc = (sp.prep.state.n, Hs, gs, float(hs), sp.Hq, sp.gq, float(sp.cq), float(sp.sq.lambda_reg), Ck, lk, uk, lb, ub,
+          Su, bu, Sp, rhs)
     return fc, kc
 
 
@@ -282,16 +283,18 @@ def _force_of(sp: SplitStep, fr: tuple) -> tuple | None:
 
 
 def _kinematic_of(sp: SplitStep, kr: tuple) -> tuple:
-    """An assignment's kinematic rows (unit-scaled but for the slip rows) and slip columns' indices."""
-    data = sp._kin_data.get(kr)
-    if data is None:
-        data = sp._kin_data[kr] = sp._kin_rows(kr)
-    return data[0], data[1], data[12], data[13]
+    """An assignment's kinematic rows as the kernels gather them from the step's candidate rows
+    (:func:`handplan.step._kernels._gather_rows`: which candidates, which are slip rows, unscaled) and its slip
+    columns' contacts and first rows: its template, the same every step."""
+    tmpl = sp._kin_tmpl.get(kr)
+    if tmpl is None:
+        tmpl = sp._kin_tmpl[kr] = sp._kin_template(kr)
+    return tmpl[0], tmpl[6], tmpl[4], tmpl[5]
 
 
-def _working_sets(sp: SplitStep, fr: tuple, kr: tuple) -> tuple:
+def _working_sets(sp: SplitStep, fr: tuple, kr: tuple, nx: int) -> tuple:
     """Copies of an assignment's kept working sets and Farkas vector, with flags of whether they were
-    kept, in the kernels' layout (its kinematic data made first: :func:`_kinematic_of`)."""
+    kept, in the kernels' layout (``nx``: its kinematic variables)."""
     k = len(fr)
     ws = sp._ws.get(("force", fr))
     if ws is None:
@@ -299,10 +302,9 @@ def _working_sets(sp: SplitStep, fr: tuple, kr: tuple) -> tuple:
         fws = (aux[1].copy(), np.zeros(k, dtype=np.int64), np.zeros(sp.Cf.shape[0], dtype=np.int64))
     else:
         fws = (ws[0][0].copy(), ws[0][1].copy(), ws[1].copy())
-    data = sp._kin_data[kr]
     kws0 = sp._ws.get(("kin", kr))
     if kws0 is None:
-        kws = (np.zeros(data[6].shape[0], dtype=np.int64), np.zeros(data[11][0].shape[0], dtype=np.int64))
+        kws = (np.zeros(sp.Ck.shape[0], dtype=np.int64), np.zeros(nx, dtype=np.int64))
     else:
         kws = (kws0[0].astype(np.int64), kws0[1].astype(np.int64))
     cert0 = sp._farkas.get(fr)

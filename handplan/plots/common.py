@@ -225,30 +225,17 @@ FREE_MODE = "free"
 
 
 def contact_active(r: Result) -> np.ndarray:
-    """Whether each contact is held in each step, booleans (N, k) (``docs/result-format.md``: the
-    ``active`` array, :attr:`handplan.results.Result.active`; all true for a plan without it, every contact
-    held throughout). The one place the readers of a plan take it from. Rows past the plan's ``N`` steps
-    (a plan cut short in memory, its arrays sliced alike) are not read."""
-    active = getattr(r, "active", None)
-    if active is None:
-        active = r.arrays.get("active")
-    N, k = r.n_steps, r.n_contacts
-    if active is None:
-        return np.ones((N, k), dtype=bool)
-    return np.asarray(active, dtype=bool).reshape(-1, k)[:N]
+    """Whether each contact is held in each step, booleans (N, k): :attr:`handplan.results.Result.active`
+    (``docs/result-format.md``), the one place the readers of a plan take it from."""
+    return r.active
 
 
 def state_active(r: Result) -> np.ndarray:
-    """Whether each contact touches the object at each state, booleans (N+1, k): false at a state both
-    of whose steps (the one ending there and the one starting there) release the contact, where the
-    state rows hold the closest points of a fingertip off the object, not a contact; true at the release
-    and touchdown instants themselves."""
-    a = contact_active(r)
-    if a.shape[0] == 0:
-        return np.ones((1, r.n_contacts), dtype=bool)
-    before = np.concatenate((a[:1], a), axis=0)  # the step ending at state s (state 0: step 0)
-    after = np.concatenate((a, a[-1:]), axis=0)  # the step starting at state s (state N: step N-1)
-    return before | after
+    """Whether each contact touches the object at each state, booleans (N+1, k):
+    :attr:`handplan.results.Result.state_active` (false at a state both of whose steps release the contact,
+    where the state rows hold the closest points of a fingertip off the object, not a contact; true at the
+    release and touchdown instants themselves)."""
+    return r.state_active
 
 
 def masked(values: np.ndarray, active: np.ndarray) -> np.ndarray:

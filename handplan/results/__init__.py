@@ -108,11 +108,13 @@ class Result:
     @property
     def active(self) -> np.ndarray:
         """Whether each contact is held in each step (in that step's QP), booleans of shape (N, k); all true
-        for a plan written before finger gaiting (a file without ``active``)."""
+        for a plan written before finger gaiting (a file without ``active``). Rows past the plan's ``N``
+        steps (a plan cut short in memory, its arrays sliced alike) are not read."""
         a = self.arrays.get("active")
+        N, k = self.n_steps, self.n_contacts
         if a is None:
-            return np.ones((self.n_steps, self.n_contacts), dtype=bool)
-        return np.asarray(a, dtype=bool)
+            return np.ones((N, k), dtype=bool)
+        return np.asarray(a, dtype=bool).reshape(-1, k)[:N]
 
     @property
     def state_active(self) -> np.ndarray:

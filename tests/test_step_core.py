@@ -398,6 +398,41 @@ def test_force_qp_on_faces_equals_clarabel_on_facet_rows(preset_states):
                 assert ours.status != "solved", roles
 
 
+def test_a_wrench_off_the_loaded_contacts_range_is_infeasible(preset_states, monkeypatch):
+    """The force part's shortcut for assignments where some contact carries no force
+    (``ForcePart._off_range``: the wrench off the range of the force-carrying contacts' columns by more than
+    1e-6 of its norm) decides only force QPs that Clarabel finds infeasible, and gives the verdict the force
+    QP itself gives with the shortcut turned off; it really decides some."""
+    from handplan.step import split_force
+
+    preset, pl, states = preset_states
+    rng = np.random.default_rng(5)
+    decided = 0
+    for st in states.values():
+        fast, slow = SplitStep(pl.step_qp), SplitStep(pl.step_qp)
+        prep = pl.step_qp.prepare(st)
+        fast.begin(prep)
+        slow.begin(prep)
+        for _ in range(30):
+            roles = tuple(int(rng.choice([F_IN, F_OUT, F_ZERO])) for _ in range(st.k))
+            zero = np.zeros((st.k, 2))
+            pk = fast._force_step(roles)[0]
+            off = fast._off_range(pk)
+            a = fast.force(roles, zero)
+            with monkeypatch.context() as m:
+                m.setattr(split_force.ForcePart, "_off_range", lambda self, pk: False)
+                b = slow.force(roles, zero)
+            assert a.status == b.status, roles
+            if a.status == "solved":
+                assert a.value == b.value
+            if off:
+                decided += 1
+                p = fast.force_problem(roles, zero)
+                x = _solve_qpsolvers(p, "clarabel")
+                assert x is None or np.abs(p.A @ x - p.b).max() > 1e-7, roles
+    assert decided > 0
+
+
 def test_direction_gradient_equals_finite_differences():
     """d objective / d theta from the multipliers, against a central difference of the objective."""
     pl, states = _states("min-joint-velocity", steps=(120,))

@@ -375,28 +375,33 @@ class SplitStep(KinematicPart, ForcePart):
         :math:`P_\perp` projects off the columns of its rolling (and relaxed) contacts, of that rank."""
         key = modes if type(modes) is tuple else tuple(int(m) for m in modes)
         proj = self._perp.get(key)
-        kern = _kernels.get("projector") if proj is None else None
-        if kern is not None:
-            held = tuple(i for i, m in enumerate(key) if m in (ROLL, PURE_ROLL, RELAXED))
-            # P depends on the held contacts alone: the loaded variants of a sliding set share it
-            Pw = self._perp.get(("held", held))
-            if Pw is None:
-                P, wp, rank = kern(self.Wstack, np.array(held, dtype=np.int64), self.prep.state.wrench)
-                Pw = self._perp[("held", held)] = (P, wp, int(rank))
-            sl = [i for i, m in enumerate(key) if m == SLIDE]
-            proj = self._perp[key] = (*Pw, sl, np.asarray(sl, dtype=np.int64))
         if proj is None:
-            cols = [self.Wstack[:, 3 * i:3 * i + 3] for i, m in enumerate(key) if m in (ROLL, PURE_ROLL, RELAXED)]
-            if cols:
-                U, sv, _ = np.linalg.svd(np.hstack(cols), full_matrices=True)
-                rank = int(np.sum(sv > 1e-12 * max(float(sv[0]), 1e-300)))
-                P = U[:, rank:] @ U[:, rank:].T
-            else:
-                rank, P = 0, np.eye(6)
+            # P depends on the held contacts alone: the loaded variants of a sliding set share it
+            held = tuple(i for i, m in enumerate(key) if m in (ROLL, PURE_ROLL, RELAXED))
             sl = [i for i, m in enumerate(key) if m == SLIDE]
-            proj = (P, P @ self.prep.state.wrench, rank, sl, np.asarray(sl, dtype=np.int64))
-            self._perp[key] = proj
+            proj = self._perp[key] = (*self.held_projection(held), sl, np.asarray(sl, dtype=np.int64))
         return proj
+
+    def held_projection(self, held: tuple) -> tuple[np.ndarray, np.ndarray, int]:
+        r"""``(P, P w, rank)`` of the contacts ``held``, made once a step: :math:`P_\perp` projects off their
+        wrench columns :math:`W_i` (3 each), whose rank is counted by singular values above 1e-12 of the
+        largest."""
+        Pw = self._perp.get(("held", held))
+        if Pw is not None:
+            return Pw
+        w = self.prep.state.wrench
+        kern = _kernels.get("projector")
+        if kern is not None:
+            P, wp, rank = kern(self.Wstack, np.array(held, dtype=np.int64), w)
+        elif held:
+            U, sv, _ = np.linalg.svd(np.hstack([self.Wstack[:, 3 * i:3 * i + 3] for i in held]), full_matrices=True)
+            rank = int(np.sum(sv > 1e-12 * max(float(sv[0]), 1e-300)))
+            P = U[:, rank:] @ U[:, rank:].T
+            wp = P @ w
+        else:
+            rank, P, wp = 0, np.eye(6), w.copy()
+        Pw = self._perp[("held", held)] = (P, wp, int(rank))
+        return Pw
 
     def project(self, modes: Sequence[int], L: Sequence[int], thetas: np.ndarray,
                 iterations: int = 12) -> np.ndarray | None:

@@ -61,8 +61,10 @@ class ForcePart:
     dual_method: bool
     _floorless_keep: tuple[np.ndarray, np.ndarray, np.ndarray, dict]
 
-    if TYPE_CHECKING:  # the kinematic part's (SplitStep has both)
+    if TYPE_CHECKING:  # the kinematic part's and the split step's (SplitStep has them all)
         def _phase1(self, p: QPProblem) -> str: ...
+
+        def held_projection(self, held: tuple) -> tuple[np.ndarray, np.ndarray, int]: ...
 
     def force(self, roles: tuple, dirs: np.ndarray) -> PartSolution:
         """The force QP of per-contact force roles (``F_*``) and slip directions ``dirs`` (k, 2), on the
@@ -86,6 +88,9 @@ class ForcePart:
         pk, isray, slide, aux, floorless = self._force_step(roles)
         if floorless:
             # a force floor on a contact that carries no force: infeasible, whatever the rest
+            return PartSolution("infeasible", math.inf, None, None, "certificate")
+        if not aux[0] and self._off_range(pk):
+            self.stats["certificate"] += 1
             return PartSolution("infeasible", math.inf, None, None, "certificate")
         rays = self._rays(aux, dirs) if aux[0] else self._no_rays
         if self.Cf.shape[0] and self._sign_certificate(pk, isray, rays):
@@ -128,6 +133,30 @@ class ForcePart:
                 static = self._force_static[roles] = self._static_of(roles)
             step = self._fstep[roles] = (*static, self._floorless_of(roles))
         return step
+
+    def _off_range(self, pk: np.ndarray) -> bool:
+        r"""Whether no force on the pyramid contacts (``pk > 0``; the others carry none) balances the wrench,
+        whatever the faces, friction and force rows: with friction each pyramid spans every direction, so
+        the forces' wrenches span the range of those contacts' columns :math:`W_C`, and :math:`y = P_\perp w`
+        (:meth:`held_projection`), of norm above 1e-6 of :math:`|w|`, is a Farkas vector of the equilibrium
+        (:math:`y^T W_C = 0`, :math:`y^T w = |y|^2 > 0`). Asked when some contact carries no force (the
+        variant bounds and unloaded variants, which mostly end here: one projection a step for each set of
+        force-carrying contacts, instead of the force QP's kernel finding the equilibrium inconsistent on
+        the largest faces); a wrench nearer the range goes on to the force QP, as before."""
+        kinds = tuple(pk.tolist())
+        if 0 not in kinds:
+            return False  # every contact carries force (all-rolling, a relaxation): not worth a projection
+        key = ("off", kinds)
+        off = self._fstep.get(key)
+        if off is None:
+            if self.sq.mu > 0:
+                wp = self.held_projection(tuple(i for i in range(pk.shape[0]) if pk[i] > 0))[1]
+                w = self.prep.state.wrench
+                off = bool(math.sqrt(float(wp @ wp)) > 1e-6 * math.sqrt(float(w @ w)))
+            else:
+                off = False  # frictionless: a pyramid is its normal alone (the force QP decides)
+            self._fstep[key] = off
+        return off
 
     def _rays(self, aux: tuple, dirs: np.ndarray) -> np.ndarray:
         """Each ray contact's force direction (k, 3): on the cone's edge against the slip (sliding), or the

@@ -183,9 +183,12 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
 
     # warm-up: the general-mode kernels (the compiled direction search above all) are loaded from Numba's
     # on-disk cache by the first general step of a process, a one-time cost that is not a step's
+    # (and 3 rolling steps: the force part's own kernel, which general steps now rarely reach)
     t0 = time.perf_counter()
     paper_planner("min-force", steps=3).run(on_stop="return")
-    log(f"warm-up (3 general steps, loads the compiled kernels once a process): {time.perf_counter() - t0:.2f} s")
+    paper_planner("min-force", "rolling", steps=3).run(on_stop="return")
+    log(f"warm-up (3 general and 3 rolling steps, loads the compiled kernels once a process): "
+        f"{time.perf_counter() - t0:.2f} s")
 
     # 2. handplan's runs
     records, planners = {}, {}

@@ -275,8 +275,10 @@ def _why_summary(results) -> list[str]:
                "recording hook builds each part's solver-neutral QP and makes its steps take the Python search, "
                "which the compiled one does not call), so the timed runs carry no recording cost; the per-part "
                "times come from that recording run. The runs follow a warm-up of "
-               "three general steps in the same process: the first general step of a process loads the compiled "
-               "kernels from Numba's disk cache (about 0.1 s, once), which is not a step's cost; and before each "
+               "three general and three rolling steps in the same process: the first call of each compiled kernel "
+               "in a process loads it from Numba's disk cache (about 0.1 s in all, once; the force part's own "
+               "kernel, which rolling steps call every step and general steps rarely, about 50 ms), which is not "
+               "a step's cost; and before each "
                "timed run (handplan's and the NLP solvers') the objects the benchmark holds are moved out of the "
                "garbage collector's reach (`gc.freeze()`: its full passes over them were ~50 ms pauses inside a "
                "step).")

@@ -296,21 +296,46 @@ def test_dual_method_equals_clarabel_on_random_force_qps():
 
 
 _ONE_SIGNATURE = """
+import numpy as np
 import handplan
+from handplan.paper import paper_planner
 from handplan.step import _kernels as K
+from handplan.step.joint_qp import ROLL, SLIDE
+from handplan.step.split import SplitStep
+from handplan.step.contact_modes import K_FREE, K_ROLL
 handplan.plan(None, steps=3)
 handplan.plan(None, steps=3, overrides={"planner.modes": "rolling"})
-for name in ("_force_part", "_force_faces", "_force_dual", "_eval_point", "_eq_residual", "_kkt_eliminating",
-             "_kin_shortcut", "_active_set", "_nnls"):
-    print(name, len(getattr(K, name).signatures))
+# the entry points Python calls on fallbacks, which those plans may not reach: the Gauss-Newton projection
+# and the kinematic part's active-set solve without its compiled shortcut
+pl = paper_planner("min-force", steps=1)
+states = []
+prepare = pl.step_qp.prepare
+pl.step_qp.prepare = lambda st: states.append(st) or prepare(st)
+pl.run(steps=1)
+sp = SplitStep(pl.step_qp)
+sp.begin(prepare(states[0]))
+sp.project((SLIDE, SLIDE, ROLL), [0, 1], np.array([0.3, 2.0, 0.0]))
+K._compiled["kin_shortcut"] = None
+sp.kinematic((K_FREE, K_ROLL, K_ROLL), np.zeros((3, 2)))
+kernels = {name: f for name, f in vars(K).items() if hasattr(f, "signatures")}  # the helpers, jitted in place
+kernels.update({"_" + name: f for name, f in K._compiled.items() if f is not None})  # the entry points
+for name, f in sorted(kernels.items()):
+    lit = any("Literal" in str(t) for sig in f.signatures for t in sig)
+    print(name, len(f.signatures), int(lit))
 """
+
+#: The kernels whose trees are large (a second compilation of one costs seconds to tens of seconds).
+_LARGE = ("_force_part", "_force_faces", "_force_dual", "_eval_point", "_eval_batch", "_search", "_eq_residual",
+          "_kkt_eliminating", "_kin_shortcut", "_active_set", "_nnls", "_project", "_kin_common")
 
 
 @pytest.mark.slow  # compiles every kernel from scratch in a fresh cache: about 65 s
 def test_each_large_kernel_compiles_once(tmp_path):
-    """A kernel called with argument types other than Python's (a literal constant, say) compiles a second
-    time, with everything it calls: the one-time compilation of a general-mode plan went from 65 s to 85 s
-    that way. Here every kernel is compiled in a fresh cache and the large ones must have one signature."""
+    """A kernel called with argument types other than Python's (a literal constant, an array of another
+    layout) compiles a second time, with everything it calls: the one-time compilation of a general-mode
+    plan went from 65 s to 85 s that way. Here the kernels are compiled in a fresh cache by two plans and
+    by the Python fallbacks' entry points; the large ones must have one signature and no kernel a literal
+    argument."""
     import os
     import subprocess
     import sys
@@ -320,5 +345,8 @@ def test_each_large_kernel_compiles_once(tmp_path):
     out = subprocess.run([sys.executable, "-c", _ONE_SIGNATURE], env=env, capture_output=True, text=True,
                          timeout=900)
     assert out.returncode == 0, out.stderr[-2000:]
-    counts = dict(line.split() for line in out.stdout.splitlines() if line.strip())
-    assert counts and all(c == "1" for c in counts.values()), counts
+    rows = [line.split() for line in out.stdout.splitlines() if line.strip()]
+    counts = {name: int(n) for name, n, _ in rows}
+    literal = [name for name, _, lit in rows if lit == "1"]
+    assert all(counts.get(name) == 1 for name in _LARGE), {name: counts.get(name) for name in _LARGE}
+    assert not literal, literal  # no kernel is called with a literal constant by another

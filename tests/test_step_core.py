@@ -402,13 +402,18 @@ def test_a_wrench_off_the_loaded_contacts_range_is_infeasible(preset_states, mon
     """The force part's shortcut for assignments where some contact carries no force
     (``ForcePart._off_range``: the wrench off the range of the force-carrying contacts' columns by more than
     1e-6 of its norm) decides only force QPs that Clarabel finds infeasible, and gives the verdict the force
-    QP itself gives with the shortcut turned off; it really decides some."""
+    QP itself gives with the shortcut turned off, also for wrenches scaled down to 1e-5 and 1e-9 of the
+    task's (below the face kernel's scale, 1 N, it must leave the verdict to the force QP); it really
+    decides some."""
+    import dataclasses
+
     from handplan.step import split_force
 
     preset, pl, states = preset_states
     rng = np.random.default_rng(5)
     decided = 0
-    for st in states.values():
+    scaled = [dataclasses.replace(st, wrench=st.wrench * f) for st in states.values() for f in (1e-5, 1e-9)]
+    for st in [*states.values(), *scaled]:
         fast, slow = SplitStep(pl.step_qp), SplitStep(pl.step_qp)
         prep = pl.step_qp.prepare(st)
         fast.begin(prep)
@@ -422,7 +427,7 @@ def test_a_wrench_off_the_loaded_contacts_range_is_infeasible(preset_states, mon
             with monkeypatch.context() as m:
                 m.setattr(split_force.ForcePart, "_off_range", lambda self, pk: False)
                 b = slow.force(roles, zero)
-            assert a.status == b.status, roles
+            assert a.status == b.status, (roles, float(np.abs(st.wrench).max()))
             if a.status == "solved":
                 assert a.value == b.value
             if off:

@@ -1136,7 +1136,8 @@ def _kin_shortcut(A0, b0, sl, srow, dirs, n, Hs, gs, hs, Hq, gq, cq, reg, C, l, 
             for c in range(A.shape[1]):
                 A[r, c] /= nr
             b[r] /= nr
-    status, x, y, z, zb, its = _active_set(Hs, gs, A, b, C, l, u, lb, ub, wc, wb, restarted, 8, 1e-9, 1e-9)
+    status, x, y, z, zb, its = _active_set(Hs, gs, A, b, C, l, u, lb, ub, wc, wb, restarted, np.int64(8), 1e-9,
+                                           1e-9)
     k = dirs.shape[0]
     grad = np.zeros(k)
     value = 0.0
@@ -1525,9 +1526,9 @@ def _dual_iterate(Cr, dr, norms, HC, uu, act, lam, tol):
     norm), INFEASIBLE on a checked dual ray, UNVERIFIED when it stops otherwise."""
     m, nrow = HC.shape
     inact = np.ones(nrow, dtype=np.bool_)
-    q = 0
+    q = np.int64(0)  # (np.int64: a literal would compile _dual_step a second time)
     for its in range(1, 4 * nrow + 21):
-        p = -1  # the most violated row, by its norm
+        p = np.int64(-1)  # the most violated row, by its norm
         worst = 0.1 * tol
         for j in range(nrow):
             if inact[j]:
@@ -2084,7 +2085,7 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
         proj = np.empty((starts.shape[0], k))
         npj = 0
         for s in range(starts.shape[0] - 1, -1, -1):  # the previous step's optimum first
-            ok, p = _project(P, wp, Wst, mu, sl, starts[s], idx, scale, 12)
+            ok, p = _project(P, wp, Wst, mu, sl, starts[s], idx, scale, np.int64(12))
             if not ok:
                 continue
             dup = False
@@ -2212,7 +2213,7 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
             Ts = _mv(T, step)
             for a in range(m):
                 th2[idx[a]] = th[idx[a]] + Ts[a]
-            ok, th2 = _project(P, wp, Wst, mu, sl, th2, idx, scale, 12)
+            ok, th2 = _project(P, wp, Wst, mu, sl, th2, idx, scale, np.int64(12))
             if ok:
                 code, obj, F, fv, fg, x, kv, kg = _eval_memo(fd, kd, sw, th2, offset, counts, memo, abort_th)
                 if code < 0:

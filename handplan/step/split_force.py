@@ -136,13 +136,16 @@ class ForcePart:
 
     def _off_range(self, pk: np.ndarray) -> bool:
         r"""Whether no force on the pyramid contacts (``pk > 0``; the others carry none) balances the wrench,
-        whatever the faces, friction and force rows: with friction each pyramid spans every direction, so
-        the forces' wrenches span the range of those contacts' columns :math:`W_C`, and :math:`y = P_\perp w`
-        (:meth:`held_projection`), of norm above 1e-6 of :math:`|w|`, is a Farkas vector of the equilibrium
-        (:math:`y^T W_C = 0`, :math:`y^T w = |y|^2 > 0`). Asked when some contact carries no force (the
-        variant bounds and unloaded variants, which mostly end here: one projection a step for each set of
-        force-carrying contacts, instead of the force QP's kernel finding the equilibrium inconsistent on
-        the largest faces); a wrench nearer the range goes on to the force QP, as before."""
+        whatever the faces, friction and force rows: with friction the linear span of each pyramid is
+        :math:`R^3`, so the forces' wrenches span the range of those contacts' columns :math:`W_C`, and
+        :math:`y = P_\perp w` (:meth:`held_projection`), of norm above 1e-6 of the face kernel's scale
+        :math:`\max(1, |w|_\infty, |g_F|_\infty)` (``g_F`` at unit curvature), is a Farkas vector of the
+        equilibrium (:math:`y^T W_C = 0`, :math:`y^T w = |y|^2 > 0`). Directions of :math:`W_C` with singular
+        values below 1e-12 of its largest count as outside its range (using them would take forces some
+        1e12 times the wrench). Asked when some contact carries no force (the variant bounds and unloaded
+        variants, which mostly end here: one projection a step for each set of force-carrying contacts,
+        instead of the force QP's kernel finding the equilibrium inconsistent on the largest faces); a
+        wrench nearer the range, or below that scale, goes on to the force QP, as before."""
         kinds = tuple(pk.tolist())
         if 0 not in kinds:
             return False  # every contact carries force (all-rolling, a relaxation): not worth a projection
@@ -151,8 +154,12 @@ class ForcePart:
         if off is None:
             if self.sq.mu > 0:
                 wp = self.held_projection(tuple(i for i in range(pk.shape[0]) if pk[i] > 0))[1]
-                w = self.prep.state.wrench
-                off = bool(math.sqrt(float(wp @ wp)) > 1e-6 * math.sqrt(float(w @ w)))
+                # the face kernel's scale (it reads its equilibrium residuals against 1e-10 of it), once a step
+                scale = self._fstep.get("scale")
+                if scale is None:
+                    scale = self._fstep["scale"] = max(1.0, float(np.abs(self.prep.state.wrench).max()),
+                                                       float(np.abs(self._gf_unit).max(initial=0.0)))
+                off = bool(math.sqrt(float(wp @ wp)) > 1e-6 * scale)
             else:
                 off = False  # frictionless: a pyramid is its normal alone (the force QP decides)
             self._fstep[key] = off

@@ -246,7 +246,7 @@ def _step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple]:
     """The step's force data (with the search's residual scale, ``max(1, |w|)``, last) and kinematic data for
     ``ns`` slip columns, shared by every assignment: made once a step for each ``ns``."""
     data = sp.step_data.get(ns)
-    if data is None:
+    if data is None or data[0][21] is not bool(sp.dual_method):  # (the flag may be set within a step)
         data = sp.step_data[ns] = _make_step_data(sp, ns)
     return data
 
@@ -260,8 +260,11 @@ def _make_step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple]:
         Cr, ext_hi, ext_lo = np.zeros((0, 3 * k)), np.zeros((k, 3, 0)), np.zeros((k, 3, 0))
         need_pos = need_neg = np.zeros(0, dtype=np.bool_)
         sscale = 0.0
+    # Hf and gf as C-contiguous writable copies: the objective's blocks are read-only views or new arrays
+    # by step, and each layout or flag would compile the kernels again
+    Hf, gf = np.array(sp.Hf, order="C"), np.array(sp.gf, order="C")
     fc = (sp._Hf_unit, sp._gf_unit, sp.Wstack, sp.prep.state.wrench, sp._G[1], sp._Nn[1], sp._G[2], sp._Nn[2], sp.Cf,
-          sp.lf, sp.uf, float(sp.sq.mu), sp.Hf, sp.gf, float(sp._hf_scale), Cr, ext_hi, ext_lo, need_pos, need_neg,
+          sp.lf, sp.uf, float(sp.sq.mu), Hf, gf, float(sp._hf_scale), Cr, ext_hi, ext_lo, need_pos, need_neg,
           float(sscale), bool(sp.dual_method), max(1.0, float(np.linalg.norm(st.wrench))))
     common = sp._kin_step().get(ns)
     if common is None:

@@ -179,7 +179,7 @@ class SplitStep(KinematicPart, ForcePart):
         self.bad_bounds = bool((self.qlo > self.qhi + 1e-12).any())
         self._pyramids(sq)
         self._perp: dict = {}
-        self.step_data: dict = {}  # ns -> the compiled calls' step data (handplan.step.split_search._step_data)
+        self.step_data: dict = {}  # (ns, dual) -> the compiled calls' step data (split_search._step_data)
         self.cache_kin: dict = {}
         self.cache_force: dict = {}
         self._fstep: dict = {}  # force roles -> (pyramid kinds, ray flags, sliding flags, floorless)

@@ -198,8 +198,8 @@ class ForcePart:
             return None, "shortcut"
         cert = _kernels.get("wrench_cert")
         if fk is not None and cert is not None:
-            # the cached Farkas vector by the small kernel alone (most variant bounds and unloaded variants
-            # end here), before the working sets' copies and the shortcut's two dozen arguments
+            # the cached Farkas vector by the small kernel alone, before the working sets' copies and the
+            # shortcut's two dozen arguments
             if cert(fk, self.Wstack, st.wrench, pk, self._G[1], self._G[2], rays, isray):
                 return _INFEASIBLE, "certificate"
             fk = None  # checked: the shortcut need not check it again

@@ -218,12 +218,7 @@ class KinematicPart:
             Su, bu, Sp, rhs, H, g, lb, ub, Hs, gs, hs = kern(self.maint, self.maint_rhs, st.B, st.D, st.a, st.c, ns,
                                                              self.Hq, self.gq, float(self.sq.lambda_reg), self.qlo,
                                                              self.qhi)
-            if self.Ck.shape[0]:
-                C = np.hstack((self.Ck, np.zeros((self.Ck.shape[0], ns)))) if ns else self.Ck.copy()
-                C, l, u, _ = _unit_rows(C, self.lk, self.uk)
-                C, l, u = np.ascontiguousarray(C), np.ascontiguousarray(l), np.ascontiguousarray(u)
-            else:
-                C, l, u = np.zeros((0, nx)), np.zeros(0), np.zeros(0)
+            C, l, u = self._kin_limit_rows(ns)
             return Su, bu, Sp, rhs, (H, g, C, l, u, lb, ub, (Hs, gs, float(hs)))
         # without Numba
         if ns == 0:
@@ -239,18 +234,25 @@ class KinematicPart:
         H[n:, n:] = 2 * self.sq.lambda_reg * np.eye(ns)
         g = np.zeros(nx)
         g[:n] = self.gq
-        if self.Ck.shape[0]:
-            C = np.hstack((self.Ck, np.zeros((self.Ck.shape[0], ns))))
-            C, l, u, _ = _unit_rows(C, self.lk, self.uk)
-        else:
-            C, l, u = np.zeros((0, nx)), np.zeros(0), np.zeros(0)
+        C, l, u = self._kin_limit_rows(ns)
         lb = np.concatenate((self.qlo, np.zeros(ns)))
         ub = np.concatenate((self.qhi, np.full(ns, INF)))
         hs = float(np.max(np.abs(H), initial=0.0))
         hs = hs if hs > 0 else 1.0
         c = np.ascontiguousarray
         scaled = (c(H / hs), c(g / hs), hs)  # unit curvature, as solve_active_set scales it
-        return Su, bu, Sp, rhs, (H, g, c(C), c(l), c(u), c(lb), c(ub), scaled)
+        return Su, bu, Sp, rhs, (H, g, C, l, u, c(lb), c(ub), scaled)
+
+    def _kin_limit_rows(self, ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The limit rows of the kinematic QPs with ``ns`` slip columns (zero there), unit-scaled and
+        C-contiguous: ``(C, l, u)``."""
+        n = self.Ck.shape[1]
+        if not self.Ck.shape[0]:
+            return np.zeros((0, n + ns)), np.zeros(0), np.zeros(0)
+        C = np.hstack((self.Ck, np.zeros((self.Ck.shape[0], ns)))) if ns else self.Ck.copy()
+        C, l, u, _ = _unit_rows(C, self.lk, self.uk)
+        c = np.ascontiguousarray
+        return c(C), c(l), c(u)
 
     def _kin_common_rolling(self, st: StepState, k: int, n: int) -> tuple:
         """:meth:`_kin_common` with no slip column (rolling and pure rolling) and no Numba: the same rows and
@@ -266,14 +268,10 @@ class KinematicPart:
         Su, bu, _ = _unit_rows(Sp, rhs)
         H = self.Hq.copy()
         g = self.gq.copy()
-        if self.Ck.shape[0]:
-            C, l, u, _ = _unit_rows(self.Ck.copy(), self.lk, self.uk)
-        else:
-            C, l, u = np.zeros((0, n)), np.zeros(0), np.zeros(0)
+        C, l, u = self._kin_limit_rows(0)
         hs = float(np.abs(H).max(initial=0.0))
         hs = hs if hs > 0 else 1.0
-        c = np.ascontiguousarray
-        return Su, bu, Sp, rhs, (H, g, c(C), c(l), c(u), self.qlo.copy(), self.qhi.copy(), (H / hs, g / hs, hs))
+        return Su, bu, Sp, rhs, (H, g, C, l, u, self.qlo.copy(), self.qhi.copy(), (H / hs, g / hs, hs))
 
     def _solve(self, key: tuple, H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray, C: np.ndarray,
                l: np.ndarray, u: np.ndarray, lb: np.ndarray, ub: np.ndarray,

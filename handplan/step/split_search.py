@@ -57,11 +57,10 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
     fa = _force_of(sp, fr)
     if fa is None:
         return None
-    fc, kc = _step_data(sp, 0 if K_SLIDE not in kr else kr.count(K_SLIDE))
+    fc, kc, wscale = _step_data(sp, 0 if K_SLIDE not in kr else kr.count(K_SLIDE))
     ka = _kinematic_of(sp, kr)
     P, wp, rank, _, sl_arr = sp._projector(modes)
-    md = (P, wp, sp.Wstack, float(sp.sq.mu), sl_arr, fc[-1])
-    fc = fc[:-1]
+    md = (P, wp, sp.Wstack, float(sp.sq.mu), sl_arr, wscale)
     starts_a = np.array(starts, dtype=float).reshape(len(starts), k)
     memo = _memo(sp, k, st.n + len(fa[3]))
     keys = (("force", fr), ("kin", kr))
@@ -196,8 +195,7 @@ def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution
         kas.append(_kinematic_of(sp, kr))
         sws.append(_working_sets(sp, fr, kr, n))
     with_kin = np.array([r[0] not in sp.cache_kin for r in roles], dtype=np.bool_)
-    fc, kc = _step_data(sp, 0)
-    fc = fc[:-1]
+    fc, kc, _ = _step_data(sp, 0)
     N = len(assignments)
     codes, objs, fvals, kvals = np.zeros(N, dtype=np.int64), np.zeros(N), np.zeros(N), np.zeros(N)
     Fs, xs = np.zeros((N, 3 * k)), np.zeros((N, n))
@@ -242,16 +240,18 @@ def _failed(modes: tuple, k: int, status: str) -> StepSolution:
     return StepSolution(modes, np.zeros((k, 2)), status, math.inf, None, None, None, None, None, None)
 
 
-def _step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple]:
-    """The step's force data (with the search's residual scale, ``max(1, |w|)``, last) and kinematic data for
-    ``ns`` slip columns, shared by every assignment: made once a step for each ``ns``."""
-    data = sp.step_data.get(ns)
-    if data is None or data[0][21] is not bool(sp.dual_method):  # (the flag may be set within a step)
-        data = sp.step_data[ns] = _make_step_data(sp, ns)
+def _step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple, float]:
+    """The step's force data, kinematic data for ``ns`` slip columns and the search's residual scale
+    ``max(1, |w|)``, shared by every assignment: made once a step for each ``ns`` (and ``dual_method``, which
+    may be set within a step)."""
+    key = (ns, bool(sp.dual_method))
+    data = sp.step_data.get(key)
+    if data is None:
+        data = sp.step_data[key] = _make_step_data(sp, ns)
     return data
 
 
-def _make_step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple]:
+def _make_step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple, float]:
     st = sp.prep.state
     k = st.k
     if sp.Cf.shape[0]:
@@ -265,14 +265,14 @@ def _make_step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple]:
     Hf, gf = np.array(sp.Hf, order="C"), np.array(sp.gf, order="C")
     fc = (sp._Hf_unit, sp._gf_unit, sp.Wstack, sp.prep.state.wrench, sp._G[1], sp._Nn[1], sp._G[2], sp._Nn[2], sp.Cf,
           sp.lf, sp.uf, float(sp.sq.mu), Hf, gf, float(sp._hf_scale), Cr, ext_hi, ext_lo, need_pos, need_neg,
-          float(sscale), bool(sp.dual_method), max(1.0, float(np.linalg.norm(st.wrench))))
+          float(sscale), bool(sp.dual_method))
     common = sp._kin_step().get(ns)
     if common is None:
         common = sp._kin_step()[ns] = sp._kin_common(ns)
     Su, bu, Sp, rhs, (H, g, Ck, lk, uk, lb, ub, (Hs, gs, hs)) = common
     kc = (sp.prep.state.n, Hs, gs, float(hs), sp.Hq, sp.gq, float(sp.cq), float(sp.sq.lambda_reg), Ck, lk, uk, lb, ub,
           Su, bu, Sp, rhs)
-    return fc, kc
+    return fc, kc, max(1.0, float(np.linalg.norm(st.wrench)))
 
 
 def _force_of(sp: SplitStep, fr: tuple) -> tuple | None:

@@ -262,9 +262,13 @@ def run(cfg: Config, out: Path, testset=None, save_data=False, docs=None) -> dic
     for preset in cfg.presets:
         diagnosis += S.diagnose_worse(planners[preset], records[preset], step_rows)
     if diagnosis:
-        reach = sum(d["qp_reaches_nlp"] for d in diagnosis)
-        log(f"  handplan worse than the NLP on {len(diagnosis)} steps; handplan's own QP at the NLP's modes and "
-            f"slip directions reaches the NLP's objective on {reach} of them")
+        for against in ("exact", "loose"):
+            ds = [d for d in diagnosis if d["against"] == against]
+            if ds:
+                reach = sum(d["qp_reaches_nlp"] for d in ds)
+                log(f"  handplan worse than the best NLP answer feasible to "
+                    f"{S.EXACT_TOL if against == 'exact' else S.FEASIBILITY_TOL:g} on {len(ds)} steps; handplan's "
+                    f"own QP at the NLP's modes and slip directions reaches the NLP's objective on {reach} of them")
 
     # 4. scaling
     scaling_rows = []

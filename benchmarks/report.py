@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from . import qpbench
+from . import steps as S
 from .metrics import SHIFT
 from .record import key_kind
 
@@ -19,6 +20,8 @@ TARGET_TAIL = 20.0  # no step over this multiple of the median
 TARGET_SLSQP = 3.0  # x faster than warm SLSQP, median over median, every preset
 TARGET_IPOPT = 3.0  # x faster than warm IPOPT
 TARGET_REL = 1e-6  # objective excess over the exact reference and over the best NLP answer (relative)
+EXACT_TOL = S.EXACT_TOL  # the NLP answers the objectives are compared with meet every constraint to this
+FEASIBILITY_TOL = S.FEASIBILITY_TOL  # a step succeeds when every violation is below this
 TARGET_ROLLING = 0.3e-3  # rolling and pure-rolling step, median
 TARGET_CONTACTS = 5.0  # 5-contact step over the 3-contact step
 
@@ -207,9 +210,14 @@ def _verdict(results) -> list:
     hp_all = _get(ss, "all", "handplan")
     if hp_all:
         per = ", ".join(f"{r} {_get(ss, r, 'handplan')['worse_steps']}" for r in runs if _get(ss, r, "handplan"))
-        rows.append([f"objective no worse than the best successful NLP answer by > {TARGET_REL:g} (relative)",
+        rows.append([f"objective no worse than the best NLP answer by > {TARGET_REL:g} (relative); answers that "
+                     f"meet every constraint to {EXACT_TOL:g}, as handplan's do",
                      f"worse on {hp_all['worse_steps']} of {hp_all['compared_steps']} steps ({per}; by > 1e-3 on "
-                     f"{hp_all.get('worse_steps_coarse', '-')}); largest excess {_g(hp_all['max_rel_excess'])}",
+                     f"{hp_all.get('worse_steps_coarse', '-')}); largest excess {_g(hp_all['max_rel_excess'])}. "
+                     f"Against the answers feasible to {FEASIBILITY_TOL:g} only: worse on "
+                     f"{hp_all.get('worse_steps_loose', '-')} of {hp_all.get('compared_steps_loose', '-')} (largest "
+                     f"{_g(hp_all.get('max_rel_excess_loose', math.nan))}; what their violations buy: diagnosis in "
+                     "the NLP section)",
                      _mark(hp_all["worse_steps"] == 0)])
     mr = results.get("mode_runs") or []
     if mr:
@@ -330,12 +338,15 @@ def _why_summary(results) -> list[str]:
     nl = [x for x in ss if x["run"] == "all" and x["method"] != "handplan"]
     if hp:
         better = sum(x.get("worse_than_handplan_steps", 0) for x in nl)
-        out.append(f"**Against the NLP.** handplan is worse than the best successful NLP answer by more than "
-                   f"{TARGET_REL:g} on {hp['worse_steps']} of {hp['compared_steps']} steps (by more than 1e-3 on "
-                   f"{hp.get('worse_steps_coarse', '-')}; largest excess {_g(hp['max_rel_excess'])}; see the "
-                   f"diagnosis below). The other way round, an NLP solver that succeeded ended worse than handplan by "
-                   f"more than {TARGET_REL:g} on {better} solver-steps (a worse local optimum: the NLP keeps the modes "
-                   "it is warm-started with), which is where exact mode selection pays.")
+        out.append(f"**Against the NLP.** handplan is worse than the best NLP answer that meets every constraint to "
+                   f"{EXACT_TOL:g} by more than {TARGET_REL:g} on {hp['worse_steps']} of {hp['compared_steps']} steps "
+                   f"(by more than 1e-3 on {hp.get('worse_steps_coarse', '-')}; largest excess "
+                   f"{_g(hp['max_rel_excess'])}), and worse than the best answer feasible to "
+                   f"{FEASIBILITY_TOL:g} only on {hp.get('worse_steps_loose', '-')} (largest excess "
+                   f"{_g(hp.get('max_rel_excess_loose', math.nan))}; see the diagnosis below). The other way round, "
+                   f"an NLP solver's exact answer was worse than handplan by more than {TARGET_REL:g} on {better} "
+                   "solver-steps (a worse local optimum: the NLP keeps the modes it is warm-started with), which is "
+                   "where exact mode selection pays.")
     return out
 
 
@@ -482,9 +493,9 @@ def _modes_section(results) -> list[str]:
 def _diagnosis_cases(reach: int, n: int) -> str:
     """What the diagnosis of handplan's worse steps shows, as the counts have it."""
     search = "handplan's search over modes and slip directions missed the better step"
-    other = ("the NLP's answer is one handplan's step does not allow: a rolling contact's force between the "
-             "inscribed 8-facet pyramid and the true cone, which the NLP uses, or an answer complementary only "
-             "within the NLP's tolerance (last columns).")
+    other = ("the NLP's answer is one handplan's step does not allow: one that meets the constraints only "
+             "within the NLP's tolerance (the violation columns), or a rolling contact's force between the "
+             "inscribed 8-facet pyramid and the true cone, which the NLP uses.")
     if reach == 0:
         return ("So on none of them did handplan's search over modes and slip directions miss a step its "
                 "formulation allows; on each " + other)
@@ -545,12 +556,19 @@ def markdown(results, figs: dict, figprefix: str) -> str:
              "`combined` = one equivalent vector equation mu Fn v_t + |v_t| F_t = 0 (the form the solvers "
              "handle best, used for the targets); `paper` = delta |v_t| = 0 and F_t |v_t| + |F_t| v_t = 0 as "
              "written, with delta = mu Fn - |F_t| >= 0; `split` = smooth component-wise delta~ v_t = 0, "
-             "F_t x v_t = 0, F_t . v_t <= 0 (delta~ = mu^2 Fn^2 - |F_t|^2). A step *succeeds* when the solver "
-             f"converged and every violation is below {1e-6:g} (N, N m, m/s, N m/s). handplan's time is its "
-             "whole step (StepState, QP data, mode selection; `solve_time` of the plan); the NLP's is the "
-             "solver call only (its data built beforehand).\n")
-    hdr = ["run", "method", "form", "steps", "success %", "median ms", "x base", "p90 ms", "NLP/handplan time",
-           "max viol. (all steps): equil.", "cone", "compl.", "align.", "objective vs handplan"]
+             "F_t x v_t = 0, F_t . v_t <= 0 (delta~ = mu^2 Fn^2 - |F_t|^2). IPOPT smooths |v_t| as "
+             "sqrt(|v_t|^2 + eps^2), eps = 1e-6 in its scaled units (1e-8 m/s). A step *succeeds* when the solver "
+             f"converged and every violation is below {FEASIBILITY_TOL:g} (N, N m, m/s, N m/s). handplan's time is "
+             "its whole step (StepState, QP data, mode selection; `solve_time` of the plan); the NLP's is the "
+             "solver call only (its data built beforehand).\n\n"
+             f"Objectives are compared between answers that meet every constraint to {EXACT_TOL:g} (`exact %`), "
+             "as handplan's do (the violation columns): at the NLP's own tolerance an answer can buy more than "
+             f"{TARGET_REL:g} of the objective with its violations (diagnosis below). Each IPOPT answer that "
+             f"succeeded is also solved again from itself with eps = {S.REFINE_EPS:g} (not timed: the times are "
+             f"the first solve's), and the better of the two that meet {EXACT_TOL:g} is compared; SLSQP solves "
+             "the rows unsmoothed.\n")
+    hdr = ["run", "method", "form", "steps", "success %", "exact %", "median ms", "x base", "p90 ms",
+           "NLP/handplan time", "max viol. (all steps): equil.", "cone", "compl.", "align.", "objective vs handplan"]
     trs = []
     for d in results["step_summary"]:
         if d["method"] == "handplan":
@@ -559,48 +577,64 @@ def markdown(results, figs: dict, figprefix: str) -> str:
             speed = "1"
         else:
             obj = (f"NLP better on {d['better_than_handplan_steps']}, worse on {d['worse_than_handplan_steps']} "
-                   f"of {d['compared_steps']} (range {_g(d['min_rel_excess'])} .. {_g(d['max_rel_excess'])})")
+                   f"of {d['compared_steps']} (range {_g(d['min_rel_excess'])} .. {_g(d['max_rel_excess'])}); "
+                   f"answers feasible to {FEASIBILITY_TOL:g}: better on "
+                   f"{d.get('better_than_handplan_steps_loose', '-')}")
             speed = f"{d['speedup_of_handplan']:.3g}"
-        trs.append([d["run"], d["method"], d["form"], d["steps"], f"{d['success_rate']:.0f}", _ms(d["median_time"]),
+        trs.append([d["run"], d["method"], d["form"], d["steps"], f"{d['success_rate']:.0f}",
+                    f"{d.get('exact_rate', math.nan):.0f}", _ms(d["median_time"]),
                     f"{d['median_time'] / base:.3g}", _ms(d["p90_time"]), speed, _g(d["max_viol_equilibrium"]),
                     _g(d["max_viol_cone"]), _g(d["max_viol_complementarity"]), _g(d["max_viol_alignment"]), obj])
     L.append(table(hdr, trs))
     L.append("")
     L.append("`NLP/handplan time`: the NLP's median time over handplan's median step time (> 1: handplan is "
-             "faster). Objective columns compare steps where both succeeded, relative to handplan "
+             "faster). Objective columns compare steps where both have an exact answer, relative to handplan "
              f"(threshold {TARGET_REL:g}). Per-step rows: `steps.csv`.\n")
     if "steps" in figs:
         L.append(f"![time per step and objectives]({figprefix}{figs['steps']})\n")
     diag = results.get("diagnosis") or []
     if diag:
         L.append("### Where handplan's objective is worse than the NLP's\n")
-        reach = sum(d["qp_reaches_nlp"] for d in diag)
-        L.append(f"On {len(diag)} steps handplan's step is worse than the best NLP answer by more than "
-                 f"{TARGET_REL:g}. For each, the NLP answer's mode assignment (a contact slides when its slip "
-                 "exceeds 1e-7 m/s) and slip directions were given to handplan's own step (`SplitStep.solve` on a "
-                 f"fresh split step): it reaches the NLP's objective (closes at least 99 % of the gap) on {reach} of "
-                 f"them. {_diagnosis_cases(reach, len(diag))}\n")
-        groups = {}
-        for d in diag:
-            groups.setdefault((d["run"], d["handplan_modes"], d["nlp_modes"]), []).append(d)
-        nlp_rows = {(r["run"], r["step"], f"{r['method']}/{r['form']}"): r for r in results["step_rows"]
-                    if r["method"] != "handplan"}
-
-        def comp(d):
-            r = nlp_rows.get((d["run"], d["step"], d["nlp"]))
-            return r["viol_complementarity"] if r is not None else math.nan
-
-        L.append(table(["run", "handplan's modes", "NLP's modes", "steps", "handplan's step reaches the NLP",
-                        "largest excess", "NLP's complementarity violation (largest)", "steps (first ones)"],
-                       [[run, hm, nm, len(ds), sum(d["qp_reaches_nlp"] for d in ds),
-                         _g(max(d["rel_excess"] for d in ds)), _g(max(comp(d) for d in ds)),
-                         ", ".join(str(d["step"]) for d in ds[:8]) + (" ..." if len(ds) > 8 else "")]
-                        for (run, hm, nm), ds in sorted(groups.items())]))
-        L.append("\nModes: R roll, S slide (loaded), U slide unloaded, one letter per contact. The NLP's "
-                 "complementarity violation is `|delta| |v_t|` (N m/s) of its answer, which counts as a success "
-                 f"below {1e-6:g}: a positive value is an answer that is complementary only within the NLP's "
-                 "tolerance (for example a contact that slips by nanometres a second while its force stays inside "
-                 "the cone), which handplan's exact modes do not allow. Per-step rows: `diagnosis.csv`.\n")
+        for against in ("exact", "loose"):
+            ds_all = [d for d in diag if d.get("against", "exact") == against]
+            if not ds_all:
+                continue
+            reach = sum(d["qp_reaches_nlp"] for d in ds_all)
+            if against == "exact":
+                L.append(f"On {len(ds_all)} steps handplan's step is worse by more than {TARGET_REL:g} than the best "
+                         f"NLP answer that meets every constraint to {EXACT_TOL:g}.")
+            else:
+                ex = [d["exact_excess"] for d in ds_all if np.isfinite(d["exact_excess"])]
+                L.append(f"On {len(ds_all)} steps handplan's step is worse by more than {TARGET_REL:g} than the best "
+                         f"NLP answer feasible to {FEASIBILITY_TOL:g}, which misses {EXACT_TOL:g}; against the best "
+                         f"answer that meets {EXACT_TOL:g} its largest excess on those steps is "
+                         f"{_g(max(ex)) if ex else '-'} (no exact answer on {len(ds_all) - len(ex)}). The columns say "
+                         "what the answer's violations are: a contact whose force is inside the cone but that slips "
+                         "(IPOPT's smoothing of |v_t| lets a rolling contact slip by about eps), or a force outside "
+                         "the cone.")
+            L.append(f" For each, the NLP answer's mode assignment (a contact slides when its slip exceeds 1e-7 m/s) "
+                     "and slip directions were given to handplan's own step (`SplitStep.solve` on a fresh split "
+                     f"step): it reaches the NLP's objective (closes at least 99 % of the gap) on {reach} of them. "
+                     f"{_diagnosis_cases(reach, len(ds_all))}\n")
+            groups = {}
+            for d in ds_all:
+                groups.setdefault((d["run"], d["handplan_modes"], d["nlp_modes"]), []).append(d)
+            L.append(table(["run", "handplan's modes", "NLP's modes", "steps", "handplan's step reaches the NLP",
+                            "largest excess", "against the exact answers", "NLP's cone violation [N]",
+                            "complementarity [N m/s]", "slip inside the cone [m/s]", "steps (first ones)"],
+                           [[run, hm, nm, len(ds), sum(d["qp_reaches_nlp"] for d in ds),
+                             _g(max(d["rel_excess"] for d in ds)),
+                             _g(max((d["exact_excess"] for d in ds), default=math.nan)),
+                             _g(max(d["nlp_viol_cone"] for d in ds)),
+                             _g(max(d["nlp_viol_complementarity"] for d in ds)),
+                             _g(max(d["nlp_inside_slip"] for d in ds)),
+                             ", ".join(str(d["step"]) for d in ds[:8]) + (" ..." if len(ds) > 8 else "")]
+                            for (run, hm, nm), ds in sorted(groups.items())]))
+            L.append("")
+        L.append("Modes: R roll, S slide (loaded), U slide unloaded, one letter per contact. Largest values over the "
+                 "group's steps; `slip inside the cone` is the largest slip of a contact whose force is inside the "
+                 f"cone by more than {EXACT_TOL:g} N (such a contact should roll). Per-step rows: "
+                 "`diagnosis.csv`.\n")
 
     # -- scaling
     L.append("## Time per step against the number of contacts\n")

@@ -19,6 +19,16 @@ from .record import key_name
 
 #: A step's answer is feasible when every violation (physical units: N, N m, m/s, N m/s) is below this.
 FEASIBILITY_TOL = 1e-6
+#: The objectives are compared only between answers that meet every constraint to this (same units).
+#: An answer feasible only to :data:`FEASIBILITY_TOL` can buy more than the comparison's 1e-6 (relative)
+#: with its violations: a rolling contact that slips by 3e-9 m/s lowers min-joint-acceleration's
+#: objective by 3e-5 (relative), since that objective weighs joint velocities by 1/dt^2; a cone exceeded by
+#: 2.6e-7 N on a contact carrying 4e-4 N lowers min-force's by 2e-6. handplan's answers meet 1e-9 on
+#: every step (``docs/benchmarks.md``, the violation columns).
+EXACT_TOL = 1e-9
+#: IPOPT's smoothing of |v_t| (:class:`benchmarks.nlp.IpoptNLP`, scaled units) when it refines an answer
+#: for the objective comparison: the smoothing is a relaxation, whose gain scales with it.
+REFINE_EPS = 1e-9
 
 
 def build_nlps(planner, rec) -> list:
@@ -42,6 +52,8 @@ def handplan_rows(rec, nlps) -> list[dict]:
             row["converged"] = False
         row.update({"viol_" + k: v for k, v in viol.items()})
         row["success"] = bool(row["converged"] and N.feasible(viol, FEASIBILITY_TOL))
+        row["exact"] = bool(row["converged"] and N.feasible(viol, EXACT_TOL))
+        row["objective_exact"] = row["objective"] if row["exact"] else math.inf
         rows.append(row)
     return rows
 
@@ -57,6 +69,7 @@ def nlp_rows(label: str, nlps, method: str, form: str, ipopt_max_iter: int = 500
     t0 = time.perf_counter()
     ipopt = N.IpoptNLP(form=form, max_iter=ipopt_max_iter) if method == "ipopt" else None
     out = N.solve_sequence(nlps, method, tol=FEASIBILITY_TOL, ipopt=ipopt, form=form, slsqp_maxiter=slsqp_maxiter)
+    refine = N.IpoptNLP(form=form, eps=REFINE_EPS, max_iter=ipopt_max_iter) if method == "ipopt" else None
     rows = []
     for i, ((res, viol, ok), nl) in enumerate(zip(out, nlps)):
         row = {"run": label, "step": i, "method": method, "form": form, "time": res.seconds,
@@ -64,41 +77,73 @@ def nlp_rows(label: str, nlps, method: str, form: str, ipopt_max_iter: int = 500
                "converged": res.converged, "success": ok,
                "objective": nl.objective(res.z) if np.all(np.isfinite(res.z)) else math.inf, "_z": res.z}
         row.update({"viol_" + k: v for k, v in viol.items()})
+        row.update(exact_answer(nl, res.z, viol, ok, refine))
         rows.append(row)
     if log:
         ok = sum(r["success"] for r in rows)
-        log(f"  {label}: {method}/{form}: {ok}/{len(rows)} steps feasible, median "
+        exact = sum(r["exact"] for r in rows)
+        log(f"  {label}: {method}/{form}: {ok}/{len(rows)} steps feasible ({exact} to {EXACT_TOL:g}), median "
             f"{1e3 * np.median([r['time'] for r in rows]):.2f} ms ({time.perf_counter() - t0:.1f} s)")
     return rows
 
 
+def exact_answer(nl, z, viol: dict, success: bool, refine: N.IpoptNLP | None) -> dict:
+    """The answer an NLP row's objective is compared by: ``z`` itself when it meets every constraint to
+    :data:`EXACT_TOL`, else (IPOPT, ``refine``) the solver's answer again from ``z`` with the smoothing
+    :data:`REFINE_EPS` when that one does; none when neither does or the step did not succeed.
+
+    Returns ``exact`` (an answer was found), ``objective_exact`` (``inf`` when none), ``refined`` (it is
+    the refined one), ``refine_seconds`` (the refinement's solver time: not in the row's ``time``) and
+    ``_z_exact``."""
+    out = {"exact": False, "objective_exact": math.inf, "refined": False, "refine_seconds": 0.0, "_z_exact": None}
+    if not success:
+        return out
+    if N.feasible(viol, EXACT_TOL):
+        out.update(exact=True, objective_exact=nl.objective(z), _z_exact=z)
+    if refine is None:
+        return out
+    res = refine.solve(nl, z)
+    out["refine_seconds"] = res.seconds
+    if res.converged and np.all(np.isfinite(res.z)):
+        q, F = nl.split(res.z)
+        if N.feasible(N.violations(nl, q, F), EXACT_TOL) and nl.objective(res.z) < out["objective_exact"]:
+            out.update(exact=True, objective_exact=nl.objective(res.z), refined=True, _z_exact=res.z)
+    return out
+
+
 def compare(rows: list[dict]) -> list[dict]:
-    """Per run and step: handplan's objective against the best NLP answer that succeeded.
+    """Per run and step: handplan's objective against the best NLP answer that meets the constraints to
+    :data:`EXACT_TOL` (:func:`exact_answer`), and against the best that succeeded (to
+    :data:`FEASIBILITY_TOL`, the NLP's own answer).
 
     Adds to each handplan row ``best_nlp`` (objective), ``best_nlp_method`` and ``rel_excess`` (how much
-    worse handplan is, relative), and to each NLP row ``rel_excess`` against handplan (negative: the NLP
-    is better).
+    worse handplan is, relative; against the exact answers), and ``best_nlp_loose``,
+    ``best_nlp_loose_method``, ``rel_excess_loose`` (against the answers that succeeded); to each NLP row
+    ``rel_excess`` (its exact answer) and ``rel_excess_loose`` (its answer) against handplan (negative: the
+    NLP is better).
     """
     by = {}
     for r in rows:
         by.setdefault((r["run"], r["step"]), []).append(r)
     for (_run, _step), rs in by.items():
         hp = [r for r in rs if r["method"] == "handplan"]
-        nl = [r for r in rs if r["method"] != "handplan" and r["success"]]
         if not hp:
             continue
         h = hp[0]
-        if nl:
-            best = min(nl, key=lambda r: r["objective"])
-            h["best_nlp"] = best["objective"]
-            h["best_nlp_method"] = f"{best['method']}/{best['form']}"
-            h["rel_excess"] = relative_excess(h["objective"], best["objective"]) if h["success"] else math.inf
-        else:
-            h["best_nlp"], h["best_nlp_method"], h["rel_excess"] = math.nan, "", math.nan
-        for r in rs:
-            if r["method"] != "handplan":
-                r["rel_excess"] = (relative_excess(r["objective"], h["objective"]) if r["success"] and h["success"]
-                                   else math.nan)
+        for suffix, ok, obj in (("", "exact", "objective_exact"), ("_loose", "success", "objective")):
+            nl = [r for r in rs if r["method"] != "handplan" and r[ok]]
+            if nl:
+                best = min(nl, key=lambda r: r[obj])
+                h["best_nlp" + suffix] = best[obj]
+                h["best_nlp" + suffix + "_method"] = f"{best['method']}/{best['form']}"
+                h["rel_excess" + suffix] = relative_excess(h["objective"], best[obj]) if h[ok] else math.inf
+            else:
+                h["best_nlp" + suffix], h["best_nlp" + suffix + "_method"] = math.nan, ""
+                h["rel_excess" + suffix] = math.nan
+            for r in rs:
+                if r["method"] != "handplan":
+                    r["rel_excess" + suffix] = (relative_excess(r[obj], h["objective"]) if r[ok] and h[ok]
+                                                else math.nan)
     return rows
 
 
@@ -128,6 +173,8 @@ def summary(rows: list[dict], rel_tol: float = REL_TOL) -> list[dict]:
                 continue  # a method run on some runs only has no pooled row
             d = {"run": run, "method": method, "form": form, "steps": len(ms),
                  "success_rate": 100.0 * np.mean([r["success"] for r in ms]),
+                 "exact_rate": 100.0 * np.mean([r["exact"] for r in ms]),
+                 "refined_steps": int(sum(r.get("refined", False) for r in ms)),
                  "converged_rate": 100.0 * np.mean([r["converged"] for r in ms]),
                  "median_time": float(np.median([r["time"] for r in ms])),
                  "p90_time": float(np.percentile([r["time"] for r in ms], 90)),
@@ -145,6 +192,10 @@ def summary(rows: list[dict], rel_tol: float = REL_TOL) -> list[dict]:
                 d["worse_steps"] = int(np.sum(ex[~np.isnan(ex)] > rel_tol))
                 d["worse_steps_coarse"] = int(np.sum(ex[~np.isnan(ex)] > REL_TOL_COARSE))
                 d["max_rel_excess"] = float(np.max(ex[have])) if have.any() else math.nan
+                exl = np.array([r.get("rel_excess_loose", math.nan) for r in ms], dtype=float)
+                d["compared_steps_loose"] = int(np.sum(~np.isnan(exl)))
+                d["worse_steps_loose"] = int(np.sum(exl[~np.isnan(exl)] > rel_tol))
+                d["max_rel_excess_loose"] = float(np.max(exl[~np.isnan(exl)])) if (~np.isnan(exl)).any() else math.nan
             else:
                 ex = np.array([r.get("rel_excess", math.nan) for r in ms], dtype=float)
                 ok = np.isfinite(ex)
@@ -153,19 +204,29 @@ def summary(rows: list[dict], rel_tol: float = REL_TOL) -> list[dict]:
                 d["worse_than_handplan_steps"] = int(np.sum(ex[ok] > rel_tol))
                 d["min_rel_excess"] = float(np.min(ex[ok])) if ok.any() else math.nan
                 d["max_rel_excess"] = float(np.max(ex[ok])) if ok.any() else math.nan
+                exl = np.array([r.get("rel_excess_loose", math.nan) for r in ms], dtype=float)
+                d["better_than_handplan_steps_loose"] = int(np.sum(exl[np.isfinite(exl)] < -rel_tol))
             out.append(d)
     return out
 
 
 def diagnose_worse(planner, rec, rows: list[dict], rel_tol: float = REL_TOL, slip_tol: float = 1e-7) -> list[dict]:
-    """For each step of ``rec`` where handplan is worse than the best NLP by more than ``rel_tol``: the NLP
-    answer's mode assignment (a contact slides when its slip exceeds ``slip_tol``) and slip directions,
-    handplan's own step for that assignment and those directions (:meth:`SplitStep.solve` on a fresh
-    split step, or :meth:`StepQP.solve` when the step is not separable), and whether it reaches the
-    NLP's objective (closes at least 99 % of the gap between handplan's step and the NLP's) -- if it
-    does, the formulations agree and handplan's mode and direction search missed the better step; if
-    not, the NLP's answer is one handplan's formulation does not allow (e.g. a rolling force between
-    the inscribed pyramid and the true cone)."""
+    """For each step of ``rec`` where handplan is worse by more than ``rel_tol`` than the best NLP answer,
+    either the best that meets the constraints to :data:`EXACT_TOL` (``against = "exact"``) or, where that
+    one is not better, the best that succeeded (``against = "loose"``, feasible to
+    :data:`FEASIBILITY_TOL` only):
+
+    - the answer's violations that :data:`EXACT_TOL` rejects (``nlp_viol_cone``, ``nlp_viol_complementarity``)
+      and ``nlp_inside_slip``, the largest slip [m/s] of a contact whose force is strictly inside the cone
+      (by more than 1e-9 N: a contact that should roll);
+    - handplan's excess over the best exact answer (``exact_excess``);
+    - the answer's mode assignment (a contact slides when its slip exceeds ``slip_tol``) and slip
+      directions, handplan's own step for that assignment and those directions (:meth:`SplitStep.solve` on
+      a fresh split step, or :meth:`StepQP.solve` when the step is not separable), and whether it reaches
+      the NLP's objective (closes at least 99 % of the gap between handplan's step and the NLP's) -- if it
+      does, the formulations agree and handplan's mode and direction search missed the better step; if
+      not, the NLP's answer is one handplan's formulation does not allow (a violation within the NLP's
+      tolerance, or a rolling force between the inscribed pyramid and the true cone)."""
     from handplan.step.joint_qp import ROLL, SLIDE
     from handplan.step.split import SplitStep
 
@@ -176,13 +237,25 @@ def diagnose_worse(planner, rec, rows: list[dict], rel_tol: float = REL_TOL, sli
             by[(r["run"], r["step"])].append(r)
     for (run, step), rs in sorted(by.items(), key=lambda kv: kv[0][1]):
         hp = [r for r in rs if r["method"] == "handplan"]
-        if not hp or not np.isfinite(hp[0].get("rel_excess", math.nan)) or hp[0]["rel_excess"] <= rel_tol:
+        if not hp:
             continue
-        cands = [r for r in rs if r["method"] != "handplan" and r["success"] and "_z" in r]
-        best = min(cands, key=lambda r: r["objective"])
+        h = hp[0]
+        ex, exl = h.get("rel_excess", math.nan), h.get("rel_excess_loose", math.nan)
+        if np.isfinite(ex) and ex > rel_tol:
+            against, ok, obj, zkey = "exact", "exact", "objective_exact", "_z_exact"
+        elif np.isfinite(exl) and exl > rel_tol:
+            against, ok, obj, zkey = "loose", "success", "objective", "_z"
+        else:
+            continue
+        cands = [r for r in rs if r["method"] != "handplan" and r[ok] and r.get(zkey) is not None]
+        best = min(cands, key=lambda r: r[obj])
+        z = best[zkey]
         nl = N.build_nlp(planner.step_qp, rec.states[step])
-        v = nl.slip(best["_z"])
+        q, F = nl.split(z)
+        viol = N.violations(nl, q, F)
+        v = nl.slip(z)
         speed = np.linalg.norm(v, axis=1)
+        inside = nl.mu * F[:, 2] - np.linalg.norm(F[:, :2], axis=1) > EXACT_TOL
         modes = tuple(SLIDE if sp > slip_tol else ROLL for sp in speed)
         dirs = np.array([vi / sp if sp > slip_tol else (1.0, 0.0) for vi, sp in zip(v, speed)])
         prep = planner.step_qp.prepare(rec.states[step])
@@ -193,11 +266,14 @@ def diagnose_worse(planner, rec, rows: list[dict], rel_tol: float = REL_TOL, sli
         else:
             sol = planner.step_qp.solve(prep, modes, dirs, key=("benchmark-diagnosis", modes))
         qp_obj = sol.objective if sol.status == "solved" else math.inf
-        out.append({"run": run, "step": step, "handplan_modes": hp[0]["modes"],
-                    "handplan_objective": hp[0]["objective"],
+        out.append({"run": run, "step": step, "against": against, "handplan_modes": h["modes"],
+                    "handplan_objective": h["objective"],
                     "nlp": f"{best['method']}/{best['form']}", "nlp_modes": key_name(modes),
-                    "nlp_objective": best["objective"], "handplan_qp_at_nlp_modes": qp_obj,
-                    "qp_reaches_nlp": bool(np.isfinite(qp_obj) and qp_obj - best["objective"]
-                                           <= 0.01 * (hp[0]["objective"] - best["objective"])),
-                    "rel_excess": hp[0]["rel_excess"]})
+                    "nlp_objective": best[obj], "refined": bool(best.get("refined")) and against == "exact",
+                    "nlp_viol_cone": viol["cone"], "nlp_viol_complementarity": viol["complementarity"],
+                    "nlp_inside_slip": float(np.max(speed[inside], initial=0.0)),
+                    "handplan_qp_at_nlp_modes": qp_obj,
+                    "qp_reaches_nlp": bool(np.isfinite(qp_obj) and qp_obj - best[obj]
+                                           <= 0.01 * (h["objective"] - best[obj])),
+                    "rel_excess": ex if against == "exact" else exl, "exact_excess": ex})
     return out

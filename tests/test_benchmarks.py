@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from benchmarks import metrics, nlp, qpbench
+from benchmarks import steps as S
 from benchmarks.record import RecordedQP, key_contacts, key_kind, load_testset, load_testsets, save_testset
 from handplan.step.backends import INF, QPProblem
 
@@ -166,6 +167,44 @@ def test_violations_of_the_paper_conditions_on_known_contacts():
     # rolling (no slip): any force inside the cone is consistent
     viol = nlp.violations(p, np.zeros(2), np.array([0.3, -0.2, 2.0]))
     assert viol["complementarity"] == 0.0 and viol["alignment"] == 0.0 and viol["cone"] == 0.0
+
+
+def test_objectives_are_compared_between_answers_that_meet_the_constraints_exactly():
+    """An answer feasible only to the NLP's tolerance (a rolling contact slipping by 1e-8 m/s, as IPOPT's
+    smoothing allows) is not what handplan's objective is held to: the comparison takes the best answer
+    that meets every constraint to ``EXACT_TOL``, and still reports the loose one."""
+    p = _one_contact_nlp()
+    rolling = np.array([0.0, 0.0, 0.3, -0.2, 2.0])  # inside the cone, no slip
+    slipping = rolling + np.array([1e-8, 0.0, 0.0, 0.0, 0.0])  # the same force, slipping by 1e-8 m/s
+    answers = {}
+    for name, z in (("rolling", rolling), ("slipping", slipping)):
+        viol = nlp.violations(p, *p.split(z))
+        assert nlp.feasible(viol, S.FEASIBILITY_TOL), name
+        answers[name] = S.exact_answer(p, z, viol, True, None)
+    assert answers["rolling"]["exact"] and answers["rolling"]["objective_exact"] == p.objective(rolling)
+    assert not answers["slipping"]["exact"] and answers["slipping"]["objective_exact"] == math.inf
+    assert not S.exact_answer(p, rolling, nlp.violations(p, *p.split(rolling)), False, None)["exact"]
+
+    def row(method, objective, exact, success=True):
+        return {"run": "r", "step": 0, "method": method, "form": "combined", "objective": objective,
+                "success": success, "exact": exact, "objective_exact": objective if exact else math.inf,
+                "converged": True, "time": 1e-3, "time_problem1": 1e-3, "iterations": 1,
+                **{"viol_" + key: 0.0 for key in nlp.VIOLATION_KEYS}}
+
+    hp = row("handplan", 1.0, True)
+    loose = row("ipopt", 1.0 - 3e-5, False)  # better, but only within the NLP's tolerance
+    exact = row("slsqp", 1.0 - 5e-7, True)  # better by less than the threshold
+    S.compare([hp, loose, exact])
+    assert hp["best_nlp_method"] == "slsqp/combined" and hp["rel_excess"] == pytest.approx(5e-7, rel=1e-3)
+    assert hp["best_nlp_loose_method"] == "ipopt/combined" and hp["rel_excess_loose"] == pytest.approx(3e-5, rel=1e-3)
+    assert math.isnan(loose["rel_excess"]) and loose["rel_excess_loose"] == pytest.approx(-3e-5, rel=1e-3)
+    d = {x["method"]: x for x in S.summary([hp, loose, exact]) if x["run"] == "r"}
+    assert d["handplan"]["worse_steps"] == 0 and d["handplan"]["worse_steps_loose"] == 1
+    assert d["ipopt"]["exact_rate"] == 0.0 and d["ipopt"]["better_than_handplan_steps_loose"] == 1
+    # handplan is held to the same tolerance: a step of its own that misses it counts as worse
+    hp2, exact2 = row("handplan", 1.0, False), row("slsqp", 1.0, True)
+    S.compare([hp2, exact2])
+    assert hp2["rel_excess"] == math.inf and hp2["rel_excess_loose"] == 0.0
 
 
 @pytest.mark.parametrize("form", nlp.FORMS)

@@ -144,15 +144,17 @@ def solve_contact_from(obj: Surface, R_o: ArrayLike, p_o: ArrayLike, tip: Surfac
         if start is None:
             start = (po, pf)
         step = np.linalg.lstsq(J, -r, rcond=None)[0]
-        uo = uo + step[:2]
-        uf = uf + step[2:]
         s0, s1, s2, s3 = step.tolist()
         o0, o1 = uo.tolist()
         q0, q1 = uf.tolist()
         if (max(abs(s0), abs(s1), abs(s2), abs(s3)) < 1e-14 * (1.0 + max(abs(o0), abs(o1), abs(q0), abs(q1)))
                 and not any(map(math.isnan, (s0, s1, s2, s3, o0, o1, q0, q1)))):  # a NaN never converges
+            # The contact is this iterate, whose normal states the geometry below reuses: the step left is
+            # below the tolerance, and after Newton's quadratic convergence so is the iterate's error.
             converged = True
             break
+        uo = uo + step[:2]
+        uf = uf + step[2:]
     if not converged:
         if not (np.all(np.isfinite(uo)) and np.all(np.isfinite(uf))) or np.max(np.abs(r)) > 1e-9:
             who = f"contact {contact}" + (f" ({finger})" if finger else "") if contact is not None else "the contact"
@@ -215,7 +217,7 @@ def _newton_system(R_o: np.ndarray, p_o: np.ndarray, R_c: np.ndarray, p_c: np.nd
 def _contact_at(obj: Surface, R_o: np.ndarray, p_o: np.ndarray, tip: Surface, R_c: np.ndarray, p_c: np.ndarray,
                 uo: np.ndarray, uf: np.ndarray, last: _Last | None) -> ContactGeometry:
     """The contact geometry at the solved coordinates."""
-    # A converged step is often below half an ulp of u: u is then bit for bit the last iterate, whose
+    # A converged solve ends at its last iterate (the step left below the tolerance is not taken), whose
     # derivatives and normals are reused (the same values as computing them again).
     if last is not None and last[0] == uo.tobytes():
         go = geometry_from_state(uo, last[1])

@@ -109,7 +109,8 @@ def plots(results, figdir: Path) -> dict:
             bx.axhline(0.0, color="k", lw=0.6)
             bx.set_yscale("symlog", linthresh=1e-6)
             bx.set_ylabel("(J_nlp - J_handplan)/|J_handplan|")
-            bx.set_title(f"{run}: NLP objective relative to handplan (>0: handplan better)", fontsize=9)
+            bx.set_title(f"{run}: NLP objective (answers exact to {EXACT_TOL:g}) relative to handplan "
+                         "(>0: handplan better)", fontsize=9)
             if i == 0:
                 ax.legend(fontsize=7)
                 bx.legend(fontsize=7)
@@ -211,10 +212,11 @@ def _verdict(results) -> list:
     if hp_all:
         per = ", ".join(f"{r} {_get(ss, r, 'handplan')['worse_steps']}" for r in runs if _get(ss, r, "handplan"))
         rows.append([f"objective no worse than the best NLP answer by > {TARGET_REL:g} (relative); answers that "
-                     f"meet every constraint to {EXACT_TOL:g}, as handplan's do",
+                     f"meet every constraint to {EXACT_TOL:g}, the tolerance handplan is held to (its steps that "
+                     f"meet it: {hp_all.get('exact_rate', math.nan):.0f} %)",
                      f"worse on {hp_all['worse_steps']} of {hp_all['compared_steps']} steps ({per}; by > 1e-3 on "
                      f"{hp_all.get('worse_steps_coarse', '-')}); largest excess {_g(hp_all['max_rel_excess'])}. "
-                     f"Against the answers feasible to {FEASIBILITY_TOL:g} only: worse on "
+                     f"Against all the answers that succeeded (to {FEASIBILITY_TOL:g}): worse on "
                      f"{hp_all.get('worse_steps_loose', '-')} of {hp_all.get('compared_steps_loose', '-')} (largest "
                      f"{_g(hp_all.get('max_rel_excess_loose', math.nan))}; what their violations buy: diagnosis in "
                      "the NLP section)",
@@ -341,8 +343,9 @@ def _why_summary(results) -> list[str]:
         out.append(f"**Against the NLP.** handplan is worse than the best NLP answer that meets every constraint to "
                    f"{EXACT_TOL:g} by more than {TARGET_REL:g} on {hp['worse_steps']} of {hp['compared_steps']} steps "
                    f"(by more than 1e-3 on {hp.get('worse_steps_coarse', '-')}; largest excess "
-                   f"{_g(hp['max_rel_excess'])}), and worse than the best answer feasible to "
-                   f"{FEASIBILITY_TOL:g} only on {hp.get('worse_steps_loose', '-')} (largest excess "
+                   f"{_g(hp['max_rel_excess'])}), and worse than the best of all the answers that succeeded (to "
+                   f"{FEASIBILITY_TOL:g}) on {hp.get('worse_steps_loose', '-')} of "
+                   f"{hp.get('compared_steps_loose', '-')} (largest excess "
                    f"{_g(hp.get('max_rel_excess_loose', math.nan))}; see the diagnosis below). The other way round, "
                    f"an NLP solver's exact answer was worse than handplan by more than {TARGET_REL:g} on {better} "
                    "solver-steps (a worse local optimum: the NLP keeps the modes it is warm-started with), which is "
@@ -490,12 +493,16 @@ def _modes_section(results) -> list[str]:
     return L
 
 
-def _diagnosis_cases(reach: int, n: int) -> str:
-    """What the diagnosis of handplan's worse steps shows, as the counts have it."""
+def _diagnosis_cases(reach: int, n: int, exact: bool) -> str:
+    """What the diagnosis of handplan's worse steps shows, as the counts have it (``exact``: against answers
+    that meet every constraint to EXACT_TOL, which leaves the pyramid as the formulations' difference)."""
     search = "handplan's search over modes and slip directions missed the better step"
-    other = ("the NLP's answer is one handplan's step does not allow: one that meets the constraints only "
-             "within the NLP's tolerance (the violation columns), or a rolling contact's force between the "
-             "inscribed 8-facet pyramid and the true cone, which the NLP uses.")
+    if exact:
+        other = ("the NLP's answer, exact to the tolerance, is one handplan's step does not allow: a rolling "
+                 "contact's force between the inscribed 8-facet pyramid and the true cone, which the NLP uses.")
+    else:
+        other = ("the NLP's answer is one handplan's step does not allow: it meets the constraints only within "
+                 "the NLP's tolerance (the violation columns).")
     if reach == 0:
         return ("So on none of them did handplan's search over modes and slip directions miss a step its "
                 "formulation allows; on each " + other)
@@ -557,32 +564,39 @@ def markdown(results, figs: dict, figprefix: str) -> str:
              "handle best, used for the targets); `paper` = delta |v_t| = 0 and F_t |v_t| + |F_t| v_t = 0 as "
              "written, with delta = mu Fn - |F_t| >= 0; `split` = smooth component-wise delta~ v_t = 0, "
              "F_t x v_t = 0, F_t . v_t <= 0 (delta~ = mu^2 Fn^2 - |F_t|^2). IPOPT smooths |v_t| as "
-             "sqrt(|v_t|^2 + eps^2), eps = 1e-6 in its scaled units (1e-8 m/s). A step *succeeds* when the solver "
+             "sqrt(|v_t|^2 + eps^2) in the `combined` and `paper` forms, eps = 1e-6 in its scaled units "
+             "(1e-8 m/s). A step *succeeds* when the solver "
              f"converged and every violation is below {FEASIBILITY_TOL:g} (N, N m, m/s, N m/s). handplan's time is "
              "its whole step (StepState, QP data, mode selection; `solve_time` of the plan); the NLP's is the "
              "solver call only (its data built beforehand).\n\n"
-             f"Objectives are compared between answers that meet every constraint to {EXACT_TOL:g} (`exact %`), "
-             "as handplan's do (the violation columns): at the NLP's own tolerance an answer can buy more than "
-             f"{TARGET_REL:g} of the objective with its violations (diagnosis below). Each IPOPT answer that "
-             f"succeeded is also solved again from itself with eps = {S.REFINE_EPS:g} (not timed: the times are "
-             f"the first solve's), and the better of the two that meet {EXACT_TOL:g} is compared; SLSQP solves "
-             "the rows unsmoothed.\n")
-    hdr = ["run", "method", "form", "steps", "success %", "exact %", "median ms", "x base", "p90 ms",
+             f"Objectives are compared between answers that meet every constraint to {EXACT_TOL:g} (`exact %`; "
+             "handplan is held to the same tolerance, a step of its own that missed it would count as worse): "
+             f"at the NLP's own tolerance an answer can buy more than {TARGET_REL:g} of the objective with its "
+             "violations (diagnosis below). Each IPOPT answer of a smoothed form that succeeded is also solved "
+             f"again from itself with eps = {S.REFINE_EPS:g} (1e-11 m/s), and the better of the two that meet "
+             f"{EXACT_TOL:g} is compared (`again`: the steps where that is the second answer). That second solve "
+             "is not timed (the times are the first solve's; the second solves' total is in the text below the "
+             "table), and it is a solve of its own: it may also reach a better optimum. SLSQP solves the rows "
+             "unsmoothed. The violation columns are those of the first (timed) answers.\n")
+    hdr = ["run", "method", "form", "steps", "success %", "exact %", "again", "median ms", "x base", "p90 ms",
            "NLP/handplan time", "max viol. (all steps): equil.", "cone", "compl.", "align.", "objective vs handplan"]
     trs = []
     for d in results["step_summary"]:
         if d["method"] == "handplan":
             obj = (f"worse than best NLP on {d['worse_steps']}/{d['compared_steps']} steps "
-                   f"(max {_g(d['max_rel_excess'])})")
+                   f"(max {_g(d['max_rel_excess'])}); all answers that succeeded: worse on "
+                   f"{d.get('worse_steps_loose', '-')}/{d.get('compared_steps_loose', '-')} "
+                   f"(max {_g(d.get('max_rel_excess_loose', math.nan))})")
             speed = "1"
         else:
             obj = (f"NLP better on {d['better_than_handplan_steps']}, worse on {d['worse_than_handplan_steps']} "
                    f"of {d['compared_steps']} (range {_g(d['min_rel_excess'])} .. {_g(d['max_rel_excess'])}); "
-                   f"answers feasible to {FEASIBILITY_TOL:g}: better on "
-                   f"{d.get('better_than_handplan_steps_loose', '-')}")
+                   f"all answers that succeeded: better on "
+                   f"{d.get('better_than_handplan_steps_loose', '-')} of {d.get('compared_steps_loose', '-')}")
             speed = f"{d['speedup_of_handplan']:.3g}"
         trs.append([d["run"], d["method"], d["form"], d["steps"], f"{d['success_rate']:.0f}",
-                    f"{d.get('exact_rate', math.nan):.0f}", _ms(d["median_time"]),
+                    f"{d.get('exact_rate', math.nan):.0f}",
+                    d.get("refined_steps", "-") if d["method"] == "ipopt" else "-", _ms(d["median_time"]),
                     f"{d['median_time'] / base:.3g}", _ms(d["p90_time"]), speed, _g(d["max_viol_equilibrium"]),
                     _g(d["max_viol_cone"]), _g(d["max_viol_complementarity"]), _g(d["max_viol_alignment"]), obj])
     L.append(table(hdr, trs))
@@ -590,44 +604,62 @@ def markdown(results, figs: dict, figprefix: str) -> str:
     L.append("`NLP/handplan time`: the NLP's median time over handplan's median step time (> 1: handplan is "
              "faster). Objective columns compare steps where both have an exact answer, relative to handplan "
              f"(threshold {TARGET_REL:g}). Per-step rows: `steps.csv`.\n")
+    again = [d for d in results["step_summary"] if d["run"] == "all" and d["method"] == "ipopt"]
+    if again:
+        L.append(f"IPOPT's second solves (eps = {S.REFINE_EPS:g}, untimed) took "
+                 f"{sum(d.get('refine_seconds', 0.0) for d in again):.1f} s in all, against "
+                 f"{sum(d['total_time'] for d in again):.1f} s for its timed solves.\n")
     if "steps" in figs:
         L.append(f"![time per step and objectives]({figprefix}{figs['steps']})\n")
     diag = results.get("diagnosis") or []
     if diag:
         L.append("### Where handplan's objective is worse than the NLP's\n")
+        own = [d for d in diag if d["against"] == "handplan"]
+        if own:
+            L.append(f"On {len(own)} steps handplan's own answer misses {EXACT_TOL:g} (counted as worse): steps "
+                     + ", ".join(f"{d['run']} {d['step']}" for d in own[:8]) + (" ..." if len(own) > 8 else "")
+                     + "; largest violations: "
+                     + ", ".join(f"{key} {_g(max(d['handplan_viol_' + key] for d in own))}"
+                                 for key in ("equilibrium", "cone", "complementarity", "alignment", "limits"))
+                     + ".\n")
         for against in ("exact", "loose"):
-            ds_all = [d for d in diag if d.get("against", "exact") == against]
+            ds_all = [d for d in diag if d["against"] == against]
             if not ds_all:
                 continue
             reach = sum(d["qp_reaches_nlp"] for d in ds_all)
             if against == "exact":
                 L.append(f"On {len(ds_all)} steps handplan's step is worse by more than {TARGET_REL:g} than the best "
-                         f"NLP answer that meets every constraint to {EXACT_TOL:g}.")
+                         f"NLP answer that meets every constraint to {EXACT_TOL:g}. For each, the NLP answer's mode "
+                         "assignment (a contact slides when its slip exceeds 1e-7 m/s) and slip directions were given "
+                         "to handplan's own step (`SplitStep.solve` on a fresh split step): it reaches the NLP's "
+                         f"objective (closes at least 99 % of the gap) on {reach} of them. "
+                         f"{_diagnosis_cases(reach, len(ds_all), exact=True)}\n")
             else:
                 ex = [d["exact_excess"] for d in ds_all if np.isfinite(d["exact_excess"])]
                 L.append(f"On {len(ds_all)} steps handplan's step is worse by more than {TARGET_REL:g} than the best "
-                         f"NLP answer feasible to {FEASIBILITY_TOL:g}, which misses {EXACT_TOL:g}; against the best "
-                         f"answer that meets {EXACT_TOL:g} its largest excess on those steps is "
-                         f"{_g(max(ex)) if ex else '-'} (no exact answer on {len(ds_all) - len(ex)}). The columns say "
-                         "what the answer's violations are: a contact whose force is inside the cone but that slips "
-                         "(IPOPT's smoothing of |v_t| lets a rolling contact slip by about eps), or a force outside "
-                         "the cone.")
-            L.append(f" For each, the NLP answer's mode assignment (a contact slides when its slip exceeds 1e-7 m/s) "
-                     "and slip directions were given to handplan's own step (`SplitStep.solve` on a fresh split "
-                     f"step): it reaches the NLP's objective (closes at least 99 % of the gap) on {reach} of them. "
-                     f"{_diagnosis_cases(reach, len(ds_all))}\n")
+                         f"of all the NLP answers that succeeded (to {FEASIBILITY_TOL:g}), but not than the best "
+                         f"that meets {EXACT_TOL:g}: its largest excess over that one on these steps is "
+                         f"{_g(max(ex)) if ex else '-'} (no exact answer on {len(ds_all) - len(ex)}). The violation "
+                         "columns say what the better answer buys its objective with: a contact whose force is "
+                         "inside the cone but that slips (IPOPT's smoothing of |v_t| lets a rolling contact slip by "
+                         "about eps), or a force outside the cone. Given the answer's mode assignment (a contact "
+                         "slides when its slip exceeds 1e-7 m/s) and slip directions, handplan's own step "
+                         f"(`SplitStep.solve` on a fresh split step) reaches its objective on {reach} of them. "
+                         f"{_diagnosis_cases(reach, len(ds_all), exact=False)}\n")
             groups = {}
             for d in ds_all:
                 groups.setdefault((d["run"], d["handplan_modes"], d["nlp_modes"]), []).append(d)
+
+            def top(ds, key):
+                vals = [d[key] for d in ds if not np.isnan(d[key])]
+                return _g(max(vals)) if vals else "-"
+
             L.append(table(["run", "handplan's modes", "NLP's modes", "steps", "handplan's step reaches the NLP",
                             "largest excess", "against the exact answers", "NLP's cone violation [N]",
                             "complementarity [N m/s]", "slip inside the cone [m/s]", "steps (first ones)"],
-                           [[run, hm, nm, len(ds), sum(d["qp_reaches_nlp"] for d in ds),
-                             _g(max(d["rel_excess"] for d in ds)),
-                             _g(max((d["exact_excess"] for d in ds), default=math.nan)),
-                             _g(max(d["nlp_viol_cone"] for d in ds)),
-                             _g(max(d["nlp_viol_complementarity"] for d in ds)),
-                             _g(max(d["nlp_inside_slip"] for d in ds)),
+                           [[run, hm, nm, len(ds), sum(d["qp_reaches_nlp"] for d in ds), top(ds, "rel_excess"),
+                             top(ds, "exact_excess"), top(ds, "nlp_viol_cone"), top(ds, "nlp_viol_complementarity"),
+                             top(ds, "nlp_inside_slip"),
                              ", ".join(str(d["step"]) for d in ds[:8]) + (" ..." if len(ds) > 8 else "")]
                             for (run, hm, nm), ds in sorted(groups.items())]))
             L.append("")

@@ -63,7 +63,9 @@ def scaling_run(k: int, steps: int, objective: str = "min-joint-velocity", qp_st
                                                        else np.inf)})
     nlps = S.build_nlps(pl, rec)
     for method in nlp_methods:
-        nr = S.nlp_rows(f"contacts-{k}", nlps, method, "combined")
+        # compared as they succeed (to S.FEASIBILITY_TOL): the table's threshold, 1e-3, is far above what
+        # that tolerance can buy (S.EXACT_TOL), so no answer is solved again
+        nr = S.nlp_rows(f"contacts-{k}", nlps, method, "combined", refine=False)
         for i, r in enumerate(nr):
             obj = r["objective"] if r["success"] else np.inf
             rows.append({"contacts": k, "step": i, "joints": pl.hand.nq, "method": f"{method} (NLP)", "time": r["time"],

@@ -23,12 +23,15 @@ FEASIBILITY_TOL = 1e-6
 #: An answer feasible only to :data:`FEASIBILITY_TOL` can buy more than the comparison's 1e-6 (relative)
 #: with its violations: a rolling contact that slips by 3e-9 m/s lowers min-joint-acceleration's
 #: objective by 3e-5 (relative), since that objective weighs joint velocities by 1/dt^2; a cone exceeded by
-#: 2.6e-7 N on a contact carrying 4e-4 N lowers min-force's by 2e-6. handplan's answers meet 1e-9 on
-#: every step (``docs/benchmarks.md``, the violation columns).
+#: 2.6e-7 N on a contact carrying 4e-4 N lowers min-force's by 2e-6 (IPOPT's answer at step 13 of the
+#: paper's task, solved again with eps = 1e-9). handplan's answers are held to the same tolerance
+#: (:func:`handplan_rows`; the report gives the share of its steps that meet it).
 EXACT_TOL = 1e-9
-#: IPOPT's smoothing of |v_t| (:class:`benchmarks.nlp.IpoptNLP`, scaled units) when it refines an answer
-#: for the objective comparison: the smoothing is a relaxation, whose gain scales with it.
+#: IPOPT's smoothing of |v_t| (:class:`benchmarks.nlp.IpoptNLP`, scaled units: 1e-11 m/s) when it solves an
+#: answer again for the objective comparison: the smoothing is a relaxation, whose gain scales with it.
 REFINE_EPS = 1e-9
+#: The NLP forms whose rows IPOPT smooths by ``eps`` (the ``split`` form has no norm to smooth).
+SMOOTHED_FORMS = ("paper", "combined")
 
 
 def build_nlps(planner, rec) -> list:
@@ -59,9 +62,10 @@ def handplan_rows(rec, nlps) -> list[dict]:
 
 
 def nlp_rows(label: str, nlps, method: str, form: str, ipopt_max_iter: int = 500, slsqp_maxiter: int = 100,
-             log=None) -> list[dict]:
+             log=None, refine: bool = True) -> list[dict]:
     """Solve the NLPs in sequence (warm-started) and return one row per step (none for IPOPT when
-    CasADi is not installed)."""
+    CasADi is not installed); each with its exact answer (:func:`exact_answer`; IPOPT's answers of a
+    smoothed form solved again with :data:`REFINE_EPS` unless ``refine`` is false)."""
     if method == "ipopt" and not N.have_ipopt():
         if log:
             log(f"  {label}: ipopt/{form}: not run (CasADi is not installed: pip install casadi)")
@@ -69,7 +73,8 @@ def nlp_rows(label: str, nlps, method: str, form: str, ipopt_max_iter: int = 500
     t0 = time.perf_counter()
     ipopt = N.IpoptNLP(form=form, max_iter=ipopt_max_iter) if method == "ipopt" else None
     out = N.solve_sequence(nlps, method, tol=FEASIBILITY_TOL, ipopt=ipopt, form=form, slsqp_maxiter=slsqp_maxiter)
-    refine = N.IpoptNLP(form=form, eps=REFINE_EPS, max_iter=ipopt_max_iter) if method == "ipopt" else None
+    again = (N.IpoptNLP(form=form, eps=REFINE_EPS, max_iter=ipopt_max_iter)
+             if refine and method == "ipopt" and form in SMOOTHED_FORMS else None)
     rows = []
     for i, ((res, viol, ok), nl) in enumerate(zip(out, nlps)):
         row = {"run": label, "step": i, "method": method, "form": form, "time": res.seconds,
@@ -77,12 +82,14 @@ def nlp_rows(label: str, nlps, method: str, form: str, ipopt_max_iter: int = 500
                "converged": res.converged, "success": ok,
                "objective": nl.objective(res.z) if np.all(np.isfinite(res.z)) else math.inf, "_z": res.z}
         row.update({"viol_" + k: v for k, v in viol.items()})
-        row.update(exact_answer(nl, res.z, viol, ok, refine))
+        row.update(exact_answer(nl, res.z, viol, ok, again))
         rows.append(row)
     if log:
         ok = sum(r["success"] for r in rows)
         exact = sum(r["exact"] for r in rows)
-        log(f"  {label}: {method}/{form}: {ok}/{len(rows)} steps feasible ({exact} to {EXACT_TOL:g}), median "
+        refined = sum(r["refined"] for r in rows)
+        log(f"  {label}: {method}/{form}: {ok}/{len(rows)} steps feasible ({exact} to {EXACT_TOL:g}, "
+            f"{refined} of them solved again), median "
             f"{1e3 * np.median([r['time'] for r in rows]):.2f} ms ({time.perf_counter() - t0:.1f} s)")
     return rows
 
@@ -175,6 +182,7 @@ def summary(rows: list[dict], rel_tol: float = REL_TOL) -> list[dict]:
                  "success_rate": 100.0 * np.mean([r["success"] for r in ms]),
                  "exact_rate": 100.0 * np.mean([r["exact"] for r in ms]),
                  "refined_steps": int(sum(r.get("refined", False) for r in ms)),
+                 "refine_seconds": float(sum(r.get("refine_seconds", 0.0) for r in ms)),
                  "converged_rate": 100.0 * np.mean([r["converged"] for r in ms]),
                  "median_time": float(np.median([r["time"] for r in ms])),
                  "p90_time": float(np.percentile([r["time"] for r in ms], 90)),
@@ -206,6 +214,7 @@ def summary(rows: list[dict], rel_tol: float = REL_TOL) -> list[dict]:
                 d["max_rel_excess"] = float(np.max(ex[ok])) if ok.any() else math.nan
                 exl = np.array([r.get("rel_excess_loose", math.nan) for r in ms], dtype=float)
                 d["better_than_handplan_steps_loose"] = int(np.sum(exl[np.isfinite(exl)] < -rel_tol))
+                d["compared_steps_loose"] = int(np.sum(np.isfinite(exl)))
             out.append(d)
     return out
 
@@ -213,8 +222,8 @@ def summary(rows: list[dict], rel_tol: float = REL_TOL) -> list[dict]:
 def diagnose_worse(planner, rec, rows: list[dict], rel_tol: float = REL_TOL, slip_tol: float = 1e-7) -> list[dict]:
     """For each step of ``rec`` where handplan is worse by more than ``rel_tol`` than the best NLP answer,
     either the best that meets the constraints to :data:`EXACT_TOL` (``against = "exact"``) or, where that
-    one is not better, the best that succeeded (``against = "loose"``, feasible to
-    :data:`FEASIBILITY_TOL` only):
+    one is not better, the best of all that succeeded (``against = "loose"``, feasible to
+    :data:`FEASIBILITY_TOL`):
 
     - the answer's violations that :data:`EXACT_TOL` rejects (``nlp_viol_cone``, ``nlp_viol_complementarity``)
       and ``nlp_inside_slip``, the largest slip [m/s] of a contact whose force is strictly inside the cone
@@ -226,7 +235,10 @@ def diagnose_worse(planner, rec, rows: list[dict], rel_tol: float = REL_TOL, sli
       the NLP's objective (closes at least 99 % of the gap between handplan's step and the NLP's) -- if it
       does, the formulations agree and handplan's mode and direction search missed the better step; if
       not, the NLP's answer is one handplan's formulation does not allow (a violation within the NLP's
-      tolerance, or a rolling force between the inscribed pyramid and the true cone)."""
+      tolerance, or a rolling force between the inscribed pyramid and the true cone).
+
+    A step where handplan's own answer misses :data:`EXACT_TOL` (it counts as worse) has a row of its own,
+    ``against = "handplan"``, with that answer's violations (``handplan_viol_*``)."""
     from handplan.step.joint_qp import ROLL, SLIDE
     from handplan.step.split import SplitStep
 
@@ -241,9 +253,15 @@ def diagnose_worse(planner, rec, rows: list[dict], rel_tol: float = REL_TOL, sli
             continue
         h = hp[0]
         ex, exl = h.get("rel_excess", math.nan), h.get("rel_excess_loose", math.nan)
-        if np.isfinite(ex) and ex > rel_tol:
+        if h["success"] and not h["exact"]:
+            # handplan's own step misses EXACT_TOL: it counts as worse; said as such, not as the NLP's doing
+            out.append({"run": run, "step": step, "against": "handplan", "handplan_modes": h["modes"],
+                        "handplan_objective": h["objective"], "rel_excess": ex, "exact_excess": ex,
+                        **{"handplan_viol_" + key: h["viol_" + key] for key in N.VIOLATION_KEYS}})
+            continue
+        if not np.isnan(ex) and ex > rel_tol:
             against, ok, obj, zkey = "exact", "exact", "objective_exact", "_z_exact"
-        elif np.isfinite(exl) and exl > rel_tol:
+        elif not np.isnan(exl) and exl > rel_tol:
             against, ok, obj, zkey = "loose", "success", "objective", "_z"
         else:
             continue

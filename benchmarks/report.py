@@ -376,7 +376,8 @@ def _why(results) -> list[str]:
                    f"median {1e6 * per_qp:.0f} us per part QP (recorded steps), median step {_ms(np.median(t))} ms "
                    f"(p90 {_ms(np.percentile(t, 90))}, slowest {_ms(np.max(t))}) = {np.median(t) / base:.3g}x the "
                    f"all-rolling baseline ({_ms(base)} ms); {100 * sliding:.0f} % of steps end with a sliding "
-                   f"contact.{stop}")
+                   f"contact; the whole run took {_ms(rec.wall / max(rec.n_steps, 1))} ms a step (the step, then "
+                   f"Problem II's contact update and the result's recording, and the benchmark's wrappers).{stop}")
     return out
 
 

@@ -305,6 +305,10 @@ from handplan.step.split import SplitStep
 from handplan.step.contact_modes import K_FREE, K_ROLL
 handplan.plan(None, steps=3)
 handplan.plan(None, steps=3, overrides={"planner.modes": "rolling"})
+# general plans with two and four contacts: the batch kernel's tuples have one length whatever the hand
+from benchmarks.hands import contact_planner
+contact_planner(2, steps=2).run(steps=2)
+contact_planner(4, steps=2).run(steps=2)
 # the entry points Python calls on fallbacks, which those plans may not reach: the Gauss-Newton projection
 # and the kinematic part's active-set solve without its compiled shortcut
 pl = paper_planner("min-force", steps=1)
@@ -332,10 +336,11 @@ _LARGE = ("_force_part", "_force_faces", "_force_dual", "_eval_point", "_eval_ba
 @pytest.mark.slow  # compiles every kernel from scratch in a fresh cache: about 65 s
 def test_each_large_kernel_compiles_once(tmp_path):
     """A kernel called with argument types other than Python's (a literal constant, an array of another
-    layout) compiles a second time, with everything it calls: the one-time compilation of a general-mode
-    plan went from 65 s to 85 s that way. Here the kernels are compiled in a fresh cache by two plans and
-    by the Python fallbacks' entry points; the large ones must have one signature and no kernel a literal
-    argument."""
+    layout, a tuple of another length) compiles a second time, with everything it calls: the one-time
+    compilation of a general-mode plan went from 65 s to 85 s that way, and each other contact count cost
+    the batch kernel about 12 s more. Here the kernels are compiled in a fresh cache by plans of the paper's
+    hand (general and rolling) and of hands with two and four contacts, and by the Python fallbacks' entry
+    points; the large ones must have one signature and no kernel a literal argument."""
     import os
     import subprocess
     import sys

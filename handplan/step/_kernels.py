@@ -1901,15 +1901,17 @@ def _projector(Wst, held, w):
     return P, _mv(P, w), rank
 
 
-def _eval_batch(fc, fas, kc, kas, sws, with_kin, offset, codes, objs, Fs, fvals, xs, kvals, counts, Bt, Dz, at, cz,
-                slips, spins):
-    r""":func:`_eval_point` for assignments with no loaded sliding contact (all-rolling, the sliding sets'
-    relaxations and variant bounds, the unloaded variants: their parts depend on no angle), each with its
-    own data (``fas[i]``, ``kas[i]``), working sets (``sws[i]``) and ``with_kin[i]`` over the step's
-    (``fc``, ``kc``): their codes, objectives, forces, force values, joint velocities and kinematic
-    values, in place; and for a solved one with its kinematic part the slip :math:`a_t - B_t\dot q` and
-    spin :math:`c_z - D_z\dot q` of each contact (eq. 10; ``Bt`` (k, 2, n), ``Dz`` (k, n))."""
-    for i in range(len(fas)):
+def _eval_batch(count, fc, fas, kc, kas, sws, with_kin, offset, codes, objs, Fs, fvals, xs, kvals, counts, Bt, Dz,
+                at, cz, slips, spins):
+    r""":func:`_eval_point` for the first ``count`` assignments with no loaded sliding contact (all-rolling,
+    the sliding sets' relaxations and variant bounds, the unloaded variants: their parts depend on no
+    angle), each with its own data (``fas[i]``, ``kas[i]``), working sets (``sws[i]``) and ``with_kin[i]``
+    over the step's (``fc``, ``kc``): their codes, objectives, forces, force values, joint velocities and
+    kinematic values, in place; and for a solved one with its kinematic part the slip
+    :math:`a_t - B_t\dot q` and spin :math:`c_z - D_z\dot q` of each contact (eq. 10; ``Bt`` (k, 2, n),
+    ``Dz`` (k, n)). The tuples have a fixed length whatever the hand (padded past ``count``: Numba types a
+    tuple by its length, so one length is one compilation)."""
+    for i in range(count):
         code, obj, F, fv, _, x, kv, _ = _eval_point(fc + fas[i], kc + kas[i], sws[i], np.zeros(fas[i][0].shape[0]),
                                                     offset, counts, with_kin[i])
         codes[i] = code

@@ -111,6 +111,12 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
 #: with five contacts, where a third of the force QPs need DAQP, more would cost more than the Python search).
 _MEMO_ROWS = 2
 
+#: The batch kernel's tuples of assignments have this length whatever the hand (chunks of it, the last one
+#: padded): Numba types a tuple by its length, so every contact count shares one compilation. Eight is a
+#: three-contact step's whole batch (all-rolling and the seven relaxations); dispatching a longer tuple
+#: costs about 1 us an entry a call.
+BATCH = 8
+
 
 def _memo(sp: SplitStep, k: int, nx: int) -> _Memo:
     """An empty memo for a search of ``k`` contacts and ``nx`` kinematic variables: the split step's own,
@@ -201,8 +207,13 @@ def compiled_batch(sp: SplitStep, assignments: list[tuple]) -> list[StepSolution
     Fs, xs = np.zeros((N, 3 * k)), np.zeros((N, n))
     slips, spins = np.zeros((N, k, 2)), np.zeros((N, k))
     counts = np.zeros(5, dtype=np.int64)
-    kern(fc, tuple(fas), kc, tuple(kas), tuple(sws), with_kin, float(sp.prep.offset), codes, objs, Fs, fvals, xs,
-         kvals, counts, sp.Bt, sp.Dz, sp.at, sp.cz, slips, spins)
+    offset = float(sp.prep.offset)
+    for c0 in range(0, N, BATCH):  # chunks of BATCH assignments, the last one padded: one tuple length
+        c1 = min(N, c0 + BATCH)
+        pad = BATCH - (c1 - c0)
+        kern(np.int64(c1 - c0), fc, tuple(fas[c0:c1]) + (fas[c0],) * pad, kc, tuple(kas[c0:c1]) + (kas[c0],) * pad,
+             tuple(sws[c0:c1]) + (sws[c0],) * pad, with_kin[c0:c1], offset, codes[c0:c1], objs[c0:c1], Fs[c0:c1],
+             fvals[c0:c1], xs[c0:c1], kvals[c0:c1], counts, sp.Bt, sp.Dz, sp.at, sp.cz, slips[c0:c1], spins[c0:c1])
     _count_paths(sp, counts)
     out = []
     zk = np.zeros(k)

@@ -2264,6 +2264,9 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
 
 _compiled: dict = {}
 
+#: Helpers compiled into their callers (Numba IR inlining) instead of as functions of their own.
+_INLINED = frozenset(("_eval_memo",))
+
 _announced = False
 
 
@@ -2307,6 +2310,7 @@ def get(name: str) -> Callable | None:
             numba = None
         if numba is not None:
             jit = numba.njit(cache=True, nogil=True)
+            inline = numba.njit(cache=True, nogil=True, inline="always")
             g = globals()
             # helpers first: the kernels call them by their global names
             for helper in ("_mv", "_mtv", "_mm", "_mtm", "_norm", "_sub", "_axpy", "_lu_factor", "_lu_apply",
@@ -2320,7 +2324,7 @@ def get(name: str) -> Callable | None:
                            "_kin_shortcut", "_sign_cert", "_gather_rows", "_eval_point", "_eval_memo", "_eval_batch",
                            "_kin_rows_common", "_wrapped_max", "_project", "_tangent_of"):
                 if not hasattr(g[helper], "py_func"):
-                    g[helper] = jit(g[helper])
+                    g[helper] = inline(g[helper]) if helper in _INLINED else jit(g[helper])
             f = g["_" + name]
             fn = f if hasattr(f, "py_func") else jit(f)
             _announce(name, fn)

@@ -1936,6 +1936,78 @@ def _eval_batch(count, fc, fas, kc, kas, sws, with_kin, offset, codes, objs, Fs,
                     spins[i, j] = cz[j] - acc
 
 
+def _begin_data(Yq, y0, gy, kin, fstart, Hkk, Ck0, ly_k, uy_k, hf_scale, B, a, D, c, gap, gap_gain, dt, Wmap,
+                qlo, qhi):
+    r"""What :meth:`handplan.step.split.SplitStep.begin` makes each step, in one call: the kinematic objective
+    over :math:`\dot q` (:math:`y_K = Y_K\dot q + y_{0K}` substituted: :math:`H_q = Y_K^T H_{KK} Y_K`,
+    :math:`g_q = Y_K^T (H_{KK} y_{0K} + g_K)`, :math:`c_q = \tfrac12 y_{0K}^T H_{KK} y_{0K} + g_K^T y_{0K}`), the
+    kinematic rows :math:`C_{K0} Y_K` with their bounds shifted by :math:`C_{K0} y_{0K}` (``-INF``/``INF`` kept),
+    the force objective's linear term and at unit curvature, the slip and spin maps of eq. 10
+    (:math:`B_t, a_t, D_z, c_z`), the maintenance rows :math:`-B_z` and right-hand sides
+    :math:`\kappa\,gap/dt - a_z`, the wrench map stacked ``(6, 3k)`` and whether some joint's bounds cross:
+    ``(Hq, gq, cq, Ck, lk, uk, gf, gf_unit, Bt, at, Dz, cz, maint, maint_rhs, Wstack, bad_bounds)``."""
+    n = Yq.shape[1]
+    nk = kin.shape[0]
+    k = B.shape[0]
+    Yk = np.empty((nk, n))
+    y0k = np.empty(nk)
+    gk = np.empty(nk)
+    for r in range(nk):
+        for j in range(n):
+            Yk[r, j] = Yq[kin[r], j]
+        y0k[r] = y0[kin[r]]
+        gk[r] = gy[kin[r]]
+    HY = _mm(Hkk, Yk)
+    Hq = _mtm(Yk, HY)
+    Hy0 = _mv(Hkk, y0k)
+    t = np.empty(nk)
+    cq = 0.0
+    for r in range(nk):
+        t[r] = Hy0[r] + gk[r]
+        cq += 0.5 * y0k[r] * Hy0[r] + gk[r] * y0k[r]
+    gq = _mtv(Yk, t)
+    m = Ck0.shape[0]
+    Ck = _mm(Ck0, Yk) if m else np.zeros((0, n))
+    lk = np.empty(m)
+    uk = np.empty(m)
+    for r in range(m):
+        shift = 0.0
+        for j in range(nk):
+            shift += Ck0[r, j] * y0k[j]
+        lk[r] = ly_k[r] - shift if ly_k[r] > -_BIG else -_INF
+        uk[r] = uy_k[r] - shift if uy_k[r] < _BIG else _INF
+    gf = np.empty(3 * k)
+    gf_unit = np.empty(3 * k)
+    for j in range(3 * k):
+        gf[j] = gy[fstart + j]
+        gf_unit[j] = gf[j] / hf_scale
+    Bt = np.empty((k, 2, n))
+    at = np.empty((k, 2))
+    Dz = np.empty((k, n))
+    cz = np.empty(k)
+    maint = np.empty((k, n))
+    maint_rhs = np.empty(k)
+    Wstack = np.empty((6, 3 * k))
+    for i in range(k):
+        for j in range(n):
+            Bt[i, 0, j] = B[i, 0, j]
+            Bt[i, 1, j] = B[i, 1, j]
+            Dz[i, j] = D[i, 2, j]
+            maint[i, j] = -B[i, 2, j]
+        at[i, 0] = a[i, 0]
+        at[i, 1] = a[i, 1]
+        cz[i] = c[i, 2]
+        maint_rhs[i] = gap_gain * gap[i] / dt - a[i, 2]
+        for r in range(6):
+            for j in range(3):
+                Wstack[r, 3 * i + j] = Wmap[i, r, j]
+    bad = False
+    for j in range(qlo.shape[0]):
+        if qlo[j] > qhi[j] + 1e-12:
+            bad = True
+    return Hq, gq, cq, Ck, lk, uk, gf, gf_unit, Bt, at, Dz, cz, maint, maint_rhs, Wstack, bad
+
+
 def _kin_rows_common(maint, maint_rhs, B, D, a, c, ns):
     """The kinematic QPs' candidate rows of a step (:meth:`handplan.step.split_kinematic.KinematicPart.
     _kin_common`): maintenance ``maint``, the tangential pairs ``-B_t``, the spin rows ``-D_z`` with ``ns``
@@ -2298,7 +2370,7 @@ def _numba_wanted() -> bool:
 def get(name: str) -> Callable | None:
     """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"wrench_cert"``, ``"active_set"``,
     ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"projector"``, ``"search"``, ``"eval_batch"``,
-    ``"kin_common"``), or ``None`` without Numba."""
+    ``"kin_common"``, ``"begin_data"``), or ``None`` without Numba."""
     if name in _compiled:
         return _compiled[name]
     fn = None

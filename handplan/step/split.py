@@ -141,42 +141,32 @@ class SplitStep(KinematicPart, ForcePart):
         r"""The step's data shared by every assignment: the kinematic objective over :math:`\dot q`
         (:math:`y_K = Y_K\dot q + y_{0K}` substituted), the force objective, the rows of each part."""
         st = prep.state
-        n, k = st.n, st.k
+        k = st.k
         self.prep = prep
         f = st.force_slice
         static = self._static_step(prep)
         kin, Hkk, Hf, hf_scale, Hf_unit, Ck0, ly_k, uy_k, Cf, lf, uf = static
-        Yk = prep.Yq[kin]
-        y0k = prep.y0[kin]
-        gk = prep.gy[kin]
-        self.Hq = Yk.T @ Hkk @ Yk  # matmul's results are C-contiguous, as the kernels want them
-        self.gq = Yk.T @ (Hkk @ y0k + gk)
-        self.cq = float(0.5 * y0k @ Hkk @ y0k + gk @ y0k)
+        sq = self.sq
         self.Hf = Hf
-        self.gf = prep.gy[f]
         self.cf = 0.0
-        if Ck0 is not None and Ck0.shape[0]:
-            shift = Ck0 @ y0k
-            self.Ck = Ck0 @ Yk
-            self.lk = np.where(ly_k > -_BIG, ly_k - shift, -INF)
-            self.uk = np.where(uy_k < _BIG, uy_k - shift, INF)
-        else:
-            self.Ck = np.zeros((0, n))
-            self.lk = self.uk = np.zeros(0)
         self.Cf, self.lf, self.uf = Cf, lf, uf
         # the force objective at unit curvature (as solve_force_qp scales it), for the compiled kernel
         self._hf_scale = hf_scale
         self._Hf_unit = Hf_unit
-        self._gf_unit = np.ascontiguousarray(self.gf / hf_scale)
-        sq = self.sq
-        # the slip and spin maps of eq. 10 as the kernels read them (C-contiguous)
-        self.Bt, self.at = np.ascontiguousarray(st.B[:, :2, :]), np.ascontiguousarray(st.a[:, :2])
-        self.Dz, self.cz = np.ascontiguousarray(st.D[:, 2, :]), np.ascontiguousarray(st.c[:, 2])
-        self.maint = -st.B[:, 2, :]
-        self.maint_rhs = sq.gap_gain * st.gap / st.dt - st.a[:, 2]
-        self.Wstack = st.wrench_map.transpose(1, 0, 2).reshape(6, 3 * k)  # (6, 3k): [W_1 ... W_k] (a copy)
         self.qlo, self.qhi = prep.qdot_lower, prep.qdot_upper
-        self.bad_bounds = bool((self.qlo > self.qhi + 1e-12).any())
+        kern = _kernels.get("begin_data")
+        if kern is not None:  # the same data in one compiled call (handplan.step._kernels._begin_data)
+            nk = kin.shape[0]
+            (self.Hq, self.gq, cq, self.Ck, self.lk, self.uk, self.gf, self._gf_unit, self.Bt, self.at, self.Dz,
+             self.cz, self.maint, self.maint_rhs, self.Wstack, bad) = kern(
+                prep.Yq, prep.y0, prep.gy, kin, np.int64(f.start), Hkk,
+                Ck0 if Ck0 is not None else np.zeros((0, nk)), ly_k if ly_k is not None else np.zeros(0),
+                uy_k if uy_k is not None else np.zeros(0), float(hf_scale), st.B, st.a, st.D, st.c, st.gap,
+                float(sq.gap_gain), float(st.dt), st.wrench_map, self.qlo, self.qhi)
+            self.cq = float(cq)
+            self.bad_bounds = bool(bad)
+        else:
+            self._begin_numpy(prep, kin, Hkk, Ck0, ly_k, uy_k, hf_scale)
         self._pyramids(sq)
         self._perp: dict = {}
         self.step_data: dict = {}  # (ns, dual) -> the compiled calls' step data (split_search._step_data)
@@ -187,7 +177,38 @@ class SplitStep(KinematicPart, ForcePart):
         self._sign_data = None
         self._no_rays = np.zeros((k, 3))
         self._no_cert = np.zeros(6)
-        self.Wstack = np.ascontiguousarray(self.Wstack)
+
+    def _begin_numpy(self, prep: Prepared, kin: np.ndarray, Hkk: np.ndarray, Ck0: np.ndarray | None,
+                     ly_k: np.ndarray | None, uy_k: np.ndarray | None, hf_scale: float) -> None:
+        """:meth:`begin`'s per-step data without Numba (:func:`handplan.step._kernels._begin_data`'s formulas)."""
+        st = prep.state
+        n, k = st.n, st.k
+        f = st.force_slice
+        sq = self.sq
+        Yk = prep.Yq[kin]
+        y0k = prep.y0[kin]
+        gk = prep.gy[kin]
+        self.Hq = Yk.T @ Hkk @ Yk  # matmul's results are C-contiguous, as the kernels want them
+        self.gq = Yk.T @ (Hkk @ y0k + gk)
+        self.cq = float(0.5 * y0k @ Hkk @ y0k + gk @ y0k)
+        self.gf = prep.gy[f]
+        if Ck0 is not None and ly_k is not None and uy_k is not None and Ck0.shape[0]:
+            shift = Ck0 @ y0k
+            self.Ck = Ck0 @ Yk
+            self.lk = np.where(ly_k > -_BIG, ly_k - shift, -INF)
+            self.uk = np.where(uy_k < _BIG, uy_k - shift, INF)
+        else:
+            self.Ck = np.zeros((0, n))
+            self.lk = self.uk = np.zeros(0)
+        self._gf_unit = np.ascontiguousarray(self.gf / hf_scale)
+        # the slip and spin maps of eq. 10 as the kernels read them (C-contiguous)
+        self.Bt, self.at = np.ascontiguousarray(st.B[:, :2, :]), np.ascontiguousarray(st.a[:, :2])
+        self.Dz, self.cz = np.ascontiguousarray(st.D[:, 2, :]), np.ascontiguousarray(st.c[:, 2])
+        self.maint = -st.B[:, 2, :]
+        self.maint_rhs = sq.gap_gain * st.gap / st.dt - st.a[:, 2]
+        # (6, 3k): [W_1 ... W_k] (a copy, C-contiguous)
+        self.Wstack = np.ascontiguousarray(st.wrench_map.transpose(1, 0, 2).reshape(6, 3 * k))
+        self.bad_bounds = bool((self.qlo > self.qhi + 1e-12).any())
 
     def _static_step(self, prep: Prepared) -> tuple:
         """What ``begin`` takes from the objective and rows alone: kept while the step QP hands out the same

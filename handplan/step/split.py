@@ -319,6 +319,16 @@ class SplitStep(KinematicPart, ForcePart):
         """A lower bound of every slip direction of an assignment with loaded (``SLIDE``) and unloaded
         contacts: free slip on both, the loaded contacts' forces in the circumscribed pyramid, none on the
         unloaded ones (``inf`` when even that is infeasible)."""
+        if UNLOADED in modes and not self._has_floor():
+            # the range certificate first, as the force part asks it (after the floor, which no force row
+            # sets here), without building the part
+            key = ("bound", tuple(modes))
+            if key in self._fstep:  # asked again this step (the local search): counted once, as the part is
+                return math.inf
+            if self.off_range_held(tuple(i for i, m in enumerate(modes) if m != UNLOADED)):
+                self.stats["certificate"] += 1
+                self._fstep[key] = True
+                return math.inf
         kr = tuple(K_FREE if m in (SLIDE, UNLOADED, RELAXED) else _KIN_ROLE[m] for m in modes)
         fr = tuple(F_OUT if m == SLIDE else _FORCE_ROLE[m] for m in modes)
         z = np.zeros((len(modes), 2))
@@ -327,6 +337,15 @@ class SplitStep(KinematicPart, ForcePart):
             return math.inf
         ks = self.kinematic(kr, z)
         return ks.value + fs.value + self.prep.offset if ks.status == "solved" else math.inf
+
+    def _has_floor(self) -> bool:
+        """Whether a force row of this step excludes zero (a force floor: :meth:`_floorless_of` may then
+        decide a part before its range certificate)."""
+        has = self._fstep.get("floor")
+        if has is None:
+            has = self._fstep["floor"] = bool(self.Cf.shape[0]) and bool(np.any((self.lf > 1e-12) |
+                                                                              (self.uf < -1e-12)))
+        return has
 
     @overload
     def equilibrium_residual(self, modes: Sequence[int], thetas: np.ndarray,

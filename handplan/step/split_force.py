@@ -146,14 +146,19 @@ class ForcePart:
         variants, which mostly end here: one projection a step for each set of force-carrying contacts,
         instead of the force QP's kernel finding the equilibrium inconsistent on the largest faces); a
         wrench nearer the range, or below that scale, goes on to the force QP, as before."""
-        kinds = tuple(pk.tolist())
+        kinds = pk.tolist()
         if 0 not in kinds:
             return False  # every contact carries force (all-rolling, a relaxation): not worth a projection
-        key = ("off", kinds)
+        return self.off_range_held(tuple(i for i, x in enumerate(kinds) if x > 0))
+
+    def off_range_held(self, held: tuple) -> bool:
+        """:meth:`_off_range` of the force-carrying contacts ``held`` (the others carry none; at least one
+        does not), once a step for each ``held``."""
+        key = ("off", held)
         off = self._fstep.get(key)
         if off is None:
             if self.sq.mu > 0:
-                wp = self.held_projection(tuple(i for i in range(pk.shape[0]) if pk[i] > 0))[1]
+                wp = self.held_projection(held)[1]
                 # the face kernel's scale (it reads its equilibrium residuals against 1e-10 of it), once a step
                 scale = self._fstep.get("scale")
                 if scale is None:

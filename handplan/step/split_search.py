@@ -283,7 +283,8 @@ def _make_step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple, float]:
     Su, bu, Sp, rhs, (H, g, Ck, lk, uk, lb, ub, (Hs, gs, hs)) = common
     kc = (sp.prep.state.n, Hs, gs, float(hs), sp.Hq, sp.gq, float(sp.cq), float(sp.sq.lambda_reg), Ck, lk, uk, lb, ub,
           Su, bu, Sp, rhs)
-    return fc, kc, max(1.0, float(np.linalg.norm(st.wrench)))
+    w = st.wrench
+    return fc, kc, max(1.0, math.sqrt(float(w @ w)))  # numpy.linalg.norm's formula, without its checks
 
 
 def _force_of(sp: SplitStep, fr: tuple) -> tuple | None:

@@ -124,7 +124,7 @@ def test_compiled_kernels_equal_the_python_solvers(preset_states):
     from handplan.step import _kernels
     preset, pl, states = preset_states
     names = ("force_part", "force_faces", "active_set", "kin_shortcut", "eq_residual", "project", "projector",
-             "kin_common")
+             "kin_common", "begin_data")
     compiled = {n: _kernels.get(n) for n in names}
     assert all(f is not None for f in compiled.values())
     used = {n: 0 for n in names}
@@ -152,6 +152,14 @@ def test_compiled_kernels_equal_the_python_solvers(preset_states):
                 pa = fast.project(modes, La, th) if La else None
                 _kernels._compiled.update({n: None for n in names})
                 slow.begin(prep)
+                # the step's shared data: the kernel's (_begin_data) and NumPy's (_begin_numpy) alike
+                for attr in ("Hq", "gq", "Ck", "lk", "uk", "gf", "_gf_unit", "Bt", "at", "Dz", "cz", "maint",
+                             "maint_rhs", "Wstack"):
+                    x, y = getattr(fast, attr), getattr(slow, attr)
+                    assert x.shape == y.shape and x.flags.c_contiguous, attr
+                    np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-15 * max(1.0, float(np.abs(y).max(initial=0))),
+                                               err_msg=attr)
+                assert abs(fast.cq - slow.cq) <= 1e-12 * max(1.0, abs(slow.cq)) and fast.bad_bounds == slow.bad_bounds
                 b = slow.solve(modes, dirs)
                 rb = slow.equilibrium_residual(modes, th, La)
                 pb = slow.project(modes, La, th) if La else None
@@ -173,7 +181,7 @@ def test_compiled_kernels_equal_the_python_solvers(preset_states):
     # the parts run force_part and kin_shortcut (force_faces and active_set inside them); those two alone
     # only on a fallback
     assert all(used[n] > 0 for n in ("force_part", "kin_shortcut", "eq_residual", "project", "projector",
-                                     "kin_common")), used
+                                     "kin_common", "begin_data")), used
 
 
 def test_compiled_search_equals_the_python_search(preset_states):

@@ -150,7 +150,8 @@ def solve_contact_from(obj: Surface, R_o: ArrayLike, p_o: ArrayLike, tip: Surfac
         if (max(abs(s0), abs(s1), abs(s2), abs(s3)) < 1e-14 * (1.0 + max(abs(o0), abs(o1), abs(q0), abs(q1)))
                 and not any(map(math.isnan, (s0, s1, s2, s3, o0, o1, q0, q1)))):  # a NaN never converges
             # The contact is this iterate, whose normal states the geometry below reuses: the step left is
-            # below the tolerance, and after Newton's quadratic convergence so is the iterate's error.
+            # below the tolerance, and after Newton's quadratic convergence the iterate's error is about
+            # that step's size.
             converged = True
             break
         uo = uo + step[:2]

@@ -172,7 +172,9 @@ class SplitStep(KinematicPart, ForcePart):
         self.step_data: dict = {}  # (ns, dual) -> the compiled calls' step data (split_search._step_data)
         self.cache_kin: dict = {}
         self.cache_force: dict = {}
-        self._fstep: dict = {}  # force roles -> (pyramid kinds, ray flags, sliding flags, floorless)
+        # this step's force data: force roles -> (pyramid kinds, ray flags, sliding flags, floorless); ("off",
+        # held contacts) -> the range certificate's verdict; "scale" -> its scale; "floor" -> _has_floor
+        self._fstep: dict = {}
         self._kin_data: dict = {}
         self._sign_data = None
         self._no_rays = np.zeros((k, 3))
@@ -227,9 +229,10 @@ class SplitStep(KinematicPart, ForcePart):
         Hf = prep.Hy[f, f]
         hs = float(np.max(np.abs(Hf), initial=0.0))
         hs = hs if hs > 0 else 1.0
+        Ck0: np.ndarray | None
         if prep.Cy.shape[0]:
             touches_f = np.any(prep.Cy[:, f] != 0, axis=1)
-            Ck0 = prep.Cy[~touches_f][:, kin]
+            Ck0 = np.ascontiguousarray(prep.Cy[~touches_f][:, kin])  # C order, as the kernels are compiled for
             ly_k, uy_k = prep.ly[~touches_f], prep.uy[~touches_f]
             Cf = prep.Cy[touches_f][:, f]
             lf, uf = prep.ly[touches_f], prep.uy[touches_f]
@@ -311,7 +314,7 @@ class SplitStep(KinematicPart, ForcePart):
         return compiled_search(self, modes, L, starts, th_slip, scan, newton_iterations)
 
     def solve_many(self, assignments: list[tuple]) -> list[StepSolution] | None:
-        """Assignments with no loaded sliding contact in one compiled call
+        """Assignments with no loaded sliding contact in compiled calls (eight assignments a call)
         (:func:`handplan.step.split_search.compiled_batch`), or ``None`` for :meth:`solve` one by one."""
         return compiled_batch(self, assignments)
 
@@ -319,18 +322,15 @@ class SplitStep(KinematicPart, ForcePart):
         """A lower bound of every slip direction of an assignment with loaded (``SLIDE``) and unloaded
         contacts: free slip on both, the loaded contacts' forces in the circumscribed pyramid, none on the
         unloaded ones (``inf`` when even that is infeasible)."""
-        if UNLOADED in modes and not self._has_floor():
+        fr = tuple(F_OUT if m == SLIDE else _FORCE_ROLE[m] for m in modes)
+        if UNLOADED in modes and self.on_part is None and fr not in self.cache_force and not self._has_floor():
             # the range certificate first, as the force part asks it (after the floor, which no force row
-            # sets here), without building the part
-            key = ("bound", tuple(modes))
-            if key in self._fstep:  # asked again this step (the local search): counted once, as the part is
-                return math.inf
+            # sets here), without building the part; its verdict cached as the part's would be
             if self.off_range_held(tuple(i for i, m in enumerate(modes) if m != UNLOADED)):
                 self.stats["certificate"] += 1
-                self._fstep[key] = True
+                self.cache_force[fr] = PartSolution("infeasible", math.inf, None, None, "certificate")
                 return math.inf
         kr = tuple(K_FREE if m in (SLIDE, UNLOADED, RELAXED) else _KIN_ROLE[m] for m in modes)
-        fr = tuple(F_OUT if m == SLIDE else _FORCE_ROLE[m] for m in modes)
         z = np.zeros((len(modes), 2))
         fs = self.force(fr, z)
         if fs.status != "solved":

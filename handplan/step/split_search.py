@@ -1,5 +1,5 @@
-"""The slip-direction search of one loaded-sliding assignment, and the step's assignments that depend on no
-slip angle, each in one compiled call.
+"""The slip-direction search of one loaded-sliding assignment in one compiled call, and the step's assignments
+that depend on no slip angle in compiled calls of eight.
 
 An assignment with loaded sliding contacts depends on their slip angles, so the mode selection
 (:meth:`handplan.step.selection.ModeSelector._directions`) evaluates it a dozen times or more: at its

@@ -185,6 +185,26 @@ def test_objectives_are_compared_between_answers_that_meet_the_constraints_exact
     assert not answers["slipping"]["exact"] and answers["slipping"]["objective_exact"] == math.inf
     assert not S.exact_answer(p, rolling, nlp.violations(p, *p.split(rolling)), False, None)["exact"]
 
+    class Again:  # a second solve (IPOPT's, in the suite) that returns a given answer
+        def __init__(self, z, converged=True):
+            self.z, self.converged = z, converged
+
+        def solve(self, nl, z0):
+            return nlp.NLPResult(self.z, self.converged, "", 1, 1e-3)
+
+    viol = nlp.violations(p, *p.split(slipping))
+    # the inexact answer solved again to an exact one: that one is compared, and said to be the second
+    out = S.exact_answer(p, slipping, viol, True, Again(rolling))
+    assert out["exact"] and out["refined"] and out["objective_exact"] == p.objective(rolling)
+    assert out["refine_seconds"] == 1e-3
+    # a second answer that is not exact, or did not converge, is not taken
+    assert not S.exact_answer(p, slipping, viol, True, Again(slipping))["exact"]
+    assert not S.exact_answer(p, slipping, viol, True, Again(rolling, converged=False))["exact"]
+    # an exact first answer stays unless the second is exact and better
+    worse = rolling + np.array([0.0, 0.0, 0.1, 0.0, 0.0])  # inside the cone still, a larger force
+    out = S.exact_answer(p, rolling, nlp.violations(p, *p.split(rolling)), True, Again(worse))
+    assert out["exact"] and not out["refined"] and out["objective_exact"] == p.objective(rolling)
+
     def row(method, objective, exact, success=True):
         return {"run": "r", "step": 0, "method": method, "form": "combined", "objective": objective,
                 "success": success, "exact": exact, "objective_exact": objective if exact else math.inf,

@@ -169,7 +169,8 @@ class SplitStep(KinematicPart, ForcePart):
             self._begin_numpy(prep, kin, Hkk, Ck0, ly_k, uy_k, hf_scale)
         self._pyramids(sq)
         self._perp: dict = {}
-        self.step_data: dict = {}  # (ns, dual) -> the compiled calls' step data (split_search._step_data)
+        # (ns, dual), ("force", dual) -> the compiled calls' step data (split_search._step_data)
+        self.step_data: dict = {}
         self.cache_kin: dict = {}
         self.cache_force: dict = {}
         # this step's force data: force roles -> (pyramid kinds, ray flags, sliding flags, floorless); ("off",

@@ -254,15 +254,20 @@ def _failed(modes: tuple, k: int, status: str) -> StepSolution:
 def _step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple, float]:
     """The step's force data, kinematic data for ``ns`` slip columns and the search's residual scale
     ``max(1, |w|)``, shared by every assignment: made once a step for each ``ns`` (and ``dual_method``, which
-    may be set within a step)."""
+    may be set within a step), the force data and the scale once a step for all ``ns``."""
     key = (ns, bool(sp.dual_method))
     data = sp.step_data.get(key)
     if data is None:
-        data = sp.step_data[key] = _make_step_data(sp, ns)
+        fkey = ("force", bool(sp.dual_method))
+        force = sp.step_data.get(fkey)
+        if force is None:
+            force = sp.step_data[fkey] = _make_force_data(sp)
+        data = sp.step_data[key] = (force[0], _make_kin_data(sp, ns), force[1])
     return data
 
 
-def _make_step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple, float]:
+def _make_force_data(sp: SplitStep) -> tuple[tuple, float]:
+    """The force data of :func:`_step_data` and the search's residual scale."""
     st = sp.prep.state
     k = st.k
     if sp.Cf.shape[0]:
@@ -277,14 +282,19 @@ def _make_step_data(sp: SplitStep, ns: int) -> tuple[tuple, tuple, float]:
     fc = (sp._Hf_unit, sp._gf_unit, sp.Wstack, sp.prep.state.wrench, sp._G[1], sp._Nn[1], sp._G[2], sp._Nn[2], sp.Cf,
           sp.lf, sp.uf, float(sp.sq.mu), Hf, gf, float(sp._hf_scale), Cr, ext_hi, ext_lo, need_pos, need_neg,
           float(sscale), bool(sp.dual_method))
+    w = st.wrench
+    return fc, max(1.0, math.sqrt(float(w @ w)))  # numpy.linalg.norm's formula, without its checks
+
+
+def _make_kin_data(sp: SplitStep, ns: int) -> tuple:
+    """The kinematic data of :func:`_step_data` for ``ns`` slip columns."""
     common = sp._kin_step().get(ns)
     if common is None:
         common = sp._kin_step()[ns] = sp._kin_common(ns)
     Su, bu, Sp, rhs, (H, g, Ck, lk, uk, lb, ub, (Hs, gs, hs)) = common
     kc = (sp.prep.state.n, Hs, gs, float(hs), sp.Hq, sp.gq, float(sp.cq), float(sp.sq.lambda_reg), Ck, lk, uk, lb, ub,
           Su, bu, Sp, rhs)
-    w = st.wrench
-    return fc, kc, max(1.0, math.sqrt(float(w @ w)))  # numpy.linalg.norm's formula, without its checks
+    return kc
 
 
 def _force_of(sp: SplitStep, fr: tuple) -> tuple | None:

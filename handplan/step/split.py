@@ -65,7 +65,13 @@ from handplan.step.active_set import INF
 from handplan.step.contact_modes import F_OUT, K_FREE, PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED
 from handplan.step.force_qp import facet_normals
 from handplan.step.joint_qp import Prepared, StepQP, StepSolution, pyramid_edges
-from handplan.step.split_force import ForcePart, _farkas_holds, _farkas_vector, _wrench_certificate  # noqa: F401
+from handplan.step.split_force import (  # noqa: F401
+    ForcePart,
+    _farkas_holds,
+    _farkas_vector,
+    _wrench_certificate,
+    floor_rows,
+)
 from handplan.step.split_kinematic import KinematicPart
 from handplan.step.split_parts import (  # noqa: F401
     _BIG,
@@ -344,8 +350,7 @@ class SplitStep(KinematicPart, ForcePart):
         decide a part before its range certificate)."""
         has = self._fstep.get("floor")
         if has is None:
-            has = self._fstep["floor"] = bool(self.Cf.shape[0]) and bool(np.any((self.lf > 1e-12) |
-                                                                              (self.uf < -1e-12)))
+            has = self._fstep["floor"] = bool(len(floor_rows(self.lf, self.uf)))
         return has
 
     @overload

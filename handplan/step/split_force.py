@@ -310,7 +310,7 @@ class ForcePart:
                 # the same rows and pyramids as the last step (kept while read-only): the same data
                 sign = self._sign_data = keep[4]
         if sign is None:
-            rows = np.flatnonzero((l > 1e-12) | (u < -1e-12))
+            rows = floor_rows(l, u)
             Cr = C[rows]
             k = C.shape[1] // 3
             ext = {}
@@ -360,7 +360,7 @@ class ForcePart:
         C, l, u = self.Cf, self.lf, self.uf
         if not C.shape[0]:
             return False
-        rows = np.flatnonzero((l > 1e-12) | (u < -1e-12))
+        rows = floor_rows(l, u)
         if not len(rows):
             return False
         k = len(roles)
@@ -495,6 +495,11 @@ class ForcePart:
                 return res, "daqp"
         verdict = self._phase1(p)
         return None, verdict
+
+
+def floor_rows(l: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The force rows whose bounds exclude zero (a force floor, or a ceiling below zero), by index."""
+    return np.flatnonzero((l > 1e-12) | (u < -1e-12))
 
 
 def _wrench_certificate(y: np.ndarray, W: np.ndarray, w: np.ndarray, pk: np.ndarray, G: tuple, rays: np.ndarray,

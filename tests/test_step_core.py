@@ -664,3 +664,58 @@ def test_step_state_equals_the_state_written_contact_by_contact():
                 lo, hi = np.maximum(lo, b[0]), np.minimum(hi, b[1])
         assert [list(g) for g in prep.qdot_groups] == groups and len(prep.qdot_groups) == st.n
         assert np.array_equal(prep.qdot_lower, lo) and np.array_equal(prep.qdot_upper, hi)
+
+
+def _bound_states():
+    """States of the paper's task (three contacts) and of the benchmark's five-contact hand, whose two
+    lower fingers carry most of the load (their bounds are well above the relaxation's)."""
+    from benchmarks.hands import contact_planner
+
+    pl3, st3 = _states("min-joint-velocity", steps=(0, 60))
+    pl5 = contact_planner(5, steps=3)
+    st5: dict = {}
+    prepare = pl5.step_qp.prepare
+
+    def capture(st):
+        st5.setdefault(st.step, st)
+        return prepare(st)
+
+    pl5.step_qp.prepare = capture
+    pl5.run(steps=3)
+    pl5.step_qp.prepare = prepare
+    return [(pl3, s) for s in st3.values()] + [(pl5, st5[2])]
+
+
+def test_contact_bounds_are_below_every_assignment_they_bound():
+    """A loaded contact's surface bound is at most the force part of every assignment that slides it (a
+    dense scan of its direction, the other contacts in random roles and directions), and an unloaded
+    contact's zero bound at most that of every assignment that unloads it; both solved by Clarabel on the
+    facet form, not by the bounds' DAQP (an unknown bound, ``-inf``, holds trivially). On the five-contact
+    hand the lower fingers' bounds are above the relaxation's force part (the bound prunes there)."""
+    rng = np.random.default_rng(11)
+    above = 0
+    for pl, st in _bound_states():
+        sp = SplitStep(pl.step_qp)
+        sp.begin(pl.step_qp.prepare(st))
+        k = st.k
+        relaxed = sp.force((F_OUT,) * k, np.zeros((k, 2)))
+        assert relaxed.status == "solved"
+        for i in range(k):
+            sb, zb = sp.surface_bound(i), sp.zero_bound(i)
+            if st.k == 5:
+                assert math.isfinite(sb) and math.isfinite(zb)  # DAQP solves every one of them here
+            above += sb > relaxed.value * (1 + 1e-3)
+            for th in np.linspace(0, 2 * math.pi, 48, endpoint=False):
+                roles = tuple(F_SLIDE if j == i else int(rng.choice([F_IN, F_OUT, F_SLIDE, F_ZERO])) for j in range(k))
+                a = rng.uniform(0, 2 * math.pi, k)
+                a[i] = th
+                dirs = np.column_stack((np.cos(a), np.sin(a)))
+                for ro in (roles, tuple(F_ZERO if j == i else r for j, r in enumerate(roles))):
+                    p = sp.force_problem(ro, dirs)
+                    x = _solve_qpsolvers(p, "clarabel")
+                    if x is None or np.abs(p.A @ x - p.b).max() > 1e-7 or np.any(p.C @ x < p.l - 1e-7):
+                        continue
+                    value = 0.5 * x @ p.H @ x + p.g @ x
+                    bound = sb if ro[i] == F_SLIDE else zb
+                    assert bound <= value + 1e-7 * max(1.0, abs(value)), (i, ro, bound, value)
+    assert above >= 2  # at least the five-contact hand's two lower fingers

@@ -15,7 +15,8 @@ assignments:
   skipped only when its bound proves it cannot win (it cannot beat the best found by more than the tie
   tolerance, and the tie-break would not prefer it), so the result is the one of full enumeration;
 - ``general`` beyond ``enumerate_max`` contacts: a local search that does not grow as :math:`2^k`:
-  from all-rolling, flip the contact whose flip lowers the objective most, until no flip does.
+  from all-rolling, flip the contact whose flip lowers the objective most, until no flip does (each
+  round's neighbours bounded first and visited in increasing bound; a set met again keeps its answer).
 
 **A sliding set** :math:`S` is solved in its variants: each contact of :math:`S` either *unloaded*
 (:math:`F_i = 0`, slip free: complementarity holds for any slip, and the slip direction is the one the
@@ -23,6 +24,21 @@ objective prefers) or *loaded* (force on the cone's edge against a slip directio
 all-unloaded variant is one convex QP; a variant with loaded contacts needs their directions. Variants
 are tried from the most unloaded; the search of :math:`S` stops as soon as one reaches the relaxed bound
 (it is then optimal for :math:`S`).
+
+**Bounds that prune** (split step only), each a lower bound of every slip direction, so that pruning by
+them keeps the result of full enumeration:
+
+- the relaxation of :math:`S` (above), for the whole set;
+- a variant's own bound: free slip, the unloaded contacts' forces zero, the loaded ones in the
+  circumscribed pyramid (:meth:`SplitStep.variant_bound`);
+- per-contact bounds, once a step each: the relaxation's kinematic part plus the force part's bound of a
+  loaded contact whose force is on its cone's surface (:meth:`SplitStep.surface_above`) or of an unloaded
+  contact carrying no force (:meth:`SplitStep.zero_above`). The relaxation forgets both; for a finger
+  that carries much of the load they are far above it. A set whose every variant must load or unload such
+  a contact is skipped whole. A contact whose bound pruned nothing in a step rests for a few steps (only
+  the time depends on that);
+- a contact with a force floor (a force row excluding zero on it alone) makes every variant that unloads
+  it infeasible, without a QP.
 
 **Slip directions** of the loaded contacts (angles :math:`\theta_i`):
 
@@ -56,6 +72,12 @@ from handplan.exceptions import HandplanError, ParameterError
 from handplan.step.contact_modes import PURE_ROLL, RELAXED, ROLL, SLIDE, SLIDING, UNLOADED, saved_modes
 from handplan.step.joint_qp import Prepared, StepQP, StepSolution
 from handplan.step.split import SplitStep
+from handplan.step.split_parts import PartSolution
+
+#: Steps for which a contact bound (:meth:`ModeSelector._contact_prunes`) is not asked after a step in which
+#: it was asked and pruned nothing (doubled at each such step in a row, up to ``SURFACE_REST_MAX``).
+SURFACE_REST = 8
+SURFACE_REST_MAX = 64
 
 #: The mode sets (``planner.modes``): roll or slide, spin free; no slip, spin free; no slip, no spin.
 MODE_SETS = ("general", "rolling", "pure-rolling")
@@ -97,10 +119,20 @@ def _better(a: StepSolution, b: StepSolution | None, tol: float) -> bool:
     return saved_modes(a.modes) < saved_modes(b.modes)
 
 
+def _kinematic_value(sol: StepSolution) -> float | None:
+    """The kinematic part's value of a split step's solution (``None`` for the joint QP's)."""
+    parts = sol.solution
+    if isinstance(parts, tuple) and len(parts) == 2 and isinstance(parts[0], PartSolution):
+        return parts[0].value
+    return None
+
+
 def _may_win(bound: float, S: tuple, k: int, best: StepSolution | None, tol: float) -> bool:
     """Can a sliding set whose objective is at least ``bound`` still beat ``best`` (objective or tie-break)?"""
-    if best is None or best.status != "solved":
+    if best is None or best.status != "solved" or bound == -math.inf:
         return True
+    if bound == math.inf:
+        return False  # nothing feasible under the bound
     scale = _tie(bound, best.objective, tol)
     if bound < best.objective - scale:
         return True
@@ -154,9 +186,20 @@ class ModeSelector:
         self._split_now = False
         self._pre: dict = {}  # assignments solved ahead in one call: (kind, assignment) -> solution
         self._sep_last: tuple[np.ndarray, np.ndarray, bool] | None = None
+        # the contact bounds' schedule (_surface_schedule): ("surface" or "zero", contact) -> steps left
+        # unasked; this step's asked bounds, and those that pruned
+        self._surface_wait: dict[tuple, int] = {}
+        self._surface_asked: set[tuple] = set()
+        self._surface_used: set[tuple] = set()
+        self._resting: frozenset = frozenset()  # contacts whose two bounds both rest this step
+        self._surface_rest: dict[tuple, int] = {}  # a bound -> its last rest (steps)
 
     def reset(self) -> None:
         self._last_dirs.clear()
+        self._surface_wait.clear()
+        self._surface_rest.clear()
+        self._resting = frozenset()
+        self._surface_asked, self._surface_used = set(), set()
         self.split.reset()
 
     # ------------------------------------------------------------------------------------------------
@@ -177,6 +220,7 @@ class ModeSelector:
         self._split_now = self.use_split and proxsuite and self.qp.elastic_rho >= 0 and self._separable(prep)
         if self._split_now:
             self.split.begin(prep)
+            self._surface_schedule()
         if self.modes != "general":
             m = ROLL if self.modes == "rolling" else PURE_ROLL
             sol = self._exact((m,) * k, None)
@@ -247,23 +291,49 @@ class ModeSelector:
         return best
 
     def _local_search(self, best: StepSolution | None) -> StepSolution | None:
+        """From all-rolling, flip the contact whose flip gives the best step, until no flip improves it.
+
+        Each round's neighbours (the current sliding set with one contact flipped) are bounded first, their
+        relaxations solved in one compiled call, and then visited in increasing bound, so that the best
+        neighbour found so far skips every neighbour whose bound cannot beat it. The winner does not depend
+        on the order (:func:`_better` orders objectives, then fewer slides, then the assignment), and a
+        neighbour met again in a later round keeps its earlier answer: the incumbent only improves, so what
+        it skipped then it would skip now."""
         k = self._prep.state.k
+        roll = (ROLL,) * k
+        relaxed: dict = {}  # sliding set -> its relaxation (this step)
+        answers: dict = {}  # sliding set -> its best exact assignment found (or None)
+        if best is not None:
+            answers[()] = best
         current: frozenset = frozenset()
         while True:
+            sets = [tuple(sorted(current ^ {i})) for i in range(k)]
+            todo = [S for S in sets if S and S not in relaxed]
+            if self._split_now and len(todo) > 1:
+                sols = self.split.solve_many([self._relaxed_modes(S) for S in todo])
+                if sols is not None:
+                    for S, sol in zip(todo, sols):
+                        self._count += 1
+                        relaxed[S] = sol
+            for S in todo:
+                if S not in relaxed:
+                    relaxed[S] = self._relaxed(S)
+            ref = best
             improved = None
-            for i in range(k):
-                S = tuple(sorted(current ^ {i}))
-                ref = improved if improved is not None else best
+            order = sorted(sets, key=lambda S: (relaxed[S].objective if S else -math.inf, len(S), S))
+            for S in order:
                 cand: StepSolution | None
-                if not S:
-                    cand = self._exact((ROLL,) * k, None)
+                if S in answers:
+                    cand = answers[S]
+                elif not S:
+                    cand = answers[S] = self._exact(roll, None)
                 else:
-                    rel = self._relaxed(S)
+                    rel = relaxed[S]
                     if rel.status != "solved" or not _may_win(rel.objective, S, k, ref, self.tie_tol):
                         continue
-                    cand = self._sliding_set(S, rel, ref)
+                    cand = answers[S] = self._sliding_set(S, rel, ref)
                 if cand is not None and _better(cand, ref, self.tie_tol):
-                    improved = cand
+                    improved = ref = cand
             if improved is None:
                 return best
             best = improved
@@ -280,15 +350,25 @@ class ModeSelector:
                     and sol.objective <= lb + self.bound_tol * max(abs(lb), 1e-300))
 
         top = None
+        # contacts of S with a force floor: a variant that unloads one is infeasible (no QP needed)
+        floored = self.split.floored() if self._split_now else frozenset()
+        bounded = self._split_now and not self._resting.issuperset(S)  # a contact bound of S is asked
+        if bounded and self._set_prunes(S, rel, incumbent, floored):
+            return None
         for nl in range(len(S) + 1):
             for L in itertools.combinations(S, nl):
+                if floored and any(i in floored for i in S if i not in L):
+                    continue
                 modes = tuple(SLIDE if i in L else UNLOADED if i in S else ROLL for i in range(k))
-                if L and self._split_now and nl < len(S):
-                    # the variant's own bound: free slip, no force on the unloaded contacts, the loaded
-                    # ones in the circumscribed pyramid
-                    vb = self.split.variant_bound(modes)
+                if self._split_now:
                     ref = top if top is not None and _better(top, incumbent, self.tie_tol) else incumbent
-                    if not _may_win(vb, S, k, ref, self.tie_tol):
+                    # per-contact bounds (a loaded contact's force on its cone's surface, an unloaded one's
+                    # zero), then the variant's own bound: free slip, no force on the unloaded contacts, the
+                    # loaded ones in the circumscribed pyramid (the relaxation's, when all of S is loaded)
+                    if bounded and self._contact_prunes(L, tuple(i for i in S if i not in L), S, rel, ref):
+                        continue
+                    if L and nl < len(S) and not _may_win(self.split.variant_bound(modes), S, k, ref,
+                                                          self.tie_tol):
                         continue
                 cand: StepSolution | None
                 if not L:
@@ -300,6 +380,89 @@ class ModeSelector:
                 if reached(top):
                     return top
         return top
+
+    def _contact_prunes(self, L: tuple, U: tuple, S: tuple, rel: StepSolution, ref: StepSolution | None) -> bool:
+        """Whether per-contact bounds prove that the variant of ``S`` with loaded contacts ``L`` and
+        unloaded ``U`` cannot beat ``ref``: its kinematic part is at least the relaxation's (free slip), its
+        force part at least the bound of each loaded contact's force on its cone's surface
+        (:meth:`SplitStep.surface_above`) and of each unloaded contact's zero force
+        (:meth:`SplitStep.zero_above`). A bound that pruned nothing in the last step it was asked rests
+        (:meth:`_surface_schedule`)."""
+        asks = [("surface", i) for i in L if ("surface", i) not in self._surface_wait] + \
+            [("zero", j) for j in U if ("zero", j) not in self._surface_wait]
+        kin = _kinematic_value(rel)  # the relaxation's kinematic part: free slip on S
+        if not asks or ref is None or ref.status != "solved" or kin is None:
+            return False
+        k = self._prep.state.k
+        base = kin + self._prep.offset
+
+        def prunes(v: float) -> bool:
+            return not _may_win(base + v, S, k, ref, self.tie_tol)
+
+        for key in asks:
+            self._surface_asked.add(key)
+            i = key[1]
+            if key[0] == "zero":
+                hit = self.split.zero_above(i, prunes)
+            else:
+                ft = rel.force[i, :2] if rel.force is not None else np.zeros(2)
+                hit = self.split.surface_above(i, prunes, math.atan2(ft[1], ft[0]))
+            if hit:
+                self._surface_used.add(key)
+                return True
+        return False
+
+    def _set_prunes(self, S: tuple, rel: StepSolution, ref: StepSolution | None, floored: frozenset) -> bool:
+        """Whether the contact bounds of :meth:`_contact_prunes` prove that no variant of ``S`` can beat
+        ``ref``: each variant loads or unloads each contact ``c`` of ``S``, so every one is bounded by the
+        relaxation's kinematic part plus the smaller of ``c``'s two bounds (its surface bound alone when a
+        force floor forbids unloading it), for any ``c``."""
+        kin = _kinematic_value(rel)
+        if ref is None or ref.status != "solved" or kin is None:
+            return False
+        wait = self._surface_wait
+        cs = [c for c in S if ("surface", c) not in wait and (c in floored or ("zero", c) not in wait)]
+        if not cs:
+            return False
+        k = self._prep.state.k
+        base = kin + self._prep.offset
+
+        def prunes(v: float) -> bool:
+            return not _may_win(base + v, S, k, ref, self.tie_tol)
+
+        for c in cs:
+            ft = rel.force[c, :2] if rel.force is not None else np.zeros(2)
+            self._surface_asked.add(("surface", c))
+            if not self.split.surface_above(c, prunes, math.atan2(ft[1], ft[0])):
+                continue
+            self._surface_used.add(("surface", c))
+            if c in floored:
+                return True
+            self._surface_asked.add(("zero", c))
+            if self.split.zero_above(c, prunes):
+                self._surface_used.add(("zero", c))
+                return True
+        return False
+
+    def _surface_schedule(self) -> None:
+        """At a step's start: a contact bound (:meth:`_contact_prunes`) asked in the last step that pruned
+        nothing is not asked for the next :data:`SURFACE_REST` steps, twice as many each time it is asked
+        again in vain, up to :data:`SURFACE_REST_MAX` (its QPs would cost without pruning: a contact that
+        slides at the optimum is on its cone's surface already); a bound that prunes starts again from
+        :data:`SURFACE_REST`. Only the time depends on this: a bound that is not asked prunes nothing."""
+        for i in self._surface_used:
+            self._surface_rest.pop(i, None)
+        for i in self._surface_asked - self._surface_used:
+            rest = self._surface_rest[i] = min(2 * self._surface_rest.get(i, SURFACE_REST // 2), SURFACE_REST_MAX)
+            self._surface_wait[i] = rest + 1
+        for i in list(self._surface_wait):
+            self._surface_wait[i] -= 1
+            if self._surface_wait[i] <= 0:
+                del self._surface_wait[i]
+        wait = self._surface_wait
+        self._resting = frozenset(i for i in range(self._prep.state.k)
+                                  if ("surface", i) in wait and ("zero", i) in wait)
+        self._surface_asked, self._surface_used = set(), set()
 
     def _directions(self, modes: tuple, L: tuple, rel: StepSolution) -> StepSolution | None:
         """Best slip directions of the loaded contacts ``L`` of ``modes`` (see the module docstring)."""

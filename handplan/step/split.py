@@ -113,6 +113,8 @@ class SplitStep(KinematicPart, ForcePart):
         self.dual_method = True
         self.stats = {"shortcut": 0, "proxsuite": 0, "dual": 0, "daqp": 0, "nearest": 0, "certificate": 0,
                       "phase1": 0, "failed": 0}
+        #: The QPs of :meth:`surface_bound` (bounds, not parts of an assignment), solved or not
+        self.stats_bounds = {"solved": 0, "unsolved": 0}
         self.prep = None  # type: ignore[assignment]  # a Prepared once begin() ran; the parts run after it
         #: ``on_part(record)`` after each part QP solved (benchmarks): ``kind``, ``roles``, ``qp``
         #: (:class:`handplan.step.backends.QPProblem`; the force QP in :meth:`force_problem` form), ``x``, ``status``,
@@ -344,6 +346,22 @@ class SplitStep(KinematicPart, ForcePart):
             return math.inf
         ks = self.kinematic(kr, z)
         return ks.value + fs.value + self.prep.offset if ks.status == "solved" else math.inf
+
+    def floored(self) -> frozenset:
+        """The contacts that cannot carry zero force this step: a force row that excludes zero (a force
+        floor, :func:`floor_rows`) falls on that contact's force alone. Every assignment with one of them
+        unloaded is infeasible (the force part's floor certificate, :meth:`_floorless_of`)."""
+        out = self._fstep.get("floored")
+        if out is None:
+            found = set()
+            rows = floor_rows(self.lf, self.uf) if self.Cf.shape[0] else ()
+            k = self.prep.state.k
+            for r in rows:
+                support = np.flatnonzero(np.any(self.Cf[r].reshape(k, 3) != 0, axis=1))
+                if len(support) == 1:
+                    found.add(int(support[0]))
+            out = self._fstep["floored"] = frozenset(found)
+        return out
 
     def _has_floor(self) -> bool:
         """Whether a force row of this step excludes zero (a force floor: :meth:`_floorless_of` may then

@@ -17,11 +17,15 @@ from handplan.step import _kernels
 from handplan.step.active_set import INF
 from handplan.step.backends import QPProblem
 from handplan.step.contact_modes import F_IN, F_OUT, F_SLIDE, F_ZERO
-from handplan.step.force_qp import APEX, INTERIOR, OFF, ON, ForceResult, classify, solve_force_qp
+from handplan.step.contact_modes.base import pyramid_edges
+from handplan.step.force_qp import APEX, INTERIOR, OFF, ON, ForceResult, classify, facet_normals, solve_force_qp
 from handplan.step.split_parts import _BIG, PartSolution, _unit_rows
 
 if TYPE_CHECKING:
     from handplan.step.joint_qp import Prepared, StepQP
+
+#: Sectors of slip directions in :meth:`ForcePart.surface_bound`.
+SURFACE_SECTORS = 8
 
 #: What :meth:`ForcePart._force_shortcut` returns when a certificate proves the part infeasible.
 _INFEASIBLE = object()
@@ -60,6 +64,7 @@ class ForcePart:
     _sign_data: Any
     dual_method: bool
     _floorless_keep: tuple[np.ndarray, np.ndarray, np.ndarray, dict]
+    stats_bounds: dict[str, int]
 
     if TYPE_CHECKING:  # the kinematic part's and the split step's (SplitStep has them all)
         def _phase1(self, p: QPProblem) -> str: ...
@@ -122,6 +127,168 @@ class ForcePart:
                 return PartSolution("failed" if path == "failed" else "infeasible", math.inf, None, None, path)
         self.stats[path] += 1
         return self._force_solution(roles, dirs, res, path, wkey)
+
+    def surface_above(self, i: int, prunes: Callable[[float], bool], start: float = 0.0) -> bool:
+        r"""Whether a lower bound of the force part's value over every assignment in which contact ``i``
+        slides loaded (whatever its slip direction and the other contacts' roles) passes ``prunes``, a test
+        that passes for a value when it passes for a smaller one.
+
+        A loaded sliding contact's force lies on the friction cone's surface,
+        :math:`F_{t,i} = -\mu F_{n,i} d_i` (eq. 23), which the relaxation (force anywhere in the
+        circumscribed pyramid) forgets: when the relaxed optimum holds contact ``i`` well inside its cone,
+        every slip direction of it costs more than the relaxation says, and the relaxed bound prunes
+        nothing. Cut the circle of tangential-force directions into :data:`SURFACE_SECTORS` sectors of
+        half-width :math:`h = \pi / K` about unit vectors :math:`u_s`; the cone's surface over a sector lies
+        in the convex set
+
+        .. math:: \{F_i \in P_{out} : u_s^T F_{t,i} \ge \mu \cos h\, F_{n,i}\}
+
+        (a point of the surface at angle :math:`\phi` has :math:`u_s^T F_{t,i} = \mu F_{n,i}\cos(\phi - s)`),
+        so the force QP with contact ``i`` in that set and every other contact in the circumscribed pyramid
+        :math:`P_{out}` (which holds the inner pyramid, the cone, its edges and zero: every other role)
+        bounds every assignment whose contact ``i`` slides in that sector, and the smallest of the :math:`K`
+        sector QPs bounds them all. :math:`P_{out}` is here the 8-facet circumscribed pyramid (any
+        circumscribed one is valid; fewer facets, faster QPs). The QPs are small and dense (the forces, the
+        equilibrium, the facets, the force rows); DAQP solves them, and each value is lowered by ``1e-9``
+        of itself (DAQP's optimality is to 1e-12). A sector that DAQP does not solve to optimality
+        (infeasible included) fails the test: the bound is then unknown. Its infeasibility is not certified
+        here: on the paper's task, where unloading any contact or sliding the lower finger is infeasible,
+        certificates for the sectors (non-negative least squares on the edge form) cost more than the
+        per-assignment certificates they would replace; the bound rests instead
+        (:meth:`handplan.step.selection.ModeSelector._surface_schedule`).
+
+        The sectors are solved lazily, once a step each, from the one holding the angle ``start`` [rad]
+        (the direction of the contact's tangential force in the relaxation at hand, where the smallest
+        usually is): the first sector whose value fails ``prunes`` answers ``False``, so a contact whose
+        bound is weak costs one small QP a step."""
+        key = ("surface", i)
+        memo = self._fstep.get(key)
+        if memo is None:
+            memo = self._fstep[key] = {}
+        low = memo.get("min")
+        if low is not None:
+            return prunes(low)
+        first = memo.get("first")
+        if first is not None and not prunes(first):
+            return False  # the sector asked first this step already fails
+        order = memo.get("order")
+        if order is None:
+            K = SURFACE_SECTORS
+            s0 = int(math.floor((start % (2 * math.pi)) / (2 * math.pi / K))) % K
+            order = [s0]
+            for j in range(1, K // 2 + 1):
+                order += [(s0 + j) % K, (s0 - j) % K]
+            order = memo["order"] = list(dict.fromkeys(order))
+        for sec in order:
+            v = memo.get(sec)
+            if v is None:
+                v = memo[sec] = self._surface_sector(i, sec)
+                if "first" not in memo:
+                    memo["first"] = v
+            if not prunes(v):
+                return False
+        memo["min"] = min(memo[sec] for sec in order)
+        return True
+
+    def surface_bound(self, i: int) -> float:
+        """The whole bound of :meth:`surface_above` for contact ``i`` (every sector solved): a lower bound
+        of the force part's value [-] over every assignment in which contact ``i`` slides loaded
+        (``-inf`` when unknown)."""
+        self.surface_above(i, lambda v: True)
+        return float(self._fstep[("surface", i)]["min"])
+
+    def zero_bound(self, j: int) -> float:
+        """The bound of :meth:`zero_above` for contact ``j``: a lower bound of the force part's value [-]
+        over every assignment in which contact ``j`` carries no force (``-inf`` when unknown)."""
+        self.zero_above(j, lambda v: True)
+        return float(self._fstep[("zero", j)])
+
+    def zero_above(self, j: int, prunes: Callable[[float], bool]) -> bool:
+        r"""Whether a lower bound of the force part's value over every assignment in which contact ``j``
+        carries no force (unloaded) passes ``prunes`` (a test that passes for a value when it passes for a
+        smaller one): the force QP with :math:`F_j = 0` and every other contact in the 8-facet circumscribed
+        pyramid (which holds every other role's force), solved by DAQP once a step, its value lowered by
+        ``1e-9`` of itself; unknown (the test fails) when DAQP does not solve it to optimality. A contact
+        that carries much of the load (a finger below the object) makes every assignment that unloads it
+        cost far more than the relaxation says."""
+        key = ("zero", j)
+        v = self._fstep.get(key)
+        if v is None:
+            v = self._fstep[key] = self._zero_value(j)
+        return prunes(v)
+
+    def _zero_value(self, j: int) -> float:
+        import daqp
+
+        if self.sq.mu <= 0:
+            return -math.inf
+        H, g, A, bu, bl, sense = self._bound_base()
+        zb = self._fstep.get("zero_base")
+        if zb is None:  # the same rows, the sector's row replaced by three equalities F_j = 0
+            m = A.shape[0] - 1
+            Az = np.zeros((m + 3, A.shape[1]))
+            Az[:m] = A[:m]
+            zb = self._fstep["zero_base"] = (Az, np.r_[bu[:m], np.zeros(3)], np.r_[bl[:m], np.zeros(3)],
+                                             np.r_[sense[:m], np.full(3, 5, dtype=np.intc)].astype(np.intc))
+        Az, buz, blz, sz = zb
+        Az[-3:] = 0.0
+        Az[-3:, 3 * j:3 * j + 3] = np.eye(3)
+        x, _, flag, _ = daqp.solve(H, g, Az, buz, blz, sz, primal_tol=1e-12, dual_tol=1e-12)
+        if flag != 1:
+            self.stats_bounds["unsolved"] += 1
+            return -math.inf
+        self.stats_bounds["solved"] += 1
+        val = float(0.5 * x @ (H @ x) + g @ x + self.cf)
+        return val - 1e-9 * abs(val)
+
+    def _bound_base(self) -> tuple:
+        """The data of the contact bounds' QPs this step (:meth:`surface_above`, :meth:`zero_above`): the
+        force objective; the equilibrium (equalities), every contact's 8 facet rows of the circumscribed
+        pyramid, the force rows, and a last row for a sector (set by :meth:`_surface_sector`)."""
+        base = self._fstep.get("bound_base")
+        if base is None:
+            st = self.prep.state
+            k, mu = st.k, self.sq.mu
+            N = facet_normals(pyramid_edges(mu, 8, outer=True))
+            nf = N.shape[0]
+            mc = self.Cf.shape[0]
+            A = np.zeros((6 + k * nf + mc + 1, 3 * k))
+            A[:6] = self.Wstack
+            for j in range(k):
+                A[6 + j * nf:6 + (j + 1) * nf, 3 * j:3 * j + 3] = N
+            bu = np.full(A.shape[0], 1e30)
+            bl = np.zeros(A.shape[0])
+            bu[:6] = bl[:6] = st.wrench
+            if mc:
+                A[6 + k * nf:6 + k * nf + mc] = self.Cf
+                bu[6 + k * nf:6 + k * nf + mc] = np.minimum(self.uf, 1e30)
+                bl[6 + k * nf:6 + k * nf + mc] = np.maximum(self.lf, -1e30)
+            sense = np.zeros(A.shape[0], dtype=np.intc)
+            sense[:6] = 5  # equalities
+            base = self._fstep["bound_base"] = (np.ascontiguousarray(self.Hf), np.ascontiguousarray(self.gf), A,
+                                                bu, bl, sense)
+        return base
+
+    def _surface_sector(self, i: int, sec: int) -> float:
+        """The bound of :meth:`surface_above` over sector ``sec`` of contact ``i`` (``-inf`` when DAQP does
+        not solve it to optimality, or without friction)."""
+        import daqp
+
+        mu = self.sq.mu
+        if mu <= 0:
+            return -math.inf
+        H, g, A, bu, bl, sense = self._bound_base()
+        h = math.pi / SURFACE_SECTORS
+        m = (2 * sec + 1) * h
+        A[-1] = 0.0
+        A[-1, 3 * i:3 * i + 3] = (math.cos(m), math.sin(m), -mu * math.cos(h))
+        x, _, flag, _ = daqp.solve(H, g, A, bu, bl, sense, primal_tol=1e-12, dual_tol=1e-12)
+        if flag != 1:
+            self.stats_bounds["unsolved"] += 1
+            return -math.inf
+        self.stats_bounds["solved"] += 1
+        val = float(0.5 * x @ (H @ x) + g @ x + self.cf)
+        return val - 1e-9 * abs(val)
 
     def _force_step(self, roles: tuple) -> tuple:
         """``(pyramid kinds, ray flags, sliding flags, aux, floorless)`` of force roles this step (see

@@ -92,7 +92,7 @@ def finger_hand(layout, folder: str | Path | None = None) -> tuple[HandModel, np
 
 
 def contact_planner(k: int, objective: str = "min-joint-velocity", modes: str = "general",
-                    enumerate_max: int = 4, solver="proxsuite", steps: int = STEPS,
+                    enumerate_max: int = 5, solver="proxsuite", steps: int = STEPS,
                     force_min: float = FORCE_MIN) -> Planner:
     """The paper's task (object, motion, limits, settings of :func:`handplan.paper.paper_planner`) with
     the ``k``-finger hand of :data:`LAYOUTS` (``k = 3`` is the paper's hand, built the same way)."""

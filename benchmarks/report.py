@@ -235,17 +235,21 @@ def _verdict(results) -> list:
     sc = {(d["contacts"], d["method"]): d for d in results.get("scaling_summary") or []}
     if (3, "full enumeration") in sc and (5, "full enumeration") in sc:
         t3 = sc[(3, "full enumeration")]["median_time"]
-        cells = [f"full enumeration {sc[(5, 'full enumeration')]['median_time'] / t3:.3g}x "
+        em = results["env"].get("core", {}).get("enumerate_max", 5)
+        full = sc[(5, "full enumeration")]["median_time"] / t3
+        tag_full = f" (the default: enumerate_max = {em})" if em >= 5 else ""
+        tag_local = f" (the default beyond enumerate_max = {em})" if em < 5 else ""
+        cells = [f"full enumeration{tag_full} {full:.3g}x "
                  f"({_ms(sc[(5, 'full enumeration')]['median_time'])} against {_ms(t3)} ms)"]
-        ratios = [sc[(5, "full enumeration")]["median_time"] / t3]
+        default = full  # the ratio of the method the planner uses by default on five contacts
         if (5, "local search") in sc:
-            ratios.append(sc[(5, "local search")]["median_time"] / t3)
-            cells.append(f"local search (the default beyond enumerate_max = "
-                         f"{results['env'].get('core', {}).get('enumerate_max', 4)} contacts) {ratios[-1]:.3g}x "
-                         f"({_ms(sc[(5, 'local search')]['median_time'])} ms)")
+            local = sc[(5, "local search")]["median_time"] / t3
+            cells.append(f"local search{tag_local} "
+                         f"{local:.3g}x ({_ms(sc[(5, 'local search')]['median_time'])} ms)")
+            default = full if em >= 5 else local
         rows.append([f"5 contacts at most {TARGET_CONTACTS:g}x the 3-contact step (medians, first "
-                     f"{results['config'].scaling_steps} steps, against 3-contact full enumeration)", "; ".join(cells),
-                     _mark(min(ratios) <= TARGET_CONTACTS)])
+                     f"{results['config'].scaling_steps} steps, against 3-contact full enumeration; the verdict on "
+                     f"the default method)", "; ".join(cells), _mark(default <= TARGET_CONTACTS)])
     return rows
 
 
@@ -799,7 +803,7 @@ def markdown(results, figs: dict, figprefix: str) -> str:
              "falls back to ProxSuite dense at eps_abs 1e-10, DAQP and the phase-1 QP, a force part to a Farkas "
              f"certificate, DAQP and the phase-1 QP; {core.get('facets', 8)} pyramid facets for rolling "
              f"contacts, {core.get('relaxed_facets', 64)} for the relaxation's circumscribed pyramid; enumeration up "
-             f"to {core.get('enumerate_max', 4)} contacts; slip directions by a scan of {core.get('scan', 8)} angles "
+             f"to {core.get('enumerate_max', 5)} contacts; slip directions by a scan of {core.get('scan', 8)} angles "
              f"and up to {core.get('newton_iterations', 12)} Newton steps; ties within {core.get('tie_tol', 1e-6):g} "
              "relative); the paper's task of `handplan.paper` (mu 0.5, normal force 0-20 N, dt 5 ms); "
              f"{cfg.steps} steps per preset. NLP: SLSQP `ftol` 1e-10, at most 100 iterations; IPOPT `tol` 1e-8, at "

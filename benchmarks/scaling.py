@@ -6,8 +6,8 @@ enumeration (``enumerate_max = k``); at every step the same prepared step is als
 search selector (``ModeSelector(enumerate_max=0)``) and to an all-rolling selector, each with its own
 StepQP and step core (so working sets, warm starts and cached certificates do not mix), timed apart.
 Problem I times (prepare + mode selection) are compared; the NLP (combined form, warm-started) is
-solved on the recorded states after the run. The planner's default, ``enumerate_max = 4``, is full
-enumeration up to 4 contacts and the local search beyond.
+solved on the recorded states after the run. The planner's default, ``enumerate_max = 5``, is full
+enumeration up to 5 contacts and the local search beyond.
 """
 
 from __future__ import annotations

@@ -451,7 +451,7 @@ def _states(planner, steps):
 
 @pytest.mark.slow  # brute force: every mode assignment, checked at many steps
 def test_four_contacts_enumerate_exactly(monkeypatch):
-    """The Allegro cylinder in general mode: with four contacts the default selector (enumerate_max = 4)
+    """The Allegro cylinder in general mode: with four contacts the default selector (enumerate_max = 5)
     runs the branch and bound, not the local search; it bounds every one of the 15 sliding sets, and
     its answer is the best of all 16 assignments solved one by one without pruning (each with the same
     slip-direction search, started from the same directions)."""
@@ -463,7 +463,7 @@ def test_four_contacts_enumerate_exactly(monkeypatch):
     sc, _ = load_scenario(EXAMPLES / "allegro_cylinder.toml", {"planner.modes": "general"})
     planner = build_planner(sc)
     sel_ = planner.selector
-    assert sel_.enumerate_max == 4 and len(planner.hand.fingertips) == 4
+    assert sel_.enumerate_max == 5 and len(planner.hand.fingertips) == 4
 
     def no_local_search(*a, **k):
         raise AssertionError("four contacts must be enumerated")
@@ -501,12 +501,12 @@ def test_four_contacts_enumerate_exactly(monkeypatch):
 
 @pytest.mark.slow  # brute force: all 2^6 mode assignments at many steps
 def test_six_contacts_local_search_against_full_enumeration(ring_urdf, tmp_path):
-    """Six fingers around a sphere: the default selector (enumerate_max = 4) searches locally; full
+    """Six fingers around a sphere: the default selector (enumerate_max = 5) searches locally; full
     enumeration (enumerate_max = 6) is a lower bound on the same states. Measured: within 0.3 %
     (the local search stops at one sliding finger while all six sliding is 0.27 % better in the first
     steps), equal afterwards, with 3-6 times fewer QPs."""
     planner = build_planner(scenario_for_ring(ring_urdf), base_dir=tmp_path)
-    assert planner.selector.enumerate_max == 4
+    assert planner.selector.enumerate_max == 5
     full = ModeSelector(planner.step_qp, "general", enumerate_max=6)
     gaps, counts = [], []
     for step, prep in enumerate(_states(planner, 5)):

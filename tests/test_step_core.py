@@ -688,7 +688,8 @@ def _bound_states():
 
 def test_contact_bounds_are_below_every_assignment_they_bound():
     """A loaded contact's surface bound is at most the force part of every assignment that slides it (a
-    dense scan of its direction, the other contacts in random roles and directions), and an unloaded
+    dense scan of its direction, the other contacts in random roles of exact assignments and random
+    directions), and an unloaded
     contact's zero bound at most that of every assignment that unloads it; both solved by Clarabel on the
     facet form, not by the bounds' DAQP (an unknown bound, ``-inf``, holds trivially). On the five-contact
     hand the lower fingers' bounds are above the relaxation's force part (the bound prunes there)."""
@@ -706,7 +707,8 @@ def test_contact_bounds_are_below_every_assignment_they_bound():
                 assert math.isfinite(sb) and math.isfinite(zb)  # DAQP solves every one of them here
             above += sb > relaxed.value * (1 + 1e-3)
             for th in np.linspace(0, 2 * math.pi, 48, endpoint=False):
-                roles = tuple(F_SLIDE if j == i else int(rng.choice([F_IN, F_OUT, F_SLIDE, F_ZERO])) for j in range(k))
+                # the roles of exact assignments (the relaxation's 64-facet pyramid is no variant's)
+                roles = tuple(F_SLIDE if j == i else int(rng.choice([F_IN, F_SLIDE, F_ZERO])) for j in range(k))
                 a = rng.uniform(0, 2 * math.pi, k)
                 a[i] = th
                 dirs = np.column_stack((np.cos(a), np.sin(a)))

@@ -99,7 +99,7 @@ class PlannerSettings:
     mu: float = 0.5
     facets: int = 8
     modes: str = "general"
-    enumerate_max: int = 4
+    enumerate_max: int = 5
     gap_gain: float = 1.0
     contact_tolerance: float = 1e-4
     gravity: Sequence[float] = (0.0, 0.0, -9.81)

@@ -133,7 +133,7 @@ class PlannerSection(_Section):
     modes: str = "general"
     solver: str = "proxsuite"
     gap_gain: float = 1.0
-    enumerate_max: int = 4
+    enumerate_max: int = 5
     gravity: list[float] = field(default_factory=lambda: [0.0, 0.0, -9.81])
 
 

@@ -104,7 +104,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "solver": ("str", "proxsuite",
                    "proxsuite, or a qpsolvers solver (daqp, quadprog, osqp, clarabel, piqp, highs)"),
         "gap_gain": ("float", 1.0, "share of the measured gap closed per step (0 to 1)"),
-        "enumerate_max": ("int", 4, "largest number of contacts for exhaustive mode enumeration"),
+        "enumerate_max": ("int", 5, "largest number of contacts for exhaustive mode enumeration"),
         "gravity": ("vec3", [0.0, 0.0, -9.81], "gravity [m/s^2] (palm frame)"),
     },
     "gait": {

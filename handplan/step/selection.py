@@ -34,9 +34,9 @@ them keeps the result of full enumeration:
 - per-contact bounds, once a step each: the relaxation's kinematic part plus the force part's bound of a
   loaded contact whose force is on its cone's surface (:meth:`SplitStep.surface_above`) or of an unloaded
   contact carrying no force (:meth:`SplitStep.zero_above`). The relaxation forgets both; for a finger
-  that carries much of the load they are far above it. A set whose every variant must load or unload such
-  a contact is skipped whole. A contact whose bound pruned nothing in a step rests for a few steps (only
-  the time depends on that);
+  that carries much of the load they are far above it. A set holding such a contact is skipped whole
+  (each variant loads or unloads it, and zero force lies in every sector of the surface bound). A bound
+  that pruned nothing in a step rests for a few steps; within a step only the time depends on that;
 - a contact with a force floor (a force row excluding zero on it alone) makes every variant that unloads
   it infeasible, without a QP.
 
@@ -162,7 +162,7 @@ class ModeSelector:
         ParameterError: For a mode set not in :data:`MODE_SETS` or ``enumerate_max`` not an integer >= 0.
     """
 
-    def __init__(self, step_qp: StepQP, modes: str = "general", enumerate_max: int = 4, tie_tol: float = 1e-6,
+    def __init__(self, step_qp: StepQP, modes: str = "general", enumerate_max: int = 5, tie_tol: float = 1e-6,
                  bound_tol: float = 1e-9, scan: int = 8, newton_iterations: int = 12,
                  refine_width: float = math.pi / 4, refine_iterations: int = 6, split: bool = True):
         if modes not in MODE_SETS:
@@ -296,9 +296,11 @@ class ModeSelector:
         Each round's neighbours (the current sliding set with one contact flipped) are bounded first, their
         relaxations solved in one compiled call, and then visited in increasing bound, so that the best
         neighbour found so far skips every neighbour whose bound cannot beat it. The winner does not depend
-        on the order (:func:`_better` orders objectives, then fewer slides, then the assignment), and a
-        neighbour met again in a later round keeps its earlier answer: the incumbent only improves, so what
-        it skipped then it would skip now."""
+        on the order (:func:`_better` orders objectives, then fewer slides, then the assignment) up to ties
+        within ``tie_tol``, which are not transitive (three objectives within 1.6e-6 of each other can rank
+        differently in another order). A neighbour met again in a later round keeps its earlier answer
+        (the incumbent only improves, so what it skipped then it would skip now, ties aside) rather than
+        being searched again from the directions found since."""
         k = self._prep.state.k
         roll = (ROLL,) * k
         relaxed: dict = {}  # sliding set -> its relaxation (this step)
@@ -353,7 +355,7 @@ class ModeSelector:
         # contacts of S with a force floor: a variant that unloads one is infeasible (no QP needed)
         floored = self.split.floored() if self._split_now else frozenset()
         bounded = self._split_now and not self._resting.issuperset(S)  # a contact bound of S is asked
-        if bounded and self._set_prunes(S, rel, incumbent, floored):
+        if bounded and self._set_prunes(S, rel, incumbent):
             return None
         for nl in range(len(S) + 1):
             for L in itertools.combinations(S, nl):
@@ -412,16 +414,15 @@ class ModeSelector:
                 return True
         return False
 
-    def _set_prunes(self, S: tuple, rel: StepSolution, ref: StepSolution | None, floored: frozenset) -> bool:
-        """Whether the contact bounds of :meth:`_contact_prunes` prove that no variant of ``S`` can beat
-        ``ref``: each variant loads or unloads each contact ``c`` of ``S``, so every one is bounded by the
-        relaxation's kinematic part plus the smaller of ``c``'s two bounds (its surface bound alone when a
-        force floor forbids unloading it), for any ``c``."""
+    def _set_prunes(self, S: tuple, rel: StepSolution, ref: StepSolution | None) -> bool:
+        """Whether the surface bound of :meth:`_contact_prunes` proves that no variant of ``S`` can beat
+        ``ref``: each variant loads or unloads each contact ``c`` of ``S``, and an unloaded ``c``'s zero
+        force is in every sector's set of :meth:`SplitStep.surface_above`, so the relaxation's kinematic
+        part plus ``c``'s surface bound bounds every variant, for any ``c``."""
         kin = _kinematic_value(rel)
         if ref is None or ref.status != "solved" or kin is None:
             return False
-        wait = self._surface_wait
-        cs = [c for c in S if ("surface", c) not in wait and (c in floored or ("zero", c) not in wait)]
+        cs = [c for c in S if ("surface", c) not in self._surface_wait]
         if not cs:
             return False
         k = self._prep.state.k
@@ -433,14 +434,8 @@ class ModeSelector:
         for c in cs:
             ft = rel.force[c, :2] if rel.force is not None else np.zeros(2)
             self._surface_asked.add(("surface", c))
-            if not self.split.surface_above(c, prunes, math.atan2(ft[1], ft[0])):
-                continue
-            self._surface_used.add(("surface", c))
-            if c in floored:
-                return True
-            self._surface_asked.add(("zero", c))
-            if self.split.zero_above(c, prunes):
-                self._surface_used.add(("zero", c))
+            if self.split.surface_above(c, prunes, math.atan2(ft[1], ft[0])):
+                self._surface_used.add(("surface", c))
                 return True
         return False
 

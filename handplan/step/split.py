@@ -113,7 +113,8 @@ class SplitStep(KinematicPart, ForcePart):
         self.dual_method = True
         self.stats = {"shortcut": 0, "proxsuite": 0, "dual": 0, "daqp": 0, "nearest": 0, "certificate": 0,
                       "phase1": 0, "failed": 0}
-        #: The QPs of :meth:`surface_bound` (bounds, not parts of an assignment), solved or not
+        #: The QPs of the contact bounds (:meth:`surface_above` sectors and :meth:`zero_above`; bounds, not
+        #: parts of an assignment), solved to optimality by DAQP or not
         self.stats_bounds = {"solved": 0, "unsolved": 0}
         self.prep = None  # type: ignore[assignment]  # a Prepared once begin() ran; the parts run after it
         #: ``on_part(record)`` after each part QP solved (benchmarks): ``kind``, ``roles``, ``qp``
@@ -182,7 +183,9 @@ class SplitStep(KinematicPart, ForcePart):
         self.cache_kin: dict = {}
         self.cache_force: dict = {}
         # this step's force data: force roles -> (pyramid kinds, ray flags, sliding flags, floorless); ("off",
-        # held contacts) -> the range certificate's verdict; "scale" -> its scale; "floor" -> _has_floor
+        # held contacts) -> the range certificate's verdict; "scale" -> its scale; "floor" -> _has_floor;
+        # "floored" -> floored(); the contact bounds: "bound_base", "zero_base" (their QPs' data),
+        # ("surface", i) -> its sectors' values, ("zero", j) -> its value
         self._fstep: dict = {}
         self._kin_data: dict = {}
         self._sign_data = None
@@ -330,7 +333,7 @@ class SplitStep(KinematicPart, ForcePart):
     def variant_bound(self, modes: Sequence[int]) -> float:
         """A lower bound of every slip direction of an assignment with loaded (``SLIDE``) and unloaded
         contacts: free slip on both, the loaded contacts' forces in the circumscribed pyramid, none on the
-        unloaded ones (``inf`` when even that is infeasible)."""
+        unloaded ones (``inf`` when even that is infeasible, ``-inf`` when a part failed: no bound)."""
         fr = tuple(F_OUT if m == SLIDE else _FORCE_ROLE[m] for m in modes)
         if UNLOADED in modes and self.on_part is None and fr not in self.cache_force and not self._has_floor():
             # the range certificate first, as the force part asks it (after the floor, which no force row
@@ -342,10 +345,12 @@ class SplitStep(KinematicPart, ForcePart):
         kr = tuple(K_FREE if m in (SLIDE, UNLOADED, RELAXED) else _KIN_ROLE[m] for m in modes)
         z = np.zeros((len(modes), 2))
         fs = self.force(fr, z)
-        if fs.status != "solved":
-            return math.inf
+        if fs.status != "solved":  # infeasible bounds nothing; a failed part proves nothing
+            return math.inf if fs.status == "infeasible" else -math.inf
         ks = self.kinematic(kr, z)
-        return ks.value + fs.value + self.prep.offset if ks.status == "solved" else math.inf
+        if ks.status != "solved":
+            return math.inf if ks.status == "infeasible" else -math.inf
+        return ks.value + fs.value + self.prep.offset
 
     def floored(self) -> frozenset:
         """The contacts that cannot carry zero force this step: a force row that excludes zero (a force

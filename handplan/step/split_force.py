@@ -24,8 +24,11 @@ from handplan.step.split_parts import _BIG, PartSolution, _unit_rows
 if TYPE_CHECKING:
     from handplan.step.joint_qp import Prepared, StepQP
 
-#: Sectors of slip directions in :meth:`ForcePart.surface_bound`.
+#: Sectors of tangential-force directions (opposite to the slip) in :meth:`ForcePart.surface_above`.
 SURFACE_SECTORS = 8
+
+#: Facets of the circumscribed pyramid of every other contact in the contact bounds' QPs.
+BOUND_FACETS = 8
 
 #: What :meth:`ForcePart._force_shortcut` returns when a certificate proves the part infeasible.
 _INFEASIBLE = object()
@@ -145,7 +148,8 @@ class ForcePart:
 
         (a point of the surface at angle :math:`\phi` has :math:`u_s^T F_{t,i} = \mu F_{n,i}\cos(\phi - s)`),
         so the force QP with contact ``i`` in that set and every other contact in the circumscribed pyramid
-        :math:`P_{out}` (which holds the inner pyramid, the cone, its edges and zero: every other role)
+        :math:`P_{out}` (which holds the inner pyramid, the cone, its edges and zero: every role of an exact
+        assignment; not the relaxation's 64-facet pyramid, which no variant has)
         bounds every assignment whose contact ``i`` slides in that sector, and the smallest of the :math:`K`
         sector QPs bounds them all. :math:`P_{out}` is here the 8-facet circumscribed pyramid (any
         circumscribed one is valid; fewer facets, faster QPs). The QPs are small and dense (the forces, the
@@ -207,7 +211,8 @@ class ForcePart:
         r"""Whether a lower bound of the force part's value over every assignment in which contact ``j``
         carries no force (unloaded) passes ``prunes`` (a test that passes for a value when it passes for a
         smaller one): the force QP with :math:`F_j = 0` and every other contact in the 8-facet circumscribed
-        pyramid (which holds every other role's force), solved by DAQP once a step, its value lowered by
+        pyramid (which holds every role's force in an exact assignment), solved by DAQP once a step, its
+        value lowered by
         ``1e-9`` of itself; unknown (the test fails) when DAQP does not solve it to optimality. A contact
         that carries much of the load (a finger below the object) makes every assignment that unloads it
         cost far more than the relaxation says."""
@@ -233,6 +238,10 @@ class ForcePart:
         Az, buz, blz, sz = zb
         Az[-3:] = 0.0
         Az[-3:, 3 * j:3 * j + 3] = np.eye(3)
+        # contact j's facet rows add nothing to F_j = 0 but degeneracy: free them (the others' are >= 0)
+        k, nf = self.prep.state.k, BOUND_FACETS
+        blz[6:6 + k * nf] = 0.0
+        blz[6 + j * nf:6 + (j + 1) * nf] = -1e30
         x, _, flag, _ = daqp.solve(H, g, Az, buz, blz, sz, primal_tol=1e-12, dual_tol=1e-12)
         if flag != 1:
             self.stats_bounds["unsolved"] += 1
@@ -249,7 +258,7 @@ class ForcePart:
         if base is None:
             st = self.prep.state
             k, mu = st.k, self.sq.mu
-            N = facet_normals(pyramid_edges(mu, 8, outer=True))
+            N = facet_normals(pyramid_edges(mu, BOUND_FACETS, outer=True))
             nf = N.shape[0]
             mc = self.Cf.shape[0]
             A = np.zeros((6 + k * nf + mc + 1, 3 * k))

@@ -220,11 +220,12 @@ class ModeSelector:
         self._split_now = self.use_split and proxsuite and self.qp.elastic_rho >= 0 and self._separable(prep)
         if self._split_now:
             self.split.begin(prep)
-            self._surface_schedule()
         if self.modes != "general":
             m = ROLL if self.modes == "rolling" else PURE_ROLL
             sol = self._exact((m,) * k, None)
             return Selection(sol, self._count, self._cands, None if sol.status == "solved" else sol)
+        if self._split_now:
+            self._surface_schedule()
         if self._split_now and k <= self.enumerate_max:
             # all-rolling and every sliding set's relaxation depend on no slip angle: one compiled call
             sets = [S for r in range(1, k + 1) for S in itertools.combinations(range(k), r)]

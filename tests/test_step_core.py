@@ -691,10 +691,13 @@ def test_contact_bounds_are_below_every_assignment_they_bound():
     dense scan of its direction, the other contacts in random roles of exact assignments and random
     directions), and an unloaded
     contact's zero bound at most that of every assignment that unloads it; both solved by Clarabel on the
-    facet form, not by the bounds' DAQP (an unknown bound, ``-inf``, holds trivially). On the five-contact
-    hand the lower fingers' bounds are above the relaxation's force part (the bound prunes there)."""
+    facet form, not by the bounds' DAQP (an unknown bound, ``-inf``, holds trivially; an infinite one, a
+    Farkas vector's verdict, must meet no feasible assignment). On the five-contact hand the lower fingers'
+    bounds are above the relaxation's force part (the bound prunes there)."""
+    from handplan.step import _kernels
+
     rng = np.random.default_rng(11)
-    above = 0
+    above = infinite = 0
     for pl, st in _bound_states():
         sp = SplitStep(pl.step_qp)
         sp.begin(pl.step_qp.prepare(st))
@@ -705,6 +708,7 @@ def test_contact_bounds_are_below_every_assignment_they_bound():
             sb, zb = sp.surface_bound(i), sp.zero_bound(i)
             if st.k == 5:
                 assert math.isfinite(sb) and math.isfinite(zb)  # DAQP solves every one of them here
+            infinite += (sb == math.inf) + (zb == math.inf)
             above += sb > relaxed.value * (1 + 1e-3)
             for th in np.linspace(0, 2 * math.pi, 48, endpoint=False):
                 # the roles of exact assignments (the relaxation's 64-facet pyramid is no variant's)
@@ -720,4 +724,14 @@ def test_contact_bounds_are_below_every_assignment_they_bound():
                     value = 0.5 * x @ p.H @ x + p.g @ x
                     bound = sb if ro[i] == F_SLIDE else zb
                     assert bound <= value + 1e-7 * max(1.0, abs(value)), (i, ro, bound, value)
+        # the compiled check of the Farkas vectors equals NumPy's
+        kern = _kernels.get("bound_cert_low")
+        for (key, _k, _mu), (Y, _) in sp._bound_Y.items():
+            y = sp._bound_certs.get(key)
+            if y is not None and kern is not None:
+                ref = min(0.0, float((Y.T @ (sp.Wstack.T @ y)).min(initial=0.0)))
+                assert abs(kern(sp.Wstack, Y, y) - ref) <= 1e-12 * max(1.0, abs(ref))
     assert above >= 2  # at least the five-contact hand's two lower fingers
+    # on the paper's task unloading a finger, or sliding the lower one, is infeasible: certified (then every
+    # assignment tried above that unloads or slides it was infeasible for Clarabel too)
+    assert infinite >= 3

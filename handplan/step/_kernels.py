@@ -2337,6 +2337,27 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
 _compiled: dict = {}
 
 #: Helpers compiled into their callers (Numba IR inlining) instead of as functions of their own.
+def _bound_cert_low(W, Y, y):
+    """``min(0, min_c (Y^T W^T y)_c)``: the smallest value of a wrench-space vector ``y`` on the edges (the
+    columns of ``Y``) of a contact bound's QP in edge form (:meth:`handplan.step.split_force.ForcePart.
+    _certified`), ``W`` the equilibrium (6, 3k)."""
+    n3 = W.shape[1]
+    M = np.zeros(n3)
+    for r in range(n3):
+        acc = 0.0
+        for q in range(W.shape[0]):
+            acc += W[q, r] * y[q]
+        M[r] = acc
+    low = 0.0
+    for c in range(Y.shape[1]):
+        acc = 0.0
+        for r in range(n3):
+            acc += Y[r, c] * M[r]
+        if acc < low:
+            low = acc
+    return low
+
+
 _INLINED = frozenset(("_eval_memo",))
 
 _announced = False
@@ -2370,7 +2391,7 @@ def _numba_wanted() -> bool:
 def get(name: str) -> Callable | None:
     """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"wrench_cert"``, ``"active_set"``,
     ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"projector"``, ``"search"``, ``"eval_batch"``,
-    ``"kin_common"``, ``"begin_data"``), or ``None`` without Numba."""
+    ``"kin_common"``, ``"begin_data"``, ``"bound_cert_low"``), or ``None`` without Numba."""
     if name in _compiled:
         return _compiled[name]
     fn = None

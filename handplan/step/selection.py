@@ -33,8 +33,9 @@ them keeps the result of full enumeration:
   circumscribed pyramid (:meth:`SplitStep.variant_bound`);
 - per-contact bounds, once a step each: the relaxation's kinematic part plus the force part's bound of a
   loaded contact whose force is on its cone's surface (:meth:`SplitStep.surface_above`) or of an unloaded
-  contact carrying no force (:meth:`SplitStep.zero_above`). The relaxation forgets both; for a finger
-  that carries much of the load they are far above it. A set holding such a contact is skipped whole
+  contact carrying no force (:meth:`SplitStep.zero_above`), infinite when a Farkas vector proves it
+  infeasible. The relaxation forgets both; for a finger that carries much of the load they are far above
+  it. A set holding such a contact is skipped whole
   (each variant loads or unloads it, and zero force lies in every sector of the surface bound). A bound
   that pruned nothing in a step rests for a few steps; within a step only the time depends on that;
 - a contact with a force floor (a force row excluding zero on it alone) makes every variant that unloads

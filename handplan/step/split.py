@@ -100,6 +100,8 @@ class SplitStep(KinematicPart, ForcePart):
         self._ws: dict = {}  # (part, key) -> (rows, bounds) working set
         self._prox: dict = {}  # (part, key, dims) -> proxqp object
         self._farkas: dict = {}  # force key -> Farkas vector
+        self._bound_certs: dict = {}  # a contact bound's QP -> its Farkas vector (ForcePart._certified)
+        self._bound_Y: dict = {}  # (a contact bound's QP, k, mu) -> its edge form (ForcePart._bound_edges)
         self._force_static: dict = {}  # force roles -> (pyramid kinds, ray flags, sliding flags)
         self._static_last: tuple | None = None  # (objective and rows, what begin() takes from them alone)
         self._roles: dict = {}  # modes -> (kinematic roles, force roles, sliding, unloaded contacts)
@@ -115,7 +117,7 @@ class SplitStep(KinematicPart, ForcePart):
                       "phase1": 0, "failed": 0}
         #: The QPs of the contact bounds (:meth:`surface_above` sectors and :meth:`zero_above`; bounds, not
         #: parts of an assignment), solved to optimality by DAQP or not
-        self.stats_bounds = {"solved": 0, "unsolved": 0}
+        self.stats_bounds = {"solved": 0, "certificate": 0, "unsolved": 0}
         self.prep = None  # type: ignore[assignment]  # a Prepared once begin() ran; the parts run after it
         #: ``on_part(record)`` after each part QP solved (benchmarks): ``kind``, ``roles``, ``qp``
         #: (:class:`handplan.step.backends.QPProblem`; the force QP in :meth:`force_problem` form), ``x``, ``status``,
@@ -127,6 +129,7 @@ class SplitStep(KinematicPart, ForcePart):
         self._ws.clear()
         self._prox.clear()
         self._farkas.clear()
+        self._bound_certs.clear()
 
     # ------------------------------------------------------------------------------------------------
     @staticmethod

@@ -68,6 +68,8 @@ class ForcePart:
     dual_method: bool
     _floorless_keep: tuple[np.ndarray, np.ndarray, np.ndarray, dict]
     stats_bounds: dict[str, int]
+    _bound_certs: dict
+    _bound_Y: dict
 
     if TYPE_CHECKING:  # the kinematic part's and the split step's (SplitStep has them all)
         def _phase1(self, p: QPProblem) -> str: ...
@@ -154,12 +156,11 @@ class ForcePart:
         sector QPs bounds them all. :math:`P_{out}` is here the 8-facet circumscribed pyramid (any
         circumscribed one is valid; fewer facets, faster QPs). The QPs are small and dense (the forces, the
         equilibrium, the facets, the force rows); DAQP solves them, and each value is lowered by ``1e-9``
-        of itself (DAQP's optimality is to 1e-12). A sector that DAQP does not solve to optimality
-        (infeasible included) fails the test: the bound is then unknown. Its infeasibility is not certified
-        here: on the paper's task, where unloading any contact or sliding the lower finger is infeasible,
-        certificates for the sectors (non-negative least squares on the edge form) cost more than the
-        per-assignment certificates they would replace; the bound rests instead
-        (:meth:`handplan.step.selection.ModeSelector._surface_schedule`).
+        of itself (DAQP's optimality is to 1e-12). A sector that DAQP finds infeasible counts as ``inf``
+        only with a Farkas vector (:meth:`_certified`: kept across steps and re-checked first, so that on
+        the paper's task, where unloading any finger or sliding the lower one is infeasible, a step mostly
+        re-checks last step's vectors and calls neither DAQP nor the least squares); a sector DAQP does not
+        solve otherwise, or without a vector, fails the test: the bound is then unknown.
 
         The sectors are solved lazily, once a step each, from the one holding the angle ``start`` [rad]
         (the direction of the contact's tangential force in the relaxation at hand, where the smallest
@@ -227,6 +228,9 @@ class ForcePart:
 
         if self.sq.mu <= 0:
             return -math.inf
+        if ("zero", j) in self._bound_certs:  # as in _surface_sector
+            if self._certified(("zero", j), j, None, fresh=False) or self._certified(("zero", j), j, None, fresh=True):
+                return math.inf
         H, g, A, bu, bl, sense = self._bound_base()
         zb = self._fstep.get("zero_base")
         if zb is None:  # the same rows, the sector's row replaced by three equalities F_j = 0
@@ -244,11 +248,100 @@ class ForcePart:
         blz[6 + j * nf:6 + (j + 1) * nf] = -1e30
         x, _, flag, _ = daqp.solve(H, g, Az, buz, blz, sz, primal_tol=1e-12, dual_tol=1e-12)
         if flag != 1:
+            if flag == -1 and self._certified(("zero", j), j, None, fresh=True):
+                return math.inf
             self.stats_bounds["unsolved"] += 1
             return -math.inf
         self.stats_bounds["solved"] += 1
         val = float(0.5 * x @ (H @ x) + g @ x + self.cf)
         return val - 1e-9 * abs(val)
+
+    def _certified(self, key: tuple, i: int, cut: tuple | None, fresh: bool) -> bool:
+        r"""Whether a Farkas vector proves a contact bound's QP infeasible, so that its bound is ``inf``: the
+        vector kept for ``key`` from an earlier step, re-checked on this step's equilibrium
+        (``fresh=False``), or one found now by non-negative least squares (``fresh=True``, after DAQP found
+        the QP infeasible; kept when it holds).
+
+        In edge form every contact's force is a non-negative combination of its set's edges at unit normal
+        force (:meth:`_bound_edges`): the 8-facet circumscribed pyramid's for the other contacts; for
+        contact ``i``, the vertices of that pyramid's octagon clipped by the sector's half-plane
+        :math:`u^T t \ge c` (``cut = (u_x, u_y, c)``), or none (``cut = None``: zero force). A vector
+        :math:`y` (wrench space) with :math:`y^T w < 0` and :math:`y^T W_j g \ge s` for every edge ``g`` of
+        every contact ``j`` proves :math:`\sum_j W_j F_j = w` impossible when :math:`s \ge 0`, or, when
+        :math:`s < 0` (rounding in a marginal case: the equilibrium missed by some 1e-5 of the wrench), for
+        every total normal force below :math:`y^T w / s`: it then holds when the contacts' normal-force
+        ceilings (force rows on one normal force each) sum to less than half of that. The force rows are
+        otherwise left out (a relaxation), as the objective is."""
+        y = None if fresh else self._bound_certs.get(key)
+        if y is None and not fresh:
+            return False
+        Y, carrying = self._bound_edges(key, i, cut)
+        w = self.prep.state.wrench
+        if y is None:
+            from scipy.optimize import nnls
+
+            A_e = self.Wstack @ Y
+            try:
+                xs, rnorm = nnls(A_e, w, maxiter=50 * max(1, A_e.shape[1]))
+            except Exception:
+                return False
+            if rnorm <= 1e-9 * max(1.0, float(np.abs(w).max())):
+                return False
+            y = A_e @ xs - w
+        yw = float(y @ w)
+        if not yw < -1e-12 * math.sqrt(float(y @ y)) * max(1.0, float(np.abs(w).max())):
+            return False
+        kern = _kernels.get("bound_cert_low")
+        low = float(kern(self.Wstack, Y, y)) if kern is not None else \
+            min(0.0, float((Y.T @ (self.Wstack.T @ y)).min(initial=0.0)))
+        if low < 0.0:
+            caps = self._normal_caps()
+            total = sum(caps[j] for j in carrying)
+            if not (math.isfinite(total) and yw / low > 2.0 * total):
+                return False
+        if fresh:
+            self._bound_certs[key] = y
+        self.stats_bounds["certificate"] += 1
+        return True
+
+    def _bound_edges(self, key: tuple, i: int, cut: tuple | None) -> tuple[np.ndarray, list]:
+        """The edge matrix ``Y`` (3k, m) of a contact bound's QP in edge form (:meth:`_certified`), each column
+        an edge at unit normal force of one contact's set, and the contacts that carry force; kept across
+        steps (it depends on the friction coefficient, the contact count and ``key`` alone)."""
+        k, mu = self.prep.state.k, self.sq.mu
+        got = self._bound_Y.get((key, k, mu))
+        if got is None:
+            E8 = pyramid_edges(mu, BOUND_FACETS, outer=True)
+            blocks = []
+            for j in range(k):
+                if j != i:
+                    blocks.append((j, E8))
+                elif cut is not None:
+                    poly = _clip_polygon(E8[:2].T, cut)
+                    if len(poly):
+                        blocks.append((j, np.vstack((poly.T, np.ones(len(poly))))))
+            Y = np.zeros((3 * k, sum(G.shape[1] for _, G in blocks)))
+            c0 = 0
+            for j, G in blocks:
+                Y[3 * j:3 * j + 3, c0:c0 + G.shape[1]] = G
+                c0 += G.shape[1]
+            got = self._bound_Y[(key, k, mu)] = (Y, [j for j, _ in blocks])
+        return got
+
+    def _normal_caps(self) -> list:
+        """Each contact's normal-force ceiling [N] among this step's force rows (rows on its normal force
+        alone), ``inf`` when it has none."""
+        caps = self._fstep.get("caps")
+        if caps is None:
+            k = self.prep.state.k
+            caps = [math.inf] * k
+            for q in range(self.Cf.shape[0]):
+                nz = np.flatnonzero(self.Cf[q])
+                if len(nz) == 1 and nz[0] % 3 == 2 and self.Cf[q, nz[0]] > 0 and self.uf[q] < _BIG:
+                    j = int(nz[0]) // 3
+                    caps[j] = min(caps[j], float(self.uf[q] / self.Cf[q, nz[0]]))
+            self._fstep["caps"] = caps
+        return caps
 
     def _bound_base(self) -> tuple:
         """The data of the contact bounds' QPs this step (:meth:`surface_above`, :meth:`zero_above`): the
@@ -286,13 +379,20 @@ class ForcePart:
         mu = self.sq.mu
         if mu <= 0:
             return -math.inf
-        H, g, A, bu, bl, sense = self._bound_base()
         h = math.pi / SURFACE_SECTORS
         m = (2 * sec + 1) * h
+        cut = (math.cos(m), math.sin(m), mu * math.cos(h))
+        key = ("surface", i, sec)
+        if key in self._bound_certs:  # infeasible at an earlier step: most likely still (then no DAQP)
+            if self._certified(key, i, cut, fresh=False) or self._certified(key, i, cut, fresh=True):
+                return math.inf
+        H, g, A, bu, bl, sense = self._bound_base()
         A[-1] = 0.0
-        A[-1, 3 * i:3 * i + 3] = (math.cos(m), math.sin(m), -mu * math.cos(h))
+        A[-1, 3 * i:3 * i + 3] = (cut[0], cut[1], -cut[2])
         x, _, flag, _ = daqp.solve(H, g, A, bu, bl, sense, primal_tol=1e-12, dual_tol=1e-12)
         if flag != 1:
+            if flag == -1 and self._certified(key, i, cut, fresh=True):
+                return math.inf
             self.stats_bounds["unsolved"] += 1
             return -math.inf
         self.stats_bounds["solved"] += 1
@@ -702,6 +802,22 @@ def _farkas_holds(r: np.ndarray, A: np.ndarray, b: np.ndarray) -> bool:
     if scale == 0:
         return False
     return bool(np.min(A.T @ r, initial=0.0) >= -1e-12 * scale and b @ r < -1e-7 * scale)
+
+
+def _clip_polygon(P: np.ndarray, cut: tuple) -> np.ndarray:
+    r"""The convex polygon ``P`` (vertices in order, (m, 2)) clipped by the half-plane
+    :math:`u^T t \ge c`, ``cut = (u_x, u_y, c)`` (Sutherland-Hodgman, one plane): its vertices (m', 2)."""
+    u, c = np.array(cut[:2]), float(cut[2])
+    out = []
+    m = len(P)
+    for a in range(m):
+        p, q = P[a], P[(a + 1) % m]
+        sp_, sq_ = float(u @ p) - c, float(u @ q) - c
+        if sp_ >= 0:
+            out.append(p)
+        if (sp_ >= 0) != (sq_ >= 0):
+            out.append(p + (q - p) * (sp_ / (sp_ - sq_)))
+    return np.array(out).reshape(-1, 2)
 
 
 def _farkas_vector(A: np.ndarray, b: np.ndarray) -> np.ndarray | None:

@@ -31,6 +31,7 @@ from handplan.step.contact_modes import F_IN, F_OUT, F_SLIDE, F_ZERO
 from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
 from handplan.step.selection import ModeSelector
 from handplan.step.split import SplitStep
+from handplan.step.split_force import _bound_cert_holds
 
 PRESETS = ("min-force", "min-slip", "min-joint-velocity", "min-joint-acceleration")
 STEPS = (0, 37, 120)
@@ -724,13 +725,16 @@ def test_contact_bounds_are_below_every_assignment_they_bound():
                     value = 0.5 * x @ p.H @ x + p.g @ x
                     bound = sb if ro[i] == F_SLIDE else zb
                     assert bound <= value + 1e-7 * max(1.0, abs(value)), (i, ro, bound, value)
-        # the compiled check of the Farkas vectors equals NumPy's
-        kern = _kernels.get("bound_cert_low")
+        # the compiled check of the Farkas vectors agrees with NumPy's, for the vectors and for others
+        kern = _kernels.get("bound_cert")
         for (key, _k, _mu), (Y, _) in sp._bound_Y.items():
             y = sp._bound_certs.get(key)
-            if y is not None and kern is not None:
-                ref = min(0.0, float((Y.T @ (sp.Wstack.T @ y)).min(initial=0.0)))
-                assert abs(kern(sp.Wstack, Y, y) - ref) <= 1e-12 * max(1.0, abs(ref))
+            if kern is None:
+                continue
+            for yy in ([] if y is None else [y, -y, y + 1e-6 * rng.standard_normal(6)]) + [rng.standard_normal(6)]:
+                for total in (0.0, 60.0, math.inf):
+                    assert bool(kern(sp.Wstack, Y, yy, st.wrench, 1.0, total)) == \
+                        _bound_cert_holds(sp.Wstack, Y, yy, st.wrench, 1.0, total)
     assert above >= 2  # at least the five-contact hand's two lower fingers
     # on the paper's task unloading a finger, or sliding the lower one, is infeasible: certified (then every
     # assignment tried above that unloads or slides it was infeasible for Clarabel too)

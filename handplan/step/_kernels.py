@@ -2337,10 +2337,19 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
 _compiled: dict = {}
 
 #: Helpers compiled into their callers (Numba IR inlining) instead of as functions of their own.
-def _bound_cert_low(W, Y, y):
-    """``min(0, min_c (Y^T W^T y)_c)``: the smallest value of a wrench-space vector ``y`` on the edges (the
-    columns of ``Y``) of a contact bound's QP in edge form (:meth:`handplan.step.split_force.ForcePart.
-    _certified`), ``W`` the equilibrium (6, 3k)."""
+def _bound_cert(W, Y, y, w, wscale, total):
+    """Does the wrench-space vector ``y`` prove a contact bound's QP infeasible
+    (:meth:`handplan.step.split_force.ForcePart._certified`): :math:`y^T w < -10^{-12} |y|` ``wscale``, and
+    the smallest value :math:`s` of :math:`y^T W g` over the edges ``g`` (the columns of ``Y``) is zero or
+    above, or below zero with :math:`y^T w / s` above twice ``total`` (the normal-force ceilings' sum)?
+    ``W`` is the equilibrium (6, 3k)."""
+    yw = 0.0
+    yy = 0.0
+    for q in range(y.shape[0]):
+        yw += y[q] * w[q]
+        yy += y[q] * y[q]
+    if not yw < -1e-12 * np.sqrt(yy) * wscale:
+        return False
     n3 = W.shape[1]
     M = np.zeros(n3)
     for r in range(n3):
@@ -2355,7 +2364,9 @@ def _bound_cert_low(W, Y, y):
             acc += Y[r, c] * M[r]
         if acc < low:
             low = acc
-    return low
+    if low == 0.0:
+        return True
+    return np.isfinite(total) and yw / low > 2.0 * total
 
 
 _INLINED = frozenset(("_eval_memo",))
@@ -2391,7 +2402,7 @@ def _numba_wanted() -> bool:
 def get(name: str) -> Callable | None:
     """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"wrench_cert"``, ``"active_set"``,
     ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"projector"``, ``"search"``, ``"eval_batch"``,
-    ``"kin_common"``, ``"begin_data"``, ``"bound_cert_low"``), or ``None`` without Numba."""
+    ``"kin_common"``, ``"begin_data"``, ``"bound_cert"``), or ``None`` without Numba."""
     if name in _compiled:
         return _compiled[name]
     fn = None

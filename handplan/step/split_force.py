@@ -269,13 +269,14 @@ class ForcePart:
         :math:`y` (wrench space) with :math:`y^T w < 0` and :math:`y^T W_j g \ge s` for every edge ``g`` of
         every contact ``j`` proves :math:`\sum_j W_j F_j = w` impossible when :math:`s \ge 0`, or, when
         :math:`s < 0` (rounding in a marginal case: the equilibrium missed by some 1e-5 of the wrench), for
-        every total normal force below :math:`y^T w / s`: it then holds when the contacts' normal-force
-        ceilings (force rows on one normal force each) sum to less than half of that. The force rows are
-        otherwise left out (a relaxation), as the objective is."""
+        every total normal force below :math:`y^T w / s`: it then holds when all the contacts'
+        normal-force ceilings (force rows on one normal force each) sum to less than half of that
+        (:func:`handplan.step._kernels._bound_cert`, compiled; :func:`_bound_cert_holds` without Numba).
+        The force rows are otherwise left out (a relaxation), as the objective is."""
         y = None if fresh else self._bound_certs.get(key)
         if y is None and not fresh:
             return False
-        Y, carrying = self._bound_edges(key, i, cut)
+        Y = self._bound_edges(key, i, cut)[0]
         w = self.prep.state.wrench
         if y is None:
             from scipy.optimize import nnls
@@ -288,17 +289,16 @@ class ForcePart:
             if rnorm <= 1e-9 * max(1.0, float(np.abs(w).max())):
                 return False
             y = A_e @ xs - w
-        yw = float(y @ w)
-        if not yw < -1e-12 * math.sqrt(float(y @ y)) * max(1.0, float(np.abs(w).max())):
+        sc = self._fstep.get("cert_scale")
+        if sc is None:  # the wrench's scale and every contact's normal-force ceiling summed, once a step
+            sc = self._fstep["cert_scale"] = (max(1.0, float(np.abs(w).max())), float(sum(self._normal_caps())))
+        kern = _kernels.get("bound_cert")
+        if kern is not None:
+            ok = bool(kern(self.Wstack, Y, y, w, sc[0], sc[1]))
+        else:
+            ok = _bound_cert_holds(self.Wstack, Y, y, w, sc[0], sc[1])
+        if not ok:
             return False
-        kern = _kernels.get("bound_cert_low")
-        low = float(kern(self.Wstack, Y, y)) if kern is not None else \
-            min(0.0, float((Y.T @ (self.Wstack.T @ y)).min(initial=0.0)))
-        if low < 0.0:
-            caps = self._normal_caps()
-            total = sum(caps[j] for j in carrying)
-            if not (math.isfinite(total) and yw / low > 2.0 * total):
-                return False
         if fresh:
             self._bound_certs[key] = y
         self.stats_bounds["certificate"] += 1
@@ -802,6 +802,16 @@ def _farkas_holds(r: np.ndarray, A: np.ndarray, b: np.ndarray) -> bool:
     if scale == 0:
         return False
     return bool(np.min(A.T @ r, initial=0.0) >= -1e-12 * scale and b @ r < -1e-7 * scale)
+
+
+def _bound_cert_holds(W: np.ndarray, Y: np.ndarray, y: np.ndarray, w: np.ndarray, wscale: float,
+                      total: float) -> bool:
+    """:func:`handplan.step._kernels._bound_cert` in NumPy (the same test, for a run without Numba)."""
+    yw = float(y @ w)
+    if not yw < -1e-12 * math.sqrt(float(y @ y)) * wscale:
+        return False
+    low = min(0.0, float((Y.T @ (W.T @ y)).min(initial=0.0)))
+    return low == 0.0 or (math.isfinite(total) and yw / low > 2.0 * total)
 
 
 def _clip_polygon(P: np.ndarray, cut: tuple) -> np.ndarray:

@@ -739,3 +739,28 @@ def test_contact_bounds_are_below_every_assignment_they_bound():
     # on the paper's task unloading a finger, or sliding the lower one, is infeasible: certified (then every
     # assignment tried above that unloads or slides it was infeasible for Clarabel too)
     assert infinite >= 3
+
+
+def test_sets_of_a_finger_that_can_neither_slide_nor_unload_are_skipped_exactly(monkeypatch):
+    """On the paper's task the lower finger can neither slide (every sector of its surface bound
+    certified infeasible) nor carry no force; once the Farkas vectors are kept, the selector skips every
+    sliding set that holds it before its relaxation. Each of a run of steps, selected again by a selector
+    that skips nothing (no contact bounds at all), has the same objective and modes, and fewer
+    assignments evaluated with the skip."""
+    pl, states = _states("min-joint-velocity", steps=tuple(range(0, 40, 4)))
+    sel = ModeSelector(pl.step_qp, "general")
+    plain = ModeSelector(pl.step_qp, "general")
+    monkeypatch.setattr(plain, "_doomed_contacts", lambda: frozenset())
+    monkeypatch.setattr(plain, "_contact_prunes", lambda *a, **k: False)
+    monkeypatch.setattr(plain, "_set_prunes", lambda *a, **k: False)
+    doomed, fewer = set(), 0
+    for step in sorted(states):
+        prep = pl.step_qp.prepare(states[step])
+        a = sel.select(prep)
+        doomed |= sel._doomed
+        b = plain.select(pl.step_qp.prepare(states[step]))
+        assert a.best.status == b.best.status == "solved"
+        assert abs(a.best.objective - b.best.objective) <= 1e-12 * abs(b.best.objective), step
+        assert a.best.modes == b.best.modes, step
+        fewer += a.evaluated < b.evaluated
+    assert 2 in doomed and fewer >= 5

@@ -39,7 +39,10 @@ them keeps the result of full enumeration:
   (each variant loads or unloads it, and zero force lies in every sector of the surface bound). A bound
   that pruned nothing in a step rests for a few steps; within a step only the time depends on that;
 - a contact with a force floor (a force row excluding zero on it alone) makes every variant that unloads
-  it infeasible, without a QP.
+  it infeasible, without a QP;
+- a contact whose surface bound is infinite by the Farkas vectors kept from earlier steps alone can
+  neither slide nor unload: every set holding it is skipped before its relaxation
+  (:meth:`ModeSelector._doomed_contacts`).
 
 **Slip directions** of the loaded contacts (angles :math:`\theta_i`):
 
@@ -193,6 +196,7 @@ class ModeSelector:
         self._surface_asked: set[tuple] = set()
         self._surface_used: set[tuple] = set()
         self._resting: frozenset = frozenset()  # contacts whose two bounds both rest this step
+        self._doomed: frozenset = frozenset()  # contacts that can neither slide nor unload (_doomed_contacts)
         self._surface_rest: dict[tuple, int] = {}  # a bound -> its last rest (steps)
 
     def reset(self) -> None:
@@ -225,11 +229,14 @@ class ModeSelector:
             m = ROLL if self.modes == "rolling" else PURE_ROLL
             sol = self._exact((m,) * k, None)
             return Selection(sol, self._count, self._cands, None if sol.status == "solved" else sol)
+        self._doomed = frozenset()
         if self._split_now:
             self._surface_schedule()
+            self._doomed = self._doomed_contacts()
         if self._split_now and k <= self.enumerate_max:
             # all-rolling and every sliding set's relaxation depend on no slip angle: one compiled call
-            sets = [S for r in range(1, k + 1) for S in itertools.combinations(range(k), r)]
+            sets = [S for r in range(1, k + 1) for S in itertools.combinations(range(k), r)
+                    if self._doomed.isdisjoint(S)]
             sols = self.split.solve_many([(ROLL,) * k] + [self._relaxed_modes(S) for S in sets])
             if sols is not None:
                 self._pre = {("exact", (ROLL,) * k): sols[0], **{("relaxed", S): s for S, s in zip(sets, sols[1:])}}
@@ -280,6 +287,8 @@ class ModeSelector:
         bounds = []
         for r in range(1, k + 1):
             for S in itertools.combinations(range(k), r):
+                if not self._doomed.isdisjoint(S):
+                    continue  # every variant infeasible (_doomed_contacts)
                 rel = self._relaxed(S)
                 if rel.status == "solved":
                     bounds.append((rel.objective, S, rel))
@@ -311,7 +320,7 @@ class ModeSelector:
             answers[()] = best
         current: frozenset = frozenset()
         while True:
-            sets = [tuple(sorted(current ^ {i})) for i in range(k)]
+            sets = [S for S in (tuple(sorted(current ^ {i})) for i in range(k)) if self._doomed.isdisjoint(S)]
             todo = [S for S in sets if S and S not in relaxed]
             if self._split_now and len(todo) > 1:
                 sols = self.split.solve_many([self._relaxed_modes(S) for S in todo])
@@ -440,6 +449,21 @@ class ModeSelector:
                 self._surface_used.add(("surface", c))
                 return True
         return False
+
+    def _doomed_contacts(self) -> frozenset:
+        """The contacts that can neither slide loaded nor carry no force this step, so that every sliding
+        set holding one is infeasible and skipped before its relaxation: those whose surface bound
+        (:meth:`SplitStep.surface_above`) is infinite by the Farkas vectors kept from earlier steps alone,
+        one for each sector, each re-checked (the zero bound is never below the surface bound). A contact
+        without a kept vector for every sector costs nothing here."""
+        out = []
+        for c in range(self._prep.state.k):
+            if ("surface", c) in self._surface_wait or not self.split.surface_certified(c):
+                continue
+            self._surface_asked.add(("surface", c))
+            self._surface_used.add(("surface", c))
+            out.append(c)
+        return frozenset(out)
 
     def _surface_schedule(self) -> None:
         """At a step's start: a contact bound (:meth:`_contact_prunes`) asked in the last step that pruned

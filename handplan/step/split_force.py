@@ -195,6 +195,32 @@ class ForcePart:
         memo["min"] = min(memo[sec] for sec in order)
         return True
 
+    def surface_certified(self, i: int) -> bool:
+        """Whether contact ``i``'s surface bound (:meth:`surface_above`) is infinite by the Farkas vectors
+        kept from earlier steps alone (:meth:`_certified`), one for each sector, each re-checked on this
+        step; no QP is solved (``False`` as soon as a sector has no kept vector or its vector fails)."""
+        if self.sq.mu <= 0:
+            return False
+        K = SURFACE_SECTORS
+        if any(("surface", i, sec) not in self._bound_certs for sec in range(K)):
+            return False
+        memo = self._fstep.get(("surface", i))
+        if memo is None:
+            memo = self._fstep[("surface", i)] = {}
+        h = math.pi / K
+        c = self.sq.mu * math.cos(h)
+        for sec in range(K):
+            v = memo.get(sec)
+            if v is None:
+                m = (2 * sec + 1) * h
+                if not self._certified(("surface", i, sec), i, (math.cos(m), math.sin(m), c), fresh=False):
+                    return False
+                v = memo[sec] = math.inf
+            if v != math.inf:
+                return False
+        memo["min"] = math.inf
+        return True
+
     def surface_bound(self, i: int) -> float:
         """The whole bound of :meth:`surface_above` for contact ``i`` (every sector solved): a lower bound
         of the force part's value [-] over every assignment in which contact ``i`` slides loaded

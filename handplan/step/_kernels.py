@@ -2334,21 +2334,19 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
     return 1, th, best_obj, bF, bfv, bfg, bx, bkv, bkg, cand_min
 
 
-_compiled: dict = {}
-
-#: Helpers compiled into their callers (Numba IR inlining) instead of as functions of their own.
 def _bound_cert(W, Y, y, w, wscale, total):
-    """Does the wrench-space vector ``y`` prove a contact bound's QP infeasible
-    (:meth:`handplan.step.split_force.ForcePart._certified`): :math:`y^T w < -10^{-12} |y|` ``wscale``, and
-    the smallest value :math:`s` of :math:`y^T W g` over the edges ``g`` (the columns of ``Y``) is zero or
-    above, or below zero with :math:`y^T w / s` above twice ``total`` (the normal-force ceilings' sum)?
-    ``W`` is the equilibrium (6, 3k)."""
+    r"""Does the wrench-space vector ``y`` prove a contact bound's QP infeasible
+    (:meth:`handplan.step.split_force.ForcePart._certified`): :math:`y^T w < -m`, :math:`m = 10^{-9} |y|`
+    ``wscale``, and, with :math:`s \le 0` the smallest value of :math:`y^T W g` over the edges ``g`` (the
+    columns of ``Y``) or zero, :math:`s = 0` or :math:`-y^T w - |s|` ``total`` :math:`> m` (``total``: the
+    normal-force ceilings' sum)? ``W`` is the equilibrium (6, 3k). A NaN value rejects the vector."""
     yw = 0.0
     yy = 0.0
     for q in range(y.shape[0]):
         yw += y[q] * w[q]
         yy += y[q] * y[q]
-    if not yw < -1e-12 * np.sqrt(yy) * wscale:
+    margin = 1e-9 * np.sqrt(yy) * wscale
+    if not yw < -margin:
         return False
     n3 = W.shape[1]
     M = np.zeros(n3)
@@ -2362,13 +2360,18 @@ def _bound_cert(W, Y, y, w, wscale, total):
         acc = 0.0
         for r in range(n3):
             acc += Y[r, c] * M[r]
-        if acc < low:
+        if not acc >= low:  # NaN included
             low = acc
+    if not np.isfinite(low):
+        return False
     if low == 0.0:
         return True
-    return np.isfinite(total) and yw / low > 2.0 * total
+    return np.isfinite(total) and -yw + low * total > margin
 
 
+_compiled: dict = {}
+
+#: Helpers compiled into their callers (Numba IR inlining) instead of as functions of their own.
 _INLINED = frozenset(("_eval_memo",))
 
 _announced = False

@@ -159,8 +159,9 @@ class ForcePart:
         of itself (DAQP's optimality is to 1e-12). A sector that DAQP finds infeasible counts as ``inf``
         only with a Farkas vector (:meth:`_certified`: kept across steps and re-checked first, so that on
         the paper's task, where unloading any finger or sliding the lower one is infeasible, a step mostly
-        re-checks last step's vectors and calls neither DAQP nor the least squares); a sector DAQP does not
-        solve otherwise, or without a vector, fails the test: the bound is then unknown.
+        re-checks last step's vectors, without DAQP; a vector that no longer holds is sought again by least
+        squares); a sector DAQP does not solve otherwise, or without a vector, fails the test: the bound is
+        then unknown.
 
         The sectors are solved lazily, once a step each, from the one holding the angle ``start`` [rad]
         (the direction of the contact's tangential force in the relaxation at hand, where the smallest
@@ -239,8 +240,8 @@ class ForcePart:
         carries no force (unloaded) passes ``prunes`` (a test that passes for a value when it passes for a
         smaller one): the force QP with :math:`F_j = 0` and every other contact in the 8-facet circumscribed
         pyramid (which holds every role's force in an exact assignment), solved by DAQP once a step, its
-        value lowered by
-        ``1e-9`` of itself; unknown (the test fails) when DAQP does not solve it to optimality. A contact
+        value lowered by ``1e-9`` of itself; ``inf`` when a Farkas vector proves it infeasible
+        (:meth:`_certified`), and unknown (the test fails) when DAQP does not solve it otherwise. A contact
         that carries much of the load (a finger below the object) makes every assignment that unloads it
         cost far more than the relaxation says."""
         key = ("zero", j)
@@ -254,7 +255,8 @@ class ForcePart:
 
         if self.sq.mu <= 0:
             return -math.inf
-        if ("zero", j) in self._bound_certs:  # as in _surface_sector
+        tried = ("zero", j) in self._bound_certs
+        if tried:  # as in _surface_sector
             if self._certified(("zero", j), j, None, fresh=False) or self._certified(("zero", j), j, None, fresh=True):
                 return math.inf
         H, g, A, bu, bl, sense = self._bound_base()
@@ -274,7 +276,7 @@ class ForcePart:
         blz[6 + j * nf:6 + (j + 1) * nf] = -1e30
         x, _, flag, _ = daqp.solve(H, g, Az, buz, blz, sz, primal_tol=1e-12, dual_tol=1e-12)
         if flag != 1:
-            if flag == -1 and self._certified(("zero", j), j, None, fresh=True):
+            if flag < 0 and not tried and self._certified(("zero", j), j, None, fresh=True):
                 return math.inf
             self.stats_bounds["unsolved"] += 1
             return -math.inf
@@ -291,39 +293,57 @@ class ForcePart:
         In edge form every contact's force is a non-negative combination of its set's edges at unit normal
         force (:meth:`_bound_edges`): the 8-facet circumscribed pyramid's for the other contacts; for
         contact ``i``, the vertices of that pyramid's octagon clipped by the sector's half-plane
-        :math:`u^T t \ge c` (``cut = (u_x, u_y, c)``), or none (``cut = None``: zero force). A vector
-        :math:`y` (wrench space) with :math:`y^T w < 0` and :math:`y^T W_j g \ge s` for every edge ``g`` of
-        every contact ``j`` proves :math:`\sum_j W_j F_j = w` impossible when :math:`s \ge 0`, or, when
-        :math:`s < 0` (rounding in a marginal case: the equilibrium missed by some 1e-5 of the wrench), for
-        every total normal force below :math:`y^T w / s`: it then holds when all the contacts'
-        normal-force ceilings (force rows on one normal force each) sum to less than half of that
-        (:func:`handplan.step._kernels._bound_cert`, compiled; :func:`_bound_cert_holds` without Numba).
-        The force rows are otherwise left out (a relaxation), as the objective is."""
+        :math:`u^T t \ge c` (``cut = (u_x, u_y, c)``), or none (``cut = None``: zero force). Let :math:`s
+        \le 0` be the smallest of :math:`y^T W_j g` over every edge ``g`` of every contact ``j`` (or zero).
+        A feasible force has :math:`y^T w = \sum y^T W_j F_j \ge s N`, ``N`` its total normal force (the
+        edges are at unit normal force). So :math:`y^T w < 0` proves the equilibrium impossible when
+        :math:`s = 0`, and when :math:`s < 0` for every ``N`` below :math:`y^T w / s`: with ``N`` at most
+        the normal-force ceilings of the contacts that carry force (force rows on one normal force each),
+        summed to :math:`N_{max}`, it holds when :math:`-y^T w - |s| N_{max}` exceeds :math:`10^{-9}
+        |y|` times the wrench's scale (the margin fresh vectors have by construction: :math:`y^T w =
+        -|y|^2`, :math:`|y| > 10^{-9}` of that scale). :math:`s < 0` is the common case, not a rare one:
+        the least squares leave :math:`y^T W_j g` at rounding level, about -1e-16, on the edges they use,
+        and a kept vector drifts with the state; without ceilings no vector is accepted then and the bound
+        stays unknown (a planner with a :class:`handplan.step.limits.NormalForceLimit`, which every scenario
+        has, has them). The ceilings are the one use of the force rows; the rest of them, and the
+        objective, are left out (a relaxation) (:func:`handplan.step._kernels._bound_cert`, compiled;
+        :func:`_bound_cert_holds` without Numba)."""
         y = None if fresh else self._bound_certs.get(key)
         if y is None and not fresh:
             return False
-        Y = self._bound_edges(key, i, cut)[0]
+        Y, carrying = self._bound_edges(key, i, cut)
         w = self.prep.state.wrench
+        wscale = self._fstep.get("wscale")
+        if wscale is None:
+            wscale = self._fstep["wscale"] = max(1.0, float(np.abs(w).max()))
         if y is None:
-            from scipy.optimize import nnls
+            if Y.shape[1] == 0:  # no force at all: y = -w proves it unless nothing needs balancing
+                y = -np.asarray(w, dtype=float)
+            else:
+                from scipy.optimize import nnls
 
-            A_e = self.Wstack @ Y
-            try:
-                xs, rnorm = nnls(A_e, w, maxiter=50 * max(1, A_e.shape[1]))
-            except Exception:
-                return False
-            if rnorm <= 1e-9 * max(1.0, float(np.abs(w).max())):
-                return False
-            y = A_e @ xs - w
-        sc = self._fstep.get("cert_scale")
-        if sc is None:  # the wrench's scale and every contact's normal-force ceiling summed, once a step
-            sc = self._fstep["cert_scale"] = (max(1.0, float(np.abs(w).max())), float(sum(self._normal_caps())))
+                A_e = self.Wstack @ Y
+                try:
+                    xs, rnorm = nnls(A_e, w, maxiter=50 * max(1, A_e.shape[1]))
+                except Exception:
+                    self._bound_certs.pop(key, None)
+                    return False
+                if rnorm <= 1e-9 * wscale:
+                    self._bound_certs.pop(key, None)
+                    return False
+                y = A_e @ xs - w
+        ceil = self._fstep.get(("ceil", key))
+        if ceil is None:  # the ceilings of the contacts that carry force in this QP, summed
+            caps = self._normal_caps()
+            ceil = self._fstep[("ceil", key)] = float(sum(caps[j] for j in carrying))
         kern = _kernels.get("bound_cert")
         if kern is not None:
-            ok = bool(kern(self.Wstack, Y, y, w, sc[0], sc[1]))
+            ok = bool(kern(self.Wstack, Y, y, w, wscale, ceil))
         else:
-            ok = _bound_cert_holds(self.Wstack, Y, y, w, sc[0], sc[1])
+            ok = _bound_cert_holds(self.Wstack, Y, y, w, wscale, ceil)
         if not ok:
+            if fresh:
+                self._bound_certs.pop(key, None)  # a vector that no longer holds is not kept
             return False
         if fresh:
             self._bound_certs[key] = y
@@ -398,8 +418,9 @@ class ForcePart:
         return base
 
     def _surface_sector(self, i: int, sec: int) -> float:
-        """The bound of :meth:`surface_above` over sector ``sec`` of contact ``i`` (``-inf`` when DAQP does
-        not solve it to optimality, or without friction)."""
+        """The bound of :meth:`surface_above` over sector ``sec`` of contact ``i``: ``inf`` when a Farkas
+        vector proves it infeasible (:meth:`_certified`), ``-inf`` when DAQP does not solve it otherwise, or
+        without friction."""
         import daqp
 
         mu = self.sq.mu
@@ -409,7 +430,8 @@ class ForcePart:
         m = (2 * sec + 1) * h
         cut = (math.cos(m), math.sin(m), mu * math.cos(h))
         key = ("surface", i, sec)
-        if key in self._bound_certs:  # infeasible at an earlier step: most likely still (then no DAQP)
+        tried = key in self._bound_certs
+        if tried:  # infeasible at an earlier step: most likely still (then no DAQP)
             if self._certified(key, i, cut, fresh=False) or self._certified(key, i, cut, fresh=True):
                 return math.inf
         H, g, A, bu, bl, sense = self._bound_base()
@@ -417,7 +439,7 @@ class ForcePart:
         A[-1, 3 * i:3 * i + 3] = (cut[0], cut[1], -cut[2])
         x, _, flag, _ = daqp.solve(H, g, A, bu, bl, sense, primal_tol=1e-12, dual_tol=1e-12)
         if flag != 1:
-            if flag == -1 and self._certified(key, i, cut, fresh=True):
+            if flag < 0 and not tried and self._certified(key, i, cut, fresh=True):
                 return math.inf
             self.stats_bounds["unsolved"] += 1
             return -math.inf
@@ -832,12 +854,18 @@ def _farkas_holds(r: np.ndarray, A: np.ndarray, b: np.ndarray) -> bool:
 
 def _bound_cert_holds(W: np.ndarray, Y: np.ndarray, y: np.ndarray, w: np.ndarray, wscale: float,
                       total: float) -> bool:
-    """:func:`handplan.step._kernels._bound_cert` in NumPy (the same test, for a run without Numba)."""
+    """:func:`handplan.step._kernels._bound_cert` in NumPy (the same test, for a run without Numba; the
+    sums run in another order, so the two may differ when the test is at rounding level)."""
     yw = float(y @ w)
-    if not yw < -1e-12 * math.sqrt(float(y @ y)) * wscale:
+    margin = 1e-9 * math.sqrt(float(y @ y)) * wscale
+    if not yw < -margin:
         return False
-    low = min(0.0, float((Y.T @ (W.T @ y)).min(initial=0.0)))
-    return low == 0.0 or (math.isfinite(total) and yw / low > 2.0 * total)
+    vals = Y.T @ (W.T @ y)
+    low = float(np.min(vals, initial=0.0))
+    if not math.isfinite(low):
+        return False
+    low = min(low, 0.0)
+    return low == 0.0 or (math.isfinite(total) and -yw + low * total > margin)
 
 
 def _clip_polygon(P: np.ndarray, cut: tuple) -> np.ndarray:

@@ -764,3 +764,38 @@ def test_sets_of_a_finger_that_can_neither_slide_nor_unload_are_skipped_exactly(
         assert a.best.modes == b.best.modes, step
         fewer += a.evaluated < b.evaluated
     assert 2 in doomed and fewer >= 5
+
+
+def test_sets_of_heavy_fingers_are_ruled_out_before_their_relaxations_exactly(monkeypatch):
+    """On the benchmark's five-contact hand the two lower fingers carry the load: their surface bounds
+    cannot beat all-rolling, so every set holding one is ruled out before its relaxation (the enumeration
+    solves all-rolling and the relaxation of every contact first). Each of a run of steps, selected again
+    with no contact bounds at all, has the same objective and modes."""
+    from benchmarks.hands import contact_planner
+
+    pl = contact_planner(5, steps=6)
+    states: dict = {}
+    prepare = pl.step_qp.prepare
+
+    def capture(st):
+        states.setdefault(st.step, st)
+        return prepare(st)
+
+    pl.step_qp.prepare = capture
+    pl.run(steps=6)
+    pl.step_qp.prepare = prepare
+    sel = ModeSelector(pl.step_qp, "general", enumerate_max=5)
+    plain = ModeSelector(pl.step_qp, "general", enumerate_max=5)
+    for name, value in (("_doomed_contacts", frozenset()), ("_heavy_contacts", frozenset())):
+        monkeypatch.setattr(plain, name, lambda *a, _v=value, **k: _v)
+    monkeypatch.setattr(plain, "_contact_prunes", lambda *a, **k: False)
+    monkeypatch.setattr(plain, "_set_prunes", lambda *a, **k: False)
+    heavy: set = set()
+    for step in sorted(states):
+        a = sel.select(pl.step_qp.prepare(states[step]))
+        heavy |= sel._doomed
+        b = plain.select(pl.step_qp.prepare(states[step]))
+        assert a.best.status == b.best.status == "solved"
+        assert abs(a.best.objective - b.best.objective) <= 1e-12 * abs(b.best.objective), step
+        assert a.best.modes == b.best.modes, step
+    assert {3, 4} <= heavy

@@ -42,7 +42,10 @@ them keeps the result of full enumeration:
   it infeasible, without a QP;
 - a contact whose surface bound is infinite by the Farkas vectors kept from earlier steps alone can
   neither slide nor unload: every set holding it is skipped before its relaxation
-  (:meth:`ModeSelector._doomed_contacts`).
+  (:meth:`ModeSelector._doomed_contacts`); from :data:`SCREEN_CONTACTS` contacts, all-rolling and the
+  relaxation of every contact are solved first, and a contact whose surface bound on top of that
+  relaxation's kinematic part cannot beat all-rolling rules out its sets the same way
+  (:meth:`ModeSelector._heavy_contacts`).
 
 **Slip directions** of the loaded contacts (angles :math:`\theta_i`):
 
@@ -82,6 +85,11 @@ from handplan.step.split_parts import PartSolution
 #: it was asked and pruned nothing (doubled at each such step in a row, up to ``SURFACE_REST_MAX``).
 SURFACE_REST = 8
 SURFACE_REST_MAX = 64
+
+#: Contacts from which the enumeration first solves all-rolling and the relaxation of every contact alone, to
+#: rule out the sets of heavy contacts before their relaxations (:meth:`ModeSelector._heavy_contacts`; with
+#: fewer, one compiled call for all of them costs less than two).
+SCREEN_CONTACTS = 4
 
 #: The mode sets (``planner.modes``): roll or slide, spin free; no slip, spin free; no slip, no spin.
 MODE_SETS = ("general", "rolling", "pure-rolling")
@@ -237,9 +245,23 @@ class ModeSelector:
             # all-rolling and every sliding set's relaxation depend on no slip angle: one compiled call
             sets = [S for r in range(1, k + 1) for S in itertools.combinations(range(k), r)
                     if self._doomed.isdisjoint(S)]
-            sols = self.split.solve_many([(ROLL,) * k] + [self._relaxed_modes(S) for S in sets])
+            head: list = [(ROLL,) * k]
+            full = tuple(range(k))
+            if k >= SCREEN_CONTACTS and sets and sets[-1] == full:
+                # all-rolling and the relaxation of every contact first: with them, a contact whose surface
+                # bound cannot beat all-rolling (_heavy_contacts) rules out every set holding it before its
+                # relaxation is solved
+                first = self.split.solve_many([(ROLL,) * k, self._relaxed_modes(full)])
+                if first is not None:
+                    self._pre = {("exact", (ROLL,) * k): first[0], ("relaxed", full): first[1]}
+                    self._doomed = self._doomed | self._heavy_contacts(first[0], first[1])
+                    sets = [S for S in sets if S != full and self._doomed.isdisjoint(S)]
+                    head = []
+            sols = self.split.solve_many(head + [self._relaxed_modes(S) for S in sets]) if head or sets else None
             if sols is not None:
-                self._pre = {("exact", (ROLL,) * k): sols[0], **{("relaxed", S): s for S, s in zip(sets, sols[1:])}}
+                if head:
+                    self._pre[("exact", (ROLL,) * k)] = sols[0]
+                self._pre.update({("relaxed", S): s for S, s in zip(sets, sols[len(head):])})
         roll = self._exact((ROLL,) * k, None)
         best = roll if roll.status == "solved" else None
         if k <= self.enumerate_max:
@@ -449,6 +471,32 @@ class ModeSelector:
                 self._surface_used.add(("surface", c))
                 return True
         return False
+
+    def _heavy_contacts(self, roll: StepSolution, rel_all: StepSolution) -> frozenset:
+        """The contacts whose surface bound (:meth:`SplitStep.surface_above`) proves that no set holding them
+        can beat all-rolling ``roll``: every variant of such a set loads or unloads the contact, and its
+        kinematic part is at least that of ``rel_all``, the relaxation of every contact (free slip
+        everywhere: the fewest rows), so each is bounded by that value plus the contact's surface bound
+        (the zero bound is never below it). The incumbent only improves, so they stay ruled out."""
+        kin = _kinematic_value(rel_all)
+        if roll.status != "solved" or kin is None:
+            return frozenset()
+        k = self._prep.state.k
+        base = kin + self._prep.offset
+
+        def prunes(v: float) -> bool:  # all-rolling slides nothing: no tie-break favours a sliding set
+            return not _may_win(base + v, (0,), k, roll, self.tie_tol)
+
+        out = []
+        for c in range(k):
+            if ("surface", c) in self._surface_wait or c in self._doomed:
+                continue
+            ft = rel_all.force[c, :2] if rel_all.force is not None else np.zeros(2)
+            self._surface_asked.add(("surface", c))
+            if self.split.surface_above(c, prunes, math.atan2(ft[1], ft[0])):
+                self._surface_used.add(("surface", c))
+                out.append(c)
+        return frozenset(out)
 
     def _doomed_contacts(self) -> frozenset:
         """The contacts that can neither slide loaded nor carry no force this step, so that every sliding

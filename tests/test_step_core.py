@@ -667,23 +667,30 @@ def test_step_state_equals_the_state_written_contact_by_contact():
         assert np.array_equal(prep.qdot_lower, lo) and np.array_equal(prep.qdot_upper, hi)
 
 
+def _five_contact_states(steps: int):
+    """The benchmark's five-contact hand (two lower fingers carry most of the load) and the states of its
+    first ``steps`` steps."""
+    from benchmarks.hands import contact_planner
+
+    pl = contact_planner(5, steps=steps)
+    states: dict = {}
+    prepare = pl.step_qp.prepare
+
+    def capture(st):
+        states.setdefault(st.step, st)
+        return prepare(st)
+
+    pl.step_qp.prepare = capture
+    pl.run(steps=steps)
+    pl.step_qp.prepare = prepare
+    return pl, states
+
+
 def _bound_states():
     """States of the paper's task (three contacts) and of the benchmark's five-contact hand, whose two
     lower fingers carry most of the load (their bounds are well above the relaxation's)."""
-    from benchmarks.hands import contact_planner
-
     pl3, st3 = _states("min-joint-velocity", steps=(0, 60))
-    pl5 = contact_planner(5, steps=3)
-    st5: dict = {}
-    prepare = pl5.step_qp.prepare
-
-    def capture(st):
-        st5.setdefault(st.step, st)
-        return prepare(st)
-
-    pl5.step_qp.prepare = capture
-    pl5.run(steps=3)
-    pl5.step_qp.prepare = prepare
+    pl5, st5 = _five_contact_states(3)
     return [(pl3, s) for s in st3.values()] + [(pl5, st5[2])]
 
 
@@ -771,19 +778,7 @@ def test_sets_of_heavy_fingers_are_ruled_out_before_their_relaxations_exactly(mo
     cannot beat all-rolling, so every set holding one is ruled out before its relaxation (the enumeration
     solves all-rolling and the relaxation of every contact first). Each of a run of steps, selected again
     with no contact bounds at all, has the same objective and modes."""
-    from benchmarks.hands import contact_planner
-
-    pl = contact_planner(5, steps=6)
-    states: dict = {}
-    prepare = pl.step_qp.prepare
-
-    def capture(st):
-        states.setdefault(st.step, st)
-        return prepare(st)
-
-    pl.step_qp.prepare = capture
-    pl.run(steps=6)
-    pl.step_qp.prepare = prepare
+    pl, states = _five_contact_states(6)
     sel = ModeSelector(pl.step_qp, "general", enumerate_max=5)
     plain = ModeSelector(pl.step_qp, "general", enumerate_max=5)
     for name, value in (("_doomed_contacts", frozenset()), ("_heavy_contacts", frozenset())):

@@ -416,6 +416,23 @@ class ModeSelector:
                     return top
         return top
 
+    def _pruner(self, kin: float, S: tuple, ref: StepSolution) -> Callable[[float], bool]:
+        """The test a contact bound's value ``v`` must pass to prune: kinematic value ``kin`` plus ``v``
+        cannot beat ``ref`` (objective or tie-break, :func:`_may_win`) for the sliding set ``S``."""
+        k = self._prep.state.k
+        base = kin + self._prep.offset
+        return lambda v: not _may_win(base + v, S, k, ref, self.tie_tol)
+
+    def _ask_surface(self, c: int, prunes: Callable[[float], bool], rel: StepSolution) -> bool:
+        """:meth:`SplitStep.surface_above` of contact ``c``, its sectors from the direction of ``c``'s
+        tangential force in ``rel``, the ask and a pruning answer recorded for :meth:`_surface_schedule`."""
+        ft = rel.force[c, :2] if rel.force is not None else np.zeros(2)
+        self._surface_asked.add(("surface", c))
+        if self.split.surface_above(c, prunes, math.atan2(ft[1], ft[0])):
+            self._surface_used.add(("surface", c))
+            return True
+        return False
+
     def _contact_prunes(self, L: tuple, U: tuple, S: tuple, rel: StepSolution, ref: StepSolution | None) -> bool:
         """Whether per-contact bounds prove that the variant of ``S`` with loaded contacts ``L`` and
         unloaded ``U`` cannot beat ``ref``: its kinematic part is at least the relaxation's (free slip), its
@@ -428,22 +445,15 @@ class ModeSelector:
         kin = _kinematic_value(rel)  # the relaxation's kinematic part: free slip on S
         if not asks or ref is None or ref.status != "solved" or kin is None:
             return False
-        k = self._prep.state.k
-        base = kin + self._prep.offset
-
-        def prunes(v: float) -> bool:
-            return not _may_win(base + v, S, k, ref, self.tie_tol)
-
-        for key in asks:
-            self._surface_asked.add(key)
-            i = key[1]
-            if key[0] == "zero":
-                hit = self.split.zero_above(i, prunes)
-            else:
-                ft = rel.force[i, :2] if rel.force is not None else np.zeros(2)
-                hit = self.split.surface_above(i, prunes, math.atan2(ft[1], ft[0]))
-            if hit:
-                self._surface_used.add(key)
+        prunes = self._pruner(kin, S, ref)
+        for kind, i in asks:
+            if kind == "surface":
+                if self._ask_surface(i, prunes, rel):
+                    return True
+                continue
+            self._surface_asked.add((kind, i))
+            if self.split.zero_above(i, prunes):
+                self._surface_used.add((kind, i))
                 return True
         return False
 
@@ -458,19 +468,8 @@ class ModeSelector:
         cs = [c for c in S if ("surface", c) not in self._surface_wait]
         if not cs:
             return False
-        k = self._prep.state.k
-        base = kin + self._prep.offset
-
-        def prunes(v: float) -> bool:
-            return not _may_win(base + v, S, k, ref, self.tie_tol)
-
-        for c in cs:
-            ft = rel.force[c, :2] if rel.force is not None else np.zeros(2)
-            self._surface_asked.add(("surface", c))
-            if self.split.surface_above(c, prunes, math.atan2(ft[1], ft[0])):
-                self._surface_used.add(("surface", c))
-                return True
-        return False
+        prunes = self._pruner(kin, S, ref)
+        return any(self._ask_surface(c, prunes, rel) for c in cs)
 
     def _heavy_contacts(self, roll: StepSolution, rel_all: StepSolution) -> frozenset:
         """The contacts whose surface bound (:meth:`SplitStep.surface_above`) proves that no set holding them
@@ -481,22 +480,10 @@ class ModeSelector:
         kin = _kinematic_value(rel_all)
         if roll.status != "solved" or kin is None:
             return frozenset()
-        k = self._prep.state.k
-        base = kin + self._prep.offset
-
-        def prunes(v: float) -> bool:  # all-rolling slides nothing: no tie-break favours a sliding set
-            return not _may_win(base + v, (0,), k, roll, self.tie_tol)
-
-        out = []
-        for c in range(k):
-            if ("surface", c) in self._surface_wait or c in self._doomed:
-                continue
-            ft = rel_all.force[c, :2] if rel_all.force is not None else np.zeros(2)
-            self._surface_asked.add(("surface", c))
-            if self.split.surface_above(c, prunes, math.atan2(ft[1], ft[0])):
-                self._surface_used.add(("surface", c))
-                out.append(c)
-        return frozenset(out)
+        prunes = self._pruner(kin, (0,), roll)  # all-rolling slides nothing: no tie-break favours a set
+        return frozenset(c for c in range(self._prep.state.k)
+                         if ("surface", c) not in self._surface_wait and c not in self._doomed
+                         and self._ask_surface(c, prunes, rel_all))
 
     def _doomed_contacts(self) -> frozenset:
         """The contacts that can neither slide loaded nor carry no force this step, so that every sliding

@@ -251,8 +251,6 @@ class ForcePart:
         return prunes(v)
 
     def _zero_value(self, j: int) -> float:
-        import daqp
-
         if self.sq.mu <= 0:
             return -math.inf
         tried = ("zero", j) in self._bound_certs
@@ -274,9 +272,18 @@ class ForcePart:
         k, nf = self.prep.state.k, BOUND_FACETS
         blz[6:6 + k * nf] = 0.0
         blz[6 + j * nf:6 + (j + 1) * nf] = -1e30
-        x, _, flag, _ = daqp.solve(H, g, Az, buz, blz, sz, primal_tol=1e-12, dual_tol=1e-12)
+        return self._bound_qp(H, g, Az, buz, blz, sz, ("zero", j), j, None, tried)
+
+    def _bound_qp(self, H: np.ndarray, g: np.ndarray, A: np.ndarray, bu: np.ndarray, bl: np.ndarray,
+                  sense: np.ndarray, key: tuple, i: int, cut: tuple | None, tried: bool) -> float:
+        """A contact bound's QP by DAQP: its value lowered by ``1e-9`` of itself; ``inf`` when DAQP finds no
+        solution and a fresh Farkas vector proves it infeasible (:meth:`_certified`; not sought again when
+        the kept one was just ``tried``); else ``-inf`` (unknown)."""
+        import daqp
+
+        x, _, flag, _ = daqp.solve(H, g, A, bu, bl, sense, primal_tol=1e-12, dual_tol=1e-12)
         if flag != 1:
-            if flag < 0 and not tried and self._certified(("zero", j), j, None, fresh=True):
+            if flag < 0 and not tried and self._certified(key, i, cut, fresh=True):
                 return math.inf
             self.stats_bounds["unsolved"] += 1
             return -math.inf
@@ -421,8 +428,6 @@ class ForcePart:
         """The bound of :meth:`surface_above` over sector ``sec`` of contact ``i``: ``inf`` when a Farkas
         vector proves it infeasible (:meth:`_certified`), ``-inf`` when DAQP does not solve it otherwise, or
         without friction."""
-        import daqp
-
         mu = self.sq.mu
         if mu <= 0:
             return -math.inf
@@ -437,15 +442,7 @@ class ForcePart:
         H, g, A, bu, bl, sense = self._bound_base()
         A[-1] = 0.0
         A[-1, 3 * i:3 * i + 3] = (cut[0], cut[1], -cut[2])
-        x, _, flag, _ = daqp.solve(H, g, A, bu, bl, sense, primal_tol=1e-12, dual_tol=1e-12)
-        if flag != 1:
-            if flag < 0 and not tried and self._certified(key, i, cut, fresh=True):
-                return math.inf
-            self.stats_bounds["unsolved"] += 1
-            return -math.inf
-        self.stats_bounds["solved"] += 1
-        val = float(0.5 * x @ (H @ x) + g @ x + self.cf)
-        return val - 1e-9 * abs(val)
+        return self._bound_qp(H, g, A, bu, bl, sense, key, i, cut, tried)
 
     def _force_step(self, roles: tuple) -> tuple:
         """``(pyramid kinds, ray flags, sliding flags, aux, floorless)`` of force roles this step (see

@@ -742,6 +742,20 @@ def test_contact_bounds_are_below_every_assignment_they_bound():
                 for total in (0.0, 60.0, math.inf):
                     assert bool(kern(sp.Wstack, Y, yy, st.wrench, 1.0, total)) == \
                         _bound_cert_holds(sp.Wstack, Y, yy, st.wrench, 1.0, total)
+        # the check of a contact's eight sectors in one call answers as the check of each
+        many = _kernels.get("bound_certs")
+        for i in range(k):
+            if kern is None or many is None:
+                continue
+            Ys, offs, totals = sp._sector_edges(i)
+            for trial in range(3):
+                ys = np.array([sp._bound_certs.get(("surface", i, sec), rng.standard_normal(6)) for sec in range(8)])
+                ys = ys + (0 if trial == 0 else 1e-6 * trial) * rng.standard_normal(ys.shape)
+                got = many(sp.Wstack, Ys, offs, ys, st.wrench, 1.0, totals)
+                for sec in range(8):
+                    Y, _ = sp._bound_edges(("surface", i, sec), i, sp._sector_cut(sec))
+                    assert bool(got[sec]) == bool(kern(sp.Wstack, Y, ys[sec], st.wrench, 1.0, totals[sec])) == \
+                        _bound_cert_holds(sp.Wstack, Y, ys[sec], st.wrench, 1.0, totals[sec])
     assert above >= 2  # at least the five-contact hand's two lower fingers
     # on the paper's task unloading a finger, or sliding the lower one, is infeasible: certified (then every
     # assignment tried above that unloads or slides it was infeasible for Clarabel too)

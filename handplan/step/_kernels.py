@@ -2369,6 +2369,17 @@ def _bound_cert(W, Y, y, w, wscale, total):
     return np.isfinite(total) and -yw + low * total > margin
 
 
+
+def _bound_certs(W, Ys, offs, ys, w, wscale, totals):
+    """:func:`_bound_cert` of several vectors in one call (a contact's sectors,
+    :meth:`handplan.step.split_force.ForcePart.surface_certified`): vector ``ys[s]`` against the edges
+    ``Ys[:, offs[s]:offs[s + 1]]`` with ceilings ``totals[s]``; each answer as :func:`_bound_cert` gives it."""
+    out = np.zeros(ys.shape[0], dtype=np.bool_)
+    for s in range(ys.shape[0]):
+        out[s] = _bound_cert(W, Ys[:, offs[s]:offs[s + 1]], ys[s], w, wscale, totals[s])
+    return out
+
+
 _compiled: dict = {}
 
 #: Helpers compiled into their callers (Numba IR inlining) instead of as functions of their own.
@@ -2405,7 +2416,7 @@ def _numba_wanted() -> bool:
 def get(name: str) -> Callable | None:
     """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"wrench_cert"``, ``"active_set"``,
     ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"projector"``, ``"search"``, ``"eval_batch"``,
-    ``"kin_common"``, ``"begin_data"``, ``"bound_cert"``), or ``None`` without Numba."""
+    ``"kin_common"``, ``"begin_data"``, ``"bound_cert"``, ``"bound_certs"``), or ``None`` without Numba."""
     if name in _compiled:
         return _compiled[name]
     fn = None
@@ -2429,7 +2440,7 @@ def get(name: str) -> Callable | None:
                            "_dual_free", "_dual_rows", "_dual_step", "_dual_iterate", "_dual_polish",
                            "_dual_faces", "_force_dual", "_force_part",
                            "_kin_shortcut", "_sign_cert", "_gather_rows", "_eval_point", "_eval_memo", "_eval_batch",
-                           "_kin_rows_common", "_wrapped_max", "_project", "_tangent_of"):
+                           "_kin_rows_common", "_wrapped_max", "_project", "_tangent_of", "_bound_cert"):
                 if not hasattr(g[helper], "py_func"):
                     g[helper] = inline(g[helper]) if helper in _INLINED else jit(g[helper])
             f = g["_" + name]

@@ -102,6 +102,7 @@ class SplitStep(KinematicPart, ForcePart):
         self._farkas: dict = {}  # force key -> Farkas vector
         self._bound_certs: dict = {}  # a contact bound's QP -> its Farkas vector (ForcePart._certified)
         self._bound_Y: dict = {}  # (a contact bound's QP, k, mu) -> its edge form (ForcePart._bound_edges)
+        self._sector_Y: dict = {}  # (contact, k, mu) -> its sectors' edge forms side by side (ForcePart._sector_edges)
         self._force_static: dict = {}  # force roles -> (pyramid kinds, ray flags, sliding flags)
         self._static_last: tuple | None = None  # (objective and rows, what begin() takes from them alone)
         self._roles: dict = {}  # modes -> (kinematic roles, force roles, sliding, unloaded contacts)

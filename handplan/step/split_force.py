@@ -70,6 +70,7 @@ class ForcePart:
     stats_bounds: dict[str, int]
     _bound_certs: dict
     _bound_Y: dict
+    _sector_Y: dict
 
     if TYPE_CHECKING:  # the kinematic part's and the split step's (SplitStep has them all)
         def _phase1(self, p: QPProblem) -> str: ...
@@ -208,19 +209,68 @@ class ForcePart:
         memo = self._fstep.get(("surface", i))
         if memo is None:
             memo = self._fstep[("surface", i)] = {}
-        h = math.pi / K
-        c = self.sq.mu * math.cos(h)
+        kern = _kernels.get("bound_certs")
+        ok = None
+        if kern is not None:  # every sector's vector in one compiled call (each answer _certified's)
+            Ys, offs, totals = self._sector_edges(i)
+            w = self.prep.state.wrench
+            ys = np.array([self._bound_certs[("surface", i, sec)] for sec in range(K)], dtype=float)
+            ok = kern(self.Wstack, Ys, offs, ys, w, self._wscale(), totals)
         for sec in range(K):
             v = memo.get(sec)
             if v is None:
-                m = (2 * sec + 1) * h
-                if not self._certified(("surface", i, sec), i, (math.cos(m), math.sin(m), c), fresh=False):
+                if ok is not None:
+                    if not ok[sec]:
+                        return False
+                    self.stats_bounds["certificate"] += 1
+                elif not self._certified(("surface", i, sec), i, self._sector_cut(sec), fresh=False):
                     return False
                 v = memo[sec] = math.inf
             if v != math.inf:
                 return False
         memo["min"] = math.inf
         return True
+
+    def _sector_cut(self, sec: int) -> tuple[float, float, float]:
+        r"""The half-plane ``(u_x, u_y, c)`` of sector ``sec`` of :meth:`surface_above`: :math:`u^T F_t \ge c
+        F_n`, ``u`` the sector's middle direction, :math:`c = \mu \cos(\pi / K)`."""
+        h = math.pi / SURFACE_SECTORS
+        m = (2 * sec + 1) * h
+        return (math.cos(m), math.sin(m), self.sq.mu * math.cos(h))
+
+    def _sector_edges(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Contact ``i``'s sectors for the compiled check of :meth:`surface_certified`: their edge matrices
+        (:meth:`_bound_edges`) side by side, the column offsets (``K + 1``) and each one's sum of normal-force
+        ceilings (:meth:`_ceiling`); the edges kept across steps, the ceilings made once a step."""
+        k, mu = self.prep.state.k, self.sq.mu
+        K = SURFACE_SECTORS
+        got = self._sector_Y.get((i, k, mu))
+        if got is None:
+            blocks = [self._bound_edges(("surface", i, sec), i, self._sector_cut(sec)) for sec in range(K)]
+            offs = np.cumsum([0] + [Y.shape[1] for Y, _ in blocks]).astype(np.int64)
+            got = self._sector_Y[(i, k, mu)] = (np.ascontiguousarray(np.hstack([Y for Y, _ in blocks])), offs,
+                                                [carrying for _, carrying in blocks])
+        totals = self._fstep.get(("ceils", i))
+        if totals is None:  # as _ceiling sums them
+            caps = self._normal_caps()
+            totals = self._fstep[("ceils", i)] = np.array([float(sum(caps[j] for j in c)) for c in got[2]])
+        return got[0], got[1], totals
+
+    def _wscale(self) -> float:
+        """The wrench's scale ``max(1, max |w|)`` of the certificate margins (:meth:`_certified`), once a step."""
+        wscale = self._fstep.get("wscale")
+        if wscale is None:
+            wscale = self._fstep["wscale"] = max(1.0, float(np.abs(self.prep.state.wrench).max()))
+        return wscale
+
+    def _ceiling(self, key: tuple, carrying: list) -> float:
+        """The sum of the normal-force ceilings (:meth:`_normal_caps`) of the contacts ``carrying`` force in the
+        contact bound's QP ``key`` (:meth:`_certified`), once a step."""
+        ceil = self._fstep.get(("ceil", key))
+        if ceil is None:
+            caps = self._normal_caps()
+            ceil = self._fstep[("ceil", key)] = float(sum(caps[j] for j in carrying))
+        return ceil
 
     def surface_bound(self, i: int) -> float:
         """The whole bound of :meth:`surface_above` for contact ``i`` (every sector solved): a lower bound
@@ -320,9 +370,7 @@ class ForcePart:
             return False
         Y, carrying = self._bound_edges(key, i, cut)
         w = self.prep.state.wrench
-        wscale = self._fstep.get("wscale")
-        if wscale is None:
-            wscale = self._fstep["wscale"] = max(1.0, float(np.abs(w).max()))
+        wscale = self._wscale()
         if y is None:
             if Y.shape[1] == 0:  # no force at all: y = -w proves it unless nothing needs balancing
                 y = -np.asarray(w, dtype=float)
@@ -339,10 +387,7 @@ class ForcePart:
                     self._bound_certs.pop(key, None)
                     return False
                 y = A_e @ xs - w
-        ceil = self._fstep.get(("ceil", key))
-        if ceil is None:  # the ceilings of the contacts that carry force in this QP, summed
-            caps = self._normal_caps()
-            ceil = self._fstep[("ceil", key)] = float(sum(caps[j] for j in carrying))
+        ceil = self._ceiling(key, carrying)
         kern = _kernels.get("bound_cert")
         if kern is not None:
             ok = bool(kern(self.Wstack, Y, y, w, wscale, ceil))
@@ -386,13 +431,18 @@ class ForcePart:
         alone), ``inf`` when it has none."""
         caps = self._fstep.get("caps")
         if caps is None:
-            k = self.prep.state.k
-            caps = [math.inf] * k
-            for q in range(self.Cf.shape[0]):
-                nz = np.flatnonzero(self.Cf[q])
-                if len(nz) == 1 and nz[0] % 3 == 2 and self.Cf[q, nz[0]] > 0 and self.uf[q] < _BIG:
-                    j = int(nz[0]) // 3
-                    caps[j] = min(caps[j], float(self.uf[q] / self.Cf[q, nz[0]]))
+            keep = getattr(self, "_caps_keep", None)
+            if keep is not None and keep[0] is self.Cf and keep[1] is self.uf:
+                caps = keep[2]  # the same rows as the last step (kept while read-only, as _sign_rows's)
+            else:
+                k = self.prep.state.k
+                caps = [math.inf] * k
+                for q in range(self.Cf.shape[0]):
+                    nz = np.flatnonzero(self.Cf[q])
+                    if len(nz) == 1 and nz[0] % 3 == 2 and self.Cf[q, nz[0]] > 0 and self.uf[q] < _BIG:
+                        j = int(nz[0]) // 3
+                        caps[j] = min(caps[j], float(self.uf[q] / self.Cf[q, nz[0]]))
+                self._caps_keep = (self.Cf, self.uf, caps)
             self._fstep["caps"] = caps
         return caps
 
@@ -428,12 +478,9 @@ class ForcePart:
         """The bound of :meth:`surface_above` over sector ``sec`` of contact ``i``: ``inf`` when a Farkas
         vector proves it infeasible (:meth:`_certified`), ``-inf`` when DAQP does not solve it otherwise, or
         without friction."""
-        mu = self.sq.mu
-        if mu <= 0:
+        if self.sq.mu <= 0:
             return -math.inf
-        h = math.pi / SURFACE_SECTORS
-        m = (2 * sec + 1) * h
-        cut = (math.cos(m), math.sin(m), mu * math.cos(h))
+        cut = self._sector_cut(sec)
         key = ("surface", i, sec)
         tried = key in self._bound_certs
         if tried:  # infeasible at an earlier step: most likely still (then no DAQP)

@@ -31,7 +31,7 @@ from handplan.step.contact_modes import F_IN, F_OUT, F_SLIDE, F_ZERO
 from handplan.step.joint_qp import PURE_ROLL, RELAXED, ROLL, SLIDE, UNLOADED, StepQP
 from handplan.step.selection import ModeSelector
 from handplan.step.split import SplitStep
-from handplan.step.split_force import _bound_cert_holds
+from handplan.step.split_force import _bound_cert_holds, _centred_farkas
 
 PRESETS = ("min-force", "min-slip", "min-joint-velocity", "min-joint-acceleration")
 STEPS = (0, 37, 120)
@@ -760,6 +760,36 @@ def test_contact_bounds_are_below_every_assignment_they_bound():
     # on the paper's task unloading a finger, or sliding the lower one, is infeasible: certified (then every
     # assignment tried above that unloads or slides it was infeasible for Clarabel too)
     assert infinite >= 3
+
+
+def test_a_kept_farkas_vector_is_moved_off_the_edges_it_touches():
+    r"""The vector kept for a contact bound (``_centred_farkas``) is still a Farkas vector of
+    :math:`\{A x = w, x \ge 0\}` by the definition (:math:`A^T y \ge 0`, :math:`y^T w < 0`), and its smallest
+    edge value is positive where the least squares' is at rounding level, so it holds under a drift of
+    ``A`` that breaks the least squares' own."""
+    from scipy.optimize import nnls
+
+    rng = np.random.default_rng(5)
+    moved = 0
+    for _ in range(60):
+        A = rng.standard_normal((6, 12))
+        A[2] = np.abs(A[2]) + 0.5  # a pointed cone (every edge at a positive normal force), as the bounds' are
+        w = -A @ rng.uniform(0.1, 1.0, 12) + 0.1 * rng.standard_normal(6)
+        w[:2] *= rng.uniform(0, 50)  # some far outside the cone, some near it: least squares that use edges
+        x, rnorm = nnls(A, w)
+        assert rnorm > 1e-6  # infeasible: w has a negative normal component against a pointed cone
+        y = A @ x - w
+        yc = _centred_farkas(A, x, y, w)
+        if not np.any(x > 0):
+            assert yc is None  # y = -w, off every edge already: nothing to move
+            continue
+        assert yc is not None
+        moved += 1
+        assert float(yc @ w) < 0 and float(np.min(A.T @ yc)) >= 0
+        assert float(np.min(A.T @ yc)) > max(1e-6 * np.linalg.norm(yc), float(np.min(A.T @ y)))
+        drift = A + 1e-9 * np.linalg.norm(A) * rng.standard_normal(A.shape)
+        assert float(np.min(drift.T @ yc)) > 0
+    assert moved >= 10
 
 
 def test_sets_of_a_finger_that_can_neither_slide_nor_unload_are_skipped_exactly(monkeypatch):

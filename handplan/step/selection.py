@@ -40,8 +40,8 @@ them keeps the result of full enumeration:
   that pruned nothing in a step rests for a few steps; within a step only the time depends on that;
 - a contact with a force floor (a force row excluding zero on it alone) makes every variant that unloads
   it infeasible, without a QP;
-- a contact whose surface bound is infinite by the Farkas vectors kept from earlier steps alone can
-  neither slide nor unload: every set holding it is skipped before its relaxation
+- a contact whose surface bound is infinite by Farkas vectors (those kept from earlier steps, a few found
+  again by least squares; no QP) can neither slide nor unload: every set holding it is skipped before its relaxation
   (:meth:`ModeSelector._doomed_contacts`); from :data:`SCREEN_CONTACTS` contacts, all-rolling and the
   relaxation of every contact are solved first, and a contact whose surface bound on top of that
   relaxation's kinematic part cannot beat all-rolling rules out its sets the same way
@@ -488,8 +488,9 @@ class ModeSelector:
     def _doomed_contacts(self) -> frozenset:
         """The contacts that can neither slide loaded nor carry no force this step, so that every sliding
         set holding one is infeasible and skipped before its relaxation: those whose surface bound
-        (:meth:`SplitStep.surface_above`) is infinite by the Farkas vectors kept from earlier steps alone,
-        one for each sector, each re-checked (the zero bound is never below the surface bound). A contact
+        (:meth:`SplitStep.surface_above`) is infinite by Farkas vectors, one for each sector: those kept
+        from earlier steps, each re-checked, a few that no longer hold found again by least squares
+        (:meth:`SplitStep.surface_certified`; the zero bound is never below the surface bound). A contact
         without a kept vector for every sector costs nothing here."""
         out = []
         for c in range(self._prep.state.k):

@@ -27,6 +27,11 @@ if TYPE_CHECKING:
 #: Sectors of tangential-force directions (opposite to the slip) in :meth:`ForcePart.surface_above`.
 SURFACE_SECTORS = 8
 
+#: Sectors whose kept Farkas vector no longer holds that :meth:`ForcePart.surface_certified` seeks again by
+#: least squares (about 40 us each) before it gives up: a drifting vector fails in pairs of mirror sectors,
+#: while a contact that can slide again fails in most of them.
+REFRESH_MAX = 4
+
 #: Facets of the circumscribed pyramid of every other contact in the contact bounds' QPs.
 BOUND_FACETS = 8
 
@@ -198,9 +203,10 @@ class ForcePart:
         return True
 
     def surface_certified(self, i: int) -> bool:
-        """Whether contact ``i``'s surface bound (:meth:`surface_above`) is infinite by the Farkas vectors
-        kept from earlier steps alone (:meth:`_certified`), one for each sector, each re-checked on this
-        step; no QP is solved (``False`` as soon as a sector has no kept vector or its vector fails)."""
+        """Whether contact ``i``'s surface bound (:meth:`surface_above`) is infinite by Farkas vectors
+        (:meth:`_certified`), one for each sector: those kept from earlier steps, each re-checked on this
+        step, and for at most :data:`REFRESH_MAX` sectors whose kept vector no longer holds a new one by least
+        squares; no QP is solved (``False`` as soon as a sector has no kept vector, or no vector holds)."""
         if self.sq.mu <= 0:
             return False
         K = SURFACE_SECTORS
@@ -216,15 +222,20 @@ class ForcePart:
             w = self.prep.state.wrench
             ys = np.array([self._bound_certs[("surface", i, sec)] for sec in range(K)], dtype=float)
             ok = kern(self.Wstack, Ys, offs, ys, w, self._wscale(), totals)
+            if int(np.count_nonzero(~ok)) > REFRESH_MAX:
+                return False
+        refreshed = 0
         for sec in range(K):
             v = memo.get(sec)
             if v is None:
-                if ok is not None:
-                    if not ok[sec]:
-                        return False
+                key, cut = ("surface", i, sec), self._sector_cut(sec)
+                if ok is not None and ok[sec]:
                     self.stats_bounds["certificate"] += 1
-                elif not self._certified(("surface", i, sec), i, self._sector_cut(sec), fresh=False):
-                    return False
+                elif not (ok is None and self._certified(key, i, cut, fresh=False)):
+                    # a kept vector that no longer holds: sought again by least squares (a few at most)
+                    refreshed += 1
+                    if refreshed > REFRESH_MAX or not self._certified(key, i, cut, fresh=True):
+                        return False
                 v = memo[sec] = math.inf
             if v != math.inf:
                 return False
@@ -389,15 +400,21 @@ class ForcePart:
                 y = A_e @ xs - w
         ceil = self._ceiling(key, carrying)
         kern = _kernels.get("bound_cert")
-        if kern is not None:
-            ok = bool(kern(self.Wstack, Y, y, w, wscale, ceil))
-        else:
-            ok = _bound_cert_holds(self.Wstack, Y, y, w, wscale, ceil)
-        if not ok:
+
+        def holds(v: np.ndarray) -> bool:
+            if kern is not None:
+                return bool(kern(self.Wstack, Y, v, w, wscale, ceil))
+            return _bound_cert_holds(self.Wstack, Y, v, w, wscale, ceil)
+
+        if not holds(y):
             if fresh:
                 self._bound_certs.pop(key, None)  # a vector that no longer holds is not kept
             return False
         if fresh:
+            if Y.shape[1]:  # keep the vector moved off the edges it touches, when that one holds too
+                yc = _centred_farkas(A_e, xs, y, w)
+                if yc is not None and holds(yc):
+                    y = yc
             self._bound_certs[key] = y
         self.stats_bounds["certificate"] += 1
         return True
@@ -910,6 +927,43 @@ def _bound_cert_holds(W: np.ndarray, Y: np.ndarray, y: np.ndarray, w: np.ndarray
         return False
     low = min(low, 0.0)
     return low == 0.0 or (math.isfinite(total) and -yw + low * total > margin)
+
+
+def _centred_farkas(A: np.ndarray, x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray | None:
+    r"""A Farkas vector of :math:`\{A x = w, x \ge 0\}` moved into the interior of the cone of such vectors,
+    so that it keeps holding while the problem drifts from step to step (:meth:`ForcePart._certified` keeps
+    it); ``None`` when there is no such move.
+
+    Non-negative least squares gives :math:`x` and :math:`y = A x - w`, with :math:`A^T y \ge 0` and
+    :math:`y^T w = -|y|^2 < 0`, but :math:`A_j^T y = 0` (to rounding) on every column it uses
+    (:math:`x_j > 0`): the smallest drift of :math:`A` can make one of them negative, and the vector then
+    holds only through the normal-force ceilings. With :math:`z` the least-norm solution of
+    :math:`A_a^T z = 1` over those columns, :math:`y + t z` has :math:`A_a^T (y + t z) = t > 0`; ``t`` is half
+    the largest step that keeps every other column's value non-negative and :math:`(y + t z)^T w \le y^T w /
+    2`, and at most :math:`|y| / |z|`. The caller accepts the result only when it passes the same test as
+    any vector."""
+    act = x > 0
+    if not act.any():
+        return None
+    Aa = A[:, act]
+    try:
+        z = np.linalg.lstsq(Aa.T, np.ones(Aa.shape[1]), rcond=None)[0]
+    except np.linalg.LinAlgError:
+        return None
+    nz = float(np.sqrt(z @ z))
+    if not (np.isfinite(nz) and nz > 0):
+        return None
+    v, u = A.T @ y, A.T @ z
+    t = float(np.sqrt(y @ y)) / nz
+    neg = u < 0
+    if neg.any():
+        t = min(t, float(np.min(np.maximum(v[neg], 0.0) / -u[neg])))
+    zw, yw = float(z @ w), float(y @ w)
+    if zw > 0:
+        t = min(t, -yw / (2 * zw))
+    if not (np.isfinite(t) and t > 0):
+        return None
+    return y + 0.5 * t * z
 
 
 def _clip_polygon(P: np.ndarray, cut: tuple) -> np.ndarray:

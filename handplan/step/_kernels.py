@@ -1754,14 +1754,17 @@ def _sign_cert(rays, pk, isray, Cr, ext_hi, ext_lo, need_pos, need_neg, scale):
     return False
 
 
-def _eval_point(fd, kd, sw, th, offset, counts, with_kin):
+def _eval_point(fd, kd, sw, th, offset, counts, with_kin, kin_floor, cutoff):
     """One evaluation of a loaded-sliding assignment at the slip angles ``th`` (k,) (as
     :meth:`handplan.step.split.SplitStep.solve` through its parts' shortcuts): ``(code, objective, F, force
     value, force gradient, x, kinematic value, kinematic gradient)``, code 1 solved, 0 infeasible, -1 a
     case for the Python parts. ``fd``, ``kd``: the force and kinematic data (the step's, then the
     assignment's: :mod:`handplan.step.split_search`); ``sw``: its working sets and Farkas vector, committed
     when a part verifies. Without ``with_kin`` the kinematic part is not solved (the caller has it): a
-    verified force part is then code 1 with an empty ``x``."""
+    verified force part is then code 1 with an empty ``x``. With it, a point whose force value plus
+    ``kin_floor`` (a lower bound of the kinematic part's value at every angle: the relaxation's) and the
+    offset reaches ``cutoff`` cannot beat the caller's best, and its kinematic part is not solved either:
+    code 2 (``inf`` to solve every point)."""
     (Hf_unit, gf_unit, W, w, Gin, Nin, Gout, Nout, Cf, lf, uf, mu, Hf, gf, hf_scale, Cr, ext_hi, ext_lo, need_pos,
      need_neg, sscale, dual, pk, isray, ray_idx, slide_idx, faces0) = fd
     n, Hs, gs, hs, Hq, gq, cq, reg, Ck, lk, uk, lb, ub, Su, bu, Sp, rhs, ridx, loose, sl, srow = kd
@@ -1822,6 +1825,8 @@ def _eval_point(fd, kd, sw, th, offset, counts, with_kin):
         fgrad[i] = fn * mu * (g0 * dirs[i, 1] - g1 * dirs[i, 0])
     if not with_kin:
         return 1, fval + offset, F, fval, fgrad, none, 0.0, zk
+    if fval + kin_floor + offset >= cutoff:
+        return 2, np.inf, none, fval, fgrad, none, 0.0, zk
     if khas[0]:
         wc2, wb2 = wck.copy(), wbk.copy()
     else:
@@ -1913,7 +1918,7 @@ def _eval_batch(count, fc, fas, kc, kas, sws, with_kin, offset, codes, objs, Fs,
     tuple by its length, so one length is one compilation)."""
     for i in range(count):
         code, obj, F, fv, _, x, kv, _ = _eval_point(fc + fas[i], kc + kas[i], sws[i], np.zeros(fas[i][0].shape[0]),
-                                                    offset, counts, with_kin[i])
+                                                    offset, counts, with_kin[i], 0.0, np.inf)
         codes[i] = code
         objs[i] = obj
         if code == 1:
@@ -2079,11 +2084,13 @@ def _kin_common(maint, maint_rhs, B, D, a, c, ns, Hq, gq, reg, qlo, qhi):
     return Su, bu, Sp, rhs, H, g, lb, ub, Hs, gs, hs
 
 
-def _eval_memo(fd, kd, sw, th, offset, counts, memo, abort_th):
+def _eval_memo(fd, kd, sw, th, offset, counts, memo, abort_th, kin_floor, best, found):
     """:func:`_eval_point` in the search, first looking ``th`` up in ``memo`` (the points the Python parts
     evaluated for an earlier, stopped run: ``(angles, codes, objectives, F, force values, force
     gradients, x, kinematic values, kinematic gradients, count)``); a point for the Python parts leaves
-    its angles in ``abort_th``."""
+    its angles in ``abort_th``. Once a point is ``found``, one whose bound (force value plus ``kin_floor``)
+    is above ``best`` by more than 1e-9 of it is not finished (code 2: it would not be taken, nor would it
+    lower the smallest objective evaluated, which is at most ``best``)."""
     mth, mcode, mobj, mF, mfv, mfg, mx, mkv, mkg, nm = memo
     for r in range(nm[0]):
         same = True
@@ -2097,7 +2104,8 @@ def _eval_memo(fd, kd, sw, th, offset, counts, memo, abort_th):
                 return 1, mobj[r], mF[r].copy(), mfv[r], mfg[r].copy(), mx[r].copy(), mkv[r], mkg[r].copy()
             k = th.shape[0]
             return 0, np.inf, np.zeros(0), 0.0, np.zeros(k), np.zeros(0), 0.0, np.zeros(k)
-    out = _eval_point(fd, kd, sw, th, offset, counts, np.bool_(True))
+    cutoff = best + 1e-9 * abs(best) if found else np.inf
+    out = _eval_point(fd, kd, sw, th, offset, counts, np.bool_(True), kin_floor, cutoff)
     if out[0] < 0:
         for a in range(th.shape[0]):
             abort_th[a] = th[a]
@@ -2133,7 +2141,8 @@ def _tangent_of(md, th, idx):
     return T
 
 
-def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations, offset, counts, memo, abort_th):
+def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations, offset, counts, memo, abort_th,
+            kin_floor):
     """:meth:`handplan.step.selection.ModeSelector._directions` for a split step, compiled: the deficit of
     the equilibrium (``rank``: the rolling contacts' columns'), the starts (projected onto the
     equilibrium's manifold when the deficit is positive), the coarse scan, then Newton
@@ -2177,7 +2186,8 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
     bF, bfv, bfg, bx, bkv, bkg = none, 0.0, zk, none, 0.0, zk
     cand_min = np.inf
     for s in range(pts.shape[0]):
-        code, obj, F, fv, fg, x, kv, kg = _eval_memo(fd, kd, sw, pts[s], offset, counts, memo, abort_th)
+        code, obj, F, fv, fg, x, kv, kg = _eval_memo(fd, kd, sw, pts[s], offset, counts, memo, abort_th,
+                                                      kin_floor, best_obj, found)
         if code < 0:
             return fail
         if code == 1:
@@ -2191,7 +2201,8 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
             for j in range(1, scan):
                 th = base.copy()
                 th[i] = base[i] + 2 * np.pi * j / scan
-                code, obj, F, fv, fg, x, kv, kg = _eval_memo(fd, kd, sw, th, offset, counts, memo, abort_th)
+                code, obj, F, fv, fg, x, kv, kg = _eval_memo(fd, kd, sw, th, offset, counts, memo, abort_th,
+                                                              kin_floor, best_obj, found)
                 if code < 0:
                     return fail
                 if code == 1:
@@ -2236,7 +2247,8 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
                 th2 = th.copy()
                 for a in range(m):
                     th2[idx[a]] = th[idx[a]] + step[a]
-                code, obj, F, fv, fg, x, kv, kg = _eval_memo(fd, kd, sw, th2, offset, counts, memo, abort_th)
+                code, obj, F, fv, fg, x, kv, kg = _eval_memo(fd, kd, sw, th2, offset, counts, memo, abort_th,
+                                                              kin_floor, best_obj, found)
                 if code < 0:
                     return fail
                 if code == 1:
@@ -2289,7 +2301,8 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
                 th2[idx[a]] = th[idx[a]] + Ts[a]
             ok, th2 = _project(P, wp, Wst, mu, sl, th2, idx, scale, np.int64(12))
             if ok:
-                code, obj, F, fv, fg, x, kv, kg = _eval_memo(fd, kd, sw, th2, offset, counts, memo, abort_th)
+                code, obj, F, fv, fg, x, kv, kg = _eval_memo(fd, kd, sw, th2, offset, counts, memo, abort_th,
+                                                              kin_floor, best_obj, found)
                 if code < 0:
                     return fail
                 if code == 1:

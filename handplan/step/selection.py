@@ -548,7 +548,10 @@ class ModeSelector:
             held = sum(1 for m in modes if m in (ROLL, PURE_ROLL, RELAXED))
             if 6 - min(6, 3 * held) - len(L) > len(L):
                 return None  # as below, by counting alone: the deficit is at least this
-            fast = self.split.search(modes, L, starts, th_slip, self.scan, self.newton_iterations)
+            # the relaxation's kinematic part bounds every variant's at every angle (free slip on S)
+            kin = _kinematic_value(rel)
+            fast = self.split.search(modes, L, starts, th_slip, self.scan, self.newton_iterations,
+                                     -math.inf if kin is None else kin)
             if fast is not None:  # this search compiled, deficit included (handplan.step.split_search)
                 found, found_th, evaluations, smallest = fast
                 self._count += evaluations

@@ -324,10 +324,11 @@ class SplitStep(KinematicPart, ForcePart):
         return roles
 
     def search(self, modes: tuple, L: Sequence[int], starts: list, th_slip: np.ndarray, scan: int,
-               newton_iterations: int) -> tuple | None:
+               newton_iterations: int, kin_floor: float = -math.inf) -> tuple | None:
         """The slip-direction search of a loaded-sliding assignment compiled
-        (:func:`handplan.step.split_search.compiled_search`), or ``None`` for the Python search."""
-        return compiled_search(self, modes, L, starts, th_slip, scan, newton_iterations)
+        (:func:`handplan.step.split_search.compiled_search`; ``kin_floor``: a lower bound of its kinematic
+        part at every angle), or ``None`` for the Python search."""
+        return compiled_search(self, modes, L, starts, th_slip, scan, newton_iterations, kin_floor)
 
     def solve_many(self, assignments: list[tuple]) -> list[StepSolution] | None:
         """Assignments with no loaded sliding contact in compiled calls (eight assignments a call)

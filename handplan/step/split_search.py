@@ -42,12 +42,16 @@ if TYPE_CHECKING:
 
 
 def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list, th_slip: np.ndarray,
-                    scan: int, newton_iterations: int) -> tuple[StepSolution | None, np.ndarray, int, float] | None:
+                    scan: int, newton_iterations: int, kin_floor: float = -math.inf
+                    ) -> tuple[StepSolution | None, np.ndarray, int, float] | None:
     """``(best solution or None, its angles, evaluations, smallest objective evaluated)`` of the search,
     or ``None`` when the Python search is to run (no Numba, a recording hook, bounds that cannot hold, a
     force floor that no force can meet, or more than :data:`_MEMO_ROWS` points that the compiled shortcuts
     did not verify). Each such point is solved by :meth:`SplitStep.solve` (the parts' Python fallbacks)
-    and the search runs again with its answer."""
+    and the search runs again with its answer. ``kin_floor``, a lower bound of the assignment's kinematic
+    part at every angle (the relaxation's value), lets the kernel skip the kinematic QP of a point whose
+    force part alone already rules it out (:func:`handplan.step._kernels._eval_memo`): the same decisions
+    and smallest objective as solving it."""
     kern = _kernels.get("search")
     if kern is None or sp.on_part is not None or sp.bad_bounds:
         return None
@@ -71,7 +75,8 @@ def compiled_search(sp: SplitStep, modes: tuple, L: Sequence[int], starts: list,
         abort_th = np.zeros(k)
         code, th, _, F, fval, fgrad, x, kval, kgrad, cand_min = kern(
             fc + fa, kc + ka, md, sw, starts_a, np.asarray(th_slip, dtype=float), np.asarray(L, dtype=np.int64),
-            rank, int(scan), int(newton_iterations), float(sp.prep.offset), counts, memo.arrays, abort_th)
+            rank, int(scan), int(newton_iterations), float(sp.prep.offset), counts, memo.arrays, abort_th,
+            float(kin_floor))
         if code >= 0:
             if memo.count():
                 sp.memo_record[0] += 1

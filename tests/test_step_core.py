@@ -705,7 +705,7 @@ def test_contact_bounds_are_below_every_assignment_they_bound():
     from handplan.step import _kernels
 
     rng = np.random.default_rng(11)
-    above = infinite = 0
+    above = infinite = fresh_found = 0
     for pl, st in _bound_states():
         sp = SplitStep(pl.step_qp)
         sp.begin(pl.step_qp.prepare(st))
@@ -742,6 +742,24 @@ def test_contact_bounds_are_below_every_assignment_they_bound():
                 for total in (0.0, 60.0, math.inf):
                     assert bool(kern(sp.Wstack, Y, yy, st.wrench, 1.0, total)) == \
                         _bound_cert_holds(sp.Wstack, Y, yy, st.wrench, 1.0, total)
+        # a new vector found, tested and moved in one compiled call is a Farkas vector by NumPy's test, with
+        # SciPy's least squares' verdict
+        fresh = _kernels.get("bound_fresh")
+        for (key, _k, _mu), (Y, carrying) in list(sp._bound_Y.items()):
+            if fresh is None or not Y.shape[1]:
+                continue
+            from scipy.optimize import nnls
+
+            total = sp._ceiling(key, carrying)
+            ok, y = fresh(sp.Wstack, Y, st.wrench, 1.0, total, np.int64(50 * Y.shape[1]))
+            A_e = sp.Wstack @ Y
+            xs, rnorm = nnls(A_e, st.wrench)
+            scipy_ok = rnorm > 1e-9 and _bound_cert_holds(sp.Wstack, Y, A_e @ xs - st.wrench, st.wrench, 1.0, total)
+            assert bool(ok) == scipy_ok, key
+            if ok:
+                assert _bound_cert_holds(sp.Wstack, Y, y, st.wrench, 1.0, total)
+                assert float(y @ st.wrench) < 0
+                fresh_found += 1
         # the check of a contact's eight sectors in one call answers as the check of each
         many = _kernels.get("bound_certs")
         for i in range(k):
@@ -760,6 +778,7 @@ def test_contact_bounds_are_below_every_assignment_they_bound():
     # on the paper's task unloading a finger, or sliding the lower one, is infeasible: certified (then every
     # assignment tried above that unloads or slides it was infeasible for Clarabel too)
     assert infinite >= 3
+    assert fresh_found >= 3 or _kernels.get("bound_fresh") is None
 
 
 def test_a_kept_farkas_vector_is_moved_off_the_edges_it_touches():

@@ -2393,6 +2393,67 @@ def _bound_certs(W, Ys, offs, ys, w, wscale, totals):
     return out
 
 
+
+def _centred(A, x, y, w):
+    """:func:`handplan.step.split_force._centred_farkas` compiled (the least-norm solution of
+    :math:`A_a^T z = 1` by the normal equations :math:`z = A_a (A_a^T A_a)^{-1} 1`, the used columns being
+    independent): the moved vector, or an empty array when there is no move."""
+    m, n = A.shape
+    na = 0
+    for j in range(n):
+        if x[j] > 0:
+            na += 1
+    if na == 0 or na > m:
+        return np.zeros(0)
+    Aa = np.empty((m, na))
+    q = 0
+    for j in range(n):
+        if x[j] > 0:
+            for i in range(m):
+                Aa[i, q] = A[i, j]
+            q += 1
+    LU, perm, good = _lu_factor(_mtm(Aa, Aa))
+    if not good:
+        return np.zeros(0)
+    z = _mv(Aa, _lu_apply(LU, perm, np.ones(na)))
+    nz = _norm(z)
+    if not (np.isfinite(nz) and nz > 0):
+        return np.zeros(0)
+    v = _mtv(A, y)
+    u = _mtv(A, z)
+    t = _norm(y) / nz
+    for j in range(n):
+        if u[j] < 0:
+            t = min(t, max(v[j], 0.0) / -u[j])
+    zw = _dot(z, w)
+    if zw > 0:
+        t = min(t, -_dot(y, w) / (2 * zw))
+    if not (np.isfinite(t) and t > 0):
+        return np.zeros(0)
+    out = y.copy()
+    _axpy(out, 0.5 * t, z)
+    return out
+
+
+def _bound_fresh(W, Y, w, wscale, total, maxiter):
+    """A new Farkas vector for a contact bound's QP in edge form
+    (:meth:`handplan.step.split_force.ForcePart._certified` with ``fresh``): non-negative least squares of
+    the wrench on the edges' wrenches :math:`A = W Y` (:func:`_nnls`), :math:`y = A x - w`, moved off the
+    edges it touches (:func:`_centred`) when the moved one passes the test too: ``(holds, y)``, ``holds``
+    by :func:`_bound_cert` (false when the least squares do not converge or reach the wrench)."""
+    A = _mm(W, Y)
+    x, converged = _nnls(A, w, maxiter)
+    y = _sub(_mv(A, x), w)
+    if not converged or not _norm(y) > 1e-9 * wscale:
+        return False, y
+    if not _bound_cert(W, Y, y, w, wscale, total):
+        return False, y
+    yc = _centred(A, x, y, w)
+    if yc.shape[0] and _bound_cert(W, Y, yc, w, wscale, total):
+        return True, yc
+    return True, y
+
+
 _compiled: dict = {}
 
 #: Helpers compiled into their callers (Numba IR inlining) instead of as functions of their own.
@@ -2429,7 +2490,8 @@ def _numba_wanted() -> bool:
 def get(name: str) -> Callable | None:
     """The compiled kernel ``name`` (``"force_faces"``, ``"force_part"``, ``"wrench_cert"``, ``"active_set"``,
     ``"kin_shortcut"``, ``"eq_residual"``, ``"project"``, ``"projector"``, ``"search"``, ``"eval_batch"``,
-    ``"kin_common"``, ``"begin_data"``, ``"bound_cert"``, ``"bound_certs"``), or ``None`` without Numba."""
+    ``"kin_common"``, ``"begin_data"``, ``"bound_cert"``, ``"bound_certs"``, ``"bound_fresh"``), or ``None``
+    without Numba."""
     if name in _compiled:
         return _compiled[name]
     fn = None
@@ -2453,7 +2515,7 @@ def get(name: str) -> Callable | None:
                            "_dual_free", "_dual_rows", "_dual_step", "_dual_iterate", "_dual_polish",
                            "_dual_faces", "_force_dual", "_force_part",
                            "_kin_shortcut", "_sign_cert", "_gather_rows", "_eval_point", "_eval_memo", "_eval_batch",
-                           "_kin_rows_common", "_wrapped_max", "_project", "_tangent_of", "_bound_cert"):
+                           "_kin_rows_common", "_wrapped_max", "_project", "_tangent_of", "_bound_cert", "_centred"):
                 if not hasattr(g[helper], "py_func"):
                     g[helper] = inline(g[helper]) if helper in _INLINED else jit(g[helper])
             f = g["_" + name]

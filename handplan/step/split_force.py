@@ -375,7 +375,10 @@ class ForcePart:
         stays unknown (a planner with a :class:`handplan.step.limits.NormalForceLimit`, which every scenario
         has, has them). The ceilings are the one use of the force rows; the rest of them, and the
         objective, are left out (a relaxation) (:func:`handplan.step._kernels._bound_cert`, compiled;
-        :func:`_bound_cert_holds` without Numba)."""
+        :func:`_bound_cert_holds` without Numba). A fresh vector is kept moved off the edges it touches
+        (:func:`_centred_farkas`) when the moved one holds too; compiled, the least squares (the kernels'
+        Lawson-Hanson), the test and the move are one call (:func:`handplan.step._kernels._bound_fresh`),
+        without Numba SciPy's ``nnls``."""
         y = None if fresh else self._bound_certs.get(key)
         if y is None and not fresh:
             return False
@@ -383,6 +386,16 @@ class ForcePart:
         w = self.prep.state.wrench
         wscale = self._wscale()
         if y is None:
+            fresh_kern = _kernels.get("bound_fresh") if Y.shape[1] else None
+            if fresh_kern is not None:  # the least squares, the test and the move in one compiled call
+                ok, y = fresh_kern(self.Wstack, Y, w, wscale, self._ceiling(key, carrying),
+                                   np.int64(50 * Y.shape[1]))
+                if not ok:
+                    self._bound_certs.pop(key, None)
+                    return False
+                self._bound_certs[key] = y
+                self.stats_bounds["certificate"] += 1
+                return True
             if Y.shape[1] == 0:  # no force at all: y = -w proves it unless nothing needs balancing
                 y = -np.asarray(w, dtype=float)
             else:

@@ -2088,9 +2088,10 @@ def _eval_memo(fd, kd, sw, th, offset, counts, memo, abort_th, kin_floor, best, 
     """:func:`_eval_point` in the search, first looking ``th`` up in ``memo`` (the points the Python parts
     evaluated for an earlier, stopped run: ``(angles, codes, objectives, F, force values, force
     gradients, x, kinematic values, kinematic gradients, count)``); a point for the Python parts leaves
-    its angles in ``abort_th``. Once a point is ``found``, one whose bound (force value plus ``kin_floor``)
-    is above ``best`` by more than 1e-9 of it is not finished (code 2: it would not be taken, nor would it
-    lower the smallest objective evaluated, which is at most ``best``)."""
+    its angles in ``abort_th``. Once a point is ``found``, one whose bound (force value plus ``kin_floor``
+    and the offset) reaches ``best`` plus 1e-9 of the largest of ``|best|``, ``|offset|`` and
+    ``|kin_floor|`` is not finished (code 2: it would not be taken, nor would it lower the smallest
+    objective evaluated, which is at most ``best``)."""
     mth, mcode, mobj, mF, mfv, mfg, mx, mkv, mkg, nm = memo
     for r in range(nm[0]):
         same = True
@@ -2104,7 +2105,8 @@ def _eval_memo(fd, kd, sw, th, offset, counts, memo, abort_th, kin_floor, best, 
                 return 1, mobj[r], mF[r].copy(), mfv[r], mfg[r].copy(), mx[r].copy(), mkv[r], mkg[r].copy()
             k = th.shape[0]
             return 0, np.inf, np.zeros(0), 0.0, np.zeros(k), np.zeros(0), 0.0, np.zeros(k)
-    cutoff = best + 1e-9 * abs(best) if found else np.inf
+    # the slack covers the rounding of the sums it compares (of the objective, its offset and the floor)
+    cutoff = best + 1e-9 * max(abs(best), abs(offset), abs(kin_floor)) if found else np.inf
     out = _eval_point(fd, kd, sw, th, offset, counts, np.bool_(True), kin_floor, cutoff)
     if out[0] < 0:
         for a in range(th.shape[0]):
@@ -2151,7 +2153,9 @@ def _search(fd, kd, md, sw, starts, th_slip, idx, rank, scan, newton_iterations,
     :func:`_eval_point`. ``(code, angles, objective, F, force value, force gradient, x, kinematic value,
     kinematic gradient, the smallest objective evaluated)``: code 1 found, 0 none feasible, -1 a point for
     the Python parts (its angles in ``abort_th``; :func:`_eval_memo` then takes their answer from ``memo``
-    when the search runs again)."""
+    when the search runs again). ``kin_floor``: a lower bound of the kinematic part's value at every angle
+    (the relaxation's, ``-inf`` for none), with which :func:`_eval_memo` leaves a point that cannot beat
+    the best found so far unfinished."""
     P, wp, Wst, mu, sl, scale = md
     k = th_slip.shape[0]
     none = np.zeros(0)
@@ -2439,19 +2443,18 @@ def _bound_fresh(W, Y, w, wscale, total, maxiter):
     """A new Farkas vector for a contact bound's QP in edge form
     (:meth:`handplan.step.split_force.ForcePart._certified` with ``fresh``): non-negative least squares of
     the wrench on the edges' wrenches :math:`A = W Y` (:func:`_nnls`), :math:`y = A x - w`, moved off the
-    edges it touches (:func:`_centred`) when the moved one passes the test too: ``(holds, y)``, ``holds``
-    by :func:`_bound_cert` (false when the least squares do not converge or reach the wrench)."""
+    edges it touches (:func:`_centred`): the moved vector when it passes the test, else ``y`` when that
+    one does: ``(holds, y)``, ``holds`` by :func:`_bound_cert` (false when the least squares do not
+    converge or reach the wrench)."""
     A = _mm(W, Y)
     x, converged = _nnls(A, w, maxiter)
     y = _sub(_mv(A, x), w)
     if not converged or not _norm(y) > 1e-9 * wscale:
         return False, y
-    if not _bound_cert(W, Y, y, w, wscale, total):
-        return False, y
     yc = _centred(A, x, y, w)
     if yc.shape[0] and _bound_cert(W, Y, yc, w, wscale, total):
         return True, yc
-    return True, y
+    return _bound_cert(W, Y, y, w, wscale, total), y
 
 
 _compiled: dict = {}

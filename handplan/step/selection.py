@@ -139,6 +139,18 @@ def _kinematic_value(sol: StepSolution) -> float | None:
     return None
 
 
+#: The paths of a kinematic part that solve its QP as posed (``"nearest"`` solves a shifted one).
+_EXACT_KIN_PATHS = frozenset(("shortcut", "proxsuite", "daqp"))
+
+
+def _kinematic_path(sol: StepSolution) -> str | None:
+    """The path that solved a split step's kinematic part (``None`` for the joint QP's)."""
+    parts = sol.solution
+    if isinstance(parts, tuple) and len(parts) == 2 and isinstance(parts[0], PartSolution):
+        return parts[0].path
+    return None
+
+
 def _may_win(bound: float, S: tuple, k: int, best: StepSolution | None, tol: float) -> bool:
     """Can a sliding set whose objective is at least ``bound`` still beat ``best`` (objective or tie-break)?"""
     if best is None or best.status != "solved" or bound == -math.inf:
@@ -548,10 +560,11 @@ class ModeSelector:
             held = sum(1 for m in modes if m in (ROLL, PURE_ROLL, RELAXED))
             if 6 - min(6, 3 * held) - len(L) > len(L):
                 return None  # as below, by counting alone: the deficit is at least this
-            # the relaxation's kinematic part bounds every variant's at every angle (free slip on S)
+            # the relaxation's kinematic part bounds every variant's at every angle (free slip on S), when
+            # it was solved as posed (not by the fallback that solves a shifted problem)
             kin = _kinematic_value(rel)
-            fast = self.split.search(modes, L, starts, th_slip, self.scan, self.newton_iterations,
-                                     -math.inf if kin is None else kin)
+            floor = kin if kin is not None and _kinematic_path(rel) in _EXACT_KIN_PATHS else -math.inf
+            fast = self.split.search(modes, L, starts, th_slip, self.scan, self.newton_iterations, floor)
             if fast is not None:  # this search compiled, deficit included (handplan.step.split_search)
                 found, found_th, evaluations, smallest = fast
                 self._count += evaluations

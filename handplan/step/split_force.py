@@ -28,8 +28,9 @@ if TYPE_CHECKING:
 SURFACE_SECTORS = 8
 
 #: Sectors whose kept Farkas vector no longer holds that :meth:`ForcePart.surface_certified` seeks again by
-#: least squares (about 40 us each) before it gives up: a drifting vector fails in pairs of mirror sectors,
-#: while a contact that can slide again fails in most of them.
+#: least squares (some 10 us each compiled, 60 us through SciPy) before it gives up (the kept vectors of the
+#: others stay, to be re-checked when next asked): a drifting vector fails in pairs of mirror sectors, while
+#: a contact that can slide again fails in most of them.
 REFRESH_MAX = 4
 
 #: Facets of the circumscribed pyramid of every other contact in the contact bounds' QPs.
@@ -355,8 +356,9 @@ class ForcePart:
     def _certified(self, key: tuple, i: int, cut: tuple | None, fresh: bool) -> bool:
         r"""Whether a Farkas vector proves a contact bound's QP infeasible, so that its bound is ``inf``: the
         vector kept for ``key`` from an earlier step, re-checked on this step's equilibrium
-        (``fresh=False``), or one found now by non-negative least squares (``fresh=True``, after DAQP found
-        the QP infeasible; kept when it holds).
+        (``fresh=False``), or one found now by non-negative least squares (``fresh=True``: after DAQP found
+        the QP infeasible, or in place of a kept vector that no longer holds; kept when it holds, dropped
+        when none does).
 
         In edge form every contact's force is a non-negative combination of its set's edges at unit normal
         force (:meth:`_bound_edges`): the 8-facet circumscribed pyramid's for the other contacts; for
@@ -376,9 +378,9 @@ class ForcePart:
         has, has them). The ceilings are the one use of the force rows; the rest of them, and the
         objective, are left out (a relaxation) (:func:`handplan.step._kernels._bound_cert`, compiled;
         :func:`_bound_cert_holds` without Numba). A fresh vector is kept moved off the edges it touches
-        (:func:`_centred_farkas`) when the moved one holds too; compiled, the least squares (the kernels'
-        Lawson-Hanson), the test and the move are one call (:func:`handplan.step._kernels._bound_fresh`),
-        without Numba SciPy's ``nnls``."""
+        (:func:`_centred_farkas`) when the moved one holds (the least squares' own vector otherwise); compiled,
+        the least squares (the kernels' Lawson-Hanson), the move and the test are one call
+        (:func:`handplan.step._kernels._bound_fresh`), without Numba SciPy's ``nnls``."""
         y = None if fresh else self._bound_certs.get(key)
         if y is None and not fresh:
             return False
@@ -419,15 +421,15 @@ class ForcePart:
                 return bool(kern(self.Wstack, Y, v, w, wscale, ceil))
             return _bound_cert_holds(self.Wstack, Y, v, w, wscale, ceil)
 
+        if fresh and Y.shape[1]:  # the vector moved off the edges it touches first, when it holds
+            yc = _centred_farkas(A_e, xs, y, w)
+            if yc is not None and holds(yc):
+                y = yc
         if not holds(y):
             if fresh:
                 self._bound_certs.pop(key, None)  # a vector that no longer holds is not kept
             return False
         if fresh:
-            if Y.shape[1]:  # keep the vector moved off the edges it touches, when that one holds too
-                yc = _centred_farkas(A_e, xs, y, w)
-                if yc is not None and holds(yc):
-                    y = yc
             self._bound_certs[key] = y
         self.stats_bounds["certificate"] += 1
         return True

@@ -2386,7 +2386,6 @@ def _bound_cert(W, Y, y, w, wscale, total):
     return np.isfinite(total) and -yw + low * total > margin
 
 
-
 def _bound_certs(W, Ys, offs, ys, w, wscale, totals):
     """:func:`_bound_cert` of several vectors in one call (a contact's sectors,
     :meth:`handplan.step.split_force.ForcePart.surface_certified`): vector ``ys[s]`` against the edges
@@ -2395,7 +2394,6 @@ def _bound_certs(W, Ys, offs, ys, w, wscale, totals):
     for s in range(ys.shape[0]):
         out[s] = _bound_cert(W, Ys[:, offs[s]:offs[s + 1]], ys[s], w, wscale, totals[s])
     return out
-
 
 
 def _centred(A, x, y, w):

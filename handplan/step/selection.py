@@ -131,23 +131,18 @@ def _better(a: StepSolution, b: StepSolution | None, tol: float) -> bool:
     return saved_modes(a.modes) < saved_modes(b.modes)
 
 
-def _kinematic_value(sol: StepSolution) -> float | None:
-    """The kinematic part's value of a split step's solution (``None`` for the joint QP's)."""
-    parts = sol.solution
-    if isinstance(parts, tuple) and len(parts) == 2 and isinstance(parts[0], PartSolution):
-        return parts[0].value
-    return None
-
-
 #: The paths of a kinematic part that solve its QP as posed (``"nearest"`` solves a shifted one).
 _EXACT_KIN_PATHS = frozenset(("shortcut", "proxsuite", "daqp"))
 
 
-def _kinematic_path(sol: StepSolution) -> str | None:
-    """The path that solved a split step's kinematic part (``None`` for the joint QP's)."""
+def _kinematic_value(sol: StepSolution) -> float | None:
+    """The kinematic part's value of a split step's solution, as a lower bound of the assignments it relaxes
+    (the contact bounds, the search's floor): ``None`` for the joint QP's, and for a part the fallback solved
+    as a shifted problem (not the QP as posed, so not a bound)."""
     parts = sol.solution
-    if isinstance(parts, tuple) and len(parts) == 2 and isinstance(parts[0], PartSolution):
-        return parts[0].path
+    if isinstance(parts, tuple) and len(parts) == 2 and isinstance(parts[0], PartSolution) \
+            and parts[0].path in _EXACT_KIN_PATHS:
+        return parts[0].value
     return None
 
 
@@ -560,11 +555,10 @@ class ModeSelector:
             held = sum(1 for m in modes if m in (ROLL, PURE_ROLL, RELAXED))
             if 6 - min(6, 3 * held) - len(L) > len(L):
                 return None  # as below, by counting alone: the deficit is at least this
-            # the relaxation's kinematic part bounds every variant's at every angle (free slip on S), when
-            # it was solved as posed (not by the fallback that solves a shifted problem)
+            # the relaxation's kinematic part bounds every variant's at every angle (free slip on S)
             kin = _kinematic_value(rel)
-            floor = kin if kin is not None and _kinematic_path(rel) in _EXACT_KIN_PATHS else -math.inf
-            fast = self.split.search(modes, L, starts, th_slip, self.scan, self.newton_iterations, floor)
+            fast = self.split.search(modes, L, starts, th_slip, self.scan, self.newton_iterations,
+                                     -math.inf if kin is None else kin)
             if fast is not None:  # this search compiled, deficit included (handplan.step.split_search)
                 found, found_th, evaluations, smallest = fast
                 self._count += evaluations

@@ -263,9 +263,9 @@ class ForcePart:
             got = self._sector_Y[(i, k, mu)] = (np.ascontiguousarray(np.hstack([Y for Y, _ in blocks])), offs,
                                                 [carrying for _, carrying in blocks])
         totals = self._fstep.get(("ceils", i))
-        if totals is None:  # as _ceiling sums them
-            caps = self._normal_caps()
-            totals = self._fstep[("ceils", i)] = np.array([float(sum(caps[j] for j in c)) for c in got[2]])
+        if totals is None:
+            totals = self._fstep[("ceils", i)] = np.array([self._ceiling(("surface", i, sec), carrying)
+                                                           for sec, carrying in enumerate(got[2])])
         return got[0], got[1], totals
 
     def _wscale(self) -> float:
@@ -316,9 +316,8 @@ class ForcePart:
         if self.sq.mu <= 0:
             return -math.inf
         tried = ("zero", j) in self._bound_certs
-        if tried:  # as in _surface_sector
-            if self._certified(("zero", j), j, None, fresh=False) or self._certified(("zero", j), j, None, fresh=True):
-                return math.inf
+        if tried and self._recertified(("zero", j), j, None):
+            return math.inf
         H, g, A, bu, bl, sense = self._bound_base()
         zb = self._fstep.get("zero_base")
         if zb is None:  # the same rows, the sector's row replaced by three equalities F_j = 0
@@ -335,6 +334,11 @@ class ForcePart:
         blz[6:6 + k * nf] = 0.0
         blz[6 + j * nf:6 + (j + 1) * nf] = -1e30
         return self._bound_qp(H, g, Az, buz, blz, sz, ("zero", j), j, None, tried)
+
+    def _recertified(self, key: tuple, i: int, cut: tuple | None) -> bool:
+        """:meth:`_certified` by the vector kept for ``key``, or by a new one when it no longer holds (no DAQP
+        first: a QP infeasible at an earlier step mostly still is)."""
+        return self._certified(key, i, cut, fresh=False) or self._certified(key, i, cut, fresh=True)
 
     def _bound_qp(self, H: np.ndarray, g: np.ndarray, A: np.ndarray, bu: np.ndarray, bl: np.ndarray,
                   sense: np.ndarray, key: tuple, i: int, cut: tuple | None, tried: bool) -> float:
@@ -515,9 +519,8 @@ class ForcePart:
         cut = self._sector_cut(sec)
         key = ("surface", i, sec)
         tried = key in self._bound_certs
-        if tried:  # infeasible at an earlier step: most likely still (then no DAQP)
-            if self._certified(key, i, cut, fresh=False) or self._certified(key, i, cut, fresh=True):
-                return math.inf
+        if tried and self._recertified(key, i, cut):  # infeasible at an earlier step: most likely still
+            return math.inf
         H, g, A, bu, bl, sense = self._bound_base()
         A[-1] = 0.0
         A[-1, 3 * i:3 * i + 3] = (cut[0], cut[1], -cut[2])
